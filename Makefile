@@ -1,0 +1,33 @@
+# hsp-kit: two commands on a fresh clone (see README): `make reproduce` and `make test`.
+PYTHON ?= python3.11
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+
+.PHONY: install reproduce smoke test lab sync bench
+
+$(VENV)/.installed: environment.txt pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -r environment.txt
+	$(PY) -m pip install -q --no-deps -e .
+	touch $@
+
+install: $(VENV)/.installed  ## local virtual environment from environment.txt
+
+reproduce: install  ## the whole reproduction: paper profile, simulated robot, results/ rewritten
+	$(PY) -m hsp_lib.notebooks run --profile paper
+
+smoke: install  ## the quick look: every notebook with small parameters, into results/smoke/
+	$(PY) -m hsp_lib.notebooks run --profile smoke
+
+test: install  ## the test suite (runs every notebook in the smoke profile)
+	$(PY) -m pytest
+
+lab: install  ## open the notebooks in JupyterLab
+	$(VENV)/bin/jupyter lab notebooks/
+
+sync: install  ## regenerate notebooks/*.ipynb from the .py sources
+	$(PY) -m hsp_lib.notebooks sync
+
+bench: install  ## the benchmarks under bench/
+	$(PY) bench/eval_speed.py

@@ -1,0 +1,386 @@
+"""Headless notebook runner: ``python -m hsp_lib.notebooks``.
+
+    python -m hsp_lib.notebooks --list                       # notebooks in order, with parameters
+    python -m hsp_lib.notebooks run --profile smoke          # all of them, quick look
+    python -m hsp_lib.notebooks run 01_environment_analysis --profile paper -p seed 3
+    python -m hsp_lib.notebooks sync                         # regenerate .ipynb from the .py sources
+
+Notebooks are authored as jupytext percent-format ``notebooks/NN_name.py`` files (readable diffs)
+and paired with an output-free ``notebooks/NN_name.ipynb`` that papermill executes; ``sync``
+writes the ``.ipynb`` and the tests check the pair agrees. A profile is a YAML file in
+``notebooks/profiles/`` giving each notebook's parameters.
+
+Before running anything the runner refuses: a notebook without exactly one cell tagged
+``parameters``, a parameter name the notebook does not declare, and a value of the wrong type.
+It stops at the first failing notebook with a non-zero exit and that cell's error. For every
+executed notebook ``<results>/manifest.json`` records commit, profile, parameters, seeds, times,
+library versions and the files written (path, sha256).
+"""
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import json
+import platform
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .record import METRICS_FILE, sha256_of
+
+REPO = Path(__file__).resolve().parent.parent
+NOTEBOOK_DIR = REPO / "notebooks"
+PROFILE_DIR = NOTEBOOK_DIR / "profiles"
+KERNEL = "python3"
+RESERVED = {"results_dir"}  # set by the runner, not by profiles or -p
+
+
+class RunnerError(Exception):
+    """A problem found before or while running; printed without a traceback."""
+
+
+# ----------------------------------------------------------------------------- discovery
+def notebook_names() -> list[str]:
+    return sorted(p.stem for p in NOTEBOOK_DIR.glob("[0-9][0-9]_*.py"))
+
+
+def ipynb_path(name: str) -> Path:
+    return NOTEBOOK_DIR / f"{name}.ipynb"
+
+
+def resolve(names: list[str]) -> list[str]:
+    known = notebook_names()
+    out = []
+    for n in names:
+        matches = [k for k in known if k == n or k.startswith(n + "_") or k.split("_", 1)[0] == n]
+        if len(matches) != 1:
+            raise RunnerError(f"unknown notebook {n!r}: choose from {', '.join(known)}")
+        out.append(matches[0])
+    return out
+
+
+def to_notebook(py: Path):
+    import jupytext
+
+    nb = jupytext.read(py, fmt="py:percent")
+    nb.metadata["kernelspec"] = {"display_name": "Python 3", "language": "python", "name": KERNEL}
+    nb.metadata["language_info"] = {"name": "python"}
+    nb.metadata.pop("jupytext", None)
+    for cell in nb.cells:
+        if cell.cell_type == "code":
+            cell.outputs = []
+            cell.execution_count = None
+        cell.pop("id", None)
+    nb.nbformat, nb.nbformat_minor = 4, 4
+    return nb
+
+
+def notebook_text(py: Path) -> str:
+    import nbformat
+
+    return nbformat.writes(to_notebook(py), version=4) + "\n"
+
+
+def sync(check: bool = False) -> list[str]:
+    """Write (or, with ``check``, compare) each ``.ipynb`` from its ``.py``; returns stale names."""
+    stale = []
+    for name in notebook_names():
+        text = notebook_text(NOTEBOOK_DIR / f"{name}.py")
+        target = ipynb_path(name)
+        if not target.exists() or target.read_text() != text:
+            stale.append(name)
+            if not check:
+                target.write_text(text)
+    return stale
+
+
+# ----------------------------------------------------------------------------- parameters
+@dataclass
+class Param:
+    name: str
+    type: str
+    default: Any
+    help: str
+
+
+def parameters(name: str) -> dict[str, Param]:
+    """The notebook's parameters (papermill's inspection), after checking the parameters tag."""
+    import nbformat
+    from papermill.inspection import inspect_notebook
+
+    path = ipynb_path(name)
+    if not path.exists():
+        raise RunnerError(f"{path} does not exist: run `python -m hsp_lib.notebooks sync`")
+    nb = nbformat.read(path, as_version=4)
+    tagged = [c for c in nb.cells if "parameters" in c.get("metadata", {}).get("tags", [])]
+    if len(tagged) != 1:
+        raise RunnerError(f"{path.name}: needs exactly one cell tagged 'parameters', found {len(tagged)}")
+    found = inspect_notebook(str(path))
+    out = {}
+    for k, p in found.items():
+        default = p["default"]
+        try:
+            default = yaml.safe_load(default)
+        except yaml.YAMLError:
+            pass
+        out[k] = Param(k, p["inferred_type_name"], default, p["help"])
+    return out
+
+
+def _check_type(nb: str, p: Param, value: Any) -> Any:
+    """Return ``value`` coerced to ``p.type`` or raise naming the parameter."""
+    t = p.type.replace(" ", "")
+
+    def bad():
+        return RunnerError(f"{nb}: parameter {p.name!r} must be {p.type}, got {value!r} ({type(value).__name__})")
+
+    def scalar(kind, v):
+        if kind == "int":
+            if isinstance(v, bool) or not isinstance(v, int):
+                raise bad()
+            return v
+        if kind == "float":
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise bad()
+            return float(v)
+        if kind == "bool":
+            if not isinstance(v, bool):
+                raise bad()
+            return v
+        if kind == "str":
+            if not isinstance(v, str):
+                raise bad()
+            return v
+        raise RunnerError(f"{nb}: parameter {p.name!r} has an unsupported type annotation {p.type!r}")
+
+    if t.startswith("list[") and t.endswith("]"):
+        if not isinstance(value, list):
+            raise bad()
+        return [scalar(t[5:-1], v) for v in value]
+    return scalar(t, value)
+
+
+def _parse_cli(value: str, p: Param) -> Any:
+    if p.type == "str":
+        return value
+    try:
+        return yaml.safe_load(value)
+    except yaml.YAMLError:
+        return value
+
+
+def load_profile(profile: str) -> dict:
+    path = PROFILE_DIR / f"{profile}.yaml"
+    if not path.exists():
+        choices = ", ".join(sorted(p.stem for p in PROFILE_DIR.glob("*.yaml")))
+        raise RunnerError(f"unknown profile {profile!r}: choose from {choices}")
+    data = yaml.safe_load(path.read_text()) or {}
+    unknown = set(data) - {"results_dir", "timeout_s", "notebooks"}
+    if unknown:
+        raise RunnerError(f"{path.name}: unknown key(s) {sorted(unknown)}")
+    for nb, entry in (data.get("notebooks") or {}).items():
+        if nb not in notebook_names():
+            raise RunnerError(f"{path.name}: unknown notebook {nb!r}")
+        extra = set(entry or {}) - {"parameters", "expected_minutes"}
+        if extra:
+            raise RunnerError(f"{path.name}: notebook {nb}: unknown key(s) {sorted(extra)}")
+    return data
+
+
+def plan(names: list[str], profile: str, overrides: list[tuple[str, str]]) -> list[tuple[str, dict, dict, float]]:
+    """Validate everything up front.
+
+    Returns per notebook ``(name, parameters to pass, effective parameters, expected minutes)``, the
+    effective ones being the notebook's defaults overlaid with the profile's and ``-p`` values.
+    """
+    prof = load_profile(profile)
+    entries = prof.get("notebooks") or {}
+    jobs = []
+    used = set()
+    for nb in names:
+        declared = parameters(nb)
+        entry = entries.get(nb) or {}
+        params = {}
+        for k, v in (entry.get("parameters") or {}).items():
+            if k in RESERVED:
+                raise RunnerError(f"{profile}.yaml: {nb}: {k!r} is set by the runner (use --results)")
+            if k not in declared:
+                raise RunnerError(f"{profile}.yaml: {nb}: unknown parameter {k!r}; it declares {sorted(declared)}")
+            params[k] = _check_type(nb, declared[k], v)
+        for k, raw in overrides:
+            if k in declared and k not in RESERVED:
+                params[k] = _check_type(nb, declared[k], _parse_cli(raw, declared[k]))
+                used.add(k)
+        effective = {k: p.default for k, p in declared.items() if k not in RESERVED} | params
+        jobs.append((nb, params, effective, float(entry.get("expected_minutes", 0))))
+    for k, _ in overrides:
+        if k in RESERVED:
+            raise RunnerError(f"-p {k}: set by the runner; use --results instead")
+        if k not in used:
+            raise RunnerError(f"-p {k}: unknown parameter name for {', '.join(names)}")
+    return jobs
+
+
+# ----------------------------------------------------------------------------- manifest
+def _git(*args) -> str:
+    try:
+        return subprocess.run(["git", *args], cwd=REPO, capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return ""
+
+
+def versions() -> dict[str, str]:
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {"python": platform.python_version()}
+    for pkg in ("torch", "numpy", "minigrid", "gymnasium", "papermill", "opencv-python-headless", "pandas", "pyserial"):
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:
+            out[pkg] = "not installed"
+    return out
+
+
+def machine() -> dict[str, Any]:
+    import os
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform()}
+
+
+def update_manifest(results: Path, nb: str, record: dict) -> None:
+    path = results / "manifest.json"
+    data = json.loads(path.read_text()) if path.exists() else {}
+    data.setdefault("notebooks", {})[nb] = record
+    data["updated"] = record["end"]
+    path.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+
+
+# ----------------------------------------------------------------------------- execution
+def run(names: list[str], profile: str, overrides: list[tuple[str, str]], results: Path | None, timeout_s: int | None) -> int:
+    import papermill as pm
+    from papermill.exceptions import PapermillExecutionError
+
+    import logging
+
+    prof = load_profile(profile)
+    results = Path(results or prof.get("results_dir") or "results")
+    if not results.is_absolute():
+        results = REPO / results
+    stale = sync(check=True)
+    if stale:
+        raise RunnerError(f"notebooks out of sync with their .py sources: {stale}; run `python -m hsp_lib.notebooks sync`")
+    jobs = plan(names, profile, overrides)
+    # Cell-by-cell progress and the notebooks' own output (tqdm bars included) go to the log.
+    logging.basicConfig(level=logging.INFO, format="    %(message)s")
+    timeout = int(timeout_s or prof.get("timeout_s") or 3600)
+    total = sum(job[-1] for job in jobs)
+    print(f"profile {profile}: {len(jobs)} notebook(s), expected about {total:.0f} min on 2 cores; results -> {results}")
+    commit = _git("rev-parse", "HEAD") or "unknown"
+    dirty = bool(_git("status", "--porcelain", "--untracked-files=no"))
+    for i, (nb, params, effective, minutes) in enumerate(jobs, 1):
+        out_dir = results / nb
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / METRICS_FILE).unlink(missing_ok=True)
+        executed = out_dir / f"{nb}.ipynb"
+        all_params = {**params, "results_dir": str(results)}
+        print(f"[{i}/{len(jobs)}] {nb} (about {minutes:g} min) parameters {params}", flush=True)
+        start, t0 = dt.datetime.now(dt.timezone.utc), time.perf_counter()
+        error = None
+        try:
+            pm.execute_notebook(
+                str(ipynb_path(nb)), str(executed), parameters=all_params, kernel_name=KERNEL,
+                cwd=str(REPO), execution_timeout=timeout, log_output=True, progress_bar=False,
+                report_mode=False,
+            )
+        except PapermillExecutionError as exc:
+            error = f"cell {exc.exec_count}: {exc.ename}: {exc.evalue}"
+        except Exception as exc:  # kernel died, timeout, ...
+            error = f"{type(exc).__name__}: {exc}"
+        wall = time.perf_counter() - t0
+        files = []
+        metrics_path = out_dir / METRICS_FILE
+        if metrics_path.exists():
+            recorded = json.loads(metrics_path.read_text())
+            files = recorded.get("files", [])
+            files.append({"path": str(metrics_path.relative_to(results)), "sha256": sha256_of(metrics_path)})
+        if executed.exists():
+            files.append({"path": str(executed.relative_to(results)), "sha256": sha256_of(executed)})
+        update_manifest(results, nb, {
+            "status": "failed" if error else "ok",
+            "error": error,
+            "git_commit": commit,
+            "git_dirty": dirty,
+            "profile": profile,
+            "parameters": effective | {"results_dir": str(results.relative_to(REPO)) if results.is_relative_to(REPO) else str(results)},
+            "overridden": sorted(params),
+            "seeds": {k: v for k, v in effective.items() if "seed" in k},
+            "start": start.isoformat(timespec="seconds"),
+            "end": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+            "wall_s": round(wall, 2),
+            "versions": versions(),
+            "machine": machine(),
+            "files": files,
+        })
+        if error:
+            print(f"FAILED {nb} after {wall:.1f}s: {error}\n  executed copy: {executed}", file=sys.stderr)
+            return 1
+        if not metrics_path.exists():
+            print(f"FAILED {nb}: it recorded no {METRICS_FILE} (the notebook must call rec.save())", file=sys.stderr)
+            return 1
+        print(f"[{i}/{len(jobs)}] {nb} done in {wall:.1f}s", flush=True)
+    return 0
+
+
+def list_notebooks() -> None:
+    for nb in notebook_names():
+        print(nb)
+        for p in parameters(nb).values():
+            print(f"    {p.name}: {p.type} = {p.default!r}    # {p.help}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m hsp_lib.notebooks", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--list", action="store_true", help="print the notebooks in order with their parameters")
+    sub = ap.add_subparsers(dest="cmd")
+    r = sub.add_parser("run", help="execute notebooks headless with papermill")
+    r.add_argument("names", nargs="*", help="notebooks to run (default: all, in order); '01' or full name")
+    r.add_argument("--profile", required=True, help="smoke or paper (a YAML file in notebooks/profiles/)")
+    r.add_argument("-p", nargs=2, action="append", default=[], metavar=("NAME", "VALUE"), help="override a parameter")
+    r.add_argument("--results", type=Path, default=None, help="results folder (default: the profile's)")
+    r.add_argument("--timeout", type=int, default=None, help="per-cell execution timeout in seconds")
+    s = sub.add_parser("sync", help="write notebooks/*.ipynb from the .py sources")
+    s.add_argument("--check", action="store_true", help="only report notebooks out of sync (exit 1 if any)")
+    args = ap.parse_args(argv)
+    try:
+        if args.list:
+            list_notebooks()
+            return 0
+        if args.cmd == "run":
+            names = resolve(args.names) if args.names else notebook_names()
+            return run(names, args.profile, [tuple(p) for p in args.p], args.results, args.timeout)
+        if args.cmd == "sync":
+            stale = sync(check=args.check)
+            print(("out of sync: " if args.check else "wrote: ") + (", ".join(stale) or "nothing"))
+            return 1 if (args.check and stale) else 0
+        ap.print_help()
+        return 2
+    except RunnerError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,9 @@
+# smoke profile: the quick look (all notebooks, small sizes), under 10 minutes on 2 cores.
+# Results go to results/smoke/ (ignored by git) so the committed paper results stay intact.
+results_dir: results/smoke
+timeout_s: 900  # per-cell execution timeout, seconds
+notebooks:
+  01_environment_analysis:
+    expected_minutes: 0.5
+    parameters:
+      tile_size: 16

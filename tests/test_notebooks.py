@@ -1,0 +1,152 @@
+"""Notebook runner and the notebooks themselves, run headless in the smoke profile.
+
+The notebooks run once per test session (through the real CLI) into a temporary results folder;
+the tests then assert on the numbers each notebook recorded and on the manifest.
+"""
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import nbformat
+import pytest
+
+from hsp_lib import notebooks as runner
+from hsp_lib.record import sha256_of
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="session")
+def smoke_results(tmp_path_factory):
+    out = tmp_path_factory.mktemp("smoke_results")
+    proc = subprocess.run(
+        [sys.executable, "-m", "hsp_lib.notebooks", "run", "--profile", "smoke", "--results", str(out)],
+        cwd=REPO, capture_output=True, text=True,
+    )
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-5000:]
+    return out
+
+
+def metrics(results, nb):
+    return json.loads((results / nb / "metrics.json").read_text())["metrics"]
+
+
+# ----------------------------------------------------------------------------- the notebooks' numbers
+@pytest.mark.notebook
+def test_01_environment_analysis_numbers(smoke_results):
+    m = metrics(smoke_results, "01_environment_analysis")
+    assert m["obs_size"] == {"8": 108, "16": 588}
+    assert m["n_start_states"] == {"8": 140, "16": 780}
+    assert m["table7_start_states_16"] == [32, 96, 192, 320, 480, 672, 780]
+    assert m["table7_start_states_8"][-1] == 140
+    assert m["twin_agrees_on_starts"] == {"8": 140, "16": 780}
+    assert m["example_agent_triplet"] == [10, 0, 1]
+    assert m["action_results"] == {"turn left": [3, 2, 0], "turn right": [3, 2, 2], "forward": [3, 3, 1]}
+    assert m["reward_at_1_and_50_steps"] == pytest.approx([0.982, 0.1])
+    assert m["optimal"]["16"]["max"] == 28 and m["optimal"]["8"]["min"] == 1
+    assert m["optimal"]["16"]["mean"] == pytest.approx(14.5, abs=0.01)
+    figs = list((smoke_results / "figures").glob("fig0[123]_*.png"))
+    assert len(figs) >= 3
+
+
+@pytest.mark.notebook
+def test_manifest_records_every_notebook(smoke_results):
+    man = json.loads((smoke_results / "manifest.json").read_text())
+    assert set(man["notebooks"]) == set(runner.notebook_names())
+    for nb, entry in man["notebooks"].items():
+        assert entry["status"] == "ok" and entry["error"] is None
+        assert entry["profile"] == "smoke"
+        assert re.fullmatch(r"[0-9a-f]{40}|unknown", entry["git_commit"])
+        assert isinstance(entry["git_dirty"], bool)
+        assert entry["wall_s"] > 0 and entry["start"] <= entry["end"]
+        assert entry["versions"]["minigrid"] == "3.2.0" and entry["versions"]["torch"].startswith("2.13.0")
+        assert "results_dir" in entry["parameters"]
+        assert all("seed" in k for k in entry["seeds"])
+        paths = [f["path"] for f in entry["files"]]
+        assert f"{nb}/{nb}.ipynb" in paths and f"{nb}/metrics.json" in paths
+        for f in entry["files"]:
+            assert sha256_of(smoke_results / f["path"]) == f["sha256"], f["path"]
+        executed = nbformat.read(smoke_results / nb / f"{nb}.ipynb", as_version=4)
+        assert any(c.get("outputs") for c in executed.cells if c.cell_type == "code")
+
+
+# ----------------------------------------------------------------------------- committed notebooks
+def test_notebooks_in_sync_without_outputs():
+    assert runner.sync(check=True) == []
+    for nb in runner.notebook_names():
+        book = nbformat.read(runner.ipynb_path(nb), as_version=4)
+        code = [c for c in book.cells if c.cell_type == "code"]
+        assert all(not c.outputs and c.execution_count is None for c in code), nb
+        tagged = [c for c in book.cells if "parameters" in c.metadata.get("tags", [])]
+        assert len(tagged) == 1, nb
+        assert "results_dir" in runner.parameters(nb)
+        for c in code:  # papermill ignores failures of shell escapes: none allowed
+            for line in c.source.splitlines():
+                assert not re.match(r"\s*(!|%%?(bash|sh|system|script))", line), f"{nb}: {line}"
+
+
+def test_every_parameter_is_typed_and_documented():
+    for nb in runner.notebook_names():
+        for p in runner.parameters(nb).values():
+            assert p.type != "None", f"{nb}: parameter {p.name} has no type annotation"
+            assert p.help.strip(), f"{nb}: parameter {p.name} has no comment"
+
+
+def test_profiles_name_only_declared_parameters():
+    for profile in ("smoke", "paper"):
+        jobs = runner.plan(runner.notebook_names(), profile, [])
+        assert [j[0] for j in jobs] == runner.notebook_names()
+
+
+# ----------------------------------------------------------------------------- refusals
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "hsp_lib.notebooks", *args], cwd=REPO, capture_output=True, text=True)
+
+
+def test_refuses_unknown_parameter_and_wrong_type(tmp_path):
+    p = run_cli("run", "01", "--profile", "smoke", "--results", str(tmp_path), "-p", "n_episodez", "5")
+    assert p.returncode == 2 and "-p n_episodez: unknown parameter name" in p.stderr
+    p = run_cli("run", "01", "--profile", "smoke", "--results", str(tmp_path), "-p", "seed", "1.5")
+    assert p.returncode == 2 and "parameter 'seed' must be int" in p.stderr
+    p = run_cli("run", "01", "--profile", "nope", "--results", str(tmp_path))
+    assert p.returncode == 2 and "unknown profile 'nope'" in p.stderr
+    p = run_cli("run", "01", "--profile", "smoke", "--results", str(tmp_path), "-p", "results_dir", "x")
+    assert p.returncode == 2 and "set by the runner" in p.stderr
+    assert not (tmp_path / "manifest.json").exists()  # refused before running anything
+
+
+def test_list_prints_parameters():
+    p = run_cli("--list")
+    assert p.returncode == 0
+    assert "01_environment_analysis" in p.stdout and "seed: int = 0" in p.stdout
+
+
+def _fake_project(tmp_path, monkeypatch, cells):
+    nbdir = tmp_path / "notebooks"
+    (nbdir / "profiles").mkdir(parents=True, exist_ok=True)
+    (nbdir / "profiles" / "t.yaml").write_text("notebooks: {}\n")
+    (nbdir / "01_fake.py").write_text(cells)
+    monkeypatch.setattr(runner, "NOTEBOOK_DIR", nbdir)
+    monkeypatch.setattr(runner, "PROFILE_DIR", nbdir / "profiles")
+    runner.sync()
+    return nbdir
+
+
+def test_refuses_missing_or_double_parameters_tag(tmp_path, monkeypatch, capsys):
+    _fake_project(tmp_path, monkeypatch, "# %%\nresults_dir: str = 'r'  # out\n")
+    assert runner.main(["run", "--profile", "t", "--results", str(tmp_path / "r")]) == 2
+    assert "exactly one cell tagged 'parameters', found 0" in capsys.readouterr().err
+    _fake_project(tmp_path, monkeypatch, '# %% tags=["parameters"]\na: int = 1  # a\n\n# %% tags=["parameters"]\nb: int = 2  # b\n')
+    assert runner.main(["run", "--profile", "t", "--results", str(tmp_path / "r")]) == 2
+    assert "found 2" in capsys.readouterr().err
+
+
+def test_stops_at_failing_notebook_with_its_error(tmp_path, monkeypatch, capsys):
+    _fake_project(tmp_path, monkeypatch, '# %% tags=["parameters"]\nresults_dir: str = "r"  # out\n\n# %%\nraise RuntimeError("boom from cell")\n')
+    rc = runner.main(["run", "--profile", "t", "--results", str(tmp_path / "r")])
+    assert rc == 1
+    assert "RuntimeError: boom from cell" in capsys.readouterr().err
+    man = json.loads((tmp_path / "r" / "manifest.json").read_text())
+    assert man["notebooks"]["01_fake"]["status"] == "failed"
