@@ -121,6 +121,13 @@ def parameters(name: str) -> dict[str, Param]:
     if len(tagged) != 1:
         raise RunnerError(f"{path.name}: needs exactly one cell tagged 'parameters', found {len(tagged)}")
     found = inspect_notebook(str(path))
+    import re
+
+    for line in tagged[0].source.splitlines():
+        m = re.match(r"\s*([A-Za-z_]\w*)\s*[:=]", line)
+        if m and m.group(1) not in found:
+            raise RunnerError(f"{path.name}: papermill could not parse the parameter line {line.strip()!r} "
+                              "(keep '=' out of its comment)")
     out = {}
     for k, p in found.items():
         default = p["default"]

@@ -5,3 +5,9 @@ notebooks:
   01_environment_analysis:
     expected_minutes: 0.5
     parameters: {}
+  02_training:
+    expected_minutes: 40
+    parameters: {}
+  03_evaluation:
+    expected_minutes: 1
+    parameters: {}

@@ -7,3 +7,15 @@ notebooks:
     expected_minutes: 0.5
     parameters:
       tile_size: 16
+  02_training:
+    expected_minutes: 2
+    parameters:
+      episodes_8: 40
+      episodes_16: 20
+      seeds: [0, 1]
+      checkpoint_every: 10
+  03_evaluation:
+    expected_minutes: 0.5
+    parameters:
+      seeds: [0, 1]
+      zone_goals: 4

@@ -1,0 +1,264 @@
+"""The DQN agent of the paper: hyperparameters, Q-network, replay memory.
+
+The network is Table 5's MLP (input 108/588, 512-256-64-3, ReLU, linear output; 449,539 parameters on
+16x16), trained with RMSprop (lr 0.00025, rho 0.95, eps 0.01) on the mean squared error. Table 6 gives
+the rest (memory 2000, minibatch 64, epsilon 1.0 x 0.9995 per episode down to 0.001, 50 steps).
+What the paper leaves open is a named field of :class:`DQNConfig`; the ``paper`` profile fixes it.
+
+Fast path. In the empty room the observation is a constant grid (empty cells and the goal) except
+for the agent's cell, so the first layer's product ``W @ obs`` equals ``W @ base`` plus the agent
+cell's three columns times the change at that cell. :meth:`QNetwork.q_states` computes the *same*
+network that way from ``(x, y, dir)`` states; :meth:`QNetwork.forward` is the ordinary dense forward
+pass on observations. The tests prove the two equal (values and gradients) on every state.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from .gridworld import AGENT, EMPTY, GOAL, MAX_STEPS, N_ACTIONS, check_size, obs_size
+
+
+@dataclass
+class DQNConfig:
+    """Hyperparameters of one training run (DQN or HSP-DQN). Paper values unless marked *open*."""
+
+    size: int = 16
+    """Grid size, 8 or 16 (MiniGrid-Empty-8x8 / -16x16)."""
+    algorithm: str = "hsp-dqn"
+    """``dqn`` (uniform random starts), ``hsp-dqn`` (the paper's fixed schedule, Table 7 / Figure 6) or
+    ``hsp-gated`` (beyond the paper: the next level opens when the rolling success rate passes a threshold)."""
+    n_episodes: int = 8000
+    """Training episodes: 8000 on 16x16, 3000 on 8x8 (Table 6, Section 3)."""
+    max_steps: int = MAX_STEPS
+    """Steps before an episode times out (Table 6: 50)."""
+    hidden: tuple[int, ...] = (512, 256, 64)
+    """Hidden layer widths, ReLU (Table 5)."""
+    lr: float = 0.00025
+    """RMSprop learning rate (Table 5)."""
+    rms_rho: float = 0.95
+    """RMSprop decay rho (torch's ``alpha``; Table 5)."""
+    rms_eps: float = 0.01
+    """RMSprop epsilon (Table 5)."""
+    memory: int = 2000
+    """Replay memory capacity in transitions (Table 6)."""
+    batch_size: int = 64
+    """Minibatch size (Table 6)."""
+    eps_start: float = 1.0
+    """Initial epsilon of epsilon-greedy (Table 6)."""
+    eps_decay: float = 0.9995
+    """Epsilon is multiplied by this after every episode (Table 6)."""
+    eps_min: float = 0.001
+    """Epsilon floor (Table 6)."""
+    eps_level: float = 0.8
+    """HSP-DQN: epsilon is raised to this when a new level opens (Section 3; Table 2 shows 0.800)."""
+    gamma: float = 0.95
+    """*open* Discount factor. The paper prints none; 0.95 is the value of the Keras DQN template whose
+    memory of 2000 and per-episode epsilon decay the paper's Table 6 matches."""
+    target_update: int = 500
+    """*open* Copy the online network to a target network every this many updates; 0 = no target network
+    (bootstrap from the online network). The paper mentions none."""
+    learning_starts: int = 64
+    """*open* Updates begin once the memory holds this many transitions (one minibatch)."""
+    train_every: int = 1
+    """*open* One gradient update every this many environment steps (the kit: every step)."""
+    bootstrap_timeout: bool = False
+    """*open* Whether a timed-out episode's last transition bootstraps from the next state. ``False`` treats
+    the timeout as terminal (what the usual Keras template does); ``True`` is the textbook-correct choice,
+    since the observation carries no clock."""
+    gate_threshold: float = 0.9
+    """hsp-gated: rolling success rate on the current region that opens the next level."""
+    gate_window: int = 100
+    """hsp-gated: episodes in the rolling success window (and the minimum stay on a level)."""
+    seed: int = 0
+    """Seed of everything random in the run: network init, starts, exploration, minibatches."""
+    checkpoint_every: int = 500
+    """Save a resumable checkpoint every this many episodes (and at the end)."""
+
+    def __post_init__(self):
+        self.hidden = tuple(self.hidden)
+        self.validate()
+
+    def validate(self) -> None:
+        def need(cond, name, what):
+            if not cond:
+                raise ValueError(f"DQNConfig field {name!r} = {getattr(self, name)!r}: {what}")
+
+        check_size(self.size)
+        need(self.algorithm in ("dqn", "hsp-dqn", "hsp-gated"), "algorithm", "must be 'dqn', 'hsp-dqn' or 'hsp-gated'")
+        for name in ("n_episodes", "max_steps", "memory", "batch_size", "train_every", "gate_window", "checkpoint_every"):
+            v = getattr(self, name)
+            need(isinstance(v, int) and not isinstance(v, bool) and v > 0, name, "must be a positive integer")
+        for name in ("target_update", "learning_starts", "seed"):
+            v = getattr(self, name)
+            need(isinstance(v, int) and not isinstance(v, bool) and v >= 0, name, "must be a non-negative integer")
+        need(all(isinstance(h, int) and h > 0 for h in self.hidden) and len(self.hidden) >= 1, "hidden", "positive widths")
+        for name in ("lr", "rms_eps"):
+            need(getattr(self, name) > 0, name, "must be positive")
+        for name in ("rms_rho", "gamma", "eps_decay"):
+            need(0 < getattr(self, name) <= 1, name, "must be in (0, 1]")
+        for name in ("eps_start", "eps_min", "eps_level", "gate_threshold"):
+            need(0 <= getattr(self, name) <= 1, name, "must be in [0, 1]")
+        need(self.batch_size <= self.memory, "batch_size", f"must not exceed memory ({self.memory})")
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["hidden"] = list(self.hidden)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], source: str = "config") -> "DQNConfig":
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise ValueError(f"{source}: unknown DQNConfig field(s) {unknown}")
+        return cls(**d)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2, sort_keys=True)
+
+
+def fields_doc() -> dict[str, str]:
+    """Field name -> its docstring, for the notebook's table of choices."""
+    import ast
+    import inspect
+
+    tree = ast.parse(inspect.getsource(DQNConfig))
+    body = tree.body[0].body
+    out = {}
+    for a, b in zip(body, body[1:]):
+        if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant):
+            out[a.target.id] = " ".join(b.value.value.split())
+    return out
+
+
+# ----------------------------------------------------------------------------- network
+class _SparseFirstLayer(torch.autograd.Function):
+    """``weight @ (base + delta at idx) + bias`` for a batch, without the dense product.
+
+    ``idx`` (B, 3): the three observation entries of the agent's cell; ``delta`` (B, 3): their change
+    from ``base``. The gradient is the dense layer's exactly: ``outer(sum_b g_b, base)`` plus each
+    sample's ``g_b * delta`` added at its three columns.
+    """
+
+    @staticmethod
+    def forward(ctx, idx, delta, weight, bias, base):
+        b = idx.shape[0]
+        cols = torch.index_select(weight, 1, idx.reshape(-1)).view(weight.shape[0], b, 3)
+        h = torch.addmv(bias, weight, base).unsqueeze(0) + (cols * delta.unsqueeze(0)).sum(-1).t()
+        ctx.save_for_backward(idx, delta, base)
+        return h
+
+    @staticmethod
+    def backward(ctx, g):
+        idx, delta, base = ctx.saved_tensors
+        gsum = g.sum(0)
+        grad_w = torch.outer(gsum, base)
+        grad_w.index_add_(1, idx.reshape(-1), (g.t().unsqueeze(-1) * delta.unsqueeze(0)).reshape(g.shape[1], -1))
+        return None, None, grad_w, gsum, None
+
+
+class QNetwork(nn.Module):
+    """Table 5's MLP. ``forward`` takes observations; ``q_states`` takes ``(x, y, dir)`` states."""
+
+    def __init__(self, size: int, hidden: tuple[int, ...] = (512, 256, 64), n_actions: int = N_ACTIONS):
+        super().__init__()
+        self.size = check_size(size)
+        dims = [obs_size(size), *hidden, n_actions]
+        layers: list[nn.Module] = []
+        for i, (a, b) in enumerate(zip(dims, dims[1:])):
+            layers.append(nn.Linear(a, b))
+            if i < len(dims) - 2:
+                layers.append(nn.ReLU())
+        self.net = nn.Sequential(*layers)
+        n = size - 2
+        base = np.empty((n, n, 3), np.float32)
+        base[:] = EMPTY
+        base[n - 1, n - 1] = GOAL
+        self.register_buffer("base", torch.from_numpy(base.reshape(-1)), persistent=False)
+        self._n = n
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.net(obs.float())
+
+    def q_states(self, states: torch.Tensor) -> torch.Tensor:
+        """Q-values of ``(x, y, dir)`` states, shape (B, 3) -> (B, n_actions); equal to ``forward(encode(states))``."""
+        first = self.net[0]
+        x, y, d = states[:, 0], states[:, 1], states[:, 2]
+        cell = (x - 1) * self._n + (y - 1)
+        idx = cell[:, None] * 3 + torch.arange(3)  # the agent cell's three observation entries
+        agent = torch.stack([torch.full_like(d, AGENT[0]), torch.full_like(d, AGENT[1]), d], 1).float()
+        delta = agent - self.base[idx]  # how the observation differs from the empty grid there
+        h = _SparseFirstLayer.apply(idx, delta, first.weight, first.bias, self.base)
+        return self.net[1:](h)
+
+    def n_params(self) -> int:
+        return sum(p.numel() for p in self.parameters())
+
+
+def states_to_obs(size: int, states: np.ndarray) -> np.ndarray:
+    """Dense observations of ``(x, y, dir)`` states (the same encoding as the env)."""
+    from .fastgrid import BatchedGrid
+
+    states = np.asarray(states, np.int64).reshape(-1, 3)
+    g = BatchedGrid(size, len(states))
+    g.x, g.y, g.d = states[:, 0], states[:, 1], states[:, 2]
+    return g.observe()
+
+
+# ----------------------------------------------------------------------------- replay memory
+class ReplayMemory:
+    """A ring buffer of transitions ``(state, action, reward, next_state, done)`` held as tensors.
+
+    States are stored as ``(x, y, dir)``; in this environment the observation is a function of the
+    state (tests prove it), so this holds exactly the information of the observations at 1/200 the size.
+    """
+
+    def __init__(self, capacity: int):
+        self.capacity = capacity
+        self.s = torch.zeros((capacity, 3), dtype=torch.long)
+        self.a = torch.zeros(capacity, dtype=torch.long)
+        self.r = torch.zeros(capacity, dtype=torch.float32)
+        self.s2 = torch.zeros((capacity, 3), dtype=torch.long)
+        self.done = torch.zeros(capacity, dtype=torch.float32)
+        self.pos = 0
+        self.full = False
+
+    def __len__(self) -> int:
+        return self.capacity if self.full else self.pos
+
+    def push(self, s, a, r, s2, done) -> None:
+        i = self.pos
+        self.s[i] = torch.as_tensor(s)
+        self.a[i] = int(a)
+        self.r[i] = float(r)
+        self.s2[i] = torch.as_tensor(s2)
+        self.done[i] = float(done)
+        self.pos = (i + 1) % self.capacity
+        self.full = self.full or self.pos == 0
+
+    def sample(self, rng: np.random.Generator, batch: int):
+        idx = torch.from_numpy(rng.integers(0, len(self), batch))
+        return self.s[idx], self.a[idx], self.r[idx], self.s2[idx], self.done[idx]
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"s": self.s, "a": self.a, "r": self.r, "s2": self.s2, "done": self.done,
+                "pos": self.pos, "full": self.full}
+
+    def load_state_dict(self, d: dict[str, Any]) -> None:
+        if d["s"].shape != self.s.shape:
+            raise ValueError(f"replay memory of capacity {d['s'].shape[0]} does not fit capacity {self.capacity}")
+        self.s, self.a, self.r, self.s2, self.done = d["s"], d["a"], d["r"], d["s2"], d["done"]
+        self.pos, self.full = int(d["pos"]), bool(d["full"])
+
+
+def epsilon_after(n_episodes: int, cfg: DQNConfig) -> float:
+    """Plain DQN's epsilon after ``n_episodes`` episodes of decay."""
+    return max(cfg.eps_min, cfg.eps_start * math.pow(cfg.eps_decay, n_episodes))

@@ -1,0 +1,193 @@
+# %% [markdown]
+# # 02 · Training DQN and HSP-DQN (paper Section 3, Tables 1, 2, 5-8, Figures 6-9)
+#
+# Both algorithms share one network (Table 5: 512-256-64-3, ReLU, RMSprop lr 0.00025, rho 0.95,
+# eps 0.01, MSE) and Table 6's hyperparameters (memory 2000, minibatch 64, epsilon 1.0 x 0.9995 per
+# episode down to 0.001, 50 steps, 8000 episodes on 16x16 and 3000 on 8x8). They differ only in where
+# each episode starts:
+#
+# * **DQN**: uniformly among all start states (780 on 16x16, 140 on 8x8);
+# * **HSP-DQN**: inside a square region at the goal corner that grows on a fixed schedule (Table 7 for
+#   16x16; Figure 6's three stages for 8x8). When a level opens, epsilon is raised to 0.8 and episodes
+#   alternate between the newly opened ring and the region already trained;
+# * **HSP-gated** (beyond the paper): the same levels, but the next opens when the rolling success rate
+#   on the current level reaches a threshold, instead of at fixed episodes.
+#
+# ## What the paper leaves open, and what this kit chose
+# The paper does not state the discount factor, whether a target network is used, when updates start,
+# how often they happen, or whether a timeout bootstraps. Each is a named field of `DQNConfig` (the
+# table below is generated from its docstrings) and a parameter of this notebook; the `paper` profile
+# uses the values shown. Reasoning: Table 6 (memory 2000, epsilon decayed per episode, MSE, RMSprop)
+# matches the widely copied Keras DQN template, whose gamma is 0.95 and which treats a timeout as
+# terminal; that is the paper profile. A target network (synced every 500 updates) is the DQN of Mnih
+# et al. (2015) that the paper cites as its DQN; set `target_update = 0` for none. One update per
+# environment step once the memory holds a minibatch.
+#
+# Speed: the observation of the empty room is a constant grid except for the agent's cell, so the
+# kit computes the first layer from the agent's cell alone (`QNetwork.q_states`); it is the same
+# network and the tests prove values and gradients equal to the dense forward pass. Runs go in
+# parallel processes, one per core, with one torch thread each.
+
+# %% tags=["parameters"]
+results_dir: str = "results"  # where figures, tables, metrics and the runs go
+sizes: list[int] = [8, 16]  # grid sizes to train on
+algorithms: list[str] = ["dqn", "hsp-dqn", "hsp-gated"]  # which algorithms to train
+episodes_8: int = 3000  # training episodes on 8x8 (paper: 3000)
+episodes_16: int = 8000  # training episodes on 16x16 (paper: 8000)
+seeds: list[int] = [0]  # one run per seed; tables give mean and 95% bootstrap CI over seeds when more than one
+gamma: float = 0.95  # discount factor (open in the paper)
+target_update: int = 500  # updates between target-network syncs; 0 means no target network (open)
+bootstrap_timeout: bool = False  # bootstrap the last transition of a timed-out episode (open)
+learning_starts: int = 64  # transitions in memory before updates begin (open)
+gate_threshold: float = 0.9  # hsp-gated: rolling success rate that opens the next level
+gate_window: int = 100  # hsp-gated: episodes in the rolling window
+workers: int = 2  # parallel training processes (one per core)
+checkpoint_every: int = 500  # episodes between resumable checkpoints
+resume: bool = True  # continue runs from their checkpoints if present
+
+# %%
+import gzip
+import shutil
+import time
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+
+from hsp_lib import curriculum, evaluation as ev
+from hsp_lib.agent import DQNConfig, fields_doc
+from hsp_lib.notebooks import machine
+from hsp_lib.record import Recorder
+from hsp_lib.training import train_many
+
+rec = Recorder("02_training", results_dir)
+runs_root = Path(results_dir) / "runs"
+episodes = {8: episodes_8, 16: episodes_16}
+configs = {
+    f"{size}x{size}/{algo}/seed{seed}": DQNConfig(
+        size=size, algorithm=algo, n_episodes=episodes[size], seed=seed, gamma=gamma,
+        target_update=target_update, bootstrap_timeout=bootstrap_timeout, learning_starts=learning_starts,
+        gate_threshold=gate_threshold, gate_window=gate_window, checkpoint_every=checkpoint_every)
+    for size in sizes for algo in algorithms for seed in seeds
+}
+if not resume:
+    for name in configs:
+        shutil.rmtree(runs_root / name, ignore_errors=True)
+
+# %% [markdown]
+# ## The configuration (Tables 5 and 6 plus the open choices)
+
+# %%
+docs = fields_doc()
+example = next(iter(configs.values())).to_dict()
+choice_table = pd.DataFrame([{"field": k, "value": str(v), "meaning": docs.get(k, "")} for k, v in example.items()])
+rec.table(choice_table, "dqn_config")
+choice_table
+
+# %% [markdown]
+# ## Figures 6 and 8: the start regions per level
+
+# %%
+for size in sizes:
+    sched = curriculum.PAPER_SCHEDULES[size]
+    fig, axes = plt.subplots(1, len(sched), figsize=(2.6 * len(sched), 2.8))
+    for i, (ax, lv) in enumerate(zip(np.atleast_1d(axes), sched)):
+        img = curriculum.region_mask(size, lv.side).astype(float)
+        if i:
+            img += curriculum.region_mask(size, sched[i - 1].side)  # already trained: darker
+        img[size - 2, size - 2] = 3
+        end = sched[i + 1].start_episode - 1 if i + 1 < len(sched) else episodes[size]
+        ax.imshow(img, cmap="Greens", vmin=0, vmax=3)
+        ax.set_title(f"episodes {lv.start_episode}-{end}\n{lv.side}x{lv.side} region", fontsize=9)
+        ax.axis("off")
+    fig.suptitle(f"HSP-DQN start regions, {size}x{size} (light: new ring, dark: trained region)")
+    rec.figure(fig, f"fig{6 if size == 8 else 8}_hsp_regions_{size}x{size}")
+
+# %% [markdown]
+# ## Training
+# Each run writes `runs/<size>/<algorithm>/seed<k>/` (config, per-episode log, checkpoint, model). A run
+# interrupted mid-way resumes from its last checkpoint when this notebook is run again.
+
+# %%
+t0 = time.perf_counter()
+summaries = train_many(configs, runs_root, workers=workers)
+train_wall = time.perf_counter() - t0
+logs = {name: pd.read_csv(runs_root / name / "log.csv") for name in configs}
+for name in configs:  # compressed copy of each log for the repository
+    with open(runs_root / name / "log.csv", "rb") as src, gzip.GzipFile(rec.path(f"runs/{name}/log.csv.gz"), "wb", mtime=0) as dst:
+        shutil.copyfileobj(src, dst)
+    for f in ("config.json", "model.pt", "summary.json"):
+        rec.path(f"runs/{name}/{f}")
+print(f"trained {len(configs)} runs in {train_wall / 60:.1f} min wall")
+
+# %% [markdown]
+# ## Figures 7 and 9: reward per episode
+
+# %%
+colors = {"dqn": "tab:red", "hsp-dqn": "tab:blue", "hsp-gated": "tab:green"}
+for size in sizes:
+    fig, axes = plt.subplots(len(algorithms), 1, figsize=(11, 2.6 * len(algorithms)), sharex=True, squeeze=False)
+    for ax, algo in zip(axes[:, 0], algorithms):
+        for seed in seeds:
+            log = logs[f"{size}x{size}/{algo}/seed{seed}"]
+            ax.scatter(log.episode, log.reward, s=1, alpha=0.25, color=colors[algo])
+            ax.plot(log.episode, log.reward.rolling(100, min_periods=1).mean(), color="k", lw=0.8)
+        ax.set_ylabel("reward"); ax.set_ylim(-0.02, 1.0)
+        ax.set_title(f"{algo}, {size}x{size} (dots: episodes; line: 100-episode mean)", fontsize=10)
+    axes[-1, 0].set_xlabel("episode")
+    rec.figure(fig, f"fig{7 if size == 8 else 9}_rewards_{size}x{size}")
+
+# %% [markdown]
+# ## Tables 1 and 2: per episode block
+# Blocks as the paper prints them (1-500, 501-1000, then thousands). With several seeds each cell is the
+# mean with a 95% bootstrap interval over seeds.
+
+# %%
+block_metrics = {}
+for size in sizes:
+    parts = []
+    for algo in algorithms:
+        per_seed = [ev.block_table(logs[f"{size}x{size}/{algo}/seed{s}"], ev.paper_blocks(episodes[size])) for s in seeds]
+        t = per_seed[0][["episodes", "epsilon"]].copy()
+        for col in ("total_steps", "successful_episodes", "success_rate_pct"):
+            t[col] = [ev.mean_ci_str([p[col].iloc[i] for p in per_seed]) for i in range(len(t))]
+        t.insert(0, "algorithm", algo)
+        parts.append(t)
+        totals = [int(logs[f"{size}x{size}/{algo}/seed{s}"].steps.sum()) for s in seeds]
+        block_metrics[f"{size}x{size}/{algo}"] = {
+            "success_rate_pct_per_block": [float(np.mean([p.success_rate_pct.iloc[i] for p in per_seed])) for i in range(len(t))],
+            "total_steps": float(np.mean(totals)),
+            "avg_steps_per_episode": float(np.mean(totals) / episodes[size]),
+            "final_epsilon": float(np.mean([summaries[f"{size}x{size}/{algo}/seed{s}"]["final_epsilon"] for s in seeds])),
+        }
+    table = pd.concat(parts, ignore_index=True)
+    rec.table(table, f"table{1 if size == 8 else 2}_blocks_{size}x{size}")
+    print(f"{size}x{size}"); print(table.to_string(index=False))
+rec.metric("blocks", block_metrics)
+
+# %% [markdown]
+# ## Table 8: training cost
+# Wall time per run as the run measured it (runs share the machine's cores: two at a time).
+
+# %%
+mach = machine()
+rows = []
+for name, s in summaries.items():
+    size, algo, seed = name.split("/")
+    rows.append({"grid": size, "algorithm": algo, "seed": seed, "episodes": s["episodes"], "total_steps": s["env_steps"],
+                 "updates": s["updates"], "training_minutes": round(s["wall_s"] / 60, 2),
+                 "ms_per_step": round(1000 * s["wall_s"] / max(1, s["env_steps"]), 2)})
+table8 = pd.DataFrame(rows).sort_values(["grid", "algorithm", "seed"])
+table8["machine"] = f"{mach['cpu']}, {mach['cores']} cores, CPU only"
+rec.table(table8, "table8_training_time")
+rec.metric("runs", {n: s for n, s in summaries.items()})
+rec.metric("notebook_training_wall_s", round(train_wall, 1))
+rec.metric("machine", mach)
+table8
+
+# %%
+for size in sizes:
+    for algo in algorithms:
+        assert block_metrics[f"{size}x{size}/{algo}"]["total_steps"] > 0
+rec.save()

@@ -1,0 +1,213 @@
+# %% [markdown]
+# # 03 · Evaluation from every start state (paper Section 6, Table 9, Figure 29; Section 5.4)
+#
+# Each trained network is run greedily (no exploration) from every start state: 780 on 16x16, 140 on
+# 8x8. The paper reports for 16x16 that DQN succeeds from 442 starts (56.67%) and HSP-DQN from 764
+# (97.95%), and that HSP-DQN's path is shorter than DQN's from 70.1% of the starts. The kit also
+# compares every path with the breadth-first-search optimum, the physical limit.
+#
+# The evaluation runs the network once on all states and rolls the episodes out on the numpy twin
+# (the tests check it against the minigrid env with the dense network, start by start).
+#
+# **Goal anywhere (Section 5.4).** The agent only knows a goal in the bottom-right corner; the zone
+# mapping (`hsp_lib.zones`) rotates any real (robot cell, direction, goal cell) into that frame. It is
+# checked here on every goal cell x every robot state, 196 x 780 = 152,880 conditions on 16x16, by
+# executing the mapped plan in a real minigrid room with the goal placed there.
+
+# %% tags=["parameters"]
+results_dir: str = "results"  # where figures, tables and metrics go; the runs are read from <results_dir>/runs
+sizes: list[int] = [8, 16]  # grid sizes to evaluate
+algorithms: list[str] = ["dqn", "hsp-dqn", "hsp-gated"]  # algorithms to evaluate (as trained by notebook 02)
+seeds: list[int] = [0]  # seeds of the runs to evaluate
+zone_goals: int = 196  # goal cells used in the goal-anywhere check (196: all of 16x16)
+
+# %%
+import json
+import time
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+
+from hsp_lib import evaluation as ev, gridworld as gw, zones
+from hsp_lib.record import Recorder, markdown_table
+from hsp_lib.training import load_model
+
+rec = Recorder("03_evaluation", results_dir)
+runs_root = Path(results_dir) / "runs"
+paper = json.loads(Path("data/paper_results.json").read_text())
+
+# %% [markdown]
+# ## Greedy evaluation and Table 9
+
+# %%
+results, eval_ms = {}, {}
+for size in sizes:
+    for algo in algorithms:
+        for seed in seeds:
+            name = f"{size}x{size}/{algo}/seed{seed}"
+            net, cfg = load_model(runs_root / name, size=size)
+            t0 = time.perf_counter()
+            results[name] = ev.evaluate(net, size)
+            eval_ms[name] = round(1000 * (time.perf_counter() - t0), 1)
+            results[name].to_csv(rec.path(f"tables/eval_per_start_{name.replace('/', '_')}.csv"), index=False)
+rec.metric("eval_ms_per_checkpoint", eval_ms)
+
+summary = []
+for size in sizes:
+    for algo in algorithms:
+        per = [results[f"{size}x{size}/{algo}/seed{s}"] for s in seeds]
+        rates = [100 * p.success.mean() for p in per]
+        ratio = [ev.over_optimal(p) for p in per]
+        summary.append({"grid": f"{size}x{size}", "algorithm": algo,
+                        "succeeded": ev.mean_ci_str([p.success.sum() for p in per]),
+                        "failed": ev.mean_ci_str([(~p.success).sum() for p in per]),
+                        "success_rate_pct": ev.mean_ci_str(rates),
+                        "path_over_optimal": ev.mean_ci_str([r for r in ratio if r == r]) if any(r == r for r in ratio) else "n/a",
+                        "starts": len(per[0])})
+        rec.metric(f"success_rate_pct/{size}x{size}/{algo}", float(np.mean(rates)))
+        rec.metric(f"path_over_optimal/{size}x{size}/{algo}", float(np.nanmean(ratio)) if any(r == r for r in ratio) else None)
+table9 = pd.DataFrame(summary)
+rec.table(table9, "table9_success")
+table9
+
+# %% [markdown]
+# ## Figure 29: success and path length per start state (16x16 when trained, else 8x8)
+
+# %%
+size = 16 if 16 in sizes else sizes[0]
+seed = seeds[0]
+algos = [a for a in algorithms]
+fig, axes = plt.subplots(len(algos), 4, figsize=(11, 2.9 * len(algos)), squeeze=False)
+for r, algo in enumerate(algos):
+    df = results[f"{size}x{size}/{algo}/seed{seed}"]
+    for d in range(4):
+        img = np.full((size - 2, size - 2), np.nan)
+        part = df[df["dir"] == d]
+        img[part.y - 1, part.x - 1] = part.success.astype(float)
+        ax = axes[r, d]
+        ax.imshow(img, cmap="RdYlGn", vmin=0, vmax=1)
+        ax.plot(size - 3, size - 3, "s", color="gold", ms=6)
+        ax.set_title(f"{algo}, facing {gw.DIR_NAMES[d]}", fontsize=9); ax.axis("off")
+fig.suptitle(f"Figure 29(a): greedy success per start state, {size}x{size} (green: reaches the goal)")
+rec.figure(fig, "fig29a_success_per_start")
+
+fig, ax = plt.subplots(figsize=(12, 4))
+order = np.argsort(results[f"{size}x{size}/{algos[0]}/seed{seed}"]["optimal"].to_numpy(), kind="stable")
+for algo in algos:
+    df = results[f"{size}x{size}/{algo}/seed{seed}"]
+    ax.plot(df["steps"].to_numpy()[order], lw=0.8, label=algo)
+ax.plot(results[f"{size}x{size}/{algos[0]}/seed{seed}"]["optimal"].to_numpy()[order], "k", lw=1.5, label="BFS optimum")
+ax.set_xlabel("start state (sorted by optimal length)"); ax.set_ylabel("path length (50 = failed)")
+ax.set_title("Figure 29(b): path length per start state"); ax.legend()
+rec.figure(fig, "fig29b_path_length")
+
+# %% [markdown]
+# ## Path lengths: HSP-DQN against DQN and against the optimum
+# A failure counts as the 50-step limit, as in the paper's Figure 29(b).
+
+# %%
+comparisons = {}
+if "dqn" in algorithms and "hsp-dqn" in algorithms:
+    for size in sizes:
+        comps = [ev.path_comparison(results[f"{size}x{size}/dqn/seed{s}"], results[f"{size}x{size}/hsp-dqn/seed{s}"]) for s in seeds]
+        comparisons[f"{size}x{size}"] = {k: float(np.mean([c[k] for c in comps])) for k in comps[0]}
+    comp_table = pd.DataFrame([{"grid": g, **c} for g, c in comparisons.items()]).rename(
+        columns={"b_shorter_pct": "hsp_shorter_pct", "a_shorter_pct": "dqn_shorter_pct",
+                 "a_over_optimal": "dqn_over_optimal", "b_over_optimal": "hsp_over_optimal"})
+    rec.table(comp_table, "path_comparison")
+    rec.metric("path_comparison", comparisons)
+    display(comp_table)
+
+# %% [markdown]
+# ## Goal anywhere: the zone mapping on 196 x 780 conditions
+
+# %%
+zone_result = None
+zone_name = next((f"16x16/{a}/seed{seeds[0]}" for a in ("hsp-dqn", "hsp-gated", "dqn") if a in algorithms and 16 in sizes), None)
+if zone_name:
+    net, _ = load_model(runs_root / zone_name, size=16)
+    table = ev.greedy_actions(net, 16)
+    cells = [(x, y) for x in range(1, 15) for y in range(1, 15)]
+    goals = cells if zone_goals >= len(cells) else [cells[i] for i in np.linspace(0, len(cells) - 1, zone_goals).round().astype(int)]
+    t0 = time.perf_counter()
+    zone_result = zones.verify(16, table, goals)
+    zone_result["seconds"] = round(time.perf_counter() - t0, 1)
+    zone_result["model"] = zone_name
+    # reference: the BFS-optimal policy must arrive from every condition (checks the mapping itself)
+    nxt, goal = gw.transition_table(16)
+    pad = np.append(gw.optimal_steps(16), 0)
+    bfs = zones.verify(16, np.argmin(np.where(goal, 0, pad[nxt]), axis=1), goals)
+    zone_result["bfs_policy_arrived"] = bfs["arrived"]
+    rec.metric("zones", zone_result)
+    print(zone_result)
+    assert bfs["arrived"] == bfs["conditions"]
+
+# %% [markdown]
+# ## The paper beside the kit
+# Written to `results/paper_vs_kit.md` from the numbers above and from notebook 02's logs.
+
+# %%
+def kit_blocks(size, algo):
+    logs = [pd.read_csv(runs_root / f"{size}x{size}/{algo}/seed{s}/log.csv.gz") for s in seeds]
+    tabs = [ev.block_table(l, ev.paper_blocks(int(l.episode.max()))) for l in logs]
+    return tabs, logs
+
+lines = ["# The paper beside the kit", "",
+         "Generated by `notebooks/03_evaluation` from this kit's runs (profile and seeds in `results/manifest.json`).",
+         f"Seeds: {seeds}. With more than one seed, kit values are means with a 95% bootstrap interval.", ""]
+for size, tname in ((8, "table1_8x8"), (16, "table2_16x16")):
+    if size not in sizes:
+        continue
+    lines += [f"## Table {1 if size == 8 else 2}: training per episode block, {size}x{size}", ""]
+    for algo in ("dqn", "hsp-dqn"):
+        if algo not in algorithms:
+            continue
+        tabs, logs = kit_blocks(size, algo)
+        p = paper[tname][algo]
+        n = min(len(p["blocks"]), len(tabs[0]))
+        rows = pd.DataFrame({
+            "episodes": tabs[0].episodes[:n],
+            "paper steps": p["total_steps"][:n],
+            "kit steps": [ev.mean_ci_str([t.total_steps.iloc[i] for t in tabs]) for i in range(n)],
+            "paper success %": p["success_rate_pct"][:n],
+            "kit success %": [ev.mean_ci_str([t.success_rate_pct.iloc[i] for t in tabs]) for i in range(n)],
+        })
+        total = [int(l.steps.sum()) for l in logs]
+        lines += [f"**{algo}**: total steps paper {p['total']}, kit {ev.mean_ci_str(total)}; "
+                  f"average steps per episode paper {p['avg_steps']}, kit {ev.mean_ci_str([t / len(l) for t, l in zip(total, logs)])}", "",
+                  markdown_table(rows), ""]
+if 16 in sizes:
+    lines += ["## Table 8: training cost, 16x16", "", "| algorithm | paper steps | paper hours | kit steps | kit minutes |", "|---|---|---|---|---|"]
+    for algo in ("dqn", "hsp-dqn"):
+        if algo in algorithms:
+            sums = [json.loads((runs_root / f"16x16/{algo}/seed{s}/summary.json").read_text()) for s in seeds]
+            p = paper["table8_16x16"][algo]
+            lines.append(f"| {algo} | {p['total_steps']} | {p['training_hours']} | {ev.mean_ci_str([s['env_steps'] for s in sums])} | "
+                         f"{ev.mean_ci_str([s['wall_s'] / 60 for s in sums])} |")
+    lines += ["", f"Paper machine: {paper['table8_16x16']['machine']}. Kit machine: see `results/tables/table8_training_time.md`.", ""]
+    lines += ["## Table 9: greedy success from all 780 starts, 16x16", "", "| algorithm | paper succeeded | paper % | kit succeeded | kit % |", "|---|---|---|---|---|"]
+    for algo in ("dqn", "hsp-dqn"):
+        if algo in algorithms:
+            per = [results[f"16x16/{algo}/seed{s}"] for s in seeds]
+            p = paper["table9_16x16"][algo]
+            lines.append(f"| {algo} | {p['succeeded']} | {p['success_rate_pct']} | {ev.mean_ci_str([q.success.sum() for q in per])} | "
+                         f"{ev.mean_ci_str([100 * q.success.mean() for q in per])} |")
+    if "16x16" in comparisons:
+        lines += ["", f"HSP-DQN path shorter than DQN's: paper {paper['hsp_shorter_than_dqn_pct']}%, kit {comparisons['16x16']['b_shorter_pct']:.1f}% "
+                  f"(equal {comparisons['16x16']['equal_pct']:.1f}%). Kit path length over the BFS optimum on solved starts: "
+                  f"DQN {comparisons['16x16']['a_over_optimal']:.3f}, HSP-DQN {comparisons['16x16']['b_over_optimal']:.3f}."]
+if zone_result:
+    lines += ["", f"## Goal anywhere (Section 5.4)", "",
+              f"Zone mapping with `{zone_result['model']}`: arrived in {zone_result['arrived']} of {zone_result['conditions']} conditions "
+              f"({zone_result['goals']} goal cells x 780 robot states); the BFS-optimal policy through the same mapping: "
+              f"{zone_result['bfs_policy_arrived']} of {zone_result['conditions']}. Paper: all 152,880 claimed."]
+report = "\n".join(lines) + "\n"
+rec.path("paper_vs_kit.md").write_text(report)
+print(report)
+
+# %%
+for name, df in results.items():
+    assert len(df) == len(gw.start_states(int(name.split("x")[0])))
+rec.save()

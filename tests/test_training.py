@@ -1,0 +1,123 @@
+"""Training loop: determinism, resuming, checkpoints and their bad inputs."""
+import json
+import shutil
+
+import pandas as pd
+import pytest
+import torch
+
+from hsp_lib.agent import DQNConfig
+from hsp_lib.training import Trainer, load_model, load_torch_file
+
+SHORT = dict(size=8, n_episodes=24, checkpoint_every=8, memory=300, learning_starts=64)
+
+
+def log_without_time(path):
+    return pd.read_csv(path).drop(columns=["wall_s"])
+
+
+@pytest.mark.parametrize("algorithm", ["dqn", "hsp-dqn"])
+def test_same_seed_gives_bit_identical_logs(tmp_path, algorithm):
+    cfg = DQNConfig(algorithm=algorithm, seed=3, **SHORT)
+    Trainer(cfg, tmp_path / "a").train(progress=False)
+    Trainer(cfg, tmp_path / "b").train(progress=False)
+    a, b = (tmp_path / "a" / "log.csv").read_text(), (tmp_path / "b" / "log.csv").read_text()
+    pd.testing.assert_frame_equal(log_without_time(tmp_path / "a" / "log.csv"), log_without_time(tmp_path / "b" / "log.csv"))
+    sa = torch.load(tmp_path / "a" / "model.pt", weights_only=True)
+    sb = torch.load(tmp_path / "b" / "model.pt", weights_only=True)
+    assert all(torch.equal(sa[k], sb[k]) for k in sa)
+    assert a.count("\n") == 25
+    other = DQNConfig(algorithm=algorithm, seed=4, **SHORT)
+    Trainer(other, tmp_path / "c").train(progress=False)
+    assert not log_without_time(tmp_path / "c" / "log.csv").equals(log_without_time(tmp_path / "a" / "log.csv"))
+
+
+def test_killed_run_resumes_to_the_same_result(tmp_path):
+    cfg = DQNConfig(algorithm="hsp-gated", gate_window=5, gate_threshold=0.2, seed=1, **SHORT)
+    Trainer(cfg, tmp_path / "full").train(progress=False)
+    # a run "killed" after 13 episodes: its last checkpoint is at episode 8, the log has 13 rows
+    Trainer(cfg, tmp_path / "killed").train(progress=False, stop_after=13)
+    assert len(pd.read_csv(tmp_path / "killed" / "log.csv")) == 13
+    assert not (tmp_path / "killed" / "model.pt").exists()
+    state = load_torch_file(tmp_path / "killed" / "checkpoint.pt")
+    assert state["episode"] == 8
+    Trainer(cfg, tmp_path / "killed").train(progress=False)  # resumes from episode 8
+    pd.testing.assert_frame_equal(log_without_time(tmp_path / "killed" / "log.csv"), log_without_time(tmp_path / "full" / "log.csv"))
+    a = torch.load(tmp_path / "full" / "model.pt", weights_only=True)
+    b = torch.load(tmp_path / "killed" / "model.pt", weights_only=True)
+    assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_resume_refuses_a_different_config(tmp_path):
+    cfg = DQNConfig(algorithm="dqn", **SHORT)
+    Trainer(cfg, tmp_path).train(progress=False, stop_after=8)
+    with pytest.raises(ValueError, match=r"different config \{'gamma'"):
+        Trainer(DQNConfig(algorithm="dqn", gamma=0.5, **SHORT), tmp_path).train(progress=False)
+
+
+@pytest.fixture(scope="module")
+def trained8(tmp_path_factory):
+    d = tmp_path_factory.mktemp("run8")
+    Trainer(DQNConfig(algorithm="dqn", **SHORT), d).train(progress=False)
+    return d
+
+
+def test_load_model_round_trip(trained8):
+    net, cfg = load_model(trained8, size=8)
+    assert cfg.size == 8 and net.net[0].in_features == 108
+
+
+def test_checkpoint_from_the_other_grid_size(trained8, tmp_path):
+    with pytest.raises(ValueError, match=r"trained on the 8x8 grid, not 16x16"):
+        load_model(trained8, size=16)
+    # weights of 8x8 under a config claiming 16x16: named tensor shapes, not a raw mismatch traceback
+    bad = tmp_path / "bad"
+    shutil.copytree(trained8, bad)
+    cfg = json.loads((bad / "config.json").read_text())
+    cfg["size"] = 16
+    (bad / "config.json").write_text(json.dumps(cfg))
+    with pytest.raises(ValueError, match=r"model.pt: tensor net.0.weight has shape \(512, 108\).*input 108.*16x16"):
+        load_model(bad)
+
+
+@pytest.mark.parametrize("corruption", ["truncated", "foreign", "text"])
+def test_corrupt_model_file(trained8, tmp_path, corruption):
+    bad = tmp_path / corruption
+    shutil.copytree(trained8, bad)
+    p = bad / "model.pt"
+    if corruption == "truncated":
+        p.write_bytes(p.read_bytes()[:1000])
+    elif corruption == "foreign":
+        torch.save({"something": torch.zeros(3)}, p)
+    else:
+        p.write_text("hello")
+    with pytest.raises(ValueError, match=str(p)):
+        load_model(bad)
+
+
+def test_config_file_errors(trained8, tmp_path):
+    bad = tmp_path / "cfg"
+    shutil.copytree(trained8, bad)
+    cfg = json.loads((bad / "config.json").read_text())
+    (bad / "config.json").write_text(json.dumps(cfg | {"n_episodes": -3}))
+    with pytest.raises(ValueError, match="'n_episodes' = -3"):
+        load_model(bad)
+    (bad / "config.json").write_text(json.dumps(cfg | {"learning_rate": 0.1}))
+    with pytest.raises(ValueError, match=r"config.json: unknown DQNConfig field\(s\) \['learning_rate'\]"):
+        load_model(bad)
+    (bad / "config.json").write_text("{not json")
+    with pytest.raises(ValueError, match="config.json: not valid JSON"):
+        load_model(bad)
+    with pytest.raises(FileNotFoundError, match="config.json: missing"):
+        load_model(tmp_path / "nowhere")
+
+
+def test_epsilon_schedule_in_log(tmp_path):
+    cfg = DQNConfig(algorithm="hsp-dqn", size=8, n_episodes=505, checkpoint_every=505, memory=200,
+                    learning_starts=10 ** 9)  # no updates: this test is about epsilon and levels only
+    Trainer(cfg, tmp_path).train(progress=False)
+    log = pd.read_csv(tmp_path / "log.csv")
+    assert log.epsilon.iloc[0] == 1.0
+    assert log.epsilon.iloc[499] == pytest.approx(0.9995 ** 499, rel=1e-5)
+    assert log.epsilon.iloc[500] == 0.8  # raised when level 2 opens (episode 501)
+    assert log.level.iloc[499] == 1 and log.level.iloc[500] == 2
