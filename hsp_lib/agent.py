@@ -62,9 +62,9 @@ class DQNConfig:
     gamma: float = 0.95
     """*open* Discount factor. The paper prints none; 0.95 is the value of the Keras DQN template whose
     memory of 2000 and per-episode epsilon decay the paper's Table 6 matches."""
-    target_update: int = 500
+    target_update: int = 0
     """*open* Copy the online network to a target network every this many updates; 0 = no target network
-    (bootstrap from the online network). The paper mentions none."""
+    (bootstrap from the online network, as the Keras template does). The paper mentions none."""
     learning_starts: int = 64
     """*open* Updates begin once the memory holds this many transitions (one minibatch)."""
     train_every: int = 1
@@ -73,6 +73,12 @@ class DQNConfig:
     """*open* Whether a timed-out episode's last transition bootstraps from the next state. ``False`` treats
     the timeout as terminal (what the usual Keras template does); ``True`` is the textbook-correct choice,
     since the observation carries no clock."""
+    loss_reduction: str = "sum"
+    """*open* How the minibatch's squared errors are combined: ``mean`` (one update on the batch mean) or
+    ``sum``. The paper's Table 8 (331,681 steps in 8.3 h on an RTX 2070, about 90 ms per step) points to
+    the Keras template's 64 separate ``fit`` calls per step, one per sample; with RMSprop's large epsilon
+    (0.01) the update is then close to linear in the gradient, and ``sum`` takes about the same total step
+    in one batched update at 1/64 of the cost."""
     gate_threshold: float = 0.9
     """hsp-gated: rolling success rate on the current region that opens the next level."""
     gate_window: int = 100
@@ -106,6 +112,7 @@ class DQNConfig:
             need(0 < getattr(self, name) <= 1, name, "must be in (0, 1]")
         for name in ("eps_start", "eps_min", "eps_level", "gate_threshold"):
             need(0 <= getattr(self, name) <= 1, name, "must be in [0, 1]")
+        need(self.loss_reduction in ("mean", "sum"), "loss_reduction", "must be 'mean' or 'sum'")
         need(self.batch_size <= self.memory, "batch_size", f"must not exceed memory ({self.memory})")
 
     def to_dict(self) -> dict[str, Any]:

@@ -64,7 +64,7 @@ class Trainer:
             q_next = self.target.q_states(s2).max(1).values
             y = r + cfg.gamma * q_next * (1 - done)
         q = self.net.q_states(s).gather(1, a[:, None]).squeeze(1)
-        loss = F.mse_loss(q, y)
+        loss = F.mse_loss(q, y, reduction=cfg.loss_reduction)
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
         self.opt.step()

@@ -15,13 +15,21 @@
 #
 # ## What the paper leaves open, and what this kit chose
 # The paper does not state the discount factor, whether a target network is used, when updates start,
-# how often they happen, or whether a timeout bootstraps. Each is a named field of `DQNConfig` (the
-# table below is generated from its docstrings) and a parameter of this notebook; the `paper` profile
-# uses the values shown. Reasoning: Table 6 (memory 2000, epsilon decayed per episode, MSE, RMSprop)
-# matches the widely copied Keras DQN template, whose gamma is 0.95 and which treats a timeout as
-# terminal; that is the paper profile. A target network (synced every 500 updates) is the DQN of Mnih
-# et al. (2015) that the paper cites as its DQN; set `target_update = 0` for none. One update per
-# environment step once the memory holds a minibatch.
+# how often they happen, how a minibatch's errors are combined, or whether a timeout bootstraps. Each is
+# a named field of `DQNConfig` (the table below is generated from its docstrings) and a parameter of
+# this notebook; the `paper` profile uses the values shown. The reasoning:
+#
+# * Table 6 (memory 2000, epsilon decayed per episode, MSE, RMSprop) matches the widely copied Keras DQN
+#   template: gamma 0.95, no target network, a timeout treated as terminal. The paper profile takes these.
+# * Table 8 gives 331,681 steps in 8.3 hours on an RTX 2070: about 90 ms per environment step, far more
+#   than one minibatch update costs; it fits the template's 64 separate `fit` calls per step (one per
+#   sampled transition). With RMSprop's epsilon of 0.01 the update is almost linear in the gradient, so
+#   summing the minibatch's squared errors (`loss_reduction = "sum"`) takes about the same total step in
+#   one batched update, at 1/64 of the cost. Measured here on 8x8 DQN (seed 0, greedy success from all
+#   140 starts after 500 episodes): 99.3% with `sum` and no target network, 48.6% with `sum` and a target
+#   network every 500 updates, 23.6% with `mean` and no target network, 10.0% with `mean` and a target
+#   network. The `mean` variants learn far more slowly than the paper's Table 1 shows.
+# * One update per environment step once the memory holds a minibatch.
 #
 # Speed: the observation of the empty room is a constant grid except for the agent's cell, so the
 # kit computes the first layer from the agent's cell alone (`QNetwork.q_states`); it is the same
@@ -36,9 +44,10 @@ episodes_8: int = 3000  # training episodes on 8x8 (paper: 3000)
 episodes_16: int = 8000  # training episodes on 16x16 (paper: 8000)
 seeds: list[int] = [0]  # one run per seed; tables give mean and 95% bootstrap CI over seeds when more than one
 gamma: float = 0.95  # discount factor (open in the paper)
-target_update: int = 500  # updates between target-network syncs; 0 means no target network (open)
+target_update: int = 0  # updates between target-network syncs; 0 means no target network (open)
 bootstrap_timeout: bool = False  # bootstrap the last transition of a timed-out episode (open)
 learning_starts: int = 64  # transitions in memory before updates begin (open)
+loss_reduction: str = "sum"  # minibatch squared errors summed (Keras per-sample fits) or averaged (open)
 gate_threshold: float = 0.9  # hsp-gated: rolling success rate that opens the next level
 gate_window: int = 100  # hsp-gated: episodes in the rolling window
 workers: int = 2  # parallel training processes (one per core)
@@ -67,7 +76,7 @@ episodes = {8: episodes_8, 16: episodes_16}
 configs = {
     f"{size}x{size}/{algo}/seed{seed}": DQNConfig(
         size=size, algorithm=algo, n_episodes=episodes[size], seed=seed, gamma=gamma,
-        target_update=target_update, bootstrap_timeout=bootstrap_timeout, learning_starts=learning_starts,
+        target_update=target_update, loss_reduction=loss_reduction, bootstrap_timeout=bootstrap_timeout, learning_starts=learning_starts,
         gate_threshold=gate_threshold, gate_window=gate_window, checkpoint_every=checkpoint_every)
     for size in sizes for algo in algorithms for seed in seeds
 }
