@@ -198,17 +198,48 @@ def _fixed(p) -> tuple[int, int]:
     return int(round(p[0] * 16)), int(round(p[1] * 16))
 
 
+SS = 8   # supersampling factor for the robot: exact sub-pixel geometry, area-averaged edges
+
+
 def draw_robot(img: np.ndarray, center_px, heading_deg: float, radius_px: float,
                plate_bgr=(235, 235, 235), triangle_bgr=(40, 40, 200)) -> None:
-    """Draw the robot (plate + heading triangle) in place, with 1/16 px precision."""
-    cv2.circle(img, _fixed(center_px), int(round(radius_px * 16)), tuple(float(v) * 0.55 for v in plate_bgr),
-               -1, cv2.LINE_AA, shift=4)                                  # dark rim of the body
-    cv2.circle(img, _fixed(center_px), int(round(radius_px * 0.93 * 16)), tuple(map(float, plate_bgr)),
-               -1, cv2.LINE_AA, shift=4)
+    """Draw the robot (dark rim, plate, heading triangle) in place with supersampled, exact geometry."""
+    cx, cy = center_px
+    x0, y0 = int(np.floor(cx - radius_px)) - 2, int(np.floor(cy - radius_px)) - 2
+    x1, y1 = int(np.ceil(cx + radius_px)) + 3, int(np.ceil(cy + radius_px)) + 3
+    H, W = img.shape[:2]
+    cx0, cy0, cx1, cy1 = max(x0, 0), max(y0, 0), min(x1, W), min(y1, H)
+    if cx1 <= cx0 or cy1 <= cy0:
+        return
+    w, h = x1 - x0, y1 - y0
     t = np.deg2rad(heading_deg)
     u, v = np.array([np.cos(t), np.sin(t)]), np.array([-np.sin(t), np.cos(t)])
-    pts = np.asarray(center_px) + radius_px * (TRIANGLE_UV[:, :1] * u + TRIANGLE_UV[:, 1:] * v)
-    cv2.fillPoly(img, [np.round(pts * 16).astype(np.int32)], tuple(map(float, triangle_bgr)), cv2.LINE_AA, shift=4)
+    tri = np.asarray(center_px) + radius_px * (TRIANGLE_UV[:, :1] * u + TRIANGLE_UV[:, 1:] * v)
+
+    def fine(p):   # image px (pixel i spans [i - 0.5, i + 0.5), OpenCV's convention) -> fine canvas px
+        return (np.asarray(p, float) - (x0, y0) + 0.5) * SS - 0.5
+
+    def cover(fn):
+        canvas = np.zeros((h * SS, w * SS), np.uint8)
+        fn(canvas)
+        return cv2.resize(canvas, (w, h), interpolation=cv2.INTER_AREA).astype(np.float32)[..., None] / 255.0
+
+    c_f = fine(center_px)
+    body = cover(lambda cv: cv2.circle(cv, (int(round(c_f[0] * 16)), int(round(c_f[1] * 16))),
+                                       int(round(radius_px * SS * 16)), 255, -1, cv2.LINE_8, shift=4))
+    plate = cover(lambda cv: cv2.circle(cv, (int(round(c_f[0] * 16)), int(round(c_f[1] * 16))),
+                                        int(round(radius_px * 0.93 * SS * 16)), 255, -1, cv2.LINE_8, shift=4))
+    tri_f = fine(tri)
+    trim = cover(lambda cv: cv2.fillPoly(cv, [np.round(tri_f * 16).astype(np.int32)], 255, cv2.LINE_8, shift=4))
+    patch = np.zeros((h, w, 3), np.float32)
+    sub = img[cy0:cy1, cx0:cx1]
+    ys, xs = slice(cy0 - y0, cy1 - y0), slice(cx0 - x0, cx1 - x0)
+    patch[ys, xs] = sub
+    rim = np.asarray(plate_bgr, np.float32) * 0.55
+    patch = patch * (1 - body) + rim * body
+    patch = patch * (1 - plate) + np.asarray(plate_bgr, np.float32) * plate
+    patch = patch * (1 - trim) + np.asarray(triangle_bgr, np.float32) * trim
+    img[cy0:cy1, cx0:cx1] = patch[ys, xs]
 
 
 def draw_target(img: np.ndarray, center_px, side_px: float, target_bgr=(60, 170, 40)) -> None:

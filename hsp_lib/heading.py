@@ -1,0 +1,248 @@
+"""The robot's heading from the top view (Section 5.3, Figure 21) and the turn to a grid direction (Figure 22).
+
+Angle convention (shared by every perception module): heading in degrees in [0, 360), 0 = facing
++x (image right), increasing **clockwise in the image** (y points down): 90 = down, 180 = left,
+270 = up. ``round(heading / 90) % 4`` is minigrid's direction index (0 right, 1 down, 2 left, 3 up).
+A positive turn is clockwise in the image, which seen from above is a turn to the right.
+
+Two methods with the same output (:class:`HeadingResult`):
+
+- :func:`paper_heading` is the paper's algorithm stage by stage: crop at the detector box, bilateral
+  filter, reference colour from the 3x3 pixels at the box centre (the 5th of each sorted channel),
+  two-colour image, the first red pixel scanning from the right, left, bottom and top, merge the two
+  closest points, apex opposite the shortest side, angle by arctangent. ``stages`` holds each
+  stage's image (Figure 21). Two things the paper leaves open are named parameters: what "close to
+  the reference" means (``colour_tol``, the largest per-channel difference) and which pixel of the
+  first red row/column is "the pixel first detected" (``scan_pick``).
+- :func:`robust_heading` does not trust the box centre: it white-balances the crop on the plate
+  (median colour of the disc), scores redness, thresholds it with Otsu, keeps the blob nearest the
+  disc centre, takes its orientation from second moments (the triangle's symmetry axis is its long
+  principal axis) and its sense from the third moment (the tail points to the apex). A triangle
+  fitted to the blob gives the corners.
+
+:func:`direction_correction` is Figure 22: the nearest of the four grid directions, which way to
+turn and by how many degrees (and in the robot's 3-degree turning steps, Table 3).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from .frames import check_frame
+
+
+@dataclass
+class HeadingResult:
+    """Heading in degrees (convention above) or None when not found, with the geometry that gave it."""
+    heading: float | None
+    method: str
+    reason: str = ""
+    apex: tuple | None = None          # px in the full frame
+    base_mid: tuple | None = None
+    corners: list = field(default_factory=list)
+    stages: dict = field(default_factory=dict)
+
+    @property
+    def found(self) -> bool:
+        return self.heading is not None
+
+
+def _check_box(box, frame) -> tuple[int, int, int, int]:
+    try:
+        x0, y0, x1, y1 = (float(v) for v in box)
+    except (TypeError, ValueError):
+        raise ValueError(f"box must be (x0, y0, x1, y1) in px, got {box!r}") from None
+    if not all(np.isfinite([x0, y0, x1, y1])):
+        raise ValueError(f"box {box!r} has non-finite values")
+    h, w = frame.shape[:2]
+    ix0, iy0 = max(0, int(np.floor(x0))), max(0, int(np.floor(y0)))
+    ix1, iy1 = min(w, int(np.ceil(x1))), min(h, int(np.ceil(y1)))
+    if ix1 - ix0 < 8 or iy1 - iy0 < 8:
+        raise ValueError(f"box {box!r} is smaller than 8x8 px inside the frame; nothing to measure")
+    return ix0, iy0, ix1, iy1
+
+
+def _angle(frm, to) -> float:
+    return float(np.degrees(np.arctan2(to[1] - frm[1], to[0] - frm[0])) % 360.0)
+
+
+def paper_heading(frame: np.ndarray, box, *, bilateral_d: int = 5, sigma_color: float = 50.0,
+                  sigma_space: float = 5.0, ref_rank: int = 4, colour_tol: float = 60.0,
+                  scan_pick: str = "first", keep_stages: bool = False) -> HeadingResult:
+    """The paper's Figure 21 algorithm on the detector ``box`` (x0, y0, x1, y1) px of ``frame``.
+
+    ``ref_rank`` = 4 is the 5th of the nine sorted values (the median), ``colour_tol`` the largest
+    per-channel |pixel - reference| that still counts as "red", ``scan_pick`` "first" takes the first
+    red pixel met in scan order on the first red row/column, "middle" the middle of that run.
+    """
+    check_frame(frame, shape=None, content=False)
+    if scan_pick not in ("first", "middle"):
+        raise ValueError(f"scan_pick must be 'first' or 'middle', got {scan_pick!r}")
+    x0, y0, x1, y1 = _check_box(box, frame)
+    stages = {}
+    crop = frame[y0:y1, x0:x1]                                            # Stage-2
+    filt = cv2.bilateralFilter(np.ascontiguousarray(crop), bilateral_d, sigma_color, sigma_space)  # Stage-3
+    h, w = filt.shape[:2]
+    cy, cx = h // 2, w // 2
+    nine = filt[cy - 1:cy + 2, cx - 1:cx + 2].reshape(-1, 3)              # Stage-4
+    ref = np.sort(nine, axis=0)[ref_rank].astype(np.int16)
+    close = np.max(np.abs(filt.astype(np.int16) - ref), axis=2) <= colour_tol
+    if keep_stages:
+        two = np.full_like(filt, 255)
+        two[close] = (0, 0, 255)
+        stages.update(crop=crop.copy(), bilateral=filt, two_colour=two)
+    if close.sum() < 10:
+        return HeadingResult(None, "paper", "too few pixels near the reference colour", stages=stages)
+    rows, cols = np.nonzero(close.any(axis=1))[0], np.nonzero(close.any(axis=0))[0]
+
+    def pick(idx):
+        idx = np.nonzero(idx)[0]
+        return float(idx[0]) if scan_pick == "first" else float(idx[[0, -1]].mean())
+
+    pts = np.array([                                                      # Stage-5: right, left, bottom, top
+        [cols[-1], pick(close[:, cols[-1]])],
+        [cols[0], pick(close[:, cols[0]])],
+        [pick(close[rows[-1], :]), rows[-1]],
+        [pick(close[rows[0], :]), rows[0]],
+    ], dtype=float)
+    d = np.linalg.norm(pts[:, None] - pts[None], axis=2)                  # Stage-6
+    iu = np.triu_indices(4, 1)
+    k = int(np.argmin(d[iu]))
+    a, b = iu[0][k], iu[1][k]
+    others = [i for i in range(4) if i not in (a, b)]
+    keep = a if d[a, others].sum() >= d[b, others].sum() else b
+    corners = pts[sorted(others + [keep])]
+    sides = [np.linalg.norm(corners[i] - corners[(i + 1) % 3]) for i in range(3)]   # Stage-7
+    s = int(np.argmin(sides))                                             # side (s, s+1) is the base
+    apex, base_mid = corners[(s + 2) % 3], (corners[s] + corners[(s + 1) % 3]) / 2
+    if np.allclose(apex, base_mid):
+        return HeadingResult(None, "paper", "degenerate triangle (all corners coincide)", stages=stages)
+    off = np.array([x0, y0], float)
+    if keep_stages:
+        vis = filt.copy()
+        for p in pts:
+            cv2.circle(vis, (int(p[0]), int(p[1])), 2, (255, 0, 0), -1)
+        stages["scan_points"] = vis
+        tri = filt.copy()
+        cv2.polylines(tri, [corners.astype(np.int32)], True, (0, 255, 0), 1)
+        cv2.line(tri, tuple(base_mid.astype(int)), tuple(apex.astype(int)), (255, 0, 0), 1)
+        stages["triangle"] = tri
+    return HeadingResult(_angle(base_mid, apex), "paper", "", tuple(apex + off), tuple(base_mid + off),
+                         [tuple(c + off) for c in corners], stages)
+
+
+def robust_heading(frame: np.ndarray, box, *, margin: float = 0.15, region: float = 0.55,
+                   min_area_frac: float = 0.25, keep_stages: bool = False) -> HeadingResult:
+    """Heading that tolerates a shifted or wrongly sized box, colour casts and floors of any colour.
+
+    The crop is the box grown by ``margin`` of its side; the disc region searched is a circle of
+    ``region`` x box side around the box centre; blobs smaller than ``min_area_frac`` of the expected
+    triangle area are ignored.
+    """
+    check_frame(frame, shape=None, content=False)
+    bx0, by0, bx1, by1 = (float(v) for v in box) if box is not None else (None,) * 4
+    side = 0.5 * ((bx1 - bx0) + (by1 - by0))
+    m = margin * side
+    x0, y0, x1, y1 = _check_box((bx0 - m, by0 - m, bx1 + m, by1 + m), frame)
+    crop = frame[y0:y1, x0:x1].astype(np.float32)
+    h, w = crop.shape[:2]
+    c = np.array([(bx0 + bx1) / 2 - x0, (by0 + by1) / 2 - y0])
+    yy, xx = np.mgrid[0:h, 0:w]
+    disc = (xx - c[0]) ** 2 + (yy - c[1]) ** 2 <= (region * side) ** 2
+    if disc.sum() < 50:
+        return HeadingResult(None, "robust", "box lies mostly outside the frame")
+    plate = np.median(crop[disc], axis=0) + 1.0                           # white balance on the plate
+    wb = crop / plate
+    red = wb[..., 2] - 0.5 * (wb[..., 0] + wb[..., 1])
+    lo, hi = np.percentile(red[disc], [1, 99.5])
+    if hi - lo < 0.1:
+        return HeadingResult(None, "robust", "no coloured triangle on the plate (flat colour)")
+    u8 = np.clip((red - lo) / (hi - lo) * 255, 0, 255).astype(np.uint8)
+    thr, _ = cv2.threshold(u8[disc], 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    mask = ((u8 > thr) & disc).astype(np.uint8)
+    n, lab, st, cen = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    expected = 0.61 * (side / 2) ** 2                                     # triangle area, R = side / 2
+    best, best_d = 0, np.inf
+    for i in range(1, n):
+        if st[i, cv2.CC_STAT_AREA] < min_area_frac * expected:
+            continue
+        dist = np.hypot(*(cen[i] - c))
+        if dist < best_d:
+            best, best_d = i, dist
+    if best == 0:
+        return HeadingResult(None, "robust", "no blob of triangle size near the box centre")
+    blob = lab == best
+    area = int(blob.sum())
+    if area > 3.0 * expected:
+        return HeadingResult(None, "robust", f"red blob of {area} px is too large for the robot's triangle")
+    # Soft weights on the blob's rim reduce pixel quantisation (anti-aliased, blurred edges).
+    grown = cv2.dilate(blob.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    cls_lo, cls_hi = np.median(u8[disc & ~grown]), np.median(u8[blob])
+    wgt = np.clip((u8.astype(np.float32) - cls_lo) / max(cls_hi - cls_lo, 1.0), 0, 1) * grown
+    W = wgt.sum()
+    mx, my = (wgt * xx).sum() / W, (wgt * yy).sum() / W
+    dx, dy = xx - mx, yy - my
+    mu20, mu02, mu11 = (wgt * dx * dx).sum() / W, (wgt * dy * dy).sum() / W, (wgt * dx * dy).sum() / W
+    theta = 0.5 * np.arctan2(2 * mu11, mu20 - mu02)                       # long principal axis
+    ax = np.array([np.cos(theta), np.sin(theta)])
+    proj = dx * ax[0] + dy * ax[1]
+    if (wgt * proj ** 3).sum() < 0:                                       # tail of the projection = apex
+        theta += np.pi
+        ax = -ax
+    heading = float(np.degrees(theta) % 360.0)
+    off = np.array([x0, y0], float)
+    corners = []
+    pts = np.column_stack(np.nonzero(blob)[::-1]).astype(np.float32).reshape(-1, 1, 2)
+    try:
+        _, tri = cv2.minEnclosingTriangle(pts)
+        corners = [tuple(p + off) for p in tri.reshape(-1, 2)]
+    except cv2.error:
+        pass
+    reach = float(proj[blob].max())
+    apex = np.array([mx, my]) + ax * reach
+    base_mid = np.array([mx, my]) - ax * reach / 2                        # centroid is 1/3 up from the base
+    stages = {}
+    if keep_stages:
+        stages["crop"] = frame[y0:y1, x0:x1].copy()
+        stages["redness"] = u8
+        stages["mask"] = (blob * 255).astype(np.uint8)
+        vis = frame[y0:y1, x0:x1].copy()
+        if corners:
+            cv2.polylines(vis, [np.array([np.array(p) - off for p in corners], np.int32)], True, (0, 255, 0), 1)
+        cv2.line(vis, tuple(base_mid.astype(int)), tuple(apex.astype(int)), (255, 0, 0), 1)
+        stages["fitted"] = vis
+    return HeadingResult(heading, "robust", "", tuple(apex + off), tuple(base_mid + off), corners, stages)
+
+
+METHODS = {"paper": paper_heading, "robust": robust_heading}
+
+
+def angle_error(a: float, b: float) -> float:
+    """Smallest absolute difference of two headings in degrees, in [0, 180]."""
+    return float(abs((a - b + 180.0) % 360.0 - 180.0))
+
+
+@dataclass
+class DirectionCorrection:
+    """Figure 22: where the robot points and the turn that aligns it with the grid."""
+    heading: float              # measured heading, degrees
+    region: int                 # quadrant of Figure 22: heading in [90 r, 90 (r + 1))
+    direction: int              # nearest grid direction, minigrid index (0 right, 1 down, 2 left, 3 up)
+    direction_heading: float    # that direction in degrees (90 x direction)
+    turn_deg: float             # signed turn, + = clockwise in the image = to the right, in [-45, 45)
+    turn: str                   # "right", "left" or "none"
+    n_turn_steps: int           # the turn in the robot's turning steps (3 degrees in Table 3)
+
+
+def direction_correction(heading: float, step_deg: float = 3.0) -> DirectionCorrection:
+    """The nearest grid direction to ``heading`` and the turn to reach it (none if under half a step)."""
+    if heading is None or not np.isfinite(heading):
+        raise ValueError(f"heading must be a finite angle in degrees, got {heading!r}")
+    hd = float(heading) % 360.0
+    direction = int(np.floor((hd + 45.0) / 90.0)) % 4
+    turn = (direction * 90.0 - hd + 180.0) % 360.0 - 180.0
+    steps = int(round(turn / step_deg)) if step_deg > 0 else 0
+    side = "none" if steps == 0 else ("right" if turn > 0 else "left")
+    return DirectionCorrection(hd, int(hd // 90.0) % 4, direction, direction * 90.0, float(turn), side, abs(steps))
