@@ -1,0 +1,403 @@
+"""Finds the robot and the target in a top-view frame (Section 5.1, Figures 17-19) with a small CNN.
+
+The paper fine-tuned EfficientDet-D0 (3.9 M parameters, 2.5 GFLOPs at 512 px, 820-920 ms per frame
+on its laptop). No pretrained weights can be downloaded here, so this kit trains a much smaller
+CenterNet-style network from scratch on rendered frames (:mod:`hsp_lib.scene`): the 800x600 frame
+is shrunk 4x to 200x150, a few strided convolutions give a 50x38 map, and three 1x1 heads give, per
+cell, a heatmap per class (robot, target), the sub-cell offset of the object centre and the box as
+distances from the centre (left, top, right, bottom; boxes of objects partly past the border are
+clipped, their centres are not). Each class is one object: the highest peak above ``threshold`` is
+the detection; no peak is "not found"; two separate peaks of the same class (two robots) is reported
+as not found with the reason, never as a guess.
+
+Pixel convention: OpenCV's, pixel i has its centre at coordinate i. Heatmap cell k has its centre
+at full-frame coordinate 16 k + 7.5 (``_to_cell``/``_from_cell``).
+
+Real photos: a folder with the images and one ``labels.json``::
+
+    {"images": [{"file": "img_001.jpg", "split": "train",            # or "test"
+                 "objects": [{"class": "robot",  "box": [x0, y0, x1, y1], "center": [cx, cy]},
+                             {"class": "target", "box": [x0, y0, x1, y1]}]}]}
+
+in the image's own pixels (``center`` optional: the box centre is used). :func:`load_folder` reads
+it, resizing every image to 800x600 and its labels with it; :func:`save_folder` writes renders in
+the same format, so the paper-style 117/32 split is a folder a user fills with their own photos.
+
+Checkpoints: ``<name>.pt`` holds the ``state_dict``, ``<name>.json`` the config; :func:`load_detector`
+reads them with ``weights_only=True`` and names the file when it is missing, corrupt or foreign.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from . import scene
+from .frames import check_frame
+
+CLASSES = ("robot", "target")
+DOWN = 4                     # frame -> network input
+STRIDE = 4                   # network input -> heatmap
+CELL = DOWN * STRIDE         # 16 full-frame px per heatmap cell
+IN_W, IN_H = scene.IMAGE_W // DOWN, scene.IMAGE_H // DOWN
+BOX_UNIT = 32.0              # box distances are regressed in units of 32 full-frame px
+DEFAULT_WEIGHTS = Path(__file__).resolve().parent.parent / "data" / "detector" / "detector.pt"
+
+
+def _to_cell(v):
+    return (np.asarray(v, float) - (CELL - 1) / 2) / CELL
+
+
+def _from_cell(c):
+    return np.asarray(c, float) * CELL + (CELL - 1) / 2
+
+
+def _conv(cin, cout, stride=1, dil=1):
+    return nn.Sequential(nn.Conv2d(cin, cout, 3, stride, padding=dil, dilation=dil, bias=False),
+                         nn.BatchNorm2d(cout), nn.ReLU(inplace=True))
+
+
+class CenterNet(nn.Module):
+    """Heatmap (2), offset (2) and box (4) heads at 1/4 of a 200x150 input."""
+
+    def __init__(self, width: int = 16):
+        super().__init__()
+        w = width
+        self.config = {"arch": "CenterNet", "width": w, "classes": list(CLASSES), "down": DOWN, "stride": STRIDE}
+        self.s1 = nn.Sequential(_conv(3, w, 2), _conv(w, w))                        # 1/2
+        self.s2 = nn.Sequential(_conv(w, 2 * w, 2), _conv(2 * w, 2 * w))            # 1/4
+        self.s3 = nn.Sequential(_conv(2 * w, 4 * w, 2), _conv(4 * w, 4 * w), _conv(4 * w, 4 * w, dil=2))  # 1/8
+        self.fuse = _conv(6 * w, 2 * w)
+        self.heat = nn.Conv2d(2 * w, len(CLASSES), 1)
+        self.off = nn.Conv2d(2 * w, 2, 1)
+        self.box = nn.Conv2d(2 * w, 4, 1)
+        nn.init.constant_(self.heat.bias, -4.0)
+
+    def forward(self, x):
+        a = self.s2(self.s1(x))
+        b = self.s3(a)
+        b = F.interpolate(b, size=a.shape[-2:], mode="bilinear", align_corners=False)
+        f = self.fuse(torch.cat([a, b], 1))
+        return self.heat(f), self.off(f), self.box(f)
+
+
+def preprocess(frame: np.ndarray) -> np.ndarray:
+    """800x600 BGR uint8 frame -> 150x200x3 uint8 network input (area-averaged)."""
+    return cv2.resize(frame, (IN_W, IN_H), interpolation=cv2.INTER_AREA)
+
+
+def _tensor(small: np.ndarray) -> torch.Tensor:
+    t = torch.from_numpy(np.ascontiguousarray(small)).float().div_(255.0).sub_(0.5)
+    return t.permute(2, 0, 1) if t.ndim == 3 else t.permute(0, 3, 1, 2)
+
+
+# ----------------------------------------------------------------------------------------------- data
+
+@dataclass
+class Sample:
+    """One frame for training/evaluation: the shrunk image and its objects in full-frame px."""
+    image: np.ndarray                       # 150x200x3 uint8 (preprocess of the 800x600 frame)
+    objects: list                           # [(class index, cx, cy, x0, y0, x1, y1)]
+    bucket: str = "real"
+    heading: float | None = None
+
+
+def truth_objects(truth: scene.Truth) -> list:
+    objs = []
+    if truth.robot_center is not None:
+        objs.append((0, *truth.robot_center, *truth.robot_box))
+    if truth.target_center is not None:
+        objs.append((1, *truth.target_center, *truth.target_box))
+    return objs
+
+
+def make_dataset(n: int, seed: int, buckets=scene.BUCKETS, p_all: float = 0.5, p_robot: float = 0.9,
+                 p_target: float = 0.9, keep_frames: bool = False):
+    """``n`` rendered samples; each frame's bucket is "all" with probability ``p_all``, else one of
+    ``buckets`` in turn. Returns the samples (and the full frames with their truths if ``keep_frames``)."""
+    rng = np.random.default_rng(seed)
+    samples, frames = [], []
+    for i in range(n):
+        bucket = "all" if rng.random() < p_all else buckets[i % len(buckets)]
+        robot, target, cond = scene.sample_scene(rng, bucket, p_robot=p_robot, p_target=p_target)
+        frame, truth = scene.render(robot, target, cond)
+        samples.append(Sample(preprocess(frame), truth_objects(truth), bucket, truth.robot_heading))
+        if keep_frames:
+            frames.append((frame, truth))
+    return (samples, frames) if keep_frames else samples
+
+
+def save_folder(folder, frames, split: str = "train") -> Path:
+    """Write frames [(frame, Truth)] as PNGs plus ``labels.json`` in the real-photo format."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    entries = []
+    for i, (frame, truth) in enumerate(frames):
+        name = f"img_{i:04d}.png"
+        cv2.imwrite(str(folder / name), frame)
+        objs = [{"class": CLASSES[o[0]], "box": [round(v, 2) for v in o[3:]], "center": [round(o[1], 2), round(o[2], 2)]}
+                for o in truth_objects(truth)]
+        entries.append({"file": name, "split": split, "objects": objs})
+    (folder / "labels.json").write_text(json.dumps({"images": entries}, indent=1))
+    return folder / "labels.json"
+
+
+def load_folder(folder, split: str | None = None) -> list[Sample]:
+    """Read a labelled folder (format in the module docstring); images are resized to 800x600."""
+    folder = Path(folder)
+    lf = folder / "labels.json"
+    try:
+        entries = json.loads(lf.read_text())["images"]
+    except FileNotFoundError:
+        raise ValueError(f"{lf}: no labels file (a folder of images needs labels.json, see hsp_lib.detector)") from None
+    except (json.JSONDecodeError, KeyError, TypeError) as e:
+        raise ValueError(f"{lf}: not a labels file ({e})") from None
+    out = []
+    for e in entries:
+        if split is not None and e.get("split", "train") != split:
+            continue
+        img = cv2.imread(str(folder / e["file"]), cv2.IMREAD_COLOR)
+        if img is None:
+            raise ValueError(f"{folder / e['file']}: cannot read image")
+        sx, sy = scene.IMAGE_W / img.shape[1], scene.IMAGE_H / img.shape[0]
+        if (sx, sy) != (1.0, 1.0):
+            img = cv2.resize(img, (scene.IMAGE_W, scene.IMAGE_H), interpolation=cv2.INTER_AREA)
+        objs = []
+        for o in e.get("objects", []):
+            if o["class"] not in CLASSES:
+                raise ValueError(f"{lf}: {e['file']}: unknown class {o['class']!r}, expected one of {CLASSES}")
+            x0, y0, x1, y1 = o["box"]
+            cx, cy = o.get("center", [(x0 + x1) / 2, (y0 + y1) / 2])
+            objs.append((CLASSES.index(o["class"]), cx * sx, cy * sy, x0 * sx, y0 * sy, x1 * sx, y1 * sy))
+        out.append(Sample(preprocess(img), objs, "real"))
+    return out
+
+
+def _targets(samples: list[Sample], hh: int, hw: int):
+    n = len(samples)
+    heat = np.zeros((n, len(CLASSES), hh, hw), np.float32)
+    reg = np.zeros((n, 6, hh, hw), np.float32)          # offset x, y, box l, t, r, b
+    msk = np.zeros((n, 1, hh, hw), np.float32)
+    ys, xs = np.mgrid[0:hh, 0:hw]
+    for i, s in enumerate(samples):
+        for cls, cx, cy, x0, y0, x1, y1 in s.objects:
+            gx, gy = _to_cell(cx), _to_cell(cy)
+            sigma = max(0.5, max(x1 - x0, y1 - y0) / CELL / 6)
+            g = np.exp(-((xs - gx) ** 2 + (ys - gy) ** 2) / (2 * sigma ** 2))
+            heat[i, cls] = np.maximum(heat[i, cls], g)
+            kx, ky = int(np.clip(round(gx), 0, hw - 1)), int(np.clip(round(gy), 0, hh - 1))
+            heat[i, cls, ky, kx] = 1.0
+            reg[i, :, ky, kx] = (gx - kx, gy - ky, (cx - x0) / BOX_UNIT, (cy - y0) / BOX_UNIT,
+                                 (x1 - cx) / BOX_UNIT, (y1 - cy) / BOX_UNIT)
+            msk[i, 0, ky, kx] = 1.0
+    return torch.from_numpy(heat), torch.from_numpy(reg), torch.from_numpy(msk)
+
+
+def _flip(samples: list[Sample], rng) -> list[Sample]:
+    """Random horizontal/vertical flips (labels flipped with them)."""
+    out = []
+    for s in samples:
+        img, objs = s.image, list(s.objects)
+        W, H = scene.IMAGE_W - 1, scene.IMAGE_H - 1
+        if rng.random() < 0.5:
+            img = img[:, ::-1]
+            objs = [(c, W - cx, cy, W - x1, y0, W - x0, y1) for c, cx, cy, x0, y0, x1, y1 in objs]
+        if rng.random() < 0.5:
+            img = img[::-1]
+            objs = [(c, cx, H - cy, x0, H - y1, x1, H - y0) for c, cx, cy, x0, y0, x1, y1 in objs]
+        out.append(Sample(img, objs, s.bucket))
+    return out
+
+
+def loss_fn(out, heat_t, reg_t, msk):
+    heat, off, box = out
+    p = torch.sigmoid(heat).clamp(1e-4, 1 - 1e-4)
+    pos = heat_t.eq(1).float()
+    neg_w = (1 - heat_t) ** 4
+    focal = -(pos * (1 - p) ** 2 * torch.log(p) + (1 - pos) * neg_w * p ** 2 * torch.log(1 - p)).sum()
+    npos = pos.sum().clamp(min=1)
+    l_off = (F.l1_loss(off, reg_t[:, :2], reduction="none") * msk).sum() / npos
+    l_box = (F.l1_loss(box, reg_t[:, 2:], reduction="none") * msk).sum() / npos
+    return focal / npos + l_off * 2.0 + l_box * 0.5, {"heat": float(focal.detach() / npos), "offset": float(l_off.detach()), "box": float(l_box.detach())}
+
+
+def train(model: CenterNet, samples: list[Sample], steps: int = 1000, batch: int = 16, lr: float = 3e-3,
+          seed: int = 0, log_every: int = 10, time_limit_s: float | None = None, progress=None) -> list[dict]:
+    """Train ``model`` in place with Adam and a cosine schedule; returns the loss log (one row per
+    ``log_every`` steps, averaged). ``time_limit_s`` stops early (the log says at which step)."""
+    if not samples:
+        raise ValueError("train: no samples")
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=1e-4)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=steps, pct_start=0.1)
+    model.train()
+    log, acc, t0 = [], [], time.perf_counter()
+    for step in range(1, steps + 1):
+        idx = rng.integers(0, len(samples), batch)
+        b = _flip([samples[i] for i in idx], rng)
+        x = _tensor(np.stack([s.image for s in b]))
+        out = model(x)
+        ht, rt, mk = _targets(b, out[0].shape[2], out[0].shape[3])
+        loss, parts = loss_fn(out, ht, rt, mk)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        sched.step()
+        acc.append([float(loss.detach()), parts["heat"], parts["offset"], parts["box"]])
+        if step % log_every == 0 or step == steps:
+            m = np.mean(acc, axis=0)
+            log.append({"step": step, "loss": m[0], "heat": m[1], "offset": m[2], "box": m[3],
+                        "seconds": time.perf_counter() - t0})
+            acc = []
+            if progress:
+                progress(log[-1])
+        if time_limit_s is not None and time.perf_counter() - t0 > time_limit_s:
+            break
+    model.eval()
+    return log
+
+
+# ------------------------------------------------------------------------------------------ inference
+
+@dataclass
+class Detection:
+    cls: str
+    score: float
+    center: tuple            # full-frame px
+    box: tuple               # (x0, y0, x1, y1) full-frame px
+
+    @property
+    def side(self) -> float:
+        """The box side the paper's equation (2) uses: the larger of width and height."""
+        return max(self.box[2] - self.box[0], self.box[3] - self.box[1])
+
+
+@dataclass
+class Detections:
+    robot: Detection | None
+    target: Detection | None
+    notes: list = field(default_factory=list)     # why something is reported not found
+    candidates: dict = field(default_factory=dict)
+
+
+def _decode(heat, off, box, threshold: float, min_sep_cells: float = 2.5) -> Detections:
+    """Peaks of one image's maps -> Detections (heat is sigmoid'ed, shape (C, h, w))."""
+    pooled = F.max_pool2d(heat[None], 5, 1, 2)[0]
+    peaks = (heat == pooled) & (heat >= threshold)
+    found, notes, cands = {}, [], {}
+    for ci, name in enumerate(CLASSES):
+        ky, kx = torch.nonzero(peaks[ci], as_tuple=True)
+        scores = heat[ci, ky, kx]
+        order = torch.argsort(scores, descending=True)
+        ky, kx, scores = ky[order].numpy(), kx[order].numpy(), scores[order].numpy()
+        dets = []
+        for y, x, s in zip(ky, kx, scores):
+            gx, gy = x + float(off[0, y, x]), y + float(off[1, y, x])
+            if any(np.hypot(gx - d[0], gy - d[1]) < min_sep_cells for d in dets):
+                continue
+            dets.append((gx, gy, float(s), y, x))
+        cands[name] = len(dets)
+        if not dets:
+            found[name] = None
+            continue
+        if len(dets) > 1:
+            found[name] = None
+            notes.append(f"{len(dets)} {name}s found (scores {', '.join(f'{d[2]:.2f}' for d in dets)}); "
+                         f"ambiguous, reporting the {name} as not found")
+            continue
+        gx, gy, s, y, x = dets[0]
+        cx, cy = float(_from_cell(gx)), float(_from_cell(gy))
+        l, t, r, b = (float(v) * BOX_UNIT for v in box[:, y, x])
+        bx = (max(0.0, cx - l), max(0.0, cy - t), min(float(scene.IMAGE_W), cx + r), min(float(scene.IMAGE_H), cy + b))
+        found[name] = Detection(name, s, (cx, cy), bx)
+    return Detections(found["robot"], found["target"], notes, cands)
+
+
+class Detector:
+    """A trained :class:`CenterNet` with its threshold; ``detect(frame)`` -> :class:`Detections`."""
+
+    def __init__(self, model: CenterNet, threshold: float = 0.35):
+        self.model = model.eval()
+        self.threshold = threshold
+
+    @torch.no_grad()
+    def detect(self, frame: np.ndarray) -> Detections:
+        check_frame(frame)
+        return self.detect_small(preprocess(frame))[0]
+
+    @torch.no_grad()
+    def detect_small(self, images) -> list[Detections]:
+        """Detect on already-shrunk inputs (one 150x200x3 image or a stack of them)."""
+        images = np.asarray(images)
+        if images.ndim == 3:
+            images = images[None]
+        heat, off, box = self.model(_tensor(images))
+        heat = torch.sigmoid(heat)
+        return [_decode(heat[i], off[i], box[i], self.threshold) for i in range(len(images))]
+
+
+def save_detector(model: CenterNet, path, extra: dict | None = None) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save(model.state_dict(), path)
+    cfg = dict(model.config, **(extra or {}))
+    path.with_suffix(".json").write_text(json.dumps(cfg, indent=2, sort_keys=True) + "\n")
+    return path
+
+
+def load_detector(path=DEFAULT_WEIGHTS, threshold: float | None = None) -> Detector:
+    """Load ``<path>`` (state_dict) and ``<path>.json`` (config). Clear errors name the file."""
+    path = Path(path)
+    cfg_path = path.with_suffix(".json")
+    try:
+        cfg = json.loads(cfg_path.read_text())
+    except FileNotFoundError:
+        raise ValueError(f"{cfg_path}: detector config missing (expected next to {path.name})") from None
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{cfg_path}: not a JSON detector config ({e})") from None
+    if cfg.get("arch") != "CenterNet":
+        raise ValueError(f"{cfg_path}: not a hsp-kit detector config (arch={cfg.get('arch')!r})")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise ValueError(f"{path}: detector weights missing") from None
+    except Exception as e:  # corrupt or foreign pickles raise many types
+        raise ValueError(f"{path}: not a readable torch state_dict ({type(e).__name__}: {e})") from None
+    model = CenterNet(width=int(cfg.get("width", 16)))
+    if not isinstance(state, dict):
+        raise ValueError(f"{path}: holds a {type(state).__name__}, not a state_dict")
+    try:
+        model.load_state_dict(state)
+    except RuntimeError as e:
+        raise ValueError(f"{path}: weights do not fit the CenterNet in {cfg_path.name} ({str(e)[:200]})") from None
+    return Detector(model, threshold if threshold is not None else float(cfg.get("threshold", 0.35)))
+
+
+def fit_detector(n_train: int = 3000, steps: int = 2000, seed: int = 0, width: int = 16, batch: int = 16,
+                 lr: float = 3e-3, time_limit_s: float | None = 470.0, out: str | Path | None = None,
+                 extra_samples: list[Sample] = (), progress=None):
+    """Render ``n_train`` frames (seed ``seed``), train a fresh detector, optionally save it to ``out``
+    (with the loss log as ``<out>.log.csv``). ``extra_samples`` (for example real photos from
+    :func:`load_folder`) are mixed in. Returns (Detector, log rows). The shipped weights in
+    ``data/detector/`` are ``fit_detector(out=...)`` with the defaults."""
+    torch.set_num_threads(1)
+    samples = make_dataset(n_train, seed) + list(extra_samples)
+    torch.manual_seed(seed)
+    model = CenterNet(width)
+    log = train(model, samples, steps=steps, batch=batch, lr=lr, seed=seed, time_limit_s=time_limit_s,
+                progress=progress)
+    if out is not None:
+        save_detector(model, out, {"threshold": 0.35, "n_train": n_train, "steps_run": log[-1]["step"],
+                                   "steps": steps, "seed": seed, "batch": batch, "lr": lr})
+        import pandas as pd
+        pd.DataFrame(log).to_csv(Path(out).with_suffix(".log.csv"), index=False)
+    return Detector(model), log
