@@ -108,6 +108,7 @@ class Sample:
     objects: list                           # [(class index, cx, cy, x0, y0, x1, y1)]
     bucket: str = "real"
     heading: float | None = None
+    px_per_cm: float | None = None          # None: measure it from the robot's box (side / 16 cm)
 
 
 def truth_objects(truth: scene.Truth) -> list:
@@ -129,7 +130,7 @@ def make_dataset(n: int, seed: int, buckets=scene.BUCKETS, p_all: float = 0.5, p
         bucket = "all" if rng.random() < p_all else buckets[i % len(buckets)]
         robot, target, cond = scene.sample_scene(rng, bucket, p_robot=p_robot, p_target=p_target)
         frame, truth = scene.render(robot, target, cond)
-        samples.append(Sample(preprocess(frame), truth_objects(truth), bucket, truth.robot_heading))
+        samples.append(Sample(preprocess(frame), truth_objects(truth), bucket, truth.robot_heading, truth.px_per_cm))
         if keep_frames:
             frames.append((frame, truth))
     return (samples, frames) if keep_frames else samples
@@ -213,7 +214,7 @@ def _flip(samples: list[Sample], rng) -> list[Sample]:
         if rng.random() < 0.5:
             img = img[::-1]
             objs = [(c, cx, H - cy, x0, H - y1, x1, H - y0) for c, cx, cy, x0, y0, x1, y1 in objs]
-        out.append(Sample(img, objs, s.bucket))
+        out.append(Sample(img, objs, s.bucket, s.heading, s.px_per_cm))
     return out
 
 
@@ -315,7 +316,8 @@ def _decode(heat, off, box, threshold: float, min_sep_cells: float = 2.5) -> Det
                          f"ambiguous, reporting the {name} as not found")
             continue
         gx, gy, s, y, x = dets[0]
-        cx, cy = float(_from_cell(gx)), float(_from_cell(gy))
+        cx = float(np.clip(_from_cell(gx), 0, scene.IMAGE_W - 1))
+        cy = float(np.clip(_from_cell(gy), 0, scene.IMAGE_H - 1))
         l, t, r, b = (float(v) * BOX_UNIT for v in box[:, y, x])
         bx = (max(0.0, cx - l), max(0.0, cy - t), min(float(scene.IMAGE_W), cx + r), min(float(scene.IMAGE_H), cy + b))
         found[name] = Detection(name, s, (cx, cy), bx)
@@ -401,3 +403,19 @@ def fit_detector(n_train: int = 3000, steps: int = 2000, seed: int = 0, width: i
         import pandas as pd
         pd.DataFrame(log).to_csv(Path(out).with_suffix(".log.csv"), index=False)
     return Detector(model), log
+
+
+def count_macs(model: nn.Module, shape=(1, 3, IN_H, IN_W)) -> int:
+    """Multiply-accumulates of one forward pass (convolutions only; they are nearly all of it)."""
+    total = [0]
+
+    def hook(mod, inp, out):
+        k = mod.kernel_size[0] * mod.kernel_size[1] * (mod.in_channels // mod.groups)
+        total[0] += int(out.numel() * k)
+
+    hs = [m.register_forward_hook(hook) for m in model.modules() if isinstance(m, nn.Conv2d)]
+    with torch.no_grad():
+        model.eval()(torch.zeros(shape))
+    for h in hs:
+        h.remove()
+    return total[0]

@@ -1,0 +1,155 @@
+# %% [markdown]
+# # 05 The angle algorithm (Section 5.3, Figures 21 and 22)
+#
+# The robot carries an isosceles triangle on a white plate; the paper finds the robot with its CNN,
+# crops the detector box and reads the triangle's direction (Figure 21), then turns the robot to the
+# nearest of the four grid directions (Figure 22). This notebook runs the paper's algorithm stage by
+# stage on a rendered frame, then a robust variant that does not trust the box centre, and sweeps both
+# over every heading, every randomisation bucket of the renderer and a jittered detector box.
+#
+# **Angle convention** (all of `hsp_lib`): degrees, 0 = facing +x (image right), increasing clockwise
+# in the image (y down); heading / 90 is minigrid's direction index (0 right, 1 down, 2 left, 3 up).
+#
+# **Where the paper is ambiguous** the choice is a named parameter below: the reference colour is the
+# 5th of each sorted channel of the 3x3 pixels at the box centre (`ref_rank = 4`, i.e. the median);
+# "close to the reference" is a largest per-channel difference of at most `colour_tol`; and "the pixel
+# where red is first detected" on the first red row/column is the first in scan order
+# (`scan_pick = "first"`, or `"middle"` of that run). The bilateral filter's settings are also
+# parameters (the paper gives none).
+
+# %% tags=["parameters"]
+results_dir: str = "results"      # where figures, tables and metrics go
+seed: int = 0                     # seed of the sweep (poses, conditions, box jitter)
+heading_step_deg: float = 1.0     # the sweep visits 0, step, 2 step, ... < 360 degrees in every bucket
+box_jitter: float = 0.1           # each detector-box edge moves by up to this fraction of the box side
+colour_tol: float = 60.0          # paper method: largest |pixel - reference| per channel that is "red"
+ref_rank: int = 4                 # paper method: which of the 9 sorted values is the reference (4 = 5th)
+scan_pick: str = "first"          # paper method: "first" red pixel met, or "middle" of the first red run
+bilateral_d: int = 5              # paper method: bilateral filter diameter, px
+sigma_color: float = 50.0         # paper method: bilateral filter colour sigma
+n_detector_headings: int = 72     # headings swept with the shipped detector's own boxes (bucket "all")
+weights: str = "data/detector/detector.pt"  # detector used for the detector-box sweep
+
+# %%
+import matplotlib
+matplotlib.use("Agg")
+import cv2
+import matplotlib.pyplot as plt
+import numpy as np
+
+from hsp_lib import heading_eval, scene
+from hsp_lib.detector import load_detector
+from hsp_lib.heading import direction_correction, paper_heading, robust_heading
+from hsp_lib.record import Recorder
+
+rec = Recorder("05_angle_algorithm", results_dir)
+paper_kw = dict(colour_tol=colour_tol, ref_rank=ref_rank, scan_pick=scan_pick, bilateral_d=bilateral_d,
+                sigma_color=sigma_color)
+headings = np.arange(0.0, 360.0, heading_step_deg)
+
+# %% [markdown]
+# ## Figure 21: the stages
+# A clean frame (the conditions the paper's rig was built for), heading 127 degrees. Top row: the
+# paper's stages (crop, bilateral filter, two-colour image, the four scan points, the triangle and its
+# apex line). Bottom row: the robust variant (crop grown by 15 %, white-balanced redness, Otsu blob,
+# fitted triangle and axis).
+
+# %%
+rng = np.random.default_rng(seed)
+robot, target, cond = scene.sample_scene(rng, "clean", heading=127.0)
+frame, truth = scene.render(robot, target, cond)
+rp = paper_heading(frame, truth.robot_box, keep_stages=True, **paper_kw)
+rr = robust_heading(frame, truth.robot_box, keep_stages=True)
+fig, axes = plt.subplots(2, 5, figsize=(13, 5.6))
+for ax, (name, im) in zip(axes[0], rp.stages.items()):
+    ax.imshow(cv2.cvtColor(im, cv2.COLOR_BGR2RGB))
+    ax.set_title(f"paper: {name}")
+for ax, (name, im) in zip(axes[1], list(rr.stages.items()) + [("", None)]):
+    if im is not None:
+        ax.imshow(cv2.cvtColor(im, cv2.COLOR_BGR2RGB) if im.ndim == 3 else im, cmap="gray")
+        ax.set_title(f"robust: {name}")
+for ax in axes.ravel():
+    ax.axis("off")
+fig.suptitle(f"true heading 127.0, paper {rp.heading:.1f}, robust {rr.heading:.1f} degrees")
+rec.figure(fig, "fig21_angle_stages")
+plt.close(fig)
+print(f"paper {rp.heading:.2f}, robust {rr.heading:.2f}, truth {truth.robot_heading:.2f}")
+
+# %% [markdown]
+# ## Figure 22: which way to turn
+# The nearest grid direction and the signed turn to it (positive = clockwise in the image = a right
+# turn seen from above), in the robot's 3-degree turning steps (Table 3).
+
+# %%
+hh = np.arange(0.0, 360.0, 0.5)
+turns = np.array([direction_correction(h).turn_deg for h in hh])
+dirs = np.array([direction_correction(h).direction for h in hh])
+fig, ax = plt.subplots(figsize=(8, 3))
+ax.plot(hh, turns, lw=1)
+ax.scatter(hh[::10], dirs[::10] * 10 - 15, s=4, c="C1", label="nearest direction x10 - 15")
+ax.set_xlabel("measured heading (degrees, clockwise from +x)")
+ax.set_ylabel("turn (degrees, + = right)")
+ax.legend(loc="lower right", fontsize=8)
+rec.figure(fig, "fig22_direction_logic")
+plt.close(fig)
+assert np.all(np.abs(turns) <= 45)
+
+# %% [markdown]
+# ## The sweep: every heading x every randomisation bucket, jittered box
+# Both methods see the same frame and the same box. "Not found" counts as an error of 180 degrees.
+
+# %%
+df = heading_eval.sweep(headings, scene.BUCKETS, jitter=box_jitter, seed=seed, method_kwargs={"paper": paper_kw})
+overall = heading_eval.summarise(df)
+by_bucket = heading_eval.summarise(df, by=("method", "bucket"))
+rec.table(overall, "heading_summary")
+rec.table(by_bucket, "heading_by_bucket")
+print(overall.to_string(index=False))
+
+# %%
+fig, axes = plt.subplots(1, 2, figsize=(12, 3.5), sharey=True)
+for ax, m in zip(axes, ("paper", "robust")):
+    d = df[df.method == m]
+    ax.scatter(d.heading, d.error.clip(lower=1e-3), s=2)
+    ax.set_yscale("log")
+    ax.set_title(f"{m}: error per frame ({len(d)} frames)")
+    ax.set_xlabel("true heading (degrees)")
+axes[0].set_ylabel("error (degrees)")
+rec.figure(fig, "heading_sweep_errors")
+plt.close(fig)
+
+# %% [markdown]
+# ## With the shipped detector's own boxes
+# The same methods on the boxes the CNN of notebook 04 returns (bucket "all").
+
+# %%
+det = load_detector(weights)
+hd_det = np.linspace(0, 360, n_detector_headings, endpoint=False)
+df_det = heading_eval.sweep(hd_det, ["all"], seed=seed + 1, detector=det, method_kwargs={"paper": paper_kw})
+det_summary = heading_eval.summarise(df_det)
+rec.table(det_summary, "heading_detector_boxes")
+print(det_summary.to_string(index=False))
+
+# %%
+for _, r in overall.iterrows():
+    m = r["method"]
+    rec.metric(f"{m}_mean_deg", float(r.mean_deg))
+    rec.metric(f"{m}_p99_deg", float(r.p99_deg))
+    rec.metric(f"{m}_max_deg", float(r.max_deg))
+    rec.metric(f"{m}_flip_rate", float(r.flip_rate))
+    rec.metric(f"{m}_ms_per_call", float(r.ms_per_call))
+for _, r in det_summary.iterrows():
+    rec.metric(f"{r['method']}_detector_boxes_mean_deg", float(r.mean_deg))
+    rec.metric(f"{r['method']}_detector_boxes_flip_rate", float(r.flip_rate))
+rec.metric("n_frames_swept", int(len(df) // 2))
+rec.save()
+
+# %% [markdown]
+# What the reader should see: the robust variant meets the goal (mean at most 1 degree, p99 at most 3
+# degrees, no flips) in every bucket; the paper's method is accurate on clean frames but its
+# reference colour, read at the box centre, fails when the box is off-centre, the floor is close to
+# the triangle's colour or the light changes the contrast, and those failures are flips.
+
+# %%
+rob = overall.set_index("method").loc["robust"]
+assert rob.mean_deg <= 1.0 and rob.p99_deg <= 3.0 and rob.flip_rate == 0.0, rob

@@ -1,0 +1,144 @@
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from hsp_lib import detector as D
+from hsp_lib import detector_eval as E
+from hsp_lib import scene
+from hsp_lib.frames import check_frame
+from hsp_lib.heading import angle_error
+from hsp_lib.perception import perceive
+
+
+@pytest.fixture(scope="module")
+def det():
+    return D.load_detector()          # the shipped weights in data/detector/
+
+
+def test_shipped_weights_are_small():
+    assert D.DEFAULT_WEIGHTS.stat().st_size < 5e6
+    cfg = json.loads(D.DEFAULT_WEIGHTS.with_suffix(".json").read_text())
+    assert cfg["arch"] == "CenterNet" and cfg["classes"] == ["robot", "target"]
+
+
+def test_detects_on_fresh_renders(det):
+    samples = D.make_dataset(60, seed=777_000, p_robot=0.8, p_target=0.8)
+    s = E.summarise(E.match_rows(det, samples))
+    for cls in ("robot", "target"):
+        assert s[cls]["n_truth"] > 30 and s[cls]["n_absent"] > 5
+        assert s[cls]["recall"] == 1.0 and s[cls]["precision"] == 1.0 and s[cls]["false_on_absent"] == 0
+        assert s[cls]["err_cm_p95"] <= 1.0
+
+
+def test_empty_frame_has_no_detection(det):
+    for seed in range(3):
+        f, t = scene.render(None, None, scene.sample_conditions(np.random.default_rng(seed), "all"))
+        d = det.detect(f)
+        assert d.robot is None and d.target is None
+
+
+def test_two_robots_are_not_a_confident_pose(det):
+    f, _ = scene.render(scene.Pose(60, 60, 0), (150, 100), extra_robots=[scene.Pose(150, 40, 90)])
+    d = det.detect(f)
+    assert d.robot is None and d.candidates["robot"] == 2 and "2 robots" in d.notes[0]
+    assert d.target is not None
+    p = perceive(f, det)
+    assert not p.ok and p.heading is None
+
+
+@pytest.mark.parametrize("make,msg", [
+    (lambda f: np.zeros_like(f), "uniform"),
+    (lambda f: np.full_like(f, 255), "uniform"),
+    (lambda f: np.clip(f.astype(int) * 3, 0, 255).astype(np.uint8), "saturated"),
+    (lambda f: f[..., 1], "greyscale"),
+    (lambda f: f[..., :1], "greyscale"),
+    (lambda f: f.astype(np.float32) / 255, "dtype"),
+    (lambda f: f[:300], "expected 800x600"),
+    (lambda f: f.tolist(), "numpy array"),
+    (lambda f: np.dstack([f, f[..., :1]]), "shape"),
+])
+def test_bad_frames_are_clear_errors(det, make, msg):
+    f, _ = scene.render(scene.Pose(60, 60, 30), (150, 100))
+    bad = make(f)
+    with pytest.raises(ValueError, match=msg):
+        det.detect(bad)
+    with pytest.raises(ValueError, match=msg):
+        perceive(bad, det)
+
+
+def test_perceive_full_cycle_matches_truth(det):
+    target = (45.0, 125.0)
+    f, t = scene.render(scene.Pose(target[0] + 60 + 5, target[1] - 30 - 4, 97.0), target)
+    p = perceive(f, det)
+    assert p.ok, p.notes
+    assert angle_error(p.heading.heading, 97.0) < 2
+    assert p.grid.robot_offset == (2, -1)
+    assert p.correction.dx_cm == pytest.approx(-5, abs=1.0) and p.correction.dy_cm == pytest.approx(4, abs=1.0)
+    assert p.correction.turn.direction == 1 and p.correction.turn.turn == "left"
+
+
+def test_checkpoint_round_trip_and_bad_files(tmp_path):
+    torch.manual_seed(0)
+    m = D.CenterNet(8)
+    p = D.save_detector(m, tmp_path / "m.pt", {"threshold": 0.4})
+    d = D.load_detector(p)
+    x = D._tensor(D.preprocess(scene.random_frame(1)[0]))[None]
+    with torch.no_grad():
+        assert all(torch.equal(a, b) for a, b in zip(m.eval()(x), d.model(x)))
+    assert d.threshold == 0.4
+    (tmp_path / "bad.pt").write_bytes(b"not a checkpoint")
+    (tmp_path / "bad.json").write_text(json.dumps(m.config))
+    with pytest.raises(ValueError, match="bad.pt"):
+        D.load_detector(tmp_path / "bad.pt")
+    torch.save([1, 2, 3], tmp_path / "list.pt")
+    (tmp_path / "list.json").write_text(json.dumps(m.config))
+    with pytest.raises(ValueError, match="list.pt"):
+        D.load_detector(tmp_path / "list.pt")
+    torch.save(D.CenterNet(16).state_dict(), tmp_path / "wide.pt")
+    (tmp_path / "wide.json").write_text(json.dumps(m.config))
+    with pytest.raises(ValueError, match="wide.pt.*do not fit"):
+        D.load_detector(tmp_path / "wide.pt")
+    (tmp_path / "foreign.pt").write_bytes(b"")
+    (tmp_path / "foreign.json").write_text('{"arch": "ResNet"}')
+    with pytest.raises(ValueError, match="foreign.json"):
+        D.load_detector(tmp_path / "foreign.pt")
+    with pytest.raises(ValueError, match="missing"):
+        D.load_detector(tmp_path / "nothing.pt")
+
+
+def test_real_photo_folder_round_trip(tmp_path):
+    samples, frames = D.make_dataset(3, seed=5, keep_frames=True)
+    D.save_folder(tmp_path, frames, split="test")
+    back = D.load_folder(tmp_path, "test")
+    assert len(back) == 3 and D.load_folder(tmp_path, "train") == []
+    for a, b in zip(samples, back):
+        assert np.array_equal(a.image, b.image)
+        assert np.allclose([o[1:] for o in a.objects], [o[1:] for o in b.objects], atol=0.01)
+    # a real photo at another resolution is resized with its labels
+    import cv2, json as js
+    img = cv2.resize(frames[0][0], (1600, 1200))
+    cv2.imwrite(str(tmp_path / "big.png"), img)
+    lab = js.loads((tmp_path / "labels.json").read_text())
+    o = [{"class": "robot", "box": [2 * v for v in frames[0][1].robot_box]}]
+    lab["images"].append({"file": "big.png", "split": "train", "objects": o})
+    (tmp_path / "labels.json").write_text(js.dumps(lab))
+    big = D.load_folder(tmp_path, "train")[0]
+    assert big.image.shape == (150, 200, 3)
+    assert big.objects[0][1:3] == pytest.approx(frames[0][1].robot_center, abs=0.6)
+    with pytest.raises(ValueError, match="labels.json"):
+        D.load_folder(tmp_path / "nowhere")
+
+
+def test_training_reduces_the_loss():
+    torch.set_num_threads(1)
+    samples = D.make_dataset(24, seed=3)
+    m = D.CenterNet(8)
+    log = D.train(m, samples, steps=30, batch=8, log_every=10, seed=0)
+    assert log[-1]["loss"] < 0.5 * log[0]["loss"]
+
+
+def test_check_frame_accepts_a_render():
+    f, _ = scene.random_frame(9, "all")
+    assert check_frame(f) is f
