@@ -384,15 +384,15 @@ def load_detector(path=DEFAULT_WEIGHTS, threshold: float | None = None) -> Detec
     return Detector(model, threshold if threshold is not None else float(cfg.get("threshold", 0.35)))
 
 
-def fit_detector(n_train: int = 3000, steps: int = 2000, seed: int = 0, width: int = 16, batch: int = 16,
-                 lr: float = 3e-3, time_limit_s: float | None = 470.0, out: str | Path | None = None,
+def fit_detector(n_train: int = 4000, steps: int = 2400, seed: int = 0, width: int = 16, batch: int = 16,
+                 lr: float = 3e-3, time_limit_s: float | None = 480.0, out: str | Path | None = None,
                  extra_samples: list[Sample] = (), progress=None):
     """Render ``n_train`` frames (seed ``seed``), train a fresh detector, optionally save it to ``out``
     (with the loss log as ``<out>.log.csv``). ``extra_samples`` (for example real photos from
     :func:`load_folder`) are mixed in. Returns (Detector, log rows). The shipped weights in
     ``data/detector/`` are ``fit_detector(out=...)`` with the defaults."""
     torch.set_num_threads(1)
-    samples = make_dataset(n_train, seed) + list(extra_samples)
+    samples = make_dataset(n_train, seed, p_all=0.6) + list(extra_samples)
     torch.manual_seed(seed)
     model = CenterNet(width)
     log = train(model, samples, steps=steps, batch=batch, lr=lr, seed=seed, time_limit_s=time_limit_s,

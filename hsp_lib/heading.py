@@ -15,8 +15,8 @@ Two methods with the same output (:class:`HeadingResult`):
   the reference" means (``colour_tol``, the largest per-channel difference) and which pixel of the
   first red row/column is "the pixel first detected" (``scan_pick``).
 - :func:`robust_heading` does not trust the box centre: it white-balances the crop on the plate
-  (median colour of the disc), scores redness, thresholds it with Otsu, keeps the blob nearest the
-  disc centre, takes its orientation from second moments (the triangle's symmetry axis is its long
+  (median colour of the disc), finds the plate (plate-coloured pixels, holes filled), scores redness
+  inside it, thresholds it with Otsu, keeps the blob nearest the disc centre, takes its orientation from second moments (the triangle's symmetry axis is its long
   principal axis) and its sense from the third moment (the tail points to the apex). A triangle
   fitted to the blob gives the corners.
 
@@ -134,12 +134,13 @@ def paper_heading(frame: np.ndarray, box, *, bilateral_d: int = 5, sigma_color: 
 
 
 def robust_heading(frame: np.ndarray, box, *, margin: float = 0.15, region: float = 0.55,
-                   min_area_frac: float = 0.25, keep_stages: bool = False) -> HeadingResult:
+                   min_area_frac: float = 0.25, plate_tol: float = 0.25, keep_stages: bool = False) -> HeadingResult:
     """Heading that tolerates a shifted or wrongly sized box, colour casts and floors of any colour.
 
     The crop is the box grown by ``margin`` of its side; the disc region searched is a circle of
-    ``region`` x box side around the box centre; blobs smaller than ``min_area_frac`` of the expected
-    triangle area are ignored.
+    ``region`` x box side around the box centre, narrowed to the plate (pixels within ``plate_tol``
+    of the plate's white-balanced colour, holes filled); blobs smaller than ``min_area_frac`` of the
+    expected triangle area are ignored.
     """
     check_frame(frame, shape=None, content=False)
     bx0, by0, bx1, by1 = (float(v) for v in box) if box is not None else (None,) * 4
@@ -155,6 +156,20 @@ def robust_heading(frame: np.ndarray, box, *, margin: float = 0.15, region: floa
         return HeadingResult(None, "robust", "box lies mostly outside the frame")
     plate = np.median(crop[disc], axis=0) + 1.0                           # white balance on the plate
     wb = crop / plate
+    # The plate itself: plate-coloured pixels, the largest such blob, its holes (the triangle) filled.
+    # Searching inside it keeps a floor of the triangle's colour out, even all around the robot.
+    plate_like = ((np.abs(wb - 1.0).max(axis=2) < plate_tol) & disc).astype(np.uint8)
+    # closing bridges the narrow plate strip between the apex and the rim where noise or JPEG break it
+    plate_like = cv2.morphologyEx(plate_like, cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8))
+    n, lab, st, _ = cv2.connectedComponentsWithStats(plate_like, connectivity=4)
+    if n > 1:
+        big = 1 + int(np.argmax(st[1:, cv2.CC_STAT_AREA]))
+        contours, _ = cv2.findContours((lab == big).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        filled = np.zeros_like(plate_like)
+        cv2.drawContours(filled, contours, -1, 1, -1)
+        inside = filled.astype(bool) & disc
+        if inside.sum() >= 0.5 * np.pi * (side / 2) ** 2 * 0.8:            # most of the plate was found
+            disc = inside
     red = wb[..., 2] - 0.5 * (wb[..., 0] + wb[..., 1])
     lo, hi = np.percentile(red[disc], [1, 99.5])
     if hi - lo < 0.1:

@@ -4,7 +4,7 @@ Used by notebook ``05_angle_algorithm`` and the tests. Each frame is rendered on
 runs on the same frame and the same jittered box, so the methods are compared on identical input.
 The box is the true robot box with each edge moved by up to ``jitter`` x its side (what an imperfect
 detector gives) or, with a ``detector``, the detector's own box. Errors are the smallest angle
-between measured and true heading; "not found" counts as a 180-degree error (and as a flip).
+between measured and true heading; "not found" is counted apart (:func:`summarise`).
 """
 from __future__ import annotations
 
@@ -33,7 +33,10 @@ def sweep(headings, buckets=scene.BUCKETS, methods=tuple(METHODS), jitter: float
             box = (x0 + j[0], y0 + j[1], x1 + j[2], y1 + j[3])
             source = "jittered truth"
             if detector is not None:
-                det = detector.detect(frame).robot
+                try:
+                    det = detector.detect(frame).robot
+                except ValueError:            # a frame check refused it (blown out): not found
+                    det = None
                 if det is None:
                     for m in methods:
                         rows.append({"bucket": bucket, "heading": float(hd), "method": m, "box": "detector",
@@ -51,15 +54,18 @@ def sweep(headings, buckets=scene.BUCKETS, methods=tuple(METHODS), jitter: float
 
 
 def summarise(df: pd.DataFrame, by=("method",)) -> pd.DataFrame:
-    """Mean, p99 and max error, flip rate (error over 90 degrees, not-found included) and time per call."""
-    g = df.groupby(list(by))
-    out = pd.DataFrame({
-        "n": g.error.size(),
-        "mean_deg": g.error.mean(),
-        "p99_deg": g.error.quantile(0.99),
-        "max_deg": g.error.max(),
-        "flip_rate": g.error.apply(lambda e: float((e > 90).mean())),
-        "not_found_rate": g.found.apply(lambda f: float((~f.astype(bool)).mean())),
-        "ms_per_call": g.ms.median(),
-    })
-    return out.reset_index()
+    """Per group: mean, p99 and max error and the flip rate (error over 90 degrees) over the frames
+    where the method gave a heading, the rate of "not found" (which never hides among the errors:
+    both are reported), and the median time per call."""
+    rows = []
+    for key, d in df.groupby(list(by)):
+        key = key if isinstance(key, tuple) else (key,)
+        e = d.error[d.found.astype(bool)]
+        rows.append({**dict(zip(by, key)), "n": len(d),
+                     "mean_deg": float(e.mean()) if len(e) else float("nan"),
+                     "p99_deg": float(e.quantile(0.99)) if len(e) else float("nan"),
+                     "max_deg": float(e.max()) if len(e) else float("nan"),
+                     "flip_rate": float((e > 90).sum() / len(d)),
+                     "not_found_rate": float(1 - len(e) / len(d)),
+                     "ms_per_call": float(d.ms.median())})
+    return pd.DataFrame(rows)

@@ -90,7 +90,7 @@ def sample_conditions(rng: np.random.Generator, bucket: str = "all") -> Conditio
     plate = np.clip(np.array([235.0, 235, 235]) + rng.uniform(-30, 15, 3), 0, 255)
     tri = np.clip(np.array([40.0, 40, 200]) + rng.uniform(-30, 30, 3), 0, 255)
     tgt = np.clip(np.array([60.0, 170, 40]) + rng.uniform(-30, 30, 3), 0, 255)
-    n_dis = int(rng.integers(1, 7))
+    n_dis = int(rng.integers(1, 9))
     dis_seed = int(rng.integers(1 << 30))
     if "floor" in on:
         c.floor_bgr, c.floor_texture, c.texture_seed = tuple(np.clip(floor, 0, 255).tolist()), texture, tex_seed
@@ -177,12 +177,15 @@ def _draw_distractors(img: np.ndarray, c: Conditions) -> None:
     r = np.random.default_rng(c.distractor_seed)
     s = PX_PER_CM * c.scale
     for _ in range(c.n_distractors):
-        kind = r.integers(4)
+        kind = r.integers(5)
         col = tuple(float(v) for v in r.uniform(0, 255, 3))
         x, y = r.uniform(0, IMAGE_W), r.uniform(0, IMAGE_H)
         size = r.uniform(4, 14) * s
         if kind == 0:      # a plain disc (no triangle): not a robot
             cv2.circle(img, (int(x), int(y)), int(size / 2), col, -1, cv2.LINE_AA)
+        elif kind == 4:    # an empty plate of the robot's size, white-ish, without its triangle
+            cv2.circle(img, (int(x), int(y)), int(ROBOT_DIAMETER_CM / 2 * s * r.uniform(0.8, 1.1)),
+                        tuple(float(v) for v in r.uniform(180, 250, 3)), -1, cv2.LINE_AA)
         elif kind == 1:    # a rectangle, possibly rotated
             rect = ((x, y), (size, size * r.uniform(0.3, 1.0)), r.uniform(0, 180))
             cv2.fillPoly(img, [cv2.boxPoints(rect).astype(np.int32)], col, cv2.LINE_AA)

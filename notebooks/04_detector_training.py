@@ -1,3 +1,13 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: py:percent
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
 # %% [markdown]
 # # 04 Detecting the robot and the target (Section 5.1, Figures 17-19)
 #
@@ -29,15 +39,15 @@
 results_dir: str = "results"     # where figures, tables and metrics go
 seed: int = 0                    # seed of the training renders and of training
 eval_seed: int = 10_000          # seed of the held-out renders (never used for training)
-n_train_images: int = 3000       # synthetic training frames
-train_steps: int = 2000          # optimiser steps (batch 16)
-train_time_limit_s: float = 470.0  # training stops early past this many seconds
+n_train_images: int = 4000       # synthetic training frames
+train_steps: int = 2400          # optimiser steps (batch 16)
+train_time_limit_s: float = 480.0  # training stops early past this many seconds
 retrain: bool = True             # train a detector in this run
 evaluate: str = "trained"        # "trained" (this run's model) or "shipped" (data/detector weights)
 n_eval_images: int = 600         # held-out rendered frames (about 15 % without robot, 15 % without target)
 n_latency_frames: int = 20       # frames timed for the detector's latency
 weights: str = "data/detector/detector.pt"  # the shipped weights
-real_folder: str = ""            # optional folder of real photos with labels.json ("" = none)
+real_folder: str = ""            # optional folder of real photos with labels.json (empty: none)
 real_finetune_steps: int = 300   # fine-tuning steps on the real train split
 
 # %%

@@ -1,3 +1,13 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: py:percent
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
 # %% [markdown]
 # # 05 The angle algorithm (Section 5.3, Figures 21 and 22)
 #
@@ -23,7 +33,7 @@ seed: int = 0                     # seed of the sweep (poses, conditions, box ji
 heading_step_deg: float = 1.0     # the sweep visits 0, step, 2 step, ... < 360 degrees in every bucket
 box_jitter: float = 0.1           # each detector-box edge moves by up to this fraction of the box side
 colour_tol: float = 60.0          # paper method: largest |pixel - reference| per channel that is "red"
-ref_rank: int = 4                 # paper method: which of the 9 sorted values is the reference (4 = 5th)
+ref_rank: int = 4                 # paper method: index of the reference among the 9 sorted values (4 is the 5th)
 scan_pick: str = "first"          # paper method: "first" red pixel met, or "middle" of the first red run
 bilateral_d: int = 5              # paper method: bilateral filter diameter, px
 sigma_color: float = 50.0         # paper method: bilateral filter colour sigma
@@ -96,7 +106,8 @@ assert np.all(np.abs(turns) <= 45)
 
 # %% [markdown]
 # ## The sweep: every heading x every randomisation bucket, jittered box
-# Both methods see the same frame and the same box. "Not found" counts as an error of 180 degrees.
+# Both methods see the same frame and the same box. Errors are over the frames where a method gave a
+# heading; "not found" is its own rate (a method that gave up is not hidden among the errors).
 
 # %%
 df = heading_eval.sweep(headings, scene.BUCKETS, jitter=box_jitter, seed=seed, method_kwargs={"paper": paper_kw})
@@ -110,6 +121,7 @@ print(overall.to_string(index=False))
 fig, axes = plt.subplots(1, 2, figsize=(12, 3.5), sharey=True)
 for ax, m in zip(axes, ("paper", "robust")):
     d = df[df.method == m]
+    d = d[d.found.astype(bool)]
     ax.scatter(d.heading, d.error.clip(lower=1e-3), s=2)
     ax.set_yscale("log")
     ax.set_title(f"{m}: error per frame ({len(d)} frames)")
@@ -120,7 +132,9 @@ plt.close(fig)
 
 # %% [markdown]
 # ## With the shipped detector's own boxes
-# The same methods on the boxes the CNN of notebook 04 returns (bucket "all").
+# The same methods on the boxes the CNN of notebook 04 returns (bucket "all"). "Not found" here
+# includes frames where the detector found no single robot (or the frame check refused a blown-out
+# frame): the heading method never ran on those.
 
 # %%
 det = load_detector(weights)
@@ -137,10 +151,12 @@ for _, r in overall.iterrows():
     rec.metric(f"{m}_p99_deg", float(r.p99_deg))
     rec.metric(f"{m}_max_deg", float(r.max_deg))
     rec.metric(f"{m}_flip_rate", float(r.flip_rate))
+    rec.metric(f"{m}_not_found_rate", float(r.not_found_rate))
     rec.metric(f"{m}_ms_per_call", float(r.ms_per_call))
 for _, r in det_summary.iterrows():
     rec.metric(f"{r['method']}_detector_boxes_mean_deg", float(r.mean_deg))
     rec.metric(f"{r['method']}_detector_boxes_flip_rate", float(r.flip_rate))
+    rec.metric(f"{r['method']}_detector_boxes_not_found_rate", float(r.not_found_rate))
 rec.metric("n_frames_swept", int(len(df) // 2))
 rec.save()
 
@@ -152,4 +168,4 @@ rec.save()
 
 # %%
 rob = overall.set_index("method").loc["robust"]
-assert rob.mean_deg <= 1.0 and rob.p99_deg <= 3.0 and rob.flip_rate == 0.0, rob
+assert rob.mean_deg <= 1.0 and rob.p99_deg <= 3.0 and rob.flip_rate == 0.0 and rob.not_found_rate == 0.0, rob
