@@ -332,8 +332,10 @@ class Detector:
         self.threshold = threshold
 
     @torch.no_grad()
-    def detect(self, frame: np.ndarray) -> Detections:
-        check_frame(frame)
+    def detect(self, frame: np.ndarray, check: bool = True) -> Detections:
+        """Find the robot and the target in an 800x600 BGR frame (``check``: refuse bad frames first)."""
+        if check:
+            check_frame(frame)
         return self.detect_small(preprocess(frame))[0]
 
     @torch.no_grad()
@@ -386,15 +388,15 @@ def load_detector(path=DEFAULT_WEIGHTS, threshold: float | None = None) -> Detec
 
 def fit_detector(n_train: int = 4000, steps: int = 2400, seed: int = 0, width: int = 16, batch: int = 16,
                  lr: float = 3e-3, time_limit_s: float | None = 480.0, out: str | Path | None = None,
-                 extra_samples: list[Sample] = (), progress=None):
-    """Render ``n_train`` frames (seed ``seed``), train a fresh detector, optionally save it to ``out``
-    (with the loss log as ``<out>.log.csv``). ``extra_samples`` (for example real photos from
-    :func:`load_folder`) are mixed in. Returns (Detector, log rows). The shipped weights in
-    ``data/detector/`` are ``fit_detector(out=...)`` with the defaults."""
+                 extra_samples: list[Sample] = (), progress=None, init: Detector | None = None,
+                 p_all: float = 0.6, p_robot: float = 0.9, p_target: float = 0.9):
+    """Render ``n_train`` frames (seed ``seed``), train a detector (fresh, or continuing ``init``),
+    optionally save it to ``out`` (with the loss log as ``<out>.log.csv``). ``extra_samples`` (for
+    example real photos from :func:`load_folder`) are mixed in. Returns (Detector, log rows)."""
     torch.set_num_threads(1)
-    samples = make_dataset(n_train, seed, p_all=0.6) + list(extra_samples)
+    samples = make_dataset(n_train, seed, p_all=p_all, p_robot=p_robot, p_target=p_target) + list(extra_samples)
     torch.manual_seed(seed)
-    model = CenterNet(width)
+    model = init.model if init is not None else CenterNet(width)
     log = train(model, samples, steps=steps, batch=batch, lr=lr, seed=seed, time_limit_s=time_limit_s,
                 progress=progress)
     if out is not None:
@@ -403,6 +405,31 @@ def fit_detector(n_train: int = 4000, steps: int = 2400, seed: int = 0, width: i
         import pandas as pd
         pd.DataFrame(log).to_csv(Path(out).with_suffix(".log.csv"), index=False)
     return Detector(model), log
+
+
+# The two phases that made the shipped weights: a full training, then a fine-tune at a lower rate
+# on frames with more "all"-bucket distractors and more frames without the robot (hard negatives).
+PHASES = (dict(n_train=4000, steps=2400, seed=0, lr=3e-3, p_all=0.6, p_robot=0.9, p_target=0.9),
+          dict(n_train=2500, steps=1500, seed=1, lr=1e-3, p_all=0.8, p_robot=0.7, p_target=0.8))
+
+
+def fit_shipped_detector(out: str | Path | None = None, phases=PHASES, time_limit_s: float | None = 480.0,
+                         progress=None):
+    """Both phases of :data:`PHASES`; the log rows of phase 2 continue phase 1's step count."""
+    det, log = None, []
+    for k, ph in enumerate(phases):
+        last = k == len(phases) - 1
+        det, lg = fit_detector(**ph, init=det, time_limit_s=time_limit_s, progress=progress,
+                               out=None)
+        base = log[-1]["step"] if log else 0
+        t0 = log[-1]["seconds"] if log else 0.0
+        log += [dict(r, step=r["step"] + base, seconds=r["seconds"] + t0, phase=k + 1) for r in lg]
+        if last and out is not None:
+            steps_run = [max(r["step"] for r in log if r["phase"] == i + 1) for i in range(len(phases))]
+            save_detector(det.model, out, {"threshold": 0.35, "phases": list(phases), "steps_run": steps_run})
+            import pandas as pd
+            pd.DataFrame(log).to_csv(Path(out).with_suffix(".log.csv"), index=False)
+    return det, log
 
 
 def count_macs(model: nn.Module, shape=(1, 3, IN_H, IN_W)) -> int:

@@ -37,7 +37,7 @@ def perceive(frame: np.ndarray, detector: Detector, method: str = "robust") -> P
     if method not in METHODS:
         raise ValueError(f"unknown heading method {method!r}; choose one of {sorted(METHODS)}")
     check_frame(frame)
-    det = detector.detect(frame)
+    det = detector.detect(frame, check=False)
     p = Perception(det, notes=list(det.notes))
     if det.robot is None:
         p.notes.append("robot not found")

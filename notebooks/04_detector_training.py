@@ -24,8 +24,8 @@
 # input; it is built to be fine-tuned from ImageNet weights, which cannot be fetched here. Trained from
 # scratch on this CPU it would need many hours for what a two-class, fixed-camera, top-view problem does
 # not need: the cell below prints this model's size and cost against D0's. The shipped weights
-# (`data/detector/`) were made by `fit_detector()` with this notebook's `paper` parameters, so the live
-# run needs no retraining and the paper profile reproduces them.
+# (`data/detector/`) were made by `fit_shipped_detector()`, the recipe of this notebook's `paper`
+# profile, so the live run needs no retraining.
 #
 # **Real photos.** A folder with the images and one `labels.json` (format in `hsp_lib.detector`'s
 # docstring: per image its file, `"split": "train"` or `"test"`, and each object's class and box in
@@ -33,16 +33,20 @@
 # 117) and evaluate on the test split (the paper's 32), besides the synthetic evaluation.
 #
 # Profiles: `smoke` trains a tiny model only to show the training path runs, and evaluates the shipped
-# weights (`evaluate = "shipped"`); `paper` retrains at full size and evaluates what it trained.
+# weights (`evaluate = "shipped"`); `paper` reruns the recipe that made the shipped weights (two
+# phases of at most 8 minutes each: a full training, then a fine-tune on frames with more distractors
+# and more frames without a robot) and evaluates what it trained. Each phase stops at
+# `train_time_limit_s`, so on a slower machine it runs fewer steps than the shipped weights did.
 
 # %% tags=["parameters"]
 results_dir: str = "results"     # where figures, tables and metrics go
-seed: int = 0                    # seed of the training renders and of training
+seed: int = 0                    # seed of the "single" recipe (the shipped recipe fixes its seeds, 0 and 1)
 eval_seed: int = 10_000          # seed of the held-out renders (never used for training)
-n_train_images: int = 4000       # synthetic training frames
-train_steps: int = 2400          # optimiser steps (batch 16)
-train_time_limit_s: float = 480.0  # training stops early past this many seconds
 retrain: bool = True             # train a detector in this run
+train_recipe: str = "shipped"    # "shipped": the two phases (hsp_lib.detector.PHASES) that made data/detector; "single": one phase as below
+n_train_images: int = 4000       # "single" recipe: synthetic training frames
+train_steps: int = 2400          # "single" recipe: optimiser steps (batch 16)
+train_time_limit_s: float = 480.0  # each training phase stops early past this many seconds
 evaluate: str = "trained"        # "trained" (this run's model) or "shipped" (data/detector weights)
 n_eval_images: int = 600         # held-out rendered frames (about 15 % without robot, 15 % without target)
 n_latency_frames: int = 20       # frames timed for the detector's latency
@@ -68,6 +72,7 @@ from hsp_lib.record import Recorder
 torch.set_num_threads(1)
 rec = Recorder("04_detector_training", results_dir)
 assert evaluate in ("trained", "shipped"), evaluate
+assert train_recipe in ("shipped", "single"), train_recipe
 shipped_log = Path(weights).with_suffix(".log.csv")
 
 # %% [markdown]
@@ -77,7 +82,11 @@ shipped_log = Path(weights).with_suffix(".log.csv")
 run_log = None
 if retrain:
     out = rec.path("detector/detector.pt")
-    trained, run_log = D.fit_detector(n_train_images, train_steps, seed=seed, time_limit_s=train_time_limit_s, out=out)
+    if train_recipe == "shipped":
+        trained, run_log = D.fit_shipped_detector(out, time_limit_s=train_time_limit_s)
+    else:
+        trained, run_log = D.fit_detector(n_train_images, train_steps, seed=seed, time_limit_s=train_time_limit_s,
+                                          out=out)
     rec.path("detector/detector.json")
     rec.path("detector/detector.log.csv")
     rec.metric("train_steps_run", int(run_log[-1]["step"]))
