@@ -135,8 +135,8 @@ def test_training_reduces_the_loss():
     torch.set_num_threads(1)
     samples = D.make_dataset(24, seed=3)
     m = D.CenterNet(8)
-    log = D.train(m, samples, steps=30, batch=8, log_every=10, seed=0)
-    assert log[-1]["loss"] < 0.5 * log[0]["loss"]
+    log = D.train(m, samples, steps=40, batch=8, log_every=10, seed=0, lr=5e-3)
+    assert log[-1]["loss"] < 0.5 * log[0]["loss"] and log[-1]["step"] == 40
 
 
 def test_check_frame_accepts_a_render():
