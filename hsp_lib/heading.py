@@ -134,12 +134,14 @@ def paper_heading(frame: np.ndarray, box, *, bilateral_d: int = 5, sigma_color: 
 
 
 def robust_heading(frame: np.ndarray, box, *, margin: float = 0.15, region: float = 0.55,
-                   min_area_frac: float = 0.25, plate_tol: float = 0.25, keep_stages: bool = False) -> HeadingResult:
+                   min_area_frac: float = 0.25, plate_tol: float = 0.25, plate_probe: float = 0.375,
+                   keep_stages: bool = False) -> HeadingResult:
     """Heading that tolerates a shifted or wrongly sized box, colour casts and floors of any colour.
 
     The crop is the box grown by ``margin`` of its side; the disc region searched is a circle of
     ``region`` x box side around the box centre, narrowed to the plate (pixels within ``plate_tol``
-    of the plate's white-balanced colour, holes filled); blobs smaller than ``min_area_frac`` of the
+    of the plate's white-balanced colour, holes filled; the plate's colour is the median within
+    ``plate_probe`` x box side of the box centre); blobs smaller than ``min_area_frac`` of the
     expected triangle area are ignored.
     """
     check_frame(frame, shape=None, content=False)
@@ -154,7 +156,10 @@ def robust_heading(frame: np.ndarray, box, *, margin: float = 0.15, region: floa
     disc = (xx - c[0]) ** 2 + (yy - c[1]) ** 2 <= (region * side) ** 2
     if disc.sum() < 50:
         return HeadingResult(None, "robust", "box lies mostly outside the frame")
-    plate = np.median(crop[disc], axis=0) + 1.0                           # white balance on the plate
+    # White balance on the plate: the median colour near the box centre, where the plate is the
+    # majority even with the triangle inside and the box shifted by a fifth of the robot.
+    probe = (xx - c[0]) ** 2 + (yy - c[1]) ** 2 <= (plate_probe * side) ** 2
+    plate = np.median(crop[probe], axis=0) + 1.0
     wb = crop / plate
     # The plate itself: plate-coloured pixels, the largest such blob, its holes (the triangle) filled.
     # Searching inside it keeps a floor of the triangle's colour out, even all around the robot.
@@ -171,6 +176,7 @@ def robust_heading(frame: np.ndarray, box, *, margin: float = 0.15, region: floa
         if inside.sum() >= 0.5 * np.pi * (side / 2) ** 2 * 0.8:            # most of the plate was found
             disc = inside
     red = wb[..., 2] - 0.5 * (wb[..., 0] + wb[..., 1])
+    plate_region = disc
     lo, hi = np.percentile(red[disc], [1, 99.5])
     if hi - lo < 0.1:
         return HeadingResult(None, "robust", "no coloured triangle on the plate (flat colour)")
@@ -221,6 +227,7 @@ def robust_heading(frame: np.ndarray, box, *, margin: float = 0.15, region: floa
     stages = {}
     if keep_stages:
         stages["crop"] = frame[y0:y1, x0:x1].copy()
+        stages["plate"] = (plate_region * 255).astype(np.uint8)
         stages["redness"] = u8
         stages["mask"] = (blob * 255).astype(np.uint8)
         vis = frame[y0:y1, x0:x1].copy()

@@ -144,6 +144,41 @@ det_summary = heading_eval.summarise(df_det)
 rec.table(det_summary, "heading_detector_boxes")
 print(det_summary.to_string(index=False))
 
+# %% [markdown]
+# ## Figures 20 and 23: the plotted environment and the corrected pose
+# One perception cycle (`hsp_lib.perception.perceive`: detector, robust heading, equations 2-4) on a
+# render; then the same scene rendered with the robot moved by the computed corrections, which puts it
+# on its plot centre facing a grid direction (Figure 23).
+
+# %%
+from hsp_lib.gridplot import draw_grid
+from hsp_lib.perception import perceive
+
+g_robot, g_target = scene.Pose(128.0, 47.0, 121.0), (52.0, 118.0)
+g_frame, g_truth = scene.render(g_robot, g_target)
+p = perceive(g_frame, det)
+c = p.correction
+moved = scene.Pose(g_robot.x + c.dx_cm, g_robot.y + c.dy_cm, c.turn.direction_heading)
+m_frame, m_truth = scene.render(moved, g_target)
+fig, axes = plt.subplots(1, 2, figsize=(13, 4.8))
+axes[0].imshow(cv2.cvtColor(draw_grid(g_frame, p.grid, p.detections.target.center), cv2.COLOR_BGR2RGB))
+axes[0].set_title(f"Fig 20: step {p.grid.step_px:.1f} px, heading {p.heading.heading:.1f}, turn "
+                  f"{c.turn.turn} {abs(c.turn.turn_deg):.1f}, moves {[(m, round(v, 1)) for m, v in c.moves]}",
+                  fontsize=8)
+p2 = perceive(m_frame, det)
+axes[1].imshow(cv2.cvtColor(draw_grid(m_frame, p2.grid, p2.detections.target.center), cv2.COLOR_BGR2RGB))
+axes[1].set_title(f"Fig 23: after the corrections, {p2.grid.distance_px:.1f} px from the centre, heading "
+                  f"{p2.heading.heading:.1f}", fontsize=8)
+for ax in axes:
+    ax.axis("off")
+rec.figure(fig, "fig20_23_grid_plot")
+plt.close(fig)
+step_truth = 30 * g_truth.px_per_cm
+rec.metric("grid_step_error_pct", 100 * abs(p.grid.step_px - step_truth) / step_truth)
+rec.metric("corrected_distance_cm", p2.grid.distance_px / p2.grid.px_per_cm)
+rec.metric("corrected_turn_deg", abs(p2.correction.turn.turn_deg))
+assert p2.grid.distance_px / p2.grid.px_per_cm < 1.0 and abs(p2.correction.turn.turn_deg) < 3.0
+
 # %%
 for _, r in overall.iterrows():
     m = r["method"]
