@@ -148,7 +148,9 @@ print(det_summary.to_string(index=False))
 # ## Figures 20 and 23: the plotted environment and the corrected pose
 # One perception cycle (`hsp_lib.perception.perceive`: detector, robust heading, equations 2-4) on a
 # render; then the same scene rendered with the robot moved by the computed corrections, which puts it
-# on its plot centre facing a grid direction (Figure 23).
+# on its plot centre facing a grid direction (Figure 23). The grid's scale comes from the robot's box
+# (equation 2), so a box 1 % too small moves a plot three cells from the target by 1 % of 90 cm: the
+# remeasured distance shows that noise, the true distance is what the robot achieved.
 
 # %%
 from hsp_lib.gridplot import draw_grid
@@ -174,10 +176,15 @@ for ax in axes:
 rec.figure(fig, "fig20_23_grid_plot")
 plt.close(fig)
 step_truth = 30 * g_truth.px_per_cm
+off = np.array([moved.x - g_target[0], moved.y - g_target[1]])          # cm from the target, true
+true_dist = float(np.hypot(*(off - 30 * np.round(off / 30))))           # from the true plot centre
 rec.metric("grid_step_error_pct", 100 * abs(p.grid.step_px - step_truth) / step_truth)
-rec.metric("corrected_distance_cm", p2.grid.distance_px / p2.grid.px_per_cm)
-rec.metric("corrected_turn_deg", abs(p2.correction.turn.turn_deg))
-assert p2.grid.distance_px / p2.grid.px_per_cm < 1.0 and abs(p2.correction.turn.turn_deg) < 3.0
+rec.metric("corrected_distance_true_cm", true_dist)
+rec.metric("corrected_distance_remeasured_cm", p2.grid.distance_px / p2.grid.px_per_cm)
+rec.metric("corrected_turn_remeasured_deg", abs(p2.correction.turn.turn_deg))
+print(f"after the corrections: {true_dist:.2f} cm from the true plot centre, "
+      f"{p2.grid.distance_px / p2.grid.px_per_cm:.2f} cm as measured again")
+assert true_dist < 1.0 and abs(p2.correction.turn.turn_deg) < 3.0
 
 # %%
 for _, r in overall.iterrows():
