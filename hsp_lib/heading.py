@@ -145,7 +145,8 @@ def robust_heading(frame: np.ndarray, box, *, margin: float = 0.15, region: floa
     expected triangle area are ignored.
     """
     check_frame(frame, shape=None, content=False)
-    bx0, by0, bx1, by1 = (float(v) for v in box) if box is not None else (None,) * 4
+    _check_box(box, frame)
+    bx0, by0, bx1, by1 = (float(v) for v in box)
     side = 0.5 * ((bx1 - bx0) + (by1 - by0))
     m = margin * side
     x0, y0, x1, y1 = _check_box((bx0 - m, by0 - m, bx1 + m, by1 + m), frame)

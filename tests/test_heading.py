@@ -67,6 +67,8 @@ def test_bad_input_is_a_clear_error(fn):
         fn(f, (5, 5, 6, 6))
     with pytest.raises(ValueError, match="box"):
         fn(f, (np.nan, 0, 10, 10))
+    with pytest.raises(ValueError, match="box"):
+        fn(f, None)
 
 
 @pytest.mark.parametrize("heading,direction,turn,side,steps", [
