@@ -11,7 +11,8 @@ import numpy as np
 from .scene import IMAGE_H, IMAGE_W
 
 MIN_STD = 3.0             # a frame flatter than this (grey levels) carries no scene
-MAX_SATURATED = 0.9       # fraction of pixels clipped at 255 in every channel that marks a blown-out frame
+MAX_SATURATED = 0.97      # fraction of pixels clipped at 255 in every channel that marks a blown-out frame
+                          # (a rendered floor at gain 1.5 may clip to 90 %; the objects still show)
 
 
 def check_frame(frame, shape: tuple[int, int] | None = (IMAGE_H, IMAGE_W), content: bool = True) -> np.ndarray:
