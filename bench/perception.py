@@ -20,6 +20,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from hsp_lib import scene  # noqa: E402
 from hsp_lib.detector import DEFAULT_WEIGHTS, load_detector  # noqa: E402
+from hsp_lib.frames import check_frame  # noqa: E402
 from hsp_lib.gridplot import correction, plot_grid  # noqa: E402
 from hsp_lib.heading import paper_heading, robust_heading  # noqa: E402
 from hsp_lib.perception import perceive  # noqa: E402
@@ -48,7 +49,16 @@ def main(argv=None):
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
     det = load_detector(a.weights)
-    frames = [scene.random_frame(50_000 + i, "all", p_robot=1.0, p_target=1.0)[0] for i in range(a.frames)]
+    frames = []
+    for i in range(a.frames * 2):
+        f = scene.random_frame(50_000 + i, "all", p_robot=1.0, p_target=1.0)[0]
+        try:
+            check_frame(f)                  # a blown-out render would make perceive raise: skip it
+        except ValueError:
+            continue
+        frames.append(f)
+        if len(frames) == a.frames:
+            break
     perceive(frames[0], det)                                           # warm-up
     dets = [det.detect(f) for f in frames]
     ok = [(f, d) for f, d in zip(frames, dets) if d.robot is not None and d.target is not None]
