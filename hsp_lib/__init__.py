@@ -4,6 +4,19 @@ Modules, each named for what it holds:
 
 - ``gridworld``  the MiniGrid-Empty environments as the paper uses them, start states, regions, BFS optimum
 - ``fastgrid``   a batched numpy twin of the grid world (proven equal to minigrid by tests)
+- ``agent``      Table 5's Q-network (with an exact fast path), ``DQNConfig``, replay memory
+- ``curriculum`` Table 7 / Figure 6 start-region schedules and the start-state samplers
+- ``training``   the DQN / HSP-DQN training loop, resumable checkpoints, parallel runs
+- ``evaluation`` greedy evaluation from every start state, the paper's tables
+- ``zones``      goal anywhere: the zone mapping of Section 5.4 and its exhaustive check
+- ``scene``      the simulated top-view camera (800x600, 2.1 x 1.6 m) with seeded domain randomisation
+- ``frames``     checks that a camera frame is usable; bad input raises ValueError naming the problem
+- ``detector``   the CNN that finds robot and target: model, training, inference, checkpoints, real-photo folder
+- ``detector_eval`` recall, precision, AP@0.5, centre error, latency and Figure 19 drawing
+- ``heading``    the robot's heading: the paper's Figure 21 algorithm, a robust variant, Figure 22 turn logic
+- ``heading_eval`` sweeps of the heading methods over headings, randomisations and box jitter
+- ``gridplot``   equations 2-4: plot step and centres, nearest plot, corrections, Figures 20/23
+- ``perception`` one perception cycle: detect, heading, grid plot, corrections
 - ``record``     what a notebook writes to ``results/`` and the numbers it records
 - ``notebooks``  the headless notebook runner (``python -m hsp_lib.notebooks``)
 """

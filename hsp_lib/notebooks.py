@@ -268,11 +268,19 @@ def machine() -> dict[str, Any]:
 
 
 def update_manifest(results: Path, nb: str, record: dict) -> None:
+    """Merge one notebook's record into ``manifest.json`` (locked: two runners may share a folder)."""
+    import fcntl
+    import os
+
     path = results / "manifest.json"
-    data = json.loads(path.read_text()) if path.exists() else {}
-    data.setdefault("notebooks", {})[nb] = record
-    data["updated"] = record["end"]
-    path.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+    with open(results / ".manifest.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        data = json.loads(path.read_text()) if path.exists() else {}
+        data.setdefault("notebooks", {})[nb] = record
+        data["updated"] = record["end"]
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+        os.replace(tmp, path)
 
 
 # ----------------------------------------------------------------------------- execution

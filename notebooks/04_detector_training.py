@@ -46,7 +46,7 @@ retrain: bool = True             # train a detector in this run
 train_recipe: str = "shipped"    # "shipped": the two phases (hsp_lib.detector.PHASES) that made data/detector; "single": one phase as below
 n_train_images: int = 4000       # "single" recipe: synthetic training frames
 train_steps: int = 2400          # "single" recipe: optimiser steps (batch 16)
-train_time_limit_s: float = 480.0  # each training phase stops early past this many seconds
+train_time_limit_s: float = 0.0  # each training phase stops early past this many seconds (0: no limit, reproducible)
 evaluate: str = "trained"        # "trained" (this run's model) or "shipped" (data/detector weights)
 n_eval_images: int = 600         # held-out rendered frames (about 15 % without robot, 15 % without target)
 n_latency_frames: int = 20       # frames timed for the detector's latency
@@ -83,9 +83,9 @@ run_log = None
 if retrain:
     out = rec.path("detector/detector.pt")
     if train_recipe == "shipped":
-        trained, run_log = D.fit_shipped_detector(out, time_limit_s=train_time_limit_s)
+        trained, run_log = D.fit_shipped_detector(out, time_limit_s=train_time_limit_s or None)
     else:
-        trained, run_log = D.fit_detector(n_train_images, train_steps, seed=seed, time_limit_s=train_time_limit_s,
+        trained, run_log = D.fit_detector(n_train_images, train_steps, seed=seed, time_limit_s=train_time_limit_s or None,
                                           out=out)
     rec.path("detector/detector.json")
     rec.path("detector/detector.log.csv")

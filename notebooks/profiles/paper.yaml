@@ -11,3 +11,9 @@ notebooks:
   03_evaluation:
     expected_minutes: 1
     parameters: {}
+  04_detector_training:
+    expected_minutes: 20
+    parameters: {retrain: true, train_recipe: shipped, evaluate: trained, n_eval_images: 600, n_latency_frames: 20}
+  05_angle_algorithm:
+    expected_minutes: 5
+    parameters: {heading_step_deg: 1.0, n_detector_headings: 360}

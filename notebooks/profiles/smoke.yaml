@@ -19,3 +19,9 @@ notebooks:
     parameters:
       seeds: [0, 1]
       zone_goals: 4
+  04_detector_training:
+    expected_minutes: 1
+    parameters: {retrain: true, train_recipe: single, n_train_images: 64, train_steps: 30, evaluate: shipped, n_eval_images: 120, n_latency_frames: 10}
+  05_angle_algorithm:
+    expected_minutes: 1
+    parameters: {heading_step_deg: 10.0, n_detector_headings: 24}
