@@ -29,5 +29,8 @@ lab: install  ## open the notebooks in JupyterLab
 sync: install  ## regenerate notebooks/*.ipynb from the .py sources
 	$(PY) -m hsp_lib.notebooks sync
 
-bench: install  ## the benchmarks under bench/
+bench: install  ## the benchmarks under bench/ (train_throughput needs bench/requirements.txt)
 	$(PY) bench/eval_speed.py
+	$(PY) bench/perception.py
+	$(PY) -m pip install -q -r bench/requirements.txt
+	$(PY) bench/train_throughput.py

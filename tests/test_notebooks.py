@@ -52,6 +52,63 @@ def test_01_environment_analysis_numbers(smoke_results):
 
 
 @pytest.mark.notebook
+def test_02_training_numbers(smoke_results):
+    m = metrics(smoke_results, "02_training")
+    runs = m["runs"]
+    # smoke: 2 sizes x 3 algorithms x 2 seeds, each trained to its episode count
+    assert len(runs) == 12
+    for name, s in runs.items():
+        n = 40 if name.startswith("8x8") else 20
+        assert s["episodes"] == n
+        assert s["updates"] > 0 and s["env_steps"] >= n
+        assert s["env_steps"] <= 50 * n
+    for key, b in m["blocks"].items():
+        assert all(0 <= r <= 100 for r in b["success_rate_pct_per_block"]), key
+    # HSP-DQN starts next to the goal, so it succeeds more often than DQN early on (the paper's point)
+    assert m["blocks"]["16x16/hsp-dqn"]["success_rate_pct_per_block"][0] > m["blocks"]["16x16/dqn"]["success_rate_pct_per_block"][0]
+    for name in runs:
+        log = smoke_results / "runs" / name / "log.csv.gz"
+        assert log.exists() and (smoke_results / "runs" / name / "model.pt").exists()
+    assert (smoke_results / "tables" / "table2_blocks_16x16.md").read_text().count("|") > 20
+
+
+@pytest.mark.notebook
+def test_03_evaluation_numbers(smoke_results):
+    m = metrics(smoke_results, "03_evaluation")
+    for key, v in m.items():
+        if key.startswith("success_rate_pct/"):
+            assert 0 <= v <= 100
+    z = m["zones"]
+    assert z["conditions"] == z["goals"] * 780 and z["goals"] == 4
+    assert z["bfs_policy_arrived"] == z["conditions"]  # the mapping itself loses nothing
+    assert 0 <= z["arrived"] <= z["conditions"]
+    assert all(ms < 5000 for ms in m["eval_ms_per_checkpoint"].values())
+    text = (smoke_results / "paper_vs_kit.md").read_text()
+    assert "Table 9" in text and "97.95" in text and "56.67" in text
+
+
+@pytest.mark.notebook
+def test_04_detector_numbers(smoke_results):
+    m = metrics(smoke_results, "04_detector_training")
+    assert m["evaluated_weights"] == "shipped"
+    for cls in ("robot", "target"):
+        assert m[f"{cls}_recall"] >= 0.99 and m[f"{cls}_precision"] == 1.0
+        assert m[f"{cls}_false_on_absent"] == 0
+        assert m[f"{cls}_err_cm_p95"] <= 1.0
+    assert m["two_robots_reported_not_found"] is True
+    assert m["train_steps_run"] == 30
+
+
+@pytest.mark.notebook
+def test_05_heading_numbers(smoke_results):
+    m = metrics(smoke_results, "05_angle_algorithm")
+    assert m["robust_mean_deg"] <= 1.0 and m["robust_p99_deg"] <= 3.0 and m["robust_flip_rate"] == 0.0
+    assert m["paper_mean_deg"] >= m["robust_mean_deg"]  # reported honestly, whatever it scores
+    assert m["corrected_distance_true_cm"] < 1.0
+    assert m["n_frames_swept"] > 0
+
+
+@pytest.mark.notebook
 def test_manifest_records_every_notebook(smoke_results):
     man = json.loads((smoke_results / "manifest.json").read_text())
     assert set(man["notebooks"]) == set(runner.notebook_names())
