@@ -42,6 +42,7 @@ sizes: list[int] = [8, 16]  # grid sizes to train on
 algorithms: list[str] = ["dqn", "hsp-dqn", "hsp-gated"]  # which algorithms to train
 episodes_8: int = 3000  # training episodes on 8x8 (paper: 3000)
 episodes_16: int = 8000  # training episodes on 16x16 (paper: 8000)
+skip_runs: list[str] = []  # size/algorithm pairs left out, e.g. "16x16/hsp-gated"
 seeds: list[int] = [0]  # one run per seed; tables give mean and 95% bootstrap CI over seeds when more than one
 gamma: float = 0.95  # discount factor (open in the paper)
 target_update: int = 0  # updates between target-network syncs; 0 means no target network (open)
@@ -73,12 +74,18 @@ from hsp_lib.training import train_many
 rec = Recorder("02_training", results_dir)
 runs_root = Path(results_dir) / "runs"
 episodes = {8: episodes_8, 16: episodes_16}
+
+
+def algos_for(size):
+    return [a for a in algorithms if f"{size}x{size}/{a}" not in skip_runs]
+
+
 configs = {
     f"{size}x{size}/{algo}/seed{seed}": DQNConfig(
         size=size, algorithm=algo, n_episodes=episodes[size], seed=seed, gamma=gamma,
         target_update=target_update, loss_reduction=loss_reduction, bootstrap_timeout=bootstrap_timeout, learning_starts=learning_starts,
         gate_threshold=gate_threshold, gate_window=gate_window, checkpoint_every=checkpoint_every)
-    for size in sizes for algo in algorithms for seed in seeds
+    for size in sizes for algo in algos_for(size) for seed in seeds
 }
 if not resume:
     for name in configs:
@@ -136,8 +143,8 @@ print(f"trained {len(configs)} runs in {train_wall / 60:.1f} min wall")
 # %%
 colors = {"dqn": "tab:red", "hsp-dqn": "tab:blue", "hsp-gated": "tab:green"}
 for size in sizes:
-    fig, axes = plt.subplots(len(algorithms), 1, figsize=(11, 2.6 * len(algorithms)), sharex=True, squeeze=False)
-    for ax, algo in zip(axes[:, 0], algorithms):
+    fig, axes = plt.subplots(len(algos_for(size)), 1, figsize=(11, 2.6 * len(algos_for(size))), sharex=True, squeeze=False)
+    for ax, algo in zip(axes[:, 0], algos_for(size)):
         for seed in seeds:
             log = logs[f"{size}x{size}/{algo}/seed{seed}"]
             ax.scatter(log.episode, log.reward, s=1, alpha=0.25, color=colors[algo])
@@ -156,7 +163,7 @@ for size in sizes:
 block_metrics = {}
 for size in sizes:
     parts = []
-    for algo in algorithms:
+    for algo in algos_for(size):
         per_seed = [ev.block_table(logs[f"{size}x{size}/{algo}/seed{s}"], ev.paper_blocks(episodes[size])) for s in seeds]
         t = per_seed[0][["episodes", "epsilon"]].copy()
         for col in ("total_steps", "successful_episodes", "success_rate_pct"):
@@ -197,6 +204,6 @@ table8
 
 # %%
 for size in sizes:
-    for algo in algorithms:
+    for algo in algos_for(size):
         assert block_metrics[f"{size}x{size}/{algo}"]["total_steps"] > 0
 rec.save()

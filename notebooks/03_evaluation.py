@@ -19,6 +19,7 @@ results_dir: str = "results"  # where figures, tables and metrics go; the runs a
 sizes: list[int] = [8, 16]  # grid sizes to evaluate
 algorithms: list[str] = ["dqn", "hsp-dqn", "hsp-gated"]  # algorithms to evaluate (as trained by notebook 02)
 seeds: list[int] = [0]  # seeds of the runs to evaluate
+skip_runs: list[str] = []  # size/algorithm pairs notebook 02 left out, e.g. "16x16/hsp-gated"
 zone_goals: int = 196  # goal cells used in the goal-anywhere check (196: all of 16x16)
 
 # %%
@@ -38,13 +39,17 @@ rec = Recorder("03_evaluation", results_dir)
 runs_root = Path(results_dir) / "runs"
 paper = json.loads(Path("data/paper_results.json").read_text())
 
+
+def algos_for(size):
+    return [a for a in algorithms if f"{size}x{size}/{a}" not in skip_runs]
+
 # %% [markdown]
 # ## Greedy evaluation and Table 9
 
 # %%
 results, eval_ms = {}, {}
 for size in sizes:
-    for algo in algorithms:
+    for algo in algos_for(size):
         for seed in seeds:
             name = f"{size}x{size}/{algo}/seed{seed}"
             net, cfg = load_model(runs_root / name, size=size)
@@ -56,7 +61,7 @@ rec.metric("eval_ms_per_checkpoint", eval_ms)
 
 summary = []
 for size in sizes:
-    for algo in algorithms:
+    for algo in algos_for(size):
         per = [results[f"{size}x{size}/{algo}/seed{s}"] for s in seeds]
         rates = [100 * p.success.mean() for p in per]
         ratio = [ev.over_optimal(p) for p in per]
@@ -78,7 +83,7 @@ table9
 # %%
 size = 16 if 16 in sizes else sizes[0]
 seed = seeds[0]
-algos = [a for a in algorithms]
+algos = algos_for(size)
 fig, axes = plt.subplots(len(algos), 4, figsize=(11, 2.9 * len(algos)), squeeze=False)
 for r, algo in enumerate(algos):
     df = results[f"{size}x{size}/{algo}/seed{seed}"]
@@ -125,7 +130,7 @@ if "dqn" in algorithms and "hsp-dqn" in algorithms:
 
 # %%
 zone_result = None
-zone_name = next((f"16x16/{a}/seed{seeds[0]}" for a in ("hsp-dqn", "hsp-gated", "dqn") if a in algorithms and 16 in sizes), None)
+zone_name = next((f"16x16/{a}/seed{seeds[0]}" for a in ("hsp-dqn", "hsp-gated", "dqn") if a in algos_for(16) and 16 in sizes), None)
 if zone_name:
     net, _ = load_model(runs_root / zone_name, size=16)
     table = ev.greedy_actions(net, 16)

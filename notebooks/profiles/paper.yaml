@@ -6,11 +6,13 @@ notebooks:
     expected_minutes: 0.5
     parameters: {}
   02_training:
-    expected_minutes: 40
-    parameters: {}
+    expected_minutes: 45
+    parameters:
+      skip_runs: ["16x16/hsp-gated"]  # about 40 more minutes on 2 cores; run it with -p skip_runs "[]"
   03_evaluation:
     expected_minutes: 1
-    parameters: {}
+    parameters:
+      skip_runs: ["16x16/hsp-gated"]
   04_detector_training:
     expected_minutes: 20
     parameters: {retrain: true, train_recipe: shipped, evaluate: trained, n_eval_images: 600, n_latency_frames: 20}
