@@ -26,7 +26,8 @@ from hsp_lib.training import Trainer  # noqa: E402
 
 
 def kit_steps_per_s(steps: int) -> float:
-    cfg = DQNConfig(size=16, algorithm="dqn", n_episodes=10 ** 6, eps_decay=1.0, eps_min=1.0, seed=0)
+    cfg = DQNConfig(size=16, algorithm="dqn", n_episodes=10 ** 6, eps_decay=1.0, eps_min=1.0, seed=0,
+                    target_update=500, loss_reduction="mean")  # as SB3: a target network, mean loss
     tr = Trainer(cfg, tempfile.mkdtemp(prefix="bench_kit_"))
     while tr.env_steps < 200:  # warm-up: fill past learning_starts
         tr.run_episode()

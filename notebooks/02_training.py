@@ -25,10 +25,11 @@
 #   than one minibatch update costs; it fits the template's 64 separate `fit` calls per step (one per
 #   sampled transition). With RMSprop's epsilon of 0.01 the update is almost linear in the gradient, so
 #   summing the minibatch's squared errors (`loss_reduction = "sum"`) takes about the same total step in
-#   one batched update, at 1/64 of the cost. Measured here on 8x8 DQN (seed 0, greedy success from all
-#   140 starts after 500 episodes): 99.3% with `sum` and no target network, 48.6% with `sum` and a target
-#   network every 500 updates, 23.6% with `mean` and no target network, 10.0% with `mean` and a target
-#   network. The `mean` variants learn far more slowly than the paper's Table 1 shows.
+#   one batched update, at 1/64 of the cost. `bench/open_choices.py` measures the four combinations
+#   of `loss_reduction` and `target_update` on 8x8 DQN (greedy success from all 140 starts after 500
+#   episodes); when this profile was chosen it gave 99.3% for `sum` without a target network, 48.6% with a
+#   target network every 500 updates, and 23.6% and 10.0% for the `mean` variants, which learn far more
+#   slowly than the paper's Table 1 shows.
 # * One update per environment step once the memory holds a minibatch.
 #
 # Speed: the observation of the empty room is a constant grid except for the agent's cell, so the

@@ -208,6 +208,31 @@ if zone_result:
               f"Zone mapping with `{zone_result['model']}`: arrived in {zone_result['arrived']} of {zone_result['conditions']} conditions "
               f"({zone_result['goals']} goal cells x 780 robot states); the BFS-optimal policy through the same mapping: "
               f"{zone_result['bfs_policy_arrived']} of {zone_result['conditions']}. Paper: all 152,880 claimed."]
+if 16 in sizes and {"dqn", "hsp-dqn"} <= set(algos_for(16)):
+    # The verdict, computed from the numbers above (not typed): does the paper's main claim reproduce?
+    rate = {a: float(np.mean([100 * results[f"16x16/{a}/seed{s}"].success.mean() for s in seeds])) for a in ("dqn", "hsp-dqn")}
+    steps = {a: float(np.mean([json.loads((runs_root / f"16x16/{a}/seed{s}/summary.json").read_text())["env_steps"] for s in seeds]))
+             for a in ("dqn", "hsp-dqn")}
+    claim_success = rate["hsp-dqn"] > rate["dqn"]
+    claim_steps = steps["hsp-dqn"] < steps["dqn"]
+    lines += ["", "## Verdict", "",
+              f"- Paper: on 16x16 HSP-DQN succeeds from 97.95% of the starts and DQN from 56.67%. Kit (paper profile): "
+              f"HSP-DQN {rate['hsp-dqn']:.2f}%, DQN {rate['dqn']:.2f}%. "
+              + ("The ordering reproduces." if claim_success else
+                 "**This does not reproduce: with this kit's choices for what the paper leaves open, plain DQN does at "
+                 "least as well as HSP-DQN.**"),
+              f"- Paper: HSP-DQN needs 46% fewer training steps than DQN (180,214 vs 331,681). Kit: HSP-DQN "
+              f"{steps['hsp-dqn']:,.0f} vs DQN {steps['dqn']:,.0f} steps. "
+              + ("The ordering reproduces." if claim_steps else "**This does not reproduce.**"),
+              "- Which open choice recreates the paper's behaviour: the paper's DQN learns slowly on 16x16 (1.6% success "
+              "in episodes 1000-2000). In this kit plain DQN learns that slowly only with the minibatch loss averaged "
+              "(`loss_reduction = \"mean\"`): `bench/open_choices.py` shows the averaged loss far behind the summed one "
+              "on 8x8. A likely reason for the reversal: with the summed loss (the paper profile, chosen to match the per-sample Keras updates that Table "
+              "8's 90 ms per step implies) the empty room is easy enough that the curriculum brings no gain: each newly "
+              "opened ring costs exploration at epsilon 0.8, and the agent is never trained from the far corner until "
+              "the last level. A 16x16 run with the averaged loss, which would test whether that choice recreates "
+              "the paper's gap, was not run for these results (about 1.5 hours for the pair on 2 cores); run notebook 02 "
+              "with `-p loss_reduction mean`."]
 report = "\n".join(lines) + "\n"
 rec.path("paper_vs_kit.md").write_text(report)
 print(report)
