@@ -1,0 +1,69 @@
+"""Writes golden_vectors.json next to this file: the frames both the Python link and the firmware must
+produce and accept (or reject). Run ``python data/protocol/make_golden_vectors.py``; the test suite
+checks the committed file against this script, and every CRC in it against ``binascii.crc_hqx``."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from hsp_lib.protocol import Frame, MovePacket, Status, crc16
+
+packets = [
+    ("figure15", MovePacket(2070, 900, 250, 255, 1, ("forward", "turn_left"))),
+    ("turn_right_3deg_continuous", MovePacket(0, 30, 0, 200, 0, ("turn_right",))),
+    ("all_seven_codes", MovePacket(1, 2, 3, 4, 1, ("stop", "forward", "turn_left", "turn_right", "backward",
+                                                   "strafe_left", "strafe_right"))),
+    ("sixteen_moves", MovePacket(9999, 9999, 999, 0, 1, ("forward",) * 16)),
+]
+frames = [
+    ("move_figure15", Frame(1, 1, "M", packets[0][1].encode())),
+    ("move_strafe", Frame(0x2A, 0xBEEF, "M", MovePacket(345, 0, 100, 180, 1, ("strafe_right",)).encode())),
+    ("stop", Frame(1, 2, "S")),
+    ("query", Frame(1, 0xFFFF, "Q")),
+    ("ack_executed", Frame(1, 1, "A", "E")),
+    ("ack_duplicate", Frame(1, 1, "A", "D")),
+    ("nack_crc", Frame(1, 7, "N", "C")),
+    ("nack_busy", Frame(1, 8, "N", "B")),
+    ("status_idle", Frame(1, 3, "R", Status("I", True, 2, 2070, -345, -900, 3).encode())),
+    ("status_after_reset", Frame(0xFF, 0, "R", Status("I", False, 0, 0, 0, 0, 0).encode())),
+    ("status_watchdog", Frame(1, 9, "R", Status("W", True, 0x8000, -1, 2**31 - 1, -(2**31), 0xFFFF).encode())),
+]
+good = frames[0][1].encode()
+rejects = [
+    ("crc_flipped_digit", good.replace(b"2070", b"2071"), "crc"),
+    ("crc_lower_case_hex", good[:-5] + good[-5:-1].lower() + b"\n", "format"),
+    ("no_start", good[1:], "format"),
+    ("no_separator", good[:-6] + good[-5:], "format"),
+    ("non_printable", good[:5] + b"\x01" + good[6:], "format"),
+    ("too_long", b"$" + b"0" * 70 + b"\n", "length"),
+    ("move_code_7", Frame(1, 1, "M", "20700900250255117").encode(), "field"),
+    ("move_short_packet", Frame(1, 1, "M", "207009002502551").encode(), "format"),
+    ("pwm_256", Frame(1, 1, "M", "2070090025025611").encode(), "field"),
+    ("mode_2", Frame(1, 1, "M", "207009002502552" + "1").encode(), "field"),
+    ("stop_with_payload", Frame(1, 2, "S", "1").encode(), "format"),
+    ("bad_type", b"$0100014*" + f"{crc16(b'0100014'):04X}".encode() + b"\n", "format"),
+]
+stream = (b"\x00\xffgarbage" + good[:10] + frames[2][1].encode() + b"noise*\n" + frames[3][1].encode()
+          + b"$" + b"7" * 80 + frames[4][1].encode())
+exactly_once = [(5, 6, True), (5, 5, False), (5, 4, False), (0xFFFF, 0, True), (0, 0x7FFF, True),
+                (0, 0x8000, False), (0x8000, 0, False), (100, 99, False)]
+
+doc = {
+    "about": "Golden vectors of the hsp-kit robot protocol (hsp_lib/protocol.py, docs/protocol.md). "
+             "Frames are ASCII; bytes_hex gives exact bytes where a vector is not printable.",
+    "crc": {"algorithm": "CRC-16/CCITT-FALSE", "poly": "1021", "init": "FFFF", "check_input": "123456789",
+            "check": f"{crc16(b'123456789'):04X}"},
+    "packets": [{"name": n, "fields": {"linear": p.linear, "rotation": p.rotation, "standby_ms": p.standby_ms,
+                                       "pwm": p.pwm, "mode": p.mode, "moves": list(p.moves)},
+                 "digits": p.encode()} for n, p in packets],
+    "frames": [{"name": n, "robot_id": f.robot_id, "seq": f.seq, "type": f.type, "payload": f.payload,
+                "bytes_hex": f.encode().hex(), "text": f.encode().decode()} for n, f in frames],
+    "rejects": [{"name": n, "bytes_hex": b.hex(), "reason": r} for n, b, r in rejects],
+    "stream": {"bytes_hex": stream.hex(), "frames": [frames[2][0], frames[3][0], frames[4][0]],
+               "note": "a reader must yield exactly these frames (a truncated frame, noise and an over-long line dropped)"},
+    "exactly_once": [{"last": a, "seq": b, "execute": e} for a, b, e in exactly_once],
+}
+if __name__ == "__main__":
+    out = Path(__file__).with_name("golden_vectors.json")
+    out.write_text(json.dumps(doc, indent=1) + "\n")
+    print(f"wrote {out}")

@@ -1,0 +1,392 @@
+"""The simulated robot behind a real serial port: ``python -m hsp_lib.simrobot`` (the embedded default).
+
+It opens a pty, prints one JSON line ``{"port": "/dev/pts/N", "pose_file": ..., "pid": ...}`` and
+then behaves like the paper's robot behind its RF controller (Sections 4.1-4.2): it decodes the
+frames of :mod:`hsp_lib.protocol`, answers ACK/NACK/status, executes each sequence at most once and
+moves an omni-wheeled robot in continuous space by encoder counts, using *hidden* calibration
+constants (counts per cm and per degree; by default drawn from ``--seed`` within ±15 % of Table 3's
+2070 per 30 cm and 900 per 90 degrees, so calibration has something to find). Floor slip and noise
+are of the paper's size: turns land within about 3 degrees, lines within about 1 cm. Faults on
+demand: packet loss, corrupted frames (both directions), ACK loss. A watchdog stops the motors when
+no valid frame has arrived for ``--watchdog-s`` (wall time) while moving.
+
+Its true pose (cm and degrees, :mod:`hsp_lib.scene`'s convention) goes to ``pose_file`` (JSON,
+replaced atomically), which :class:`hsp_lib.camera.SimCamera` renders. On SIGTERM/SIGINT it stops
+the motors and writes ``report_file``: every executed sequence, fault counts, the final state and
+the hidden constants, which the tests and the reliability bench check against what the host did.
+
+Motion runs ``--time-scale`` times faster than the wall clock (1 = real time); standby times are
+in simulated time, timeouts and the watchdog in wall time. :class:`SimRobotProcess` starts one and
+ends it by its process id.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import select
+import signal
+import subprocess
+import sys
+import tempfile
+import termios
+import time
+import tty
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import protocol as P
+
+ARENA_W_CM, ARENA_H_CM = 210.0, 600 / (800 / 210.0)     # what the camera sees (hsp_lib.scene)
+PAPER_COUNTS_PER_CM = 2070 / 30.0                       # Table 3, the one-unit row
+PAPER_COUNTS_PER_DEG = 900 / 90.0                       # Table 3, the 90-degree row
+ROBOT_RADIUS_CM = 8.0
+
+
+@dataclass
+class SimParams:
+    """Everything the simulated robot is; the defaults are the paper's rig."""
+    robot_id: int = 1
+    seed: int = 0
+    counts_per_cm: float = 0.0        # hidden constant; 0 draws it from the seed (Table 3 x U(0.85, 1.15))
+    counts_per_deg: float = 0.0       # hidden constant; 0 draws it likewise
+    speed_cm_s: float = 25.0          # linear speed at PWM 255 (N20 105 rpm, 50 mm wheels: about 27 cm/s)
+    turn_deg_s: float = 120.0         # turning speed at PWM 255
+    slip_sd: float = 0.012            # relative sd of the distance/angle actually covered (floor slip)
+    linear_noise_cm: float = 0.35     # absolute sd added to each linear move
+    turn_noise_deg: float = 1.0       # absolute sd added to each turn
+    drift_deg_per_m: float = 1.0      # sd of the heading change a linear move of 1 m picks up
+    lateral_cm_per_m: float = 0.8     # sd of the sideways error a linear move of 1 m picks up
+    p_loss: float = 0.0               # probability an incoming frame is lost
+    p_corrupt: float = 0.0            # probability a frame (either way) has a byte flipped
+    p_ack_loss: float = 0.0           # probability a reply is lost
+    time_scale: float = 1.0           # simulated seconds per wall second
+    watchdog_s: float = 1.0           # wall seconds without a valid frame before the motors stop
+    x: float = 105.0                  # initial pose, cm / degrees
+    y: float = 78.75
+    heading: float = 0.0
+
+    def hidden(self) -> tuple[float, float]:
+        rng = np.random.default_rng([self.seed, 7])
+        cpc = self.counts_per_cm or PAPER_COUNTS_PER_CM * rng.uniform(0.85, 1.15)
+        cpd = self.counts_per_deg or PAPER_COUNTS_PER_DEG * rng.uniform(0.85, 1.15)
+        return float(cpc), float(cpd)
+
+
+@dataclass
+class _Motion:
+    start: tuple
+    end: tuple
+    t0: float
+    duration: float
+    pause: float                      # standby after the move (discrete mode)
+
+
+@dataclass
+class SimRobot:
+    """The robot's state machine, independent of any port (the process wraps it around a pty)."""
+    params: SimParams
+    pose: list = field(default_factory=list)
+
+    def __post_init__(self):
+        p = self.params
+        self.rng = np.random.default_rng([p.seed, 11])
+        self.fault_rng = np.random.default_rng([p.seed, 13])
+        self.cpc, self.cpd = p.hidden()
+        self.pose = [p.x, p.y, p.heading % 360.0]
+        self.queue: list[tuple[str, P.MovePacket]] = []
+        self.motion: _Motion | None = None
+        self.last_seq, self.seq_known = 0, False
+        self.odo = [0, 0, 0]
+        self.state = "I"
+        self.rejected = 0
+        self.last_valid_wall = time.monotonic()
+        self.executed: list[dict] = []
+        self.counts = dict(frames_in=0, lost=0, corrupted_in=0, corrupted_out=0, acks_lost=0, nacks=0,
+                           duplicates=0, busy=0, queries=0, watchdog_stops=0, stops=0, foreign=0)
+        self.last_command = None          # "M" or "S", the last executed
+
+    # ----------------------------------------------------------------------------- radio
+    def receive(self, line: bytes, now: float) -> list[bytes]:
+        """One incoming frame line -> the reply lines to send (faults applied)."""
+        self.counts["frames_in"] += 1
+        if self.fault_rng.random() < self.params.p_loss:
+            self.counts["lost"] += 1
+            return []
+        if self.fault_rng.random() < self.params.p_corrupt and len(line) > 2:
+            line = self._corrupt(line)
+            self.counts["corrupted_in"] += 1
+        reply = self._handle(line, now)
+        if reply is None:
+            return []
+        if self.fault_rng.random() < self.params.p_ack_loss:
+            self.counts["acks_lost"] += 1
+            return []
+        if self.fault_rng.random() < self.params.p_corrupt:
+            reply = self._corrupt(reply)
+            self.counts["corrupted_out"] += 1
+        return [reply]
+
+    def _corrupt(self, line: bytes) -> bytes:
+        b = bytearray(line)
+        i = int(self.fault_rng.integers(1, len(b) - 1))    # keep the '$' and the newline: a garbled frame
+        b[i] = (b[i] ^ (1 << int(self.fault_rng.integers(0, 7)))) or 0x30
+        return bytes(b)
+
+    def _handle(self, line: bytes, now: float) -> bytes | None:
+        pid = self.params.robot_id
+        try:
+            f = P.decode(line)
+        except P.ProtocolError as e:
+            self.rejected += 1
+            hdr = P.parse_header(line)
+            if hdr is None or hdr[0] != pid or hdr[2] not in P.HOST_TYPES:
+                return None
+            self.counts["nacks"] += 1
+            return P.Frame(pid, hdr[1], "N", P.NACK_CRC if e.reason == "crc" else P.NACK_FORMAT).encode()
+        if f.robot_id != pid:
+            self.counts["foreign"] += 1
+            return None
+        if f.type not in P.HOST_TYPES:
+            self.rejected += 1
+            return None
+        self.last_valid_wall = time.monotonic()
+        if f.type == "Q":
+            self.counts["queries"] += 1
+            return P.Frame(pid, f.seq, "R", self.status().encode()).encode()
+        if self.seq_known and not P.is_newer(f.seq, self.last_seq):
+            self.counts["duplicates"] += 1
+            return P.Frame(pid, f.seq, "A", P.ACK_DUPLICATE).encode()
+        if f.type == "M" and self.state == "M":
+            self.counts["busy"] += 1
+            return P.Frame(pid, f.seq, "N", P.NACK_BUSY).encode()
+        self.last_seq, self.seq_known = f.seq, True
+        self.executed.append({"seq": f.seq, "type": f.type, "payload": f.payload, "t": now})
+        self.last_command = f.type
+        if f.type == "S":
+            self.counts["stops"] += 1
+            self._halt(now)
+            self.state = "I"
+        else:
+            pk = f.move()
+            self.queue = [(m, pk) for m in pk.moves]
+            self.state = "M"
+            self._advance(now)
+        return P.Frame(pid, f.seq, "A", P.ACK_EXECUTED).encode()
+
+    def status(self) -> P.Status:
+        return P.Status(self.state, self.seq_known, self.last_seq, *self.odo, self.rejected)
+
+    # ----------------------------------------------------------------------------- motion
+    def _plan(self, move: str, pk: P.MovePacket, now: float) -> _Motion:
+        p, r = self.params, self.rng
+        x, y, h = self.pose
+        speed = max(pk.pwm, 30) / 255.0
+        pause = pk.standby_ms / 1000.0 if pk.mode == P.MODE_DISCRETE else 0.0
+        if move == "stop":
+            return _Motion((x, y, h), (x, y, h), now, 0.0, pause)
+        if move in P.TURN_MOVES:
+            sign = 1.0 if move == "turn_right" else -1.0
+            ang = pk.rotation / self.cpd
+            ang = ang * (1 + r.normal(0, p.slip_sd)) + r.normal(0, p.turn_noise_deg) * (ang > 0)
+            self.odo[2] += int(sign * pk.rotation)
+            return _Motion((x, y, h), (x, y, h + sign * ang), now, abs(ang) / (p.turn_deg_s * speed), pause)
+        dist = pk.linear / self.cpc
+        real = dist * (1 + r.normal(0, p.slip_sd)) + r.normal(0, p.linear_noise_cm) * (dist > 0)
+        rel = {"forward": 0.0, "backward": 180.0, "strafe_right": 90.0, "strafe_left": -90.0}[move]
+        a = math.radians(h + rel)
+        side = r.normal(0, p.lateral_cm_per_m) * dist / 100.0
+        ex = x + real * math.cos(a) - side * math.sin(a)
+        ey = y + real * math.sin(a) + side * math.cos(a)
+        ex = min(max(ex, ROBOT_RADIUS_CM), ARENA_W_CM - ROBOT_RADIUS_CM)       # the arena's walls
+        ey = min(max(ey, ROBOT_RADIUS_CM), ARENA_H_CM - ROBOT_RADIUS_CM)
+        dh = r.normal(0, p.drift_deg_per_m) * dist / 100.0
+        if move in ("forward", "backward"):
+            self.odo[0] += pk.linear if move == "forward" else -pk.linear
+        else:
+            self.odo[1] += pk.linear if move == "strafe_right" else -pk.linear
+        return _Motion((x, y, h), (ex, ey, h + dh), now, abs(dist) / (p.speed_cm_s * speed), pause)
+
+    def _advance(self, now: float):
+        """Bring the motion up to simulated time ``now``."""
+        while True:
+            if self.motion is None:
+                if not self.queue:
+                    if self.state == "M":
+                        self.state = "I"
+                    return
+                move, pk = self.queue.pop(0)
+                self.motion = self._plan(move, pk, now)
+            m = self.motion
+            u = 1.0 if m.duration <= 0 else min(1.0, (now - m.t0) / m.duration)
+            self.pose = [m.start[i] + u * (m.end[i] - m.start[i]) for i in range(3)]
+            self.pose[2] %= 360.0
+            if now < m.t0 + m.duration + m.pause:
+                return
+            self.motion = None
+
+    def _halt(self, now: float):
+        if self.motion is not None:
+            self._advance(now)
+        self.motion, self.queue = None, []
+
+    def tick(self, now: float):
+        if self.state == "M":
+            self._advance(now)
+            if self.state == "M" and time.monotonic() - self.last_valid_wall > self.params.watchdog_s:
+                self._halt(now)
+                self.state = "W"
+                self.counts["watchdog_stops"] += 1
+
+    def report(self) -> dict:
+        return {"executed": self.executed, "counts": self.counts, "state": self.state,
+                "moving": self.state == "M", "last_command": self.last_command,
+                "pose": {"x": self.pose[0], "y": self.pose[1], "heading": self.pose[2]},
+                "odometry": self.odo, "hidden": {"counts_per_cm": self.cpc, "counts_per_deg": self.cpd},
+                "params": asdict(self.params)}
+
+
+def _write_json(path: Path, obj: dict):
+    tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(obj))
+    os.replace(tmp, path)
+
+
+def serve(params: SimParams, pose_file: Path, report_file: Path, out=sys.stdout):
+    """Run the simulated robot on a fresh pty until SIGTERM/SIGINT."""
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    attrs = termios.tcgetattr(slave)
+    attrs[3] &= ~termios.ECHO
+    termios.tcsetattr(slave, termios.TCSANOW, attrs)
+    os.set_blocking(master, False)
+    robot = SimRobot(params)
+    reader = P.FrameReader()
+    stop = {"flag": False}
+
+    def on_signal(*_):
+        stop["flag"] = True
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    wall0 = time.monotonic()
+
+    def sim_now():
+        return (time.monotonic() - wall0) * params.time_scale
+
+    def publish():
+        _write_json(pose_file, {"x": robot.pose[0], "y": robot.pose[1], "heading": robot.pose[2],
+                                "moving": robot.state == "M", "t": time.time()})
+    publish()
+    print(json.dumps({"port": os.ttyname(slave), "pose_file": str(pose_file), "report_file": str(report_file),
+                      "pid": os.getpid()}), file=out, flush=True)
+    last_pose = None
+    try:
+        while not stop["flag"]:
+            try:
+                r, _, _ = select.select([master], [], [], 0.005)
+            except InterruptedError:
+                continue
+            if r:
+                try:
+                    data = os.read(master, 4096)
+                except (BlockingIOError, InterruptedError):
+                    data = b""
+                except OSError:           # no client has the slave open: nothing to read
+                    data = b""
+                    time.sleep(0.005)
+                for line in reader.feed(data):
+                    for rep in robot.receive(line, sim_now()):
+                        try:
+                            os.write(master, rep)
+                        except OSError:
+                            pass
+            robot.tick(sim_now())
+            if (robot.pose, robot.state) != last_pose:
+                publish()
+                last_pose = (list(robot.pose), robot.state)
+    finally:
+        robot._halt(sim_now())
+        if robot.state == "M":
+            robot.state = "I"
+        publish()
+        _write_json(report_file, robot.report())
+        os.close(master)
+        os.close(slave)
+
+
+class SimRobotProcess:
+    """Start ``python -m hsp_lib.simrobot`` with ``params``; ``port`` is its pty. ``stop()`` ends it by
+    pid (SIGTERM, then SIGKILL) and returns its report. Also a context manager."""
+
+    def __init__(self, params: SimParams | None = None, workdir: str | Path | None = None, start_timeout_s: float = 20):
+        self.params = params or SimParams()
+        self.dir = Path(workdir or tempfile.mkdtemp(prefix="hsp-sim-"))
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.pose_file = self.dir / "pose.json"
+        self.report_file = self.dir / "report.json"
+        args = [sys.executable, "-m", "hsp_lib.simrobot", "--pose-file", str(self.pose_file),
+                "--report-file", str(self.report_file)]
+        for k, v in asdict(self.params).items():
+            args += [f"--{k.replace('_', '-')}", str(v)]
+        env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+        self.proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        self.pid = self.proc.pid
+        r, _, _ = select.select([self.proc.stdout], [], [], start_timeout_s)
+        line = self.proc.stdout.readline() if r else ""
+        if not line:
+            self.proc.kill()
+            err = self.proc.stderr.read()[-2000:]
+            raise RuntimeError(f"simulated robot did not start within {start_timeout_s:.0f} s: {err}")
+        info = json.loads(line)
+        self.port = info["port"]
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def pose(self) -> dict:
+        return json.loads(self.pose_file.read_text())
+
+    def kill(self):
+        """End it abruptly (the port vanishes): the mid-run failure the tests inject."""
+        os.kill(self.pid, signal.SIGKILL)
+        self.proc.wait(5)
+
+    def stop(self, timeout_s: float = 10) -> dict | None:
+        if self.alive():
+            os.kill(self.pid, signal.SIGTERM)
+            try:
+                self.proc.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                os.kill(self.pid, signal.SIGKILL)
+                self.proc.wait(5)
+        for s in (self.proc.stdout, self.proc.stderr):
+            s.close()
+        return json.loads(self.report_file.read_text()) if self.report_file.exists() else None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.stop()
+        return False
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m hsp_lib.simrobot", description=__doc__.split("\n")[0])
+    ap.add_argument("--pose-file", default=None)
+    ap.add_argument("--report-file", default=None)
+    for k, v in asdict(SimParams()).items():
+        ap.add_argument(f"--{k.replace('_', '-')}", type=type(v), default=v)
+    a = ap.parse_args(argv)
+    d = vars(a)
+    tmp = Path(tempfile.mkdtemp(prefix="hsp-sim-"))
+    pose_file = Path(d.pop("pose_file") or tmp / "pose.json")
+    report_file = Path(d.pop("report_file") or tmp / "report.json")
+    serve(SimParams(**d), pose_file, report_file)
+
+
+if __name__ == "__main__":
+    main()
