@@ -1,0 +1,146 @@
+"""Robot calibration from the camera (Figure 13, Table 3): counts per cm and per degree by least squares.
+
+The paper's calibration program finds "the number of signals from the encoder for 1 unit step of
+the robot (30 cm) and for 90 degree rotation". This module does the same from the top-view camera:
+it commands test moves of known encoder counts, measures each displacement and rotation from the
+frames before and after (detector centre, robust heading), and fits ``counts = k * measured``
+through the origin by least squares, separately for linear moves (``k`` = counts per cm) and turns
+(``k`` = counts per degree). Distances in cm use the robot's own size as the ruler, as the paper's
+equation (2) does: the median detector box side over every calibration frame is 16 cm.
+
+Table 3 contradicts itself: 22 counts per cm but 2070 per 30 cm (69 per cm), 10 per 3 degrees
+(3.3 per degree) but 900 per 90 degrees (10 per degree). :meth:`Calibration.table3` offers both
+readings; the kit takes ``unit`` (the 30 cm and 90 degree rows) as the paper profile, because
+Figure 15's sample packet uses exactly those counts for one unit and one quarter turn.
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .scene import ROBOT_DIAMETER_CM
+
+@dataclass
+class Calibration:
+    """Encoder counts per cm of linear motion and per degree of turning."""
+    counts_per_cm: float
+    counts_per_deg: float
+    source: str = ""
+
+    def __post_init__(self):
+        for k in ("counts_per_cm", "counts_per_deg"):
+            v = getattr(self, k)
+            if not isinstance(v, (int, float)) or not math.isfinite(v) or not 0.5 <= v <= 1000:
+                raise ValueError(f"calibration {k} must be a number in 0.5..1000 counts, got {v!r}")
+
+    @classmethod
+    def table3(cls, reading: str = "unit") -> "Calibration":
+        """Table 3 as printed. ``unit``: the 30 cm and 90 degree rows (2070/30 = 69 per cm, 900/90 = 10 per
+        degree, the values Figure 15's sample packet uses); ``small``: the 1 cm and 3 degree rows (22 per
+        cm, 10/3 per degree). The two readings disagree by 3.1x and 3x."""
+        if reading == "unit":
+            return cls(2070 / 30, 900 / 90, "Table 3, 30 cm and 90 degree rows")
+        if reading == "small":
+            return cls(22.0, 10 / 3, "Table 3, 1 cm and 3 degree rows")
+        raise ValueError(f"table3 reading must be 'unit' or 'small', got {reading!r}")
+
+    def save(self, path) -> Path:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(asdict(self), indent=1) + "\n")
+        return path
+
+    @classmethod
+    def load(cls, path) -> "Calibration":
+        path = Path(path)
+        try:
+            d = json.loads(path.read_text())
+        except FileNotFoundError:
+            raise FileNotFoundError(f"{path}: no calibration file; run notebook 06_robot_calibration first "
+                                    "(or pass a calibration explicitly)") from None
+        except json.JSONDecodeError as e:
+            raise ValueError(f"{path}: not valid JSON ({e.msg})") from None
+        try:
+            return cls(float(d["counts_per_cm"]), float(d["counts_per_deg"]), str(d.get("source", path)))
+        except (KeyError, TypeError) as e:
+            raise ValueError(f"{path}: calibration needs counts_per_cm and counts_per_deg ({e})") from None
+
+
+
+# ----------------------------------------------------------------------------- test moves and the fit
+def test_moves(linear_counts=(1000, 1500, 2000, 2500), turn_counts=(300, 600, 900), repeats: int = 2,
+               strafe: bool = True) -> list[tuple[str, int]]:
+    """The calibration sequence, ``repeats`` times: each linear count forward then backward (and, with
+    ``strafe``, the two smallest strafed right then left), each turn count right then left, so the
+    robot ends about where it started."""
+    if repeats < 1 or not linear_counts or not turn_counts:
+        raise ValueError("calibration needs at least one linear count, one turn count and repeats >= 1")
+    seq = []
+    for _ in range(repeats):
+        for c in linear_counts:
+            seq += [("forward", c), ("backward", c)]
+        for c in (linear_counts[:2] if strafe else ()):
+            seq += [("strafe_right", c), ("strafe_left", c)]
+        for c in turn_counts:
+            seq += [("turn_right", c), ("turn_left", c)]
+    return seq
+
+
+def fit_through_origin(counts, measured) -> tuple[float, float]:
+    """Least squares ``counts = k * measured``; returns (k, relative standard error of k)."""
+    c, m = np.asarray(counts, float), np.asarray(measured, float)
+    if len(c) < 2 or not np.all(np.isfinite(m)) or float(m @ m) <= 0:
+        raise ValueError(f"need at least two finite, non-zero measurements to fit, got {list(m)}")
+    k = float(c @ m / (m @ m))
+    resid = c - k * m
+    se = math.sqrt(float(resid @ resid) / (len(c) - 1) / float(m @ m)) if len(c) > 1 else float("nan")
+    return k, se / k
+
+
+def measure(before, after, px_per_cm: float) -> tuple[float, float]:
+    """(distance cm, signed rotation degrees, clockwise +) between two observations."""
+    d = math.hypot(after.center[0] - before.center[0], after.center[1] - before.center[1]) / px_per_cm
+    rot = (after.heading - before.heading + 180.0) % 360.0 - 180.0
+    return d, rot
+
+
+def calibrate(run, moves=None) -> tuple[Calibration, pd.DataFrame, dict]:
+    """Command ``moves`` (default :func:`test_moves`) through a :class:`hsp_lib.live.LiveRun` (its link,
+    camera and settle logic), measure each from the camera and fit. Returns the calibration, a
+    table of the moves and the fit's details."""
+    moves = moves or test_moves()
+    run.link.sync()
+    obs = [run.observe()]
+    rows = []
+    for mv, counts in moves:
+        before = run.last
+        if mv.startswith("turn"):
+            run._send([mv], rotation=counts, why="calibration")
+        else:
+            run._send([mv], linear=counts, why="calibration")
+        after = run.settle()
+        obs.append(after)
+        rows.append({"move": mv, "counts": counts, "before": before, "after": after})
+    sides = [max(o.box[2] - o.box[0], o.box[3] - o.box[1]) for o in obs]
+    px_per_cm = float(np.median(sides)) / ROBOT_DIAMETER_CM
+    table = []
+    for r in rows:
+        d, rot = measure(r["before"], r["after"], px_per_cm)
+        table.append({"move": r["move"], "counts": r["counts"], "distance_cm": d, "rotation_deg": rot,
+                      "measured": abs(rot) if r["move"].startswith("turn") else d})
+    df = pd.DataFrame(table)
+    lin, rot = df[~df.move.str.startswith("turn")], df[df.move.str.startswith("turn")]
+    k_lin, se_lin = fit_through_origin(lin.counts, lin.measured)
+    k_rot, se_rot = fit_through_origin(rot.counts, rot.measured)
+    df["fitted_counts"] = np.where(df.move.str.startswith("turn"), df.measured * k_rot, df.measured * k_lin)
+    df["residual_counts"] = df.counts - df.fitted_counts
+    cal = Calibration(k_lin, k_rot, f"fitted from {len(df)} camera-measured test moves")
+    details = {"px_per_cm": px_per_cm, "counts_per_cm": k_lin, "counts_per_cm_rel_se": se_lin,
+               "counts_per_deg": k_rot, "counts_per_deg_rel_se": se_rot, "counts_per_unit_30cm": 30 * k_lin,
+               "counts_per_90deg": 90 * k_rot, "n_linear": len(lin), "n_turns": len(rot)}
+    return cal, df, details

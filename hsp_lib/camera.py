@@ -1,0 +1,100 @@
+"""Camera sources behind one interface: ``read()`` returns an 800x600 BGR frame or raises CameraError.
+
+- :class:`OpenCVCamera`: ``cv2.VideoCapture`` on a device index (``"0"``), a video or image file,
+  or an RTSP/HTTP URL (the paper's IP camera). Frames of another size are resized to the rig's
+  800x600 (the detector and grid code expect it).
+- :class:`SimCamera`: renders the simulated robot's true pose (the pose file the simulator
+  publishes) and the target with :func:`hsp_lib.scene.render`; it can drop frames or return black
+  ones at set rates, the faults the live run must survive.
+
+``open_camera("sim", ...)`` or ``open_camera("rtsp://...")`` picks one.
+"""
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from . import scene
+
+
+class CameraError(RuntimeError):
+    """No usable frame from the camera (gone, dropped, unreadable); the message names the source."""
+
+
+class OpenCVCamera:
+    def __init__(self, source: str | int, size=(scene.IMAGE_W, scene.IMAGE_H)):
+        self.source = source
+        src = int(source) if isinstance(source, str) and source.isdigit() else source
+        self.cap = cv2.VideoCapture(src)
+        if not self.cap.isOpened():
+            raise CameraError(f"camera {source!r}: cannot open (no such device, file or stream)")
+        self.size = size
+
+    def read(self) -> np.ndarray:
+        ok, frame = self.cap.read()
+        if not ok or frame is None:
+            raise CameraError(f"camera {self.source!r}: no frame (stream ended or camera unplugged)")
+        if frame.ndim == 3 and frame.shape[1::-1] != tuple(self.size):
+            frame = cv2.resize(frame, self.size, interpolation=cv2.INTER_AREA)
+        return frame
+
+    def close(self):
+        self.cap.release()
+
+
+class SimCamera:
+    """Renders what the top-view camera would see of the simulated robot.
+
+    ``pose_file``: the simulator's published pose; ``target_cm``: (x, y) of the target marker (None: no target in view);
+    ``conditions``: a :class:`hsp_lib.scene.Conditions` draw (fixed for the session, like a real
+    room); ``p_drop`` / ``p_black``: probabilities that a read raises CameraError / returns a
+    black frame.
+    """
+
+    def __init__(self, pose_file, target_cm, conditions: scene.Conditions | None = None,
+                 p_drop: float = 0.0, p_black: float = 0.0, seed: int = 0):
+        self.pose_file = Path(pose_file)
+        self.target = None if target_cm is None else tuple(float(v) for v in target_cm)
+        self.cond = conditions or scene.Conditions()
+        self.p_drop, self.p_black = p_drop, p_black
+        self.rng = np.random.default_rng([seed, 17])
+        self.counts = {"frames": 0, "dropped": 0, "black": 0}
+        self.last_truth: scene.Truth | None = None
+
+    def true_pose(self) -> scene.Pose:
+        for _ in range(20):
+            try:
+                d = json.loads(self.pose_file.read_text())
+                return scene.Pose(d["x"], d["y"], d["heading"])
+            except FileNotFoundError:
+                raise CameraError(f"simulated camera: pose file {self.pose_file} is gone (simulator ended?)") from None
+            except (json.JSONDecodeError, KeyError):
+                time.sleep(0.002)            # caught mid-replace; read again
+        raise CameraError(f"simulated camera: pose file {self.pose_file} is unreadable")
+
+    def read(self) -> np.ndarray:
+        self.counts["frames"] += 1
+        pose = self.true_pose()
+        u = self.rng.random()
+        if u < self.p_drop:
+            self.counts["dropped"] += 1
+            raise CameraError("simulated camera: frame dropped")
+        if u < self.p_drop + self.p_black:
+            self.counts["black"] += 1
+            return np.zeros((scene.IMAGE_H, scene.IMAGE_W, 3), np.uint8)
+        frame, self.last_truth = scene.render(pose, self.target, self.cond)
+        return frame
+
+    def close(self):
+        pass
+
+
+def open_camera(spec: str, **sim_kw):
+    """``"sim"`` -> SimCamera(**sim_kw); anything else -> OpenCVCamera(spec)."""
+    if spec == "sim":
+        return SimCamera(**sim_kw)
+    return OpenCVCamera(spec)
