@@ -144,3 +144,36 @@ def calibrate(run, moves=None) -> tuple[Calibration, pd.DataFrame, dict]:
                "counts_per_deg": k_rot, "counts_per_deg_rel_se": se_rot, "counts_per_unit_30cm": 30 * k_lin,
                "counts_per_90deg": 90 * k_rot, "n_linear": len(lin), "n_turns": len(rot)}
     return cal, df, details
+
+
+def run_calibration(port: str | None = None, camera: str | None = None, *, sim=None, moves=None, detector=None,
+                    config=None, robot_id: int = 1, link_kw: dict | None = None, sim_camera: dict | None = None,
+                    out_dir=None) -> tuple[Calibration, pd.DataFrame, dict, dict | None]:
+    """Calibrate a robot: the simulated one (``port`` None; started and ended here) or a real one on
+    ``port`` seen by ``camera``. Returns (calibration, moves table, fit details, simulator report)."""
+    from .camera import SimCamera, open_camera
+    from .detector import load_detector
+    from .link import RobotLink
+    from .live import LiveConfig, LiveRun
+    from .simrobot import SimParams, SimRobotProcess
+
+    detector = detector or load_detector()
+    proc = None
+    if port is None:
+        proc = SimRobotProcess(sim or SimParams(robot_id=robot_id))
+        port = proc.port
+    try:
+        if camera is None and proc is None:
+            raise ValueError("a real robot (port) needs a real camera: the simulated camera only sees the simulator")
+        cam = SimCamera(proc.pose_file, None, **(sim_camera or {})) if camera is None else open_camera(camera)
+        link = RobotLink(port, robot_id, **(link_kw or {}))
+        run = LiveRun(link, cam, detector, None, Calibration.table3("unit"), config or LiveConfig(), out_dir)
+        try:
+            cal, df, details = calibrate(run, moves)
+            run.outcome = "calibrated"
+        finally:
+            link.close()
+            run.save()
+    finally:
+        report = proc.stop() if proc is not None else None
+    return cal, df, details, report

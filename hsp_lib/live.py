@@ -244,13 +244,14 @@ class LiveRun:
         t = time.perf_counter()
         s = int(gw.state_index(self.cfg.size, np.array([vstate]))[0])
         plan, reached = [], False
-        while len(plan) < gw.MAX_STEPS:
-            a = int(self.actions[s])
-            plan.append(a)
-            if self.goal[s, a]:
-                reached = True
-                break
-            s = int(self.nxt[s, a])
+        with torch.no_grad():              # the network itself decides every step (as the paper times it)
+            while len(plan) < gw.MAX_STEPS:
+                a = int(self.net.q_states(torch.from_numpy(self.states[s:s + 1])).argmax(1)[0])
+                plan.append(a)
+                if self.goal[s, a]:
+                    reached = True
+                    break
+                s = int(self.nxt[s, a])
         self._time("path planning", t)
         return plan, reached
 
@@ -291,7 +292,7 @@ class LiveRun:
             if cell == self.grid.target_cell:
                 self.outcome = "reached"
             else:
-                self.mapping = self.virtual(cell, d)
+                self.mapping = {**self.virtual(cell, d), "real_cell": list(cell), "real_direction": d}
                 self.plan, reached = self.rollout(self.mapping["state"])
                 self._ev("plan", zone=self.mapping["zone"], k=self.mapping["k"], state=list(self.mapping["state"]),
                          plan=self.plan, reached_in_virtual=reached)
@@ -371,3 +372,89 @@ def check_log(events: list[dict]) -> dict:
     exits = [e for e in events if e["ev"] == "exit"]
     return {"blind_moves": blind, "exit_logged": bool(exits),
             "stop_acknowledged": bool(exits and exits[-1]["stop_acknowledged"])}
+
+
+# ----------------------------------------------------------------------------- one call: hardware or simulator
+DEFAULT_MODEL = Path(__file__).resolve().parent.parent / "results" / "runs" / "16x16" / "hsp-dqn" / "seed0"
+
+
+def run_live(port: str | None = None, camera: str | None = None, *, model_dir=DEFAULT_MODEL, calibration=None,
+             detector=None, out_dir=None, sim=None, target_cm=(150.0, 100.0), sim_camera: dict | None = None,
+             config: LiveConfig | None = None, robot_id: int = 1, link_kw: dict | None = None,
+             on_start=None) -> tuple[dict, LiveRun, dict | None]:
+    """Run the live loop once. ``port`` None starts the simulated robot (``sim``: SimParams) and, with
+    ``camera`` None, the simulated camera (target at ``target_cm``); both are ended (by pid) on every
+    exit path. ``calibration``: a Calibration, a path to notebook 06's file, or None (Table 3, unit
+    reading). Returns (summary, the LiveRun, the simulator's report or None)."""
+    from .detector import load_detector
+    from .simrobot import SimParams, SimRobotProcess
+    from .training import load_model
+    from .camera import SimCamera, open_camera
+
+    if isinstance(calibration, (str, Path)):
+        calibration = Calibration.load(calibration)
+    calibration = calibration or Calibration.table3("unit")
+    cfg = config or LiveConfig()
+    net, mcfg = load_model(model_dir, size=cfg.size)
+    detector = detector or load_detector()
+    proc = None
+    if port is None:
+        proc = SimRobotProcess(sim or SimParams(robot_id=robot_id), workdir=None if out_dir is None else Path(out_dir) / "sim")
+        port = proc.port
+    try:
+        if camera is None:
+            if proc is None:
+                raise ValueError("a real robot (--port) needs a real camera (--camera): the simulated camera "
+                                 "can only see the simulated robot")
+            cam = SimCamera(proc.pose_file, target_cm, **(sim_camera or {}))
+        else:
+            cam = open_camera(camera)
+        link = RobotLink(port, robot_id, **(link_kw or {}))
+        run = LiveRun(link, cam, detector, net, calibration, cfg, out_dir, truth=proc.pose if proc else None)
+        if on_start is not None:
+            on_start(run, proc)
+        try:
+            summary = run.run()
+        finally:
+            cam.close()
+    finally:
+        report = proc.stop() if proc is not None else None
+    return summary, run, report
+
+
+def main(argv=None):
+    import argparse
+    import sys
+    ap = argparse.ArgumentParser(prog="python -m hsp_lib.live",
+                                 description="Drive the robot to its target from the top-view camera (Section 5). "
+                                             "Without --port and --camera it runs on the simulated robot and camera.")
+    ap.add_argument("--port", help="serial port of the RF controller (e.g. /dev/ttyUSB0, socket://host:port); "
+                                   "default: start the simulated robot")
+    ap.add_argument("--camera", help="camera: device index, video file or RTSP/HTTP URL; default: simulated")
+    ap.add_argument("--robot-id", type=int, default=1)
+    ap.add_argument("--model", default=str(DEFAULT_MODEL), help="run folder of the trained HSP-DQN (model.pt + config.json)")
+    ap.add_argument("--calibration", default="results/calibration/calibration.json",
+                    help="notebook 06's calibration file ('table3' for the paper's Table 3, unit reading)")
+    ap.add_argument("--out", default="results/live/cli", help="folder for live_log.json")
+    ap.add_argument("--sim-seed", type=int, default=0)
+    ap.add_argument("--sim-pose", type=float, nargs=3, default=(45.0, 40.0, 200.0), metavar=("X_CM", "Y_CM", "DEG"))
+    ap.add_argument("--sim-target", type=float, nargs=2, default=(150.0, 100.0), metavar=("X_CM", "Y_CM"))
+    ap.add_argument("--sim-time-scale", type=float, default=1.0, help="simulated seconds per wall second")
+    a = ap.parse_args(argv)
+    from .simrobot import SimParams
+    from .link import LinkError
+    cal = Calibration.table3("unit") if a.calibration == "table3" else a.calibration
+    sim = SimParams(robot_id=a.robot_id, seed=a.sim_seed, x=a.sim_pose[0], y=a.sim_pose[1], heading=a.sim_pose[2],
+                    time_scale=a.sim_time_scale)
+    try:
+        summary, run, report = run_live(a.port, a.camera, model_dir=a.model, calibration=cal, out_dir=a.out, sim=sim,
+                                        target_cm=tuple(a.sim_target), robot_id=a.robot_id)
+    except (LinkError, PoseUnknown, CameraError, FileNotFoundError, ValueError) as e:
+        print(f"live run failed: {e}\n(log and last known pose in {a.out}/live_log.json)", file=sys.stderr)
+        return 2
+    print(json.dumps({k: summary[k] for k in ("outcome", "actions", "corrections", "plan", "wall_s")}))
+    return 0 if summary["outcome"] == "reached" else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -26,6 +26,7 @@ import json
 import math
 import os
 import select
+import shutil
 import signal
 import subprocess
 import sys
@@ -323,6 +324,7 @@ class SimRobotProcess:
 
     def __init__(self, params: SimParams | None = None, workdir: str | Path | None = None, start_timeout_s: float = 20):
         self.params = params or SimParams()
+        self._own_dir = workdir is None
         self.dir = Path(workdir or tempfile.mkdtemp(prefix="hsp-sim-"))
         self.dir.mkdir(parents=True, exist_ok=True)
         self.pose_file = self.dir / "pose.json"
@@ -364,7 +366,10 @@ class SimRobotProcess:
                 self.proc.wait(5)
         for s in (self.proc.stdout, self.proc.stderr):
             s.close()
-        return json.loads(self.report_file.read_text()) if self.report_file.exists() else None
+        report = json.loads(self.report_file.read_text()) if self.report_file.exists() else None
+        if self._own_dir:
+            shutil.rmtree(self.dir, ignore_errors=True)
+        return report
 
     def __enter__(self):
         return self

@@ -109,6 +109,30 @@ def test_05_heading_numbers(smoke_results):
 
 
 @pytest.mark.notebook
+def test_06_calibration_numbers(smoke_results):
+    m = metrics(smoke_results, "06_robot_calibration")
+    assert m["simulated"] and abs(m["error_counts_per_cm"]) < 0.02 and abs(m["error_counts_per_deg"]) < 0.02
+    assert m["counts_per_unit_30cm"] == pytest.approx(30 * m["counts_per_cm"])
+    cal = json.loads((smoke_results / "calibration" / "calibration.json").read_text())
+    assert cal["counts_per_cm"] == pytest.approx(m["counts_per_cm"])
+    t3 = (smoke_results / "tables" / "table3_encoder_counts.csv").read_text()
+    assert "2070" in t3 and "900" in t3
+
+
+@pytest.mark.notebook
+def test_07_live_run_numbers(smoke_results):
+    m = metrics(smoke_results, "07_live_run")
+    assert m["outcome"] == "reached" and m["blind_moves"] == 0 and m["stopped_at_exit"]
+    assert m["final_distance_to_target_cm"] < 15.0
+    assert m["moves_sent"] == m["moves_executed"] == m["actions"] + m["corrections"]
+    assert m["mapping"]["zone"] in (1, 2, 3, 4)
+    if m["deviations"] == 0:                       # no replanning: the actions are the plan
+        assert m["actions"] == len(m["plan"])
+    t11 = (smoke_results / "tables" / "table11_stage_times.csv").read_text()
+    assert "object detection" in t11 and "sending the motion signal" in t11
+
+
+@pytest.mark.notebook
 def test_manifest_records_every_notebook(smoke_results):
     man = json.loads((smoke_results / "manifest.json").read_text())
     assert set(man["notebooks"]) == set(runner.notebook_names())

@@ -25,3 +25,9 @@ notebooks:
   05_angle_algorithm:
     expected_minutes: 1
     parameters: {heading_step_deg: 10.0, n_detector_headings: 24}
+  06_robot_calibration:
+    expected_minutes: 0.3
+    parameters: {repeats: 1, sim_time_scale: 50.0}
+  07_live_run:
+    expected_minutes: 0.3
+    parameters: {sim_time_scale: 50.0}

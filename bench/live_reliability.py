@@ -1,0 +1,128 @@
+"""Reliability of the live run on the simulated robot under faults (issue 5's acceptance run).
+
+    python bench/live_reliability.py [--runs 100] [--calibration table3|hidden] [--vanish 5]
+
+Each run draws a robot pose anywhere in the arena (any heading) and a target anywhere, starts a fresh
+simulated robot (its own hidden calibration constants, slip and noise) behind a pty, and drives it
+with 20 % packet loss, 5 % corrupted frames, 25 % ACK loss and 10 % dropped or black camera frames.
+It counts, from the run's own event log and the simulator's independent report: runs that reached
+the target, commands executed more than once (executed sequence numbers against moves sent), moves
+sent while the pose was unknown, and runs that ended without the motors stopped. ``--vanish N``
+adds N runs in which the simulator is killed mid-run: each must fail with LinkLost and leave its log
+and last known pose on disk. ``--calibration table3`` (default) drives every robot with Table 3's
+nominal constants, up to 15 % off its hidden ones, so the closed loop has to absorb the error;
+``hidden`` gives it the true constants (a perfect calibration).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import numpy as np
+import torch
+
+from hsp_lib.calibration import Calibration
+from hsp_lib.detector import load_detector
+from hsp_lib.link import LinkLost
+from hsp_lib.live import check_log, run_live
+from hsp_lib.simrobot import ARENA_H_CM, ARENA_W_CM, SimParams
+
+FAULTS = dict(p_loss=0.2, p_corrupt=0.05, p_ack_loss=0.25)
+CAMERA = dict(p_drop=0.05, p_black=0.05)
+
+
+def draw(rng):
+    while True:
+        robot = (rng.uniform(11, ARENA_W_CM - 11), rng.uniform(11, ARENA_H_CM - 11), rng.uniform(0, 360))
+        target = (rng.uniform(10, ARENA_W_CM - 10), rng.uniform(10, ARENA_H_CM - 10))
+        if np.hypot(robot[0] - target[0], robot[1] - target[1]) > 20:
+            return robot, target
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--runs", type=int, default=100)
+    ap.add_argument("--vanish", type=int, default=5)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--calibration", choices=("table3", "hidden"), default="table3")
+    ap.add_argument("--time-scale", type=float, default=40.0)
+    ap.add_argument("--out", default=None, help="folder for per-run logs (default: a temporary folder)")
+    a = ap.parse_args(argv)
+    torch.set_num_threads(1)
+    out = Path(a.out or tempfile.mkdtemp(prefix="hsp-reliability-"))
+    det = load_detector()
+    rng = np.random.default_rng(a.seed)
+    tally = dict(runs=0, reached=0, failed=0, executed_twice=0, executed_not_sent=0, blind_moves=0,
+                 not_stopped=0, moves=0, retries=0, duplicate_acks=0, frames_bad=0, deviations=0)
+    t0 = time.perf_counter()
+    for i in range(a.runs):
+        robot, target = draw(rng)
+        sim = SimParams(seed=a.seed * 100000 + i, x=robot[0], y=robot[1], heading=robot[2], time_scale=a.time_scale,
+                        **FAULTS)
+        cal = Calibration.table3("unit") if a.calibration == "table3" else Calibration(*sim.hidden(), "hidden")
+        try:
+            summary, run, rep = run_live(sim=sim, calibration=cal, detector=det, out_dir=out / f"run{i:03d}",
+                                         target_cm=target, sim_camera=dict(CAMERA, seed=i),
+                                         link_kw=dict(reply_timeout_s=0.08, seed=i))
+            ok = summary["outcome"] == "reached"
+        except Exception as e:                      # counted, never hidden
+            print(f"run {i}: {type(e).__name__}: {e}", file=sys.stderr)
+            saved = json.loads((out / f"run{i:03d}" / "live_log.json").read_text())
+            summary, ok, rep, run = saved["summary"], False, None, None
+        tally["runs"] += 1
+        tally["reached" if ok else "failed"] += 1
+        if run is not None:
+            log = check_log(run.events)
+            sent = [e["seq"] for e in run.events if e["ev"] == "move"]
+            executed = [e["seq"] for e in rep["executed"] if e["type"] == "M"]
+            tally["executed_twice"] += len(executed) - len(set(executed))
+            tally["executed_not_sent"] += len(set(executed) - set(sent)) + max(0, len(executed) - len(sent))
+            tally["blind_moves"] += log["blind_moves"]
+            tally["not_stopped"] += int(rep["moving"] or rep["last_command"] != "S")
+            tally["moves"] += len(sent)
+            tally["retries"] += summary["link"]["retries"]
+            tally["duplicate_acks"] += summary["link"]["duplicate_acks"]
+            tally["frames_bad"] += summary["frames_bad"]
+            tally["deviations"] += summary["deviations"]
+        if (i + 1) % 10 == 0:
+            print(f"  {i + 1}/{a.runs} runs, {tally['reached']} reached, {time.perf_counter() - t0:.0f} s", flush=True)
+    vanish = dict(runs=0, link_lost=0, log_saved=0, last_pose_saved=0)
+    for j in range(a.vanish):
+        robot, target = draw(rng)
+        sim = SimParams(seed=900000 + j, x=robot[0], y=robot[1], heading=robot[2], time_scale=2.0)
+        d = out / f"vanish{j:02d}"
+        delay = 0.3 + 0.3 * j
+
+        def kill_later(run, proc, delay=delay):
+            threading.Timer(delay, proc.kill).start()
+        vanish["runs"] += 1
+        try:
+            run_live(sim=sim, detector=det, out_dir=d, target_cm=target, on_start=kill_later,
+                     link_kw=dict(reply_timeout_s=0.08))
+        except LinkLost:
+            vanish["link_lost"] += 1
+        except Exception as e:
+            print(f"vanish run {j}: {type(e).__name__}: {e}", file=sys.stderr)
+        p = d / "live_log.json"
+        if p.exists():
+            vanish["log_saved"] += 1
+            vanish["last_pose_saved"] += int(json.loads(p.read_text())["summary"]["last_pose"] is not None)
+    wall = time.perf_counter() - t0
+    print(json.dumps({"calibration": a.calibration, "faults": FAULTS, "camera": CAMERA, "random_runs": tally,
+                      "port_vanishing": vanish, "wall_s": round(wall, 1), "logs": str(out)}, indent=1))
+    bad = (tally["failed"] or tally["executed_twice"] or tally["executed_not_sent"] or tally["blind_moves"]
+           or tally["not_stopped"] or vanish["link_lost"] != vanish["runs"] or vanish["log_saved"] != vanish["runs"])
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

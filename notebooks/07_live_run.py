@@ -1,0 +1,205 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: py:percent
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 07 The live run (Section 5, Figures 20-28, Table 11)
+#
+# The whole loop of the paper's real-environment application: a top-view frame; the CNN finds the
+# robot and the target; the 30 cm plot grid is drawn from the target (equations 2-4, Figure 20); the
+# robot's heading is measured and corrected to a grid direction (Figures 21-22), then its position
+# onto the nearest plot centre (Figure 23); the zone mapping turns the real situation into a state of
+# the virtual 16x16 room with the goal in its corner (Figures 26-27), where the trained HSP-DQN plans
+# the path (Figure 28). Each action then goes over the radio link; the host waits until the robot
+# reports idle and two frames agree on its pose, re-detects it, corrects any deviation, and takes the
+# next action from the policy at the state actually reached, until the robot stands on the target's plot.
+#
+# By default the robot is the **simulated robot** behind a real pty (started here, ended by its process
+# id) and the camera is the **simulated camera** rendering its true pose; the link injects the faults
+# named below. The robot's calibration comes from notebook 06's file. With `port` and `camera` set, the
+# same code drives a real robot (the CLI `python -m hsp_lib.live --port ... --camera ...` does the same
+# outside Jupyter).
+#
+# Choices where the paper is silent (parameters below): the tolerances that end a correction, the
+# "has it stopped" test (the robot's own status plus two agreeing frames, in place of the paper's
+# background difference), and the heading method (`robust`; the paper's Figure 21 algorithm is
+# `paper`, compared in notebook 05). Table 11's "decoding by the robot" cannot be timed from the host:
+# the kit's "sending the motion signal" is the whole round trip, send to ACK, which includes it.
+
+# %% tags=["parameters"]
+results_dir: str = "results"          # where figures, tables, metrics and the run log go
+port: str = ""                        # serial port of a real robot's RF controller; empty starts the simulated robot
+camera: str = ""                      # camera of a real rig (index, file or URL); empty uses the simulated camera
+robot_id: int = 1                     # robot id in the radio frames
+model_dir: str = "results/runs/16x16/hsp-dqn/seed0"  # the trained HSP-DQN (notebook 02)
+calibration_file: str = "calibration/calibration.json"  # under results_dir, written by notebook 06
+sim_seed: int = 0                     # simulated robot's seed: use the one notebook 06 calibrated
+sim_pose: list[float] = [45.0, 40.0, 200.0]  # simulated robot's start (x cm, y cm, heading degrees)
+target_cm: list[float] = [150.0, 100.0]  # simulated target marker (x cm, y cm)
+sim_time_scale: float = 5.0           # simulated seconds per wall second
+p_loss: float = 0.1                   # simulated radio: probability a frame to the robot is lost
+p_corrupt: float = 0.02               # simulated radio: probability a frame has a byte flipped
+p_ack_loss: float = 0.1               # simulated radio: probability the robot's reply is lost
+p_drop_frame: float = 0.05            # simulated camera: probability a frame is missing
+p_black_frame: float = 0.02           # simulated camera: probability a frame is black
+heading_method: str = "robust"        # robust or paper (Figure 21 as printed)
+turn_tolerance_deg: float = 4.0       # a heading this close to the grid direction needs no turn
+position_tolerance_cm: float = 3.0    # a centre this close to the plot centre needs no move
+reply_timeout_s: float = 0.25         # radio: wait for an answer before a retry (Table 11 gives 100-150 ms a way)
+
+# %%
+import json
+from pathlib import Path
+
+import matplotlib
+matplotlib.use("Agg")
+import cv2
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+import torch
+
+from hsp_lib import liveplot, scene
+from hsp_lib.calibration import Calibration
+from hsp_lib.live import LiveConfig, check_log, run_live
+from hsp_lib.record import Recorder
+from hsp_lib.simrobot import SimParams
+
+if bool(port) != bool(camera):
+    raise ValueError("give both port and camera for a real robot, or neither for the simulator")
+if len(sim_pose) != 3 or len(target_cm) != 2:
+    raise ValueError("sim_pose is [x_cm, y_cm, heading_deg] and target_cm is [x_cm, y_cm]")
+torch.set_num_threads(1)
+rec = Recorder("07_live_run", results_dir)
+simulated = not port
+calibration = Calibration.load(Path(results_dir) / calibration_file)
+cfg = LiveConfig(heading_method=heading_method, turn_tolerance_deg=turn_tolerance_deg,
+                 position_tolerance_cm=position_tolerance_cm)
+sim = SimParams(robot_id=robot_id, seed=sim_seed, x=sim_pose[0], y=sim_pose[1], heading=sim_pose[2],
+                time_scale=sim_time_scale, p_loss=p_loss, p_corrupt=p_corrupt, p_ack_loss=p_ack_loss)
+print(calibration)
+
+
+def rgb(img):
+    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
+# %% [markdown]
+# ## The run
+
+# %%
+summary, run, report = run_live(port or None, camera or None, model_dir=model_dir, calibration=calibration,
+                                out_dir=rec.root / "live", sim=sim, target_cm=tuple(target_cm), config=cfg,
+                                robot_id=robot_id, link_kw=dict(reply_timeout_s=reply_timeout_s),
+                                sim_camera=dict(p_drop=p_drop_frame, p_black=p_black_frame, seed=sim_seed))
+rec.path("live/live_log.json")
+print({k: summary[k] for k in ("outcome", "actions", "corrections", "deviations", "frames_bad", "wall_s")})
+print("plan (0 left, 1 right, 2 forward):", summary["plan"])
+
+# %% [markdown]
+# ## Figures 20 and 23: the plotted environment, and the robot on its start plot
+
+# %%
+fig, axes = plt.subplots(1, 2, figsize=(13, 5))
+axes[0].imshow(rgb(liveplot.plotted_environment(run)))
+axes[0].set_title("Figure 20: plots from the target, robot's nearest plot")
+axes[1].imshow(rgb(liveplot.positioned(run)))
+axes[1].set_title("Figure 23: after the rotation and position corrections")
+for ax in axes:
+    ax.axis("off")
+rec.figure(fig, "fig20_23_plotted_and_positioned")
+plt.close(fig)
+
+# %% [markdown]
+# ## Figures 26-28: zones, the conversion to the virtual room, and the plan
+# Left: every plot coloured by its zone relative to the target (the robot's plot outlined). Middle: the
+# virtual room after the zone's rotation, with the mapped start (arrow) and the HSP-DQN's path to the
+# goal corner. Right: the same path mapped back onto the real plots.
+
+# %%
+fig, axes = plt.subplots(1, 3, figsize=(17, 5))
+axes[0].imshow(rgb(liveplot.zones_overlay(run)))
+m = summary["mapping"] or {}
+axes[0].set_title(f"Figure 26: zone {m.get('zone')} (rotation k = {m.get('k')})")
+liveplot.draw_virtual(axes[1], run)
+axes[1].set_title(f"Figure 27: virtual start {tuple(m.get('state', ()))}")
+axes[2].imshow(rgb(liveplot.planned_path(run)))
+axes[2].set_title("Figure 28: the plan on the real plots")
+for ax in (axes[0], axes[2]):
+    ax.axis("off")
+rec.figure(fig, "fig26_28_zones_and_plan")
+plt.close(fig)
+
+# %% [markdown]
+# ## The trajectory
+# Red: the robot's centre as the camera measured it at every pose; on the simulator, cyan: its true
+# centre at the same moments.
+
+# %%
+fig, ax = plt.subplots(figsize=(8, 6))
+ax.imshow(rgb(liveplot.trajectory(run)))
+ax.axis("off")
+ax.set_title(f"{summary['actions']} actions, {summary['corrections']} corrections: {summary['outcome']}")
+rec.figure(fig, "fig_live_trajectory")
+plt.close(fig)
+
+# %% [markdown]
+# ## Table 11: the time of each stage
+# Measured on this machine in this run, min / median / max over every call, beside the paper's min and max.
+
+# %%
+paper11 = json.loads(Path("data/paper_results.json").read_text())["table11_ms"]
+stages = [("object detection", "object_detection"), ("parceling the environment", "parceling"),
+          ("heading of the robot", "angle"), ("area determination", "area_determination"),
+          ("path planning", "path_planning"), ("sending the motion signal", "radio")]
+rows = []
+for name, key in stages:
+    v = np.array(run.timings.get(name, [np.nan]))
+    rows.append({"operation": name, "calls": int(np.isfinite(v).sum()), "kit min ms": float(np.nanmin(v)),
+                 "kit median ms": float(np.nanmedian(v)), "kit max ms": float(np.nanmax(v)),
+                 "paper min ms": paper11[key][0], "paper max ms": paper11[key][1]})
+rows.append({"operation": "decoding by the robot (inside the round trip above)", "calls": 0, "kit min ms": np.nan,
+             "kit median ms": np.nan, "kit max ms": np.nan, "paper min ms": paper11["decoding"][0],
+             "paper max ms": paper11["decoding"][1]})
+t11 = pd.DataFrame(rows)
+cycle = float(t11["kit median ms"].iloc[:6].sum())
+t11 = pd.concat([t11, pd.DataFrame([{"operation": "one cycle (sum of medians)", "calls": 0, "kit min ms": np.nan,
+                                      "kit median ms": cycle, "kit max ms": np.nan,
+                                      "paper min ms": paper11["total"][0], "paper max ms": paper11["total"][1]}])])
+rec.table(t11.round(2), "table11_stage_times")
+print(t11.round(2).to_string(index=False))
+
+# %%
+log = check_log(run.events)
+rec.metric("outcome", summary["outcome"])
+rec.metric("actions", summary["actions"])
+rec.metric("corrections", summary["corrections"])
+rec.metric("deviations", summary["deviations"])
+rec.metric("plan", summary["plan"])
+rec.metric("mapping", {k: v for k, v in m.items()})
+rec.metric("blind_moves", log["blind_moves"])
+rec.metric("stop_acknowledged", log["stop_acknowledged"])
+rec.metric("link_stats", summary["link"])
+rec.metric("cycle_ms", cycle)
+rec.metric("simulated", simulated)
+rec.metric("sim_seed", sim_seed)
+assert summary["outcome"] == "reached" and log["blind_moves"] == 0
+if simulated:
+    true = report["pose"]
+    miss = float(np.hypot(true["x"] - target_cm[0], true["y"] - target_cm[1]))
+    executed = [e for e in report["executed"] if e["type"] == "M"]
+    sent = [e for e in run.events if e["ev"] == "move"]
+    rec.metric("final_distance_to_target_cm", miss)
+    rec.metric("moves_sent", len(sent))
+    rec.metric("moves_executed", len(executed))
+    rec.metric("sim_counts", report["counts"])
+    rec.metric("stopped_at_exit", report["last_command"] == "S" and not report["moving"])
+    print(f"true final position {miss:.1f} cm from the target centre; {len(sent)} moves sent, {len(executed)} executed")
+    assert miss < 15.0 and len(executed) == len(sent) and report["last_command"] == "S"
+rec.save()

@@ -1,0 +1,238 @@
+"""The robot link, the simulated robot behind a pty, the cameras, calibration and the live run."""
+import json
+import os
+import socket
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from hsp_lib import protocol as P
+from hsp_lib.calibration import Calibration, fit_through_origin, run_calibration, test_moves as calib_moves
+from hsp_lib.camera import CameraError, OpenCVCamera, SimCamera
+from hsp_lib.link import LinkLost, PortUnavailable, RobotLink, RobotNotResponding
+from hsp_lib.live import LiveConfig, PoseUnknown, check_log, run_live
+from hsp_lib.simrobot import SimParams, SimRobot, SimRobotProcess
+
+FAST = dict(reply_timeout_s=0.06, backoff_s=0.005, jitter_s=0.01)
+
+
+def frame(seq, typ="M", payload=None, rid=1):
+    if typ == "M" and payload is None:
+        payload = P.MovePacket(690, 0, 0, 255, 1, ("forward",)).encode()
+    return P.Frame(rid, seq, typ, payload or "").encode()
+
+
+def replies(robot, line):
+    return [P.decode(r) for r in robot.receive(line, time.monotonic())]
+
+
+# ----------------------------------------------------------------------------- the robot's rules, in process
+def test_sim_executes_each_sequence_once_and_acks_duplicates():
+    r = SimRobot(SimParams(counts_per_cm=69, counts_per_deg=10, slip_sd=0, linear_noise_cm=0,
+                           drift_deg_per_m=0, lateral_cm_per_m=0, time_scale=1000, heading=0, x=50, y=50))
+    a = replies(r, frame(1))
+    assert [(f.type, f.payload) for f in a] == [("A", "E")]
+    r.tick(1e6)
+    b = replies(r, frame(1))            # the retry after a lost ACK
+    assert [(f.type, f.payload) for f in b] == [("A", "D")]
+    r.tick(2e6)
+    assert len(r.executed) == 1 and r.odo[0] == 690
+    assert r.pose[0] == pytest.approx(60.0)   # 690 counts at 69 per cm = 10 cm forward, heading 0 = +x
+    st = replies(r, frame(2, "Q"))[0].status()
+    assert st.last_seq == 1 and st.seq_known and st.state == "I" and st.linear == 690
+
+
+def test_sim_nacks_busy_corrupt_and_ignores_foreign_ids():
+    r = SimRobot(SimParams(time_scale=1.0))
+    assert replies(r, frame(1))[0].payload == "E"
+    assert replies(r, frame(2))[0].payload == "B"          # a move while one runs
+    bad = bytearray(frame(3)); bad[12] ^= 1
+    n = replies(r, bytes(bad))
+    assert [(f.type, f.seq, f.payload) for f in n] == [("N", 3, "C")]
+    assert replies(r, frame(4, rid=2)) == []            # another robot's frame: silence
+    assert replies(r, frame(5, "S"))[0].payload == "E"  # stop is accepted while moving
+    assert r.state == "I" and r.status().rejected == 1
+
+
+def test_sim_watchdog_stops_a_move_without_frames():
+    r = SimRobot(SimParams(time_scale=1.0, watchdog_s=0.05))
+    replies(r, frame(1, payload=P.MovePacket(9000, 0, 0, 255, 1, ("forward",)).encode()))
+    r.tick(0.0)
+    assert r.state == "M"
+    time.sleep(0.08)
+    r.tick(0.08)
+    assert r.state == "W" and r.counts["watchdog_stops"] == 1
+    x = r.pose[0]
+    r.tick(5.0)
+    assert r.pose[0] == x                               # the motors stay stopped
+
+
+# ----------------------------------------------------------------------------- ports
+def test_missing_port_names_the_port():
+    with pytest.raises(PortUnavailable, match="/dev/ttyNOSUCH"):
+        RobotLink("/dev/ttyNOSUCH")
+
+
+def test_loop_url_without_a_robot_gives_not_responding():
+    link = RobotLink("loop://", retries=2, **FAST)
+    with pytest.raises(RobotNotResponding, match="loop://.*did not answer Q"):
+        link.status()
+    assert link.stats.timeouts == 3 and link.stats.stale_replies >= 3   # it heard its own frames, ignored them
+    assert link.close() is False                                        # the stop was attempted and failed
+
+
+@pytest.fixture
+def sim():
+    s = SimRobotProcess(SimParams(time_scale=50, seed=1))
+    yield s
+    s.stop()
+
+
+def test_pty_open_is_exclusive(sim):
+    with RobotLink(sim.port, **FAST) as a:
+        assert a.sync().state == "I"
+        with pytest.raises(PortUnavailable, match=sim.port):
+            RobotLink(sim.port)
+
+
+def test_retries_never_move_the_robot_twice():
+    params = SimParams(time_scale=100, seed=2, p_loss=0.2, p_corrupt=0.05, p_ack_loss=0.4)
+    with SimRobotProcess(params) as s:
+        with RobotLink(s.port, retries=30, seed=0, **FAST) as link:
+            link.sync()
+            for _ in range(25):
+                link.move(["forward"], linear=100, standby_ms=0)
+                link.wait_idle(poll_s=0.005)
+            st = link.wait_idle()
+            stats = link.stats.as_dict()
+        rep = s.stop()
+    moves = [e for e in rep["executed"] if e["type"] == "M"]
+    assert len(moves) == 25 and len({e["seq"] for e in moves}) == 25
+    assert st.linear == 2500 == rep["odometry"][0]
+    assert stats["retries"] > 0 and rep["counts"]["duplicates"] > 0      # ACKs were lost and retried
+    assert rep["last_command"] == "S" and not rep["moving"]             # close() stopped it
+
+
+def test_port_vanishing_gives_link_lost(sim):
+    link = RobotLink(sim.port, **FAST)
+    link.sync()
+    sim.kill()
+    with pytest.raises(LinkLost, match=sim.port):
+        for _ in range(5):
+            link.status()
+    link.close()
+
+
+def test_socket_url_talks_to_the_same_robot():
+    robot = SimRobot(SimParams(time_scale=100))
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(1)
+    port = srv.getsockname()[1]
+
+    def serve():
+        conn, _ = srv.accept()
+        reader = P.FrameReader()
+        with conn:
+            while True:
+                data = conn.recv(256)
+                if not data:
+                    return
+                for ln in reader.feed(data):
+                    for rep in robot.receive(ln, time.monotonic() * 100):
+                        conn.sendall(rep)
+    th = threading.Thread(target=serve, daemon=True)
+    th.start()
+    with RobotLink(f"socket://127.0.0.1:{port}", **FAST) as link:
+        assert link.move(["turn_right"], rotation=450).payload == "E"
+    th.join(2)
+    srv.close()
+    assert [e["type"] for e in robot.executed] == ["M", "S"]
+
+
+# ----------------------------------------------------------------------------- cameras
+def test_cameras_fail_with_the_source_named(tmp_path):
+    with pytest.raises(CameraError, match="nosuch.mp4"):
+        OpenCVCamera(str(tmp_path / "nosuch.mp4"))
+    cam = SimCamera(tmp_path / "pose.json", (100, 100))
+    with pytest.raises(CameraError, match="pose file"):
+        cam.read()
+    (tmp_path / "pose.json").write_text(json.dumps({"x": 50, "y": 50, "heading": 0}))
+    assert cam.read().shape == (600, 800, 3)
+    black = SimCamera(tmp_path / "pose.json", (100, 100), p_black=1.0)
+    assert black.read().max() == 0
+
+
+def test_calibration_file_errors(tmp_path):
+    with pytest.raises(FileNotFoundError, match="notebook 06"):
+        Calibration.load(tmp_path / "none.json")
+    (tmp_path / "c.json").write_text("{not json")
+    with pytest.raises(ValueError, match="not valid JSON"):
+        Calibration.load(tmp_path / "c.json")
+    (tmp_path / "c.json").write_text(json.dumps({"counts_per_cm": -3, "counts_per_deg": 10}))
+    with pytest.raises(ValueError, match="counts_per_cm"):
+        Calibration.load(tmp_path / "c.json")
+    c = Calibration.table3("unit")
+    assert (c.counts_per_cm, c.counts_per_deg) == (69.0, 10.0)
+    assert Calibration.load(c.save(tmp_path / "ok.json")) == c
+
+
+def test_fit_through_origin_recovers_a_slope():
+    m = np.array([10.0, 20.0, 30.0])
+    k, se = fit_through_origin(m * 69.0, m)
+    assert k == pytest.approx(69.0) and se == pytest.approx(0.0, abs=1e-12)
+    with pytest.raises(ValueError, match="two finite"):
+        fit_through_origin([1], [0.0])
+
+
+# ----------------------------------------------------------------------------- calibration and live run on the simulator
+def test_calibration_recovers_the_hidden_constants_within_2_percent():
+    params = SimParams(time_scale=40, seed=5, p_loss=0.1, p_ack_loss=0.1)
+    cal, df, info, rep = run_calibration(sim=params, link_kw=FAST, moves=calib_moves(repeats=1))
+    h = rep["hidden"]
+    assert abs(cal.counts_per_cm / h["counts_per_cm"] - 1) < 0.02
+    assert abs(cal.counts_per_deg / h["counts_per_deg"] - 1) < 0.02
+    assert len(df) == len(calib_moves(repeats=1)) and rep["last_command"] == "S"
+
+
+def test_live_run_reaches_the_target_through_faults(tmp_path):
+    params = SimParams(time_scale=40, seed=4, x=35, y=130, heading=123, p_loss=0.2, p_corrupt=0.05, p_ack_loss=0.25)
+    cal = Calibration(*params.hidden(), "hidden")
+    summary, run, rep = run_live(sim=params, calibration=cal, out_dir=tmp_path, target_cm=(180.0, 30.0),
+                                 sim_camera=dict(p_drop=0.05, p_black=0.05, seed=1), link_kw=FAST)
+    assert summary["outcome"] == "reached"
+    true = rep["pose"]
+    assert np.hypot(true["x"] - 180, true["y"] - 30) < 15         # on the target's 30 cm plot
+    log = check_log(run.events)
+    assert log["blind_moves"] == 0 and log["stop_acknowledged"]
+    sent = [e for e in run.events if e["ev"] == "move"]
+    executed = [e for e in rep["executed"] if e["type"] == "M"]
+    assert len(executed) == len(sent) == len({e["seq"] for e in executed})   # each move executed exactly once
+    assert rep["last_command"] == "S" and not rep["moving"]
+    saved = json.loads((tmp_path / "live_log.json").read_text())
+    assert saved["summary"]["outcome"] == "reached" and saved["trajectory"]
+
+
+def test_live_run_refuses_to_move_blind(tmp_path):
+    params = SimParams(time_scale=40, seed=4)
+    with pytest.raises(PoseUnknown, match="not moving blind"):
+        run_live(sim=params, out_dir=tmp_path, sim_camera=dict(p_black=1.0), link_kw=FAST,
+                 config=LiveConfig(perception_retries=3))
+    saved = json.loads((tmp_path / "live_log.json").read_text())
+    assert saved["summary"]["outcome"] == "failed" and "PoseUnknown" in saved["summary"]["error"]
+    assert not [e for e in saved["events"] if e["ev"] == "move"]
+    assert saved["events"][-1]["ev"] == "exit" and saved["events"][-1]["stop_acknowledged"]
+
+
+def test_port_vanishing_mid_run_saves_log_and_last_pose(tmp_path):
+    def kill_later(run, proc):
+        threading.Timer(0.6, proc.kill).start()
+    with pytest.raises(LinkLost, match="/dev/pts/"):
+        run_live(sim=SimParams(time_scale=2, seed=4, x=35, y=130), out_dir=tmp_path, link_kw=FAST,
+                 target_cm=(180.0, 30.0), on_start=kill_later)
+    saved = json.loads((tmp_path / "live_log.json").read_text())
+    s = saved["summary"]
+    assert s["outcome"] == "failed" and "LinkLost" in s["error"] and s["last_pose"]["x_px"] > 0
+    assert saved["events"][-1]["ev"] == "exit" and not saved["events"][-1]["stop_acknowledged"]
