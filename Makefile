@@ -32,5 +32,6 @@ sync: install  ## regenerate notebooks/*.ipynb from the .py sources
 bench: install  ## the benchmarks under bench/ (train_throughput needs bench/requirements.txt)
 	$(PY) bench/eval_speed.py
 	$(PY) bench/perception.py
+	$(PY) bench/live_reliability.py
 	$(PY) -m pip install -q -r bench/requirements.txt
 	$(PY) bench/train_throughput.py

@@ -62,7 +62,7 @@ def main(argv=None):
     det = load_detector()
     rng = np.random.default_rng(a.seed)
     tally = dict(runs=0, reached=0, failed=0, executed_twice=0, executed_not_sent=0, blind_moves=0,
-                 not_stopped=0, moves=0, retries=0, duplicate_acks=0, frames_bad=0, deviations=0)
+                 not_stopped=0, plans_repaired=0, moves=0, retries=0, duplicate_acks=0, frames_bad=0, deviations=0)
     t0 = time.perf_counter()
     for i in range(a.runs):
         robot, target = draw(rng)
@@ -72,7 +72,7 @@ def main(argv=None):
         try:
             summary, run, rep = run_live(sim=sim, calibration=cal, detector=det, out_dir=out / f"run{i:03d}",
                                          target_cm=target, sim_camera=dict(CAMERA, seed=i),
-                                         link_kw=dict(reply_timeout_s=0.08, seed=i))
+                                         link_kw=dict(reply_timeout_s=0.08, retries=25, seed=i))
             ok = summary["outcome"] == "reached"
         except Exception as e:                      # counted, never hidden
             print(f"run {i}: {type(e).__name__}: {e}", file=sys.stderr)
@@ -93,6 +93,7 @@ def main(argv=None):
             tally["duplicate_acks"] += summary["link"]["duplicate_acks"]
             tally["frames_bad"] += summary["frames_bad"]
             tally["deviations"] += summary["deviations"]
+            tally["plans_repaired"] += sum(1 for e in run.events if e["ev"] == "plan" and e["repaired"])
         if (i + 1) % 10 == 0:
             print(f"  {i + 1}/{a.runs} runs, {tally['reached']} reached, {time.perf_counter() - t0:.0f} s", flush=True)
     vanish = dict(runs=0, link_lost=0, log_saved=0, last_pose_saved=0)

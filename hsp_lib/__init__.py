@@ -17,6 +17,13 @@ Modules, each named for what it holds:
 - ``heading_eval`` sweeps of the heading methods over headings, randomisations and box jitter
 - ``gridplot``   equations 2-4: plot step and centres, nearest plot, corrections, Figures 20/23
 - ``perception`` one perception cycle: detect, heading, grid plot, corrections
+- ``protocol``   the robot's wire format: Figure 14/15's packet in a CRC frame, ACK/NACK/status, exactly-once
+- ``link``       the host side of the radio link over any pyserial URL, with timeouts, retries and clear errors
+- ``simrobot``   the simulated robot behind a pty (``python -m hsp_lib.simrobot``)
+- ``camera``     camera sources: OpenCV capture and the simulated camera
+- ``calibration`` Table 3's readings, camera-measured test moves, counts per cm and per degree by least squares
+- ``live``       the closed-loop live run of Section 5 and its CLI (``python -m hsp_lib.live``)
+- ``liveplot``   the live run's figures (20, 23, 26-28, trajectory)
 - ``record``     what a notebook writes to ``results/`` and the numbers it records
 - ``notebooks``  the headless notebook runner (``python -m hsp_lib.notebooks``)
 """

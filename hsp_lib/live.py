@@ -60,6 +60,7 @@ class LiveConfig:
     position_tolerance_cm: float = 3.0  # accept a centre within this of the plot centre
     max_corrections: int = 6           # per alignment, before giving up
     max_actions: int = 60              # policy actions before giving up
+    planner: str = "repair"            # "greedy" (argmax Q, may loop) or "repair" (greedy, loops skipped); see rollout
     perception_retries: int = 12       # frames tried before the pose counts as unknown
     settle_cm: float = 0.6             # two frames within this (and settle_deg) = the robot has stopped
     settle_deg: float = 1.5
@@ -85,6 +86,8 @@ class LiveRun:
         self.cfg = config or LiveConfig()
         if self.cfg.heading_method not in METHODS:
             raise ValueError(f"heading_method must be one of {sorted(METHODS)}, got {self.cfg.heading_method!r}")
+        if self.cfg.planner not in ("greedy", "repair"):
+            raise ValueError(f"planner must be 'greedy' or 'repair', got {self.cfg.planner!r}")
         self.out_dir = Path(out_dir) if out_dir else None
         self.truth = truth                   # callable -> true pose dict (simulator only; for the trajectory figure)
         self.events: list[dict] = []
@@ -239,29 +242,98 @@ class LiveRun:
         self._time("area determination", t)
         return m
 
-    def rollout(self, vstate) -> tuple[list[int], bool]:
-        """The greedy HSP-DQN plan from a virtual state, rolled out in the virtual room."""
-        t = time.perf_counter()
-        s = int(gw.state_index(self.cfg.size, np.array([vstate]))[0])
-        plan, reached = [], False
-        with torch.no_grad():              # the network itself decides every step (as the paper times it)
-            while len(plan) < gw.MAX_STEPS:
-                a = int(self.net.q_states(torch.from_numpy(self.states[s:s + 1])).argmax(1)[0])
-                plan.append(a)
-                if self.goal[s, a]:
-                    reached = True
-                    break
-                s = int(self.nxt[s, a])
-        self._time("path planning", t)
-        return plan, reached
+    def _q(self, s: int) -> np.ndarray:
+        with torch.no_grad():
+            return self.net.q_states(torch.from_numpy(self.states[s:s + 1]))[0].numpy()
 
-    def policy_step(self, vstate) -> tuple[int, tuple | None]:
-        """The greedy action at a virtual state and the virtual state it leads to (None = the goal)."""
+    def rollout(self, vstate) -> tuple[list[int], bool, bool]:
+        """The HSP-DQN plan from a virtual state: (actions, reaches the goal, repaired).
+
+        ``planner = "greedy"``: argmax Q at every step, as the paper describes; it can loop (turning on
+        the spot, or walking into a wall of the virtual room, which the real floor does not have).
+        ``planner = "repair"``: the same greedy choice, except that an action that would revisit a
+        state of the path (a loop or a wall bump) is skipped for the next-best action there, backing up
+        when a state has none left: a depth-first search ordered by Q. It returns exactly the greedy
+        plan whenever that reaches the goal without revisiting a state, and always reaches the goal."""
+        t = time.perf_counter()
+        s0 = int(gw.state_index(self.cfg.size, np.array([vstate]))[0])
+        greedy, s, reached = [], s0, False
+        while len(greedy) < gw.MAX_STEPS:        # the network itself decides every step (as the paper times it)
+            a = int(np.argmax(self._q(s)))
+            greedy.append(a)
+            if self.goal[s, a]:
+                reached = True
+                break
+            s = int(self.nxt[s, a])
+        visits = self._visits(s0, greedy)
+        if self.cfg.planner == "greedy" or (reached and len(set(visits)) == len(visits)):
+            self._time("path planning", t)
+            return greedy, reached, False
+        path, acts, tried, order = [s0], [], {}, {}
+        reached = False
+        for _ in range(20 * len(self.states)):
+            s = path[-1]
+            if s not in order:
+                order[s] = np.argsort(-self._q(s))
+            a = next((int(x) for x in order[s] if int(x) not in tried.setdefault(s, set())), None)
+            if a is None:                        # dead end: back up one state
+                path.pop()
+                if not path:
+                    break
+                acts.pop()
+                continue
+            tried[s].add(a)
+            if self.goal[s, a]:
+                acts.append(a)
+                reached = True
+                break
+            s2 = int(self.nxt[s, a])
+            if s2 in path:
+                continue
+            path.append(s2)
+            acts.append(a)
+        self._time("path planning", t)
+        return acts, reached, True
+
+    def _visits(self, s: int, plan) -> list[int]:
+        """The states a plan passes through before its last action."""
+        out = [s]
+        for a in plan[:-1]:
+            s = int(self.nxt[s, a])
+            out.append(s)
+        return out
+
+    def coverage(self, max_dx: int, max_dy: int) -> dict:
+        """How the planners fare from every robot cell within ``max_dx`` x ``max_dy`` plots of the target,
+        in every direction (the situations an arena of that size can present)."""
+        keep, n, greedy_ok, repair_ok, lengths = self.cfg.planner, 0, 0, 0, []
+        timings = {k: list(v) for k, v in self.timings.items()}
+        try:
+            for dx in range(-max_dx, max_dx + 1):
+                for dy in range(-max_dy, max_dy + 1):
+                    if dx == 0 and dy == 0:
+                        continue
+                    for d in range(4):
+                        m = zones.to_virtual(self.cfg.size, (dx, dy), d, (0, 0))
+                        n += 1
+                        self.cfg.planner = "greedy"
+                        greedy_ok += int(self.rollout(m["state"])[1])
+                        self.cfg.planner = "repair"
+                        plan, ok, _ = self.rollout(m["state"])
+                        repair_ok += int(ok)
+                        lengths.append(len(plan))
+        finally:
+            self.cfg.planner, self.timings = keep, timings
+        return {"situations": n, "greedy_reaches": greedy_ok, "repair_reaches": repair_ok,
+                "mean_plan_length": float(np.mean(lengths)) if lengths else 0.0}
+
+    def expected_after(self, vstate, a: int, k: int) -> tuple[int, int, int]:
+        """The real (cell x, cell y, direction) the robot should reach by action ``a`` from ``vstate``."""
         s = int(gw.state_index(self.cfg.size, np.array([vstate]))[0])
-        a = int(self.actions[s])
         if self.goal[s, a]:
-            return a, None
-        return a, tuple(int(v) for v in self.states[int(self.nxt[s, a])])
+            return (*self.grid.target_cell, (vstate[2] - k) % 4)
+        return zones.to_real(self.cfg.size, tuple(int(v) for v in self.states[int(self.nxt[s, a])]), k,
+                             self.grid.target_cell)
 
     # ----------------------------------------------------------------------------- the run
     def start(self):
@@ -289,39 +361,42 @@ class LiveRun:
             self.start()
             cell, d, obs = self.align()
             self.corrected_frame = obs.frame
-            if cell == self.grid.target_cell:
-                self.outcome = "reached"
-            else:
-                self.mapping = {**self.virtual(cell, d), "real_cell": list(cell), "real_direction": d}
-                self.plan, reached = self.rollout(self.mapping["state"])
-                self._ev("plan", zone=self.mapping["zone"], k=self.mapping["k"], state=list(self.mapping["state"]),
-                         plan=self.plan, reached_in_virtual=reached)
-            n = 0
-            while self.outcome != "reached":
-                if cell == self.grid.target_cell:
-                    self.outcome = "reached"
-                    break
+            queue, n = [], 0
+            while cell != tuple(self.grid.target_cell):
                 if n >= self.cfg.max_actions:
                     self.outcome = "gave up: too many actions"
                     break
                 m = self.virtual(cell, d)
-                a, nxt_v = self.policy_step(m["state"])
-                nxt = (*self.grid.target_cell, (m["state"][2] - m["k"]) % 4) if nxt_v is None else \
-                    zones.to_real(self.cfg.size, nxt_v, m["k"], self.grid.target_cell)
+                if not queue:                    # plan (again) from where the robot actually is
+                    plan, reached, repaired = self.rollout(m["state"])
+                    self._ev("plan", zone=m["zone"], k=m["k"], state=list(m["state"]), plan=plan,
+                             reached_in_virtual=reached, repaired=repaired, cell=list(cell), direction=d)
+                    if self.mapping is None:
+                        self.mapping = {**m, "real_cell": list(cell), "real_direction": d, "repaired": repaired}
+                        self.plan = list(plan)
+                    if not reached:
+                        self.outcome = "gave up: the plan does not reach the goal"
+                        break
+                    queue = list(plan)
+                a = queue.pop(0)
+                exp = self.expected_after(m["state"], a, m["k"])
                 if ACTION_NAMES[a] == "forward":
                     self._send(["forward"], linear=int(round(30 * self.cal.counts_per_cm)), why="action")
                 else:
                     self._send([ACTION_NAMES[a]], rotation=int(round(90 * self.cal.counts_per_deg)), why="action")
                 n += 1
                 self.settle()
-                exp_cell, exp_dir = (nxt[0], nxt[1]), nxt[2]
+                exp_cell = (exp[0], exp[1])
                 got = self.cell_of(self.last.center)
                 if got != exp_cell:
                     self._ev("deviation", expected=list(exp_cell), got=list(got))
-                    exp_cell = got
+                    exp_cell, queue = got, []
                 cell, d, obs = self.align(exp_cell, None)
-                if d != exp_dir:
-                    self._ev("deviation_direction", expected=exp_dir, got=d)
+                if d != exp[2]:
+                    self._ev("deviation_direction", expected=exp[2], got=d)
+                    queue = []
+            else:
+                self.outcome = "reached"
             return self.summary()
         except BaseException as e:
             self.error = f"{type(e).__name__}: {e}"
@@ -402,14 +477,15 @@ def run_live(port: str | None = None, camera: str | None = None, *, model_dir=DE
         proc = SimRobotProcess(sim or SimParams(robot_id=robot_id), workdir=None if out_dir is None else Path(out_dir) / "sim")
         port = proc.port
     try:
-        if camera is None:
-            if proc is None:
-                raise ValueError("a real robot (--port) needs a real camera (--camera): the simulated camera "
-                                 "can only see the simulated robot")
-            cam = SimCamera(proc.pose_file, target_cm, **(sim_camera or {}))
-        else:
-            cam = open_camera(camera)
-        link = RobotLink(port, robot_id, **(link_kw or {}))
+        if camera is None and proc is None:
+            raise ValueError("a real robot (--port) needs a real camera (--camera): the simulated camera "
+                             "can only see the simulated robot")
+        link = RobotLink(port, robot_id, **(link_kw or {}))      # the port first: its error names it
+        try:
+            cam = SimCamera(proc.pose_file, target_cm, **(sim_camera or {})) if camera is None else open_camera(camera)
+        except BaseException:
+            link.close()
+            raise
         run = LiveRun(link, cam, detector, net, calibration, cfg, out_dir, truth=proc.pose if proc else None)
         if on_start is not None:
             on_start(run, proc)

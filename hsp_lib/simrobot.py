@@ -334,13 +334,17 @@ class SimRobotProcess:
         for k, v in asdict(self.params).items():
             args += [f"--{k.replace('_', '-')}", str(v)]
         env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
-        self.proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        self.stderr_file = self.dir / "stderr.txt"
+        self._err = open(self.stderr_file, "w")
+        self.proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=self._err, text=True, env=env)
         self.pid = self.proc.pid
         r, _, _ = select.select([self.proc.stdout], [], [], start_timeout_s)
         line = self.proc.stdout.readline() if r else ""
         if not line:
             self.proc.kill()
-            err = self.proc.stderr.read()[-2000:]
+            self.proc.wait(5)
+            self._err.close()
+            err = self.stderr_file.read_text()[-2000:]
             raise RuntimeError(f"simulated robot did not start within {start_timeout_s:.0f} s: {err}")
         info = json.loads(line)
         self.port = info["port"]
@@ -364,8 +368,8 @@ class SimRobotProcess:
             except subprocess.TimeoutExpired:
                 os.kill(self.pid, signal.SIGKILL)
                 self.proc.wait(5)
-        for s in (self.proc.stdout, self.proc.stderr):
-            s.close()
+        self.proc.stdout.close()
+        self._err.close()
         report = json.loads(self.report_file.read_text()) if self.report_file.exists() else None
         if self._own_dir:
             shutil.rmtree(self.dir, ignore_errors=True)

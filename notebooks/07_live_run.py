@@ -28,8 +28,15 @@
 #
 # Choices where the paper is silent (parameters below): the tolerances that end a correction, the
 # "has it stopped" test (the robot's own status plus two agreeing frames, in place of the paper's
-# background difference), and the heading method (`robust`; the paper's Figure 21 algorithm is
-# `paper`, compared in notebook 05). Table 11's "decoding by the robot" cannot be timed from the host:
+# background difference), the heading method (`robust`; the paper's Figure 21 algorithm is
+# `paper`, compared in notebook 05), and what happens when the greedy policy loops. The trained
+# HSP-DQN solves 92.95 % of the 780 virtual starts (notebook 03), so from some situations its argmax
+# turns on the spot or walks into a wall of the virtual room forever. `planner = "repair"` keeps the
+# greedy choice but skips an action that would revisit a state of the path, taking the next-best
+# action by Q there (a depth-first search ordered by the network's Q-values); it equals the greedy
+# plan wherever that works. `planner = "greedy"` is the paper's description taken literally. The
+# coverage cell below counts, for every situation an arena of this size can present, how often each
+# planner reaches the goal. Table 11's "decoding by the robot" cannot be timed from the host:
 # the kit's "sending the motion signal" is the whole round trip, send to ACK, which includes it.
 
 # %% tags=["parameters"]
@@ -49,6 +56,7 @@ p_ack_loss: float = 0.1               # simulated radio: probability the robot's
 p_drop_frame: float = 0.05            # simulated camera: probability a frame is missing
 p_black_frame: float = 0.02           # simulated camera: probability a frame is black
 heading_method: str = "robust"        # robust or paper (Figure 21 as printed)
+planner: str = "repair"               # greedy (argmax Q only, may loop) or repair (greedy, loops skipped)
 turn_tolerance_deg: float = 4.0       # a heading this close to the grid direction needs no turn
 position_tolerance_cm: float = 3.0    # a centre this close to the plot centre needs no move
 reply_timeout_s: float = 0.25         # radio: wait for an answer before a retry (Table 11 gives 100-150 ms a way)
@@ -80,7 +88,7 @@ rec = Recorder("07_live_run", results_dir)
 simulated = not port
 calibration = Calibration.load(Path(results_dir) / calibration_file)
 cfg = LiveConfig(heading_method=heading_method, turn_tolerance_deg=turn_tolerance_deg,
-                 position_tolerance_cm=position_tolerance_cm)
+                 position_tolerance_cm=position_tolerance_cm, planner=planner)
 sim = SimParams(robot_id=robot_id, seed=sim_seed, x=sim_pose[0], y=sim_pose[1], heading=sim_pose[2],
                 time_scale=sim_time_scale, p_loss=p_loss, p_corrupt=p_corrupt, p_ack_loss=p_ack_loss)
 print(calibration)
@@ -99,8 +107,20 @@ summary, run, report = run_live(port or None, camera or None, model_dir=model_di
                                 robot_id=robot_id, link_kw=dict(reply_timeout_s=reply_timeout_s),
                                 sim_camera=dict(p_drop=p_drop_frame, p_black=p_black_frame, seed=sim_seed))
 rec.path("live/live_log.json")
+if simulated:
+    rec.path("live/sim/report.json")  # the simulator's own record: every executed sequence, fault counts, true pose
 print({k: summary[k] for k in ("outcome", "actions", "corrections", "deviations", "frames_bad", "wall_s")})
 print("plan (0 left, 1 right, 2 forward):", summary["plan"])
+
+# %% [markdown]
+# ## Planner coverage in this arena
+# Every robot plot within the plotted grid's reach of the target, in each of the four directions.
+
+# %%
+cols, rows = run.grid.shape
+cover = run.coverage(cols - 1, rows - 1)
+print(cover)
+assert cover["repair_reaches"] == cover["situations"]
 
 # %% [markdown]
 # ## Figures 20 and 23: the plotted environment, and the robot on its start plot
@@ -187,6 +207,8 @@ rec.metric("blind_moves", log["blind_moves"])
 rec.metric("stop_acknowledged", log["stop_acknowledged"])
 rec.metric("link_stats", summary["link"])
 rec.metric("cycle_ms", cycle)
+rec.metric("planner_coverage", cover)
+rec.metric("plans_repaired", sum(1 for e in run.events if e["ev"] == "plan" and e["repaired"]))
 rec.metric("simulated", simulated)
 rec.metric("sim_seed", sim_seed)
 assert summary["outcome"] == "reached" and log["blind_moves"] == 0

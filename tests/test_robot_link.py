@@ -236,3 +236,50 @@ def test_port_vanishing_mid_run_saves_log_and_last_pose(tmp_path):
     s = saved["summary"]
     assert s["outcome"] == "failed" and "LinkLost" in s["error"] and s["last_pose"]["x_px"] > 0
     assert saved["events"][-1]["ev"] == "exit" and not saved["events"][-1]["stop_acknowledged"]
+
+
+# ----------------------------------------------------------------------------- the CLI for the robot PC
+def run_cli(*args):
+    import subprocess
+    import sys
+    return subprocess.run([sys.executable, "-m", "hsp_lib.live", *args], capture_output=True, text=True, timeout=300)
+
+
+def test_cli_defaults_to_the_simulator(tmp_path):
+    p = run_cli("--calibration", "table3", "--sim-time-scale", "50", "--out", str(tmp_path))
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert json.loads(p.stdout.strip().splitlines()[-1])["outcome"] == "reached"
+    assert json.loads((tmp_path / "live_log.json").read_text())["summary"]["outcome"] == "reached"
+
+
+def test_cli_names_a_missing_port(tmp_path):
+    p = run_cli("--port", "/dev/ttyNOSUCH", "--camera", "0", "--calibration", "table3", "--out", str(tmp_path))
+    assert p.returncode == 2 and "/dev/ttyNOSUCH" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_planner_repair_equals_greedy_where_greedy_works_and_fixes_the_rest():
+    from hsp_lib import gridworld as gw
+    from hsp_lib.live import LiveRun
+    from hsp_lib.training import load_model
+    net, _ = load_model("results/runs/16x16/hsp-dqn/seed0")
+    greedy_run = LiveRun(None, None, None, net, Calibration.table3(), LiveConfig(planner="greedy"))
+    repair_run = LiveRun(None, None, None, net, Calibration.table3(), LiveConfig(planner="repair"))
+    failed = 0
+    for st in gw.start_states(16)[::7]:
+        g_plan, g_ok, _ = greedy_run.rollout(tuple(st))
+        r_plan, r_ok, repaired = repair_run.rollout(tuple(st))
+        assert r_ok
+        if g_ok and not repaired:
+            assert r_plan == g_plan
+        failed += not g_ok
+        # the repaired plan really reaches the goal in the virtual room without revisiting a state
+        s = int(gw.state_index(16, np.array([st]))[0])
+        seen = {s}
+        for a in r_plan[:-1]:
+            s = int(repair_run.nxt[s, a])
+            assert s not in seen
+            seen.add(s)
+        assert repair_run.goal[s, r_plan[-1]]
+    assert failed > 0          # the model (92.95 % greedy) has failing starts among these
+    with pytest.raises(ValueError, match="planner"):
+        LiveRun(None, None, None, net, Calibration.table3(), LiveConfig(planner="astar"))
