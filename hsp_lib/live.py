@@ -60,7 +60,7 @@ class LiveConfig:
     position_tolerance_cm: float = 3.0  # accept a centre within this of the plot centre
     max_corrections: int = 6           # per alignment, before giving up
     max_actions: int = 60              # policy actions before giving up
-    planner: str = "repair"            # "greedy" (argmax Q, may loop) or "repair" (greedy, loops skipped); see rollout
+    planner: str = "repair"            # "greedy" (argmax Q) or "repair" (greedy unless it loops or leaves the grid); see search
     perception_retries: int = 12       # frames tried before the pose counts as unknown
     settle_cm: float = 0.6             # two frames within this (and settle_deg) = the robot has stopped
     settle_deg: float = 1.5
@@ -242,89 +242,113 @@ class LiveRun:
         self._time("area determination", t)
         return m
 
-    def _q(self, s: int) -> np.ndarray:
+    def q_all(self) -> np.ndarray:
+        """Q-values of every virtual state: one forward pass of the network (780 states, about 2 ms)."""
         with torch.no_grad():
-            return self.net.q_states(torch.from_numpy(self.states[s:s + 1]))[0].numpy()
+            return self.net.q_states(torch.from_numpy(self.states)).numpy()
 
-    def rollout(self, vstate) -> tuple[list[int], bool, bool]:
-        """The HSP-DQN plan from a virtual state: (actions, reaches the goal, repaired).
+    def inside_mask(self, k: int, target_cell=None, shape=None) -> np.ndarray:
+        """Which virtual states, seen through the zone rotation ``k``, lie on a plot of the real grid.
 
-        ``planner = "greedy"``: argmax Q at every step, as the paper describes; it can loop (turning on
-        the spot, or walking into a wall of the virtual room, which the real floor does not have).
-        ``planner = "repair"``: the same greedy choice, except that an action that would revisit a
-        state of the path (a loop or a wall bump) is skipped for the next-best action there, backing up
-        when a state has none left: a depth-first search ordered by Q. It returns exactly the greedy
-        plan whenever that reaches the goal without revisiting a state, and always reaches the goal."""
-        t = time.perf_counter()
-        s0 = int(gw.state_index(self.cfg.size, np.array([vstate]))[0])
+        The virtual room (14 x 14 cells) is larger than the arena (7 x 5 plots at the paper's camera),
+        so a plan that is fine in the virtual room can walk off the real floor into the arena's wall."""
+        tc = self.grid.target_cell if target_cell is None else target_cell
+        cols, rows = self.grid.shape if shape is None else shape
+        gx, gy = gw.goal_cell(self.cfg.size)
+        dx, dy = self.states[:, 0] - gx, self.states[:, 1] - gy
+        for _ in range((-k) % 4):
+            dx, dy = -dy, dx
+        rx, ry = tc[0] + dx, tc[1] + dy
+        return (rx >= 0) & (rx < cols) & (ry >= 0) & (ry < rows)
+
+    def search(self, s0: int, q: np.ndarray, inside: np.ndarray) -> tuple[list[int], bool, bool, bool]:
+        """Plan from virtual state index ``s0``: (actions, reaches the goal, repaired, greedy was valid).
+
+        The greedy plan (argmax Q every step, as the paper describes) is valid if it reaches the goal
+        without revisiting a state (a loop, or a bump into a virtual wall) and without leaving the real
+        grid. ``planner = "greedy"`` returns it whatever it does. ``planner = "repair"`` returns it when
+        valid; otherwise it keeps the greedy order but skips any action that would revisit a state of
+        the path or leave the real grid, taking the next-best action by Q there and backing up when a
+        state has none left (a depth-first search ordered by the network's Q-values). It reaches the
+        goal whenever the real grid connects the robot to it."""
         greedy, s, reached = [], s0, False
-        while len(greedy) < gw.MAX_STEPS:        # the network itself decides every step (as the paper times it)
-            a = int(np.argmax(self._q(s)))
+        while len(greedy) < gw.MAX_STEPS:
+            a = int(np.argmax(q[s]))
             greedy.append(a)
             if self.goal[s, a]:
                 reached = True
                 break
             s = int(self.nxt[s, a])
-        visits = self._visits(s0, greedy)
-        if self.cfg.planner == "greedy" or (reached and len(set(visits)) == len(visits)):
-            self._time("path planning", t)
-            return greedy, reached, False
-        path, acts, tried, order = [s0], [], {}, {}
-        reached = False
+        valid = reached
+        s, seen = s0, {s0}
+        for a in greedy[:-1]:                    # the states it passes through before the goal
+            s = int(self.nxt[s, a])
+            if s in seen or not inside[s]:
+                valid = False
+                break
+            seen.add(s)
+        if self.cfg.planner == "greedy" or valid:
+            return greedy, reached, False, valid
+        order = np.argsort(-q, axis=1)
+        path, acts, tried, on_path = [s0], [], {}, {s0}
         for _ in range(20 * len(self.states)):
             s = path[-1]
-            if s not in order:
-                order[s] = np.argsort(-self._q(s))
             a = next((int(x) for x in order[s] if int(x) not in tried.setdefault(s, set())), None)
             if a is None:                        # dead end: back up one state
-                path.pop()
+                on_path.discard(path.pop())
                 if not path:
                     break
                 acts.pop()
                 continue
             tried[s].add(a)
             if self.goal[s, a]:
-                acts.append(a)
-                reached = True
-                break
+                return acts + [a], True, True, False
             s2 = int(self.nxt[s, a])
-            if s2 in path:
+            if s2 in on_path or not inside[s2]:
                 continue
             path.append(s2)
+            on_path.add(s2)
             acts.append(a)
+        return acts, False, True, False
+
+    def rollout(self, vstate, k: int = 0) -> tuple[list[int], bool, bool]:
+        """The HSP-DQN plan from a virtual state seen through rotation ``k``: (actions, reaches, repaired).
+        Timed as Table 11's path planning: the network's forward pass plus the search."""
+        t = time.perf_counter()
+        q = self.q_all()
+        inside = self.inside_mask(k) if self.grid is not None else np.ones(len(self.states), bool)
+        s0 = int(gw.state_index(self.cfg.size, np.array([vstate]))[0])
+        plan, reached, repaired, _ = self.search(s0, q, inside)
         self._time("path planning", t)
-        return acts, reached, True
+        return plan, reached, repaired
 
-    def _visits(self, s: int, plan) -> list[int]:
-        """The states a plan passes through before its last action."""
-        out = [s]
-        for a in plan[:-1]:
-            s = int(self.nxt[s, a])
-            out.append(s)
-        return out
-
-    def coverage(self, max_dx: int, max_dy: int) -> dict:
-        """How the planners fare from every robot cell within ``max_dx`` x ``max_dy`` plots of the target,
-        in every direction (the situations an arena of that size can present)."""
-        keep, n, greedy_ok, repair_ok, lengths = self.cfg.planner, 0, 0, 0, []
-        timings = {k: list(v) for k, v in self.timings.items()}
+    def coverage(self, shape) -> dict:
+        """Both planners from every situation a real grid of ``shape`` (columns, rows) can present: every
+        target plot, every other robot plot, every direction."""
+        cols, rows = shape
+        q = self.q_all()
+        masks, n, greedy_ok, repair_ok, lengths = {}, 0, 0, 0, []
+        keep = self.cfg.planner
+        self.cfg.planner = "repair"
         try:
-            for dx in range(-max_dx, max_dx + 1):
-                for dy in range(-max_dy, max_dy + 1):
-                    if dx == 0 and dy == 0:
+            for tc in np.ndindex(cols, rows):
+                for rc in np.ndindex(cols, rows):
+                    if rc == tc:
                         continue
                     for d in range(4):
-                        m = zones.to_virtual(self.cfg.size, (dx, dy), d, (0, 0))
+                        m = zones.to_virtual(self.cfg.size, rc, d, tc)
+                        key = (m["k"], tc)
+                        if key not in masks:
+                            masks[key] = self.inside_mask(m["k"], tc, shape)
+                        s0 = int(gw.state_index(self.cfg.size, np.array([m["state"]]))[0])
+                        plan, ok, _, valid = self.search(s0, q, masks[key])
                         n += 1
-                        self.cfg.planner = "greedy"
-                        greedy_ok += int(self.rollout(m["state"])[1])
-                        self.cfg.planner = "repair"
-                        plan, ok, _ = self.rollout(m["state"])
+                        greedy_ok += int(valid)
                         repair_ok += int(ok)
                         lengths.append(len(plan))
         finally:
-            self.cfg.planner, self.timings = keep, timings
-        return {"situations": n, "greedy_reaches": greedy_ok, "repair_reaches": repair_ok,
+            self.cfg.planner = keep
+        return {"situations": n, "greedy_valid": greedy_ok, "repair_reaches": repair_ok,
                 "mean_plan_length": float(np.mean(lengths)) if lengths else 0.0}
 
     def expected_after(self, vstate, a: int, k: int) -> tuple[int, int, int]:
@@ -360,7 +384,7 @@ class LiveRun:
         try:
             self.start()
             cell, d, obs = self.align()
-            self.corrected_frame = obs.frame
+            self.corrected_frame, self.corrected_center, self.start_cell = obs.frame, obs.center, cell
             queue, n = [], 0
             while cell != tuple(self.grid.target_cell):
                 if n >= self.cfg.max_actions:
@@ -368,7 +392,7 @@ class LiveRun:
                     break
                 m = self.virtual(cell, d)
                 if not queue:                    # plan (again) from where the robot actually is
-                    plan, reached, repaired = self.rollout(m["state"])
+                    plan, reached, repaired = self.rollout(m["state"], m["k"])
                     self._ev("plan", zone=m["zone"], k=m["k"], state=list(m["state"]), plan=plan,
                              reached_in_virtual=reached, repaired=repaired, cell=list(cell), direction=d)
                     if self.mapping is None:

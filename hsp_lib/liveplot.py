@@ -1,6 +1,8 @@
 """Figures of the live run (Figures 20, 23, 26-28 and the trajectory), drawn from a finished LiveRun."""
 from __future__ import annotations
 
+from dataclasses import replace
+
 import cv2
 from matplotlib.patches import Rectangle
 import numpy as np
@@ -25,7 +27,9 @@ def plotted_environment(run) -> np.ndarray:
 
 def positioned(run) -> np.ndarray:
     """Figure 23: the frame after the start corrections, the robot on its plot centre."""
-    return draw_grid(run.corrected_frame, run.grid, run.target_center, colour=(60, 220, 60))
+    g = replace(run.grid, robot_center=run.corrected_center, robot_cell=run.start_cell,
+                nearest_center=(float(run.grid.xs[run.start_cell[0]]), float(run.grid.ys[run.start_cell[1]])))
+    return draw_grid(run.corrected_frame, g, run.target_center, colour=(60, 220, 60))
 
 
 def zones_overlay(run) -> np.ndarray:

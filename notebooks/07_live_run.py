@@ -29,14 +29,16 @@
 # Choices where the paper is silent (parameters below): the tolerances that end a correction, the
 # "has it stopped" test (the robot's own status plus two agreeing frames, in place of the paper's
 # background difference), the heading method (`robust`; the paper's Figure 21 algorithm is
-# `paper`, compared in notebook 05), and what happens when the greedy policy loops. The trained
-# HSP-DQN solves 92.95 % of the 780 virtual starts (notebook 03), so from some situations its argmax
-# turns on the spot or walks into a wall of the virtual room forever. `planner = "repair"` keeps the
-# greedy choice but skips an action that would revisit a state of the path, taking the next-best
-# action by Q there (a depth-first search ordered by the network's Q-values); it equals the greedy
-# plan wherever that works. `planner = "greedy"` is the paper's description taken literally. The
-# coverage cell below counts, for every situation an arena of this size can present, how often each
-# planner reaches the goal. Table 11's "decoding by the robot" cannot be timed from the host:
+# `paper`, compared in notebook 05), and what to do when the greedy plan cannot be driven. Two
+# things break it: the trained HSP-DQN solves 92.95 % of the 780 virtual starts (notebook 03), so from
+# some states its argmax loops (turns on the spot, or bumps into a wall of the virtual room); and the
+# virtual room (14 x 14 cells) is larger than the arena (7 x 5 plots at the paper's camera), so a plan
+# that is fine in the virtual room can leave the real floor. `planner = "repair"` keeps the greedy
+# plan wherever it is drivable and otherwise skips an action that would revisit a state or leave the
+# real grid, taking the next-best action by Q there (a depth-first search ordered by the network's
+# Q-values). `planner = "greedy"` is the paper's description taken literally. The coverage cell below
+# counts, over every situation an arena of this size can present, how often the greedy plan is
+# drivable and how often the repaired one reaches the target. Table 11's "decoding by the robot" cannot be timed from the host:
 # the kit's "sending the motion signal" is the whole round trip, send to ACK, which includes it.
 
 # %% tags=["parameters"]
@@ -114,11 +116,10 @@ print("plan (0 left, 1 right, 2 forward):", summary["plan"])
 
 # %% [markdown]
 # ## Planner coverage in this arena
-# Every robot plot within the plotted grid's reach of the target, in each of the four directions.
+# Every target plot of the plotted grid, every other robot plot, each of the four directions.
 
 # %%
-cols, rows = run.grid.shape
-cover = run.coverage(cols - 1, rows - 1)
+cover = run.coverage(run.grid.shape)
 print(cover)
 assert cover["repair_reaches"] == cover["situations"]
 

@@ -281,5 +281,65 @@ def test_planner_repair_equals_greedy_where_greedy_works_and_fixes_the_rest():
             seen.add(s)
         assert repair_run.goal[s, r_plan[-1]]
     assert failed > 0          # the model (92.95 % greedy) has failing starts among these
+
+
+def test_planner_keeps_the_plan_on_the_real_grid():
+    """A regression of the reliability bench: robot on the top row facing up, target two rows down;
+    the greedy plan starts with 'forward' off the arena, into its wall, for ever."""
+    from hsp_lib.gridplot import plot_grid
+    from hsp_lib.live import LiveRun
+    from hsp_lib.training import load_model
+    from hsp_lib import zones
+    net, _ = load_model("results/runs/16x16/hsp-dqn/seed0")
+    run = LiveRun(None, None, None, net, Calibration.table3())
+    d, c = 60.64, (377.4, 72.6)
+    run.grid = plot_grid((c[0] - d / 2, c[1] - d / 2, c[0] + d / 2, c[1] + d / 2), c, (150, 300))
+    assert run.grid.shape == (7, 5) and run.grid.target_cell == (1, 2) and run.cell_of(c) == (3, 0)
+    m = zones.to_virtual(16, (3, 0), 3, run.grid.target_cell)
+    inside = run.inside_mask(m["k"])
+    s0 = int(gw_index(m["state"]))
+    run.cfg.planner = "greedy"
+    g_plan, g_reached, _, g_valid = run.search(s0, run.q_all(), inside)
+    assert g_reached and not g_valid and g_plan[0] == 2          # reaches in the virtual room, leaves the real one
+    run.cfg.planner = "repair"
+    plan, reached, repaired, _ = run.search(s0, run.q_all(), inside)
+    assert reached and repaired
+    s = s0
+    for a in plan[:-1]:                                          # every step stays on a real plot
+        s = int(run.nxt[s, a])
+        x, y, _ = zones.to_real(16, tuple(int(v) for v in run.states[s]), m["k"], run.grid.target_cell)
+        assert 0 <= x < 7 and 0 <= y < 5
+    assert run.goal[s, plan[-1]]
+    cov = run.coverage((7, 5))
+    assert cov["repair_reaches"] == cov["situations"] == 35 * 34 * 4 and cov["greedy_valid"] < cov["situations"]
+
+
+def gw_index(state):
+    from hsp_lib import gridworld as gw
+    return gw.state_index(16, np.array([state]))[0]
     with pytest.raises(ValueError, match="planner"):
         LiveRun(None, None, None, net, Calibration.table3(), LiveConfig(planner="astar"))
+
+
+def test_sim_noise_is_of_the_papers_size():
+    """Section 4.2: turns to about 3 degrees, linear moves to about 1 cm (95th percentiles here)."""
+    p = SimParams(seed=9, time_scale=1e6)
+    r = SimRobot(p)
+    cpc, cpd = p.hidden()
+    turn_err, line_err = [], []
+    for i in range(300):
+        x0, y0, h0 = r.pose
+        r.pose = [105.0, 78.0, h0]
+        replies(r, frame(2 * i + 1, payload=P.MovePacket(0, int(round(90 * cpd)), 0, 255, 1, ("turn_right",)).encode()))
+        r.tick(1e9 * (2 * i + 1))
+        turn_err.append(abs((r.pose[2] - h0 - 90 + 180) % 360 - 180))
+        x0, y0, h0 = r.pose
+        replies(r, frame(2 * i + 2, payload=P.MovePacket(int(round(30 * cpc)), 0, 0, 255, 1, ("forward",)).encode()))
+        r.tick(1e9 * (2 * i + 2))
+        ex = x0 + 30 * np.cos(np.radians(h0))
+        ey = y0 + 30 * np.sin(np.radians(h0))
+        line_err.append(np.hypot(r.pose[0] - ex, r.pose[1] - ey))
+    t95, l95 = np.percentile(turn_err, 95), np.percentile(line_err, 95)
+    print(f"95th percentile: turn {t95:.2f} deg, line {l95:.2f} cm")
+    assert 1.5 < t95 < 4.0, t95
+    assert 0.5 < l95 < 1.5, l95
