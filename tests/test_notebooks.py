@@ -124,6 +124,8 @@ def test_07_live_run_numbers(smoke_results):
     m = metrics(smoke_results, "07_live_run")
     assert m["outcome"] == "reached" and m["blind_moves"] == 0 and m["stopped_at_exit"]
     assert m["final_distance_to_target_cm"] < 15.0
+    cov = m["planner_coverage"]
+    assert cov["repair_reaches"] == cov["situations"] > 0 and cov["greedy_valid"] <= cov["situations"]
     assert m["moves_sent"] == m["moves_executed"] == m["actions"] + m["corrections"]
     assert m["mapping"]["zone"] in (1, 2, 3, 4)
     if m["deviations"] == 0:                       # no replanning: the actions are the plan
