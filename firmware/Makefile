@@ -1,0 +1,73 @@
+# hsp-kit firmware: robot and RF controller images (avr-gcc, avr-libc), the shared protocol code as
+# a native shared library (for the ctypes golden-vector tests) and the simavr harness (hsp_sim).
+#   make                 everything into $(BUILD) (default firmware/build)
+#   make BUILD=/tmp/x    elsewhere (the tests build into a temporary directory)
+#   make flash-robot PORT=/dev/ttyUSB0 | flash-rfctl | fuses    see docs/firmware.md
+BUILD   ?= build
+MCU     ?= atmega328p
+F_CPU   ?= 16000000UL
+ROBOT_ID ?= 1
+WATCHDOG_MS ?= 1000
+CC_AVR  ?= avr-gcc
+OBJCOPY ?= avr-objcopy
+SIZE    ?= avr-size
+CC      ?= cc
+PROGRAMMER ?= usbasp
+PORT    ?= usb
+AVRDUDE ?= avrdude
+
+AVR_CFLAGS = -mmcu=$(MCU) -DF_CPU=$(F_CPU) -Os -std=gnu99 -Wall -Wextra -Werror -ffunction-sections \
+             -fdata-sections -Icommon
+# simavr 1.6 loads .data wrongly unless the (unused) .mmcu section sits where it expects it
+AVR_LDFLAGS = -mmcu=$(MCU) -Wl,--gc-sections -Wl,--section-start=.mmcu=0x910000
+
+COMMON_AVR = common/hsp_proto.c common/uart.c common/sx1278.c
+HDRS = common/hsp_proto.h common/board.h common/uart.h common/sx1278.h
+
+SIMAVR_CFLAGS := $(shell pkg-config --cflags simavr 2>/dev/null || echo -I/usr/include/simavr)
+SIMAVR_LIBS   := $(shell pkg-config --libs simavr 2>/dev/null || echo -lsimavr) -lelf -lutil
+
+.PHONY: all avr host sim clean flash-robot flash-rfctl fuses size
+
+all: avr host sim
+avr: $(BUILD)/robot.hex $(BUILD)/rfctl.hex
+host: $(BUILD)/libhsp_proto.so
+sim: $(BUILD)/hsp_sim
+
+$(BUILD):
+	mkdir -p $(BUILD)
+
+$(BUILD)/robot.elf: robot/main.c $(COMMON_AVR) $(HDRS) Makefile | $(BUILD)
+	$(CC_AVR) $(AVR_CFLAGS) -DROBOT_ID=$(ROBOT_ID) -DWATCHDOG_MS=$(WATCHDOG_MS)UL robot/main.c $(COMMON_AVR) \
+	    $(AVR_LDFLAGS) -o $@
+	$(SIZE) $@
+
+$(BUILD)/rfctl.elf: rfctl/main.c $(COMMON_AVR) $(HDRS) Makefile | $(BUILD)
+	$(CC_AVR) $(AVR_CFLAGS) rfctl/main.c $(COMMON_AVR) $(AVR_LDFLAGS) -o $@
+	$(SIZE) $@
+
+$(BUILD)/%.hex: $(BUILD)/%.elf
+	$(OBJCOPY) -O ihex -j .text -j .data $< $@
+
+$(BUILD)/libhsp_proto.so: common/hsp_proto.c common/hsp_proto.h Makefile | $(BUILD)
+	$(CC) -O2 -std=c99 -Wall -Wextra -Werror -shared -fPIC -Icommon common/hsp_proto.c -o $@
+
+$(BUILD)/hsp_sim: sim/hsp_sim.c Makefile | $(BUILD)
+	$(CC) -O2 -std=gnu99 -Wall -Wextra $(SIMAVR_CFLAGS) sim/hsp_sim.c -o $@ $(SIMAVR_LIBS)
+
+size: $(BUILD)/robot.elf $(BUILD)/rfctl.elf
+	$(SIZE) -C --mcu=$(MCU) $^
+
+# ATmega328P, 16 MHz external crystal: lfuse 0xFF (full-swing crystal, slowest start-up),
+# hfuse 0xD9 (SPIEN, no bootloader, EESAVE off), efuse 0xFD (brown-out at 2.7 V)
+fuses:
+	$(AVRDUDE) -c $(PROGRAMMER) -P $(PORT) -p m328p -U lfuse:w:0xFF:m -U hfuse:w:0xD9:m -U efuse:w:0xFD:m
+
+flash-robot: $(BUILD)/robot.hex
+	$(AVRDUDE) -c $(PROGRAMMER) -P $(PORT) -p m328p -U flash:w:$<:i
+
+flash-rfctl: $(BUILD)/rfctl.hex
+	$(AVRDUDE) -c $(PROGRAMMER) -P $(PORT) -p m328p -U flash:w:$<:i
+
+clean:
+	rm -rf $(BUILD)

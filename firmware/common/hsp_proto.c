@@ -1,0 +1,278 @@
+/* hsp-kit robot protocol, shared by the robot firmware, the RF controller firmware and the native
+ * host build. Mirrors hsp_lib/protocol.py check for check (see hsp_proto.h, docs/protocol.md). */
+#include "hsp_proto.h"
+
+static const char HEX[] = "0123456789ABCDEF";
+
+uint16_t hsp_crc16_update(uint16_t crc, uint8_t b)
+{
+    uint8_t i;
+    crc ^= (uint16_t)b << 8;
+    for (i = 0; i < 8; i++)
+        crc = (crc & 0x8000) ? (uint16_t)((crc << 1) ^ 0x1021) : (uint16_t)(crc << 1);
+    return crc;
+}
+
+uint16_t hsp_crc16(const uint8_t *data, uint16_t n)
+{
+    uint16_t crc = 0xFFFF;
+    while (n--)
+        crc = hsp_crc16_update(crc, *data++);
+    return crc;
+}
+
+uint8_t hsp_is_newer(uint16_t seq, uint16_t last)
+{
+    uint16_t d = (uint16_t)(seq - last);
+    return d != 0 && d < 0x8000;
+}
+
+/* upper-case hex digit value, or -1 */
+static int8_t hexval(uint8_t c)
+{
+    if (c >= '0' && c <= '9')
+        return (int8_t)(c - '0');
+    if (c >= 'A' && c <= 'F')
+        return (int8_t)(c - 'A' + 10);
+    return -1;
+}
+
+static uint8_t is_hex(const uint8_t *s, uint8_t n)
+{
+    while (n--)
+        if (hexval(*s++) < 0)
+            return 0;
+    return 1;
+}
+
+static uint32_t hex_to_u32(const uint8_t *s, uint8_t n)
+{
+    uint32_t v = 0;
+    while (n--)
+        v = (v << 4) | (uint8_t)hexval(*s++);
+    return v;
+}
+
+static void u32_to_hex(uint32_t v, uint8_t digits, char *out)
+{
+    while (digits--) {
+        out[digits] = HEX[v & 0xF];
+        v >>= 4;
+    }
+}
+
+static uint16_t dec(const char *s, uint8_t n)
+{
+    uint16_t v = 0;
+    while (n--)
+        v = (uint16_t)(v * 10 + (uint8_t)(*s++ - '0'));
+    return v;
+}
+
+static void put_dec(uint16_t v, uint8_t digits, char *out)
+{
+    while (digits--) {
+        out[digits] = (char)('0' + v % 10);
+        v /= 10;
+    }
+}
+
+static uint8_t is_host_type(char t) { return t == 'M' || t == 'S' || t == 'Q'; }
+static uint8_t is_robot_type(char t) { return t == 'A' || t == 'N' || t == 'R'; }
+
+/* ------------------------------------------------------------------------- the paper's packet */
+int hsp_packet_decode(const char *digits, uint8_t n, hsp_packet_t *out)
+{
+    uint8_t i;
+    if (n < 16 || n > 31)
+        return HSP_ERR_FORMAT;
+    for (i = 0; i < n; i++)
+        if (digits[i] < '0' || digits[i] > '9')
+            return HSP_ERR_FORMAT;
+    for (i = 15; i < n; i++)
+        if (digits[i] > '6')
+            return HSP_ERR_FIELD;                     /* unknown move code */
+    out->linear = dec(digits, 4);
+    out->rotation = dec(digits + 4, 4);
+    out->standby_ms = dec(digits + 8, 3);
+    if (dec(digits + 11, 3) > 255)
+        return HSP_ERR_FIELD;
+    out->pwm = (uint8_t)dec(digits + 11, 3);
+    out->mode = (uint8_t)(digits[14] - '0');
+    if (out->mode > 1)
+        return HSP_ERR_FIELD;
+    out->n_moves = (uint8_t)(n - 15);                 /* 1..16 by the length check */
+    for (i = 0; i < out->n_moves; i++)
+        out->moves[i] = (uint8_t)(digits[15 + i] - '0');
+    return HSP_OK;
+}
+
+uint8_t hsp_packet_encode(const hsp_packet_t *p, char *out)
+{
+    uint8_t i;
+    if (p->linear > 9999 || p->rotation > 9999 || p->standby_ms > 999 || p->mode > 1 ||
+        p->n_moves < 1 || p->n_moves > HSP_MAX_MOVES)
+        return 0;
+    put_dec(p->linear, 4, out);
+    put_dec(p->rotation, 4, out + 4);
+    put_dec(p->standby_ms, 3, out + 8);
+    put_dec(p->pwm, 3, out + 11);
+    out[14] = (char)('0' + p->mode);
+    for (i = 0; i < p->n_moves; i++) {
+        if (p->moves[i] > HSP_MOVE_STRAFE_RIGHT)
+            return 0;
+        out[15 + i] = (char)('0' + p->moves[i]);
+    }
+    return (uint8_t)(15 + p->n_moves);
+}
+
+/* ------------------------------------------------------------------------- status */
+int hsp_status_decode(const char *s, uint8_t n, hsp_status_t *out)
+{
+    const uint8_t *u = (const uint8_t *)s;
+    if (n != HSP_STATUS_LEN || !(s[0] == 'I' || s[0] == 'M' || s[0] == 'W') ||
+        !(s[1] == '0' || s[1] == '1') || !is_hex(u + 2, HSP_STATUS_LEN - 2))
+        return HSP_ERR_FORMAT;
+    out->state = s[0];
+    out->seq_known = (uint8_t)(s[1] == '1');
+    out->last_seq = (uint16_t)hex_to_u32(u + 2, 4);
+    out->linear = (int32_t)hex_to_u32(u + 6, 8);
+    out->lateral = (int32_t)hex_to_u32(u + 14, 8);
+    out->rotation = (int32_t)hex_to_u32(u + 22, 8);
+    out->rejected = (uint16_t)hex_to_u32(u + 30, 4);
+    return HSP_OK;
+}
+
+uint8_t hsp_status_encode(const hsp_status_t *s, char *out)
+{
+    out[0] = s->state;
+    out[1] = s->seq_known ? '1' : '0';
+    u32_to_hex(s->last_seq, 4, out + 2);
+    u32_to_hex((uint32_t)s->linear, 8, out + 6);
+    u32_to_hex((uint32_t)s->lateral, 8, out + 14);
+    u32_to_hex((uint32_t)s->rotation, 8, out + 22);
+    u32_to_hex(s->rejected, 4, out + 30);
+    return HSP_STATUS_LEN;
+}
+
+/* ------------------------------------------------------------------------- frames */
+uint8_t hsp_parse_header(const uint8_t *line, uint8_t n, uint8_t *id, uint16_t *seq, char *type)
+{
+    if (n < 8 || line[0] != '$' || !is_hex(line + 1, 6) ||
+        !(is_host_type((char)line[7]) || is_robot_type((char)line[7])))
+        return 0;
+    *id = (uint8_t)hex_to_u32(line + 1, 2);
+    *seq = (uint16_t)hex_to_u32(line + 3, 4);
+    *type = (char)line[7];
+    return 1;
+}
+
+int hsp_decode(const uint8_t *line, uint8_t n, hsp_frame_t *out)
+{
+    uint8_t i, plen;
+    const uint8_t *payload;
+    hsp_packet_t pk;
+    hsp_status_t st;
+    char t;
+
+    if (n && line[n - 1] == '\n')
+        n--;
+    if (n + 1 > HSP_MAX_FRAME)
+        return HSP_ERR_LENGTH;
+    for (i = 0; i < n; i++)
+        if (line[i] < 0x20 || line[i] > 0x7E)
+            return HSP_ERR_FORMAT;
+    if (n < 13 || line[0] != '$' || line[n - 5] != '*')
+        return HSP_ERR_FORMAT;
+    if (!is_hex(line + n - 4, 4))
+        return HSP_ERR_FORMAT;
+    if (hsp_crc16(line + 1, (uint16_t)(n - 6)) != (uint16_t)hex_to_u32(line + n - 4, 4))
+        return HSP_ERR_CRC;
+    if (!hsp_parse_header(line, n, &out->id, &out->seq, &out->type))
+        return HSP_ERR_FORMAT;
+    payload = line + 8;
+    plen = (uint8_t)(n - 13);
+    t = out->type;
+    if (t == 'M') {
+        int r = hsp_packet_decode((const char *)payload, plen, &pk);
+        if (r != HSP_OK)
+            return r;
+    } else if ((t == 'S' || t == 'Q') && plen) {
+        return HSP_ERR_FORMAT;
+    } else if (t == 'A' && !(plen == 1 && (payload[0] == 'E' || payload[0] == 'D'))) {
+        return HSP_ERR_FORMAT;
+    } else if (t == 'N' && !(plen == 1 && (payload[0] == 'C' || payload[0] == 'F' || payload[0] == 'B'))) {
+        return HSP_ERR_FORMAT;
+    } else if (t == 'R') {
+        int r = hsp_status_decode((const char *)payload, plen, &st);
+        if (r != HSP_OK)
+            return r;
+    }
+    if (plen > HSP_MAX_PAYLOAD)       /* only M (<= 31) and R (34) carry payloads; never reached */
+        return HSP_ERR_FORMAT;
+    for (i = 0; i < plen; i++)
+        out->payload[i] = (char)payload[i];
+    out->payload[plen] = 0;
+    out->payload_len = plen;
+    return HSP_OK;
+}
+
+uint8_t hsp_encode(uint8_t id, uint16_t seq, char type, const char *payload, uint8_t plen, uint8_t *out)
+{
+    uint8_t i, n;
+    uint16_t crc;
+    if (!(is_host_type(type) || is_robot_type(type)) || plen + 14 > HSP_MAX_FRAME)
+        return 0;
+    out[0] = '$';
+    u32_to_hex(id, 2, (char *)out + 1);
+    u32_to_hex(seq, 4, (char *)out + 3);
+    out[7] = (uint8_t)type;
+    for (i = 0; i < plen; i++)
+        out[8 + i] = (uint8_t)payload[i];
+    n = (uint8_t)(8 + plen);
+    crc = hsp_crc16(out + 1, (uint16_t)(n - 1));
+    out[n++] = '*';
+    u32_to_hex(crc, 4, (char *)out + n);
+    n += 4;
+    out[n++] = '\n';
+    return n;
+}
+
+/* ------------------------------------------------------------------------- stream reader */
+void hsp_reader_init(hsp_reader_t *r)
+{
+    r->len = 0;
+    r->in_frame = 0;
+    r->ready = 0;
+    r->dropped = 0;
+}
+
+uint8_t hsp_reader_feed(hsp_reader_t *r, uint8_t b)
+{
+    if (r->ready) {
+        r->ready = 0;
+        r->len = 0;
+    }
+    if (b == '$') {
+        if (r->in_frame && r->len)
+            r->dropped++;                         /* truncated frame: a new one started */
+        r->buf[0] = b;
+        r->len = 1;
+        r->in_frame = 1;
+    } else if (!r->in_frame) {
+        return 0;
+    } else if (b == '\n') {
+        r->buf[r->len++] = b;                     /* len <= 63 here, so it fits */
+        r->in_frame = 0;
+        r->ready = 1;
+        return r->len;
+    } else {
+        r->buf[r->len++] = b;
+        if (r->len >= HSP_MAX_FRAME) {
+            r->dropped++;
+            r->len = 0;
+            r->in_frame = 0;
+        }
+    }
+    return 0;
+}

@@ -1,0 +1,108 @@
+/* hsp-kit robot protocol: frames, CRC, the paper's move packet, status.
+ *
+ * One C file (hsp_proto.c) shared by the robot firmware, the RF controller firmware and a native
+ * host build (libhsp_proto.so, driven by tests/test_firmware.py over every golden vector in
+ * data/protocol/golden_vectors.json). It mirrors hsp_lib/protocol.py check for check; the tables
+ * are in docs/protocol.md.
+ *
+ * Frame: '$' id(2 hex) seq(4 hex) type payload '*' CRC-16/CCITT-FALSE(4 hex) '\n', at most 64 bytes.
+ * No heap, no stdio: plain byte loops that fit an ATmega328P.
+ */
+#ifndef HSP_PROTO_H
+#define HSP_PROTO_H
+
+#include <stdint.h>
+
+#define HSP_MAX_FRAME     64      /* bytes, newline included */
+#define HSP_MAX_PAYLOAD   34      /* the status payload */
+#define HSP_MAX_MOVES     16
+#define HSP_STATUS_LEN    34
+
+/* decode results: the reasons of hsp_lib.protocol.ProtocolError */
+enum {
+    HSP_OK = 0,
+    HSP_ERR_CRC = 1,
+    HSP_ERR_FORMAT = 2,
+    HSP_ERR_LENGTH = 3,
+    HSP_ERR_FIELD = 4
+};
+
+/* move codes (docs/protocol.md) */
+enum {
+    HSP_MOVE_STOP = 0, HSP_MOVE_FORWARD = 1, HSP_MOVE_TURN_LEFT = 2, HSP_MOVE_TURN_RIGHT = 3,
+    HSP_MOVE_BACKWARD = 4, HSP_MOVE_STRAFE_LEFT = 5, HSP_MOVE_STRAFE_RIGHT = 6
+};
+
+#define HSP_MODE_CONTINUOUS 0
+#define HSP_MODE_DISCRETE   1
+
+typedef struct {
+    uint8_t  id;
+    uint16_t seq;
+    char     type;                          /* 'M' 'S' 'Q' (host), 'A' 'N' 'R' (robot) */
+    uint8_t  payload_len;
+    char     payload[HSP_MAX_PAYLOAD + 1];  /* NUL-terminated copy */
+} hsp_frame_t;
+
+typedef struct {
+    uint16_t linear;                        /* encoder counts of every linear move, 0-9999 */
+    uint16_t rotation;                      /* encoder counts of every turn, 0-9999 */
+    uint16_t standby_ms;                    /* 0-999 */
+    uint8_t  pwm;                           /* 0-255 */
+    uint8_t  mode;                          /* 0 continuous, 1 discrete */
+    uint8_t  n_moves;                       /* 1-16 */
+    uint8_t  moves[HSP_MAX_MOVES];          /* HSP_MOVE_* */
+} hsp_packet_t;
+
+typedef struct {
+    char     state;                         /* 'I' idle, 'M' moving, 'W' stopped by the watchdog */
+    uint8_t  seq_known;
+    uint16_t last_seq;
+    int32_t  linear, lateral, rotation;     /* odometry in encoder counts: forward, right, clockwise + */
+    uint16_t rejected;
+} hsp_status_t;
+
+/* Splits a byte stream into frame lines like hsp_lib.protocol.FrameReader: discards bytes before
+ * '$', restarts at every '$', drops a line that reaches 64 bytes without its newline. */
+typedef struct {
+    uint8_t  buf[HSP_MAX_FRAME];
+    uint8_t  len;
+    uint8_t  in_frame;
+    uint8_t  ready;                         /* buf holds a complete line until the next feed */
+    uint16_t dropped;
+} hsp_reader_t;
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+uint16_t hsp_crc16_update(uint16_t crc, uint8_t b);
+uint16_t hsp_crc16(const uint8_t *data, uint16_t n);
+
+/* 1 if seq is newer than last: 0 < (seq - last) mod 65536 < 32768 */
+uint8_t hsp_is_newer(uint16_t seq, uint16_t last);
+
+int hsp_packet_decode(const char *digits, uint8_t n, hsp_packet_t *out);
+uint8_t hsp_packet_encode(const hsp_packet_t *p, char *out);          /* returns length, 0 if invalid */
+
+int hsp_status_decode(const char *s, uint8_t n, hsp_status_t *out);
+uint8_t hsp_status_encode(const hsp_status_t *s, char *out);           /* writes 34 bytes, returns 34 */
+
+/* id, seq and type if those bytes are readable (CRC not checked): returns 1, else 0 */
+uint8_t hsp_parse_header(const uint8_t *line, uint8_t n, uint8_t *id, uint16_t *seq, char *type);
+
+/* decode one frame line, with or without its trailing newline; HSP_OK or HSP_ERR_* */
+int hsp_decode(const uint8_t *line, uint8_t n, hsp_frame_t *out);
+
+/* encode a frame into out (at least HSP_MAX_FRAME bytes); returns its length or 0 if invalid */
+uint8_t hsp_encode(uint8_t id, uint16_t seq, char type, const char *payload, uint8_t plen, uint8_t *out);
+
+void hsp_reader_init(hsp_reader_t *r);
+/* feed one byte; returns the line length when r->buf holds a complete line (valid until the next feed) */
+uint8_t hsp_reader_feed(hsp_reader_t *r, uint8_t b);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif

@@ -1,0 +1,366 @@
+/* hsp-kit robot firmware (ATmega328P, 16 MHz): the paper's robot (Section 4.1-4.2) behind the kit's
+ * wire protocol (docs/protocol.md). Behaviour follows hsp_lib/simrobot.py's SimRobot._handle:
+ *
+ *  - frames come from the UART (57600 8N1; the wired bench link and the simavr tests) and from the
+ *    SX1278; each reply goes back the way its frame came;
+ *  - a frame that fails decoding counts as rejected; it is answered N C (bad CRC) or N F (anything
+ *    else) only when its id, sequence and type are readable, the id is ours and the type a host one;
+ *  - frames of another robot are ignored; Q answers R (status) and never executes; M and S run only
+ *    when their sequence is newer than the last executed one (else A D), M is refused N B while
+ *    moving, S is always accepted;
+ *  - a move drives each of the four motors by PWM until its encoder has counted the move's counts
+ *    (the pin-change interrupt cuts that motor's PWM at the count), then waits `standby` ms in
+ *    discrete mode and starts the next move;
+ *  - watchdog: while moving, when no valid frame (of ours, host type) arrived for WATCHDOG_MS, the
+ *    motors stop and the state becomes 'W' until the next move or stop;
+ *  - the AVR's own watchdog (WDTO_500MS) resets the MCU only if the main loop hangs.
+ */
+#include <avr/interrupt.h>
+#include <avr/io.h>
+#include <avr/sleep.h>
+#include <avr/wdt.h>
+#include <stdint.h>
+#include "board.h"
+#include "hsp_proto.h"
+#include "sx1278.h"
+#include "uart.h"
+
+#ifndef ROBOT_ID
+#define ROBOT_ID 1
+#endif
+#ifndef WATCHDOG_MS
+#define WATCHDOG_MS 1000UL                    /* SimRobot's default watchdog_s = 1.0 */
+#endif
+#ifndef PWM_MIN
+#define PWM_MIN 30                            /* the least duty that turns an N20 (SimRobot: max(pwm, 30)) */
+#endif
+
+/* ------------------------------------------------------------------------- time */
+static volatile uint32_t ms_now;
+
+ISR(TIMER2_COMPA_vect)
+{
+    ms_now++;
+}
+
+static uint32_t millis(void)
+{
+    uint32_t t;
+    uint8_t s = SREG;
+    cli();
+    t = ms_now;
+    SREG = s;
+    return t;
+}
+
+/* ------------------------------------------------------------------------- motors and encoders */
+/* wheel direction per move code: +1 wheel forward, -1 backward (X-configured omni wheels,
+ * motors FL FR RL RR); odometry inverts it: linear = (a+b+c+d)/4, lateral = (a-b-c+d)/4,
+ * rotation (clockwise) = (a-b+c-d)/4 */
+static const int8_t WHEEL_DIR[7][N_MOTORS] = {
+    {0, 0, 0, 0},           /* 0 stop */
+    {1, 1, 1, 1},           /* 1 forward */
+    {-1, 1, -1, 1},         /* 2 turn left (counter-clockwise) */
+    {1, -1, 1, -1},         /* 3 turn right (clockwise) */
+    {-1, -1, -1, -1},       /* 4 backward */
+    {-1, 1, 1, -1},         /* 5 strafe left */
+    {1, -1, -1, 1},         /* 6 strafe right */
+};
+
+static volatile uint16_t enc_count[N_MOTORS];   /* pulses since the move started */
+static volatile uint16_t enc_target[N_MOTORS];
+static volatile uint8_t enc_active;             /* bit i: motor i is driven */
+static volatile uint8_t enc_prev;
+static int8_t move_dir[N_MOTORS];               /* signs of the running move, 0 when none */
+
+static void motor_pwm_off(uint8_t i)
+{
+    switch (i) {
+    case 0: TCCR0A &= (uint8_t)~_BV(COM0A1); OCR0A = 0; PORTD &= (uint8_t)~_BV(PD6); break;
+    case 1: TCCR0A &= (uint8_t)~_BV(COM0B1); OCR0B = 0; PORTD &= (uint8_t)~_BV(PD5); break;
+    case 2: TCCR1A &= (uint8_t)~_BV(COM1A1); OCR1AL = 0; PORTB &= (uint8_t)~_BV(PB1); break;
+    default: TCCR1A &= (uint8_t)~_BV(COM1B1); OCR1BL = 0; PORTB &= (uint8_t)~_BV(PB2); break;
+    }
+}
+
+static void motor_drive(uint8_t i, int8_t dir, uint8_t duty)
+{
+    switch (i) {                                 /* DIR: low = wheel forward */
+    case 0: if (dir < 0) PORTD |= _BV(PD4); else PORTD &= (uint8_t)~_BV(PD4); OCR0A = duty; TCCR0A |= _BV(COM0A1); break;
+    case 1: if (dir < 0) PORTD |= _BV(PD7); else PORTD &= (uint8_t)~_BV(PD7); OCR0B = duty; TCCR0A |= _BV(COM0B1); break;
+    case 2: if (dir < 0) PORTB |= _BV(PB0); else PORTB &= (uint8_t)~_BV(PB0); OCR1AL = duty; TCCR1A |= _BV(COM1A1); break;
+    default: if (dir < 0) PORTD |= _BV(PD3); else PORTD &= (uint8_t)~_BV(PD3); OCR1BL = duty; TCCR1A |= _BV(COM1B1); break;
+    }
+}
+
+static void motors_init(void)
+{
+    uint8_t i;
+    DDRD |= _BV(PD6) | _BV(PD5) | _BV(PD4) | _BV(PD7) | _BV(PD3);
+    DDRB |= _BV(PB1) | _BV(PB2) | _BV(PB0);
+    TCCR0A = _BV(WGM01) | _BV(WGM00);            /* Timer0 fast PWM, /64: 977 Hz */
+    TCCR0B = _BV(CS01) | _BV(CS00);
+    TCCR1A = _BV(WGM10);                         /* Timer1 fast PWM 8 bit, /64: 977 Hz */
+    TCCR1B = _BV(WGM12) | _BV(CS11) | _BV(CS10);
+    for (i = 0; i < N_MOTORS; i++)
+        motor_pwm_off(i);
+    ENC_DDR &= (uint8_t)~ENC_MASK;               /* encoder inputs with pull-ups */
+    ENC_PORT |= ENC_MASK;
+    enc_prev = ENC_PIN & ENC_MASK;
+    PCMSK1 = ENC_MASK;                           /* PCINT8..11 */
+    PCICR |= _BV(PCIE1);
+}
+
+/* a rising edge on encoder A counts one; at the target that motor's PWM goes off at once */
+ISR(PCINT1_vect)
+{
+    uint8_t now = ENC_PIN & ENC_MASK;
+    uint8_t rise = now & (uint8_t)~enc_prev;
+    uint8_t i;
+    enc_prev = now;
+    rise &= enc_active;
+    for (i = 0; i < N_MOTORS; i++) {
+        if (rise & (1 << i)) {
+            if (++enc_count[i] >= enc_target[i]) {
+                motor_pwm_off(i);
+                enc_active &= (uint8_t)~(1 << i);
+            }
+        }
+    }
+}
+
+/* ------------------------------------------------------------------------- robot state */
+static char state = 'I';
+static uint8_t seq_known;
+static uint16_t last_seq;
+static uint16_t rejected;
+static int32_t odo[3];                           /* linear, lateral, rotation: finished moves */
+static uint32_t last_valid_ms;
+
+static hsp_packet_t packet;
+static uint8_t move_index;
+static uint8_t in_standby;
+static uint32_t phase_t0;
+
+/* odometry of the running move from its wheel counts (interrupts off while reading) */
+static void move_odometry(int32_t out[3])
+{
+    int32_t w[N_MOTORS];
+    uint8_t i, s = SREG;
+    cli();
+    for (i = 0; i < N_MOTORS; i++)
+        w[i] = (int32_t)move_dir[i] * (int32_t)enc_count[i];
+    SREG = s;
+    out[0] = (w[0] + w[1] + w[2] + w[3]) / 4;
+    out[1] = (w[0] - w[1] - w[2] + w[3]) / 4;
+    out[2] = (w[0] - w[1] + w[2] - w[3]) / 4;
+}
+
+/* end the running move: motors off, its counts into the odometry */
+static void finish_move(void)
+{
+    int32_t m[3];
+    uint8_t i;
+    cli();
+    enc_active = 0;
+    for (i = 0; i < N_MOTORS; i++)
+        motor_pwm_off(i);
+    sei();
+    move_odometry(m);
+    for (i = 0; i < 3; i++)
+        odo[i] += m[i];
+    for (i = 0; i < N_MOTORS; i++) {
+        move_dir[i] = 0;
+        enc_count[i] = 0;
+    }
+}
+
+static void start_move(void)
+{
+    uint8_t code = packet.moves[move_index], i, active = 0;
+    uint16_t target = (code == HSP_MOVE_TURN_LEFT || code == HSP_MOVE_TURN_RIGHT) ? packet.rotation : packet.linear;
+    uint8_t duty = packet.pwm < PWM_MIN ? PWM_MIN : packet.pwm;
+    in_standby = 0;
+    phase_t0 = millis();
+    cli();
+    for (i = 0; i < N_MOTORS; i++) {
+        enc_count[i] = 0;
+        enc_target[i] = target;
+        move_dir[i] = WHEEL_DIR[code][i];
+        if (move_dir[i] && target) {
+            motor_drive(i, move_dir[i], duty);
+            active |= (uint8_t)(1 << i);
+        }
+    }
+    enc_active = active;
+    sei();
+}
+
+static void halt(void)
+{
+    finish_move();
+    in_standby = 0;
+}
+
+/* advance the move sequence (main loop) */
+static void run_moves(uint32_t now)
+{
+    if (state != 'M')
+        return;
+    if (now - last_valid_ms > WATCHDOG_MS) {
+        halt();
+        state = 'W';
+        return;
+    }
+    if (!in_standby) {
+        if (enc_active)
+            return;
+        finish_move();
+        in_standby = 1;
+        phase_t0 = now;
+    }
+    if (packet.mode == HSP_MODE_DISCRETE && now - phase_t0 < packet.standby_ms)
+        return;
+    if (++move_index < packet.n_moves)
+        start_move();
+    else {
+        in_standby = 0;
+        state = 'I';
+    }
+}
+
+static void status_of(hsp_status_t *st)
+{
+    int32_t m[3];
+    move_odometry(m);
+    st->state = state;
+    st->seq_known = seq_known;
+    st->last_seq = last_seq;
+    st->linear = odo[0] + m[0];
+    st->lateral = odo[1] + m[1];
+    st->rotation = odo[2] + m[2];
+    st->rejected = rejected;
+}
+
+/* ------------------------------------------------------------------------- frames */
+enum { VIA_UART = 0, VIA_RADIO = 1 };
+
+static void reply(uint8_t via, uint16_t seq, char type, const char *payload, uint8_t plen)
+{
+    uint8_t out[HSP_MAX_FRAME];
+    uint8_t n = hsp_encode(ROBOT_ID, seq, type, payload, plen, out);
+    if (!n)
+        return;
+    if (via == VIA_UART)
+        uart_write(out, n);
+    else
+        radio_send(out, n);
+}
+
+static void handle(uint8_t via, const uint8_t *line, uint8_t n)
+{
+    hsp_frame_t f;
+    int r = hsp_decode(line, n, &f);
+    if (r != HSP_OK) {
+        uint8_t id;
+        uint16_t seq;
+        char type;
+        rejected++;
+        if (hsp_parse_header(line, n, &id, &seq, &type) && id == ROBOT_ID &&
+            (type == 'M' || type == 'S' || type == 'Q'))
+            reply(via, seq, 'N', r == HSP_ERR_CRC ? "C" : "F", 1);
+        return;
+    }
+    if (f.id != ROBOT_ID)
+        return;                                    /* another robot's frame */
+    if (!(f.type == 'M' || f.type == 'S' || f.type == 'Q')) {
+        rejected++;                                /* a robot-type frame sent to a robot */
+        return;
+    }
+    last_valid_ms = millis();
+    if (f.type == 'Q') {
+        hsp_status_t st;
+        char p[HSP_STATUS_LEN];
+        status_of(&st);
+        hsp_status_encode(&st, p);
+        reply(via, f.seq, 'R', p, HSP_STATUS_LEN);
+        return;
+    }
+    if (seq_known && !hsp_is_newer(f.seq, last_seq)) {
+        reply(via, f.seq, 'A', "D", 1);
+        return;
+    }
+    if (f.type == 'M' && state == 'M') {
+        reply(via, f.seq, 'N', "B", 1);
+        return;
+    }
+    last_seq = f.seq;
+    seq_known = 1;
+    if (f.type == 'S') {
+        halt();
+        state = 'I';
+    } else {
+        hsp_packet_decode(f.payload, f.payload_len, &packet);   /* checked by hsp_decode */
+        move_index = 0;
+        state = 'M';
+        start_move();
+    }
+    reply(via, f.seq, 'A', "E", 1);
+}
+
+/* ------------------------------------------------------------------------- main */
+static hsp_reader_t uart_reader, radio_reader;
+
+int main(void)
+{
+    uint8_t rbuf[HSP_MAX_FRAME], rn, i;
+
+    MCUSR = 0;
+    wdt_disable();
+    TCCR2A = _BV(WGM21);                           /* Timer2 CTC, /64, 250: 1 kHz tick */
+    TCCR2B = _BV(CS22);
+    OCR2A = 249;
+    TIMSK2 = _BV(OCIE2A);
+    motors_init();
+    uart_init();
+    hsp_reader_init(&uart_reader);
+    hsp_reader_init(&radio_reader);
+    sei();
+    radio_init();                                  /* absent under simavr: the UART path only */
+    wdt_enable(WDTO_500MS);
+    set_sleep_mode(SLEEP_MODE_IDLE);
+
+    for (;;) {
+        int16_t c;
+        wdt_reset();
+        while ((c = uart_getc()) >= 0) {
+            uint8_t n = hsp_reader_feed(&uart_reader, (uint8_t)c);
+            if (n)
+                handle(VIA_UART, uart_reader.buf, n);
+        }
+        switch (radio_poll(rbuf, sizeof rbuf, &rn)) {
+        case RADIO_RX:
+            for (i = 0; i < rn; i++) {
+                uint8_t n = hsp_reader_feed(&radio_reader, rbuf[i]);
+                if (n)
+                    handle(VIA_RADIO, radio_reader.buf, n);
+            }
+            break;
+        case RADIO_RX_BAD:
+            rejected++;                            /* the radio's own CRC failed */
+            break;
+        default:
+            break;
+        }
+        run_moves(millis());
+        /* sleep until the next interrupt (tick, UART, encoder) unless a byte is waiting */
+        cli();
+        if (!uart_rx_pending()) {
+            sleep_enable();
+            sei();
+            sleep_cpu();
+            sleep_disable();
+        }
+        sei();
+    }
+}
