@@ -1,0 +1,602 @@
+"""The firmware (firmware/): the shared C protocol code against every golden vector (native build,
+ctypes), and the robot image under simavr with its UART on a pty, driven by hsp_lib.link unchanged.
+
+The firmware is built with ``make -C firmware BUILD=<tmp>`` once per session. Without the toolchain
+(gcc-avr, avr-libc, libsimavr-dev, libelf-dev) the tests skip with the reason; with
+HSP_REQUIRE_FIRMWARE=1 (set by .ci/run) they fail instead.
+
+The harness (firmware/sim/hsp_sim.c) paces the simulated ATmega328P to wall time, feeds the UART at
+57600 baud and drives the four encoder lines at ``enc_rate`` x duty/255 pulses per second from the
+PWM registers; its ``s`` command reports the duty and direction of every motor, the rising edges
+it raised on each encoder (total and signed by the DIR pin), resets seen and the simulated vs wall
+clock. The reply model for the exact-reply tests is the Python reference: FrameReader +
+SimRobot._handle (hsp_lib/simrobot.py).
+"""
+from __future__ import annotations
+
+import ctypes
+import json
+import os
+import random
+import select
+import shutil
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+import serial
+
+from hsp_lib import protocol as P
+from hsp_lib.link import RobotLink
+from hsp_lib.simrobot import SimParams, SimRobot
+
+ROOT = Path(__file__).resolve().parents[1]
+FW = ROOT / "firmware"
+GOLDEN = json.loads((ROOT / "data/protocol/golden_vectors.json").read_text())
+REQUIRED = os.environ.get("HSP_REQUIRE_FIRMWARE", "") not in ("", "0")
+
+pytestmark = pytest.mark.firmware
+
+
+def _missing(tools, headers=()):
+    """Tools not on PATH, and (compiler, header) pairs that do not preprocess."""
+    miss = [t for t in tools if shutil.which(t) is None]
+    for cc, header in headers:
+        if shutil.which(cc) is None:
+            continue
+        args = [cc, "-mmcu=atmega328p"] if cc == "avr-gcc" else [cc]
+        r = subprocess.run([*args, "-E", "-x", "c", "-"], input=f"#include <{header}>\n", capture_output=True,
+                           text=True)
+        if r.returncode:
+            miss.append(header)
+    return miss
+
+
+def _unavailable(what: str, miss):
+    msg = f"{what} needs {', '.join(miss)} (Debian: apt-get install gcc-avr avr-libc simavr libsimavr-dev libelf-dev)"
+    if REQUIRED:
+        pytest.fail(f"HSP_REQUIRE_FIRMWARE is set but {msg}")
+    pytest.skip(msg)
+
+
+def _make(build: Path, *targets):
+    proc = subprocess.run(["make", "-C", str(FW), f"BUILD={build}", *targets], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return proc
+
+
+@pytest.fixture(scope="session")
+def build_dir(tmp_path_factory):
+    return tmp_path_factory.mktemp("firmware_build")
+
+
+@pytest.fixture(scope="session")
+def libproto(build_dir):
+    miss = _missing(["make", "cc"])
+    if miss:
+        _unavailable("the native protocol build", miss)
+    _make(build_dir, "host")
+    lib = ctypes.CDLL(str(build_dir / "libhsp_proto.so"))
+    lib.hsp_crc16.restype = ctypes.c_uint16
+    lib.hsp_crc16.argtypes = [ctypes.c_char_p, ctypes.c_uint16]
+    lib.hsp_is_newer.restype = ctypes.c_uint8
+    lib.hsp_is_newer.argtypes = [ctypes.c_uint16, ctypes.c_uint16]
+    lib.hsp_decode.restype = ctypes.c_int
+    lib.hsp_decode.argtypes = [ctypes.c_char_p, ctypes.c_uint8, ctypes.POINTER(CFrame)]
+    lib.hsp_encode.restype = ctypes.c_uint8
+    lib.hsp_encode.argtypes = [ctypes.c_uint8, ctypes.c_uint16, ctypes.c_char, ctypes.c_char_p, ctypes.c_uint8,
+                               ctypes.c_char_p]
+    lib.hsp_packet_decode.restype = ctypes.c_int
+    lib.hsp_packet_decode.argtypes = [ctypes.c_char_p, ctypes.c_uint8, ctypes.POINTER(CPacket)]
+    lib.hsp_packet_encode.restype = ctypes.c_uint8
+    lib.hsp_packet_encode.argtypes = [ctypes.POINTER(CPacket), ctypes.c_char_p]
+    lib.hsp_status_decode.restype = ctypes.c_int
+    lib.hsp_status_decode.argtypes = [ctypes.c_char_p, ctypes.c_uint8, ctypes.POINTER(CStatus)]
+    lib.hsp_status_encode.restype = ctypes.c_uint8
+    lib.hsp_status_encode.argtypes = [ctypes.POINTER(CStatus), ctypes.c_char_p]
+    lib.hsp_reader_init.argtypes = [ctypes.POINTER(CReader)]
+    lib.hsp_reader_feed.restype = ctypes.c_uint8
+    lib.hsp_reader_feed.argtypes = [ctypes.POINTER(CReader), ctypes.c_uint8]
+    return lib
+
+
+@pytest.fixture(scope="session")
+def firmware(build_dir):
+    miss = _missing(["make", "cc", "avr-gcc", "avr-objcopy", "avr-size"],
+                    [("avr-gcc", "avr/io.h"), ("cc", "simavr/sim_avr.h"), ("cc", "libelf.h")])
+    if miss:
+        _unavailable("the firmware build", miss)
+    _make(build_dir, "avr", "sim")
+    return build_dir
+
+
+# ============================================================================ native build via ctypes
+class CFrame(ctypes.Structure):
+    _fields_ = [("id", ctypes.c_uint8), ("seq", ctypes.c_uint16), ("type", ctypes.c_char),
+                ("payload_len", ctypes.c_uint8), ("payload", ctypes.c_char * 35)]
+
+
+class CPacket(ctypes.Structure):
+    _fields_ = [("linear", ctypes.c_uint16), ("rotation", ctypes.c_uint16), ("standby_ms", ctypes.c_uint16),
+                ("pwm", ctypes.c_uint8), ("mode", ctypes.c_uint8), ("n_moves", ctypes.c_uint8),
+                ("moves", ctypes.c_uint8 * 16)]
+
+
+class CStatus(ctypes.Structure):
+    _fields_ = [("state", ctypes.c_char), ("seq_known", ctypes.c_uint8), ("last_seq", ctypes.c_uint16),
+                ("linear", ctypes.c_int32), ("lateral", ctypes.c_int32), ("rotation", ctypes.c_int32),
+                ("rejected", ctypes.c_uint16)]
+
+
+class CReader(ctypes.Structure):
+    _fields_ = [("buf", ctypes.c_uint8 * 64), ("len", ctypes.c_uint8), ("in_frame", ctypes.c_uint8),
+                ("ready", ctypes.c_uint8), ("dropped", ctypes.c_uint16)]
+
+
+REASON = {0: None, 1: "crc", 2: "format", 3: "length", 4: "field"}
+
+
+def c_decode(lib, line: bytes):
+    f = CFrame()
+    r = lib.hsp_decode(line, min(len(line), 255), ctypes.byref(f))
+    if r:
+        return REASON[r], None
+    return None, P.Frame(f.id, f.seq, f.type.decode(), f.payload[:f.payload_len].decode())
+
+
+def c_reader_lines(lib, data: bytes):
+    r = CReader()
+    lib.hsp_reader_init(ctypes.byref(r))
+    out = []
+    for b in data:
+        n = lib.hsp_reader_feed(ctypes.byref(r), b)
+        if n:
+            out.append(bytes(r.buf[:n]))
+    return out, r.dropped
+
+
+def py_decode(line: bytes):
+    try:
+        return None, P.decode(line)
+    except P.ProtocolError as e:
+        return e.reason, None
+
+
+def test_c_crc_check_value_and_golden_crcs(libproto):
+    assert libproto.hsp_crc16(b"123456789", 9) == 0x29B1 == int(GOLDEN["crc"]["check"], 16)
+    for v in GOLDEN["frames"]:
+        raw = bytes.fromhex(v["bytes_hex"])
+        body = raw[1:raw.index(b"*")]
+        assert libproto.hsp_crc16(body, len(body)) == int(raw[-5:-1], 16), v["name"]
+
+
+@pytest.mark.parametrize("v", GOLDEN["packets"], ids=lambda v: v["name"])
+def test_c_packets(libproto, v):
+    pk = CPacket()
+    d = v["digits"].encode()
+    assert libproto.hsp_packet_decode(d, len(d), ctypes.byref(pk)) == 0
+    f = v["fields"]
+    assert (pk.linear, pk.rotation, pk.standby_ms, pk.pwm, pk.mode) == (
+        f["linear"], f["rotation"], f["standby_ms"], f["pwm"], f["mode"])
+    assert [pk.moves[i] for i in range(pk.n_moves)] == [P.MOVE_CODES[m] for m in f["moves"]]
+    out = ctypes.create_string_buffer(40)
+    n = libproto.hsp_packet_encode(ctypes.byref(pk), out)
+    assert out.raw[:n] == d
+
+
+@pytest.mark.parametrize("v", GOLDEN["frames"], ids=lambda v: v["name"])
+def test_c_frames_decode_and_encode(libproto, v):
+    raw = bytes.fromhex(v["bytes_hex"])
+    reason, f = c_decode(libproto, raw)
+    assert reason is None
+    assert f == P.Frame(v["robot_id"], v["seq"], v["type"], v["payload"])
+    assert c_decode(libproto, raw[:-1]) == (None, f)            # without the newline too
+    out = ctypes.create_string_buffer(64)
+    pl = v["payload"].encode()
+    n = libproto.hsp_encode(v["robot_id"], v["seq"], v["type"].encode(), pl, len(pl), out)
+    assert out.raw[:n] == raw
+    if v["type"] == "R":                                          # status fields, both ways
+        st = CStatus()
+        assert libproto.hsp_status_decode(pl, len(pl), ctypes.byref(st)) == 0
+        want = P.Status.decode(v["payload"])
+        assert (st.state.decode(), bool(st.seq_known), st.last_seq, st.linear, st.lateral, st.rotation,
+                st.rejected) == (want.state, want.seq_known, want.last_seq, want.linear, want.lateral,
+                                 want.rotation, want.rejected)
+        buf = ctypes.create_string_buffer(40)
+        assert libproto.hsp_status_encode(ctypes.byref(st), buf) == 34 and buf.raw[:34] == pl
+
+
+@pytest.mark.parametrize("v", GOLDEN["rejects"], ids=lambda v: v["name"])
+def test_c_rejects(libproto, v):
+    assert c_decode(libproto, bytes.fromhex(v["bytes_hex"]))[0] == v["reason"]
+
+
+def test_c_stream_reader_matches_python(libproto):
+    data = bytes.fromhex(GOLDEN["stream"]["bytes_hex"])
+    by_name = {v["name"]: bytes.fromhex(v["bytes_hex"]) for v in GOLDEN["frames"]}
+    lines, dropped = c_reader_lines(libproto, data)
+    r = P.FrameReader()
+    assert lines == r.feed(data) and dropped == r.dropped >= 2
+    good = [ln for ln in lines if c_decode(libproto, ln)[0] is None]
+    assert good == [by_name[n] for n in GOLDEN["stream"]["frames"]]
+
+
+@pytest.mark.parametrize("v", GOLDEN["exactly_once"], ids=lambda v: f"{v['last']}-{v['seq']}")
+def test_c_exactly_once_window(libproto, v):
+    assert bool(libproto.hsp_is_newer(v["seq"], v["last"])) is v["execute"]
+
+
+def test_c_decoder_agrees_with_python_on_mutated_frames(libproto):
+    """4000 golden frames with bytes flipped, dropped, inserted or cut: C and Python give the same
+    verdict (reason) and, when accepted, the same frame; the readers split the same lines."""
+    rng = random.Random(6)
+    frames = [bytes.fromhex(v["bytes_hex"]) for v in GOLDEN["frames"]]
+    frames += [bytes.fromhex(v["bytes_hex"]) for v in GOLDEN["rejects"]]
+    alphabet = b"0123456789ABCDEFabcdef$*\nMSQANRIWx \x00\x7f\xff"
+    verdicts = {}
+    stream = bytearray()
+    for _ in range(4000):
+        b = bytearray(rng.choice(frames))
+        for _ in range(rng.randint(1, 3)):
+            op, i = rng.randrange(4), rng.randrange(len(b))
+            if op == 0:
+                b[i] = rng.choice(alphabet)
+            elif op == 1 and len(b) > 1:
+                del b[i]
+            elif op == 2:
+                b.insert(i, rng.choice(alphabet))
+            else:
+                b = b[:i + 1]
+        line = bytes(b)
+        got, want = c_decode(libproto, line), py_decode(line)
+        assert got == want, line
+        verdicts[want[0]] = verdicts.get(want[0], 0) + 1
+        stream += line
+    assert set(verdicts) >= {None, "crc", "format", "field"}          # every path was exercised
+    lines, dropped = c_reader_lines(libproto, bytes(stream))
+    r = P.FrameReader()
+    assert lines == r.feed(bytes(stream)) and dropped == r.dropped
+
+
+# ============================================================================ simavr
+class Sim:
+    """firmware/build/hsp_sim running an image; ``port`` is its pty. Ended by its pid."""
+
+    def __init__(self, build: Path, *args, elf="robot.elf", log: Path | None = None):
+        self.log = open(log or os.devnull, "w")
+        self.proc = subprocess.Popen([str(build / "hsp_sim"), *args, str(build / elf)], stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, stderr=self.log, text=True, bufsize=1)
+        self.info = json.loads(self._line(10))
+        self.port = self.info["port"]
+
+    def _line(self, timeout):
+        r, _, _ = select.select([self.proc.stdout], [], [], timeout)
+        line = self.proc.stdout.readline() if r else ""
+        if not line:
+            raise RuntimeError(f"hsp_sim gave no answer within {timeout} s (rc {self.proc.poll()})")
+        return line
+
+    def cmd(self, c: str) -> dict:
+        self.proc.stdin.write(c + "\n")
+        self.proc.stdin.flush()
+        return json.loads(self._line(5))
+
+    def state(self) -> dict:
+        return self.cmd("s")
+
+    def wait(self, cond, timeout_s=5.0, poll_s=0.01):
+        t_end = time.monotonic() + timeout_s
+        while time.monotonic() < t_end:
+            s = self.state()
+            if cond(s):
+                return s
+            time.sleep(poll_s)
+        raise AssertionError(f"harness condition not met within {timeout_s} s: {s}")
+
+    def close(self):
+        if self.proc.poll() is None:
+            try:
+                self.cmd("q")
+                self.proc.wait(5)
+            except Exception:
+                os.kill(self.proc.pid, signal.SIGKILL)
+                self.proc.wait(5)
+        for s in (self.proc.stdin, self.proc.stdout):
+            s.close()
+        self.log.close()
+
+
+@pytest.fixture
+def sim_factory(firmware, tmp_path):
+    sims = []
+
+    def make(*args, elf="robot.elf"):
+        s = Sim(firmware, *args, elf=elf, log=tmp_path / f"hsp_sim_{len(sims)}.log")
+        sims.append(s)
+        return s
+    yield make
+    for s in sims:
+        s.close()
+
+
+class Model:
+    """The Python reference behind a byte stream: FrameReader + SimRobot._handle (no motion clock)."""
+
+    def __init__(self):
+        self.robot = SimRobot(SimParams())
+        self.reader = P.FrameReader()
+
+    def settle(self):
+        """Let the model's moves run to their end (the firmware's finished meanwhile)."""
+        t = 1e6
+        while self.robot.state == "M" and t < 1e8:
+            self.robot._advance(t)          # each call ends one planned move
+            t += 1e6
+
+    def feed(self, data: bytes) -> list[bytes]:
+        out = []
+        for line in self.reader.feed(data):
+            r = self.robot._handle(line, 0.0)
+            if r is not None:
+                out.append(r)
+        return out
+
+
+def open_raw(port):
+    return serial.serial_for_url(port, baudrate=57600, timeout=0.02, exclusive=True)
+
+
+def exchange(ser, data: bytes, n_expected: int, quiet_s=0.12, timeout_s=2.0) -> list[bytes]:
+    """Write data; collect reply lines until n_expected arrived (then quiet_s more) or timeout_s."""
+    ser.write(data)
+    ser.flush()
+    reader, got = P.FrameReader(), []
+    t_end = time.monotonic() + timeout_s
+    t_quiet = None
+    while time.monotonic() < (t_quiet or t_end):
+        got += reader.feed(ser.read(ser.in_waiting or 1))
+        if len(got) >= n_expected and t_quiet is None:
+            t_quiet = time.monotonic() + quiet_s
+    return got
+
+
+def status_fields(line: bytes):
+    f = P.decode(line)
+    s = f.status()
+    return f.seq, s.state, s.seq_known, s.last_seq, s.rejected
+
+
+def assert_same_replies(got: list[bytes], want: list[bytes]):
+    """A/N replies byte for byte; R replies by sequence, state, last sequence and rejected count
+    (the model's odometry is commanded counts, the firmware's what the encoders counted)."""
+    assert len(got) == len(want), (got, want)
+    for g, w in zip(got, want):
+        if w[7:8] == b"R":
+            assert status_fields(g) == status_fields(w), (g, w)
+        else:
+            assert g == w
+
+
+def test_link_talks_to_the_firmware(sim_factory):
+    sim = sim_factory()
+    with RobotLink(sim.port, robot_id=1) as link:                      # default 0.25 s reply timeout
+        st = link.sync()
+        assert st == P.Status("I", False, 0, 0, 0, 0, 0)
+        t0 = time.monotonic()
+        ack = link.move(["forward", "turn_left"], linear=207, rotation=90, standby_ms=100, pwm=255)
+        assert (ack.type, ack.payload, ack.seq) == ("A", "E", 2)
+        st = link.wait_idle(poll_s=0.05)
+        took = time.monotonic() - t0
+        assert (st.state, st.seq_known, st.last_seq) == ("I", True, 2)
+        assert (st.linear, st.lateral, st.rotation, st.rejected) == (207, 0, -90, 0)
+        stats = link.stats
+    s = sim.state()
+    assert s["rises"] == [297] * 4 and s["signed"] == [117, 297, 117, 297]
+    assert stats.timeouts == 0 and stats.retries == 0 and stats.bad_replies == 0
+    # 297 pulses at 2000/s plus two standbys of 100 ms: about 0.35 s of simulated (= wall) time
+    assert 0.3 < took < 2.0
+    assert 0.5 < s["speed"] <= 1.05 and s["resets"] == 0
+
+
+def test_golden_frames_over_the_uart_give_the_reference_replies(sim_factory):
+    """Every golden host frame and reject vector, then the golden stream, fed to the firmware's
+    UART; the replies equal the Python reference's (SimRobot) for the same bytes."""
+    sim = sim_factory("--enc-rate", "400")                    # the 2070-count move outlasts the exchange
+    frames = {v["name"]: bytes.fromhex(v["bytes_hex"]) for v in GOLDEN["frames"]}
+    model = Model()
+    with open_raw(sim.port) as ser:
+        steps = [frames["query"], frames["move_strafe"]]                  # status after reset; a foreign id
+        steps += [bytes.fromhex(v["bytes_hex"]) for v in GOLDEN["rejects"]]
+        steps += [frames["query"], frames["move_figure15"], frames["move_figure15"],
+                  P.Frame(1, 3, "M", "00100010000255111").encode(),     # busy
+                  frames["stop"], frames["query"], bytes.fromhex(GOLDEN["stream"]["bytes_hex"])]
+        n_replies = {}
+        for data in steps:
+            want = model.feed(data)
+            got = exchange(ser, data, len(want))
+            assert_same_replies(got, want)
+            for w in want:
+                k = P.decode(w).type + P.decode(w).payload[:1]
+                n_replies[k] = n_replies.get(k, 0) + 1
+        # every reply kind was seen: status, executed, duplicate, busy, bad CRC, bad format
+        assert {k: n_replies.get(k, 0) > 0 for k in ("RI", "AE", "AD", "NB", "NC", "NF")} == dict.fromkeys(
+            ("RI", "AE", "AD", "NB", "NC", "NF"), True)
+        st = P.decode(exchange(ser, P.Frame(1, 9, "Q").encode(), 1)[0]).status()
+    assert (st.state, st.last_seq, st.rejected) == ("I", 2, model.robot.rejected)
+    assert model.robot.rejected >= len(GOLDEN["rejects"]) - 2         # no_start and too_long never reach decode
+    # the stop cut the move short: the odometry is what the encoders counted, not the command
+    s = sim.state()
+    assert 0 < st.linear < 2070 and st.linear == sum(s["signed"]) // 4 and s["resets"] == 0
+
+
+MOVES = [  # name, counts, expected sign per wheel (FL FR RL RR), odometry axis and sign
+    ("forward", 150, (1, 1, 1, 1), (1, 0, 0)),
+    ("backward", 120, (-1, -1, -1, -1), (-1, 0, 0)),
+    ("turn_left", 90, (-1, 1, -1, 1), (0, 0, -1)),
+    ("turn_right", 60, (1, -1, 1, -1), (0, 0, 1)),
+    ("strafe_left", 75, (-1, 1, 1, -1), (0, -1, 0)),
+    ("strafe_right", 45, (1, -1, -1, 1), (0, 1, 0)),
+]
+
+
+def test_each_move_stops_at_its_commanded_count(sim_factory):
+    sim = sim_factory()
+    with RobotLink(sim.port) as link:
+        link.sync()
+        odo = [0, 0, 0]
+        for name, n, signs, axis in MOVES:
+            before = sim.state()
+            lin, rot = (0, n) if name.startswith("turn") else (n, 0)
+            assert link.move([name], linear=lin, rotation=rot, standby_ms=0, pwm=255).payload == "E"
+            st = link.wait_idle(poll_s=0.02)
+            after = sim.state()
+            rises = [a - b for a, b in zip(after["rises"], before["rises"])]
+            signed = [a - b for a, b in zip(after["signed"], before["signed"])]
+            assert rises == [n] * 4, name
+            assert signed == [s * n for s in signs], name
+            assert after["duty"] == [0, 0, 0, 0], name
+            odo = [o + a * n for o, a in zip(odo, axis)]
+            assert [st.linear, st.lateral, st.rotation] == odo, name
+        # a whole packet: all six moves and a stop code, continuous mode, 33 counts each
+        before = sim.state()
+        link.move(["forward", "turn_right", "strafe_right", "backward", "stop", "turn_left", "strafe_left"],
+                  linear=33, rotation=33, standby_ms=0, pwm=255, mode=0)
+        st = link.wait_idle(poll_s=0.02)
+        after = sim.state()
+        assert [a - b for a, b in zip(after["rises"], before["rises"])] == [6 * 33] * 4
+        assert [a - b for a, b in zip(after["signed"], before["signed"])] == [0, 0, 0, 0]
+        assert [st.linear, st.lateral, st.rotation] == odo and st.rejected == 0
+
+
+def test_pwm_duty_and_discrete_standby(sim_factory):
+    sim = sim_factory()
+    with RobotLink(sim.port) as link:
+        link.sync()
+        link.move(["forward"], linear=600, pwm=128, standby_ms=0)
+        s = sim.state()
+        assert s["duty"] == [128] * 4 and s["dir"] == [1] * 4
+        t0 = s["sim_s"]
+        link.wait_idle(poll_s=0.02)
+        t_half = sim.state()["sim_s"] - t0
+        link.move(["backward"], linear=600, pwm=255, standby_ms=0)
+        s = sim.state()
+        assert s["duty"] == [255] * 4 and s["dir"] == [-1] * 4
+        t0 = s["sim_s"]
+        link.wait_idle(poll_s=0.02)
+        t_full = sim.state()["sim_s"] - t0
+        # encoder rate follows the duty: half the PWM, about twice the time (600 pulses: 0.6 s vs 0.3 s)
+        assert 1.6 < t_half / t_full < 2.5, (t_half, t_full)
+        link.move(["forward"], linear=10, pwm=5, standby_ms=0)        # below the N20's stall duty
+        assert sim.state()["duty"] == [30] * 4
+        link.wait_idle(poll_s=0.02)
+        # discrete mode: standby after each move; two stop moves of 300 ms each keep it 'M' for 0.6 s
+        t0 = sim.state()["sim_s"]
+        link.move(["stop", "stop"], standby_ms=300, mode=1)
+        st = link.wait_idle(poll_s=0.02)
+        dt = sim.state()["sim_s"] - t0
+        assert st.state == "I" and 0.6 <= dt < 0.9, dt
+
+
+def test_injected_encoder_pulses_stop_each_motor_at_its_count(sim_factory):
+    sim = sim_factory("--no-auto")                 # the encoders pulse only when told
+    with RobotLink(sim.port) as link:
+        link.sync()
+        link.move(["strafe_left"], linear=40, standby_ms=0)
+        assert sim.state()["duty"] == [255] * 4
+        for m in range(4):
+            sim.cmd(f"pulse {m} 39")
+        sim.wait(lambda s: s["pending"] == 0)
+        st = link.status()
+        assert st.state == "M" and sim.state()["duty"] == [255] * 4      # one short: still driving
+        for m in range(4):
+            sim.cmd(f"pulse {m} 1")
+            s = sim.wait(lambda s: s["pending"] == 0)
+            assert s["duty"] == [0] * (m + 1) + [255] * (3 - m), m        # that motor, and only it, stops
+            assert link.status().state == ("I" if m == 3 else "M")
+        st = link.status()
+        assert (st.linear, st.lateral, st.rotation) == (0, -40, 0)
+        sim.cmd("pulse 0 5")                                           # pulses while idle count nothing
+        sim.wait(lambda s: s["pending"] == 0)
+        assert link.status().lateral == -40
+
+
+def test_garbage_and_truncated_frames_are_rejected_without_a_reset(sim_factory):
+    sim = sim_factory()
+    model = Model()
+    rng = random.Random(42)
+    good = P.Frame(1, 0x0100, "M", "00200000000255111").encode()
+    with open_raw(sim.port) as ser:
+        for data in (P.Frame(1, 0xFFF0, "Q").encode(), good):
+            assert_same_replies(exchange(ser, data, len(want := model.feed(data))), want)
+        time.sleep(0.1)                    # two moves of 20 counts: 20 ms at 2000 pulses/s
+        model.settle()
+        chunks = [bytes(rng.randrange(256) for _ in range(120)).replace(b"$", b"#"),      # noise, no frame
+                  bytes(rng.randrange(256) for _ in range(120)),                          # noise with '$'
+                  good[:12] + b"\n", good[:20] + b"\n",                                    # truncated, NACK F
+                  good[:15] + P.Frame(1, 0xFFF1, "Q").encode(),                            # truncated by a new '$'
+                  b"$" + b"A" * 90 + b"\n",                                                # over-long
+                  good[:-6] + b"0000\n",                                                   # CRC wrong, NACK C
+                  good.replace(b"M", b"M\x07"),                                            # control byte
+                  P.Frame(1, 0x0101, "A", "E").encode(),                                   # a robot's frame
+                  P.Frame(2, 0x0101, "M", "00200000000255111").encode()[:-3] + b"00\n"]   # foreign, bad CRC
+        for data in chunks:
+            want = model.feed(data)
+            assert_same_replies(exchange(ser, data, len(want), quiet_s=0.08), want)
+        st = P.decode(exchange(ser, P.Frame(1, 0xFFF2, "Q").encode(), 1)[0]).status()
+        assert st.seq_known and st.last_seq == 0x0100 and st.state == "I"
+        assert st.rejected == model.robot.rejected >= 6 and st.linear == 40
+        assert sim.state()["resets"] == 0
+    # and the link carries on after the sequence it reads back
+    with RobotLink(sim.port) as link:
+        assert link.sync().last_seq == 0x0100
+        assert link.move(["forward"], linear=5, standby_ms=0).seq == 0x0101
+        assert link.wait_idle(poll_s=0.02).linear == 45
+
+
+def test_watchdog_stops_the_motors(sim_factory):
+    sim = sim_factory("--no-auto")                 # the motors never reach their count
+    with RobotLink(sim.port) as link:
+        link.sync()
+        link.move(["forward"], linear=500, standby_ms=0)
+        for _ in range(15):                        # 1.5 s of polls feed the watchdog
+            time.sleep(0.1)
+            assert link.status().state == "M"
+        assert sim.state()["duty"] == [255] * 4
+        t_last = sim.state()["sim_s"]
+        link.status()                              # the last valid frame
+        s = sim.wait(lambda s: s["duty"] == [0] * 4, timeout_s=3.0, poll_s=0.005)
+        fired_after = s["sim_s"] - t_last
+        assert 0.95 < fired_after < 1.3, fired_after       # WATCHDOG_MS = 1000
+        st = link.status()
+        assert st.state == "W" and st.last_seq == 2 and st.linear == 0
+        assert link.move(["turn_left"], rotation=5, standby_ms=0).payload == "E"     # a new move is accepted
+        assert link.status().state == "M" and sim.state()["duty"] == [255] * 4
+        assert link.stop().payload == "E"                                            # stop always accepted
+        assert link.status().state == "I" and sim.state()["duty"] == [0] * 4
+        assert sim.state()["resets"] == 0
+
+
+def test_images_fit_the_atmega328p(firmware):
+    for elf in ("robot.elf", "rfctl.elf"):
+        out = subprocess.run(["avr-size", "-A", str(firmware / elf)], capture_output=True, text=True).stdout
+        sec = {ln.split()[0]: int(ln.split()[1]) for ln in out.splitlines() if ln.startswith(".")}
+        assert sec[".text"] + sec.get(".data", 0) <= 32768 - 512, elf          # flash, room for a bootloader
+        assert sec.get(".data", 0) + sec.get(".bss", 0) <= 2048 - 512, elf     # RAM, 512 bytes of stack
+        hexfile = (firmware / elf).with_suffix(".hex")
+        assert hexfile.read_text().startswith(":") and ".mmcu" not in hexfile.read_text()
+
+
+def test_rf_controller_uart_path_without_radio(sim_factory):
+    """Under simavr no SX1278 answers: the controller says so on its USB serial, and drops frames
+    with a diagnostic line (the host's frame reader skips '#' lines) instead of hanging."""
+    sim = sim_factory(elf="rfctl.elf")
+    with open_raw(sim.port) as ser:
+        ser.write(P.Frame(1, 1, "Q").encode())
+        ser.flush()
+        buf, t_end = b"", time.monotonic() + 2
+        while b"frame dropped\n" not in buf and time.monotonic() < t_end:
+            buf += ser.read(ser.in_waiting or 1)
+    assert b"# no radio: frame dropped\n" in buf and b"$" not in buf
+    assert sim.state()["resets"] == 0
