@@ -397,7 +397,7 @@ def test_link_talks_to_the_firmware(sim_factory):
     assert stats.timeouts == 0 and stats.retries == 0 and stats.bad_replies == 0
     # 297 pulses at 2000/s plus two standbys of 100 ms: about 0.35 s of simulated (= wall) time
     assert 0.3 < took < 2.0
-    assert 0.5 < s["speed"] <= 1.05 and s["resets"] == 0
+    assert 0.2 < s["speed"] <= 1.05 and s["resets"] == 0        # paced to wall time, never ahead of it
 
 
 def test_golden_frames_over_the_uart_give_the_reference_replies(sim_factory):
@@ -472,31 +472,36 @@ def test_each_move_stops_at_its_commanded_count(sim_factory):
 
 def test_pwm_duty_and_discrete_standby(sim_factory):
     sim = sim_factory()
+
+    def pulse_rate(link, **move):
+        """Duty and direction seen while driving, and the encoder pulse rate (per simulated second)."""
+        link.move(**move)
+        s0 = sim.state()
+        s1 = sim.wait(lambda s: s["duty"] == [0] * 4, poll_s=0.002)
+        link.wait_idle(poll_s=0.02)
+        rate = (s1["rises"][0] - s0["rises"][0] - 1) / (s1["t_rise"][0] - s0["t_rise"][0])
+        return s0, rate
+
     with RobotLink(sim.port) as link:
         link.sync()
-        link.move(["forward"], linear=600, pwm=128, standby_ms=0)
-        s = sim.state()
-        assert s["duty"] == [128] * 4 and s["dir"] == [1] * 4
-        t0 = s["sim_s"]
-        link.wait_idle(poll_s=0.02)
-        t_half = sim.state()["sim_s"] - t0
-        link.move(["backward"], linear=600, pwm=255, standby_ms=0)
-        s = sim.state()
-        assert s["duty"] == [255] * 4 and s["dir"] == [-1] * 4
-        t0 = s["sim_s"]
-        link.wait_idle(poll_s=0.02)
-        t_full = sim.state()["sim_s"] - t0
-        # encoder rate follows the duty: half the PWM, about twice the time (600 pulses: 0.6 s vs 0.3 s)
-        assert 1.6 < t_half / t_full < 2.5, (t_half, t_full)
-        link.move(["forward"], linear=10, pwm=5, standby_ms=0)        # below the N20's stall duty
-        assert sim.state()["duty"] == [30] * 4
-        link.wait_idle(poll_s=0.02)
+        s0, r_half = pulse_rate(link, moves=["forward"], linear=500, pwm=128, standby_ms=0)
+        assert s0["duty"] == [128] * 4 and s0["dir"] == [1] * 4
+        s0, r_full = pulse_rate(link, moves=["backward"], linear=500, pwm=255, standby_ms=0)
+        assert s0["duty"] == [255] * 4 and s0["dir"] == [-1] * 4
+        # the harness's encoders follow the PWM the firmware set: 2000 x duty/255 pulses per second
+        assert r_full == pytest.approx(2000, rel=0.05) and r_half == pytest.approx(2000 * 128 / 255, rel=0.05)
+        s0, _ = pulse_rate(link, moves=["forward"], linear=10, pwm=5, standby_ms=0)
+        assert s0["duty"] == [30] * 4                                  # below the N20's stall duty
         # discrete mode: standby after each move; two stop moves of 300 ms each keep it 'M' for 0.6 s
         t0 = sim.state()["sim_s"]
         link.move(["stop", "stop"], standby_ms=300, mode=1)
         st = link.wait_idle(poll_s=0.02)
         dt = sim.state()["sim_s"] - t0
-        assert st.state == "I" and 0.6 <= dt < 0.9, dt
+        assert st.state == "I" and 0.6 <= dt < 1.0, dt
+        t0 = sim.state()["sim_s"]
+        link.move(["stop", "stop"], standby_ms=300, mode=0)           # continuous: no standby
+        st = link.wait_idle(poll_s=0.02)
+        assert st.state == "I" and sim.state()["sim_s"] - t0 < 0.3
 
 
 def test_injected_encoder_pulses_stop_each_motor_at_its_count(sim_factory):

@@ -15,7 +15,8 @@
  *
  * Commands on stdin, one per line; each answers one JSON line on stdout:
  *   s            state: cycles, simulated and wall seconds, duty/dir per motor, rising edges per
- *                motor (total and signed by the DIR pin), resets seen (pc back at 0),
+ *                motor (total and signed by the DIR pin) and the simulated time of each motor's last
+ *                one, resets seen (pc back at 0),
  *                UART bytes in/out
  *   auto 0|1     switch the PWM-driven encoder model off/on (off: motors run without pulses)
  *   pulse M N    raise N pulses on encoder M (0-3) now, whatever the PWM
@@ -62,6 +63,7 @@ static avr_irq_t *enc_irq[NM];
 static int enc_level[NM];
 static double enc_phase[NM];                 /* half periods accumulated */
 static long enc_rises[NM], enc_signed[NM], enc_pending[NM];
+static double enc_t_rise[NM];                /* simulated time of the last rising edge */
 static int auto_enc = 1;
 static double enc_rate = 2000.0;            /* pulses / s at duty 255 */
 static const double ENC_TICK_US = 20.0;
@@ -126,6 +128,7 @@ static void enc_set(int m, int level)
     enc_level[m] = level;
     if (level) {
         enc_rises[m]++;
+        enc_t_rise[m] = sim_s();
         enc_signed[m] += dir(m);
     }
     avr_raise_irq(enc_irq[m], level);
@@ -226,13 +229,14 @@ static void print_state(void)
     fprintf(jout, "{\"ev\": \"state\", \"cycle\": %llu, \"sim_s\": %.6f, \"wall_s\": %.6f, \"speed\": %.4f, "
            "\"duty\": [%d, %d, %d, %d], \"dir\": [%d, %d, %d, %d], \"rises\": [%ld, %ld, %ld, %ld], "
            "\"signed\": [%ld, %ld, %ld, %ld], \"resets\": %lu, \"uart_in\": %lu, \"uart_out\": %lu, "
-           "\"auto\": %d, \"pending\": %ld}\n",
+           "\"auto\": %d, \"pending\": %ld, \"t_rise\": [%.6f, %.6f, %.6f, %.6f]}\n",
            (unsigned long long)avr->cycle, s, w, w > 0 ? s / w : 0.0,
            duty(0), duty(1), duty(2), duty(3), dir(0), dir(1), dir(2), dir(3),
            enc_rises[0], enc_rises[1], enc_rises[2], enc_rises[3],
            enc_signed[0], enc_signed[1], enc_signed[2], enc_signed[3], resets,
            uart_in_bytes, uart_out_bytes, auto_enc,
-           enc_pending[0] + enc_pending[1] + enc_pending[2] + enc_pending[3]);
+           enc_pending[0] + enc_pending[1] + enc_pending[2] + enc_pending[3],
+           enc_t_rise[0], enc_t_rise[1], enc_t_rise[2], enc_t_rise[3]);
     fflush(jout);
 }
 
@@ -297,6 +301,13 @@ static void poll_io(double timeout_s)
     }
 }
 
+/* simavr 1.6's default sleep hook usleep()s through the firmware's SLEEP in wall time; the
+ * pacing in main() does that job (or, at --speed 0, nothing does), so skip the cycles at once */
+static void sleep_hook(avr_t *a, avr_cycle_count_t how_long)
+{
+    (void)a; (void)how_long;
+}
+
 static void on_signal(int s)
 {
     (void)s;
@@ -344,6 +355,7 @@ int main(int argc, char **argv)
     avr->log = LOG_WARNING;
     avr_load_firmware(avr, &fw);
     avr->frequency = fw.frequency;
+    avr->sleep = sleep_hook;
 
     uint32_t flags = 0;
     avr_ioctl(avr, AVR_IOCTL_UART_GET_FLAGS('0'), &flags);
