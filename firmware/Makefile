@@ -58,7 +58,7 @@ $(BUILD)/hsp_sim: sim/hsp_sim.c Makefile | $(BUILD)
 size: $(BUILD)/robot.elf $(BUILD)/rfctl.elf
 	$(SIZE) -C --mcu=$(MCU) $^
 
-# ATmega328P, 16 MHz external crystal: lfuse 0xFF (full-swing crystal, slowest start-up),
+# ATmega328P, 16 MHz external crystal: lfuse 0xFF (low-power crystal 8-16 MHz, 16K CK + 65 ms, no CKDIV8),
 # hfuse 0xD9 (SPIEN, no bootloader, EESAVE off), efuse 0xFD (brown-out at 2.7 V)
 fuses:
 	$(AVRDUDE) -c $(PROGRAMMER) -P $(PORT) -p m328p -U lfuse:w:0xFF:m -U hfuse:w:0xD9:m -U efuse:w:0xFD:m
