@@ -25,7 +25,7 @@ COMMON_AVR = common/hsp_proto.c common/uart.c common/sx1278.c
 HDRS = common/hsp_proto.h common/board.h common/uart.h common/sx1278.h
 
 SIMAVR_CFLAGS := $(shell pkg-config --cflags simavr 2>/dev/null || echo -I/usr/include/simavr)
-SIMAVR_LIBS   := $(shell pkg-config --libs simavr 2>/dev/null || echo -lsimavr) -lelf -lutil
+SIMAVR_LIBS   := $(shell pkg-config --libs simavr 2>/dev/null || echo -lsimavr) -lelf -lm
 
 .PHONY: all avr host sim clean flash-robot flash-rfctl fuses size
 

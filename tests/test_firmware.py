@@ -517,7 +517,7 @@ def test_injected_encoder_pulses_stop_each_motor_at_its_count(sim_factory):
         assert st.state == "M" and sim.state()["duty"] == [255] * 4      # one short: still driving
         for m in range(4):
             sim.cmd(f"pulse {m} 1")
-            s = sim.wait(lambda s: s["pending"] == 0)
+            s = sim.wait(lambda s: s["pending"] == 0 and s["duty"][m] == 0)
             assert s["duty"] == [0] * (m + 1) + [255] * (3 - m), m        # that motor, and only it, stops
             assert link.status().state == ("I" if m == 3 else "M")
         st = link.status()

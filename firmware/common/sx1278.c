@@ -70,7 +70,7 @@ uint8_t radio_init(void)
     sx_write(SX_REG_FIFO_TX_BASE, 0x00);
     sx_write(SX_REG_FIFO_RX_BASE, 0x00);
     sx_write(SX_REG_LNA, 0x23);                       /* G1, LNA boost on */
-    sx_write(SX_REG_MODEM_CONFIG1, 0x72);             /* BW 125 kHz, CR 4/5, explicit header */
+    sx_write(SX_REG_MODEM_CONFIG1, 0x82);             /* BW 250 kHz, CR 4/5, explicit header */
     sx_write(SX_REG_MODEM_CONFIG2, 0x74);             /* SF7, RX payload CRC on */
     sx_write(SX_REG_MODEM_CONFIG3, 0x04);             /* AGC on, no low data rate optimisation */
     sx_write(SX_REG_PREAMBLE_MSB, 0x00);

@@ -1,6 +1,9 @@
 /* SX1276/77/78 (Semtech datasheet rev. 7, "LoRa mode register map", section 6.4) in LoRa mode at
  * 433 MHz, on the ATmega328P's SPI (mode 0, MSB first, F_CPU/4). Explicit header, CRC on,
- * SF7 / BW 125 kHz / CR 4/5, sync word 0x12, preamble 8, PA_BOOST +17 dBm (Ra-02 modules).
+ * SF7 / BW 250 kHz / CR 4/5, sync word 0x12, preamble 8, PA_BOOST +17 dBm (Ra-02 modules).
+ * BW 250 kHz rather than the common 125 kHz: a status round trip (14-byte query, 47-byte reply)
+ * then spends about 50 ms on air instead of about 100 ms, well inside the host link's 0.25 s
+ * reply timeout; the arena is a few metres, so the 3 dB of sensitivity given up do not matter.
  * One packet carries one protocol frame line. Non-blocking: radio_poll() reports a received
  * packet or a finished transmission; after a transmission the radio listens again. */
 #ifndef HSP_SX1278_H

@@ -8,6 +8,7 @@
 #include <avr/interrupt.h>
 #include <avr/io.h>
 #include <avr/pgmspace.h>
+#include <avr/sleep.h>
 #include <avr/wdt.h>
 #include <stdint.h>
 #include "board.h"
@@ -19,6 +20,10 @@
 
 static uint8_t q_buf[QUEUE][HSP_MAX_FRAME], q_len[QUEUE], q_head, q_count;
 static hsp_reader_t reader;
+
+ISR(TIMER2_COMPA_vect)
+{
+}
 
 static void enqueue(const uint8_t *p, uint8_t n)
 {
@@ -41,6 +46,14 @@ int main(void)
 
     MCUSR = 0;
     wdt_disable();
+    /* INT0 (PD2, DIO0) and INT1 (PD3) stay disabled; sensing them on rising edges instead of the
+     * reset default "low level" changes nothing on the chip, and keeps simavr 1.6 from polling a
+     * low pin every cycle (its level-trigger emulation runs even with the interrupt masked) */
+    EICRA = _BV(ISC01) | _BV(ISC00) | _BV(ISC11) | _BV(ISC10);
+    TCCR2A = _BV(WGM21);                          /* Timer2 CTC, /64, 250: a 1 ms wake-up tick */
+    TCCR2B = _BV(CS22);
+    OCR2A = 249;
+    TIMSK2 = _BV(OCIE2A);
     uart_init();
     hsp_reader_init(&reader);
     sei();
@@ -50,6 +63,7 @@ int main(void)
     else
         uart_puts_P(PSTR("# hsp-kit rf controller: no SX1278 answered (check wiring)\n"));
     wdt_enable(WDTO_500MS);
+    set_sleep_mode(SLEEP_MODE_IDLE);
 
     for (;;) {
         int16_t c;
@@ -75,5 +89,14 @@ int main(void)
             q_head = (uint8_t)((q_head + 1) % QUEUE);
             q_count--;
         }
+        /* idle until the next interrupt (UART byte, the 1 ms tick) unless there is work */
+        cli();
+        if (!uart_rx_pending() && !(have_radio && (RADIO_DIO0_PIN & _BV(RADIO_DIO0_BIT)))) {
+            sleep_enable();
+            sei();
+            sleep_cpu();
+            sleep_disable();
+        }
+        sei();
     }
 }

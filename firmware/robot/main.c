@@ -317,6 +317,10 @@ int main(void)
 
     MCUSR = 0;
     wdt_disable();
+    /* INT0 (PD2, DIO0) and INT1 (PD3) stay disabled; sensing them on rising edges instead of the
+     * reset default "low level" changes nothing on the chip, and keeps simavr 1.6 from polling a
+     * low pin every cycle (its level-trigger emulation runs even with the interrupt masked) */
+    EICRA = _BV(ISC01) | _BV(ISC00) | _BV(ISC11) | _BV(ISC10);
     TCCR2A = _BV(WGM21);                           /* Timer2 CTC, /64, 250: 1 kHz tick */
     TCCR2B = _BV(CS22);
     OCR2A = 249;

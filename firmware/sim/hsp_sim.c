@@ -1,30 +1,46 @@
-/* hsp_sim: the robot firmware under simavr (libsimavr 1.6), its UART bridged to a pty, its four
- * encoders simulated.
+/* hsp_sim: the hsp-kit firmware under simavr (libsimavr 1.6): a chip's UART bridged to a pty, the
+ * robot's four encoders simulated, optionally an SX1278 register model on each chip's SPI.
  *
- *   hsp_sim [--speed S] [--enc-rate R] [--baud B] [--no-auto] firmware.elf
+ *   hsp_sim [--speed S] [--enc-rate R] [--baud B] [--no-auto] [--radio] [--rfctl rfctl.elf] robot.elf
  *
  * Prints one JSON line {"port": "/dev/pts/N", "pid": ..., "freq": ...} on stdout, then runs the
- * ATmega328P at 16 MHz. The pty carries the firmware's UART both ways, one byte per 10 bit times
- * at B baud (57600) into the chip, so hsp_lib.link.RobotLink talks to it unchanged.
+ * ATmega328P(s) at 16 MHz. The pty carries a chip's UART both ways, one byte per 10 bit times at
+ * B baud (57600) into the chip, so hsp_lib.link.RobotLink talks to it unchanged.
  * --speed S paces simulated time to at most S x wall time (1 = real time, 0 = as fast as it goes).
  *
+ * One chip (default): the pty is the robot's UART (any image works: the RF controller's too).
+ * --rfctl rfctl.elf: a second chip runs the RF controller; the pty is the controller's UART and
+ * the two chips' SX1278 models share one ideal channel (implies --radio): host -> controller UART ->
+ * LoRa packet -> robot radio -> reply -> controller -> host, the paper's whole link.
+ *
  * Encoders: every 20 us of simulated time the harness reads each motor's PWM duty straight from the
- * timer registers (OCR0A/OCR0B/OCR1AL/OCR1BL, counted only while the COM bits connect the pin) and
- * its DIR pin, and toggles that encoder's channel A (PC0..PC3) at R x duty/255 pulses per second
- * (R = 2000 by default, the paper's N20 at PWM 255: about 2070 counts per 30 cm at 27 cm/s).
+ * robot's timer registers (OCR0A/OCR0B/OCR1AL/OCR1BL, counted only while the COM bits connect the
+ * pin) and its DIR pin, and toggles that encoder's channel A (PC0..PC3) at R x duty/255 pulses per
+ * second (R = 2000 by default, the paper's N20 at PWM 255: about 2070 counts per 30 cm at 27 cm/s).
+ *
+ * SX1278 model (--radio): SPI slave selected by NSS (PC4), reset by PC5, DIO0 on PD2, with the
+ * datasheet's LoRa register map as far as the driver uses it: register reads/writes with address
+ * auto-increment, the FIFO through RegFifoAddrPtr, RegOpMode (LoRa bit only in sleep), TX of
+ * RegPayloadLength bytes from RegFifoTxBaseAddr taking the LoRa time on air of the configured
+ * SF/BW/CR/preamble, then TxDone and standby; reception only in RX continuous, into
+ * RegFifoRxBaseAddr with RxNbBytes/FifoRxCurrentAddr and RxDone; IRQ flags cleared by writing 1;
+ * DIO0 = RxDone or TxDone per RegDioMapping1. No RF: packets arrive whole and intact.
  *
  * Commands on stdin, one per line; each answers one JSON line on stdout:
  *   s            state: cycles, simulated and wall seconds, duty/dir per motor, rising edges per
- *                motor (total and signed by the DIR pin) and the simulated time of each motor's last
- *                one, resets seen (pc back at 0),
- *                UART bytes in/out
+ *                motor (total and signed by the DIR pin) and the simulated time of each motor's
+ *                last one, resets seen (pc back at 0), UART bytes in/out
  *   auto 0|1     switch the PWM-driven encoder model off/on (off: motors run without pulses)
  *   pulse M N    raise N pulses on encoder M (0-3) now, whatever the PWM
+ *   radio        each chip's radio model: registers the driver set, packets sent/received,
+ *                the packets sent since the last `radio` (hex; one chip: the robot's replies)
+ *   rx HEX       one chip: deliver a LoRa packet (hex bytes) to the chip's radio now
  *   q            quit
  */
 #define _GNU_SOURCE
 #include <errno.h>
 #include <fcntl.h>
+#include <math.h>
 #include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -35,6 +51,7 @@
 #include <unistd.h>
 
 #include "avr_ioport.h"
+#include "avr_spi.h"
 #include "avr_uart.h"
 #include "sim_avr.h"
 #include "sim_elf.h"
@@ -44,33 +61,11 @@
 
 #define NM 4
 #define RXQ 8192
+#define TXLOG 16
 
-static avr_t *avr;
-static int pty_master = -1, pty_slave = -1;
 static volatile sig_atomic_t quit_flag;
-
-/* host -> firmware bytes */
-static uint8_t rxq[RXQ];
-static unsigned rxq_head, rxq_tail;
-static int uart_xon = 1;
-static avr_irq_t *uart_in_irq;
-static unsigned long uart_in_bytes, uart_out_bytes;
-static uint8_t txbuf[RXQ];
-static unsigned tx_len;
-
-/* encoders */
-static avr_irq_t *enc_irq[NM];
-static int enc_level[NM];
-static double enc_phase[NM];                 /* half periods accumulated */
-static long enc_rises[NM], enc_signed[NM], enc_pending[NM];
-static double enc_t_rise[NM];                /* simulated time of the last rising edge */
-static int auto_enc = 1;
-static double enc_rate = 2000.0;            /* pulses / s at duty 255 */
-static const double ENC_TICK_US = 20.0;
-
-static double wall0;
 static FILE *jout;                          /* the JSON channel (stdout; simavr's chatter goes to stderr) */
-static unsigned long resets;          /* the pc back at 0 after the start: a reset */
+static double wall0;
 
 static double wall(void)
 {
@@ -79,12 +74,63 @@ static double wall(void)
     return ts.tv_sec + ts.tv_nsec * 1e-9;
 }
 
-static double sim_s(void)
+/* ---------------------------------------------------------------------------- chips */
+struct chip;
+
+typedef struct {
+    struct chip *chip;
+    uint8_t reg[128];
+    uint8_t fifo[256];
+    int nss_low, nbytes, write;
+    uint8_t addr;
+    avr_irq_t *spi_in, *dio0;
+    int tx_active;
+    long tx_count, rx_count, rx_missed;
+    uint8_t txlog[TXLOG][256];
+    int txlog_len[TXLOG], txlog_n;
+} sx_t;
+
+typedef struct chip {
+    const char *name;
+    avr_t *avr;
+    /* UART */
+    avr_irq_t *uart_in_irq;
+    int uart_xon, bridged;
+    uint8_t rxq[RXQ];
+    unsigned rxq_head, rxq_tail;
+    uint8_t txbuf[RXQ];
+    unsigned tx_len;
+    unsigned long uart_in, uart_out;
+    /* reset detection */
+    int at_zero;
+    unsigned long resets;
+    /* radio */
+    int has_radio;
+    sx_t sx;
+    struct chip *peer;
+} chip_t;
+
+static chip_t chips[2];
+static unsigned long long n_runs, n_sleeping;   /* avr_run() calls, and those that found the CPU asleep */
+static int n_chips = 1;
+static chip_t *robot = &chips[0], *host = &chips[0];
+static int pty_master = -1, pty_slave = -1;
+static double baud = 57600.0;
+
+static double sim_s_of(chip_t *c)
 {
-    return (double)avr->cycle / (double)avr->frequency;
+    return (double)c->avr->cycle / (double)c->avr->frequency;
 }
 
-/* ---------------------------------------------------------------------------- motor registers */
+/* ---------------------------------------------------------------------------- encoders (robot) */
+static avr_irq_t *enc_irq[NM];
+static double enc_phase[NM];                 /* half periods accumulated */
+static long enc_rises[NM], enc_signed[NM], enc_pending[NM];
+static double enc_t_rise[NM];                /* simulated time of the last rising edge */
+static int auto_enc = 1;
+static double enc_rate = 2000.0;            /* pulses / s at duty 255 */
+static const double ENC_TICK_US = 20.0;
+
 /* data-space addresses of the ATmega328P's registers */
 #define R_PORTB 0x25
 #define R_PORTD 0x2B
@@ -97,7 +143,7 @@ static double sim_s(void)
 
 static int duty(int m)
 {
-    uint8_t *d = avr->data;
+    uint8_t *d = robot->avr->data;
     switch (m) {
     case 0: return (d[R_TCCR0A] & 0x80) ? d[R_OCR0A] : 0;
     case 1: return (d[R_TCCR0A] & 0x20) ? d[R_OCR0B] : 0;
@@ -109,7 +155,7 @@ static int duty(int m)
 /* +1 wheel forward (DIR low), -1 backward */
 static int dir(int m)
 {
-    uint8_t *d = avr->data;
+    uint8_t *d = robot->avr->data;
     int hi;
     switch (m) {
     case 0: hi = d[R_PORTD] & (1 << 4); break;
@@ -120,16 +166,31 @@ static int dir(int m)
     return hi ? -1 : 1;
 }
 
+static int enc_level(int m)
+{
+    return enc_irq[m]->value != 0;
+}
+
+/* The encoder lines are driven from outside: tell the port, or simavr's pull-up emulation re-raises
+ * them to 1 on every PORTC write (the radio's NSS toggles) and the firmware sees false edges. */
+static uint8_t enc_ext;
+
+static void enc_external(void)
+{
+    avr_ioport_external_t e = {.name = 'C', .mask = 0x0F, .value = enc_ext};
+    avr_ioctl(robot->avr, AVR_IOCTL_IOPORT_SET_EXTERNAL('C'), &e);
+}
+
 static void enc_set(int m, int level)
 {
-    enc_level[m] = enc_irq[m]->value != 0;   /* the firmware's pull-up write may have raised the pin */
-    if (level == enc_level[m])
+    if (level == enc_level(m))
         return;
-    enc_level[m] = level;
+    enc_ext = (uint8_t)(level ? enc_ext | (1 << m) : enc_ext & ~(1 << m));
+    enc_external();
     if (level) {
         enc_rises[m]++;
-        enc_t_rise[m] = sim_s();
         enc_signed[m] += dir(m);
+        enc_t_rise[m] = sim_s_of(robot);
     }
     avr_raise_irq(enc_irq[m], level);
 }
@@ -139,7 +200,7 @@ static avr_cycle_count_t enc_tick(avr_t *a, avr_cycle_count_t when, void *param)
     (void)param;
     for (int m = 0; m < NM; m++) {
         double rate = 0;                     /* pulses per second now */
-        if (enc_pending[m] > 0 || (enc_level[m] && !auto_enc))
+        if (enc_pending[m] > 0 || (enc_level(m) && !auto_enc))
             rate = enc_rate;
         else if (auto_enc)
             rate = enc_rate * duty(m) / 255.0;
@@ -150,7 +211,7 @@ static avr_cycle_count_t enc_tick(avr_t *a, avr_cycle_count_t when, void *param)
         enc_phase[m] += 2.0 * rate * ENC_TICK_US * 1e-6;
         if (enc_phase[m] >= 1.0) {
             enc_phase[m] -= 1.0;
-            if (!(enc_irq[m]->value != 0)) {
+            if (!enc_level(m)) {
                 enc_set(m, 1);
                 if (enc_pending[m] > 0)
                     enc_pending[m]--;
@@ -162,86 +223,340 @@ static avr_cycle_count_t enc_tick(avr_t *a, avr_cycle_count_t when, void *param)
     return when + avr_usec_to_cycles(a, ENC_TICK_US);
 }
 
-/* ---------------------------------------------------------------------------- UART <-> pty */
-static double baud = 57600.0;
+/* ---------------------------------------------------------------------------- SX1278 model */
+#define SX_FIFO 0x00
+#define SX_OPMODE 0x01
+#define SX_ADDR_PTR 0x0D
+#define SX_TX_BASE 0x0E
+#define SX_RX_BASE 0x0F
+#define SX_RX_CURRENT 0x10
+#define SX_IRQ 0x12
+#define SX_RX_NB 0x13
+#define SX_MC1 0x1D
+#define SX_MC2 0x1E
+#define SX_PRE_MSB 0x20
+#define SX_PRE_LSB 0x21
+#define SX_PLEN 0x22
+#define SX_DIOMAP1 0x40
+#define SX_VERSION 0x42
 
+static void sx_reset(sx_t *s)
+{
+    memset(s->reg, 0, sizeof s->reg);
+    s->reg[SX_OPMODE] = 0x09;                /* FSK, low-frequency mode, standby */
+    s->reg[0x06] = 0x6C; s->reg[0x07] = 0x80; s->reg[0x08] = 0x00;
+    s->reg[0x09] = 0x4F;
+    s->reg[SX_MC1] = 0x72; s->reg[SX_MC2] = 0x70; s->reg[SX_PRE_LSB] = 0x08; s->reg[SX_PLEN] = 0x01;
+    s->reg[0x39] = 0x12;
+    s->reg[SX_VERSION] = 0x12;
+    s->tx_active = 0;
+}
+
+static void sx_dio0(sx_t *s)
+{
+    int map = s->reg[SX_DIOMAP1] >> 6;
+    int level = (map == 0 && (s->reg[SX_IRQ] & 0x40)) || (map == 1 && (s->reg[SX_IRQ] & 0x08));
+    avr_raise_irq(s->dio0, level);
+}
+
+/* LoRa time on air (Semtech SX1276/77/78 datasheet, section 4.1.1.6), seconds */
+static double sx_airtime(sx_t *s, int len)
+{
+    static const double bw_hz[10] = {7.8e3, 10.4e3, 15.6e3, 20.8e3, 31.25e3, 41.7e3, 62.5e3, 125e3, 250e3, 500e3};
+    int bwi = s->reg[SX_MC1] >> 4, cr = (s->reg[SX_MC1] >> 1) & 7, implicit = s->reg[SX_MC1] & 1;
+    int sf = s->reg[SX_MC2] >> 4, crc = (s->reg[SX_MC2] >> 2) & 1;
+    int pre = (s->reg[SX_PRE_MSB] << 8) | s->reg[SX_PRE_LSB];
+    double bw = bw_hz[bwi < 10 ? bwi : 7];
+    double tsym = pow(2, sf) / bw;
+    int de = tsym > 16e-3;
+    double num = 8.0 * len - 4.0 * sf + 28 + 16 * crc - 20 * implicit;
+    double n = ceil(num / (4.0 * (sf - 2 * de)));
+    double payload_sym = 8 + (n > 0 ? n : 0) * (cr + 4);
+    return (pre + 4.25) * tsym + payload_sym * tsym;
+}
+
+static void sx_receive(sx_t *s, const uint8_t *p, int len)
+{
+    if (!(s->reg[SX_OPMODE] & 0x80) || (s->reg[SX_OPMODE] & 7) != 5) {
+        s->rx_missed++;                      /* not listening */
+        return;
+    }
+    uint8_t base = s->reg[SX_RX_BASE];
+    for (int i = 0; i < len; i++)
+        s->fifo[(uint8_t)(base + i)] = p[i];
+    s->reg[SX_RX_CURRENT] = base;
+    s->reg[SX_RX_NB] = (uint8_t)len;
+    s->reg[SX_IRQ] |= 0x40 | 0x10;           /* RxDone, ValidHeader */
+    s->rx_count++;
+    sx_dio0(s);
+}
+
+static avr_cycle_count_t sx_tx_done(avr_t *a, avr_cycle_count_t when, void *param)
+{
+    (void)a; (void)when;
+    sx_t *s = param;
+    int len = s->reg[SX_PLEN];
+    uint8_t pkt[256];
+    for (int i = 0; i < len; i++)
+        pkt[i] = s->fifo[(uint8_t)(s->reg[SX_TX_BASE] + i)];
+    s->tx_active = 0;
+    s->tx_count++;
+    s->reg[SX_IRQ] |= 0x08;                  /* TxDone; the chip returns to standby */
+    s->reg[SX_OPMODE] = (uint8_t)((s->reg[SX_OPMODE] & ~7) | 1);
+    sx_dio0(s);
+    if (s->txlog_n < TXLOG) {
+        memcpy(s->txlog[s->txlog_n], pkt, (size_t)len);
+        s->txlog_len[s->txlog_n++] = len;
+    }
+    if (s->chip->peer && s->chip->peer->has_radio)
+        sx_receive(&s->chip->peer->sx, pkt, len);
+    return 0;
+}
+
+static void sx_write_reg(sx_t *s, uint8_t addr, uint8_t v)
+{
+    switch (addr) {
+    case SX_FIFO:
+        s->fifo[s->reg[SX_ADDR_PTR]++] = v;
+        return;
+    case SX_OPMODE: {
+        uint8_t old = s->reg[SX_OPMODE];
+        if ((old & 7) != 0)                  /* LongRangeMode changes only in sleep */
+            v = (uint8_t)((v & 0x7F) | (old & 0x80));
+        s->reg[SX_OPMODE] = v;
+        if ((v & 0x80) && (v & 7) == 3 && !s->tx_active) {
+            s->tx_active = 1;
+            avr_cycle_timer_register_usec(s->chip->avr, (uint32_t)(sx_airtime(s, s->reg[SX_PLEN]) * 1e6),
+                                          sx_tx_done, s);
+        }
+        return;
+    }
+    case SX_IRQ:
+        s->reg[SX_IRQ] &= (uint8_t)~v;
+        sx_dio0(s);
+        return;
+    case SX_VERSION:
+    case SX_RX_CURRENT:
+    case SX_RX_NB:
+        return;                              /* read-only */
+    default:
+        s->reg[addr] = v;
+        if (addr == SX_DIOMAP1)
+            sx_dio0(s);
+    }
+}
+
+static uint8_t sx_read_reg(sx_t *s, uint8_t addr)
+{
+    if (addr == SX_FIFO)
+        return s->fifo[s->reg[SX_ADDR_PTR]++];
+    return s->reg[addr];
+}
+
+static void sx_spi_cb(avr_irq_t *irq, uint32_t value, void *param)
+{
+    (void)irq;
+    sx_t *s = param;
+    uint8_t resp = 0;
+    if (!s->nss_low)
+        return;                              /* not selected: MISO floats, SPDR keeps the sent byte */
+    if (s->nbytes == 0) {
+        s->addr = value & 0x7F;
+        s->write = (value & 0x80) != 0;
+    } else {
+        if (s->write)
+            sx_write_reg(s, s->addr, (uint8_t)value);
+        else
+            resp = sx_read_reg(s, s->addr);
+        if (s->addr != SX_FIFO)
+            s->addr = (s->addr + 1) & 0x7F;
+    }
+    s->nbytes++;
+    avr_raise_irq(s->spi_in, resp);
+}
+
+static void sx_nss_cb(avr_irq_t *irq, uint32_t value, void *param)
+{
+    (void)irq;
+    sx_t *s = param;
+    s->nss_low = value == 0;
+    s->nbytes = 0;
+}
+
+static void sx_rst_cb(avr_irq_t *irq, uint32_t value, void *param)
+{
+    (void)irq;
+    if (value == 0)
+        sx_reset(param);
+}
+
+static void sx_attach(chip_t *c)
+{
+    sx_t *s = &c->sx;
+    c->has_radio = 1;
+    s->chip = c;
+    sx_reset(s);
+    s->spi_in = avr_io_getirq(c->avr, AVR_IOCTL_SPI_GETIRQ(0), SPI_IRQ_INPUT);
+    s->spi_in->flags &= ~IRQ_FLAG_FILTERED;  /* the same byte twice must arrive twice */
+    avr_irq_register_notify(avr_io_getirq(c->avr, AVR_IOCTL_SPI_GETIRQ(0), SPI_IRQ_OUTPUT), sx_spi_cb, s);
+    avr_irq_register_notify(avr_io_getirq(c->avr, AVR_IOCTL_IOPORT_GETIRQ('C'), 4), sx_nss_cb, s);
+    avr_irq_register_notify(avr_io_getirq(c->avr, AVR_IOCTL_IOPORT_GETIRQ('C'), 5), sx_rst_cb, s);
+    s->dio0 = avr_io_getirq(c->avr, AVR_IOCTL_IOPORT_GETIRQ('D'), 2);   /* low from reset: not raised,
+        or simavr's INT0 low-level poll starts before the firmware sets rising-edge sensing */
+}
+
+/* ---------------------------------------------------------------------------- UART <-> pty */
 static void uart_out_cb(avr_irq_t *irq, uint32_t value, void *param)
 {
-    (void)irq; (void)param;
-    uart_out_bytes++;
-    if (tx_len < sizeof txbuf)
-        txbuf[tx_len++] = (uint8_t)value;
+    (void)irq;
+    chip_t *c = param;
+    c->uart_out++;
+    if (c->bridged && c->tx_len < sizeof c->txbuf)
+        c->txbuf[c->tx_len++] = (uint8_t)value;
 }
 
 static void xon_cb(avr_irq_t *irq, uint32_t value, void *param)
 {
-    (void)irq; (void)value; (void)param;
-    uart_xon = 1;
+    (void)irq; (void)value;
+    ((chip_t *)param)->uart_xon = 1;
 }
 
 static void xoff_cb(avr_irq_t *irq, uint32_t value, void *param)
 {
-    (void)irq; (void)value; (void)param;
-    uart_xon = 0;
+    (void)irq; (void)value;
+    ((chip_t *)param)->uart_xon = 0;
 }
 
 static avr_cycle_count_t uart_feed(avr_t *a, avr_cycle_count_t when, void *param)
 {
-    (void)param;
-    if (rxq_head != rxq_tail && uart_xon) {
-        uint8_t b = rxq[rxq_tail];
-        rxq_tail = (rxq_tail + 1) % RXQ;
-        uart_in_bytes++;
-        avr_raise_irq(uart_in_irq, b);
+    chip_t *c = param;
+    if (c->rxq_head != c->rxq_tail && c->uart_xon) {
+        uint8_t b = c->rxq[c->rxq_tail];
+        c->rxq_tail = (c->rxq_tail + 1) % RXQ;
+        c->uart_in++;
+        avr_raise_irq(c->uart_in_irq, b);
     }
     return when + avr_usec_to_cycles(a, 10.0 * 1e6 / baud);
 }
 
-static void flush_tx(void)
+static void flush_tx(chip_t *c)
 {
     unsigned off = 0;
-    while (off < tx_len) {
-        ssize_t w = write(pty_master, txbuf + off, tx_len - off);
+    while (off < c->tx_len) {
+        ssize_t w = write(pty_master, c->txbuf + off, c->tx_len - off);
         if (w <= 0)
             break;                           /* nobody reading and the pty full: drop the rest */
         off += (unsigned)w;
     }
-    tx_len = 0;
+    c->tx_len = 0;
 }
 
-static void read_pty(void)
+static void read_pty(chip_t *c)
 {
     uint8_t buf[512];
     ssize_t n = read(pty_master, buf, sizeof buf);
     for (ssize_t i = 0; i < n; i++) {
-        unsigned next = (rxq_head + 1) % RXQ;
-        if (next == rxq_tail)
+        unsigned next = (c->rxq_head + 1) % RXQ;
+        if (next == c->rxq_tail)
             break;
-        rxq[rxq_head] = buf[i];
-        rxq_head = next;
+        c->rxq[c->rxq_head] = buf[i];
+        c->rxq_head = next;
     }
+}
+
+/* simavr 1.6's default sleep hook usleep()s through the firmware's SLEEP in wall time; the
+ * pacing in main() does that job (or, at --speed 0, nothing does), so skip the cycles at once */
+static void sleep_hook(avr_t *a, avr_cycle_count_t how_long)
+{
+    (void)a; (void)how_long;
+}
+
+static int chip_load(chip_t *c, const char *name, const char *elf)
+{
+    elf_firmware_t fw;
+    memset(&fw, 0, sizeof fw);
+    if (elf_read_firmware(elf, &fw) != 0) {
+        fprintf(stderr, "hsp_sim: cannot read %s\n", elf);
+        return -1;
+    }
+    strcpy(fw.mmcu, "atmega328p");
+    fw.frequency = 16000000;
+    c->name = name;
+    c->avr = avr_make_mcu_by_name(fw.mmcu);
+    if (!c->avr) {
+        fprintf(stderr, "hsp_sim: simavr has no atmega328p\n");
+        return -1;
+    }
+    avr_init(c->avr);
+    c->avr->log = LOG_WARNING;
+    avr_load_firmware(c->avr, &fw);
+    c->avr->frequency = fw.frequency;
+    c->avr->sleep = sleep_hook;
+
+    uint32_t flags = 0;
+    avr_ioctl(c->avr, AVR_IOCTL_UART_GET_FLAGS('0'), &flags);
+    flags &= ~(AVR_UART_FLAG_STDIO | AVR_UART_FLAG_POLL_SLEEP);
+    avr_ioctl(c->avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
+    c->uart_xon = 1;
+    c->uart_in_irq = avr_io_getirq(c->avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT);
+    avr_irq_register_notify(avr_io_getirq(c->avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT), uart_out_cb, c);
+    avr_irq_register_notify(avr_io_getirq(c->avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XON), xon_cb, c);
+    avr_irq_register_notify(avr_io_getirq(c->avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XOFF), xoff_cb, c);
+    avr_cycle_timer_register_usec(c->avr, 200, uart_feed, c);
+    return 0;
 }
 
 /* ---------------------------------------------------------------------------- commands */
 static void print_state(void)
 {
-    double w = wall() - wall0, s = sim_s();
+    double w = wall() - wall0, s = sim_s_of(robot);
     fprintf(jout, "{\"ev\": \"state\", \"cycle\": %llu, \"sim_s\": %.6f, \"wall_s\": %.6f, \"speed\": %.4f, "
-           "\"duty\": [%d, %d, %d, %d], \"dir\": [%d, %d, %d, %d], \"rises\": [%ld, %ld, %ld, %ld], "
-           "\"signed\": [%ld, %ld, %ld, %ld], \"resets\": %lu, \"uart_in\": %lu, \"uart_out\": %lu, "
-           "\"auto\": %d, \"pending\": %ld, \"t_rise\": [%.6f, %.6f, %.6f, %.6f]}\n",
-           (unsigned long long)avr->cycle, s, w, w > 0 ? s / w : 0.0,
-           duty(0), duty(1), duty(2), duty(3), dir(0), dir(1), dir(2), dir(3),
-           enc_rises[0], enc_rises[1], enc_rises[2], enc_rises[3],
-           enc_signed[0], enc_signed[1], enc_signed[2], enc_signed[3], resets,
-           uart_in_bytes, uart_out_bytes, auto_enc,
-           enc_pending[0] + enc_pending[1] + enc_pending[2] + enc_pending[3],
-           enc_t_rise[0], enc_t_rise[1], enc_t_rise[2], enc_t_rise[3]);
+            "\"duty\": [%d, %d, %d, %d], \"dir\": [%d, %d, %d, %d], \"rises\": [%ld, %ld, %ld, %ld], "
+            "\"signed\": [%ld, %ld, %ld, %ld], \"resets\": %lu, \"uart_in\": %lu, \"uart_out\": %lu, "
+            "\"auto\": %d, \"pending\": %ld, \"t_rise\": [%.6f, %.6f, %.6f, %.6f]",
+            (unsigned long long)robot->avr->cycle, s, w, w > 0 ? s / w : 0.0,
+            duty(0), duty(1), duty(2), duty(3), dir(0), dir(1), dir(2), dir(3),
+            enc_rises[0], enc_rises[1], enc_rises[2], enc_rises[3],
+            enc_signed[0], enc_signed[1], enc_signed[2], enc_signed[3], robot->resets,
+            host->uart_in, host->uart_out, auto_enc,
+            enc_pending[0] + enc_pending[1] + enc_pending[2] + enc_pending[3],
+            enc_t_rise[0], enc_t_rise[1], enc_t_rise[2], enc_t_rise[3]);
+    fprintf(jout, ", \"runs\": %llu, \"sleeping\": %llu", n_runs, n_sleeping);
+    if (n_chips > 1)
+        fprintf(jout, ", \"rfctl_sim_s\": %.6f, \"rfctl_resets\": %lu", sim_s_of(&chips[1]), chips[1].resets);
+    fprintf(jout, "}\n");
     fflush(jout);
 }
 
-static char cmdbuf[256];
-static size_t cmdlen;
+static void print_radio(void)
+{
+    fprintf(jout, "{\"ev\": \"radio\", \"chips\": {");
+    for (int i = 0; i < n_chips; i++) {
+        chip_t *c = &chips[i];
+        sx_t *s = &c->sx;
+        fprintf(jout, "%s\"%s\": ", i ? ", " : "", c->name);
+        if (!c->has_radio) {
+            fprintf(jout, "null");
+            continue;
+        }
+        fprintf(jout, "{\"opmode\": %u, \"frf\": %u, \"mc1\": %u, \"mc2\": %u, \"mc3\": %u, \"sync\": %u, "
+                "\"pa\": %u, \"preamble\": %u, \"dio_map1\": %u, \"tx\": %ld, \"rx\": %ld, \"rx_missed\": %ld, "
+                "\"airtime_31\": %.6f, \"sent\": [",
+                s->reg[SX_OPMODE], (s->reg[6] << 16) | (s->reg[7] << 8) | s->reg[8], s->reg[SX_MC1],
+                s->reg[SX_MC2], s->reg[0x26], s->reg[0x39], s->reg[0x09],
+                (s->reg[SX_PRE_MSB] << 8) | s->reg[SX_PRE_LSB], s->reg[SX_DIOMAP1], s->tx_count, s->rx_count,
+                s->rx_missed, sx_airtime(s, 31));
+        for (int k = 0; k < s->txlog_n; k++) {
+            fprintf(jout, "%s\"", k ? ", " : "");
+            for (int j = 0; j < s->txlog_len[k]; j++)
+                fprintf(jout, "%02x", s->txlog[k][j]);
+            fprintf(jout, "\"");
+        }
+        s->txlog_n = 0;
+        fprintf(jout, "]}");
+    }
+    fprintf(jout, "}}\n");
+}
 
 static void command(const char *c)
 {
@@ -249,12 +564,26 @@ static void command(const char *c)
     long n;
     if (!strcmp(c, "s")) {
         print_state();
+        return;
     } else if (sscanf(c, "auto %d", &v) == 1) {
         auto_enc = v != 0;
         fprintf(jout, "{\"ev\": \"ok\", \"auto\": %d}\n", auto_enc);
     } else if (sscanf(c, "pulse %d %ld", &m, &n) == 2 && m >= 0 && m < NM && n >= 0) {
         enc_pending[m] += n;
         fprintf(jout, "{\"ev\": \"ok\", \"pulse\": [%d, %ld]}\n", m, n);
+    } else if (!strcmp(c, "radio")) {
+        print_radio();
+    } else if (!strncmp(c, "rx ", 3) && robot->has_radio && n_chips == 1) {
+        uint8_t pkt[256];
+        int len = 0;
+        for (const char *p = c + 3; p[0] && p[1] && len < 255; p += 2) {
+            unsigned b;
+            if (sscanf(p, "%2x", &b) != 1)
+                break;
+            pkt[len++] = (uint8_t)b;
+        }
+        sx_receive(&robot->sx, pkt, len);
+        fprintf(jout, "{\"ev\": \"ok\", \"rx\": %d}\n", len);
     } else if (!strcmp(c, "q")) {
         quit_flag = 1;
         fprintf(jout, "{\"ev\": \"bye\"}\n");
@@ -264,9 +593,12 @@ static void command(const char *c)
     fflush(jout);
 }
 
+static char cmdbuf[1024];
+static size_t cmdlen;
+
 static void read_stdin(void)
 {
-    char buf[256];
+    char buf[512];
     ssize_t n = read(0, buf, sizeof buf);
     if (n == 0) {
         quit_flag = 1;                       /* the test went away */
@@ -295,17 +627,10 @@ static void poll_io(double timeout_s)
     tv.tv_usec = timeout_s > 0 ? (long)(timeout_s * 1e6) : 0;
     if (select(pty_master + 1, &r, NULL, NULL, &tv) > 0) {
         if (FD_ISSET(pty_master, &r))
-            read_pty();
+            read_pty(host);
         if (FD_ISSET(0, &r))
             read_stdin();
     }
-}
-
-/* simavr 1.6's default sleep hook usleep()s through the firmware's SLEEP in wall time; the
- * pacing in main() does that job (or, at --speed 0, nothing does), so skip the cycles at once */
-static void sleep_hook(avr_t *a, avr_cycle_count_t how_long)
-{
-    (void)a; (void)how_long;
 }
 
 static void on_signal(int s)
@@ -314,10 +639,33 @@ static void on_signal(int s)
     quit_flag = 1;
 }
 
+/* run chip c up to cycle target; returns its cpu state */
+static int chip_run(chip_t *c, avr_cycle_count_t target)
+{
+    int state = cpu_Running;
+    while (c->avr->cycle < target) {
+        state = avr_run(c->avr);
+        n_runs++;
+        if (state == cpu_Sleeping)
+            n_sleeping++;
+        if (c->avr->pc == 0) {
+            if (!c->at_zero)
+                c->resets++;
+            c->at_zero = 1;
+        } else {
+            c->at_zero = 0;
+        }
+        if (state == cpu_Done || state == cpu_Crashed)
+            break;
+    }
+    return state;
+}
+
 int main(int argc, char **argv)
 {
     double speed = 1.0;
-    const char *elf = NULL;
+    const char *elf = NULL, *rfctl_elf = NULL;
+    int radio = 0;
     for (int i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--speed") && i + 1 < argc)
             speed = atof(argv[++i]);
@@ -327,50 +675,43 @@ int main(int argc, char **argv)
             baud = atof(argv[++i]);
         else if (!strcmp(argv[i], "--no-auto"))
             auto_enc = 0;
+        else if (!strcmp(argv[i], "--radio"))
+            radio = 1;
+        else if (!strcmp(argv[i], "--rfctl") && i + 1 < argc)
+            rfctl_elf = argv[++i];
         else
             elf = argv[i];
     }
     if (!elf) {
-        fprintf(stderr, "usage: %s [--speed S] [--enc-rate R] [--baud B] [--no-auto] firmware.elf\n", argv[0]);
+        fprintf(stderr, "usage: %s [--speed S] [--enc-rate R] [--baud B] [--no-auto] [--radio] "
+                "[--rfctl rfctl.elf] firmware.elf\n", argv[0]);
         return 2;
     }
-
     int jfd = dup(1);                          /* JSON on the real stdout ... */
     dup2(2, 1);                                /* ... simavr's printf()s to stderr */
     jout = fdopen(jfd, "w");
-    elf_firmware_t fw;
-    memset(&fw, 0, sizeof fw);
-    if (elf_read_firmware(elf, &fw) != 0) {
-        fprintf(stderr, "hsp_sim: cannot read %s\n", elf);
-        return 1;
-    }
-    strcpy(fw.mmcu, "atmega328p");
-    fw.frequency = 16000000;
-    avr = avr_make_mcu_by_name(fw.mmcu);
-    if (!avr) {
-        fprintf(stderr, "hsp_sim: simavr has no atmega328p\n");
-        return 1;
-    }
-    avr_init(avr);
-    avr->log = LOG_WARNING;
-    avr_load_firmware(avr, &fw);
-    avr->frequency = fw.frequency;
-    avr->sleep = sleep_hook;
 
-    uint32_t flags = 0;
-    avr_ioctl(avr, AVR_IOCTL_UART_GET_FLAGS('0'), &flags);
-    flags &= ~(AVR_UART_FLAG_STDIO | AVR_UART_FLAG_POLL_SLEEP);
-    avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
-    uart_in_irq = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT);
-    avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT), uart_out_cb, NULL);
-    avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XON), xon_cb, NULL);
-    avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XOFF), xoff_cb, NULL);
+    if (chip_load(&chips[0], "robot", elf))
+        return 1;
+    if (rfctl_elf) {
+        if (chip_load(&chips[1], "rfctl", rfctl_elf))
+            return 1;
+        n_chips = 2;
+        host = &chips[1];
+        chips[0].peer = &chips[1];
+        chips[1].peer = &chips[0];
+        radio = 1;
+    }
+    host->bridged = 1;
+    if (radio)
+        for (int i = 0; i < n_chips; i++)
+            sx_attach(&chips[i]);
+    enc_external();                            /* the encoders hold their lines low */
     for (int m = 0; m < NM; m++) {
-        enc_irq[m] = avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ('C'), m);
+        enc_irq[m] = avr_io_getirq(robot->avr, AVR_IOCTL_IOPORT_GETIRQ('C'), m);
         avr_raise_irq(enc_irq[m], 0);
     }
-    avr_cycle_timer_register_usec(avr, (uint32_t)ENC_TICK_US, enc_tick, NULL);
-    avr_cycle_timer_register_usec(avr, 200, uart_feed, NULL);
+    avr_cycle_timer_register_usec(robot->avr, (uint32_t)ENC_TICK_US, enc_tick, NULL);
 
     pty_master = posix_openpt(O_RDWR | O_NOCTTY);
     if (pty_master < 0 || grantpt(pty_master) || unlockpt(pty_master)) {
@@ -389,35 +730,35 @@ int main(int argc, char **argv)
     signal(SIGINT, on_signal);
     signal(SIGPIPE, SIG_IGN);
 
-    fprintf(jout, "{\"port\": \"%s\", \"pid\": %d, \"freq\": %u, \"speed\": %g, \"enc_rate\": %g, \"baud\": %g}\n",
-           slave_name, (int)getpid(), (unsigned)avr->frequency, speed, enc_rate, baud);
+    fprintf(jout, "{\"port\": \"%s\", \"pid\": %d, \"freq\": %u, \"speed\": %g, \"enc_rate\": %g, \"baud\": %g, "
+            "\"chips\": %d, \"radio\": %d, \"uart\": \"%s\"}\n",
+            slave_name, (int)getpid(), (unsigned)robot->avr->frequency, speed, enc_rate, baud, n_chips, radio,
+            host->name);
     fflush(jout);
 
     wall0 = wall();
     int state = cpu_Running;
-    int at_zero = 0;
+    const avr_cycle_count_t slice = 800;       /* 50 us: the chips run in lockstep slices */
+    avr_cycle_count_t target = 0;
     while (!quit_flag) {
-        for (int k = 0; k < 4000; k++) {
-            state = avr_run(avr);
-            if (avr->pc == 0) {
-                if (!at_zero)
-                    resets++;
-                at_zero = 1;
-            } else {
-                at_zero = 0;
+        for (int k = 0; k < 5 && state != cpu_Done && state != cpu_Crashed; k++) {
+            target += slice;
+            for (int i = 0; i < n_chips; i++) {
+                int st = chip_run(&chips[i], target);
+                if (st == cpu_Done || st == cpu_Crashed) {
+                    fprintf(stderr, "hsp_sim: %s firmware stopped (state %d) at pc 0x%x\n", chips[i].name, st,
+                            chips[i].avr->pc);
+                    state = st;
+                }
             }
-            if (state == cpu_Done || state == cpu_Crashed)
-                break;
         }
-        if (state == cpu_Done || state == cpu_Crashed) {
-            fprintf(stderr, "hsp_sim: firmware stopped (state %d) at pc 0x%x\n", state, avr->pc);
+        if (state == cpu_Done || state == cpu_Crashed)
             break;
-        }
-        if (tx_len)
-            flush_tx();
-        double ahead = speed > 0 ? sim_s() / speed - (wall() - wall0) : 0;
+        if (host->tx_len)
+            flush_tx(host);
+        double ahead = speed > 0 ? sim_s_of(robot) / speed - (wall() - wall0) : 0;
         poll_io(ahead > 0 ? (ahead < 0.005 ? ahead : 0.005) : 0);
     }
-    flush_tx();
+    flush_tx(host);
     return state == cpu_Crashed ? 1 : 0;
 }
