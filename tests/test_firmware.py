@@ -316,6 +316,7 @@ def sim_factory(firmware, tmp_path):
         s = Sim(firmware, *args, elf=elf, log=tmp_path / f"hsp_sim_{len(sims)}.log")
         sims.append(s)
         return s
+    make.build = firmware
     yield make
     for s in sims:
         s.close()
@@ -605,3 +606,74 @@ def test_rf_controller_uart_path_without_radio(sim_factory):
             buf += ser.read(ser.in_waiting or 1)
     assert b"# no radio: frame dropped\n" in buf and b"$" not in buf
     assert sim.state()["resets"] == 0
+
+
+# ============================================================================ radio (SX1278 register model)
+def radio(sim) -> dict:
+    return sim.cmd("radio")["chips"]
+
+
+def test_sx1278_driver_sets_the_datasheet_registers_and_the_robot_answers_over_radio(sim_factory):
+    """hsp_sim --radio puts a register-level SX1278 model (datasheet LoRa map) on the robot's SPI:
+    the driver leaves it in LoRa RX continuous at 433 MHz with the documented modem settings; a
+    frame delivered as a LoRa packet is answered by a LoRa packet (the reference's reply), after
+    which the radio listens again; nothing goes out on the UART."""
+    sim = sim_factory("--radio")
+    time.sleep(0.05)                                      # boot: reset pulse, 6 ms, configuration
+    r = radio(sim)["robot"]
+    assert r["opmode"] == 0x8D                            # LoRa | low-frequency band | RX continuous
+    assert r["frf"] == 0x6C4000 == 433_000_000 * 2 ** 19 // 32_000_000     # Frf = f * 2^19 / F_XOSC
+    assert (r["mc1"], r["mc2"], r["mc3"], r["sync"], r["pa"], r["preamble"], r["dio_map1"]) == (
+        0x82, 0x74, 0x04, 0x12, 0x8F, 8, 0x00)            # BW 250k CR 4/5 explicit; SF7 CRC on; AGC
+    assert 0.035 < r["airtime_31"] < 0.037                # a 31-byte move frame: 36 ms on air
+    model = Model()
+    frames = {v["name"]: bytes.fromhex(v["bytes_hex"]) for v in GOLDEN["frames"]}
+    bad = frames["move_figure15"].replace(b"2070", b"2071")           # the crc_flipped_digit reject
+    uart_out0 = sim.state()["uart_out"]
+    for data in (frames["query"], frames["move_figure15"], bad, frames["stop"], frames["query"]):
+        want = model.feed(data)
+        sim.cmd("rx " + data.hex())
+        t_end = time.monotonic() + 2
+        while time.monotonic() < t_end:
+            r = radio(sim)["robot"]
+            if r["sent"] or not want:
+                break
+            time.sleep(0.01)
+        got = [bytes.fromhex(h) for h in r["sent"]]
+        assert_same_replies(got, want)
+        assert r["opmode"] == 0x8D and r["dio_map1"] == 0x00                # listening again
+    assert r["tx"] == 5 and r["rx"] == 5 and r["rx_missed"] == 0
+    assert sim.state()["uart_out"] == uart_out0 and sim.state()["resets"] == 0
+
+
+def test_the_whole_link_through_the_rf_controller(sim_factory):
+    """Two chips: RobotLink -> pty -> RF controller UART -> LoRa packet -> robot -> reply -> RF
+    controller -> host, with the link's default 0.25 s reply timeout and no retry needed."""
+    sim = sim_factory("--rfctl", str(sim_factory.build / "rfctl.elf"))
+    assert sim.info["chips"] == 2 and sim.info["uart"] == "rfctl"
+    with RobotLink(sim.port) as link:
+        assert link.sync() == P.Status("I", False, 0, 0, 0, 0, 0)
+        rtt = []
+        for _ in range(5):
+            t = time.monotonic()
+            link.status()
+            rtt.append(time.monotonic() - t)
+        ack = link.move(["forward", "turn_right"], linear=120, rotation=60, standby_ms=50)
+        assert ack.payload == "E"
+        st = link.wait_idle(poll_s=0.05)
+        assert (st.linear, st.lateral, st.rotation, st.last_seq) == (120, 0, 60, ack.seq)
+        stats = link.stats
+    s = sim.state()
+    assert s["rises"] == [180] * 4 and s["signed"] == [180, 60, 180, 60]
+    assert stats.retries == 0 and stats.timeouts == 0 and stats.bad_replies == 0
+    # a status round trip: 14 + 47 bytes on the UART and on air (SF7, BW 250 kHz): about 0.12 s
+    assert 0.08 < sorted(rtt)[2] < 0.2, rtt
+    r = radio(sim)
+    assert r["rfctl"]["tx"] == r["robot"]["rx"] == stats.frames_sent and r["robot"]["tx"] == r["rfctl"]["rx"]
+    assert s["resets"] == 0 and s["rfctl_resets"] == 0
+    # the controller forwards frame lines only: noise without '$' never goes on air
+    with open_raw(sim.port) as ser:
+        ser.write(b"noise without a frame start\n" * 3)
+        ser.flush()
+        time.sleep(0.2)
+    assert radio(sim)["rfctl"]["tx"] == r["rfctl"]["tx"]

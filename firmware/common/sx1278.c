@@ -44,7 +44,7 @@ static void listen(void)
 
 uint8_t radio_init(void)
 {
-    uint32_t frf = (uint32_t)(((uint64_t)SX_FREQ_HZ << 19) / 32000000ULL);   /* 0x6C8000 */
+    uint32_t frf = (uint32_t)(((uint64_t)SX_FREQ_HZ << 19) / 32000000ULL);   /* 0x6C4000 (reset: 0x6C8000, 434 MHz) */
 
     /* SPI master, mode 0, F_CPU/4; SS (PB2) is an output (motor 3's PWM), so master mode holds */
     DDRB |= _BV(PB3) | _BV(PB5) | _BV(PB2);
