@@ -1,5 +1,7 @@
 """The firmware (firmware/): the shared C protocol code against every golden vector (native build,
-ctypes), and the robot image under simavr with its UART on a pty, driven by hsp_lib.link unchanged.
+ctypes), and the robot image under simavr with its UART on a pty, driven by hsp_lib.link unchanged;
+then the SX1278 driver against the harness's register model, and the whole link through the RF
+controller image (two simulated chips).
 
 The firmware is built with ``make -C firmware BUILD=<tmp>`` once per session. Without the toolchain
 (gcc-avr, avr-libc, libsimavr-dev, libelf-dev) the tests skip with the reason; with
@@ -633,13 +635,13 @@ def test_sx1278_driver_sets_the_datasheet_registers_and_the_robot_answers_over_r
     for data in (frames["query"], frames["move_figure15"], bad, frames["stop"], frames["query"]):
         want = model.feed(data)
         sim.cmd("rx " + data.hex())
-        t_end = time.monotonic() + 2
+        got, t_end = [], time.monotonic() + 2
         while time.monotonic() < t_end:
-            r = radio(sim)["robot"]
-            if r["sent"] or not want:
+            r = radio(sim)["robot"]                       # `sent` lists the packets since the last call
+            got += [bytes.fromhex(h) for h in r["sent"]]
+            if len(got) >= len(want) and r["opmode"] == 0x8D:
                 break
             time.sleep(0.01)
-        got = [bytes.fromhex(h) for h in r["sent"]]
         assert_same_replies(got, want)
         assert r["opmode"] == 0x8D and r["dio_map1"] == 0x00                # listening again
     assert r["tx"] == 5 and r["rx"] == 5 and r["rx_missed"] == 0
