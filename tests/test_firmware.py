@@ -24,6 +24,7 @@ import select
 import shutil
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -67,6 +68,18 @@ def _make(build: Path, *targets):
     proc = subprocess.run(["make", "-C", str(FW), f"BUILD={build}", *targets], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     return proc
+
+
+def test_missing_toolchain_skips_or_fails_as_ci_demands(monkeypatch):
+    """Without the tools these tests skip with the reason; with HSP_REQUIRE_FIRMWARE=1 (.ci/run)
+    they fail instead. (Runs without any toolchain.)"""
+    assert _missing(["surely-not-a-tool-hsp"]) == ["surely-not-a-tool-hsp"]
+    monkeypatch.setattr(sys.modules[__name__], "REQUIRED", False)
+    with pytest.raises(pytest.skip.Exception, match="apt-get install gcc-avr"):
+        _unavailable("the firmware build", ["avr-gcc"])
+    monkeypatch.setattr(sys.modules[__name__], "REQUIRED", True)
+    with pytest.raises(pytest.fail.Exception, match="HSP_REQUIRE_FIRMWARE is set"):
+        _unavailable("the firmware build", ["avr-gcc"])
 
 
 @pytest.fixture(scope="session")
