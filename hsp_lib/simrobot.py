@@ -84,6 +84,9 @@ class _Motion:
     t0: float
     duration: float
     pause: float                      # standby after the move (discrete mode)
+    axis: int = 0                     # odometry counter the move drives (0 linear, 1 lateral, 2 rotation)
+    counts: int = 0                   # signed encoder counts of the whole move
+    odo0: int = 0                     # that counter when the move began
 
 
 @dataclass
@@ -193,8 +196,8 @@ class SimRobot:
             sign = 1.0 if move == "turn_right" else -1.0
             ang = pk.rotation / self.cpd
             ang = ang * (1 + r.normal(0, p.slip_sd)) + r.normal(0, p.turn_noise_deg) * (ang > 0)
-            self.odo[2] += int(sign * pk.rotation)
-            return _Motion((x, y, h), (x, y, h + sign * ang), now, abs(ang) / (p.turn_deg_s * speed), pause)
+            return _Motion((x, y, h), (x, y, h + sign * ang), now, abs(ang) / (p.turn_deg_s * speed), pause,
+                           2, int(sign * pk.rotation), self.odo[2])
         dist = pk.linear / self.cpc
         real = dist * (1 + r.normal(0, p.slip_sd)) + r.normal(0, p.linear_noise_cm) * (dist > 0)
         rel = {"forward": 0.0, "backward": 180.0, "strafe_right": 90.0, "strafe_left": -90.0}[move]
@@ -205,11 +208,10 @@ class SimRobot:
         ex = min(max(ex, ROBOT_RADIUS_CM), ARENA_W_CM - ROBOT_RADIUS_CM)       # the arena's walls
         ey = min(max(ey, ROBOT_RADIUS_CM), ARENA_H_CM - ROBOT_RADIUS_CM)
         dh = r.normal(0, p.drift_deg_per_m) * dist / 100.0
-        if move in ("forward", "backward"):
-            self.odo[0] += pk.linear if move == "forward" else -pk.linear
-        else:
-            self.odo[1] += pk.linear if move == "strafe_right" else -pk.linear
-        return _Motion((x, y, h), (ex, ey, h + dh), now, abs(dist) / (p.speed_cm_s * speed), pause)
+        axis = 0 if move in ("forward", "backward") else 1
+        counts = pk.linear if move in ("forward", "strafe_right") else -pk.linear
+        return _Motion((x, y, h), (ex, ey, h + dh), now, abs(dist) / (p.speed_cm_s * speed), pause,
+                       axis, counts, self.odo[axis])
 
     def _advance(self, now: float):
         """Bring the motion up to simulated time ``now``."""
@@ -225,6 +227,7 @@ class SimRobot:
             u = 1.0 if m.duration <= 0 else min(1.0, (now - m.t0) / m.duration)
             self.pose = [m.start[i] + u * (m.end[i] - m.start[i]) for i in range(3)]
             self.pose[2] %= 360.0
+            self.odo[m.axis] = m.odo0 + int(round(u * m.counts))   # what the encoders have counted so far
             if now < m.t0 + m.duration + m.pause:
                 return
             self.motion = None

@@ -343,3 +343,14 @@ def test_sim_noise_is_of_the_papers_size():
     print(f"95th percentile: turn {t95:.2f} deg, line {l95:.2f} cm")
     assert 1.5 < t95 < 4.0, t95
     assert 0.5 < l95 < 1.5, l95
+
+
+def test_sim_odometry_counts_a_move_cut_short():
+    r = SimRobot(SimParams(time_scale=1.0))
+    replies(r, frame(1, payload=P.MovePacket(6900, 0, 0, 255, 1, ("forward",)).encode()))
+    t0 = r.motion.t0
+    half = t0 + 0.5 * r.motion.duration
+    r.tick(half)
+    assert [P.decode(x).payload for x in r.receive(frame(2, "S"), half)] == ["E"]
+    st = r.status()
+    assert st.state == "I" and 3000 < st.linear < 3900       # about half of the 6900 counts, not all of them
