@@ -59,7 +59,7 @@ int main(void)
     sei();
     have_radio = radio_init();
     if (have_radio)
-        uart_puts_P(PSTR("# hsp-kit rf controller: SX1278 ok, 433 MHz LoRa SF7 BW125\n"));
+        uart_puts_P(PSTR("# hsp-kit rf controller: SX1278 ok, 433 MHz LoRa SF7 BW250\n"));
     else
         uart_puts_P(PSTR("# hsp-kit rf controller: no SX1278 answered (check wiring)\n"));
     wdt_enable(WDTO_500MS);
