@@ -15,6 +15,7 @@ replaced atomically), which :class:`hsp_lib.camera.SimCamera` renders. On SIGTER
 the motors and writes ``report_file``: every executed sequence, fault counts, the final state and
 the hidden constants, which the tests and the reliability bench check against what the host did.
 
+The process also ends when its parent does (a host killed without stopping it leaves no orphan).
 Motion runs ``--time-scale`` times faster than the wall clock (1 = real time); standby times are
 in simulated time, timeouts and the watchdog in wall time. :class:`SimRobotProcess` starts one and
 ends it by its process id.
@@ -276,6 +277,7 @@ def serve(params: SimParams, pose_file: Path, report_file: Path, out=sys.stdout)
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
     wall0 = time.monotonic()
+    parent = os.getppid()                # if the host dies without ending us (SIGKILL, crash), we end too
 
     def sim_now():
         return (time.monotonic() - wall0) * params.time_scale
@@ -289,6 +291,8 @@ def serve(params: SimParams, pose_file: Path, report_file: Path, out=sys.stdout)
     last_pose = None
     try:
         while not stop["flag"]:
+            if os.getppid() != parent:
+                break
             try:
                 r, _, _ = select.select([master], [], [], 0.005)
             except InterruptedError:

@@ -354,3 +354,27 @@ def test_sim_odometry_counts_a_move_cut_short():
     assert [P.decode(x).payload for x in r.receive(frame(2, "S"), half)] == ["E"]
     st = r.status()
     assert st.state == "I" and 3000 < st.linear < 3900       # about half of the 6900 counts, not all of them
+
+
+def test_sim_ends_when_its_host_is_killed():
+    import signal
+    import subprocess
+    import sys
+    host = subprocess.Popen([sys.executable, "-c", "from hsp_lib.simrobot import SimRobotProcess; import time; "
+                             "s = SimRobotProcess(); print(s.pid, flush=True); time.sleep(60)"],
+                            stdout=subprocess.PIPE, text=True)
+    pid = int(host.stdout.readline())
+    os.kill(host.pid, signal.SIGKILL)
+    host.wait(5)
+    host.stdout.close()
+
+    def alive():
+        try:
+            with open(f"/proc/{pid}/stat") as fh:
+                return fh.read().split(")")[-1].split()[0] != "Z"
+        except FileNotFoundError:
+            return False
+    deadline = time.monotonic() + 5
+    while alive() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not alive()
