@@ -3,7 +3,7 @@ PYTHON ?= python3.11
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 
-.PHONY: install reproduce smoke test lab sync bench
+.PHONY: install reproduce smoke test lint lab sync bench
 
 $(VENV)/.installed: environment.txt pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -15,19 +15,22 @@ $(VENV)/.installed: environment.txt pyproject.toml
 install: $(VENV)/.installed  ## local virtual environment from environment.txt
 
 reproduce: install  ## the whole reproduction: paper profile, simulated robot, results/ rewritten
-	$(PY) -m hsp_lib.notebooks run --profile paper
+	$(PY) -m hsp_lib.kit.notebooks run --profile paper
 
 smoke: install  ## the quick look: every notebook with small parameters, into results/smoke/
-	$(PY) -m hsp_lib.notebooks run --profile smoke
+	$(PY) -m hsp_lib.kit.notebooks run --profile smoke
 
 test: install  ## the test suite (runs every notebook in the smoke profile)
 	$(PY) -m pytest
+
+lint: install  ## ruff on the whole tree (configured in pyproject.toml)
+	$(PY) -m ruff check .
 
 lab: install  ## open the notebooks in JupyterLab
 	$(VENV)/bin/jupyter lab notebooks/
 
 sync: install  ## regenerate notebooks/*.ipynb from the .py sources
-	$(PY) -m hsp_lib.notebooks sync
+	$(PY) -m hsp_lib.kit.notebooks sync
 
 bench: install  ## the benchmarks under bench/ (train_throughput needs bench/requirements.txt)
 	$(PY) bench/eval_speed.py

@@ -15,8 +15,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np
 
-from hsp_lib import gridworld as gw
-from hsp_lib.fastgrid import rollout
+from hsp_lib.rl import gridworld as gw
+from hsp_lib.rl.fastgrid import rollout
 
 
 def make_policy(size, seed=0):

@@ -30,11 +30,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import numpy as np
 import torch
 
-from hsp_lib.calibration import Calibration
-from hsp_lib.detector import load_detector
-from hsp_lib.link import LinkLost
-from hsp_lib.live import check_log, run_live
-from hsp_lib.simrobot import ARENA_H_CM, ARENA_W_CM, SimParams
+from hsp_lib.robot.calibration import Calibration
+from hsp_lib.robot.link import LinkLost
+from hsp_lib.robot.live import check_log, run_live
+from hsp_lib.robot.simrobot import ARENA_H_CM, ARENA_W_CM, SimParams
+from hsp_lib.vision.detector import load_detector
 
 FAULTS = dict(p_loss=0.2, p_corrupt=0.05, p_ack_loss=0.25)
 CAMERA = dict(p_drop=0.05, p_black=0.05)

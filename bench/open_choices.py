@@ -11,9 +11,9 @@ import argparse
 import tempfile
 import time
 
-from hsp_lib import evaluation as ev
-from hsp_lib.agent import DQNConfig
-from hsp_lib.training import Trainer
+from hsp_lib.rl import evaluation as ev
+from hsp_lib.rl.agent import DQNConfig
+from hsp_lib.rl.training import Trainer
 
 VARIANTS = [
     ("sum, no target network", dict(loss_reduction="sum", target_update=0)),

@@ -18,12 +18,12 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from hsp_lib import scene  # noqa: E402
-from hsp_lib.detector import DEFAULT_WEIGHTS, load_detector  # noqa: E402
-from hsp_lib.frames import check_frame  # noqa: E402
-from hsp_lib.gridplot import correction, plot_grid  # noqa: E402
-from hsp_lib.heading import paper_heading, robust_heading  # noqa: E402
-from hsp_lib.perception import perceive  # noqa: E402
+from hsp_lib.vision import scene  # noqa: E402
+from hsp_lib.vision.detector import DEFAULT_WEIGHTS, load_detector  # noqa: E402
+from hsp_lib.vision.frames import check_frame  # noqa: E402
+from hsp_lib.vision.gridplot import correction, plot_grid  # noqa: E402
+from hsp_lib.vision.heading import paper_heading, robust_heading  # noqa: E402
+from hsp_lib.vision.perception import perceive  # noqa: E402
 
 PAPER_TOTAL_MIN_MS = 1085.0
 PAPER_DETECT_MIN_MS = 820.0

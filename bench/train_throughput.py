@@ -21,8 +21,8 @@ import torch  # noqa: E402
 
 torch.set_num_threads(1)
 
-from hsp_lib.agent import DQNConfig  # noqa: E402
-from hsp_lib.training import Trainer  # noqa: E402
+from hsp_lib.rl.agent import DQNConfig  # noqa: E402
+from hsp_lib.rl.training import Trainer  # noqa: E402
 
 
 def kit_steps_per_s(steps: int) -> float:
@@ -41,7 +41,7 @@ def sb3_steps_per_s(steps: int) -> float:
     import gymnasium as gym
     from stable_baselines3 import DQN
 
-    import hsp_lib.gridworld as gw
+    import hsp_lib.rl.gridworld as gw
 
     env = gym.make(gw.ENV_IDS[16])
     model = DQN(

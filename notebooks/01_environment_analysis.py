@@ -29,9 +29,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from hsp_lib import curriculum, gridworld as gw
-from hsp_lib.fastgrid import BatchedGrid
-from hsp_lib.record import Recorder
+from hsp_lib.kit.record import Recorder
+from hsp_lib.rl import curriculum
+from hsp_lib.rl import gridworld as gw
+from hsp_lib.rl.fastgrid import BatchedGrid
 
 rec = Recorder("01_environment_analysis", results_dir)
 example = gw.check_start(8, example_state)
@@ -131,7 +132,7 @@ rec.metric("reward_at_1_and_50_steps", [float(gw.success_reward(1)), float(gw.su
 # ## Table 7: start states per curriculum level
 # Counted by the region code (square regions anchored at the goal corner, each cell times four directions,
 # the goal excluded), not typed in. For 8x8 the paper shows three stages without sizes; the kit's choice is
-# explained in `hsp_lib/curriculum.py`.
+# explained in `hsp_lib/rl/curriculum.py`.
 
 # %%
 for size in (16, 8):

@@ -66,11 +66,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from hsp_lib import curriculum, evaluation as ev
-from hsp_lib.agent import DQNConfig, fields_doc
-from hsp_lib.notebooks import machine
-from hsp_lib.record import Recorder
-from hsp_lib.training import train_many
+from hsp_lib.kit.notebooks import machine
+from hsp_lib.kit.record import Recorder
+from hsp_lib.rl import curriculum
+from hsp_lib.rl import evaluation as ev
+from hsp_lib.rl.agent import DQNConfig, fields_doc
+from hsp_lib.rl.training import train_many
 
 rec = Recorder("02_training", results_dir)
 runs_root = Path(results_dir) / "runs"

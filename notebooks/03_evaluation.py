@@ -10,7 +10,7 @@
 # (the tests check it against the minigrid env with the dense network, start by start).
 #
 # **Goal anywhere (Section 5.4).** The agent only knows a goal in the bottom-right corner; the zone
-# mapping (`hsp_lib.zones`) rotates any real (robot cell, direction, goal cell) into that frame. It is
+# mapping (`hsp_lib.rl.zones`) rotates any real (robot cell, direction, goal cell) into that frame. It is
 # checked here on every goal cell x every robot state, 196 x 780 = 152,880 conditions on 16x16, by
 # executing the mapped plan in a real minigrid room with the goal placed there.
 
@@ -30,10 +30,13 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+from IPython.display import display
 
-from hsp_lib import evaluation as ev, gridworld as gw, zones
-from hsp_lib.record import Recorder, markdown_table
-from hsp_lib.training import load_model
+from hsp_lib.kit.record import Recorder, markdown_table
+from hsp_lib.rl import evaluation as ev
+from hsp_lib.rl import gridworld as gw
+from hsp_lib.rl import zones
+from hsp_lib.rl.training import load_model
 
 rec = Recorder("03_evaluation", results_dir)
 runs_root = Path(results_dir) / "runs"
@@ -204,7 +207,7 @@ if 16 in sizes:
                   f"(equal {comparisons['16x16']['equal_pct']:.1f}%). Kit path length over the BFS optimum on solved starts: "
                   f"DQN {comparisons['16x16']['a_over_optimal']:.3f}, HSP-DQN {comparisons['16x16']['b_over_optimal']:.3f}."]
 if zone_result:
-    lines += ["", f"## Goal anywhere (Section 5.4)", "",
+    lines += ["", "## Goal anywhere (Section 5.4)", "",
               f"Zone mapping with `{zone_result['model']}`: arrived in {zone_result['arrived']} of {zone_result['conditions']} conditions "
               f"({zone_result['goals']} goal cells x 780 robot states); the BFS-optimal policy through the same mapping: "
               f"{zone_result['bfs_policy_arrived']} of {zone_result['conditions']}. Paper: all 152,880 claimed."]

@@ -13,9 +13,9 @@
 #
 # The paper fine-tuned EfficientDet-D0 on 117 photos of its rig (32 more for testing) and found the
 # robot and the target in 820-920 ms per 800x600 frame. No photos exist here and no pretrained weights
-# can be downloaded, so this kit renders its own frames (`hsp_lib.scene`, with domain randomisation of
+# can be downloaded, so this kit renders its own frames (`hsp_lib.vision.scene`, with domain randomisation of
 # floor, light, colour, noise, blur, JPEG, camera height, distractors and objects past the border) and
-# trains a small CenterNet-style CNN from scratch (`hsp_lib.detector`): the frame shrunk 4x to
+# trains a small CenterNet-style CNN from scratch (`hsp_lib.vision.detector`): the frame shrunk 4x to
 # 200x150, a few strided convolutions, and per cell of a 50x38 map a heatmap per class, the centre's
 # sub-cell offset and the box. One peak per class is the detection, none is "not found", two
 # separate peaks (two robots) are reported as not found.
@@ -27,7 +27,7 @@
 # (`data/detector/`) were made by `fit_shipped_detector()`, the recipe of this notebook's `paper`
 # profile, so the live run needs no retraining.
 #
-# **Real photos.** A folder with the images and one `labels.json` (format in `hsp_lib.detector`'s
+# **Real photos.** A folder with the images and one `labels.json` (format in `hsp_lib.vision.detector`'s
 # docstring: per image its file, `"split": "train"` or `"test"`, and each object's class and box in
 # the image's own pixels). Set `real_folder` to fine-tune the detector on the train split (the paper's
 # 117) and evaluate on the test split (the paper's 32), besides the synthetic evaluation.
@@ -43,7 +43,7 @@ results_dir: str = "results"     # where figures, tables and metrics go
 seed: int = 0                    # seed of the "single" recipe (the shipped recipe fixes its seeds, 0 and 1)
 eval_seed: int = 10_000          # seed of the held-out renders (never used for training)
 retrain: bool = True             # train a detector in this run
-train_recipe: str = "shipped"    # "shipped": the two phases (hsp_lib.detector.PHASES) that made data/detector; "single": one phase as below
+train_recipe: str = "shipped"    # "shipped": the two phases (hsp_lib.vision.detector.PHASES) that made data/detector; "single": one phase as below
 n_train_images: int = 4000       # "single" recipe: synthetic training frames
 train_steps: int = 2400          # "single" recipe: optimiser steps (batch 16)
 train_time_limit_s: float = 0.0  # each training phase stops early past this many seconds (0: no limit, reproducible)
@@ -56,6 +56,7 @@ real_finetune_steps: int = 300   # fine-tuning steps on the real train split
 
 # %%
 import matplotlib
+
 matplotlib.use("Agg")
 from pathlib import Path
 
@@ -65,9 +66,9 @@ import numpy as np
 import pandas as pd
 import torch
 
-from hsp_lib import detector as D
-from hsp_lib import detector_eval as E
-from hsp_lib.record import Recorder
+from hsp_lib.kit.record import Recorder
+from hsp_lib.vision import detector as D
+from hsp_lib.vision import detector_eval as E
 
 torch.set_num_threads(1)
 rec = Recorder("04_detector_training", results_dir)
@@ -169,7 +170,8 @@ rec.metric("detector_ms_p95", lat["p95"])
 rec.metric("paper_detection_ms_min", 820)
 print(f"detector {lat['median']:.1f} ms per frame (median), paper 820-920 ms: {820 / lat['median']:.0f}x faster")
 
-from hsp_lib import scene
+from hsp_lib.vision import scene
+
 two, _ = scene.render(scene.Pose(60, 60, 0), (150, 100), extra_robots=[scene.Pose(150, 40, 90)])
 d2 = model.detect(two)
 rec.metric("two_robots_reported_not_found", d2.robot is None)

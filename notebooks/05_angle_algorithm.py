@@ -42,15 +42,16 @@ weights: str = "data/detector/detector.pt"  # detector used for the detector-box
 
 # %%
 import matplotlib
+
 matplotlib.use("Agg")
 import cv2
 import matplotlib.pyplot as plt
 import numpy as np
 
-from hsp_lib import heading_eval, scene
-from hsp_lib.detector import load_detector
-from hsp_lib.heading import direction_correction, paper_heading, robust_heading
-from hsp_lib.record import Recorder
+from hsp_lib.kit.record import Recorder
+from hsp_lib.vision import heading_eval, scene
+from hsp_lib.vision.detector import load_detector
+from hsp_lib.vision.heading import direction_correction, paper_heading, robust_heading
 
 rec = Recorder("05_angle_algorithm", results_dir)
 paper_kw = dict(colour_tol=colour_tol, ref_rank=ref_rank, scan_pick=scan_pick, bilateral_d=bilateral_d,
@@ -146,15 +147,15 @@ print(det_summary.to_string(index=False))
 
 # %% [markdown]
 # ## Figures 20 and 23: the plotted environment and the corrected pose
-# One perception cycle (`hsp_lib.perception.perceive`: detector, robust heading, equations 2-4) on a
+# One perception cycle (`hsp_lib.vision.perception.perceive`: detector, robust heading, equations 2-4) on a
 # render; then the same scene rendered with the robot moved by the computed corrections, which puts it
 # on its plot centre facing a grid direction (Figure 23). The grid's scale comes from the robot's box
 # (equation 2), so a box 1 % too small moves a plot three cells from the target by 1 % of 90 cm: the
 # remeasured distance shows that noise, the true distance is what the robot achieved.
 
 # %%
-from hsp_lib.gridplot import draw_grid
-from hsp_lib.perception import perceive
+from hsp_lib.vision.gridplot import draw_grid
+from hsp_lib.vision.perception import perceive
 
 g_robot, g_target = scene.Pose(128.0, 47.0, 121.0), (52.0, 118.0)
 g_frame, g_truth = scene.render(g_robot, g_target)

@@ -47,15 +47,16 @@ calibration_file: str = "calibration/calibration.json"  # written under results_
 
 # %%
 import matplotlib
+
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 import torch
 
-from hsp_lib.calibration import Calibration, run_calibration, test_moves
-from hsp_lib.record import Recorder
-from hsp_lib.simrobot import SimParams
+from hsp_lib.kit.record import Recorder
+from hsp_lib.robot.calibration import Calibration, run_calibration, test_moves
+from hsp_lib.robot.simrobot import SimParams
 
 if table3_reading not in ("unit", "small"):
     raise ValueError(f"table3_reading must be 'unit' or 'small', got {table3_reading!r}")

@@ -23,7 +23,7 @@
 # By default the robot is the **simulated robot** behind a real pty (started here, ended by its process
 # id) and the camera is the **simulated camera** rendering its true pose; the link injects the faults
 # named below. The robot's calibration comes from notebook 06's file. With `port` and `camera` set, the
-# same code drives a real robot (the CLI `python -m hsp_lib.live --port ... --camera ...` does the same
+# same code drives a real robot (the CLI `python -m hsp_lib.robot.live --port ... --camera ...` does the same
 # outside Jupyter).
 #
 # Choices where the paper is silent (parameters below): the tolerances that end a correction, the
@@ -68,6 +68,7 @@ import json
 from pathlib import Path
 
 import matplotlib
+
 matplotlib.use("Agg")
 import cv2
 import matplotlib.pyplot as plt
@@ -75,11 +76,11 @@ import numpy as np
 import pandas as pd
 import torch
 
-from hsp_lib import liveplot, scene
-from hsp_lib.calibration import Calibration
-from hsp_lib.live import LiveConfig, check_log, run_live
-from hsp_lib.record import Recorder
-from hsp_lib.simrobot import SimParams
+from hsp_lib.kit.record import Recorder
+from hsp_lib.robot import liveplot
+from hsp_lib.robot.calibration import Calibration
+from hsp_lib.robot.live import LiveConfig, check_log, run_live
+from hsp_lib.robot.simrobot import SimParams
 
 if bool(port) != bool(camera):
     raise ValueError("give both port and camera for a real robot, or neither for the simulator")

@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 import torch
 
-from hsp_lib import gridworld as gw
-from hsp_lib.agent import DQNConfig, QNetwork, ReplayMemory, fields_doc, states_to_obs
+from hsp_lib.rl import gridworld as gw
+from hsp_lib.rl.agent import DQNConfig, QNetwork, ReplayMemory, fields_doc, states_to_obs
 
 
 def test_parameter_count_table5():

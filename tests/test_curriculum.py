@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from hsp_lib import gridworld as gw
-from hsp_lib.curriculum import PAPER_SCHEDULES, GatedSampler, Level, ScheduleSampler, UniformSampler, level_table
+from hsp_lib.rl import gridworld as gw
+from hsp_lib.rl.curriculum import PAPER_SCHEDULES, GatedSampler, Level, ScheduleSampler, UniformSampler, level_table
 
 
 def as_set(a):

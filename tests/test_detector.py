@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 import torch
 
-from hsp_lib import detector as D
-from hsp_lib import detector_eval as E
-from hsp_lib import scene
-from hsp_lib.frames import check_frame
-from hsp_lib.heading import angle_error
-from hsp_lib.perception import perceive
+from hsp_lib.vision import detector as D
+from hsp_lib.vision import detector_eval as E
+from hsp_lib.vision import scene
+from hsp_lib.vision.frames import check_frame
+from hsp_lib.vision.heading import angle_error
+from hsp_lib.vision.perception import perceive
 
 
 @pytest.fixture(scope="module")
@@ -117,7 +117,9 @@ def test_real_photo_folder_round_trip(tmp_path):
         assert np.array_equal(a.image, b.image)
         assert np.allclose([o[1:] for o in a.objects], [o[1:] for o in b.objects], atol=0.01)
     # a real photo at another resolution is resized with its labels
-    import cv2, json as js
+    import json as js
+
+    import cv2
     img = cv2.resize(frames[0][0], (1600, 1200))
     cv2.imwrite(str(tmp_path / "big.png"), img)
     lab = js.loads((tmp_path / "labels.json").read_text())

@@ -4,8 +4,10 @@ import pandas as pd
 import pytest
 import torch
 
-from hsp_lib import evaluation as ev, gridworld as gw, zones
-from hsp_lib.agent import QNetwork
+from hsp_lib.rl import evaluation as ev
+from hsp_lib.rl import gridworld as gw
+from hsp_lib.rl import zones
+from hsp_lib.rl.agent import QNetwork
 
 
 def bfs_table(size):

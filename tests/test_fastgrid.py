@@ -1,10 +1,10 @@
 """The numpy twin must equal the minigrid env: observations, transitions, rewards, flags."""
 import numpy as np
 import pytest
-
-from hsp_lib import gridworld as gw
-from hsp_lib.fastgrid import BatchedGrid, rollout
 from test_gridworld import ref_obs, reference_env
+
+from hsp_lib.rl import gridworld as gw
+from hsp_lib.rl.fastgrid import BatchedGrid, rollout
 
 
 @pytest.mark.parametrize("size", [8, 16])

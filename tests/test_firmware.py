@@ -1,5 +1,5 @@
 """The firmware (firmware/): the shared C protocol code against every golden vector (native build,
-ctypes), and the robot image under simavr with its UART on a pty, driven by hsp_lib.link unchanged;
+ctypes), and the robot image under simavr with its UART on a pty, driven by hsp_lib.robot.link unchanged;
 then the SX1278 driver against the harness's register model, and the whole link through the RF
 controller image (two simulated chips).
 
@@ -12,7 +12,7 @@ The harness (firmware/sim/hsp_sim.c) paces the simulated ATmega328P to wall time
 PWM registers; its ``s`` command reports the duty and direction of every motor, the rising edges
 it raised on each encoder (total and signed by the DIR pin), resets seen and the simulated vs wall
 clock. The reply model for the exact-reply tests is the Python reference: FrameReader +
-SimRobot._handle (hsp_lib/simrobot.py).
+SimRobot._handle (hsp_lib/robot/simrobot.py).
 """
 from __future__ import annotations
 
@@ -31,9 +31,9 @@ from pathlib import Path
 import pytest
 import serial
 
-from hsp_lib import protocol as P
-from hsp_lib.link import RobotLink
-from hsp_lib.simrobot import SimParams, SimRobot
+from hsp_lib.robot import protocol as P
+from hsp_lib.robot.link import RobotLink
+from hsp_lib.robot.simrobot import SimParams, SimRobot
 
 ROOT = Path(__file__).resolve().parents[1]
 FW = ROOT / "firmware"
@@ -533,7 +533,7 @@ def test_injected_encoder_pulses_stop_each_motor_at_its_count(sim_factory):
         assert st.state == "M" and sim.state()["duty"] == [255] * 4      # one short: still driving
         for m in range(4):
             sim.cmd(f"pulse {m} 1")
-            s = sim.wait(lambda s: s["pending"] == 0 and s["duty"][m] == 0)
+            s = sim.wait(lambda s, m=m: s["pending"] == 0 and s["duty"][m] == 0)
             assert s["duty"] == [0] * (m + 1) + [255] * (3 - m), m        # that motor, and only it, stops
             assert link.status().state == ("I" if m == 3 else "M")
         st = link.status()

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from hsp_lib.gridplot import correction, draw_grid, plot_centres, plot_grid, step_px
-from hsp_lib.scene import Conditions, Pose, render
+from hsp_lib.vision.gridplot import correction, draw_grid, plot_centres, plot_grid, step_px
+from hsp_lib.vision.scene import Conditions, Pose, render
 
 
 def test_step_is_thirty_cm_in_px():

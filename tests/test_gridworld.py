@@ -6,7 +6,7 @@ from gymnasium.utils.env_checker import check_env
 from minigrid.envs.empty import EmptyEnv
 from minigrid.wrappers import FullyObsWrapper
 
-from hsp_lib import gridworld as gw
+from hsp_lib.rl import gridworld as gw
 
 
 def reference_env(size, start):

@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from hsp_lib import scene
-from hsp_lib.heading import (METHODS, angle_error, direction_correction, paper_heading, robust_heading)
-from hsp_lib.scene import Pose, render, sample_scene
+from hsp_lib.vision import scene
+from hsp_lib.vision.heading import METHODS, angle_error, direction_correction, paper_heading, robust_heading
+from hsp_lib.vision.scene import Pose, render, sample_scene
 
 
 def _sweep(method, buckets, n_per_bucket, seed, jitter=0.1):

@@ -12,8 +12,8 @@ from pathlib import Path
 import nbformat
 import pytest
 
-from hsp_lib import notebooks as runner
-from hsp_lib.record import sha256_of
+from hsp_lib.kit import notebooks as runner
+from hsp_lib.kit.record import sha256_of
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -22,7 +22,7 @@ REPO = Path(__file__).resolve().parent.parent
 def smoke_results(tmp_path_factory):
     out = tmp_path_factory.mktemp("smoke_results")
     proc = subprocess.run(
-        [sys.executable, "-m", "hsp_lib.notebooks", "run", "--profile", "smoke", "--results", str(out)],
+        [sys.executable, "-m", "hsp_lib.kit.notebooks", "run", "--profile", "smoke", "--results", str(out)],
         cwd=REPO, capture_output=True, text=True,
     )
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-5000:]
@@ -185,7 +185,7 @@ def test_profiles_name_only_declared_parameters():
 
 # ----------------------------------------------------------------------------- refusals
 def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "hsp_lib.notebooks", *args], cwd=REPO, capture_output=True, text=True)
+    return subprocess.run([sys.executable, "-m", "hsp_lib.kit.notebooks", *args], cwd=REPO, capture_output=True, text=True)
 
 
 def test_refuses_unknown_parameter_and_wrong_type(tmp_path):

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from hsp_lib import protocol as P
+from hsp_lib.robot import protocol as P
 
 ROOT = Path(__file__).resolve().parents[1]
 GOLDEN = json.loads((ROOT / "data/protocol/golden_vectors.json").read_text())

@@ -8,12 +8,13 @@ import time
 import numpy as np
 import pytest
 
-from hsp_lib import protocol as P
-from hsp_lib.calibration import Calibration, fit_through_origin, run_calibration, test_moves as calib_moves
-from hsp_lib.camera import CameraError, OpenCVCamera, SimCamera
-from hsp_lib.link import LinkLost, PortUnavailable, RobotLink, RobotNotResponding
-from hsp_lib.live import LiveConfig, PoseUnknown, check_log, run_live
-from hsp_lib.simrobot import SimParams, SimRobot, SimRobotProcess
+from hsp_lib.robot import protocol as P
+from hsp_lib.robot.calibration import Calibration, fit_through_origin, run_calibration
+from hsp_lib.robot.calibration import test_moves as calib_moves
+from hsp_lib.robot.camera import CameraError, OpenCVCamera, SimCamera
+from hsp_lib.robot.link import LinkLost, PortUnavailable, RobotLink, RobotNotResponding
+from hsp_lib.robot.live import LiveConfig, PoseUnknown, check_log, run_live
+from hsp_lib.robot.simrobot import SimParams, SimRobot, SimRobotProcess
 
 FAST = dict(reply_timeout_s=0.06, backoff_s=0.005, jitter_s=0.01)
 
@@ -242,7 +243,7 @@ def test_port_vanishing_mid_run_saves_log_and_last_pose(tmp_path):
 def run_cli(*args):
     import subprocess
     import sys
-    return subprocess.run([sys.executable, "-m", "hsp_lib.live", *args], capture_output=True, text=True, timeout=300)
+    return subprocess.run([sys.executable, "-m", "hsp_lib.robot.live", *args], capture_output=True, text=True, timeout=300)
 
 
 def test_cli_defaults_to_the_simulator(tmp_path):
@@ -258,9 +259,9 @@ def test_cli_names_a_missing_port(tmp_path):
 
 
 def test_planner_repair_equals_greedy_where_greedy_works_and_fixes_the_rest():
-    from hsp_lib import gridworld as gw
-    from hsp_lib.live import LiveRun
-    from hsp_lib.training import load_model
+    from hsp_lib.rl import gridworld as gw
+    from hsp_lib.rl.training import load_model
+    from hsp_lib.robot.live import LiveRun
     net, _ = load_model("results/runs/16x16/hsp-dqn/seed0")
     greedy_run = LiveRun(None, None, None, net, Calibration.table3(), LiveConfig(planner="greedy"))
     repair_run = LiveRun(None, None, None, net, Calibration.table3(), LiveConfig(planner="repair"))
@@ -286,10 +287,10 @@ def test_planner_repair_equals_greedy_where_greedy_works_and_fixes_the_rest():
 def test_planner_keeps_the_plan_on_the_real_grid():
     """A regression of the reliability bench: robot on the top row facing up, target two rows down;
     the greedy plan starts with 'forward' off the arena, into its wall, for ever."""
-    from hsp_lib.gridplot import plot_grid
-    from hsp_lib.live import LiveRun
-    from hsp_lib.training import load_model
-    from hsp_lib import zones
+    from hsp_lib.rl import zones
+    from hsp_lib.rl.training import load_model
+    from hsp_lib.robot.live import LiveRun
+    from hsp_lib.vision.gridplot import plot_grid
     net, _ = load_model("results/runs/16x16/hsp-dqn/seed0")
     run = LiveRun(None, None, None, net, Calibration.table3())
     d, c = 60.64, (377.4, 72.6)
@@ -315,10 +316,15 @@ def test_planner_keeps_the_plan_on_the_real_grid():
 
 
 def gw_index(state):
-    from hsp_lib import gridworld as gw
+    from hsp_lib.rl import gridworld as gw
     return gw.state_index(16, np.array([state]))[0]
+
+
+def test_unknown_planner_is_refused():
+    from hsp_lib.rl.agent import QNetwork
+    from hsp_lib.robot.live import LiveRun
     with pytest.raises(ValueError, match="planner"):
-        LiveRun(None, None, None, net, Calibration.table3(), LiveConfig(planner="astar"))
+        LiveRun(None, None, None, QNetwork(16), Calibration.table3(), LiveConfig(planner="astar"))
 
 
 def test_sim_noise_is_of_the_papers_size():
@@ -360,7 +366,7 @@ def test_sim_ends_when_its_host_is_killed():
     import signal
     import subprocess
     import sys
-    host = subprocess.Popen([sys.executable, "-c", "from hsp_lib.simrobot import SimRobotProcess; import time; "
+    host = subprocess.Popen([sys.executable, "-c", "from hsp_lib.robot.simrobot import SimRobotProcess; import time; "
                              "s = SimRobotProcess(); print(s.pid, flush=True); time.sleep(60)"],
                             stdout=subprocess.PIPE, text=True)
     pid = int(host.stdout.readline())

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from hsp_lib import scene
-from hsp_lib.scene import Pose, render, random_frame, sample_conditions
+from hsp_lib.vision import scene
+from hsp_lib.vision.scene import Pose, random_frame, render, sample_conditions
 
 
 def test_frame_shape_and_determinism():

@@ -6,8 +6,8 @@ import pandas as pd
 import pytest
 import torch
 
-from hsp_lib.agent import DQNConfig
-from hsp_lib.training import Trainer, load_model, load_torch_file
+from hsp_lib.rl.agent import DQNConfig
+from hsp_lib.rl.training import Trainer, load_model, load_torch_file
 
 SHORT = dict(size=8, n_episodes=24, checkpoint_every=8, memory=300, learning_starts=64)
 
@@ -21,12 +21,11 @@ def test_same_seed_gives_bit_identical_logs(tmp_path, algorithm):
     cfg = DQNConfig(algorithm=algorithm, seed=3, **SHORT)
     Trainer(cfg, tmp_path / "a").train(progress=False)
     Trainer(cfg, tmp_path / "b").train(progress=False)
-    a, b = (tmp_path / "a" / "log.csv").read_text(), (tmp_path / "b" / "log.csv").read_text()
     pd.testing.assert_frame_equal(log_without_time(tmp_path / "a" / "log.csv"), log_without_time(tmp_path / "b" / "log.csv"))
     sa = torch.load(tmp_path / "a" / "model.pt", weights_only=True)
     sb = torch.load(tmp_path / "b" / "model.pt", weights_only=True)
     assert all(torch.equal(sa[k], sb[k]) for k in sa)
-    assert a.count("\n") == 25
+    assert (tmp_path / "a" / "log.csv").read_text().count("\n") == 25
     other = DQNConfig(algorithm=algorithm, seed=4, **SHORT)
     Trainer(other, tmp_path / "c").train(progress=False)
     assert not log_without_time(tmp_path / "c" / "log.csv").equals(log_without_time(tmp_path / "a" / "log.csv"))

@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from hsp_lib.protocol import Frame, MovePacket, Status, crc16
+from hsp_lib.robot.protocol import Frame, MovePacket, Status, crc16
 
 packets = [
     ("figure15", MovePacket(2070, 900, 250, 255, 1, ("forward", "turn_left"))),
@@ -49,7 +49,7 @@ exactly_once = [(5, 6, True), (5, 5, False), (5, 4, False), (0xFFFF, 0, True), (
                 (0, 0x8000, False), (0x8000, 0, False), (100, 99, False)]
 
 doc = {
-    "about": "Golden vectors of the hsp-kit robot protocol (hsp_lib/protocol.py, docs/protocol.md). "
+    "about": "Golden vectors of the hsp-kit robot protocol (hsp_lib/robot/protocol.py, docs/protocol.md). "
              "Frames are ASCII; bytes_hex gives exact bytes where a vector is not printable.",
     "crc": {"algorithm": "CRC-16/CCITT-FALSE", "poly": "1021", "init": "FFFF", "check_input": "123456789",
             "check": f"{crc16(b'123456789'):04X}"},

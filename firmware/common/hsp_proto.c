@@ -1,5 +1,5 @@
 /* hsp-kit robot protocol, shared by the robot firmware, the RF controller firmware and the native
- * host build. Mirrors hsp_lib/protocol.py check for check (see hsp_proto.h, docs/protocol.md). */
+ * host build. Mirrors hsp_lib/robot/protocol.py check for check (see hsp_proto.h, docs/protocol.md). */
 #include "hsp_proto.h"
 
 static const char HEX[] = "0123456789ABCDEF";

@@ -2,7 +2,7 @@
  *
  * One C file (hsp_proto.c) shared by the robot firmware, the RF controller firmware and a native
  * host build (libhsp_proto.so, driven by tests/test_firmware.py over every golden vector in
- * data/protocol/golden_vectors.json). It mirrors hsp_lib/protocol.py check for check; the tables
+ * data/protocol/golden_vectors.json). It mirrors hsp_lib/robot/protocol.py check for check; the tables
  * are in docs/protocol.md.
  *
  * Frame: '$' id(2 hex) seq(4 hex) type payload '*' CRC-16/CCITT-FALSE(4 hex) '\n', at most 64 bytes.
@@ -18,7 +18,7 @@
 #define HSP_MAX_MOVES     16
 #define HSP_STATUS_LEN    34
 
-/* decode results: the reasons of hsp_lib.protocol.ProtocolError */
+/* decode results: the reasons of hsp_lib.robot.protocol.ProtocolError */
 enum {
     HSP_OK = 0,
     HSP_ERR_CRC = 1,
@@ -62,7 +62,7 @@ typedef struct {
     uint16_t rejected;
 } hsp_status_t;
 
-/* Splits a byte stream into frame lines like hsp_lib.protocol.FrameReader: discards bytes before
+/* Splits a byte stream into frame lines like hsp_lib.robot.protocol.FrameReader: discards bytes before
  * '$', restarts at every '$', drops a line that reaches 64 bytes without its newline. */
 typedef struct {
     uint8_t  buf[HSP_MAX_FRAME];

@@ -1,5 +1,5 @@
 /* hsp-kit RF controller firmware (ATmega328P, 16 MHz): the USB serial <-> radio bridge of the
- * paper's Section 4.2. The host (hsp_lib.link.RobotLink) talks 57600 8N1 to the board's USB serial
+ * paper's Section 4.2. The host (hsp_lib.robot.link.RobotLink) talks 57600 8N1 to the board's USB serial
  * chip; every complete frame line it sends (cut by the shared frame reader, so stray bytes and
  * over-long lines never go on air) becomes one LoRa packet, and every LoRa packet received is
  * written back to the host unchanged. The controller does not check CRCs or ids: the robot answers

@@ -1,5 +1,5 @@
 /* hsp-kit robot firmware (ATmega328P, 16 MHz): the paper's robot (Section 4.1-4.2) behind the kit's
- * wire protocol (docs/protocol.md). Behaviour follows hsp_lib/simrobot.py's SimRobot._handle:
+ * wire protocol (docs/protocol.md). Behaviour follows hsp_lib/robot/simrobot.py's SimRobot._handle:
  *
  *  - frames come from the UART (57600 8N1; the wired bench link and the simavr tests) and from the
  *    SX1278; each reply goes back the way its frame came;

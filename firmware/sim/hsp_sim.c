@@ -5,7 +5,7 @@
  *
  * Prints one JSON line {"port": "/dev/pts/N", "pid": ..., "freq": ...} on stdout, then runs the
  * ATmega328P(s) at 16 MHz. The pty carries a chip's UART both ways, one byte per 10 bit times at
- * B baud (57600) into the chip, so hsp_lib.link.RobotLink talks to it unchanged.
+ * B baud (57600) into the chip, so hsp_lib.robot.link.RobotLink talks to it unchanged.
  * --speed S paces simulated time to at most S x wall time (1 = real time, 0 = as fast as it goes).
  *
  * One chip (default): the pty is the robot's UART (any image works: the RF controller's too).

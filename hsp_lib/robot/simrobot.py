@@ -1,8 +1,8 @@
-"""The simulated robot behind a real serial port: ``python -m hsp_lib.simrobot`` (the embedded default).
+"""The simulated robot behind a real serial port: ``python -m hsp_lib.robot.simrobot`` (the embedded default).
 
 It opens a pty, prints one JSON line ``{"port": "/dev/pts/N", "pose_file": ..., "pid": ...}`` and
 then behaves like the paper's robot behind its RF controller (Sections 4.1-4.2): it decodes the
-frames of :mod:`hsp_lib.protocol`, answers ACK/NACK/status, executes each sequence at most once and
+frames of :mod:`hsp_lib.robot.protocol`, answers ACK/NACK/status, executes each sequence at most once and
 moves an omni-wheeled robot in continuous space by encoder counts, using *hidden* calibration
 constants (counts per cm and per degree; by default drawn from ``--seed`` within ±15 % of Table 3's
 2070 per 30 cm and 900 per 90 degrees, so calibration has something to find). Floor slip and noise
@@ -10,8 +10,8 @@ are of the paper's size: turns land within about 3 degrees, lines within about 1
 demand: packet loss, corrupted frames (both directions), ACK loss. A watchdog stops the motors when
 no valid frame has arrived for ``--watchdog-s`` (wall time) while moving.
 
-Its true pose (cm and degrees, :mod:`hsp_lib.scene`'s convention) goes to ``pose_file`` (JSON,
-replaced atomically), which :class:`hsp_lib.camera.SimCamera` renders. On SIGTERM/SIGINT it stops
+Its true pose (cm and degrees, :mod:`hsp_lib.vision.scene`'s convention) goes to ``pose_file`` (JSON,
+replaced atomically), which :class:`hsp_lib.robot.camera.SimCamera` renders. On SIGTERM/SIGINT it stops
 the motors and writes ``report_file``: every executed sequence, fault counts, the final state and
 the hidden constants, which the tests and the reliability bench check against what the host did.
 
@@ -42,7 +42,7 @@ import numpy as np
 
 from . import protocol as P
 
-ARENA_W_CM, ARENA_H_CM = 210.0, 600 / (800 / 210.0)     # what the camera sees (hsp_lib.scene)
+ARENA_W_CM, ARENA_H_CM = 210.0, 600 / (800 / 210.0)     # what the camera sees (hsp_lib.vision.scene)
 PAPER_COUNTS_PER_CM = 2070 / 30.0                       # Table 3, the one-unit row
 PAPER_COUNTS_PER_DEG = 900 / 90.0                       # Table 3, the 90-degree row
 ROBOT_RADIUS_CM = 8.0
@@ -326,7 +326,7 @@ def serve(params: SimParams, pose_file: Path, report_file: Path, out=sys.stdout)
 
 
 class SimRobotProcess:
-    """Start ``python -m hsp_lib.simrobot`` with ``params``; ``port`` is its pty. ``stop()`` ends it by
+    """Start ``python -m hsp_lib.robot.simrobot`` with ``params``; ``port`` is its pty. ``stop()`` ends it by
     pid (SIGTERM, then SIGKILL) and returns its report. Also a context manager."""
 
     def __init__(self, params: SimParams | None = None, workdir: str | Path | None = None, start_timeout_s: float = 20):
@@ -336,7 +336,7 @@ class SimRobotProcess:
         self.dir.mkdir(parents=True, exist_ok=True)
         self.pose_file = self.dir / "pose.json"
         self.report_file = self.dir / "report.json"
-        args = [sys.executable, "-m", "hsp_lib.simrobot", "--pose-file", str(self.pose_file),
+        args = [sys.executable, "-m", "hsp_lib.robot.simrobot", "--pose-file", str(self.pose_file),
                 "--report-file", str(self.report_file)]
         for k, v in asdict(self.params).items():
             args += [f"--{k.replace('_', '-')}", str(v)]
@@ -391,7 +391,7 @@ class SimRobotProcess:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="python -m hsp_lib.simrobot", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m hsp_lib.robot.simrobot", description=__doc__.split("\n")[0])
     ap.add_argument("--pose-file", default=None)
     ap.add_argument("--report-file", default=None)
     for k, v in asdict(SimParams()).items():

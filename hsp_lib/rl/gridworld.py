@@ -340,4 +340,4 @@ def make(size: int, **kwargs) -> HSPEmptyEnv:
 
 for _size, _id in ENV_IDS.items():
     if _id not in gym.registry:
-        gym.register(_id, entry_point="hsp_lib.gridworld:HSPEmptyEnv", kwargs={"size": _size}, max_episode_steps=None)
+        gym.register(_id, entry_point="hsp_lib.rl.gridworld:HSPEmptyEnv", kwargs={"size": _size}, max_episode_steps=None)

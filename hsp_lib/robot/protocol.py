@@ -80,7 +80,7 @@ class MovePacket:
                 + "".join(str(MOVE_CODES[m]) for m in self.moves))
 
     @classmethod
-    def decode(cls, digits: str) -> "MovePacket":
+    def decode(cls, digits: str) -> MovePacket:
         if not (16 <= len(digits) <= 31 and digits.isascii() and digits.isdigit()):
             raise ProtocolError("format", f"a move packet is 16-31 decimal digits, got {digits!r}")
         codes = [int(c) for c in digits[15:]]
@@ -113,7 +113,7 @@ class Status:
                 f"{i32(self.lateral)}{i32(self.rotation)}{self.rejected & 0xFFFF:04X}")
 
     @classmethod
-    def decode(cls, s: str) -> "Status":
+    def decode(cls, s: str) -> Status:
         if len(s) != 34 or s[0] not in STATES or s[1] not in "01" or not _is_hex(s[2:]):
             raise ProtocolError("format", f"a status payload is 34 bytes (state, flag, 32 hex), got {s!r}")
 

@@ -4,7 +4,7 @@
 (``/dev/ttyUSB0``, the RF controller), a pty (the simulated robot), ``socket://host:port`` and
 ``loop://`` all work unchanged. It is stop-and-wait: each command gets a sequence number and is
 re-sent with the *same* number, after a jittered back-off, until the robot answers it; the robot
-executes a sequence at most once (see :mod:`hsp_lib.protocol`), so a retry after a lost ACK never
+executes a sequence at most once (see :mod:`hsp_lib.robot.protocol`), so a retry after a lost ACK never
 moves it twice. Replies with another sequence, another robot id or a bad CRC are ignored.
 
 Errors name the port: :class:`PortUnavailable` (cannot open: missing, unplugged, busy),

@@ -4,12 +4,13 @@ from __future__ import annotations
 from dataclasses import replace
 
 import cv2
-from matplotlib.patches import Rectangle
 import numpy as np
+from matplotlib.patches import Rectangle
 
-from . import gridworld as gw
-from . import scene, zones
-from .gridplot import draw_grid
+from ..rl import gridworld as gw
+from ..rl import zones
+from ..vision import scene
+from ..vision.gridplot import draw_grid
 
 ZONE_BGR = {1: (230, 160, 60), 2: (60, 200, 230), 3: (90, 90, 230), 4: (120, 210, 120)}
 

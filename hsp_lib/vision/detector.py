@@ -2,7 +2,7 @@
 
 The paper fine-tuned EfficientDet-D0 (3.9 M parameters, 2.5 GFLOPs at 512 px, 820-920 ms per frame
 on its laptop). No pretrained weights can be downloaded here, so this kit trains a much smaller
-CenterNet-style network from scratch on rendered frames (:mod:`hsp_lib.scene`): the 800x600 frame
+CenterNet-style network from scratch on rendered frames (:mod:`hsp_lib.vision.scene`): the 800x600 frame
 is shrunk 4x to 200x150, a few strided convolutions give a 50x38 map, and three 1x1 heads give, per
 cell, a heatmap per class (robot, target), the sub-cell offset of the object centre and the box as
 distances from the centre (left, top, right, bottom; boxes of objects partly past the border are
@@ -29,7 +29,6 @@ reads them with ``weights_only=True`` and names the file when it is missing, cor
 from __future__ import annotations
 
 import json
-import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -49,7 +48,7 @@ STRIDE = 4                   # network input -> heatmap
 CELL = DOWN * STRIDE         # 16 full-frame px per heatmap cell
 IN_W, IN_H = scene.IMAGE_W // DOWN, scene.IMAGE_H // DOWN
 BOX_UNIT = 32.0              # box distances are regressed in units of 32 full-frame px
-DEFAULT_WEIGHTS = Path(__file__).resolve().parent.parent / "data" / "detector" / "detector.pt"
+DEFAULT_WEIGHTS = Path(__file__).resolve().parents[2] / "data" / "detector" / "detector.pt"
 
 
 def _to_cell(v):
@@ -158,7 +157,7 @@ def load_folder(folder, split: str | None = None) -> list[Sample]:
     try:
         entries = json.loads(lf.read_text())["images"]
     except FileNotFoundError:
-        raise ValueError(f"{lf}: no labels file (a folder of images needs labels.json, see hsp_lib.detector)") from None
+        raise ValueError(f"{lf}: no labels file (a folder of images needs labels.json, see hsp_lib.vision.detector)") from None
     except (json.JSONDecodeError, KeyError, TypeError) as e:
         raise ValueError(f"{lf}: not a labels file ({e})") from None
     out = []

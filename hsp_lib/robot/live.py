@@ -32,15 +32,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from . import gridworld as gw
-from . import zones
+from ..rl import gridworld as gw
+from ..rl import zones
+from ..vision.frames import check_frame
+from ..vision.gridplot import GridPlot, plot_grid
+from ..vision.heading import METHODS, angle_error
+from ..vision.scene import ROBOT_DIAMETER_CM
 from .calibration import Calibration
 from .camera import CameraError
-from .frames import check_frame
-from .gridplot import GridPlot, plot_grid
-from .heading import METHODS, angle_error
 from .link import LinkError, RobotLink
-from .scene import ROBOT_DIAMETER_CM
 
 ACTION_NAMES = {0: "turn_left", 1: "turn_right", 2: "forward"}      # minigrid's left, right, forward
 
@@ -121,7 +121,7 @@ class LiveRun:
     def observe(self) -> Observation:
         """A fresh pose of the robot (and the target, when seen); PoseUnknown after the retries."""
         reasons = []
-        for attempt in range(self.cfg.perception_retries):
+        for _attempt in range(self.cfg.perception_retries):
             try:
                 frame = self.camera.read()
                 check_frame(frame)
@@ -474,7 +474,7 @@ def check_log(events: list[dict]) -> dict:
 
 
 # ----------------------------------------------------------------------------- one call: hardware or simulator
-DEFAULT_MODEL = Path(__file__).resolve().parent.parent / "results" / "runs" / "16x16" / "hsp-dqn" / "seed0"
+DEFAULT_MODEL = Path(__file__).resolve().parents[2] / "results" / "runs" / "16x16" / "hsp-dqn" / "seed0"
 
 
 def run_live(port: str | None = None, camera: str | None = None, *, model_dir=DEFAULT_MODEL, calibration=None,
@@ -485,10 +485,10 @@ def run_live(port: str | None = None, camera: str | None = None, *, model_dir=DE
     ``camera`` None, the simulated camera (target at ``target_cm``); both are ended (by pid) on every
     exit path. ``calibration``: a Calibration, a path to notebook 06's file, or None (Table 3, unit
     reading). Returns (summary, the LiveRun, the simulator's report or None)."""
-    from .detector import load_detector
-    from .simrobot import SimParams, SimRobotProcess
-    from .training import load_model
+    from ..rl.training import load_model
+    from ..vision.detector import load_detector
     from .camera import SimCamera, open_camera
+    from .simrobot import SimParams, SimRobotProcess
 
     if isinstance(calibration, (str, Path)):
         calibration = Calibration.load(calibration)
@@ -525,7 +525,7 @@ def run_live(port: str | None = None, camera: str | None = None, *, model_dir=DE
 def main(argv=None):
     import argparse
     import sys
-    ap = argparse.ArgumentParser(prog="python -m hsp_lib.live",
+    ap = argparse.ArgumentParser(prog="python -m hsp_lib.robot.live",
                                  description="Drive the robot to its target from the top-view camera (Section 5). "
                                              "Without --port and --camera it runs on the simulated robot and camera.")
     ap.add_argument("--port", help="serial port of the RF controller (e.g. /dev/ttyUSB0, socket://host:port); "
@@ -542,7 +542,6 @@ def main(argv=None):
     ap.add_argument("--sim-time-scale", type=float, default=1.0, help="simulated seconds per wall second")
     a = ap.parse_args(argv)
     from .simrobot import SimParams
-    from .link import LinkError
     cal = Calibration.table3("unit") if a.calibration == "table3" else a.calibration
     sim = SimParams(robot_id=a.robot_id, seed=a.sim_seed, x=a.sim_pose[0], y=a.sim_pose[1], heading=a.sim_pose[2],
                     time_scale=a.sim_time_scale)

@@ -1,7 +1,7 @@
 """The hierarchical start-position curriculum of Section 3 as data.
 
 A schedule is a list of :class:`Level`: from episode ``start_episode`` on, start states come from
-the ``side x side`` region anchored at the goal corner (:func:`hsp_lib.gridworld.region_start_states`).
+the ``side x side`` region anchored at the goal corner (:func:`hsp_lib.rl.gridworld.region_start_states`).
 
 - 16x16: the paper's Table 7 (regions 3, 5, 7, 9, 11, 13, 14 opening at episodes 1, 501, 1001, 2001,
   3001, 4001, 5001; 1-based as the paper prints them).

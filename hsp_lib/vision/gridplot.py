@@ -8,10 +8,10 @@
 - Equation (4): the distance from the robot to every centre (the paper prints a minus under the
   root; it is the Euclidean distance, a plus); the nearest centre is the robot's start plot.
 - The corrections that put the robot on that centre facing a grid direction: first the turn of
-  Figure 22 (:func:`hsp_lib.heading.direction_correction`), then the linear moves in the robot's
+  Figure 22 (:func:`hsp_lib.vision.heading.direction_correction`), then the linear moves in the robot's
   own frame after that turn (forward/backward, right/left; the robot is omni-wheeled).
 
-Coordinates are image px (x right, y down); headings follow :mod:`hsp_lib.heading` (degrees,
+Coordinates are image px (x right, y down); headings follow :mod:`hsp_lib.vision.heading` (degrees,
 clockwise, 0 = +x). Grid indices are (column, row) from the top-left plot, and offsets (a, b) from
 the target's plot, both y down.
 """

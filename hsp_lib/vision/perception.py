@@ -2,8 +2,8 @@
 
 ``perceive(frame, detector)`` is what the robot link calls each cycle. It never returns a
 confident wrong pose: a frame that is not a usable BGR image raises ``ValueError`` (see
-:mod:`hsp_lib.frames`); a robot or target that is missing or ambiguous (two robots) gives
-``ok = False`` with the reason in ``notes``. Angles follow :mod:`hsp_lib.heading` (degrees,
+:mod:`hsp_lib.vision.frames`); a robot or target that is missing or ambiguous (two robots) gives
+``ok = False`` with the reason in ``notes``. Angles follow :mod:`hsp_lib.vision.heading` (degrees,
 clockwise in the image, 0 = +x).
 """
 from __future__ import annotations

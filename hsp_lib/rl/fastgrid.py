@@ -1,4 +1,4 @@
-"""A batched numpy twin of :class:`hsp_lib.gridworld.HSPEmptyEnv`.
+"""A batched numpy twin of :class:`hsp_lib.rl.gridworld.HSPEmptyEnv`.
 
 Same dynamics, observation, reward and termination as the minigrid env (the tests prove it state
 by state and along random action sequences), for ``n`` independent episodes at once and without

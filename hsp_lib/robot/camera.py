@@ -4,7 +4,7 @@
   or an RTSP/HTTP URL (the paper's IP camera). Frames of another size are resized to the rig's
   800x600 (the detector and grid code expect it).
 - :class:`SimCamera`: renders the simulated robot's true pose (the pose file the simulator
-  publishes) and the target with :func:`hsp_lib.scene.render`; it can drop frames or return black
+  publishes) and the target with :func:`hsp_lib.vision.scene.render`; it can drop frames or return black
   ones at set rates, the faults the live run must survive.
 
 ``open_camera("sim", ...)`` or ``open_camera("rtsp://...")`` picks one.
@@ -18,7 +18,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from . import scene
+from ..vision import scene
 
 
 class CameraError(RuntimeError):
@@ -50,7 +50,7 @@ class SimCamera:
     """Renders what the top-view camera would see of the simulated robot.
 
     ``pose_file``: the simulator's published pose; ``target_cm``: (x, y) of the target marker (None: no target in view);
-    ``conditions``: a :class:`hsp_lib.scene.Conditions` draw (fixed for the session, like a real
+    ``conditions``: a :class:`hsp_lib.vision.scene.Conditions` draw (fixed for the session, like a real
     room); ``p_drop`` / ``p_black``: probabilities that a read raises CameraError / returns a
     black frame.
     """

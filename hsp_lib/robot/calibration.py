@@ -23,7 +23,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .scene import ROBOT_DIAMETER_CM
+from ..vision.scene import ROBOT_DIAMETER_CM
+
 
 @dataclass
 class Calibration:
@@ -39,7 +40,7 @@ class Calibration:
                 raise ValueError(f"calibration {k} must be a number in 0.5..1000 counts, got {v!r}")
 
     @classmethod
-    def table3(cls, reading: str = "unit") -> "Calibration":
+    def table3(cls, reading: str = "unit") -> Calibration:
         """Table 3 as printed. ``unit``: the 30 cm and 90 degree rows (2070/30 = 69 per cm, 900/90 = 10 per
         degree, the values Figure 15's sample packet uses); ``small``: the 1 cm and 3 degree rows (22 per
         cm, 10/3 per degree). The two readings disagree by 3.1x and 3x."""
@@ -56,7 +57,7 @@ class Calibration:
         return path
 
     @classmethod
-    def load(cls, path) -> "Calibration":
+    def load(cls, path) -> Calibration:
         path = Path(path)
         try:
             d = json.loads(path.read_text())
@@ -110,7 +111,7 @@ def measure(before, after, px_per_cm: float) -> tuple[float, float]:
 
 
 def calibrate(run, moves=None) -> tuple[Calibration, pd.DataFrame, dict]:
-    """Command ``moves`` (default :func:`test_moves`) through a :class:`hsp_lib.live.LiveRun` (its link,
+    """Command ``moves`` (default :func:`test_moves`) through a :class:`hsp_lib.robot.live.LiveRun` (its link,
     camera and settle logic), measure each from the camera and fit. Returns the calibration, a
     table of the moves and the fit's details."""
     moves = moves or test_moves()
@@ -151,8 +152,8 @@ def run_calibration(port: str | None = None, camera: str | None = None, *, sim=N
                     out_dir=None) -> tuple[Calibration, pd.DataFrame, dict, dict | None]:
     """Calibrate a robot: the simulated one (``port`` None; started and ended here) or a real one on
     ``port`` seen by ``camera``. Returns (calibration, moves table, fit details, simulator report)."""
+    from ..vision.detector import load_detector
     from .camera import SimCamera, open_camera
-    from .detector import load_detector
     from .link import RobotLink
     from .live import LiveConfig, LiveRun
     from .simrobot import SimParams, SimRobotProcess

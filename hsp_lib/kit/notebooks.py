@@ -1,9 +1,9 @@
-"""Headless notebook runner: ``python -m hsp_lib.notebooks``.
+"""Headless notebook runner: ``python -m hsp_lib.kit.notebooks``.
 
-    python -m hsp_lib.notebooks --list                       # notebooks in order, with parameters
-    python -m hsp_lib.notebooks run --profile smoke          # all of them, quick look
-    python -m hsp_lib.notebooks run 01_environment_analysis --profile paper -p seed 3
-    python -m hsp_lib.notebooks sync                         # regenerate .ipynb from the .py sources
+    python -m hsp_lib.kit.notebooks --list                       # notebooks in order, with parameters
+    python -m hsp_lib.kit.notebooks run --profile smoke          # all of them, quick look
+    python -m hsp_lib.kit.notebooks run 01_environment_analysis --profile paper -p seed 3
+    python -m hsp_lib.kit.notebooks sync                         # regenerate .ipynb from the .py sources
 
 Notebooks are authored as jupytext percent-format ``notebooks/NN_name.py`` files (readable diffs)
 and paired with an output-free ``notebooks/NN_name.ipynb`` that papermill executes; ``sync``
@@ -33,7 +33,7 @@ import yaml
 
 from .record import METRICS_FILE, sha256_of
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 NOTEBOOK_DIR = REPO / "notebooks"
 PROFILE_DIR = NOTEBOOK_DIR / "profiles"
 KERNEL = "python3"
@@ -115,7 +115,7 @@ def parameters(name: str) -> dict[str, Param]:
 
     path = ipynb_path(name)
     if not path.exists():
-        raise RunnerError(f"{path} does not exist: run `python -m hsp_lib.notebooks sync`")
+        raise RunnerError(f"{path} does not exist: run `python -m hsp_lib.kit.notebooks sync`")
     nb = nbformat.read(path, as_version=4)
     tagged = [c for c in nb.cells if "parameters" in c.get("metadata", {}).get("tags", [])]
     if len(tagged) != 1:
@@ -285,10 +285,10 @@ def update_manifest(results: Path, nb: str, record: dict) -> None:
 
 # ----------------------------------------------------------------------------- execution
 def run(names: list[str], profile: str, overrides: list[tuple[str, str]], results: Path | None, timeout_s: int | None) -> int:
+    import logging
+
     import papermill as pm
     from papermill.exceptions import PapermillExecutionError
-
-    import logging
 
     prof = load_profile(profile)
     results = Path(results or prof.get("results_dir") or "results")
@@ -296,7 +296,7 @@ def run(names: list[str], profile: str, overrides: list[tuple[str, str]], result
         results = REPO / results
     stale = sync(check=True)
     if stale:
-        raise RunnerError(f"notebooks out of sync with their .py sources: {stale}; run `python -m hsp_lib.notebooks sync`")
+        raise RunnerError(f"notebooks out of sync with their .py sources: {stale}; run `python -m hsp_lib.kit.notebooks sync`")
     jobs = plan(names, profile, overrides)
     # Cell-by-cell progress and the notebooks' own output (tqdm bars included) go to the log.
     logging.basicConfig(level=logging.INFO, format="    %(message)s")
@@ -312,7 +312,7 @@ def run(names: list[str], profile: str, overrides: list[tuple[str, str]], result
         executed = out_dir / f"{nb}.ipynb"
         all_params = {**params, "results_dir": str(results)}
         print(f"[{i}/{len(jobs)}] {nb} (about {minutes:g} min) parameters {params}", flush=True)
-        start, t0 = dt.datetime.now(dt.timezone.utc), time.perf_counter()
+        start, t0 = dt.datetime.now(dt.UTC), time.perf_counter()
         error = None
         try:
             pm.execute_notebook(
@@ -343,7 +343,7 @@ def run(names: list[str], profile: str, overrides: list[tuple[str, str]], result
             "overridden": sorted(params),
             "seeds": {k: v for k, v in effective.items() if "seed" in k},
             "start": start.isoformat(timespec="seconds"),
-            "end": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+            "end": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
             "wall_s": round(wall, 2),
             "versions": versions(),
             "machine": machine(),
@@ -367,7 +367,7 @@ def list_notebooks() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m hsp_lib.notebooks", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m hsp_lib.kit.notebooks", description=__doc__.split("\n\n")[0])
     ap.add_argument("--list", action="store_true", help="print the notebooks in order with their parameters")
     sub = ap.add_subparsers(dest="cmd")
     r = sub.add_parser("run", help="execute notebooks headless with papermill")

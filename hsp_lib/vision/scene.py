@@ -22,7 +22,7 @@ frame byte for byte. A *bucket* names which randomisation family is active ("cle
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, asdict
+from dataclasses import asdict, dataclass, field
 
 import cv2
 import numpy as np

@@ -1,6 +1,6 @@
 """Training DQN and HSP-DQN: one loop for both, read top to bottom.
 
-A run lives in a folder: ``config.json`` (the :class:`~hsp_lib.agent.DQNConfig`), ``log.csv`` (one
+A run lives in a folder: ``config.json`` (the :class:`~hsp_lib.rl.agent.DQNConfig`), ``log.csv`` (one
 row per episode: episode, level, start, steps, reward, success, epsilon, mean loss, wall seconds),
 ``checkpoint.pt`` (everything needed to resume: networks, optimiser, replay memory, random generator
 states, epsilon, curriculum) and, when finished, ``model.pt`` (the Q-network's ``state_dict``).
@@ -239,6 +239,19 @@ def load_model(run_dir: str | Path, size: int | None = None) -> tuple[QNetwork, 
     return net, cfg
 
 
+def train_population(configs: list[DQNConfig], out_dirs: list[str | Path], progress: bool = True,
+                     device: str = "cpu") -> list[dict]:
+    """Train a population of runs (one folder each), resuming any that has a checkpoint; their summaries.
+
+    The unit of work of a sweep. (Sequential for now; the batched population trainer replaces the body.)
+    """
+    if len(configs) != len(out_dirs):
+        raise ValueError(f"train_population: {len(configs)} configs but {len(out_dirs)} folders")
+    if device != "cpu":
+        raise ValueError(f"train_population: device {device!r} not supported yet")
+    return [Trainer(c, d).train(progress=progress) for c, d in zip(configs, out_dirs)]
+
+
 def train_run(cfg_dict: dict, out_dir: str, position: int = 0, progress: bool = True) -> dict:
     """Process-pool entry point: train one run, return its summary."""
     cfg = DQNConfig.from_dict(cfg_dict)
@@ -247,8 +260,8 @@ def train_run(cfg_dict: dict, out_dir: str, position: int = 0, progress: bool = 
 
 def train_many(configs: dict[str, DQNConfig], root: str | Path, workers: int = 2, progress: bool = True) -> dict[str, dict]:
     """Train several runs, each in its own process (``root/<name>``), longest first."""
-    from concurrent.futures import ProcessPoolExecutor
     import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
 
     root = Path(root)
     cost = {n: c.n_episodes * (c.size ** 2) * (2 if c.algorithm == "dqn" else 1) for n, c in configs.items()}

@@ -1,0 +1,10 @@
+"""The robot and the live run, Sections 4.2 and 5.5 of the paper.
+
+- ``protocol``    the wire format: Figure 14/15's packet in a CRC frame, ACK/NACK/status, exactly-once
+- ``link``        the host side of the radio link over any pyserial URL, with timeouts, retries, clear errors
+- ``simrobot``    the simulated robot behind a pty (``python -m hsp_lib.robot.simrobot``)
+- ``camera``      camera sources: OpenCV capture and the simulated camera
+- ``calibration`` Table 3's readings, camera-measured test moves, counts per cm and per degree by least squares
+- ``live``        the closed-loop live run of Section 5 and its CLI (``python -m hsp_lib.robot.live``)
+- ``liveplot``    the live run's figures (20, 23, 26-28, trajectory)
+"""

@@ -1,0 +1,11 @@
+"""Perception from the top-view camera, Sections 4.1 and 5.1-5.3 of the paper.
+
+- ``scene``      the simulated top-view camera (800x600, 2.1 x 1.6 m) with seeded domain randomisation
+- ``frames``     checks that a camera frame is usable; bad input raises ValueError naming the problem
+- ``detector``   the CNN that finds robot and target: model, training, inference, checkpoints, real photos
+- ``detector_eval`` recall, precision, AP@0.5, centre error, latency and Figure 19 drawing
+- ``heading``    the robot's heading: the paper's Figure 21 algorithm, a robust variant, Figure 22 turn logic
+- ``heading_eval`` sweeps of the heading methods over headings, randomisations and box jitter
+- ``gridplot``   equations 2-4: plot step and centres, nearest plot, corrections, Figures 20/23
+- ``perception`` one perception cycle: detect, heading, grid plot, corrections
+"""
