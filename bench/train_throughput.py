@@ -1,15 +1,32 @@
-"""Environment steps per second with one gradient update per step, 16x16 paper network:
-this kit's trainer versus Stable-Baselines3 DQN configured the same, side by side in one run.
+"""Training throughput of the population trainer against Stable-Baselines3 DQN, side by side in one run.
 
     .venv/bin/pip install -r bench/requirements.txt      # SB3 is a benchmark-only dependency
-    .venv/bin/python bench/train_throughput.py [--steps 3000] [--repeats 2]
+    .venv/bin/python bench/train_throughput.py [--steps 3000] [--repeats 2] [--pop 8] [--device cpu]
 
-Both: the MLP 588-512-256-64-3 (ReLU), RMSprop (lr 0.00025, alpha 0.95, eps 0.01), replay 2000,
-minibatch 64, gamma 0.95, target network every 500 updates, train_freq 1 / gradient_steps 1,
-learning starts at 64 transitions, one torch thread, the same registered env (HSP-Empty-16x16-v0).
-Differences SB3 does not let one configure away: its Huber loss (the kit: MSE as the paper) and its
-gradient-norm clipping (set to a huge value here). Both run the same number of steps after the same
-warm-up; exploration is fixed at epsilon 1.0 so that the episode lengths are alike.
+Rows (all on one torch thread, interleaved so that machine load hits every row alike):
+- SB3: env steps per second with one update per step, 16x16 paper network.
+- kit N=1: the same for a population of one (the ordinary run); ratio to SB3.
+- kit N=8: agent-steps per second of a population of 8 (seeds 0-7), per agent against SB3.
+- the physical limit: the FLOPs of one update divided by a single-core matmul peak measured here.
+- the literal Keras reading (``keras_per_sample``): ms per environment step on 8x8 and 16x16.
+
+Both trainers: MLP 588-512-256-64-3 (ReLU), RMSprop (lr 0.00025, alpha 0.95, eps 0.01), replay 2000,
+minibatch 64, gamma 0.95, target network every 500 updates, one update per step after 64 transitions,
+the same registered env (HSP-Empty-16x16-v0). SB3's Huber loss and gradient clipping cannot be
+configured away (clipping is set huge). Exploration is fixed at epsilon 1.0 so episodes are alike.
+
+FLOPs and bytes of one update, worked out (16x16, B = 64, widths D=588, 512, 256, 64, 3; P = 449,539 weights):
+- dense forward of one sample: 2 (588*512 + 512*256 + 256*64 + 64*3) = 897,408; a dense update (target forward,
+  forward, backward at twice the forward) is 4 * 64 * 897,408 = 229.7 MFLOP, plus RMSprop's ~6 P = 2.7 MFLOP.
+- the kit's first layer never multiplies the constant room: ``W1 @ base`` once per update (2 * 512 * 588 =
+  0.6 MFLOP) plus the agent cell's 3 columns per sample (64 * 2 * 3 * 512 = 0.2 MFLOP); its weight gradient is
+  ``outer(sum_b g_b, base)`` (0.3 M) plus 3 columns per sample. Layers 2-4 stay dense: 2 * 64 * 147,648 = 18.9 MFLOP
+  per pass; target forward + forward + weight gradients + input gradients = 4 passes = 75.6 MFLOP, + 1.6 first-layer
+  + 2.7 RMSprop = ~80 MFLOP per update (2.9x less than dense). Bytes: RMSprop reads weights, squares and gradients
+  and writes two of them: 5 * 4 P = 9 MB per update, which at this size costs about as much as the FLOPs.
+- Of the first layer's 301,056 weights, 2/3 (channels 1 and 2 of empty cells, where the room is 0) get an exactly
+  zero gradient unless the agent stands there; a lazy RMSprop could skip them (v decays by rho^k when next touched),
+  but not bit-exactly against the eager update (rho^k vs k multiplications), so the kit does not.
 """
 import argparse
 import os
@@ -22,19 +39,47 @@ import torch  # noqa: E402
 torch.set_num_threads(1)
 
 from hsp_lib.rl.agent import DQNConfig  # noqa: E402
-from hsp_lib.rl.training import Trainer  # noqa: E402
+from hsp_lib.rl.training import PopulationTrainer  # noqa: E402
+
+FLOPS_PER_UPDATE_16 = 4 * 2 * 64 * (512 * 256 + 256 * 64 + 64 * 3) + 2 * 512 * 588 + 4 * 64 * 2 * 3 * 512 + 512 * 588 + 6 * 449_539
+DENSE_FLOPS_PER_UPDATE_16 = 4 * 64 * 897_408 + 6 * 449_539
 
 
-def kit_steps_per_s(steps: int) -> float:
-    cfg = DQNConfig(size=16, algorithm="dqn", n_episodes=10 ** 6, eps_decay=1.0, eps_min=1.0, seed=0,
-                    target_update=500, loss_reduction="mean")  # as SB3: a target network, mean loss
-    tr = Trainer(cfg, tempfile.mkdtemp(prefix="bench_kit_"))
-    while tr.env_steps < 200:  # warm-up: fill past learning_starts
-        tr.run_episode()
-    n0, t0 = tr.env_steps, time.perf_counter()
-    while tr.env_steps - n0 < steps:
-        tr.run_episode()
-    return (tr.env_steps - n0) / (time.perf_counter() - t0)
+def bench_config(seed: int, **kw) -> DQNConfig:
+    base = dict(size=16, algorithm="dqn", n_episodes=10 ** 6, eps_decay=1.0, eps_min=1.0, seed=seed,
+                target_update=500, loss_reduction="mean")  # as SB3: a target network, mean loss
+    return DQNConfig(**(base | kw))
+
+
+def kit_agent_steps_per_s(steps: int, pop: int, device: str = "cpu", **kw) -> float:
+    """Agent-steps per second (all members together) of a population of ``pop``."""
+    root = tempfile.mkdtemp(prefix="bench_kit_")
+    tr = PopulationTrainer([bench_config(s, **kw) for s in range(pop)], [f"{root}/{s}" for s in range(pop)], device=device)
+    for m in tr.members:  # as train() would, without the log files
+        import csv
+        m.log_fh = open(os.devnull, "w")
+        m.log = csv.DictWriter(m.log_fh, ["episode"], extrasaction="ignore")
+        m.last = m.cfg.n_episodes
+    active = list(range(pop))
+    t0 = time.perf_counter()
+    while min(m.env_steps for m in tr.members) < 200:  # warm-up: fill past learning_starts
+        tr.tick(active, t0)
+    n0, t0 = sum(m.env_steps for m in tr.members), time.perf_counter()
+    while min(m.env_steps for m in tr.members) - 200 < steps:
+        tr.tick(active, t0)
+    return (sum(m.env_steps for m in tr.members) - n0) / (time.perf_counter() - t0)
+
+
+def matmul_peak_flops() -> float:
+    """Single-thread float32 matmul rate at the network's own sizes (64x512 @ 512x256), best of 5."""
+    a, b = torch.randn(64, 512), torch.randn(512, 256)
+    best = 0.0
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for _ in range(200):
+            torch.mm(a, b)
+        best = max(best, 200 * 2 * 64 * 512 * 256 / (time.perf_counter() - t0))
+    return best
 
 
 def sb3_steps_per_s(steps: int) -> float:
@@ -62,16 +107,32 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--pop", type=int, default=8)
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--keras-steps", type=int, default=40)
     a = ap.parse_args()
-    kit, sb3 = [], []
-    for _ in range(a.repeats):  # interleaved so that machine load affects both alike
-        kit.append(kit_steps_per_s(a.steps))
+    sb3, k1, kn = [], [], []
+    for _ in range(a.repeats):  # interleaved so that machine load affects every row alike
         sb3.append(sb3_steps_per_s(a.steps))
-    k, s = max(kit), max(sb3)
-    print(f"{a.steps} env steps with one update each, 16x16, best of {a.repeats} interleaved runs")
-    print(f"hsp-kit Trainer      : {k:7.1f} steps/s   ({1000 / k:.2f} ms/step)  runs {[round(v, 1) for v in kit]}")
-    print(f"Stable-Baselines3 DQN: {s:7.1f} steps/s   ({1000 / s:.2f} ms/step)  runs {[round(v, 1) for v in sb3]}")
-    print(f"ratio kit / SB3: {k / s:.2f}x")
+        k1.append(kit_agent_steps_per_s(a.steps, 1, a.device))
+        kn.append(kit_agent_steps_per_s(a.steps // 2, a.pop, a.device) / a.pop)
+    s, one, many = max(sb3), max(k1), max(kn)
+    peak = matmul_peak_flops()
+    limit = peak / FLOPS_PER_UPDATE_16
+    print(f"{a.steps} env steps with one update each, 16x16, best of {a.repeats} interleaved runs, device {a.device}")
+    print(f"Stable-Baselines3 DQN      : {s:7.1f} steps/s   ({1000 / s:.2f} ms/step)  runs {[round(v, 1) for v in sb3]}")
+    print(f"kit, population N=1        : {one:7.1f} steps/s   ({1000 / one:.2f} ms/step)  runs {[round(v, 1) for v in k1]}"
+          f"   ratio to SB3 {one / s:.2f}x (goal 2x)")
+    print(f"kit, population N={a.pop:<2} (each): {many:7.1f} steps/s   ({1000 / many:.2f} ms/agent-step)  runs {[round(v, 1) for v in kn]}"
+          f"   ratio to SB3 {many / s:.2f}x (goal 3x)")
+    print(f"physical limit: {FLOPS_PER_UPDATE_16 / 1e6:.1f} MFLOP per update (dense: {DENSE_FLOPS_PER_UPDATE_16 / 1e6:.1f}), "
+          f"matmul peak {peak / 1e9:.1f} GFLOP/s on one thread -> {limit:.0f} updates/s; "
+          f"the kit reaches {one / limit:.0%} of it at N=1, {many / limit:.0%} per agent at N={a.pop}")
+    for size in (8, 16):
+        t = kit_agent_steps_per_s(a.keras_steps, 1, a.device, size=size, loss_reduction="keras_per_sample", target_update=0)
+        b = kit_agent_steps_per_s(max(a.keras_steps, 300), 1, a.device, size=size, loss_reduction="keras_batched", target_update=0)
+        print(f"literal Keras reading (keras_per_sample), {size}x{size}: {1000 / t:6.1f} ms per env step "
+              f"({b / t:.0f}x the batched keras_batched at {1000 / b:.2f} ms)")
 
 
 if __name__ == "__main__":

@@ -25,6 +25,9 @@ from torch import nn
 
 from .gridworld import AGENT, EMPTY, GOAL, MAX_STEPS, N_ACTIONS, check_size, obs_size
 
+LOSS_READINGS = ("sum", "mean", "keras_batched", "keras_per_sample")
+"""The values of :attr:`DQNConfig.loss_reduction`."""
+
 
 @dataclass
 class DQNConfig:
@@ -74,11 +77,18 @@ class DQNConfig:
     the timeout as terminal (what the usual Keras template does); ``True`` is the textbook-correct choice,
     since the observation carries no clock."""
     loss_reduction: str = "sum"
-    """*open* How the minibatch's squared errors are combined: ``mean`` (one update on the batch mean) or
-    ``sum``. The paper's Table 8 (331,681 steps in 8.3 h on an RTX 2070, about 90 ms per step) points to
-    the Keras template's 64 separate ``fit`` calls per step, one per sample; with RMSprop's large epsilon
-    (0.01) the update is then close to linear in the gradient, and ``sum`` takes about the same total step
-    in one batched update at 1/64 of the cost."""
+    """*open* How the minibatch's squared errors make an update (gradient of each reading in brackets):
+    ``mean`` one update on the batch mean (``2 (q - y) / B``); ``sum`` one update on the sum (``2 (q - y)``);
+    ``keras_per_sample`` the literal Keras template: ``batch_size`` single-sample RMSprop steps in sequence per
+    environment step, each target from the network as it is at that moment, Keras' ``mse`` over the 3 outputs
+    (the other two copied from the prediction, so ``(q - y)**2 / 3``, gradient ``2 (q - y) / 3``);
+    ``keras_batched`` its cheap batched counterpart, one update on the sum of those per-sample losses
+    (``2 (q - y) / 3`` summed). The paper's Table 8 (331,681 steps in 8.3 h on an RTX 2070, about 90 ms per
+    step) points to the template's 64 ``fit`` calls per step. With RMSprop's large epsilon (0.01) a step is
+    nearly linear in the gradient while ``sqrt(v) << eps``, and then ``keras_batched`` moves the weights about
+    as far as the 64 sequential steps at 1/64 of the cost; it differs where ``sqrt(v)`` approaches ``eps``
+    (the 64 steps decay ``v`` 64 times per environment step) and where one sample's step changes another
+    sample's target (``bench/train_throughput.py`` measures the gap). ``sum`` is ``keras_batched`` times 3."""
     gate_threshold: float = 0.9
     """hsp-gated: rolling success rate on the current region that opens the next level."""
     gate_window: int = 100
@@ -112,7 +122,7 @@ class DQNConfig:
             need(0 < getattr(self, name) <= 1, name, "must be in (0, 1]")
         for name in ("eps_start", "eps_min", "eps_level", "gate_threshold"):
             need(0 <= getattr(self, name) <= 1, name, "must be in [0, 1]")
-        need(self.loss_reduction in ("mean", "sum"), "loss_reduction", "must be 'mean' or 'sum'")
+        need(self.loss_reduction in LOSS_READINGS, "loss_reduction", f"must be one of {', '.join(map(repr, LOSS_READINGS))}")
         need(self.batch_size <= self.memory, "batch_size", f"must not exceed memory ({self.memory})")
 
     def to_dict(self) -> dict[str, Any]:

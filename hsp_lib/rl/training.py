@@ -9,185 +9,458 @@ one (apart from the wall-time column). Same seed on CPU gives bit-identical logs
 """
 from __future__ import annotations
 
-import copy
 import csv
 import json
 import os
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 
-from .agent import DQNConfig, QNetwork, ReplayMemory
-from .curriculum import make_sampler
+from .agent import DQNConfig, QNetwork
+from .curriculum import StartSampler, make_sampler
 from .fastgrid import BatchedGrid
+from .popnet import PopulationNet
 
 LOG_FIELDS = ["episode", "level", "start_x", "start_y", "start_dir", "steps", "reward", "success",
               "epsilon", "mean_loss", "wall_s"]
-CHECKPOINT_FORMAT = "hsp-kit-checkpoint-v1"
+CHECKPOINT_FORMAT = "hsp-kit-checkpoint-v2"  # v2: one member of a population (v1: the single-run trainer)
+OLD_CHECKPOINT_FORMATS = ("hsp-kit-checkpoint-v1",)
 
 
 def seed_everything(seed: int) -> np.random.Generator:
-    """The one place a run is seeded: torch (network init) and the numpy generator (everything else)."""
+    """The one place a member is seeded: torch (network init) and the numpy generator (everything else)."""
     torch.manual_seed(seed)
     return np.random.default_rng(seed)
 
 
-class Trainer:
-    def __init__(self, cfg: DQNConfig, out_dir: str | Path):
-        self.cfg = cfg
-        self.out = Path(out_dir)
-        self.out.mkdir(parents=True, exist_ok=True)
+@dataclass
+class Member:
+    """One agent of a population: its config, folder, random stream, sampler, counters and episode state."""
+
+    cfg: DQNConfig
+    out: Path
+    rng: np.random.Generator
+    sampler: StartSampler
+    epsilon: float
+    episode: int = 0  # episodes completed
+    updates: int = 0
+    env_steps: int = 0
+    wall_s: float = 0.0
+    # the episode under way
+    running: bool = False
+    start: np.ndarray = field(default_factory=lambda: np.zeros(3, np.int64))
+    level: int = 0
+    eps_used: float = 0.0
+    ret: float = 0.0
+    losses: list[float] = field(default_factory=list)
+    last: int = 0  # train up to this episode in this call
+    log: Any = None  # the open log writer
+    log_fh: Any = None
+
+
+def _keep_freed_memory() -> None:
+    """Ask glibc to keep freed blocks instead of returning them to the OS: every update allocates
+    temporaries of a few MB (gradients, ``sqrt(v)``), which otherwise come back as fresh pages to fault
+    in each time (measured: the backward pass about 2x faster on this VM). No effect off glibc."""
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        libc.mallopt(-3, 1 << 30)  # M_MMAP_THRESHOLD: blocks below 1 GiB come from the heap
+        libc.mallopt(-1, 1 << 30)  # M_TRIM_THRESHOLD: keep up to 1 GiB of freed heap
+    except (OSError, AttributeError):
+        pass
+
+
+class PopulationTrainer:
+    """DQN / HSP-DQN for N independent agents of one grid size, stepped in lockstep in one process.
+
+    Each member has its own :class:`DQNConfig` (seed, algorithm, gamma, loss reading, target period,
+    learning starts, epsilon schedule, ... may all differ; ``size`` and ``hidden`` are shared), its own
+    folder (``config.json``, ``log.csv``, ``checkpoint.pt``, ``model.pt``, ``summary.json``), replay
+    memory, random generator, sampler and epsilon. The network maths is batched over the population
+    (:class:`~hsp_lib.rl.popnet.PopulationNet`), and a member's numbers do not depend on who else is in
+    its population: trained alone (N = 1, the ordinary run) or among others, its log and weights are
+    bit-identical (``tests/test_population.py``). A population of one is :class:`Trainer`.
+
+    One tick: every member that is still training starts an episode if it has none, picks an
+    epsilon-greedy action, the batched grid steps, the transitions go to the members' memories, and every
+    member whose update is due does one (or, in the ``keras_per_sample`` reading, ``batch_size``
+    single-sample updates), all in one batched computation.
+    """
+
+    def __init__(self, configs: list[DQNConfig], out_dirs: list[str | Path], device: str = "cpu"):
+        if not configs:
+            raise ValueError("PopulationTrainer: no configs (a population needs at least one member)")
+        if len(configs) != len(out_dirs):
+            raise ValueError(f"PopulationTrainer: {len(configs)} configs but {len(out_dirs)} folders")
+        for name, why in (("size", "tensor shapes"), ("hidden", "tensor shapes"), ("lr", "the fused optimiser step"),
+                          ("rms_rho", "the fused optimiser step"), ("rms_eps", "the fused optimiser step")):
+            values = sorted({getattr(c, name) for c in configs})
+            if len(values) > 1:
+                raise ValueError(f"PopulationTrainer: members must share {name} ({why}), got {values}; "
+                                 "train them in different populations")
+        outs = [Path(d) for d in out_dirs]
+        if len(set(outs)) != len(outs):
+            raise ValueError("PopulationTrainer: two members share one folder")
+        if device != "cpu" and not (device.startswith("cuda") and torch.cuda.is_available()):
+            raise ValueError(f"PopulationTrainer: device {device!r} is not available (use 'cpu'"
+                             f"{', or cuda' if torch.cuda.is_available() else '; no CUDA device here'})")
+        _keep_freed_memory()
         torch.set_num_threads(1)  # measured faster than 2 threads for this MLP on 2 cores
         torch.set_flush_denormal(True)  # RMSprop averages of never-used weights decay into slow denormals
-        self.rng = seed_everything(cfg.seed)
-        self.net = QNetwork(cfg.size, cfg.hidden)
-        self.target = copy.deepcopy(self.net) if cfg.target_update > 0 else self.net
-        self.opt = torch.optim.RMSprop(self.net.parameters(), lr=cfg.lr, alpha=cfg.rms_rho, eps=cfg.rms_eps)
-        self.memory = ReplayMemory(cfg.memory)
-        self.sampler = make_sampler(cfg.size, cfg.algorithm, cfg.gate_threshold, cfg.gate_window)
-        self.env = BatchedGrid(cfg.size, 1, cfg.max_steps)
-        self.epsilon = cfg.eps_start
-        self.episode = 0  # episodes completed
-        self.updates = 0
-        self.env_steps = 0
-        self.wall_s = 0.0
+        self.device = torch.device(device)
+        self.n = len(configs)
+        c0 = configs[0]
+        self.size, self.max_b = c0.size, max(c.batch_size for c in configs)
+        self.net = PopulationNet(c0.size, c0.hidden, self.n, self.device)
+        self.members: list[Member] = []
+        for m, (cfg, out) in enumerate(zip(configs, outs)):
+            out.mkdir(parents=True, exist_ok=True)
+            rng = seed_everything(cfg.seed)
+            self.net.init_member(m, cfg.seed)
+            self.members.append(Member(cfg, out, rng, make_sampler(cfg.size, cfg.algorithm, cfg.gate_threshold, cfg.gate_window),
+                                       cfg.eps_start))
+        self.periods = [c.target_update for c in configs]
+        if any(self.periods):
+            self.net.enable_targets()
+        self.no_target = torch.tensor([p == 0 for p in self.periods], device=self.device)
+        dev = self.device
+        f32 = dict(dtype=torch.float32, device=dev)
+        self.lr, self.rho, self.eps = c0.lr, c0.rms_rho, c0.rms_eps
+        self.gamma = torch.tensor([c.gamma for c in configs], **f32)
+        # dL/dq = scale * (q - y): 'sum' 2, 'mean' 2/B, Keras mse over the 3 outputs 2/3 (one sample or summed)
+        self.scale = torch.tensor([LOSS_SCALE[c.loss_reduction](c.batch_size) for c in configs], **f32)
+        self.per_sample = [c.loss_reduction == "keras_per_sample" for c in configs]
+        cap = max(c.memory for c in configs)
+        self.mem_s = torch.zeros((self.n, cap, 3), dtype=torch.long, device=dev)
+        self.mem_a = torch.zeros((self.n, cap), dtype=torch.long, device=dev)
+        self.mem_r = torch.zeros((self.n, cap), **f32)
+        self.mem_s2 = torch.zeros((self.n, cap, 3), dtype=torch.long, device=dev)
+        self.mem_done = torch.zeros((self.n, cap), **f32)
+        self.mem_pos = [0] * self.n
+        self.mem_full = [False] * self.n
+        self.env = BatchedGrid(self.size, self.n, max(c.max_steps for c in configs))
+        self.env.done[:] = True
+        self._rows = torch.arange(self.n, device=dev)
 
-    # ------------------------------------------------------------------ one gradient update
-    def update(self) -> float:
-        cfg = self.cfg
-        s, a, r, s2, done = self.memory.sample(self.rng, cfg.batch_size)
+    # ------------------------------------------------------------------ replay memory (one ring buffer per member)
+    def mem_len(self, m: int) -> int:
+        return self.members[m].cfg.memory if self.mem_full[m] else self.mem_pos[m]
+
+    def _push(self, rows: list[int], s: np.ndarray, a: np.ndarray, r: np.ndarray, s2: np.ndarray, done: np.ndarray) -> None:
+        pos = torch.tensor([self.mem_pos[m] for m in rows], device=self.device)
+        ri = torch.tensor(rows, device=self.device)
+        self.mem_s[ri, pos] = torch.from_numpy(s[rows]).to(self.device)
+        self.mem_a[ri, pos] = torch.from_numpy(a[rows]).to(self.device)
+        self.mem_r[ri, pos] = torch.from_numpy(r[rows].astype(np.float32)).to(self.device)
+        self.mem_s2[ri, pos] = torch.from_numpy(s2[rows]).to(self.device)
+        self.mem_done[ri, pos] = torch.from_numpy(done[rows].astype(np.float32)).to(self.device)
+        for m in rows:
+            cap = self.members[m].cfg.memory
+            self.mem_pos[m] = (self.mem_pos[m] + 1) % cap
+            self.mem_full[m] = self.mem_full[m] or self.mem_pos[m] == 0
+
+    # ------------------------------------------------------------------ one gradient update of the due members
+    def update(self, due: list[int]) -> dict[int, float]:
+        """One update for each member in ``due`` (the others stay exactly as they are); their losses."""
+        idx = np.zeros((self.n, self.max_b), np.int64)
+        for m in due:  # each member draws its minibatch from its own generator, as a lone run does
+            b = self.members[m].cfg.batch_size
+            idx[m, :b] = self.members[m].rng.integers(0, self.mem_len(m), b)
+        ix = torch.from_numpy(idx).to(self.device)
+        rows = self._rows.unsqueeze(1)
+        s, a, r = self.mem_s[rows, ix], self.mem_a[rows, ix], self.mem_r[rows, ix]
+        s2, done = self.mem_s2[rows, ix], self.mem_done[rows, ix]
+        mask = torch.zeros((self.n, self.max_b), dtype=torch.float32, device=self.device)
+        for m in due:
+            mask[m, : self.members[m].cfg.batch_size] = 1.0
+        keras = [m for m in due if self.per_sample[m]]
+        if len(keras) < len(due):
+            m_batched = mask * torch.tensor([0.0 if p else 1.0 for p in self.per_sample], device=self.device).unsqueeze(1)
+            losses = self._batched_step(s, a, r, s2, done, m_batched, due)
+        else:
+            losses = {}
+        if keras:  # the sequential single-sample steps, on those members only
+            whole = len(keras) == self.n
+            sel = list(range(self.n)) if whole else keras
+            net = self.net if whole else self.net.subset(sel)
+            ix = torch.tensor(sel, device=self.device)
+            sub = [t.index_select(0, ix) for t in (s, a, r, s2, done, mask)]
+            par = [t.index_select(0, ix) for t in (self.gamma, self.no_target)]
+            got = self._per_sample_steps(net, *sub, *par, [sel.index(m) for m in keras])
+            losses.update({sel[k]: v for k, v in got.items()})
+            if not whole:
+                self.net.write_back(sel, net)
+        for m in due:
+            mb = self.members[m]
+            mb.updates += 1
+        self._sync_targets(due)
+        return losses
+
+    def _sync_targets(self, due: list[int]) -> None:
+        if self.net.tA is None:
+            return
+        sync = [m for m in due if self.periods[m] == 0 or self.members[m].updates % self.periods[m] == 0]
+        if sync:  # period 0 (no target network) is the same as copying after every update
+            mask = torch.zeros(self.n, dtype=torch.bool, device=self.device)
+            mask[sync] = True
+            self.net.sync_targets(mask)
+
+    @staticmethod
+    def _bootstrap(net: PopulationNet, s2: torch.Tensor, r: torch.Tensor, done: torch.Tensor, gamma: torch.Tensor,
+                   no_target: torch.Tensor) -> torch.Tensor:
+        """``r + gamma max_a Q'(s2, a) (1 - done)``: ``Q'`` the target network, or for a member without one
+        (period 0) the online network as it is now."""
         with torch.no_grad():
-            q_next = self.target.q_states(s2).max(1).values
-            y = r + cfg.gamma * q_next * (1 - done)
-        q = self.net.q_states(s).gather(1, a[:, None]).squeeze(1)
-        loss = F.mse_loss(q, y, reduction=cfg.loss_reduction)
-        self.opt.zero_grad(set_to_none=True)
-        loss.backward()
-        self.opt.step()
-        self.updates += 1
-        if cfg.target_update and self.updates % cfg.target_update == 0:
-            self.target.load_state_dict(self.net.state_dict())
-        return loss.item()
+            if net.tA is None:
+                q_next = net.forward(s2).max(2).values
+            elif not bool(no_target.any()):
+                q_next = net.forward(s2, target=True).max(2).values
+            else:
+                q_next = torch.where(no_target.unsqueeze(1), net.forward(s2).max(2).values,
+                                     net.forward(s2, target=True).max(2).values)
+            return r + gamma.unsqueeze(1) * q_next * (1 - done)
 
-    def act(self, state: np.ndarray) -> int:
-        if self.rng.random() < self.epsilon:
-            return int(self.rng.integers(3))
-        with torch.no_grad():
-            return int(self.net.q_states(torch.from_numpy(state[None])).argmax(1)[0])
+    def _batched_step(self, s, a, r, s2, done, mask, due) -> dict[int, float]:
+        """One update on the whole minibatch: the 'sum', 'mean' and 'keras_batched' readings."""
+        frozen = [m for m in range(self.n) if not bool(mask[m, 0] > 0)]
+        y = self._bootstrap(self.net, s2, r, done, self.gamma, self.no_target)
+        q_all, cache = self.net.forward(s, keep=True)
+        q = q_all.gather(2, a.unsqueeze(2)).squeeze(2)
+        err = (q - y) * mask
+        gq = torch.zeros_like(q_all).scatter_(2, a.unsqueeze(2), (self.scale.unsqueeze(1) * err).unsqueeze(2))
+        self.net.rmsprop(self.net.backward(gq, cache), self.lr, self.rho, self.eps, frozen)
+        sq = (err * err).sum(1)
+        out = {}
+        for m in due:
+            if not self.per_sample[m]:
+                c = self.members[m].cfg
+                out[m] = float(sq[m]) / (c.batch_size if c.loss_reduction == "mean" else 1) / (3 if c.loss_reduction == "keras_batched" else 1)
+        return out
 
-    # ------------------------------------------------------------------ one episode
-    def run_episode(self) -> dict[str, Any]:
-        cfg = self.cfg
-        ep = self.episode + 1
-        start, level, opened = self.sampler.start(ep, self.rng)
+    def _per_sample_steps(self, net, s, a, r, s2, done, mask, gamma, no_target, due) -> dict[int, float]:
+        """The literal Keras template: ``batch_size`` single-sample fits in sequence, each target taken from
+        the network as it is at that moment, Keras' ``mse`` over the 3 outputs (the other two copied from
+        the prediction, so the loss is the chosen action's squared error / 3)."""
+        total = torch.zeros(s.shape[0], device=self.device)
+        for j in range(s.shape[1]):
+            mj = mask[:, j : j + 1]
+            learn = mj[:, 0] > 0
+            if not bool(learn.any()):
+                continue
+            frozen = [k for k in range(s.shape[0]) if not bool(learn[k])]
+            sj, aj, s2j = s[:, j : j + 1], a[:, j : j + 1], s2[:, j : j + 1]
+            y = self._bootstrap(net, s2j, r[:, j : j + 1], done[:, j : j + 1], gamma, no_target)
+            q_all, cache = net.forward(sj, keep=True)
+            q = q_all.gather(2, aj.unsqueeze(2)).squeeze(2)
+            err = (q - y) * mj
+            gq = torch.zeros_like(q_all).scatter_(2, aj.unsqueeze(2), ((2.0 / 3.0) * err).unsqueeze(2))
+            net.rmsprop(net.backward(gq, cache), self.lr, self.rho, self.eps, frozen)
+            total += (err * err).squeeze(1) / 3
+        return {k: float(total[k]) / int(mask[k].sum()) for k in due}
+
+    # ------------------------------------------------------------------ one tick of the population
+    def _begin_episode(self, m: int) -> None:
+        mb, cfg = self.members[m], self.members[m].cfg
+        start, level, opened = mb.sampler.start(mb.episode + 1, mb.rng)
         if opened:
-            self.epsilon = max(self.epsilon, cfg.eps_level)  # re-explore the newly opened ring
-        eps_used = self.epsilon
-        self.env.reset(start[None])
-        s = start.copy()
-        losses, ret, success = [], 0.0, False
-        while True:
-            a = self.act(s)
-            _, r, term, trunc = self.env.step(np.array([a]))
-            s2 = self.env.states[0].copy()
-            done = bool(term[0]) or (bool(trunc[0]) and not cfg.bootstrap_timeout)
-            self.memory.push(s, a, r[0], s2, done)
-            self.env_steps += 1
-            if len(self.memory) >= max(cfg.learning_starts, cfg.batch_size) and self.env_steps % cfg.train_every == 0:
-                losses.append(self.update())
-            ret += float(r[0])
-            s = s2
-            if term[0] or trunc[0]:
-                success = bool(term[0])
-                break
-        self.sampler.record(success)
-        self.episode = ep
-        self.epsilon = max(cfg.eps_min, self.epsilon * cfg.eps_decay)
-        return {"episode": ep, "level": level + 1, "start_x": int(start[0]), "start_y": int(start[1]),
-                "start_dir": int(start[2]), "steps": int(self.env.steps[0]), "reward": round(ret, 6),
-                "success": int(success), "epsilon": round(eps_used, 6),
-                "mean_loss": round(float(np.mean(losses)), 8) if losses else "", "wall_s": 0.0}
+            mb.epsilon = max(mb.epsilon, cfg.eps_level)  # re-explore the newly opened ring
+        mb.running, mb.start, mb.level, mb.eps_used = True, start, level, mb.epsilon
+        mb.ret, mb.losses = 0.0, []
+        env = self.env
+        env.x[m], env.y[m], env.d[m] = start
+        env.steps[m], env.done[m] = 0, False
+
+    def _end_episode(self, m: int, success: bool, t0: float) -> None:
+        mb, cfg = self.members[m], self.members[m].cfg
+        mb.sampler.record(success)
+        mb.episode += 1
+        mb.running = False
+        row = {"episode": mb.episode, "level": mb.level + 1, "start_x": int(mb.start[0]), "start_y": int(mb.start[1]),
+               "start_dir": int(mb.start[2]), "steps": int(self.env.steps[m]), "reward": round(mb.ret, 6),
+               "success": int(success), "epsilon": round(mb.eps_used, 6),
+               "mean_loss": round(float(np.mean(mb.losses)), 8) if mb.losses else ""}
+        mb.epsilon = max(cfg.eps_min, mb.epsilon * cfg.eps_decay)
+        mb.wall_s = time.perf_counter() - t0
+        row["wall_s"] = round(mb.wall_s, 3)
+        mb.log.writerow(row)
+        if mb.episode % cfg.checkpoint_every == 0 or mb.episode == cfg.n_episodes:
+            mb.log_fh.flush()
+            self.save_checkpoint(m)
+
+    def tick(self, active: list[int], t0: float) -> None:
+        env, n = self.env, self.n
+        for m in active:
+            if not self.members[m].running:
+                self._begin_episode(m)
+        s = env.states
+        actions = np.zeros(n, np.int64)
+        greedy_needed = []
+        for m in active:  # epsilon-greedy, each member from its own generator
+            mb = self.members[m]
+            if mb.rng.random() < mb.epsilon:
+                actions[m] = int(mb.rng.integers(3))
+            else:
+                greedy_needed.append(m)
+        if greedy_needed:
+            with torch.no_grad():
+                q = self.net.forward(torch.from_numpy(s).to(self.device).unsqueeze(1))
+                best = q[:, 0].argmax(1).cpu().numpy()
+            for m in greedy_needed:
+                actions[m] = best[m]
+        _, r, term, trunc = env.step(actions)
+        s2 = env.states
+        done = np.zeros(n, bool)
+        for m in active:
+            done[m] = bool(term[m]) or (bool(trunc[m]) and not self.members[m].cfg.bootstrap_timeout)
+        self._push(active, s, actions, r, s2, done)
+        due = []
+        for m in active:
+            mb, cfg = self.members[m], self.members[m].cfg
+            mb.env_steps += 1
+            mb.ret += float(r[m])
+            if self.mem_len(m) >= max(cfg.learning_starts, cfg.batch_size) and mb.env_steps % cfg.train_every == 0:
+                due.append(m)
+        if due:
+            for m, loss in self.update(due).items():
+                self.members[m].losses.append(loss)
+        for m in active:
+            if term[m] or trunc[m]:
+                self._end_episode(m, bool(term[m]), t0)
 
     # ------------------------------------------------------------------ the run
     def train(self, resume: bool = True, progress: bool = True, position: int = 0,
-              stop_after: int | None = None) -> dict[str, Any]:
-        """Train to ``cfg.n_episodes`` (or stop after ``stop_after`` episodes, for tests of resuming)."""
+              stop_after: int | None = None) -> list[dict[str, Any]]:
+        """Train every member to its ``n_episodes`` (or ``stop_after`` more episodes, for tests of resuming)."""
         from tqdm.auto import tqdm
 
-        (self.out / "config.json").write_text(self.cfg.to_json() + "\n")
-        ckpt = self.out / "checkpoint.pt"
-        log_path = self.out / "log.csv"
-        if resume and ckpt.exists():
-            self.load_checkpoint(ckpt)
-            _truncate_log(log_path, self.episode)
-        else:
-            with open(log_path, "w", newline="") as fh:
-                csv.DictWriter(fh, LOG_FIELDS).writeheader()
-        t0 = time.perf_counter() - self.wall_s
-        bar = tqdm(total=self.cfg.n_episodes, initial=self.episode, position=position, mininterval=2,
-                   desc=f"{self.cfg.algorithm} {self.cfg.size}x{self.cfg.size} seed {self.cfg.seed}", disable=not progress)
-        last = self.cfg.n_episodes if stop_after is None else min(self.cfg.n_episodes, self.episode + stop_after)
-        with open(log_path, "a", newline="") as fh:
-            writer = csv.DictWriter(fh, LOG_FIELDS)
-            while self.episode < last:
-                row = self.run_episode()
-                self.wall_s = time.perf_counter() - t0
-                row["wall_s"] = round(self.wall_s, 3)
-                writer.writerow(row)
-                bar.update(1)
-                if self.episode % self.cfg.checkpoint_every == 0 or self.episode == self.cfg.n_episodes:
-                    fh.flush()
-                    self.save_checkpoint(ckpt)
-        bar.close()
-        if self.episode == self.cfg.n_episodes:
-            torch.save(self.net.state_dict(), self.out / "model.pt")
-        summary = {"episodes": self.episode, "env_steps": self.env_steps, "updates": self.updates,
-                   "wall_s": round(self.wall_s, 2), "final_epsilon": self.epsilon}
-        (self.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-        return summary
+        for m, mb in enumerate(self.members):
+            (mb.out / "config.json").write_text(mb.cfg.to_json() + "\n")
+            ckpt, log_path = mb.out / "checkpoint.pt", mb.out / "log.csv"
+            if resume and ckpt.exists():
+                self.load_checkpoint(m, ckpt)
+                _truncate_log(log_path, mb.episode)
+            else:
+                with open(log_path, "w", newline="") as fh:
+                    csv.DictWriter(fh, LOG_FIELDS).writeheader()
+            mb.last = mb.cfg.n_episodes if stop_after is None else min(mb.cfg.n_episodes, mb.episode + stop_after)
+            mb.log_fh = open(log_path, "a", newline="")
+            mb.log = csv.DictWriter(mb.log_fh, LOG_FIELDS)
+        total = sum(mb.cfg.n_episodes for mb in self.members)
+        done0 = sum(mb.episode for mb in self.members)
+        c0 = self.members[0].cfg
+        desc = (f"{c0.algorithm} {c0.size}x{c0.size} seed {c0.seed}" if self.n == 1
+                else f"population of {self.n}, {c0.size}x{c0.size}")
+        bar = tqdm(total=total, initial=done0, position=position, mininterval=2, desc=desc, disable=not progress)
+        t0s = [time.perf_counter() - mb.wall_s for mb in self.members]
+        t0 = min(t0s)  # wall_s of a member: time since its own (resumed) start
+        try:
+            while True:
+                active = [m for m, mb in enumerate(self.members) if mb.episode < mb.last]
+                if not active:
+                    break
+                before = sum(mb.episode for mb in self.members)
+                self.tick(active, t0)
+                bar.update(sum(mb.episode for mb in self.members) - before)
+        finally:
+            bar.close()
+            for mb in self.members:
+                mb.log_fh.close()
+        summaries = []
+        for m, mb in enumerate(self.members):
+            if mb.episode == mb.cfg.n_episodes:
+                torch.save(self.net.member_state(m), mb.out / "model.pt")
+            summary = {"episodes": mb.episode, "env_steps": mb.env_steps, "updates": mb.updates,
+                       "wall_s": round(mb.wall_s, 2), "final_epsilon": mb.epsilon, "population": self.n}
+            (mb.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+            summaries.append(summary)
+        return summaries
 
-    # ------------------------------------------------------------------ checkpoints
-    def save_checkpoint(self, path: Path) -> None:
+    # ------------------------------------------------------------------ checkpoints (one file per member)
+    def save_checkpoint(self, m: int) -> None:
+        mb = self.members[m]
+        cap = mb.cfg.memory
         state = {
             "format": CHECKPOINT_FORMAT,
-            "config": self.cfg.to_dict(),
-            "episode": self.episode, "updates": self.updates, "env_steps": self.env_steps,
-            "epsilon": self.epsilon, "wall_s": self.wall_s,
-            "model": self.net.state_dict(),
-            "target": self.target.state_dict(),
-            "optimizer": self.opt.state_dict(),
-            "memory": self.memory.state_dict(),
-            "rng": self.rng.bit_generator.state,
-            "torch_rng": torch.get_rng_state(),
-            "sampler": self.sampler.state_dict(),
+            "config": mb.cfg.to_dict(),
+            "episode": mb.episode, "updates": mb.updates, "env_steps": mb.env_steps,
+            "epsilon": mb.epsilon, "wall_s": mb.wall_s,
+            "model": self.net.member_state(m),
+            "target": self.net.member_state(m, "target") if self.net.tA is not None else self.net.member_state(m),
+            "optimizer": self.net.optimizer_state(m),
+            "memory": {"s": self.mem_s[m, :cap].clone().cpu(), "a": self.mem_a[m, :cap].clone().cpu(),
+                       "r": self.mem_r[m, :cap].clone().cpu(), "s2": self.mem_s2[m, :cap].clone().cpu(),
+                       "done": self.mem_done[m, :cap].clone().cpu(), "pos": self.mem_pos[m], "full": self.mem_full[m]},
+            "rng": mb.rng.bit_generator.state,
+            "sampler": mb.sampler.state_dict(),
         }
+        path = mb.out / "checkpoint.pt"
         tmp = path.with_suffix(".tmp")
         torch.save(state, tmp)
         os.replace(tmp, path)  # never leave a half-written checkpoint behind
 
-    def load_checkpoint(self, path: Path) -> None:
+    def load_checkpoint(self, m: int, path: Path) -> None:
+        mb = self.members[m]
         state = load_torch_file(path)
+        if isinstance(state, dict) and state.get("format") in OLD_CHECKPOINT_FORMATS:
+            raise ValueError(f"{path}: a checkpoint of the earlier single-run trainer ({state['format']}); its run cannot "
+                             "continue bit-exactly under the population trainer: delete it to retrain the run")
         if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
             raise ValueError(f"{path}: not an hsp-kit training checkpoint")
         saved = DQNConfig.from_dict(state["config"], source=str(path))
-        if saved != self.cfg:
-            diff = {k: (v, getattr(self.cfg, k)) for k, v in saved.to_dict().items() if self.cfg.to_dict()[k] != v}
+        if saved != mb.cfg:
+            diff = {k: (v, getattr(mb.cfg, k)) for k, v in saved.to_dict().items() if mb.cfg.to_dict()[k] != v}
             raise ValueError(f"{path}: checkpoint was made with a different config {diff} (checkpoint, now); "
                              "delete it or use another folder")
-        self.net.load_state_dict(state["model"])
-        if self.target is not self.net:
-            self.target.load_state_dict(state["target"])
-        self.opt.load_state_dict(state["optimizer"])
-        self.memory.load_state_dict(state["memory"])
-        self.rng.bit_generator.state = state["rng"]
-        torch.set_rng_state(state["torch_rng"])
-        self.sampler.load_state_dict(state["sampler"])
-        self.episode, self.updates, self.env_steps = int(state["episode"]), int(state["updates"]), int(state["env_steps"])
-        self.epsilon, self.wall_s = float(state["epsilon"]), float(state["wall_s"])
+        self.net.set_member(m, state["model"])
+        if self.net.tA is not None:
+            self.net.set_member(m, state["target"], which="target")
+        self.net.set_optimizer_state(m, state["optimizer"])
+        mem, cap = state["memory"], mb.cfg.memory
+        if mem["s"].shape[0] != cap:
+            raise ValueError(f"{path}: replay memory of capacity {mem['s'].shape[0]} does not fit capacity {cap}")
+        self.mem_s[m, :cap], self.mem_a[m, :cap], self.mem_r[m, :cap] = mem["s"], mem["a"], mem["r"]
+        self.mem_s2[m, :cap], self.mem_done[m, :cap] = mem["s2"], mem["done"]
+        self.mem_pos[m], self.mem_full[m] = int(mem["pos"]), bool(mem["full"])
+        mb.rng.bit_generator.state = state["rng"]
+        mb.sampler.load_state_dict(state["sampler"])
+        mb.episode, mb.updates, mb.env_steps = int(state["episode"]), int(state["updates"]), int(state["env_steps"])
+        mb.epsilon, mb.wall_s = float(state["epsilon"]), float(state["wall_s"])
+
+
+class Trainer(PopulationTrainer):
+    """A population of one: the ordinary single run (the same code path as any population)."""
+
+    def __init__(self, cfg: DQNConfig, out_dir: str | Path, device: str = "cpu"):
+        super().__init__([cfg], [out_dir], device=device)
+        self.cfg = cfg
+
+    @property
+    def env_steps(self) -> int:
+        return self.members[0].env_steps
+
+    @property
+    def episode(self) -> int:
+        return self.members[0].episode
+
+    def train(self, resume: bool = True, progress: bool = True, position: int = 0,  # type: ignore[override]
+              stop_after: int | None = None) -> dict[str, Any]:
+        return super().train(resume, progress, position, stop_after)[0]
+
+
+LOSS_SCALE = {
+    "sum": lambda b: 2.0,
+    "mean": lambda b: 2.0 / b,
+    "keras_batched": lambda b: 2.0 / 3.0,
+    "keras_per_sample": lambda b: 2.0 / 3.0,
+}
+"""dL/dq = scale * (q - y) for each ``DQNConfig.loss_reduction``."""
 
 
 def _truncate_log(path: Path, episodes: int) -> None:
@@ -243,13 +516,9 @@ def train_population(configs: list[DQNConfig], out_dirs: list[str | Path], progr
                      device: str = "cpu") -> list[dict]:
     """Train a population of runs (one folder each), resuming any that has a checkpoint; their summaries.
 
-    The unit of work of a sweep. (Sequential for now; the batched population trainer replaces the body.)
+    The unit of work of a sweep: one :class:`PopulationTrainer` (all configs must share ``size`` and ``hidden``).
     """
-    if len(configs) != len(out_dirs):
-        raise ValueError(f"train_population: {len(configs)} configs but {len(out_dirs)} folders")
-    if device != "cpu":
-        raise ValueError(f"train_population: device {device!r} not supported yet")
-    return [Trainer(c, d).train(progress=progress) for c, d in zip(configs, out_dirs)]
+    return PopulationTrainer(configs, out_dirs, device=device).train(progress=progress)
 
 
 def train_run(cfg_dict: dict, out_dir: str, position: int = 0, progress: bool = True) -> dict:

@@ -1,0 +1,275 @@
+"""Table 5's Q-network for a *population* of N agents at once: stacked weights, explicit maths.
+
+One :class:`PopulationNet` holds the weights of N independent networks of the same shape as stacked
+tensors (``W[l]`` of shape ``(N, out, in)``, ``b[l]`` of shape ``(N, out)``), their RMSprop state and
+(optionally) their target networks. Every operation is batched over the population dimension and
+independent per member (batched matrix products, per-member reductions), so a member computes the
+same numbers alone as inside a population; ``tests/test_population.py`` checks that bit for bit.
+
+The forward and backward passes are written out by hand (no autograd): the network is a 4-layer MLP and
+the loss touches one output per sample, so the hand-written pass is short, exact and about twice as
+fast as autograd at this size. The first layer uses the empty room's structure (see
+:mod:`hsp_lib.rl.agent`): the observation is a constant ``base`` plus the agent's three entries, so
+``W1 @ obs = W1 @ base + W1[:, idx] @ delta`` and ``dL/dW1 = outer(sum_b g_b, base) + g_b * delta at idx``.
+
+The optimiser is RMSprop exactly as ``torch.optim.RMSprop`` computes it, op for op (no momentum, not
+centred; ``lr``, ``rho`` and ``eps`` shared by the population)::
+
+    v <- rho * v + (1 - rho) * g**2
+    w <- w - lr * g / (sqrt(v) + eps)
+
+A member that must not learn at a step (its update is not due, or it has finished) is put back exactly
+as it was after the fused step.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+
+from .agent import QNetwork
+from .gridworld import AGENT, EMPTY, GOAL, N_ACTIONS, check_size, obs_size
+
+
+def room_base(size: int) -> torch.Tensor:
+    """The observation of the empty room without the agent (flat, float32)."""
+    n = check_size(size) - 2
+    base = np.empty((n, n, 3), np.float32)
+    base[:] = EMPTY
+    base[n - 1, n - 1] = GOAL
+    return torch.from_numpy(base.reshape(-1))
+
+
+class PopulationNet:
+    """The weights, RMSprop state and target networks of N Q-networks of one shape.
+
+    The first layer is held by observation channel: ``A[k]`` (N, H1, cells) is ``W1[:, cell * 3 + k]``.
+    Channel 0 (object type) is nonzero in every cell of the room, so its gradient is dense. Channels 1
+    (colour) and 2 (state) are zero in the room except at the goal's colour, so their gradient is zero
+    except in the columns of the cells the minibatch's agents stand in (and the goal's colour): the
+    optimiser decays their squares (``v <- rho v``, what RMSprop does with a zero gradient, exactly) and
+    updates just those columns, the same numbers as the dense step at a third of its cost.
+    """
+
+    def __init__(self, size: int, hidden: tuple[int, ...], n: int, device: str | torch.device = "cpu"):
+        self.size, self.hidden, self.n = check_size(size), tuple(hidden), int(n)
+        self.device = torch.device(device)
+        self.dims = [obs_size(size), *self.hidden, N_ACTIONS]
+        self.cells = (size - 2) ** 2
+        base = room_base(size).view(self.cells, 3).to(self.device)
+        self.base = [base[:, k].contiguous() for k in range(3)]  # the room, per channel
+        self.nz = [torch.nonzero(bk).flatten() for bk in self.base]  # cells where the room is nonzero, per channel
+        self.dense = [len(nz) > self.cells // 2 for nz in self.nz]
+        self.agent = torch.tensor(AGENT[:2], dtype=torch.float32, device=self.device)
+        z = dict(dtype=torch.float32, device=self.device)
+        h1 = self.dims[1]
+        self.A = [torch.zeros((self.n, h1, self.cells), **z) for _ in range(3)]
+        self.W = [torch.zeros((self.n, o, i), **z) for i, o in zip(self.dims[1:], self.dims[2:])]  # layers 2..L
+        self.b = [torch.zeros((self.n, o), **z) for o in self.dims[1:]]
+        self.vA = [torch.zeros_like(a) for a in self.A]
+        self.vW = [torch.zeros_like(w) for w in self.W]
+        self.vb = [torch.zeros_like(b) for b in self.b]
+        self.tA: list[torch.Tensor] | None = None  # target weights (None: no member has a target network)
+        self.tW: list[torch.Tensor] | None = None
+        self.tb: list[torch.Tensor] | None = None
+
+    _STATE = ("A", "W", "b", "vA", "vW", "vb", "tA", "tW", "tb")
+
+    # ------------------------------------------------------------------ members <-> QNetwork state_dicts
+    def layer_names(self) -> list[tuple[str, str]]:
+        """The ``QNetwork`` state_dict keys of each layer's weight and bias (``net.0.weight``, ...)."""
+        return [(f"net.{2 * i}.weight", f"net.{2 * i}.bias") for i in range(len(self.b))]
+
+    def _first_dense(self, A: list[torch.Tensor], m: int) -> torch.Tensor:
+        return torch.stack([a[m] for a in A], -1).reshape(A[0].shape[1], -1)  # (H1, cells * 3)
+
+    def set_member(self, m: int, state: dict[str, torch.Tensor], which: str = "online") -> None:
+        A, W, b = (self.A, self.W, self.b) if which == "online" else (self.tA, self.tW, self.tb)
+        assert A is not None and W is not None and b is not None
+        names = self.layer_names()
+        w1 = state[names[0][0]].view(self.dims[1], self.cells, 3)
+        for k in range(3):
+            A[k][m].copy_(w1[:, :, k])
+        for (kw, _), w in zip(names[1:], W):
+            w[m].copy_(state[kw])
+        for (_, kb), bb in zip(names, b):
+            bb[m].copy_(state[kb])
+
+    def member_state(self, m: int, which: str = "online") -> dict[str, torch.Tensor]:
+        A, W, b = (self.A, self.W, self.b) if which == "online" else (self.tA, self.tW, self.tb)
+        if A is None or W is None or b is None:
+            raise ValueError("this population has no target networks")
+        names = self.layer_names()
+        out = {names[0][0]: self._first_dense(A, m).clone().cpu()}
+        for (kw, _), w in zip(names[1:], W):
+            out[kw] = w[m].clone().cpu()
+        for (_, kb), bb in zip(names, b):
+            out[kb] = bb[m].clone().cpu()
+        return out
+
+    def optimizer_state(self, m: int) -> dict[str, Any]:
+        """RMSprop's square averages in ``QNetwork.parameters()`` order (the layout of torch's optimiser)."""
+        sq = [self._first_dense(self.vA, m).clone().cpu(), self.vb[0][m].clone().cpu()]
+        for w, b in zip(self.vW, self.vb[1:]):
+            sq += [w[m].clone().cpu(), b[m].clone().cpu()]
+        return {"square_avg": sq}
+
+    def set_optimizer_state(self, m: int, state: dict[str, Any]) -> None:
+        sq = state["square_avg"]
+        v1 = sq[0].view(self.dims[1], self.cells, 3)
+        for k in range(3):
+            self.vA[k][m].copy_(v1[:, :, k])
+        self.vb[0][m].copy_(sq[1])
+        for i, (w, b) in enumerate(zip(self.vW, self.vb[1:])):
+            w[m].copy_(sq[2 + 2 * i])
+            b[m].copy_(sq[3 + 2 * i])
+
+    def init_member(self, m: int, seed: int) -> None:
+        """Member m's initial weights: exactly ``torch.manual_seed(seed); QNetwork(size, hidden)``."""
+        torch.manual_seed(seed)
+        self.set_member(m, QNetwork(self.size, self.hidden).state_dict())
+
+    def enable_targets(self) -> None:
+        self.tA = [a.clone() for a in self.A]
+        self.tW = [w.clone() for w in self.W]
+        self.tb = [b.clone() for b in self.b]
+
+    def sync_targets(self, mask: torch.Tensor) -> None:
+        """Copy online -> target for the members where ``mask`` (N,) is true."""
+        assert self.tA is not None and self.tW is not None and self.tb is not None
+        for t, w in zip(self.tA + self.tW + self.tb, self.A + self.W + self.b):
+            sel = mask.view(-1, *([1] * (w.dim() - 1)))
+            t.copy_(torch.where(sel, w, t))
+
+    def subset(self, rows: list[int]) -> PopulationNet:
+        """A population of the members ``rows`` (copies); :meth:`write_back` returns their new state."""
+        sub = PopulationNet.__new__(PopulationNet)
+        sub.__dict__.update(self.__dict__)
+        ix = torch.tensor(rows, device=self.device)
+        sub.n = len(rows)
+        for name in self._STATE:
+            ts = getattr(self, name)
+            setattr(sub, name, None if ts is None else [t.index_select(0, ix) for t in ts])
+        return sub
+
+    def write_back(self, rows: list[int], sub: PopulationNet) -> None:
+        ix = torch.tensor(rows, device=self.device)
+        for name in self._STATE:
+            mine, theirs = getattr(self, name), getattr(sub, name)
+            if mine is not None:
+                for t, s in zip(mine, theirs):
+                    t.index_copy_(0, ix, s)
+
+    # ------------------------------------------------------------------ maths
+    def _first(self, A: list[torch.Tensor], b1: torch.Tensor, states: torch.Tensor):
+        """First layer pre-activation (N, B, H1) from states (N, B, 3), and what its gradient needs."""
+        n, bsz = states.shape[0], states.shape[1]
+        x, y, d = states[..., 0], states[..., 1], states[..., 2]
+        cell = (x - 1) * (self.size - 2) + (y - 1)  # (N, B)
+        agent = (self.agent[0].expand_as(x), self.agent[1].expand_as(x), d.float())
+        h1 = A[0].shape[1]
+        gidx = cell.unsqueeze(1).expand(n, h1, bsz)
+        z = b1.clone()
+        for k in range(3):  # the room's contribution, per channel (only where the room is nonzero)
+            if self.dense[k]:
+                z = z + torch.matmul(A[k], self.base[k])
+            elif len(self.nz[k]):
+                z = z + torch.matmul(A[k][:, :, self.nz[k]], self.base[k][self.nz[k]])
+        deltas = [agent[k] - self.base[k][cell] for k in range(3)]  # (N, B) each: the agent's cell minus the room
+        z1 = z.unsqueeze(1)
+        for k in range(3):
+            z1 = z1 + (torch.gather(A[k], 2, gidx) * deltas[k].unsqueeze(1)).transpose(1, 2)
+        return z1, cell, deltas
+
+    def forward(self, states: torch.Tensor, target: bool = False, keep: bool = False):
+        """Q-values (N, B, 3) of states (N, B, 3); with ``keep`` also the activations for :meth:`backward`."""
+        A, W, b = (self.tA, self.tW, self.tb) if target else (self.A, self.W, self.b)
+        assert A is not None and W is not None and b is not None
+        z, cell, deltas = self._first(A, b[0], states)
+        acts, hs = [z], []
+        h = torch.relu(z)
+        hs.append(h)
+        for i, w in enumerate(W):
+            z = torch.baddbmm(b[i + 1].unsqueeze(1), h, w.transpose(1, 2))
+            if i < len(W) - 1:
+                acts.append(z)
+                h = torch.relu(z)
+                hs.append(h)
+        return (z, (cell, deltas, acts, hs)) if keep else z
+
+    def backward(self, gq: torch.Tensor, cache):
+        """Gradients from ``gq`` = dL/dQ (N, B, 3): ``(gA, gW, gb)``; ``gA[k]`` is dense (N, H1, cells) for a
+        dense channel, else ``(columns, grads)``: the cells (N, L) whose columns have a nonzero gradient
+        (repeats allowed) and that gradient (N, H1, L), the same for every repeat of a cell."""
+        cell, deltas, acts, hs = cache
+        L = len(self.W)
+        gW: list[torch.Tensor] = [torch.empty(0)] * L
+        gb: list[torch.Tensor] = [torch.empty(0)] * (L + 1)
+        g = gq
+        for i in range(L - 1, -1, -1):
+            gW[i] = torch.bmm(g.transpose(1, 2), hs[i])
+            gb[i + 1] = g.sum(1)
+            g = torch.bmm(g, self.W[i]) * (acts[i] > 0)
+        n, bsz, h1 = g.shape
+        gsum = g.sum(1)  # (N, H1)
+        gb[0] = gsum
+        gt = g.transpose(1, 2)  # (N, H1, B)
+        same = (cell.unsqueeze(2) == cell.unsqueeze(1)).float()  # (N, B, B): samples in the same cell
+        gA: list[Any] = []
+        for k in range(3):
+            contrib = gt * deltas[k].unsqueeze(1)  # (N, H1, B): each sample's gradient at its cell's column
+            if self.dense[k]:
+                gk = gsum.unsqueeze(2) * self.base[k]  # outer(sum_b g_b, room)
+                gk.scatter_add_(2, cell.unsqueeze(1).expand(n, h1, bsz), contrib)
+                gA.append(gk)
+            else:
+                cols = torch.bmm(contrib, same)  # each sample's cell's summed gradient, per sample
+                where = cell
+                nz = self.nz[k]
+                if len(nz):  # columns the room itself feeds (the goal's colour): gsum * room there
+                    room = gsum.unsqueeze(2) * self.base[k][nz]  # (N, H1, |nz|)
+                    hit = (cell.unsqueeze(2) == nz).float()  # (N, B, |nz|): a sample in such a cell
+                    cols = cols + torch.bmm(room, hit.transpose(1, 2))
+                    cols = torch.cat([cols, room + torch.bmm(contrib, hit)], 2)
+                    where = torch.cat([cell, nz.expand(n, len(nz))], 1)
+                gA.append((where, cols))
+        return gA, gW, gb
+
+    def rmsprop(self, grads, lr: float, rho: float, eps: float, frozen: list[int] | None = None) -> None:
+        """One RMSprop step of every member, exactly ``torch.optim.RMSprop``'s (``foreach=False``) ops; the
+        members in ``frozen`` are left bit-for-bit as they were (their rows are saved and put back)."""
+        gA, gW, gb = grads
+        keep = None
+        if frozen:
+            ix = torch.tensor(frozen, device=self.device)
+            keep = [(t, t.index_select(0, ix)) for t in self.A + self.W + self.b + self.vA + self.vW + self.vb]
+        dense = [(p, v, g) for p, v, g in zip(self.A, self.vA, gA) if not isinstance(g, tuple)]
+        for p, v, g in dense + list(zip(self.W + self.b, self.vW + self.vb, gW + gb)):
+            v.mul_(rho).addcmul_(g, g, value=1 - rho)
+            p.addcdiv_(g, v.sqrt().add_(eps), value=-lr)
+        for p, v, g in zip(self.A, self.vA, gA):
+            if isinstance(g, tuple):  # zero gradient outside the given columns: there v decays, p stays
+                where, cols = g
+                v.mul_(rho)
+                ix2 = where.unsqueeze(1).expand(-1, p.shape[1], -1)
+                vc = torch.gather(v, 2, ix2).addcmul_(cols, cols, value=1 - rho)
+                pc = torch.gather(p, 2, ix2).addcdiv_(cols, vc.sqrt().add_(eps), value=-lr)
+                v.scatter_(2, ix2, vc)
+                p.scatter_(2, ix2, pc)
+        if keep is not None:
+            for t, saved in keep:
+                t.index_copy_(0, ix, saved)
+
+
+def dense_first_grad(net: PopulationNet, gA) -> torch.Tensor:
+    """The first layer's gradient as the dense (N, H1, cells * 3) tensor of ``QNetwork`` (for tests)."""
+    n, h1 = net.n, net.dims[1]
+    out = torch.zeros((n, h1, net.cells, 3), device=net.device)
+    for k, g in enumerate(gA):
+        if isinstance(g, tuple):
+            where, cols = g
+            out[..., k].scatter_(2, where.unsqueeze(1).expand(n, h1, -1), cols)
+        else:
+            out[..., k] = g
+    return out.reshape(n, h1, -1)
