@@ -6,9 +6,9 @@ Layers (a module may import its own subpackage and the layers below it, never ab
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
-
-import pytest
 
 PKG = Path(__file__).resolve().parents[1] / "hsp_lib"
 MAY_IMPORT = {
@@ -87,9 +87,7 @@ def test_imports_point_downwards():
     assert not bad, "upward or sideways imports between subpackages:\n" + "\n".join(bad)
 
 
-@pytest.mark.xfail(strict=True, reason="calibration <-> live cycle: removed by issue 10's session module")
-def test_no_import_cycles():
-    graph = _graph()
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
     state: dict[str, int] = {}
     stack: list[str] = []
     cycles: list[list[str]] = []
@@ -108,7 +106,26 @@ def test_no_import_cycles():
     for n in sorted(graph):
         if n not in state:
             visit(n)
+    return cycles
+
+
+def test_no_import_cycles():
+    cycles = _cycles(_graph())
     assert not cycles, "import cycles:\n" + "\n".join(" -> ".join(c) for c in cycles)
+
+
+def test_the_real_hardware_path_does_not_import_the_simulator():
+    """The live loop, the calibration and the session read the rig's constants from vision.rig, not
+    from the renderer (scene) or the simulated robot (simrobot); those load only for a simulated run."""
+    code = ("import sys, hsp_lib.robot.live, hsp_lib.robot.calibration, hsp_lib.robot.session, hsp_lib.robot.camera; "
+            "print(sorted(m for m in sys.modules if m in ('hsp_lib.vision.scene', 'hsp_lib.robot.simrobot')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         cwd=PKG.parent).stdout.strip()
+    assert out == "[]", out
+
+
+def test_the_checker_sees_a_cycle():
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": set()}) == [["a", "b", "c", "a"]]
 
 
 def test_the_checker_sees_an_upward_import(tmp_path):

@@ -23,7 +23,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..vision.scene import ROBOT_DIAMETER_CM
+from ..vision.heading import wrap_deg
+from ..vision.rig import RIG
 
 
 @dataclass
@@ -106,29 +107,38 @@ def fit_through_origin(counts, measured) -> tuple[float, float]:
 def measure(before, after, px_per_cm: float) -> tuple[float, float]:
     """(distance cm, signed rotation degrees, clockwise +) between two observations."""
     d = math.hypot(after.center[0] - before.center[0], after.center[1] - before.center[1]) / px_per_cm
-    rot = (after.heading - before.heading + 180.0) % 360.0 - 180.0
+    rot = wrap_deg(after.heading - before.heading)
     return d, rot
 
 
-def calibrate(run, moves=None) -> tuple[Calibration, pd.DataFrame, dict]:
-    """Command ``moves`` (default :func:`test_moves`) through a :class:`hsp_lib.robot.live.LiveRun` (its link,
-    camera and settle logic), measure each from the camera and fit. Returns the calibration, a
-    table of the moves and the fit's details."""
+def calibrate(session, moves=None) -> tuple[Calibration, pd.DataFrame, dict]:
+    """Ask ``session`` (a :class:`hsp_lib.robot.session.Session`) to make ``moves`` (default
+    :func:`test_moves`), each measured from the camera before and after, and fit. Returns the
+    calibration, a table of the moves and the fit's details (:func:`fit_moves`)."""
     moves = moves or test_moves()
-    run.link.sync()
-    obs = [run.observe()]
+    session.sync()
+    before = session.observe()
     rows = []
     for mv, counts in moves:
-        before = run.last
         if mv.startswith("turn"):
-            run._send([mv], rotation=counts, why="calibration")
+            session.move([mv], rotation=counts, why="calibration")
         else:
-            run._send([mv], linear=counts, why="calibration")
-        after = run.settle()
-        obs.append(after)
+            session.move([mv], linear=counts, why="calibration")
+        after = session.settle()
         rows.append({"move": mv, "counts": counts, "before": before, "after": after})
+        before = after
+    return fit_moves(rows)
+
+
+def fit_moves(rows: list[dict]) -> tuple[Calibration, pd.DataFrame, dict]:
+    """The fit from measured moves: ``rows`` of {"move", "counts", "before", "after"} (observations with
+    ``center``, ``box`` and ``heading``). Distances in cm use the robot as the ruler: the median box
+    side over every observation is the robot's diameter."""
+    if not rows:
+        raise ValueError("calibration needs at least one measured move")
+    obs = [rows[0]["before"]] + [r["after"] for r in rows]
     sides = [max(o.box[2] - o.box[0], o.box[3] - o.box[1]) for o in obs]
-    px_per_cm = float(np.median(sides)) / ROBOT_DIAMETER_CM
+    px_per_cm = float(np.median(sides)) / RIG.robot_diameter_cm
     table = []
     for r in rows:
         d, rot = measure(r["before"], r["after"], px_per_cm)
@@ -151,30 +161,25 @@ def run_calibration(port: str | None = None, camera: str | None = None, *, sim=N
                     config=None, robot_id: int = 1, link_kw: dict | None = None, sim_camera: dict | None = None,
                     out_dir=None) -> tuple[Calibration, pd.DataFrame, dict, dict | None]:
     """Calibrate a robot: the simulated one (``port`` None; started and ended here) or a real one on
-    ``port`` seen by ``camera``. Returns (calibration, moves table, fit details, simulator report)."""
-    from ..vision.detector import load_detector
-    from .camera import SimCamera, open_camera
-    from .link import RobotLink
-    from .live import LiveConfig, LiveRun
-    from .simrobot import SimParams, SimRobotProcess
+    ``port`` seen by ``camera``, through :func:`hsp_lib.robot.session.open_session` (which stops the
+    robot and closes the port and the camera on every exit). The moves' event log goes to
+    ``out_dir/live_log.json``. Returns (calibration, moves table, fit details, simulator report)."""
+    from dataclasses import asdict
 
-    detector = detector or load_detector()
-    proc = None
-    if port is None:
-        proc = SimRobotProcess(sim or SimParams(robot_id=robot_id))
-        port = proc.port
-    try:
-        if camera is None and proc is None:
-            raise ValueError("a real robot (port) needs a real camera: the simulated camera only sees the simulator")
-        cam = SimCamera(proc.pose_file, None, **(sim_camera or {})) if camera is None else open_camera(camera)
-        link = RobotLink(port, robot_id, **(link_kw or {}))
-        run = LiveRun(link, cam, detector, None, Calibration.table3("unit"), config or LiveConfig(), out_dir)
+    from .session import open_session, write_log
+
+    outcome, error = "failed", None
+    with open_session(port, camera, detector=detector, sim=sim, target_cm=None, sim_camera=sim_camera,
+                      config=config, robot_id=robot_id, link_kw=link_kw) as session:
         try:
-            cal, df, details = calibrate(run, moves)
-            run.outcome = "calibrated"
+            cal, df, details = calibrate(session, moves)
+            outcome = "calibrated"
+        except BaseException as e:
+            error = f"{type(e).__name__}: {e}"
+            raise
         finally:
-            link.close()
-            run.save()
-    finally:
-        report = proc.stop() if proc is not None else None
-    return cal, df, details, report
+            session.stop(outcome)
+            write_log(out_dir, summary={"outcome": outcome, "error": error, "link": session.link.stats.as_dict()},
+                      events=session.events, trajectory=session.trajectory, timings_ms=session.timings,
+                      config=asdict(session.cfg))
+    return cal, df, details, session.report

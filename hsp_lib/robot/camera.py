@@ -14,11 +14,15 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 
-from ..vision import scene
+from ..vision.rig import RIG
+
+if TYPE_CHECKING:
+    from ..vision import scene
 
 
 class CameraError(RuntimeError):
@@ -26,7 +30,7 @@ class CameraError(RuntimeError):
 
 
 class OpenCVCamera:
-    def __init__(self, source: str | int, size=(scene.IMAGE_W, scene.IMAGE_H)):
+    def __init__(self, source: str | int, size=RIG.image_wh):
         self.source = source
         src = int(source) if isinstance(source, str) and source.isdigit() else source
         self.cap = cv2.VideoCapture(src)
@@ -57,6 +61,8 @@ class SimCamera:
 
     def __init__(self, pose_file, target_cm, conditions: scene.Conditions | None = None,
                  p_drop: float = 0.0, p_black: float = 0.0, seed: int = 0):
+        from ..vision import scene  # the renderer: only the simulated camera needs it
+        self._scene = scene
         self.pose_file = Path(pose_file)
         self.target = None if target_cm is None else tuple(float(v) for v in target_cm)
         self.cond = conditions or scene.Conditions()
@@ -69,7 +75,7 @@ class SimCamera:
         for _ in range(20):
             try:
                 d = json.loads(self.pose_file.read_text())
-                return scene.Pose(d["x"], d["y"], d["heading"])
+                return self._scene.Pose(d["x"], d["y"], d["heading"])
             except FileNotFoundError:
                 raise CameraError(f"simulated camera: pose file {self.pose_file} is gone (simulator ended?)") from None
             except (json.JSONDecodeError, KeyError):
@@ -85,8 +91,8 @@ class SimCamera:
             raise CameraError("simulated camera: frame dropped")
         if u < self.p_drop + self.p_black:
             self.counts["black"] += 1
-            return np.zeros((scene.IMAGE_H, scene.IMAGE_W, 3), np.uint8)
-        frame, self.last_truth = scene.render(pose, self.target, self.cond)
+            return np.zeros((RIG.image_h, RIG.image_w, 3), np.uint8)
+        frame, self.last_truth = self._scene.render(pose, self.target, self.cond)
         return frame
 
     def close(self):

@@ -1,16 +1,15 @@
 """Figures of the live run (Figures 20, 23, 26-28 and the trajectory), drawn from a finished LiveRun."""
 from __future__ import annotations
 
-from dataclasses import replace
-
 import cv2
 import numpy as np
 from matplotlib.patches import Rectangle
 
 from ..rl import gridworld as gw
 from ..rl import zones
-from ..vision import scene
-from ..vision.gridplot import draw_grid
+from ..vision.gridplot import draw_grid, locate
+from ..vision.rig import RIG
+from .planner import path_states
 
 ZONE_BGR = {1: (230, 160, 60), 2: (60, 200, 230), 3: (90, 90, 230), 4: (120, 210, 120)}
 
@@ -28,8 +27,7 @@ def plotted_environment(run) -> np.ndarray:
 
 def positioned(run) -> np.ndarray:
     """Figure 23: the frame after the start corrections, the robot on its plot centre."""
-    g = replace(run.grid, robot_center=run.corrected_center, robot_cell=run.start_cell,
-                nearest_center=(float(run.grid.xs[run.start_cell[0]]), float(run.grid.ys[run.start_cell[1]])))
+    g = locate(run.grid, run.corrected_center, run.start_cell)
     return draw_grid(run.corrected_frame, g, run.target_center, colour=(60, 220, 60))
 
 
@@ -60,14 +58,8 @@ def virtual_states(run) -> list[tuple[int, int, int]]:
     """The virtual states the plan visits, from the mapped start (the goal itself not included)."""
     if run.mapping is None:
         return []
-    size = run.cfg.size
-    states, s = [tuple(run.mapping["state"])], int(gw.state_index(size, np.array([run.mapping["state"]]))[0])
-    for a in run.plan:
-        if run.goal[s, a]:
-            break
-        s = int(run.nxt[s, a])
-        states.append(tuple(int(v) for v in run.states[s]))
-    return states
+    room = run.room
+    return [room.state(s) for s in path_states(room, room.index(run.mapping["state"]), run.plan)]
 
 
 def draw_virtual(ax, run, states=None):
@@ -115,7 +107,7 @@ def trajectory(run, last_frame=None) -> np.ndarray:
     for a, b in zip(meas[:-1], meas[1:]):
         cv2.line(img, a, b, (0, 0, 255), 2, cv2.LINE_AA)
     if run.trajectory and "true_x_cm" in run.trajectory[0]:
-        true = [tuple(int(round(v)) for v in scene.cm_to_px(p["true_x_cm"], p["true_y_cm"])) for p in run.trajectory]
+        true = [tuple(int(round(v)) for v in RIG.cm_to_px(p["true_x_cm"], p["true_y_cm"])) for p in run.trajectory]
         for a, b in zip(true[:-1], true[1:]):
             cv2.line(img, a, b, (255, 200, 0), 1, cv2.LINE_AA)
     return img

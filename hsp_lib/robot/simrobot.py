@@ -10,7 +10,7 @@ are of the paper's size: turns land within about 3 degrees, lines within about 1
 demand: packet loss, corrupted frames (both directions), ACK loss. A watchdog stops the motors when
 no valid frame has arrived for ``--watchdog-s`` (wall time) while moving.
 
-Its true pose (cm and degrees, :mod:`hsp_lib.vision.scene`'s convention) goes to ``pose_file`` (JSON,
+Its true pose (cm and degrees, :mod:`hsp_lib.vision.rig`'s convention) goes to ``pose_file`` (JSON,
 replaced atomically), which :class:`hsp_lib.robot.camera.SimCamera` renders. On SIGTERM/SIGINT it stops
 the motors and writes ``report_file``: every executed sequence, fault counts, the final state and
 the hidden constants, which the tests and the reliability bench check against what the host did.
@@ -40,12 +40,13 @@ from pathlib import Path
 
 import numpy as np
 
+from ..vision.rig import RIG
 from . import protocol as P
 
-ARENA_W_CM, ARENA_H_CM = 210.0, 600 / (800 / 210.0)     # what the camera sees (hsp_lib.vision.scene)
+ARENA_W_CM, ARENA_H_CM = RIG.view_w_cm, RIG.view_h_cm  # the floor the camera sees
 PAPER_COUNTS_PER_CM = 2070 / 30.0                       # Table 3, the one-unit row
 PAPER_COUNTS_PER_DEG = 900 / 90.0                       # Table 3, the 90-degree row
-ROBOT_RADIUS_CM = 8.0
+ROBOT_RADIUS_CM = RIG.robot_radius_cm
 
 
 @dataclass

@@ -30,8 +30,9 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -39,16 +40,60 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from . import scene
 from .frames import check_frame
+from .rig import RIG
+
+if TYPE_CHECKING:
+    from .scene import Truth
 
 CLASSES = ("robot", "target")
 DOWN = 4                     # frame -> network input
 STRIDE = 4                   # network input -> heatmap
 CELL = DOWN * STRIDE         # 16 full-frame px per heatmap cell
-IN_W, IN_H = scene.IMAGE_W // DOWN, scene.IMAGE_H // DOWN
+IN_W, IN_H = RIG.image_w // DOWN, RIG.image_h // DOWN
 BOX_UNIT = 32.0              # box distances are regressed in units of 32 full-frame px
 DEFAULT_WEIGHTS = Path(__file__).resolve().parents[2] / "data" / "detector" / "detector.pt"
+
+
+@dataclass(frozen=True)
+class DetectorConfig:
+    """The detector's training and inference settings as data (one training phase; see :data:`PHASES`)."""
+
+    width: int = 16
+    """Channels of the first stage of :class:`CenterNet` (the later stages use 2x and 4x)."""
+    threshold: float = 0.35
+    """Heatmap score (0..1) a peak needs to count as a detection; below it the object is "not found"."""
+    n_train: int = 4000
+    """Frames rendered for training (seed ``seed``)."""
+    steps: int = 2400
+    """Optimiser steps (AdamW with a cosine schedule)."""
+    seed: int = 0
+    """Seeds the rendered data set, the initial weights and the batch order."""
+    batch: int = 16
+    """Frames per minibatch."""
+    lr: float = 3e-3
+    """Peak learning rate."""
+    time_limit_s: float | None = 480.0
+    """Wall seconds after which training stops early (the log says at which step); None: no limit."""
+    p_all: float = 0.6
+    """Probability a training frame draws every randomisation family at once (else one family in turn)."""
+    p_robot: float = 0.9
+    """Probability a training frame shows the robot (frames without it are negatives)."""
+    p_target: float = 0.9
+    """Probability a training frame shows the target."""
+
+    def __post_init__(self):
+        if not 0.0 < self.threshold < 1.0:
+            raise ValueError(f"detector threshold must lie in (0, 1), got {self.threshold!r}")
+        for k in ("width", "n_train", "steps", "batch"):
+            if int(getattr(self, k)) < 1:
+                raise ValueError(f"detector {k} must be a positive integer, got {getattr(self, k)!r}")
+        for k in ("p_all", "p_robot", "p_target"):
+            if not 0.0 <= getattr(self, k) <= 1.0:
+                raise ValueError(f"detector {k} must be a probability in [0, 1], got {getattr(self, k)!r}")
+
+
+DEFAULT_THRESHOLD = DetectorConfig.threshold
 
 
 def _to_cell(v):
@@ -110,7 +155,7 @@ class Sample:
     px_per_cm: float | None = None          # None: measure it from the robot's box (side / 16 cm)
 
 
-def truth_objects(truth: scene.Truth) -> list:
+def truth_objects(truth: Truth) -> list:
     objs = []
     if truth.robot_center is not None:
         objs.append((0, *truth.robot_center, *truth.robot_box))
@@ -119,10 +164,13 @@ def truth_objects(truth: scene.Truth) -> list:
     return objs
 
 
-def make_dataset(n: int, seed: int, buckets=scene.BUCKETS, p_all: float = 0.5, p_robot: float = 0.9,
+def make_dataset(n: int, seed: int, buckets=None, p_all: float = 0.5, p_robot: float = 0.9,
                  p_target: float = 0.9, keep_frames: bool = False):
     """``n`` rendered samples; each frame's bucket is "all" with probability ``p_all``, else one of
-    ``buckets`` in turn. Returns the samples (and the full frames with their truths if ``keep_frames``)."""
+    ``buckets`` (default: every bucket of :mod:`hsp_lib.vision.scene`) in turn. Returns the samples (and
+    the full frames with their truths if ``keep_frames``)."""
+    from . import scene  # the renderer: training data only, never the inference path
+    buckets = scene.BUCKETS if buckets is None else buckets
     rng = np.random.default_rng(seed)
     samples, frames = [], []
     for i in range(n):
@@ -167,9 +215,9 @@ def load_folder(folder, split: str | None = None) -> list[Sample]:
         img = cv2.imread(str(folder / e["file"]), cv2.IMREAD_COLOR)
         if img is None:
             raise ValueError(f"{folder / e['file']}: cannot read image")
-        sx, sy = scene.IMAGE_W / img.shape[1], scene.IMAGE_H / img.shape[0]
+        sx, sy = RIG.image_w / img.shape[1], RIG.image_h / img.shape[0]
         if (sx, sy) != (1.0, 1.0):
-            img = cv2.resize(img, (scene.IMAGE_W, scene.IMAGE_H), interpolation=cv2.INTER_AREA)
+            img = cv2.resize(img, RIG.image_wh, interpolation=cv2.INTER_AREA)
         objs = []
         for o in e.get("objects", []):
             if o["class"] not in CLASSES:
@@ -206,7 +254,7 @@ def _flip(samples: list[Sample], rng) -> list[Sample]:
     out = []
     for s in samples:
         img, objs = s.image, list(s.objects)
-        W, H = scene.IMAGE_W - 1, scene.IMAGE_H - 1
+        W, H = RIG.image_w - 1, RIG.image_h - 1
         if rng.random() < 0.5:
             img = img[:, ::-1]
             objs = [(c, W - cx, cy, W - x1, y0, W - x0, y1) for c, cx, cy, x0, y0, x1, y1 in objs]
@@ -315,10 +363,10 @@ def _decode(heat, off, box, threshold: float, min_sep_cells: float = 2.5) -> Det
                          f"ambiguous, reporting the {name} as not found")
             continue
         gx, gy, s, y, x = dets[0]
-        cx = float(np.clip(_from_cell(gx), 0, scene.IMAGE_W - 1))
-        cy = float(np.clip(_from_cell(gy), 0, scene.IMAGE_H - 1))
+        cx = float(np.clip(_from_cell(gx), 0, RIG.image_w - 1))
+        cy = float(np.clip(_from_cell(gy), 0, RIG.image_h - 1))
         l, t, r, b = (float(v) * BOX_UNIT for v in box[:, y, x])
-        bx = (max(0.0, cx - l), max(0.0, cy - t), min(float(scene.IMAGE_W), cx + r), min(float(scene.IMAGE_H), cy + b))
+        bx = (max(0.0, cx - l), max(0.0, cy - t), min(float(RIG.image_w), cx + r), min(float(RIG.image_h), cy + b))
         found[name] = Detection(name, s, (cx, cy), bx)
     return Detections(found["robot"], found["target"], notes, cands)
 
@@ -326,7 +374,7 @@ def _decode(heat, off, box, threshold: float, min_sep_cells: float = 2.5) -> Det
 class Detector:
     """A trained :class:`CenterNet` with its threshold; ``detect(frame)`` -> :class:`Detections`."""
 
-    def __init__(self, model: CenterNet, threshold: float = 0.35):
+    def __init__(self, model: CenterNet, threshold: float = DEFAULT_THRESHOLD):
         self.model = model.eval()
         self.threshold = threshold
 
@@ -382,50 +430,49 @@ def load_detector(path=DEFAULT_WEIGHTS, threshold: float | None = None) -> Detec
         model.load_state_dict(state)
     except RuntimeError as e:
         raise ValueError(f"{path}: weights do not fit the CenterNet in {cfg_path.name} ({str(e)[:200]})") from None
-    return Detector(model, threshold if threshold is not None else float(cfg.get("threshold", 0.35)))
+    return Detector(model, threshold if threshold is not None else float(cfg.get("threshold", DEFAULT_THRESHOLD)))
 
 
-def fit_detector(n_train: int = 4000, steps: int = 2400, seed: int = 0, width: int = 16, batch: int = 16,
-                 lr: float = 3e-3, time_limit_s: float | None = 480.0, out: str | Path | None = None,
-                 extra_samples: list[Sample] = (), progress=None, init: Detector | None = None,
-                 p_all: float = 0.6, p_robot: float = 0.9, p_target: float = 0.9):
-    """Render ``n_train`` frames (seed ``seed``), train a detector (fresh, or continuing ``init``),
-    optionally save it to ``out`` (with the loss log as ``<out>.log.csv``). ``extra_samples`` (for
-    example real photos from :func:`load_folder`) are mixed in. Returns (Detector, log rows)."""
+def fit_detector(config: DetectorConfig = DetectorConfig(), *, out: str | Path | None = None,
+                 extra_samples: list[Sample] = (), progress=None, init: Detector | None = None):
+    """Render ``config.n_train`` frames, train a detector (fresh, or continuing ``init``), optionally
+    save it to ``out`` (with the loss log as ``<out>.log.csv``). ``extra_samples`` (for example real
+    photos from :func:`load_folder`) are mixed in. Returns (Detector, log rows)."""
+    c = config
     torch.set_num_threads(1)
-    samples = make_dataset(n_train, seed, p_all=p_all, p_robot=p_robot, p_target=p_target) + list(extra_samples)
-    torch.manual_seed(seed)
-    model = init.model if init is not None else CenterNet(width)
-    log = train(model, samples, steps=steps, batch=batch, lr=lr, seed=seed, time_limit_s=time_limit_s,
+    samples = make_dataset(c.n_train, c.seed, p_all=c.p_all, p_robot=c.p_robot, p_target=c.p_target) + list(extra_samples)
+    torch.manual_seed(c.seed)
+    model = init.model if init is not None else CenterNet(c.width)
+    log = train(model, samples, steps=c.steps, batch=c.batch, lr=c.lr, seed=c.seed, time_limit_s=c.time_limit_s,
                 progress=progress)
     if out is not None:
-        save_detector(model, out, {"threshold": 0.35, "n_train": n_train, "steps_run": log[-1]["step"],
-                                   "steps": steps, "seed": seed, "batch": batch, "lr": lr})
+        save_detector(model, out, {"threshold": c.threshold, "steps_run": log[-1]["step"], "config": asdict(c)})
         import pandas as pd
         pd.DataFrame(log).to_csv(Path(out).with_suffix(".log.csv"), index=False)
-    return Detector(model), log
+    return Detector(model, c.threshold), log
 
 
 # The two phases that made the shipped weights: a full training, then a fine-tune at a lower rate
 # on frames with more "all"-bucket distractors and more frames without the robot (hard negatives).
-PHASES = (dict(n_train=4000, steps=2400, seed=0, lr=3e-3, p_all=0.6, p_robot=0.9, p_target=0.9),
-          dict(n_train=2500, steps=1500, seed=1, lr=1e-3, p_all=0.8, p_robot=0.7, p_target=0.8))
+PHASES = (DetectorConfig(n_train=4000, steps=2400, seed=0, lr=3e-3, p_all=0.6, p_robot=0.9, p_target=0.9),
+          DetectorConfig(n_train=2500, steps=1500, seed=1, lr=1e-3, p_all=0.8, p_robot=0.7, p_target=0.8))
 
 
 def fit_shipped_detector(out: str | Path | None = None, phases=PHASES, time_limit_s: float | None = 480.0,
                          progress=None):
-    """Both phases of :data:`PHASES`; the log rows of phase 2 continue phase 1's step count."""
+    """Both phases of :data:`PHASES` (each with ``time_limit_s``); the log rows of phase 2 continue
+    phase 1's step count."""
     det, log = None, []
     for k, ph in enumerate(phases):
         last = k == len(phases) - 1
-        det, lg = fit_detector(**ph, init=det, time_limit_s=time_limit_s, progress=progress,
-                               out=None)
+        det, lg = fit_detector(replace(ph, time_limit_s=time_limit_s), init=det, progress=progress)
         base = log[-1]["step"] if log else 0
         t0 = log[-1]["seconds"] if log else 0.0
         log += [dict(r, step=r["step"] + base, seconds=r["seconds"] + t0, phase=k + 1) for r in lg]
         if last and out is not None:
             steps_run = [max(r["step"] for r in log if r["phase"] == i + 1) for i in range(len(phases))]
-            save_detector(det.model, out, {"threshold": 0.35, "phases": list(phases), "steps_run": steps_run})
+            save_detector(det.model, out, {"threshold": ph.threshold, "phases": [asdict(p) for p in phases],
+                                           "steps_run": steps_run})
             import pandas as pd
             pd.DataFrame(log).to_csv(Path(out).with_suffix(".log.csv"), index=False)
     return det, log

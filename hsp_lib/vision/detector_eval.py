@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 
 from .detector import CLASSES, Detector, Sample
-from .scene import ROBOT_DIAMETER_CM
+from .rig import RIG
 
 
 def iou(a, b) -> float:
@@ -37,7 +37,7 @@ def match_rows(detector: Detector, samples: list[Sample], batch: int = 32) -> pd
             robot_gt = [o for o in s.objects if o[0] == 0]
             if ppc is None and robot_gt:
                 o = robot_gt[0]
-                ppc = max(o[5] - o[3], o[6] - o[4]) / ROBOT_DIAMETER_CM
+                ppc = max(o[5] - o[3], o[6] - o[4]) / RIG.robot_diameter_cm
             for ci, name in enumerate(CLASSES):
                 gt = [o for o in s.objects if o[0] == ci]
                 det = d.robot if ci == 0 else d.target

@@ -8,14 +8,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from .scene import IMAGE_H, IMAGE_W
+from .rig import RIG
 
 MIN_STD = 3.0             # a frame flatter than this (grey levels) carries no scene
 MAX_SATURATED = 0.97      # fraction of pixels clipped at 255 in every channel that marks a blown-out frame
                           # (a rendered floor at gain 1.5 may clip to 90 %; the objects still show)
 
 
-def check_frame(frame, shape: tuple[int, int] | None = (IMAGE_H, IMAGE_W), content: bool = True) -> np.ndarray:
+def check_frame(frame, shape: tuple[int, int] | None = (RIG.image_h, RIG.image_w), content: bool = True) -> np.ndarray:
     """Return ``frame`` if it is an HxWx3 uint8 BGR image (of ``shape`` = (H, W) unless None).
 
     With ``content`` it also refuses frames that are uniform (all black, all white, one colour) or

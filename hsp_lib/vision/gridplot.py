@@ -17,16 +17,16 @@ the target's plot, both y down.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
 
 from .heading import DirectionCorrection, direction_correction
-from .scene import CELL_CM, IMAGE_H, IMAGE_W, ROBOT_DIAMETER_CM
+from .rig import RIG
 
 
-def step_px(robot_box, cell_cm: float = CELL_CM, robot_cm: float = ROBOT_DIAMETER_CM) -> float:
+def step_px(robot_box, cell_cm: float = RIG.cell_cm, robot_cm: float = RIG.robot_diameter_cm) -> float:
     """Equation (2): the plot step in px from the robot's box (x0, y0, x1, y1)."""
     x0, y0, x1, y1 = (float(v) for v in robot_box)
     d = max(x1 - x0, y1 - y0)
@@ -35,7 +35,7 @@ def step_px(robot_box, cell_cm: float = CELL_CM, robot_cm: float = ROBOT_DIAMETE
     return cell_cm / robot_cm * d
 
 
-def plot_centres(goal, step: float, image_wh=(IMAGE_W, IMAGE_H)) -> tuple[np.ndarray, np.ndarray, int, int]:
+def plot_centres(goal, step: float, image_wh=RIG.image_wh) -> tuple[np.ndarray, np.ndarray, int, int]:
     """Equation (3): column x-centres and row y-centres strictly inside the image, and the indices of
     the target's column and row in them."""
     if not step > 0:
@@ -83,7 +83,7 @@ class GridPlot:
         return np.column_stack([gx.ravel(), gy.ravel()])
 
 
-def plot_grid(robot_box, robot_center, target_center, image_wh=(IMAGE_W, IMAGE_H)) -> GridPlot:
+def plot_grid(robot_box, robot_center, target_center, image_wh=RIG.image_wh) -> GridPlot:
     """Equations (2)-(4) from the robot's box and centre and the target's centre (all px)."""
     step = step_px(robot_box)
     xs, ys, ix, iy = plot_centres(target_center, step, image_wh)
@@ -91,7 +91,20 @@ def plot_grid(robot_box, robot_center, target_center, image_wh=(IMAGE_W, IMAGE_H
     d = np.hypot(ax - xs[None, :], ay - ys[:, None])                    # equation (4), rows x columns
     r, c = np.unravel_index(int(np.argmin(d)), d.shape)
     return GridPlot(step, xs, ys, (ix, iy), (int(c), int(r)), (int(c) - ix, int(r) - iy), (ax, ay),
-                    (float(xs[c]), float(ys[r])), float(d[r, c]), step / CELL_CM)
+                    (float(xs[c]), float(ys[r])), float(d[r, c]), step / RIG.cell_cm)
+
+
+def locate(plot: GridPlot, robot_center, cell=None) -> GridPlot:
+    """``plot`` (a grid fixed earlier) with the robot at ``robot_center`` px, on the nearest plot or,
+    given, on ``cell`` (column, row): the robot fields and equation (4)'s distance recomputed."""
+    ax, ay = (float(v) for v in robot_center)
+    if cell is None:
+        cell = (int(np.argmin(np.abs(plot.xs - ax))), int(np.argmin(np.abs(plot.ys - ay))))
+    c, r = int(cell[0]), int(cell[1])
+    nx, ny = float(plot.xs[c]), float(plot.ys[r])
+    tc = plot.target_cell
+    return replace(plot, robot_cell=(c, r), robot_offset=(c - tc[0], r - tc[1]), robot_center=(ax, ay),
+                   nearest_center=(nx, ny), distance_px=float(np.hypot(ax - nx, ay - ny)))
 
 
 @dataclass

@@ -31,6 +31,7 @@ import cv2
 import numpy as np
 
 from .frames import check_frame
+from .rig import RIG
 
 
 @dataclass
@@ -185,7 +186,7 @@ def robust_heading(frame: np.ndarray, box, *, margin: float = 0.15, region: floa
     thr, _ = cv2.threshold(u8[disc], 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
     mask = ((u8 > thr) & disc).astype(np.uint8)
     n, lab, st, cen = cv2.connectedComponentsWithStats(mask, connectivity=8)
-    expected = 0.61 * (side / 2) ** 2                                     # triangle area, R = side / 2
+    expected = RIG.triangle_area_r2 * (side / 2) ** 2                     # triangle area, R = side / 2
     best, best_d = 0, np.inf
     for i in range(1, n):
         if st[i, cv2.CC_STAT_AREA] < min_area_frac * expected:
@@ -242,9 +243,14 @@ def robust_heading(frame: np.ndarray, box, *, margin: float = 0.15, region: floa
 METHODS = {"paper": paper_heading, "robust": robust_heading}
 
 
+def wrap_deg(angle: float) -> float:
+    """An angle in degrees wrapped to [-180, 180): the signed turn it stands for."""
+    return float((angle + 180.0) % 360.0 - 180.0)
+
+
 def angle_error(a: float, b: float) -> float:
     """Smallest absolute difference of two headings in degrees, in [0, 180]."""
-    return float(abs((a - b + 180.0) % 360.0 - 180.0))
+    return abs(wrap_deg(a - b))
 
 
 @dataclass
@@ -265,7 +271,7 @@ def direction_correction(heading: float, step_deg: float = 3.0) -> DirectionCorr
         raise ValueError(f"heading must be a finite angle in degrees, got {heading!r}")
     hd = float(heading) % 360.0
     direction = int(np.floor((hd + 45.0) / 90.0)) % 4
-    turn = (direction * 90.0 - hd + 180.0) % 360.0 - 180.0
+    turn = wrap_deg(direction * 90.0 - hd)
     steps = int(round(turn / step_deg)) if step_deg > 0 else 0
     side = "none" if steps == 0 else ("right" if turn > 0 else "left")
     return DirectionCorrection(hd, int(hd // 90.0) % 4, direction, direction * 90.0, float(turn), side, abs(steps))

@@ -1,6 +1,7 @@
 """One perception cycle on a top-view frame: detect, heading, grid plot, corrections (Section 5, Table 11).
 
-``perceive(frame, detector)`` is what the robot link calls each cycle. It never returns a
+``perceive(frame, detector)`` is what the live run calls each cycle (through
+:meth:`hsp_lib.robot.session.Session.observe`). It never returns a
 confident wrong pose: a frame that is not a usable BGR image raises ``ValueError`` (see
 :mod:`hsp_lib.vision.frames`); a robot or target that is missing or ambiguous (two robots) gives
 ``ok = False`` with the reason in ``notes``. Angles follow :mod:`hsp_lib.vision.heading` (degrees,
@@ -8,14 +9,20 @@ clockwise in the image, 0 = +x).
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .detector import Detections, Detector
 from .frames import check_frame
-from .gridplot import Correction, GridPlot, correction, plot_grid
+from .gridplot import Correction, GridPlot, correction, locate, plot_grid
 from .heading import METHODS, HeadingResult
+
+# Table 11's names of the perception stages (the live run adds its own; notebook 07 joins on them)
+DETECTION = "object detection"
+HEADING = "heading of the robot"
+PARCELING = "parceling the environment"
 
 
 @dataclass
@@ -31,13 +38,25 @@ class Perception:
         return self.correction is not None
 
 
-def perceive(frame: np.ndarray, detector: Detector, method: str = "robust") -> Perception:
+def perceive(frame: np.ndarray, detector: Detector, method: str = "robust", grid: GridPlot | None = None,
+             timings: dict[str, list] | None = None) -> Perception:
     """Detect the robot and target, measure the heading with ``method`` ("robust" or "paper"),
-    plot the grid and compute the corrections."""
+    plot the grid and compute the corrections.
+
+    ``grid``: a grid plotted earlier (the live run fixes it from its first frame, as the paper does):
+    the robot is located on it (:func:`hsp_lib.vision.gridplot.locate`) and the target is not needed.
+    ``timings``: a dict that gets each stage's milliseconds appended under Table 11's names."""
     if method not in METHODS:
         raise ValueError(f"unknown heading method {method!r}; choose one of {sorted(METHODS)}")
     check_frame(frame)
+
+    def timed(stage: str, t0: float):
+        if timings is not None:
+            timings.setdefault(stage, []).append((time.perf_counter() - t0) * 1000)
+
+    t = time.perf_counter()
     det = detector.detect(frame, check=False)
+    timed(DETECTION, t)
     p = Perception(det, notes=list(det.notes))
     if det.robot is None:
         p.notes.append("robot not found")
@@ -45,12 +64,19 @@ def perceive(frame: np.ndarray, detector: Detector, method: str = "robust") -> P
         p.notes.append("target not found")
     if det.robot is None:
         return p
+    t = time.perf_counter()
     p.heading = METHODS[method](frame, det.robot.box)
+    timed(HEADING, t)
     if not p.heading.found:
         p.notes.append(f"heading not found: {p.heading.reason}")
-    if det.target is None:
+    if grid is not None:
+        p.grid = locate(grid, det.robot.center)
+    elif det.target is None:
         return p
-    p.grid = plot_grid(det.robot.box, det.robot.center, det.target.center, frame.shape[1::-1])
+    else:
+        t = time.perf_counter()
+        p.grid = plot_grid(det.robot.box, det.robot.center, det.target.center, frame.shape[1::-1])
+        timed(PARCELING, t)
     if p.heading.found:
         p.correction = correction(p.grid, p.heading.heading)
     return p

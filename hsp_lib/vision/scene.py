@@ -1,7 +1,7 @@
 """The simulated top-view camera: renders the paper's rig (Section 5, Figures 16-17) with domain randomisation.
 
 The paper's IP camera hangs 180 cm above the floor and sees 2.1 x 1.6 m in an 800x600 frame
-(about 3.8 px/cm). This module draws such frames: a floor, the robot (a 16 cm white plate with a
+(about 3.8 px/cm; the rig's constants are :data:`hsp_lib.vision.rig.RIG`). This module draws such frames: a floor, the robot (a 16 cm white plate with a
 red isosceles triangle pointing along its heading) and the target marker (a 14 cm green square with
 a white centre), then applies the camera's imperfections. Real frames from the paper's rig go
 through the same detector/heading/grid code; nothing downstream knows a frame was rendered.
@@ -27,18 +27,16 @@ from dataclasses import asdict, dataclass, field
 import cv2
 import numpy as np
 
-IMAGE_W, IMAGE_H = 800, 600
-VIEW_W_CM = 210.0
-PX_PER_CM = IMAGE_W / VIEW_W_CM          # 3.81 px/cm, isotropic (600 px then cover 157.5 cm)
-VIEW_H_CM = IMAGE_H / PX_PER_CM
-ROBOT_DIAMETER_CM = 16.0
-TARGET_SIDE_CM = 14.0
-CELL_CM = 30.0
+from .rig import RIG
 
-# The robot's triangle in units of the plate radius, in the robot frame (u forward, v to the right).
-# The apex is 0.85 R ahead, the base 0.5 R behind, 0.9 R wide: twin sides 1.42 R, base 0.9 R, so the
-# base is the shortest side (as the paper's Stage-7 requires) and the plate centre lies inside it.
-TRIANGLE_UV = np.array([[0.85, 0.0], [-0.50, -0.45], [-0.50, 0.45]])
+# The rig's constants (hsp_lib.vision.rig), under the names the renderer uses.
+IMAGE_W, IMAGE_H = RIG.image_w, RIG.image_h
+VIEW_W_CM, VIEW_H_CM = RIG.view_w_cm, RIG.view_h_cm
+PX_PER_CM = RIG.px_per_cm
+ROBOT_DIAMETER_CM = RIG.robot_diameter_cm
+TARGET_SIDE_CM = RIG.target_side_cm
+CELL_CM = RIG.cell_cm
+TRIANGLE_UV = np.array(RIG.triangle_uv)
 
 FAMILIES = ("floor", "gain", "cast", "gradient", "noise", "blur", "jpeg", "scale", "jitter",
             "distractors", "border")
@@ -141,10 +139,7 @@ class Truth:
         return d
 
 
-def cm_to_px(x_cm: float, y_cm: float, scale: float = 1.0) -> tuple[float, float]:
-    """Floor cm to image px; ``scale`` (camera height) zooms about the image centre."""
-    s = PX_PER_CM * scale
-    return (IMAGE_W / 2 + (x_cm - VIEW_W_CM / 2) * s, IMAGE_H / 2 + (y_cm - VIEW_H_CM / 2) * s)
+cm_to_px = RIG.cm_to_px
 
 
 def _floor(c: Conditions) -> np.ndarray:

@@ -1,0 +1,237 @@
+"""One session with the robot: the port and the camera opened together, measured moves, one event log.
+
+The live run (:mod:`hsp_lib.robot.live`), the calibration run (:mod:`hsp_lib.robot.calibration`) and
+the command line all open their hardware here, so they cannot drift apart:
+
+- :func:`open_session` starts the simulated robot when no port is given (ended by its process id),
+  opens the port first (its error names it), then the camera (a device, a file, a stream, or the
+  simulated camera rendering the simulator's true pose), and on *every* exit tries a stop, closes
+  the port and the camera and ends the simulator.
+- :class:`Session` is what a run asks of the robot: :meth:`Session.observe` (a fresh pose through
+  :func:`hsp_lib.vision.perception.perceive`, retried, never a guess), :meth:`Session.move` (only with
+  a pose measured since the previous move), :meth:`Session.settle` (robot idle and two frames agreeing),
+  :meth:`Session.stop` (the stop attempted on the way out). Each call lands in ``events`` and the
+  stage times (Table 11's names) in ``timings``.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..vision.frames import check_frame
+from ..vision.gridplot import GridPlot
+from ..vision.heading import METHODS, angle_error
+from ..vision.perception import Perception, perceive
+from ..vision.rig import RIG
+from .camera import CameraError, open_camera
+from .link import RobotLink
+
+SENDING = "sending the motion signal"        # Table 11's name for the radio round trip of a move
+
+
+class PoseUnknown(RuntimeError):
+    """The camera gave no usable pose within the retries: the run stops rather than move blind."""
+
+
+@dataclass
+class SessionConfig:
+    """How a session measures and moves the robot; the defaults are the paper profile."""
+    heading_method: str = "robust"     # "robust" or "paper" (Figure 21 as printed)
+    pwm: int = 255                     # Figure 15
+    standby_ms: int = 250              # Figure 15
+    perception_retries: int = 12       # frames tried before the pose counts as unknown
+    settle_cm: float = 0.6             # two frames within this (and settle_deg) = the robot has stopped
+    settle_deg: float = 1.5
+    max_settle_frames: int = 12
+    idle_timeout_s: float = 30.0
+
+    def __post_init__(self):
+        if self.heading_method not in METHODS:
+            raise ValueError(f"heading_method must be one of {sorted(METHODS)}, got {self.heading_method!r}")
+
+
+@dataclass
+class Observation:
+    """One measured pose: robot centre and box (px), heading (degrees), target centre when seen."""
+    t: float
+    center: tuple
+    box: tuple
+    heading: float
+    target: tuple | None
+    frame: np.ndarray | None = field(repr=False, default=None)
+    perception: Perception | None = field(repr=False, default=None)
+
+    @property
+    def px_per_cm(self) -> float:
+        """Scale from the robot's own box (equation 2's ruler)."""
+        return max(self.box[2] - self.box[0], self.box[3] - self.box[1]) / RIG.robot_diameter_cm
+
+
+class Session:
+    """An open link and camera plus the detector; see the module docstring."""
+
+    def __init__(self, link: RobotLink, camera, detector, config: SessionConfig | None = None, truth=None):
+        self.link, self.camera, self.detector = link, camera, detector
+        self.cfg = config or SessionConfig()
+        self.truth = truth                   # callable -> true pose dict (simulator only; for the trajectory figure)
+        self.events: list[dict] = []
+        self.timings: dict[str, list] = {}
+        self.trajectory: list[dict] = []
+        self.last: Observation | None = None
+        self.pose_fresh = False
+        self.sim = None                      # the SimRobotProcess when the robot is simulated
+        self.report: dict | None = None      # the simulator's report, once it has ended
+        self.t0 = time.monotonic()
+        self._stopped: bool | None = None
+
+    # ----------------------------------------------------------------------------- bookkeeping
+    def event(self, ev: str, **kw):
+        self.events.append({"t": round(time.monotonic() - self.t0, 4), "ev": ev, **kw})
+
+    def timed(self, stage: str, t0: float):
+        """Record the milliseconds since ``perf_counter()`` was ``t0`` under Table 11's ``stage``."""
+        self.timings.setdefault(stage, []).append((time.perf_counter() - t0) * 1000)
+
+    # ----------------------------------------------------------------------------- measuring
+    def observe(self, grid: GridPlot | None = None) -> Observation:
+        """A fresh pose of the robot (and the target, when seen), located on ``grid`` when given;
+        PoseUnknown after the retries."""
+        reasons = []
+        for _attempt in range(self.cfg.perception_retries):
+            try:
+                frame = self.camera.read()
+                check_frame(frame)
+            except (CameraError, ValueError) as e:
+                reasons.append(str(e).split(":")[0][:60])
+                self.event("frame_bad", reason=str(e)[:120])
+                continue
+            p = perceive(frame, self.detector, self.cfg.heading_method, grid=grid, timings=self.timings)
+            det = p.detections
+            if det.robot is None:
+                reasons.append("robot not found")
+                self.event("robot_not_found", notes=det.notes[:2])
+                continue
+            if p.heading is None or p.heading.heading is None:
+                reasons.append("heading not found")
+                self.event("heading_not_found", reason=p.heading.reason if p.heading else "")
+                continue
+            obs = Observation(time.monotonic() - self.t0, det.robot.center, det.robot.box, p.heading.heading,
+                              det.target.center if det.target is not None else None, frame, p)
+            self.last, self.pose_fresh = obs, True
+            rec = {"t": round(obs.t, 3), "x_px": obs.center[0], "y_px": obs.center[1], "heading": obs.heading}
+            if self.truth is not None:
+                tp = self.truth()
+                rec.update(true_x_cm=tp["x"], true_y_cm=tp["y"], true_heading=tp["heading"])
+            self.trajectory.append(rec)
+            self.event("pose", x_px=round(obs.center[0], 1), y_px=round(obs.center[1], 1), heading=round(obs.heading, 2),
+                       cell=list(p.grid.robot_cell) if grid is not None and p.grid is not None else None)
+            return obs
+        self.pose_fresh = False
+        raise PoseUnknown(f"no usable robot pose in {self.cfg.perception_retries} frames "
+                          f"({'; '.join(sorted(set(reasons)))}); not moving blind")
+
+    def settle(self, grid: GridPlot | None = None) -> Observation:
+        """Wait until the robot says it is idle and two consecutive frames agree on its pose."""
+        self.link.wait_idle(timeout_s=self.cfg.idle_timeout_s)
+        prev = self.observe(grid)
+        for _ in range(self.cfg.max_settle_frames):
+            cur = self.observe(grid)
+            ppc = grid.px_per_cm if grid is not None else cur.px_per_cm
+            moved = math.hypot(cur.center[0] - prev.center[0], cur.center[1] - prev.center[1]) / ppc
+            if moved <= self.cfg.settle_cm and angle_error(cur.heading, prev.heading) <= self.cfg.settle_deg:
+                return cur
+            prev = cur
+        self.event("not_settled")
+        return prev
+
+    # ----------------------------------------------------------------------------- moving
+    def sync(self):
+        """Learn the robot's sequence and state (the protocol's first step after opening the port)."""
+        return self.link.sync()
+
+    def move(self, moves: list[str], linear: int = 0, rotation: int = 0, why: str = ""):
+        """Send one move packet; refused (PoseUnknown) unless a pose was measured since the previous move."""
+        if not self.pose_fresh:
+            raise PoseUnknown("internal: a move was about to be sent without a fresh pose")
+        self.pose_fresh = False
+        t = time.perf_counter()
+        r = self.link.move(moves, linear=linear, rotation=rotation, standby_ms=self.cfg.standby_ms, pwm=self.cfg.pwm)
+        self.timed(SENDING, t)
+        self.event("move", seq=r.seq, moves=list(moves), linear=int(linear), rotation=int(rotation), why=why,
+                   ack=r.payload)
+
+    def stop(self, outcome: str = "") -> bool:
+        """Try a stop and close the port (once; later calls return the first answer). Logged as ``exit``."""
+        if self._stopped is None:
+            self._stopped = bool(self.link.close())
+            self.event("exit", stop_acknowledged=self._stopped, outcome=outcome)
+        return self._stopped
+
+    def close(self):
+        """Stop (if not done yet) and release the camera."""
+        try:
+            self.stop()
+        finally:
+            self.camera.close()
+
+
+def write_log(out_dir, **sections) -> Path | None:
+    """Write ``live_log.json`` (the given sections) to ``out_dir`` (None: nowhere)."""
+    if out_dir is None:
+        return None
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    p = out / "live_log.json"
+    tmp = p.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(sections, indent=1, default=float) + "\n")
+    tmp.replace(p)
+    return p
+
+
+@contextmanager
+def open_session(port: str | None = None, camera: str | None = None, *, detector=None, sim=None,
+                 target_cm=None, sim_camera: dict | None = None, config: SessionConfig | None = None,
+                 robot_id: int = 1, link_kw: dict | None = None, workdir=None) -> Iterator[Session]:
+    """Open a session. ``port`` None starts the simulated robot (``sim``: SimParams) and, with
+    ``camera`` None, the simulated camera (target at ``target_cm``, None: no target in view). A real
+    robot needs a real camera. On every exit the robot is told to stop, the port and the camera are
+    closed and the simulator is ended; its report is then ``session.report``."""
+    from ..vision.detector import load_detector
+
+    if camera is None and port is not None:
+        raise ValueError("a real robot (port) needs a real camera: the simulated camera can only see the simulated robot")
+    detector = detector or load_detector()
+    proc = None
+    if port is None:
+        from .simrobot import SimParams, SimRobotProcess
+        proc = SimRobotProcess(sim or SimParams(robot_id=robot_id), workdir=workdir)
+        port = proc.port
+    session = None
+    try:
+        link = RobotLink(port, robot_id, **(link_kw or {}))      # the port first: its error names it
+        try:
+            if camera is None:
+                from .camera import SimCamera
+                cam = SimCamera(proc.pose_file, target_cm, **(sim_camera or {}))
+            else:
+                cam = open_camera(camera)
+        except BaseException:
+            link.close()
+            raise
+        session = Session(link, cam, detector, config, truth=proc.pose if proc else None)
+        session.sim = proc
+        try:
+            yield session
+        finally:
+            session.close()
+    finally:
+        report = proc.stop() if proc is not None else None
+        if session is not None:
+            session.report = report
