@@ -315,3 +315,56 @@ def test_sim_ends_when_its_host_is_killed():
     while alive() and time.monotonic() < deadline:
         time.sleep(0.05)
     assert not alive()
+
+
+def test_cli_help_shows_every_default():
+    p = run_cli("--help")
+    assert p.returncode == 0
+    text = " ".join(p.stdout.split())
+    for default in ("results/runs/16x16/hsp-dqn/seed0", "results/calibration/calibration.json", "results/live/cli",
+                    "(default: 1.0)", "(default: 0)"):
+        assert default in text, default
+
+
+def test_cli_default_output_folder_is_git_ignored():
+    import subprocess
+    p = subprocess.run(["git", "check-ignore", "-q", "results/live/cli/live_log.json"], cwd=os.path.dirname(__file__) + "/..")
+    assert p.returncode == 0
+
+
+def test_cli_setup_failure_writes_the_log_over_a_stale_one(tmp_path):
+    (tmp_path / "live_log.json").write_text(json.dumps({"summary": {"outcome": "reached"}}))
+    p = run_cli("--model", str(tmp_path / "no_model"), "--calibration", "table3", "--out", str(tmp_path))
+    assert p.returncode == 2 and "no_model" in p.stderr and "Traceback" not in p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1
+    s = json.loads((tmp_path / "live_log.json").read_text())["summary"]
+    assert s["outcome"] == "failed" and "no_model" in s["error"]
+
+
+@pytest.mark.parametrize("sig, status, word", [("SIGTERM", 143, "SIGTERM"), ("SIGINT", 130, "Ctrl-C")])
+def test_cli_signal_stops_the_robot_and_writes_the_log(tmp_path, sig, status, word):
+    import signal
+    import subprocess
+    import sys
+    p = subprocess.Popen([sys.executable, "-m", "hsp_lib.robot.live", "--calibration", "table3", "--out", str(tmp_path)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    pose_file, pose = tmp_path / "sim" / "pose.json", None
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and p.poll() is None:      # wait until the robot is moving
+        try:
+            pose = json.loads(pose_file.read_text())
+        except (FileNotFoundError, json.JSONDecodeError):
+            pose = None
+        if pose is not None and pose["moving"]:
+            break
+        time.sleep(0.05)
+    assert p.poll() is None and pose is not None and pose["moving"], "the run never started moving the robot"
+    p.send_signal(getattr(signal, sig))
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == status, err[-2000:]
+    assert word in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    saved = json.loads((tmp_path / "live_log.json").read_text())
+    assert saved["summary"]["outcome"] == "failed" and saved["events"][-1]["ev"] == "exit"
+    assert saved["events"][-1]["stop_acknowledged"]
+    report = json.loads((tmp_path / "sim" / "report.json").read_text())
+    assert report["last_command"] == "S" and not report["moving"]
