@@ -71,23 +71,20 @@ from hsp_lib.kit.record import Recorder
 from hsp_lib.rl import curriculum
 from hsp_lib.rl import evaluation as ev
 from hsp_lib.rl.agent import DQNConfig, fields_doc
+from hsp_lib.rl.runs import algos_for, block_summary, run_name
 from hsp_lib.rl.training import train_many
 
 rec = Recorder("02_training", results_dir)
 runs_root = Path(results_dir) / "runs"
 episodes = {8: episodes_8, 16: episodes_16}
-
-
-def algos_for(size):
-    return [a for a in algorithms if f"{size}x{size}/{a}" not in skip_runs]
-
+runs_of = {size: algos_for(size, algorithms, skip_runs) for size in sizes}
 
 configs = {
-    f"{size}x{size}/{algo}/seed{seed}": DQNConfig(
+    run_name(size, algo, seed): DQNConfig(
         size=size, algorithm=algo, n_episodes=episodes[size], seed=seed, gamma=gamma,
         target_update=target_update, loss_reduction=loss_reduction, bootstrap_timeout=bootstrap_timeout, learning_starts=learning_starts,
         gate_threshold=gate_threshold, gate_window=gate_window, checkpoint_every=checkpoint_every)
-    for size in sizes for algo in algos_for(size) for seed in seeds
+    for size in sizes for algo in runs_of[size] for seed in seeds
 }
 if not resume:
     for name in configs:
@@ -145,10 +142,10 @@ print(f"trained {len(configs)} runs in {train_wall / 60:.1f} min wall")
 # %%
 colors = {"dqn": "tab:red", "hsp-dqn": "tab:blue", "hsp-gated": "tab:green"}
 for size in sizes:
-    fig, axes = plt.subplots(len(algos_for(size)), 1, figsize=(11, 2.6 * len(algos_for(size))), sharex=True, squeeze=False)
-    for ax, algo in zip(axes[:, 0], algos_for(size)):
+    fig, axes = plt.subplots(len(runs_of[size]), 1, figsize=(11, 2.6 * len(runs_of[size])), sharex=True, squeeze=False)
+    for ax, algo in zip(axes[:, 0], runs_of[size]):
         for seed in seeds:
-            log = logs[f"{size}x{size}/{algo}/seed{seed}"]
+            log = logs[run_name(size, algo, seed)]
             ax.scatter(log.episode, log.reward, s=1, alpha=0.25, color=colors[algo])
             ax.plot(log.episode, log.reward.rolling(100, min_periods=1).mean(), color="k", lw=0.8)
         ax.set_ylabel("reward"); ax.set_ylim(-0.02, 1.0)
@@ -165,19 +162,17 @@ for size in sizes:
 block_metrics = {}
 for size in sizes:
     parts = []
-    for algo in algos_for(size):
-        per_seed = [ev.block_table(logs[f"{size}x{size}/{algo}/seed{s}"], ev.paper_blocks(episodes[size])) for s in seeds]
-        t = per_seed[0][["episodes", "epsilon"]].copy()
-        for col in ("total_steps", "successful_episodes", "success_rate_pct"):
-            t[col] = [ev.mean_ci_str([p[col].iloc[i] for p in per_seed]) for i in range(len(t))]
+    for algo in runs_of[size]:
+        per_seed = [ev.block_table(logs[run_name(size, algo, s)], ev.paper_blocks(episodes[size])) for s in seeds]
+        t, rates = block_summary(per_seed)
         t.insert(0, "algorithm", algo)
         parts.append(t)
-        totals = [int(logs[f"{size}x{size}/{algo}/seed{s}"].steps.sum()) for s in seeds]
-        block_metrics[f"{size}x{size}/{algo}"] = {
-            "success_rate_pct_per_block": [float(np.mean([p.success_rate_pct.iloc[i] for p in per_seed])) for i in range(len(t))],
+        totals = [int(logs[run_name(size, algo, s)].steps.sum()) for s in seeds]
+        block_metrics[run_name(size, algo)] = {
+            "success_rate_pct_per_block": rates,
             "total_steps": float(np.mean(totals)),
             "avg_steps_per_episode": float(np.mean(totals) / episodes[size]),
-            "final_epsilon": float(np.mean([summaries[f"{size}x{size}/{algo}/seed{s}"]["final_epsilon"] for s in seeds])),
+            "final_epsilon": float(np.mean([summaries[run_name(size, algo, s)]["final_epsilon"] for s in seeds])),
         }
     table = pd.concat(parts, ignore_index=True)
     rec.table(table, f"table{1 if size == 8 else 2}_blocks_{size}x{size}")
@@ -206,6 +201,6 @@ table8
 
 # %%
 for size in sizes:
-    for algo in algos_for(size):
-        assert block_metrics[f"{size}x{size}/{algo}"]["total_steps"] > 0
+    for algo in runs_of[size]:
+        assert block_metrics[run_name(size, algo)]["total_steps"] > 0
 rec.save()

@@ -36,15 +36,13 @@ from hsp_lib.kit.record import Recorder, markdown_table
 from hsp_lib.rl import evaluation as ev
 from hsp_lib.rl import gridworld as gw
 from hsp_lib.rl import zones
+from hsp_lib.rl.runs import algos_for, grid_name, run_name, success_summary
 from hsp_lib.rl.training import load_model
 
 rec = Recorder("03_evaluation", results_dir)
 runs_root = Path(results_dir) / "runs"
 paper = json.loads(Path("data/paper_results.json").read_text())
-
-
-def algos_for(size):
-    return [a for a in algorithms if f"{size}x{size}/{a}" not in skip_runs]
+runs_of = {size: algos_for(size, algorithms, skip_runs) for size in (8, 16)}
 
 # %% [markdown]
 # ## Greedy evaluation and Table 9
@@ -52,9 +50,9 @@ def algos_for(size):
 # %%
 results, eval_ms = {}, {}
 for size in sizes:
-    for algo in algos_for(size):
+    for algo in runs_of[size]:
         for seed in seeds:
-            name = f"{size}x{size}/{algo}/seed{seed}"
+            name = run_name(size, algo, seed)
             net, cfg = load_model(runs_root / name, size=size)
             t0 = time.perf_counter()
             results[name] = ev.evaluate(net, size)
@@ -64,18 +62,13 @@ rec.metric("eval_ms_per_checkpoint", eval_ms)
 
 summary = []
 for size in sizes:
-    for algo in algos_for(size):
-        per = [results[f"{size}x{size}/{algo}/seed{s}"] for s in seeds]
-        rates = [100 * p.success.mean() for p in per]
-        ratio = [ev.over_optimal(p) for p in per]
-        summary.append({"grid": f"{size}x{size}", "algorithm": algo,
-                        "succeeded": ev.mean_ci_str([p.success.sum() for p in per]),
-                        "failed": ev.mean_ci_str([(~p.success).sum() for p in per]),
-                        "success_rate_pct": ev.mean_ci_str(rates),
-                        "path_over_optimal": ev.mean_ci_str([r for r in ratio if r == r]) if any(r == r for r in ratio) else "n/a",
-                        "starts": len(per[0])})
-        rec.metric(f"success_rate_pct/{size}x{size}/{algo}", float(np.mean(rates)))
-        rec.metric(f"path_over_optimal/{size}x{size}/{algo}", float(np.nanmean(ratio)) if any(r == r for r in ratio) else None)
+    for algo in runs_of[size]:
+        per = [results[run_name(size, algo, s)] for s in seeds]
+        row = success_summary(per)
+        summary.append({"grid": grid_name(size), "algorithm": algo,
+                        **{k: row[k] for k in ("succeeded", "failed", "success_rate_pct", "path_over_optimal", "starts")}})
+        rec.metric(f"success_rate_pct/{run_name(size, algo)}", row["success_rate_mean"])
+        rec.metric(f"path_over_optimal/{run_name(size, algo)}", row["path_over_optimal_mean"])
 table9 = pd.DataFrame(summary)
 rec.table(table9, "table9_success")
 table9
@@ -86,10 +79,10 @@ table9
 # %%
 size = 16 if 16 in sizes else sizes[0]
 seed = seeds[0]
-algos = algos_for(size)
+algos = runs_of[size]
 fig, axes = plt.subplots(len(algos), 4, figsize=(11, 2.9 * len(algos)), squeeze=False)
 for r, algo in enumerate(algos):
-    df = results[f"{size}x{size}/{algo}/seed{seed}"]
+    df = results[run_name(size, algo, seed)]
     for d in range(4):
         img = np.full((size - 2, size - 2), np.nan)
         part = df[df["dir"] == d]
@@ -102,11 +95,11 @@ fig.suptitle(f"Figure 29(a): greedy success per start state, {size}x{size} (gree
 rec.figure(fig, "fig29a_success_per_start")
 
 fig, ax = plt.subplots(figsize=(12, 4))
-order = np.argsort(results[f"{size}x{size}/{algos[0]}/seed{seed}"]["optimal"].to_numpy(), kind="stable")
+order = np.argsort(results[run_name(size, algos[0], seed)]["optimal"].to_numpy(), kind="stable")
 for algo in algos:
-    df = results[f"{size}x{size}/{algo}/seed{seed}"]
+    df = results[run_name(size, algo, seed)]
     ax.plot(df["steps"].to_numpy()[order], lw=0.8, label=algo)
-ax.plot(results[f"{size}x{size}/{algos[0]}/seed{seed}"]["optimal"].to_numpy()[order], "k", lw=1.5, label="BFS optimum")
+ax.plot(results[run_name(size, algos[0], seed)]["optimal"].to_numpy()[order], "k", lw=1.5, label="BFS optimum")
 ax.set_xlabel("start state (sorted by optimal length)"); ax.set_ylabel("path length (50 = failed)")
 ax.set_title("Figure 29(b): path length per start state"); ax.legend()
 rec.figure(fig, "fig29b_path_length")
@@ -119,8 +112,8 @@ rec.figure(fig, "fig29b_path_length")
 comparisons = {}
 if "dqn" in algorithms and "hsp-dqn" in algorithms:
     for size in sizes:
-        comps = [ev.path_comparison(results[f"{size}x{size}/dqn/seed{s}"], results[f"{size}x{size}/hsp-dqn/seed{s}"]) for s in seeds]
-        comparisons[f"{size}x{size}"] = {k: float(np.mean([c[k] for c in comps])) for k in comps[0]}
+        comps = [ev.path_comparison(results[run_name(size, "dqn", s)], results[run_name(size, "hsp-dqn", s)]) for s in seeds]
+        comparisons[grid_name(size)] = {k: float(np.mean([c[k] for c in comps])) for k in comps[0]}
     comp_table = pd.DataFrame([{"grid": g, **c} for g, c in comparisons.items()]).rename(
         columns={"b_shorter_pct": "hsp_shorter_pct", "a_shorter_pct": "dqn_shorter_pct",
                  "a_over_optimal": "dqn_over_optimal", "b_over_optimal": "hsp_over_optimal"})
@@ -133,7 +126,7 @@ if "dqn" in algorithms and "hsp-dqn" in algorithms:
 
 # %%
 zone_result = None
-zone_name = next((f"16x16/{a}/seed{seeds[0]}" for a in ("hsp-dqn", "hsp-gated", "dqn") if a in algos_for(16) and 16 in sizes), None)
+zone_name = next((run_name(16, a, seeds[0]) for a in ("hsp-dqn", "hsp-gated", "dqn") if a in runs_of[16] and 16 in sizes), None)
 if zone_name:
     net, _ = load_model(runs_root / zone_name, size=16)
     table = ev.greedy_actions(net, 16)
@@ -158,7 +151,7 @@ if zone_name:
 
 # %%
 def kit_blocks(size, algo):
-    logs = [pd.read_csv(runs_root / f"{size}x{size}/{algo}/seed{s}/log.csv.gz") for s in seeds]
+    logs = [pd.read_csv(runs_root / run_name(size, algo, s) / "log.csv.gz") for s in seeds]
     tabs = [ev.block_table(l, ev.paper_blocks(int(l.episode.max()))) for l in logs]
     return tabs, logs
 
@@ -190,7 +183,7 @@ if 16 in sizes:
     lines += ["## Table 8: training cost, 16x16", "", "| algorithm | paper steps | paper hours | kit steps | kit minutes |", "|---|---|---|---|---|"]
     for algo in ("dqn", "hsp-dqn"):
         if algo in algorithms:
-            sums = [json.loads((runs_root / f"16x16/{algo}/seed{s}/summary.json").read_text()) for s in seeds]
+            sums = [json.loads((runs_root / run_name(16, algo, s) / "summary.json").read_text()) for s in seeds]
             p = paper["table8_16x16"][algo]
             lines.append(f"| {algo} | {p['total_steps']} | {p['training_hours']} | {ev.mean_ci_str([s['env_steps'] for s in sums])} | "
                          f"{ev.mean_ci_str([s['wall_s'] / 60 for s in sums])} |")
@@ -198,7 +191,7 @@ if 16 in sizes:
     lines += ["## Table 9: greedy success from all 780 starts, 16x16", "", "| algorithm | paper succeeded | paper % | kit succeeded | kit % |", "|---|---|---|---|---|"]
     for algo in ("dqn", "hsp-dqn"):
         if algo in algorithms:
-            per = [results[f"16x16/{algo}/seed{s}"] for s in seeds]
+            per = [results[run_name(16, algo, s)] for s in seeds]
             p = paper["table9_16x16"][algo]
             lines.append(f"| {algo} | {p['succeeded']} | {p['success_rate_pct']} | {ev.mean_ci_str([q.success.sum() for q in per])} | "
                          f"{ev.mean_ci_str([100 * q.success.mean() for q in per])} |")
@@ -211,10 +204,10 @@ if zone_result:
               f"Zone mapping with `{zone_result['model']}`: arrived in {zone_result['arrived']} of {zone_result['conditions']} conditions "
               f"({zone_result['goals']} goal cells x 780 robot states); the BFS-optimal policy through the same mapping: "
               f"{zone_result['bfs_policy_arrived']} of {zone_result['conditions']}. Paper: all 152,880 claimed."]
-if 16 in sizes and {"dqn", "hsp-dqn"} <= set(algos_for(16)):
+if 16 in sizes and {"dqn", "hsp-dqn"} <= set(runs_of[16]):
     # The verdict, computed from the numbers above (not typed): does the paper's main claim reproduce?
-    rate = {a: float(np.mean([100 * results[f"16x16/{a}/seed{s}"].success.mean() for s in seeds])) for a in ("dqn", "hsp-dqn")}
-    steps = {a: float(np.mean([json.loads((runs_root / f"16x16/{a}/seed{s}/summary.json").read_text())["env_steps"] for s in seeds]))
+    rate = {a: float(np.mean([100 * results[run_name(16, a, s)].success.mean() for s in seeds])) for a in ("dqn", "hsp-dqn")}
+    steps = {a: float(np.mean([json.loads((runs_root / run_name(16, a, s) / "summary.json").read_text())["env_steps"] for s in seeds]))
              for a in ("dqn", "hsp-dqn")}
     claim_success = rate["hsp-dqn"] > rate["dqn"]
     claim_steps = steps["hsp-dqn"] < steps["dqn"]

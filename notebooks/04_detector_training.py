@@ -86,8 +86,8 @@ if retrain:
     if train_recipe == "shipped":
         trained, run_log = D.fit_shipped_detector(out, time_limit_s=train_time_limit_s or None)
     else:
-        trained, run_log = D.fit_detector(n_train_images, train_steps, seed=seed, time_limit_s=train_time_limit_s or None,
-                                          out=out)
+        trained, run_log = D.fit_detector(D.DetectorConfig(n_train=n_train_images, steps=train_steps, seed=seed,
+                                                           time_limit_s=train_time_limit_s or None), out=out)
     rec.path("detector/detector.json")
     rec.path("detector/detector.log.csv")
     rec.metric("train_steps_run", int(run_log[-1]["step"]))

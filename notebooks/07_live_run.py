@@ -79,7 +79,7 @@ import torch
 from hsp_lib.kit.record import Recorder
 from hsp_lib.robot import liveplot
 from hsp_lib.robot.calibration import Calibration
-from hsp_lib.robot.live import LiveConfig, check_log, run_live
+from hsp_lib.robot.live import TABLE11_STAGES, LiveConfig, check_log, run_live
 from hsp_lib.robot.simrobot import SimParams
 
 if bool(port) != bool(camera):
@@ -177,11 +177,8 @@ plt.close(fig)
 
 # %%
 paper11 = json.loads(Path("data/paper_results.json").read_text())["table11_ms"]
-stages = [("object detection", "object_detection"), ("parceling the environment", "parceling"),
-          ("heading of the robot", "angle"), ("area determination", "area_determination"),
-          ("path planning", "path_planning"), ("sending the motion signal", "radio")]
 rows = []
-for name, key in stages:
+for name, key in TABLE11_STAGES:
     v = np.array(run.timings.get(name, [np.nan]))
     rows.append({"operation": name, "calls": int(np.isfinite(v).sum()), "kit min ms": float(np.nanmin(v)),
                  "kit median ms": float(np.nanmedian(v)), "kit max ms": float(np.nanmax(v)),

@@ -144,3 +144,21 @@ def test_training_reduces_the_loss():
 def test_check_frame_accepts_a_render():
     f, _ = scene.random_frame(9, "all")
     assert check_frame(f) is f
+
+
+def test_detector_config_is_validated_and_the_threshold_lives_in_one_place():
+    assert D.DetectorConfig().threshold == D.DEFAULT_THRESHOLD == D.Detector(D.CenterNet()).threshold
+    assert D.load_detector().threshold == D.DEFAULT_THRESHOLD          # the shipped weights' file agrees
+    for bad in (dict(threshold=7), dict(threshold=0.0), dict(width=0), dict(p_robot=1.5), dict(steps=0)):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            D.DetectorConfig(**bad)
+
+
+def test_fit_detector_takes_a_config_and_saves_it(tmp_path):
+    cfg = D.DetectorConfig(n_train=4, steps=2, batch=2, width=4, threshold=0.4, time_limit_s=None, seed=3)
+    det, log = D.fit_detector(cfg, out=tmp_path / "d.pt")
+    assert det.threshold == 0.4 and log[-1]["step"] == 2
+    back = D.load_detector(tmp_path / "d.pt")
+    assert back.threshold == 0.4 and back.model.config["width"] == 4
+    saved = json.loads((tmp_path / "d.json").read_text())
+    assert saved["config"]["n_train"] == 4 and saved["config"]["seed"] == 3

@@ -61,3 +61,13 @@ def test_every_bucket_renders_objects_inside_the_image():
 def test_absent_objects_have_no_truth():
     f, t = render(None, None)
     assert t.robot_center is None and t.target_center is None and t.robot_box is None
+
+
+def test_the_rendered_triangle_has_the_rigs_area():
+    """The renderer draws the rig's triangle; its area is what the heading code expects (RIG.triangle_area_r2)."""
+    from hsp_lib.vision.rig import RIG
+    frame, truth = render(Pose(100, 80, 30), None)
+    red = (frame[..., 2] > 150) & (frame[..., 1] < 100) & (frame[..., 0] < 100)
+    r_px = RIG.robot_radius_cm * RIG.px_per_cm
+    assert red.sum() == pytest.approx(RIG.triangle_area_r2 * r_px ** 2, rel=0.08)
+    assert truth.px_per_cm == RIG.px_per_cm and frame.shape[1::-1] == RIG.image_wh

@@ -34,6 +34,7 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from ..rl.runs import run_name
 from ..vision import perception
 from ..vision.gridplot import GridPlot, correction, locate
 from ..vision.rig import RIG
@@ -282,7 +283,7 @@ def check_log(events: list[dict]) -> dict:
 
 
 # ----------------------------------------------------------------------------- one call: hardware or simulator
-DEFAULT_MODEL = Path(__file__).resolve().parents[2] / "results" / "runs" / "16x16" / "hsp-dqn" / "seed0"
+DEFAULT_MODEL = Path(__file__).resolve().parents[2] / "results" / "runs" / run_name(16, "hsp-dqn", 0)
 
 
 def run_live(port: str | None = None, camera: str | None = None, *, model_dir=DEFAULT_MODEL, calibration=None,
