@@ -172,7 +172,7 @@ def optimal_steps(size: int) -> np.ndarray:
     # Layered BFS backwards from the goal: layer 1 are states with an action entering the goal.
     frontier = np.flatnonzero(goal.any(1))
     dist[frontier] = 1
-    preds = [[] for _ in range(n)]
+    preds: list[list[int]] = [[] for _ in range(n)]
     for s in range(n):
         for a in range(3):
             t = nxt[s, a]
@@ -285,7 +285,8 @@ class HSPEmptyEnv(EmptyEnv):
                 start = self._start
             else:
                 pool = self._start_set if pool is None else pool
-                start = tuple(int(v) for v in pool[self.np_random.integers(len(pool))])
+                x, y, d = (int(v) for v in pool[self.np_random.integers(len(pool))])
+                start = (x, y, d)
         self._episode_start = start
         # seed=None here: the generator was seeded above and must not be reseeded.
         return super().reset(seed=None)
@@ -327,7 +328,7 @@ def minigrid_full_obs(env: EmptyEnv) -> np.ndarray:
 
     Independent of :func:`encode_state`; the tests compare the two.
     """
-    u = env.unwrapped
+    u: Any = env.unwrapped
     full = u.grid.encode()
     full[u.agent_pos[0]][u.agent_pos[1]] = np.array([OBJECT_TO_IDX["agent"], COLOR_TO_IDX["red"], u.agent_dir])
     return full[1:-1, 1:-1].reshape(-1).astype(np.uint8)
@@ -335,7 +336,7 @@ def minigrid_full_obs(env: EmptyEnv) -> np.ndarray:
 
 def make(size: int, **kwargs) -> HSPEmptyEnv:
     """``gymnasium.make`` of the registered id for ``size`` (with the usual wrappers)."""
-    return gym.make(ENV_IDS[check_size(size)], **kwargs)
+    return gym.make(ENV_IDS[check_size(size)], **kwargs)  # type: ignore[return-value]  # a wrapped HSPEmptyEnv
 
 
 for _size, _id in ENV_IDS.items():

@@ -108,7 +108,8 @@ def virtual_plans(size: int, action_table: np.ndarray) -> list[list[int]]:
     nxt, goal = gw.transition_table(size)
     plans = []
     for i in range(len(nxt)):
-        plan, s = [], i
+        plan: list[int] = []
+        s = i
         while len(plan) < gw.MAX_STEPS:
             a = int(action_table[s])
             plan.append(a)
@@ -125,7 +126,7 @@ def verify(size: int, action_table: np.ndarray, goals: list[tuple[int, int]] | N
     size = gw.check_size(size)
     plans = virtual_plans(size, action_table)
     cells = [(x, y) for x in range(1, size - 1) for y in range(1, size - 1)]
-    goals = cells if goals is None else [tuple(g) for g in goals]
+    goals = cells if goals is None else [(int(g[0]), int(g[1])) for g in goals]
     arrived = total = 0
     per_zone = {z: [0, 0] for z in ZONE_K}
     for goal in goals:

@@ -34,6 +34,8 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+import numpy as np
+
 from ..rl.runs import run_name
 from ..vision import perception
 from ..vision.gridplot import GridPlot, correction, locate
@@ -84,9 +86,12 @@ class LiveRun:
         self.out_dir = Path(out_dir) if out_dir else None
         self.room = Room.of(self.cfg.size)
         self.q = planner.q_values(net, self.room)
-        self.grid: GridPlot | None = None
-        self.first_frame = self.target_center = None
-        self.corrected_frame = self.corrected_center = self.start_cell = None
+        self.grid: GridPlot | None = None            # plotted by start() from the first frame
+        self.first_frame: np.ndarray | None = None
+        self.corrected_frame: np.ndarray | None = None
+        self.target_center: tuple | None = None
+        self.corrected_center: tuple | None = None
+        self.start_cell: tuple | None = None
         self.plan: list[int] = []
         self.mapping: dict | None = None
         self.outcome = "not started"
@@ -111,7 +116,14 @@ class LiveRun:
 
     def coverage(self, shape=None) -> dict:
         """The planner from every situation a real grid of ``shape`` (default: this run's) presents."""
-        return planner.coverage(self.room, self.q, shape or self.grid.shape)
+        return planner.coverage(self.room, self.q, shape or self.plotted.shape)
+
+    @property
+    def plotted(self) -> GridPlot:
+        """The grid, once :meth:`start` has plotted it."""
+        if self.grid is None:
+            raise RuntimeError("the grid is plotted by start() from the first frame")
+        return self.grid
 
     # ----------------------------------------------------------------------------- the stages
     def start(self):
@@ -120,23 +132,23 @@ class LiveRun:
         obs = None
         for _ in range(self.cfg.perception_retries):
             obs = self.session.observe()
-            if obs.perception.grid is not None:
+            if obs.perception is not None and obs.perception.grid is not None:
                 break
             self.session.event("target_not_found")
-        if obs is None or obs.perception.grid is None:
+        if obs is None or obs.perception is None or obs.perception.grid is None:
             raise PoseUnknown("target not found in the first frames; cannot plot the grid")
-        self.grid = obs.perception.grid
+        g = self.grid = obs.perception.grid
         self.first_frame, self.target_center = obs.frame, obs.target
-        self.session.event("grid", step_px=round(self.grid.step_px, 2), shape=list(self.grid.shape),
-                           target_cell=list(self.grid.target_cell), robot_cell=list(self.grid.robot_cell))
+        self.session.event("grid", step_px=round(g.step_px, 2), shape=list(g.shape),
+                           target_cell=list(g.target_cell), robot_cell=list(g.robot_cell))
 
     def align(self, cell=None) -> tuple[tuple, int, Observation]:
         """Turn to the nearest grid direction and move onto ``cell``'s centre (default: the nearest),
         re-measuring after each correction. Returns (cell, direction, observation)."""
-        ses, c = self.session, self.cfg
-        obs = ses.last if ses.pose_fresh else ses.observe(self.grid)
+        ses, c, g = self.session, self.cfg, self.plotted
+        obs = ses.last if ses.pose_fresh and ses.last is not None else ses.observe(g)
         for i in range(c.max_corrections + 1):
-            located = locate(self.grid, obs.center, cell)
+            located = locate(g, obs.center, cell)
             fix = correction(located, obs.heading)
             cl, d, turn = located.robot_cell, fix.turn.direction, fix.turn.turn_deg
             off = math.hypot(fix.dx_cm, fix.dy_cm)
@@ -144,12 +156,12 @@ class LiveRun:
                 break
             if abs(turn) > c.turn_tolerance_deg:
                 self.turn_by(turn, "rotation correction")
-                obs = ses.settle(self.grid)
+                obs = ses.settle(g)
                 continue
             if off > c.position_tolerance_cm:
                 mv, cm = max(fix.moves, key=lambda m: m[1])
                 ses.move([LINEAR_MOVES[mv]], linear=self.counts(cm=cm), why="position correction")
-                obs = ses.settle(self.grid)
+                obs = ses.settle(g)
                 continue
             ses.event("aligned", cell=list(cl), direction=d, off_cm=round(off, 2), off_deg=round(turn, 2))
             return cl, d, obs
@@ -169,7 +181,7 @@ class LiveRun:
 
     def virtual(self, cell, direction) -> dict:
         t = time.perf_counter()
-        m = planner.zones.to_virtual(self.cfg.size, cell, direction, self.grid.target_cell)
+        m = planner.zones.to_virtual(self.cfg.size, cell, direction, self.plotted.target_cell)
         self.session.timed(AREA, t)
         return m
 
@@ -178,7 +190,8 @@ class LiveRun:
         Table 11's path planning (the network's forward pass plus the search)."""
         t = time.perf_counter()
         self.q = planner.q_values(self.net, self.room)
-        p = planner.plan_from(self.room, self.q, vstate, k, self.grid.target_cell, self.grid.shape, self.cfg.planner)
+        g = self.plotted
+        p = planner.plan_from(self.room, self.q, vstate, k, g.target_cell, g.shape, self.cfg.planner)
         self.session.timed(PLANNING, t)
         return p
 
@@ -198,7 +211,8 @@ class LiveRun:
             self.corrected_frame, self.corrected_center, self.start_cell = obs.frame, obs.center, cell
             queue: list[int] = []
             n = 0
-            while cell != tuple(self.grid.target_cell):
+            g = self.plotted
+            while cell != tuple(g.target_cell):
                 if n >= self.cfg.max_actions:
                     self.outcome = "gave up: too many actions"
                     break
@@ -215,10 +229,10 @@ class LiveRun:
                         break
                     queue = list(p.actions)
                 a = queue.pop(0)
-                exp = planner.expected_after(self.room, m["state"], a, m["k"], self.grid.target_cell)
+                exp = planner.expected_after(self.room, m["state"], a, m["k"], g.target_cell)
                 self.act(a)
                 n += 1
-                got = ses.settle(self.grid).perception.grid.robot_cell
+                got = ses.settle(g).cell
                 exp_cell = (exp[0], exp[1])
                 if got != exp_cell:
                     ses.event("deviation", expected=list(exp_cell), got=list(got))

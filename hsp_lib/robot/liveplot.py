@@ -107,7 +107,7 @@ def trajectory(run, last_frame=None) -> np.ndarray:
     for a, b in zip(meas[:-1], meas[1:]):
         cv2.line(img, a, b, (0, 0, 255), 2, cv2.LINE_AA)
     if run.trajectory and "true_x_cm" in run.trajectory[0]:
-        true = [tuple(int(round(v)) for v in RIG.cm_to_px(p["true_x_cm"], p["true_y_cm"])) for p in run.trajectory]
-        for a, b in zip(true[:-1], true[1:]):
-            cv2.line(img, a, b, (255, 200, 0), 1, cv2.LINE_AA)
+        true = [RIG.cm_to_px(p["true_x_cm"], p["true_y_cm"]) for p in run.trajectory]
+        for (x0, y0), (x1, y1) in zip(true[:-1], true[1:]):
+            cv2.line(img, (int(round(x0)), int(round(y0))), (int(round(x1)), int(round(y1))), (255, 200, 0), 1, cv2.LINE_AA)
     return img

@@ -76,7 +76,8 @@ def q_values(net, room: Room) -> np.ndarray:
 
 def greedy_plan(room: Room, q: np.ndarray, s0: int, max_steps: int = gw.MAX_STEPS) -> tuple[list[int], bool]:
     """Argmax Q from ``s0`` until the goal or ``max_steps``: (actions, reaches the goal)."""
-    actions, s = [], s0
+    actions: list[int] = []
+    s = s0
     while len(actions) < max_steps:
         a = int(np.argmax(q[s]))
         actions.append(a)
@@ -126,7 +127,8 @@ def search(room: Room, q: np.ndarray, s0: int, inside: np.ndarray, planner: str 
     if planner == "greedy" or valid:
         return Plan(greedy, reached, False, valid)
     order = np.argsort(-q, axis=1)
-    path, acts, on_path = [s0], [], {s0}
+    path, on_path = [s0], {s0}
+    acts: list[int] = []
     tried: dict[int, set[int]] = {}
     for _ in range(20 * len(room.states)):
         s = path[-1]

@@ -22,6 +22,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -32,6 +33,9 @@ from ..vision.perception import Perception, perceive
 from ..vision.rig import RIG
 from .camera import CameraError, open_camera
 from .link import RobotLink
+
+if TYPE_CHECKING:
+    from .simrobot import SimRobotProcess
 
 SENDING = "sending the motion signal"        # Table 11's name for the radio round trip of a move
 
@@ -69,6 +73,13 @@ class Observation:
     perception: Perception | None = field(repr=False, default=None)
 
     @property
+    def cell(self) -> tuple[int, int]:
+        """The plot the robot is on, when the pose was located on a grid."""
+        if self.perception is None or self.perception.grid is None:
+            raise ValueError("this observation was not located on a grid")
+        return self.perception.grid.robot_cell
+
+    @property
     def px_per_cm(self) -> float:
         """Scale from the robot's own box (equation 2's ruler)."""
         return max(self.box[2] - self.box[0], self.box[3] - self.box[1]) / RIG.robot_diameter_cm
@@ -86,7 +97,7 @@ class Session:
         self.trajectory: list[dict] = []
         self.last: Observation | None = None
         self.pose_fresh = False
-        self.sim = None                      # the SimRobotProcess when the robot is simulated
+        self.sim: SimRobotProcess | None = None   # the SimRobotProcess when the robot is simulated
         self.report: dict | None = None      # the simulator's report, once it has ended
         self.t0 = time.monotonic()
         self._stopped: bool | None = None
@@ -218,6 +229,7 @@ def open_session(port: str | None = None, camera: str | None = None, *, detector
         link = RobotLink(port, robot_id, **(link_kw or {}))      # the port first: its error names it
         try:
             if camera is None:
+                assert proc is not None                 # no port and no camera: checked above
                 from .camera import SimCamera
                 cam = SimCamera(proc.pose_file, target_cm, **(sim_camera or {}))
             else:

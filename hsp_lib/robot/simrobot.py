@@ -37,6 +37,7 @@ import time
 import tty
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import IO
 
 import numpy as np
 
@@ -184,7 +185,8 @@ class SimRobot:
         return P.Frame(pid, f.seq, "A", P.ACK_EXECUTED).encode()
 
     def status(self) -> P.Status:
-        return P.Status(self.state, self.seq_known, self.last_seq, *self.odo, self.rejected)
+        linear, lateral, rotation = self.odo
+        return P.Status(self.state, self.seq_known, self.last_seq, linear, lateral, rotation, self.rejected)
 
     # ----------------------------------------------------------------------------- motion
     def _plan(self, move: str, pk: P.MovePacket, now: float) -> _Motion:
@@ -346,8 +348,11 @@ class SimRobotProcess:
         self._err = open(self.stderr_file, "w")
         self.proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=self._err, text=True, env=env)
         self.pid = self.proc.pid
-        r, _, _ = select.select([self.proc.stdout], [], [], start_timeout_s)
-        line = self.proc.stdout.readline() if r else ""
+        out = self.proc.stdout
+        assert out is not None                       # stdout=PIPE
+        self._out: IO[str] = out
+        r, _, _ = select.select([self._out], [], [], start_timeout_s)
+        line = self._out.readline() if r else ""
         if not line:
             self.proc.kill()
             self.proc.wait(5)
@@ -376,7 +381,7 @@ class SimRobotProcess:
             except subprocess.TimeoutExpired:
                 os.kill(self.pid, signal.SIGKILL)
                 self.proc.wait(5)
-        self.proc.stdout.close()
+        self._out.close()
         self._err.close()
         report = json.loads(self.report_file.read_text()) if self.report_file.exists() else None
         if self._own_dir:

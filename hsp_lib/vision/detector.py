@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -123,7 +124,7 @@ class CenterNet(nn.Module):
         self.heat = nn.Conv2d(2 * w, len(CLASSES), 1)
         self.off = nn.Conv2d(2 * w, 2, 1)
         self.box = nn.Conv2d(2 * w, 4, 1)
-        nn.init.constant_(self.heat.bias, -4.0)
+        nn.init.constant_(self.heat.bias, -4.0)  # type: ignore[arg-type]  # Conv2d has a bias here
 
     def forward(self, x):
         a = self.s2(self.s1(x))
@@ -157,9 +158,9 @@ class Sample:
 
 def truth_objects(truth: Truth) -> list:
     objs = []
-    if truth.robot_center is not None:
+    if truth.robot_center is not None and truth.robot_box is not None:
         objs.append((0, *truth.robot_center, *truth.robot_box))
-    if truth.target_center is not None:
+    if truth.target_center is not None and truth.target_box is not None:
         objs.append((1, *truth.target_center, *truth.target_box))
     return objs
 
@@ -209,19 +210,19 @@ def load_folder(folder, split: str | None = None) -> list[Sample]:
     except (json.JSONDecodeError, KeyError, TypeError) as e:
         raise ValueError(f"{lf}: not a labels file ({e})") from None
     out = []
-    for e in entries:
-        if split is not None and e.get("split", "train") != split:
+    for entry in entries:
+        if split is not None and entry.get("split", "train") != split:
             continue
-        img = cv2.imread(str(folder / e["file"]), cv2.IMREAD_COLOR)
+        img = cv2.imread(str(folder / entry["file"]), cv2.IMREAD_COLOR)
         if img is None:
-            raise ValueError(f"{folder / e['file']}: cannot read image")
+            raise ValueError(f"{folder / entry['file']}: cannot read image")
         sx, sy = RIG.image_w / img.shape[1], RIG.image_h / img.shape[0]
         if (sx, sy) != (1.0, 1.0):
             img = cv2.resize(img, RIG.image_wh, interpolation=cv2.INTER_AREA)
         objs = []
-        for o in e.get("objects", []):
+        for o in entry.get("objects", []):
             if o["class"] not in CLASSES:
-                raise ValueError(f"{lf}: {e['file']}: unknown class {o['class']!r}, expected one of {CLASSES}")
+                raise ValueError(f"{lf}: {entry['file']}: unknown class {o['class']!r}, expected one of {CLASSES}")
             x0, y0, x1, y1 = o["box"]
             cx, cy = o.get("center", [(x0 + x1) / 2, (y0 + y1) / 2])
             objs.append((CLASSES.index(o["class"]), cx * sx, cy * sy, x0 * sx, y0 * sy, x1 * sx, y1 * sy))
@@ -341,14 +342,16 @@ def _decode(heat, off, box, threshold: float, min_sep_cells: float = 2.5) -> Det
     """Peaks of one image's maps -> Detections (heat is sigmoid'ed, shape (C, h, w))."""
     pooled = F.max_pool2d(heat[None], 5, 1, 2)[0]
     peaks = (heat == pooled) & (heat >= threshold)
-    found, notes, cands = {}, [], {}
+    found: dict[str, Detection | None] = {}
+    notes: list[str] = []
+    cands: dict[str, int] = {}
     for ci, name in enumerate(CLASSES):
         ky, kx = torch.nonzero(peaks[ci], as_tuple=True)
         scores = heat[ci, ky, kx]
         order = torch.argsort(scores, descending=True)
-        ky, kx, scores = ky[order].numpy(), kx[order].numpy(), scores[order].numpy()
-        dets = []
-        for y, x, s in zip(ky, kx, scores):
+        ky_np, kx_np, scores_np = ky[order].numpy(), kx[order].numpy(), scores[order].numpy()
+        dets: list[tuple] = []
+        for y, x, s in zip(ky_np, kx_np, scores_np):
             gx, gy = x + float(off[0, y, x]), y + float(off[1, y, x])
             if any(np.hypot(gx - d[0], gy - d[1]) < min_sep_cells for d in dets):
                 continue
@@ -434,7 +437,7 @@ def load_detector(path=DEFAULT_WEIGHTS, threshold: float | None = None) -> Detec
 
 
 def fit_detector(config: DetectorConfig = DetectorConfig(), *, out: str | Path | None = None,
-                 extra_samples: list[Sample] = (), progress=None, init: Detector | None = None):
+                 extra_samples: Sequence[Sample] = (), progress=None, init: Detector | None = None):
     """Render ``config.n_train`` frames, train a detector (fresh, or continuing ``init``), optionally
     save it to ``out`` (with the loss log as ``<out>.log.csv``). ``extra_samples`` (for example real
     photos from :func:`load_folder`) are mixed in. Returns (Detector, log rows)."""
@@ -462,7 +465,8 @@ def fit_shipped_detector(out: str | Path | None = None, phases=PHASES, time_limi
                          progress=None):
     """Both phases of :data:`PHASES` (each with ``time_limit_s``); the log rows of phase 2 continue
     phase 1's step count."""
-    det, log = None, []
+    det: Detector | None = None
+    log: list[dict] = []
     for k, ph in enumerate(phases):
         last = k == len(phases) - 1
         det, lg = fit_detector(replace(ph, time_limit_s=time_limit_s), init=det, progress=progress)

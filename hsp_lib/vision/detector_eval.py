@@ -101,7 +101,9 @@ def bucket_table(df: pd.DataFrame) -> pd.DataFrame:
     """Recall, precision and centre error (cm) per randomisation bucket and class."""
     rows = []
     for (bucket, name), d in df.groupby(["bucket", "cls"]):
-        s = summarise(d.assign(cls=name))[name] if name in CLASSES else None
+        if name not in CLASSES:
+            continue
+        s = summarise(d.assign(cls=name))[name]
         rows.append({"bucket": bucket, "class": name, "n": s["n_truth"], "recall": s["recall"],
                      "precision": s["precision"], "err_cm_mean": s["err_cm_mean"], "err_cm_p95": s["err_cm_p95"],
                      "err_cm_max": s["err_cm_max"]})

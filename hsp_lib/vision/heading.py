@@ -25,6 +25,7 @@ turn and by how many degrees (and in the robot's 3-degree turning steps, Table 3
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import cv2
@@ -82,7 +83,7 @@ def paper_heading(frame: np.ndarray, box, *, bilateral_d: int = 5, sigma_color: 
     if scan_pick not in ("first", "middle"):
         raise ValueError(f"scan_pick must be 'first' or 'middle', got {scan_pick!r}")
     x0, y0, x1, y1 = _check_box(box, frame)
-    stages = {}
+    stages: dict[str, np.ndarray] = {}
     crop = frame[y0:y1, x0:x1]                                            # Stage-2
     filt = cv2.bilateralFilter(np.ascontiguousarray(crop), bilateral_d, sigma_color, sigma_space)  # Stage-3
     h, w = filt.shape[:2]
@@ -240,7 +241,7 @@ def robust_heading(frame: np.ndarray, box, *, margin: float = 0.15, region: floa
     return HeadingResult(heading, "robust", "", tuple(apex + off), tuple(base_mid + off), corners, stages)
 
 
-METHODS = {"paper": paper_heading, "robust": robust_heading}
+METHODS: dict[str, Callable[..., HeadingResult]] = {"paper": paper_heading, "robust": robust_heading}
 
 
 def wrap_deg(angle: float) -> float:

@@ -28,6 +28,7 @@ def sweep(headings, buckets=scene.BUCKETS, methods=tuple(METHODS), jitter: float
         for hd in headings:
             robot, target, cond = scene.sample_scene(rng, bucket, heading=float(hd))
             frame, truth = scene.render(robot, target, cond)
+            assert truth.robot_box is not None and truth.robot_heading is not None     # sample_scene draws a robot
             x0, y0, x1, y1 = truth.robot_box
             j = rng.uniform(-jitter, jitter, 4) * (x1 - x0)
             box = (x0 + j[0], y0 + j[1], x1 + j[2], y1 + j[3])

@@ -77,6 +77,6 @@ def perceive(frame: np.ndarray, detector: Detector, method: str = "robust", grid
         t = time.perf_counter()
         p.grid = plot_grid(det.robot.box, det.robot.center, det.target.center, frame.shape[1::-1])
         timed(PARCELING, t)
-    if p.heading.found:
+    if p.heading.heading is not None:
         p.correction = correction(p.grid, p.heading.heading)
     return p

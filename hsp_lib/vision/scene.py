@@ -22,6 +22,7 @@ frame byte for byte. A *bucket* names which randomisation family is active ("cle
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 
 import cv2
@@ -254,7 +255,7 @@ def _box(center, half) -> tuple:
 
 
 def render(robot: Pose | None, target: tuple | None, cond: Conditions | None = None,
-           extra_robots: list[Pose] = ()) -> tuple[np.ndarray, Truth]:
+           extra_robots: Sequence[Pose] = ()) -> tuple[np.ndarray, Truth]:
     """Render one 800x600 BGR uint8 frame and its ground truth.
 
     ``robot`` is a :class:`Pose` (cm, degrees) or None (no robot in view); ``target`` is (x, y) in cm
@@ -269,7 +270,7 @@ def render(robot: Pose | None, target: tuple | None, cond: Conditions | None = N
     t_half = TARGET_SIDE_CM / 2 * s
     truth = Truth(None, None, None, None, None, s, conditions=c)
     if target is not None:
-        tc = cm_to_px(*target, c.scale)
+        tc = cm_to_px(target[0], target[1], c.scale)
         draw_target(img, tc, 2 * t_half, c.target_bgr)
         truth.target_center, truth.target_box = tc, _box(tc, t_half)
     for k, p in enumerate(([robot] if robot is not None else []) + list(extra_robots)):
@@ -293,7 +294,7 @@ def render(robot: Pose | None, target: tuple | None, cond: Conditions | None = N
     out = np.clip(img + 0.5, 0, 255).astype(np.uint8)
     if c.jpeg_quality:
         ok, buf = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, int(c.jpeg_quality)])
-        out = cv2.imdecode(buf, cv2.IMREAD_COLOR)
+        out = np.asarray(cv2.imdecode(buf, cv2.IMREAD_COLOR), np.uint8)
     return out, truth
 
 
