@@ -6,5 +6,6 @@
 - ``curriculum`` Table 7 / Figure 6 start-region schedules and the start-state samplers
 - ``training``   the DQN / HSP-DQN training loop, resumable checkpoints
 - ``evaluation`` greedy evaluation from every start state, the paper's tables
+- ``runs``       run names, which runs a profile trains, results aggregated over seeds
 - ``zones``      goal anywhere: the zone mapping of Section 5.4 and its exhaustive check
 """

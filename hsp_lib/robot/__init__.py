@@ -4,7 +4,9 @@
 - ``link``        the host side of the radio link over any pyserial URL, with timeouts, retries, clear errors
 - ``simrobot``    the simulated robot behind a pty (``python -m hsp_lib.robot.simrobot``)
 - ``camera``      camera sources: OpenCV capture and the simulated camera
-- ``calibration`` Table 3's readings, camera-measured test moves, counts per cm and per degree by least squares
+- ``session``     one session with the robot: port and camera opened and closed together, measured poses and moves
+- ``calibration`` Table 3's readings, the test moves a session makes, counts per cm and per degree by least squares
+- ``planner``     the path planner as pure functions of Q-values and the grid (greedy, loop repair, coverage)
 - ``live``        the closed-loop live run of Section 5 and its CLI (``python -m hsp_lib.robot.live``)
 - ``liveplot``    the live run's figures (20, 23, 26-28, trajectory)
 """

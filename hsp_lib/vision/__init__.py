@@ -1,5 +1,6 @@
 """Perception from the top-view camera, Sections 4.1 and 5.1-5.3 of the paper.
 
+- ``rig``        the physical rig's constants as one frozen dataclass (frame, px/cm, robot, target, plots)
 - ``scene``      the simulated top-view camera (800x600, 2.1 x 1.6 m) with seeded domain randomisation
 - ``frames``     checks that a camera frame is usable; bad input raises ValueError naming the problem
 - ``detector``   the CNN that finds robot and target: model, training, inference, checkpoints, real photos
@@ -7,5 +8,5 @@
 - ``heading``    the robot's heading: the paper's Figure 21 algorithm, a robust variant, Figure 22 turn logic
 - ``heading_eval`` sweeps of the heading methods over headings, randomisations and box jitter
 - ``gridplot``   equations 2-4: plot step and centres, nearest plot, corrections, Figures 20/23
-- ``perception`` one perception cycle: detect, heading, grid plot, corrections
+- ``perception`` one perception cycle: detect, heading, grid plot (or a fixed one), corrections
 """
