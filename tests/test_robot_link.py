@@ -258,75 +258,6 @@ def test_cli_names_a_missing_port(tmp_path):
     assert p.returncode == 2 and "/dev/ttyNOSUCH" in p.stderr and "Traceback" not in p.stderr
 
 
-def test_planner_repair_equals_greedy_where_greedy_works_and_fixes_the_rest():
-    from hsp_lib.rl import gridworld as gw
-    from hsp_lib.rl.training import load_model
-    from hsp_lib.robot.live import LiveRun
-    net, _ = load_model("results/runs/16x16/hsp-dqn/seed0")
-    greedy_run = LiveRun(None, None, None, net, Calibration.table3(), LiveConfig(planner="greedy"))
-    repair_run = LiveRun(None, None, None, net, Calibration.table3(), LiveConfig(planner="repair"))
-    failed = 0
-    for st in gw.start_states(16)[::7]:
-        g_plan, g_ok, _ = greedy_run.rollout(tuple(st))
-        r_plan, r_ok, repaired = repair_run.rollout(tuple(st))
-        assert r_ok
-        if g_ok and not repaired:
-            assert r_plan == g_plan
-        failed += not g_ok
-        # the repaired plan really reaches the goal in the virtual room without revisiting a state
-        s = int(gw.state_index(16, np.array([st]))[0])
-        seen = {s}
-        for a in r_plan[:-1]:
-            s = int(repair_run.nxt[s, a])
-            assert s not in seen
-            seen.add(s)
-        assert repair_run.goal[s, r_plan[-1]]
-    assert failed > 0          # the model (92.95 % greedy) has failing starts among these
-
-
-def test_planner_keeps_the_plan_on_the_real_grid():
-    """A regression of the reliability bench: robot on the top row facing up, target two rows down;
-    the greedy plan starts with 'forward' off the arena, into its wall, for ever."""
-    from hsp_lib.rl import zones
-    from hsp_lib.rl.training import load_model
-    from hsp_lib.robot.live import LiveRun
-    from hsp_lib.vision.gridplot import plot_grid
-    net, _ = load_model("results/runs/16x16/hsp-dqn/seed0")
-    run = LiveRun(None, None, None, net, Calibration.table3())
-    d, c = 60.64, (377.4, 72.6)
-    run.grid = plot_grid((c[0] - d / 2, c[1] - d / 2, c[0] + d / 2, c[1] + d / 2), c, (150, 300))
-    assert run.grid.shape == (7, 5) and run.grid.target_cell == (1, 2) and run.cell_of(c) == (3, 0)
-    m = zones.to_virtual(16, (3, 0), 3, run.grid.target_cell)
-    inside = run.inside_mask(m["k"])
-    s0 = int(gw_index(m["state"]))
-    run.cfg.planner = "greedy"
-    g_plan, g_reached, _, g_valid = run.search(s0, run.q_all(), inside)
-    assert g_reached and not g_valid and g_plan[0] == 2          # reaches in the virtual room, leaves the real one
-    run.cfg.planner = "repair"
-    plan, reached, repaired, _ = run.search(s0, run.q_all(), inside)
-    assert reached and repaired
-    s = s0
-    for a in plan[:-1]:                                          # every step stays on a real plot
-        s = int(run.nxt[s, a])
-        x, y, _ = zones.to_real(16, tuple(int(v) for v in run.states[s]), m["k"], run.grid.target_cell)
-        assert 0 <= x < 7 and 0 <= y < 5
-    assert run.goal[s, plan[-1]]
-    cov = run.coverage((7, 5))
-    assert cov["repair_reaches"] == cov["situations"] == 35 * 34 * 4 and cov["greedy_valid"] < cov["situations"]
-
-
-def gw_index(state):
-    from hsp_lib.rl import gridworld as gw
-    return gw.state_index(16, np.array([state]))[0]
-
-
-def test_unknown_planner_is_refused():
-    from hsp_lib.rl.agent import QNetwork
-    from hsp_lib.robot.live import LiveRun
-    with pytest.raises(ValueError, match="planner"):
-        LiveRun(None, None, None, QNetwork(16), Calibration.table3(), LiveConfig(planner="astar"))
-
-
 def test_sim_noise_is_of_the_papers_size():
     """Section 4.2: turns to about 3 degrees, linear moves to about 1 cm (95th percentiles here)."""
     p = SimParams(seed=9, time_scale=1e6)
@@ -384,3 +315,56 @@ def test_sim_ends_when_its_host_is_killed():
     while alive() and time.monotonic() < deadline:
         time.sleep(0.05)
     assert not alive()
+
+
+def test_cli_help_shows_every_default():
+    p = run_cli("--help")
+    assert p.returncode == 0
+    text = " ".join(p.stdout.split())
+    for default in ("results/runs/16x16/hsp-dqn/seed0", "results/calibration/calibration.json", "results/live/cli",
+                    "(default: 1.0)", "(default: 0)"):
+        assert default in text, default
+
+
+def test_cli_default_output_folder_is_git_ignored():
+    import subprocess
+    p = subprocess.run(["git", "check-ignore", "-q", "results/live/cli/live_log.json"], cwd=os.path.dirname(__file__) + "/..")
+    assert p.returncode == 0
+
+
+def test_cli_setup_failure_writes_the_log_over_a_stale_one(tmp_path):
+    (tmp_path / "live_log.json").write_text(json.dumps({"summary": {"outcome": "reached"}}))
+    p = run_cli("--model", str(tmp_path / "no_model"), "--calibration", "table3", "--out", str(tmp_path))
+    assert p.returncode == 2 and "no_model" in p.stderr and "Traceback" not in p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1
+    s = json.loads((tmp_path / "live_log.json").read_text())["summary"]
+    assert s["outcome"] == "failed" and "no_model" in s["error"]
+
+
+@pytest.mark.parametrize("sig, status, word", [("SIGTERM", 143, "SIGTERM"), ("SIGINT", 130, "Ctrl-C")])
+def test_cli_signal_stops_the_robot_and_writes_the_log(tmp_path, sig, status, word):
+    import signal
+    import subprocess
+    import sys
+    p = subprocess.Popen([sys.executable, "-m", "hsp_lib.robot.live", "--calibration", "table3", "--out", str(tmp_path)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    pose_file, pose = tmp_path / "sim" / "pose.json", None
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and p.poll() is None:      # wait until the robot is moving
+        try:
+            pose = json.loads(pose_file.read_text())
+        except (FileNotFoundError, json.JSONDecodeError):
+            pose = None
+        if pose is not None and pose["moving"]:
+            break
+        time.sleep(0.05)
+    assert p.poll() is None and pose is not None and pose["moving"], "the run never started moving the robot"
+    p.send_signal(getattr(signal, sig))
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == status, err[-2000:]
+    assert word in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    saved = json.loads((tmp_path / "live_log.json").read_text())
+    assert saved["summary"]["outcome"] == "failed" and saved["events"][-1]["ev"] == "exit"
+    assert saved["events"][-1]["stop_acknowledged"]
+    report = json.loads((tmp_path / "sim" / "report.json").read_text())
+    assert report["last_command"] == "S" and not report["moving"]

@@ -10,7 +10,7 @@ are of the paper's size: turns land within about 3 degrees, lines within about 1
 demand: packet loss, corrupted frames (both directions), ACK loss. A watchdog stops the motors when
 no valid frame has arrived for ``--watchdog-s`` (wall time) while moving.
 
-Its true pose (cm and degrees, :mod:`hsp_lib.vision.scene`'s convention) goes to ``pose_file`` (JSON,
+Its true pose (cm and degrees, :mod:`hsp_lib.vision.rig`'s convention) goes to ``pose_file`` (JSON,
 replaced atomically), which :class:`hsp_lib.robot.camera.SimCamera` renders. On SIGTERM/SIGINT it stops
 the motors and writes ``report_file``: every executed sequence, fault counts, the final state and
 the hidden constants, which the tests and the reliability bench check against what the host did.
@@ -37,15 +37,17 @@ import time
 import tty
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import IO
 
 import numpy as np
 
+from ..vision.rig import RIG
 from . import protocol as P
 
-ARENA_W_CM, ARENA_H_CM = 210.0, 600 / (800 / 210.0)     # what the camera sees (hsp_lib.vision.scene)
+ARENA_W_CM, ARENA_H_CM = RIG.view_w_cm, RIG.view_h_cm  # the floor the camera sees
 PAPER_COUNTS_PER_CM = 2070 / 30.0                       # Table 3, the one-unit row
 PAPER_COUNTS_PER_DEG = 900 / 90.0                       # Table 3, the 90-degree row
-ROBOT_RADIUS_CM = 8.0
+ROBOT_RADIUS_CM = RIG.robot_radius_cm
 
 
 @dataclass
@@ -183,7 +185,8 @@ class SimRobot:
         return P.Frame(pid, f.seq, "A", P.ACK_EXECUTED).encode()
 
     def status(self) -> P.Status:
-        return P.Status(self.state, self.seq_known, self.last_seq, *self.odo, self.rejected)
+        linear, lateral, rotation = self.odo
+        return P.Status(self.state, self.seq_known, self.last_seq, linear, lateral, rotation, self.rejected)
 
     # ----------------------------------------------------------------------------- motion
     def _plan(self, move: str, pk: P.MovePacket, now: float) -> _Motion:
@@ -345,8 +348,11 @@ class SimRobotProcess:
         self._err = open(self.stderr_file, "w")
         self.proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=self._err, text=True, env=env)
         self.pid = self.proc.pid
-        r, _, _ = select.select([self.proc.stdout], [], [], start_timeout_s)
-        line = self.proc.stdout.readline() if r else ""
+        out = self.proc.stdout
+        assert out is not None                       # stdout=PIPE
+        self._out: IO[str] = out
+        r, _, _ = select.select([self._out], [], [], start_timeout_s)
+        line = self._out.readline() if r else ""
         if not line:
             self.proc.kill()
             self.proc.wait(5)
@@ -375,7 +381,7 @@ class SimRobotProcess:
             except subprocess.TimeoutExpired:
                 os.kill(self.pid, signal.SIGKILL)
                 self.proc.wait(5)
-        self.proc.stdout.close()
+        self._out.close()
         self._err.close()
         report = json.loads(self.report_file.read_text()) if self.report_file.exists() else None
         if self._own_dir:
