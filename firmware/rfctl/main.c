@@ -67,8 +67,9 @@ int main(void)
 
     for (;;) {
         int16_t c;
+        uint8_t budget = 32;                      /* bytes per pass: no input stream starves the watchdog */
         wdt_reset();
-        while ((c = uart_getc()) >= 0) {
+        while (budget-- && (c = uart_getc()) >= 0) {
             uint8_t n = hsp_reader_feed(&reader, (uint8_t)c);
             if (n) {
                 if (have_radio)

@@ -13,7 +13,12 @@
  *    discrete mode and starts the next move;
  *  - watchdog: while moving, when no valid frame (of ours, host type) arrived for WATCHDOG_MS, the
  *    motors stop and the state becomes 'W' until the next move or stop;
- *  - the AVR's own watchdog (WDTO_500MS) resets the MCU only if the main loop hangs.
+ *  - the AVR's own watchdog (WDTO_500MS) resets the MCU only if the main loop hangs: each pass of
+ *    the loop handles at most RX_BUDGET received bytes, so no input stream (however fast, however
+ *    malformed, however many replies it asks for) keeps the loop from resetting the watchdog and
+ *    advancing the moves; replies wait for room in the transmit ring (at most one reply's bytes
+ *    per frame, a few ms), and what the receive ring cannot hold meanwhile is dropped (a frame cut
+ *    that way fails its CRC, and the host re-sends).
  */
 #include <avr/interrupt.h>
 #include <avr/io.h>
@@ -30,6 +35,9 @@
 #endif
 #ifndef WATCHDOG_MS
 #define WATCHDOG_MS 1000UL                    /* SimRobot's default watchdog_s = 1.0 */
+#endif
+#ifndef RX_BUDGET
+#define RX_BUDGET 32                          /* received bytes handled per pass of the main loop */
 #endif
 #ifndef PWM_MIN
 #define PWM_MIN 30                            /* the least duty that turns an N20 (SimRobot: max(pwm, 30)) */
@@ -336,8 +344,9 @@ int main(void)
 
     for (;;) {
         int16_t c;
+        uint8_t budget = RX_BUDGET;
         wdt_reset();
-        while ((c = uart_getc()) >= 0) {
+        while (budget-- && (c = uart_getc()) >= 0) {
             uint8_t n = hsp_reader_feed(&uart_reader, (uint8_t)c);
             if (n)
                 handle(VIA_UART, uart_reader.buf, n);
