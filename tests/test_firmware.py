@@ -25,6 +25,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -692,3 +693,121 @@ def test_the_whole_link_through_the_rf_controller(sim_factory):
         ser.flush()
         time.sleep(0.2)
     assert radio(sim)["rfctl"]["tx"] == r["rfctl"]["tx"]
+
+
+# ============================================================================ hostile traffic, resets
+def _write_all(ser, data: bytes, chunk=512):
+    """Write everything (the harness's back-pressure may block the writer for a while)."""
+    for i in range(0, len(data), chunk):
+        ser.write(data[i:i + chunk])
+    ser.flush()
+
+
+def _flood_stream(n_blocks: int, seq0: int, rng: random.Random) -> bytes:
+    """Blocks of 160 bytes of hostile traffic around one valid query each: noise, a foreign robot's
+    move, a bad-CRC and a truncated frame with our id (each answered N), an over-long line. The
+    replies need under half of the line's capacity, so every one of them can be sent."""
+    good = P.Frame(1, 0x0100, "Q").encode()
+    out = bytearray()
+    for k in range(n_blocks):
+        noise = bytes(rng.choice(b"0123456789ABCDEF*\nxyz \x00\xff") for _ in range(33))
+        foreign = P.Frame(2, k, "M", "00200000000255111").encode()
+        q = P.Frame(1, seq0 + k, "Q").encode()
+        bad_crc = q[:-2] + (b"1" if q[-2:-1] == b"0" else b"0") + b"\n"          # answered N C
+        block = (noise + foreign + P.Frame(1, seq0 + k, "Q").encode() + bad_crc + good[:9] + b"\n"
+                 + b"$" + b"7" * 70 + b"\n")
+        out += block + b"#" * (160 - len(block))
+    return bytes(out)
+
+
+def test_a_flood_at_full_baud_never_resets_the_chip_and_every_valid_query_is_answered(sim_factory):
+    """4 simulated seconds of hostile traffic at 57600 baud (5.76 kB/s: the harness feeds the line's
+    real rate and queues, never drops, what the chip has not taken yet): zero resets, and the replies
+    equal the Python reference's byte for byte (every valid query answered, every readable bad frame
+    of ours NACKed); then 1.5 s of back-to-back queries, whose replies need 3.4 times the line: the
+    chip answers at the line's rate, drops what its receive ring cannot hold, and never resets."""
+    sim = sim_factory()
+    model = Model()
+    stream = _flood_stream(144, 0x2000, random.Random(3))                    # 23040 bytes: 4.0 s of line
+    want = model.feed(stream)
+    with open_raw(sim.port) as ser:
+        got, reader, queued = [], P.FrameReader(), []
+        writer = threading.Thread(target=_write_all, args=(ser, stream))
+        s0 = sim.state()
+        writer.start()
+        t_end, t_poll = time.monotonic() + 60, 0.0
+        while len(got) < len(want) and time.monotonic() < t_end:
+            got += reader.feed(ser.read(ser.in_waiting or 1))
+            if time.monotonic() > t_poll:
+                queued.append(sim.state()["rx_queued"])                    # bytes waiting for the line
+                t_poll = time.monotonic() + 0.2
+        writer.join()
+        s1 = sim.state()
+        assert_same_replies(got, want)
+        assert sum(P.decode(w).type == "R" for w in want) == 144 and len(want) == 3 * 144
+        rate = (s1["uart_in"] - s0["uart_in"]) / (s1["sim_s"] - s0["sim_s"])
+        assert len(queued) > 10 and min(queued[1:-2]) > 0, queued           # the line never ran dry ...
+        assert 5600 < rate <= 5761, rate                                     # ... and ran at 57600 baud
+        assert s1["rxq_max"] == 8191 and s1["rxq_full"] > 0                  # the queue filled: back-pressure
+        assert s1["resets"] == 0 and s1["rx_off_lost"] == 0
+        # back-to-back queries: more replies asked for than the line can carry
+        queries = b"".join(P.Frame(1, 0x4000 + i, "Q").encode() for i in range(620))   # 8680 bytes: 1.5 s
+        writer = threading.Thread(target=_write_all, args=(ser, queries))
+        writer.start()
+        lines, t_end, t_poll = [], time.monotonic() + 30, 0.0
+        while time.monotonic() < t_end:
+            lines += reader.feed(ser.read(ser.in_waiting or 1))
+            if time.monotonic() > t_poll:
+                s = sim.state()
+                if s["uart_in"] - s1["uart_in"] >= len(queries) and s["rx_queued"] == 0:
+                    break
+                t_poll = time.monotonic() + 0.1
+        writer.join()
+        lines += exchange(ser, b"", 0, quiet_s=0.1)
+        answered = [f for f in map(P.decode, lines) if f.type == "R"]      # the chip's replies are all whole
+        line_capacity = (sim.state()["sim_s"] - s["sim_s"] + 1.5) * 5760 / len(answered[0].encode())
+        assert 0.8 * line_capacity < len(answered) < 620, (len(answered), line_capacity)   # it kept answering
+        assert sim.state()["resets"] == 0
+    with RobotLink(sim.port) as link:                                        # and serves a host after it
+        link.sync()
+        assert link.move(["forward"], linear=20, standby_ms=0).payload == "E"
+        assert link.wait_idle(poll_s=0.02).linear == 20
+
+
+def test_garbage_does_not_feed_the_motion_watchdog(sim_factory):
+    """A stream of frames that are not valid commands of ours (noise, bad CRCs, other robots) keeps
+    the line busy but is not a host: the motion watchdog stops a running move after 1 s all the same."""
+    sim = sim_factory("--no-auto")
+    with RobotLink(sim.port) as link:
+        link.sync()
+        link.move(["forward"], linear=500, standby_ms=0)
+        t_last = sim.state()["sim_s"]
+        _write_all(link.port, _flood_stream(60, 0x3000, random.Random(4)).replace(b"$01", b"$05"))
+        s = sim.wait(lambda s: s["duty"] == [0] * 4, timeout_s=10, poll_s=0.01)
+        assert 0.95 < s["sim_s"] - t_last < 1.3
+        sim.wait(lambda s: s["rx_queued"] == 0, timeout_s=20)
+        link.reader = P.FrameReader()
+        link.port.reset_input_buffer()
+        assert link.status().state == "W" and sim.state()["resets"] == 0
+
+
+def test_after_a_reset_the_chip_boots_and_the_harness_goes_on_feeding_it(sim_factory):
+    """The harness's `reset` command resets the chip mid-move: it boots (motors off, state idle,
+    sequence unknown), answers, and its encoders still count a new move."""
+    sim = sim_factory()
+    with RobotLink(sim.port) as link:
+        link.sync()
+        link.move(["forward"], linear=3000, standby_ms=0)
+        assert sim.state()["duty"] == [255] * 4
+        s = sim.cmd("reset")
+        assert s["resets"] == 1
+        sim.wait(lambda s: s["duty"] == [0] * 4)
+        time.sleep(0.05)                                                     # the boot
+        st = link.sync()
+        assert (st.state, st.seq_known, st.linear) == ("I", False, 0)
+        rises0 = sim.state()["rises"]
+        assert link.move(["turn_right"], rotation=30, standby_ms=0).payload == "E"
+        st = link.wait_idle(poll_s=0.02)
+        assert st.rotation == 30
+        assert [a - b for a, b in zip(sim.state()["rises"], rises0)] == [30] * 4
+        assert sim.state()["resets"] == 1

@@ -4,8 +4,15 @@
  *   hsp_sim [--speed S] [--enc-rate R] [--baud B] [--no-auto] [--radio] [--rfctl rfctl.elf] robot.elf
  *
  * Prints one JSON line {"port": "/dev/pts/N", "pid": ..., "freq": ...} on stdout, then runs the
- * ATmega328P(s) at 16 MHz. The pty carries a chip's UART both ways, one byte per 10 bit times at
- * B baud (57600) into the chip, so hsp_lib.robot.link.RobotLink talks to it unchanged.
+ * ATmega328P(s) at 16 MHz. The pty carries a chip's UART both ways at B baud (57600, 8N1: 10 bit
+ * times a byte, 5760 bytes per simulated second each way), so hsp_lib.robot.link.RobotLink talks to
+ * it unchanged. Bytes from the pty wait in an 8 KiB queue; when it is full the harness stops
+ * reading the pty, so the writer blocks (back-pressure, nothing dropped). A byte that arrives while
+ * the chip's receiver is off (a reset, the boot before uart_init) is lost, as on the real line, and
+ * counted (`rx_off_lost`). simavr 1.6 times its UART with 11 bits a byte (a parity bit that 8N1
+ * does not send); the harness sets the byte time to B's 10 bits, both ways.
+ * After any reset (the chip's own watchdog, or the `reset` command) the harness goes on feeding
+ * the UART and the encoders, so a rebooted chip can be tested.
  * --speed S paces simulated time to at most S x wall time (1 = real time, 0 = as fast as it goes).
  *
  * One chip (default): the pty is the robot's UART (any image works: the RF controller's too).
@@ -30,6 +37,7 @@
  *   s            state: cycles, simulated and wall seconds, duty/dir per motor, rising edges per
  *                motor (total and signed by the DIR pin) and the simulated time of each motor's
  *                last one, resets seen (pc back at 0), UART bytes in/out
+ *   reset        reset the robot chip now (as the RESET pin would); answers the state after it
  *   auto 0|1     switch the PWM-driven encoder model off/on (off: motors run without pulses)
  *   pulse M N    raise N pulses on encoder M (0-3) now, whatever the PWM
  *   radio        each chip's radio model: registers the driver set, packets sent/received,
@@ -53,6 +61,7 @@
 #include "avr_ioport.h"
 #include "avr_spi.h"
 #include "avr_uart.h"
+#include "sim_io.h"
 #include "sim_avr.h"
 #include "sim_elf.h"
 #include "sim_irq.h"
@@ -95,12 +104,15 @@ typedef struct chip {
     avr_t *avr;
     /* UART */
     avr_irq_t *uart_in_irq;
+    avr_uart_t *uart;                       /* simavr's UART0 model (its byte time is set from here) */
     int uart_xon, bridged;
     uint8_t rxq[RXQ];
     unsigned rxq_head, rxq_tail;
     uint8_t txbuf[RXQ];
     unsigned tx_len;
-    unsigned long uart_in, uart_out;
+    unsigned long uart_in, uart_out, rx_off_lost;
+    unsigned rxq_max;                       /* the most bytes the input queue held */
+    unsigned long rxq_full;                 /* times the queue was full (the pty left unread) */
     /* reset detection */
     int at_zero;
     unsigned long resets;
@@ -427,16 +439,36 @@ static void xoff_cb(avr_irq_t *irq, uint32_t value, void *param)
     ((chip_t *)param)->uart_xon = 0;
 }
 
+#define R_UCSR0B 0xC1
+#define RXEN0_BIT 4
+
+static unsigned rxq_len(const chip_t *c)
+{
+    return (c->rxq_head + RXQ - c->rxq_tail) % RXQ;
+}
+
+/* one byte time of the line: 10 bits (start, 8 data, stop) at the host's baud rate */
+static avr_cycle_count_t byte_cycles(avr_t *a)
+{
+    return (avr_cycle_count_t)(10.0 * a->frequency / baud + 0.5);
+}
+
 static avr_cycle_count_t uart_feed(avr_t *a, avr_cycle_count_t when, void *param)
 {
     chip_t *c = param;
+    if (c->uart)
+        c->uart->cycles_per_byte = byte_cycles(a);   /* simavr recomputes it (11 bits) at each UBRR write */
     if (c->rxq_head != c->rxq_tail && c->uart_xon) {
         uint8_t b = c->rxq[c->rxq_tail];
         c->rxq_tail = (c->rxq_tail + 1) % RXQ;
-        c->uart_in++;
-        avr_raise_irq(c->uart_in_irq, b);
+        if (a->data[R_UCSR0B] & (1 << RXEN0_BIT)) {
+            c->uart_in++;
+            avr_raise_irq(c->uart_in_irq, b);
+        } else {
+            c->rx_off_lost++;                         /* the receiver is off: the line's byte is gone */
+        }
     }
-    return when + avr_usec_to_cycles(a, 10.0 * 1e6 / baud);
+    return when + byte_cycles(a);
 }
 
 static void flush_tx(chip_t *c)
@@ -451,17 +483,23 @@ static void flush_tx(chip_t *c)
     c->tx_len = 0;
 }
 
+/* read from the pty only what the queue can hold: when it is full the pty stays unread and its
+ * writer blocks (back-pressure), so no byte is ever dropped here */
 static void read_pty(chip_t *c)
 {
     uint8_t buf[512];
-    ssize_t n = read(pty_master, buf, sizeof buf);
+    unsigned room = RXQ - 1 - rxq_len(c);
+    if (room == 0)
+        return;
+    ssize_t n = read(pty_master, buf, room < sizeof buf ? room : sizeof buf);
     for (ssize_t i = 0; i < n; i++) {
-        unsigned next = (c->rxq_head + 1) % RXQ;
-        if (next == c->rxq_tail)
-            break;
         c->rxq[c->rxq_head] = buf[i];
-        c->rxq_head = next;
+        c->rxq_head = (c->rxq_head + 1) % RXQ;
     }
+    if (rxq_len(c) > c->rxq_max)
+        c->rxq_max = rxq_len(c);
+    if (rxq_len(c) == RXQ - 1)
+        c->rxq_full++;                       /* full: the rest waits in the pty */
 }
 
 /* simavr 1.6's default sleep hook usleep()s through the firmware's SLEEP in wall time; the
@@ -499,11 +537,32 @@ static int chip_load(chip_t *c, const char *name, const char *elf)
     avr_ioctl(c->avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
     c->uart_xon = 1;
     c->uart_in_irq = avr_io_getirq(c->avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT);
+    for (avr_io_t *io = c->avr->io_port; io; io = io->next)
+        if (!strcmp(io->kind, "uart") && ((avr_uart_t *)io)->name == '0')
+            c->uart = (avr_uart_t *)io;
     avr_irq_register_notify(avr_io_getirq(c->avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT), uart_out_cb, c);
     avr_irq_register_notify(avr_io_getirq(c->avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XON), xon_cb, c);
     avr_irq_register_notify(avr_io_getirq(c->avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XOFF), xoff_cb, c);
     avr_cycle_timer_register_usec(c->avr, 200, uart_feed, c);
     return 0;
+}
+
+/* after a reset (simavr's avr_reset drops every cycle timer): the line, the encoders and the radio
+ * model's transmitter go on */
+static void chip_after_reset(chip_t *c)
+{
+    c->resets++;
+    c->at_zero = 1;
+    c->uart_xon = 1;
+    avr_cycle_timer_cancel(c->avr, uart_feed, c);
+    avr_cycle_timer_register_usec(c->avr, 200, uart_feed, c);
+    if (c->has_radio)
+        c->sx.tx_active = 0;                 /* its TxDone timer is gone; the driver resets the radio anyway */
+    if (c == robot) {
+        avr_cycle_timer_cancel(c->avr, enc_tick, NULL);
+        avr_cycle_timer_register_usec(c->avr, (uint32_t)ENC_TICK_US, enc_tick, NULL);
+        enc_external();
+    }
 }
 
 /* ---------------------------------------------------------------------------- commands */
@@ -522,6 +581,8 @@ static void print_state(void)
             enc_pending[0] + enc_pending[1] + enc_pending[2] + enc_pending[3],
             enc_t_rise[0], enc_t_rise[1], enc_t_rise[2], enc_t_rise[3]);
     fprintf(jout, ", \"runs\": %llu, \"sleeping\": %llu", n_runs, n_sleeping);
+    fprintf(jout, ", \"rx_queued\": %u, \"rxq_max\": %u, \"rxq_full\": %lu, \"rx_off_lost\": %lu",
+            rxq_len(host), host->rxq_max, host->rxq_full, host->rx_off_lost);
     if (n_chips > 1)
         fprintf(jout, ", \"rfctl_sim_s\": %.6f, \"rfctl_resets\": %lu", sim_s_of(&chips[1]), chips[1].resets);
     fprintf(jout, "}\n");
@@ -571,6 +632,11 @@ static void command(const char *c)
     } else if (sscanf(c, "pulse %d %ld", &m, &n) == 2 && m >= 0 && m < NM && n >= 0) {
         enc_pending[m] += n;
         fprintf(jout, "{\"ev\": \"ok\", \"pulse\": [%d, %ld]}\n", m, n);
+    } else if (!strcmp(c, "reset")) {
+        avr_reset(robot->avr);
+        chip_after_reset(robot);
+        print_state();
+        return;
     } else if (!strcmp(c, "radio")) {
         print_radio();
     } else if (!strncmp(c, "rx ", 3) && robot->has_radio && n_chips == 1) {
@@ -622,7 +688,8 @@ static void poll_io(double timeout_s)
     struct timeval tv;
     FD_ZERO(&r);
     FD_SET(0, &r);
-    FD_SET(pty_master, &r);
+    if (rxq_len(host) < RXQ - 1)
+        FD_SET(pty_master, &r);              /* a full queue leaves the pty unread: back-pressure */
     tv.tv_sec = 0;
     tv.tv_usec = timeout_s > 0 ? (long)(timeout_s * 1e6) : 0;
     if (select(pty_master + 1, &r, NULL, NULL, &tv) > 0) {
@@ -650,8 +717,7 @@ static int chip_run(chip_t *c, avr_cycle_count_t target)
             n_sleeping++;
         if (c->avr->pc == 0) {
             if (!c->at_zero)
-                c->resets++;
-            c->at_zero = 1;
+                chip_after_reset(c);
         } else {
             c->at_zero = 0;
         }
