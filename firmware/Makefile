@@ -59,9 +59,9 @@ size: $(BUILD)/robot.elf $(BUILD)/rfctl.elf
 	$(SIZE) -C --mcu=$(MCU) $^
 
 # ATmega328P, 16 MHz external crystal: lfuse 0xFF (low-power crystal 8-16 MHz, 16K CK + 65 ms, no CKDIV8),
-# hfuse 0xD9 (SPIEN, no bootloader, EESAVE off), efuse 0xFD (brown-out at 2.7 V)
+# hfuse 0xD1 (SPIEN, no bootloader, EESAVE on: the EEPROM boot counter survives reflashing), efuse 0xFD (brown-out at 2.7 V)
 fuses:
-	$(AVRDUDE) -c $(PROGRAMMER) -P $(PORT) -p m328p -U lfuse:w:0xFF:m -U hfuse:w:0xD9:m -U efuse:w:0xFD:m
+	$(AVRDUDE) -c $(PROGRAMMER) -P $(PORT) -p m328p -U lfuse:w:0xFF:m -U hfuse:w:0xD1:m -U efuse:w:0xFD:m
 
 flash-robot: $(BUILD)/robot.hex
 	$(AVRDUDE) -c $(PROGRAMMER) -P $(PORT) -p m328p -U flash:w:$<:i

@@ -33,7 +33,7 @@ import pytest
 import serial
 
 from hsp_lib.robot import protocol as P
-from hsp_lib.robot.link import RobotLink
+from hsp_lib.robot.link import RobotLink, RobotRestarted
 from hsp_lib.robot.simrobot import SimParams, SimRobot
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -99,6 +99,8 @@ def libproto(build_dir):
     lib.hsp_crc16.argtypes = [ctypes.c_char_p, ctypes.c_uint16]
     lib.hsp_is_newer.restype = ctypes.c_uint8
     lib.hsp_is_newer.argtypes = [ctypes.c_uint16, ctypes.c_uint16]
+    lib.hsp_verdict.restype = ctypes.c_char
+    lib.hsp_verdict.argtypes = [ctypes.c_uint16, ctypes.c_uint8, ctypes.c_uint16, ctypes.c_uint16, ctypes.c_uint16]
     lib.hsp_decode.restype = ctypes.c_int
     lib.hsp_decode.argtypes = [ctypes.c_char_p, ctypes.c_uint8, ctypes.POINTER(CFrame)]
     lib.hsp_encode.restype = ctypes.c_uint8
@@ -131,7 +133,7 @@ def firmware(build_dir):
 # ============================================================================ native build via ctypes
 class CFrame(ctypes.Structure):
     _fields_ = [("id", ctypes.c_uint8), ("seq", ctypes.c_uint16), ("type", ctypes.c_char),
-                ("payload_len", ctypes.c_uint8), ("payload", ctypes.c_char * 35)]
+                ("payload_len", ctypes.c_uint8), ("payload", ctypes.c_char * 39), ("session", ctypes.c_uint16)]
 
 
 class CPacket(ctypes.Structure):
@@ -143,7 +145,7 @@ class CPacket(ctypes.Structure):
 class CStatus(ctypes.Structure):
     _fields_ = [("state", ctypes.c_char), ("seq_known", ctypes.c_uint8), ("last_seq", ctypes.c_uint16),
                 ("linear", ctypes.c_int32), ("lateral", ctypes.c_int32), ("rotation", ctypes.c_int32),
-                ("rejected", ctypes.c_uint16)]
+                ("rejected", ctypes.c_uint16), ("session", ctypes.c_uint16)]
 
 
 class CReader(ctypes.Structure):
@@ -159,7 +161,9 @@ def c_decode(lib, line: bytes):
     r = lib.hsp_decode(line, min(len(line), 255), ctypes.byref(f))
     if r:
         return REASON[r], None
-    return None, P.Frame(f.id, f.seq, f.type.decode(), f.payload[:f.payload_len].decode())
+    frame = P.Frame(f.id, f.seq, f.type.decode(), f.payload[:f.payload_len].decode())
+    assert f.session == (frame.session if frame.type in "MS" else 0)
+    return None, frame
 
 
 def c_reader_lines(lib, data: bytes):
@@ -218,10 +222,10 @@ def test_c_frames_decode_and_encode(libproto, v):
         assert libproto.hsp_status_decode(pl, len(pl), ctypes.byref(st)) == 0
         want = P.Status.decode(v["payload"])
         assert (st.state.decode(), bool(st.seq_known), st.last_seq, st.linear, st.lateral, st.rotation,
-                st.rejected) == (want.state, want.seq_known, want.last_seq, want.linear, want.lateral,
-                                 want.rotation, want.rejected)
+                st.rejected, st.session) == (want.state, want.seq_known, want.last_seq, want.linear, want.lateral,
+                                             want.rotation, want.rejected, want.session)
         buf = ctypes.create_string_buffer(40)
-        assert libproto.hsp_status_encode(ctypes.byref(st), buf) == 34 and buf.raw[:34] == pl
+        assert libproto.hsp_status_encode(ctypes.byref(st), buf) == 38 and buf.raw[:38] == pl
 
 
 @pytest.mark.parametrize("v", GOLDEN["rejects"], ids=lambda v: v["name"])
@@ -242,6 +246,12 @@ def test_c_stream_reader_matches_python(libproto):
 @pytest.mark.parametrize("v", GOLDEN["exactly_once"], ids=lambda v: f"{v['last']}-{v['seq']}")
 def test_c_exactly_once_window(libproto, v):
     assert bool(libproto.hsp_is_newer(v["seq"], v["last"])) is v["execute"]
+
+
+@pytest.mark.parametrize("v", GOLDEN["sessions"], ids=lambda v: f"{v['session']}-{v['frame_session']}-{v['seq']}")
+def test_c_session_verdicts(libproto, v):
+    got = libproto.hsp_verdict(v["session"], v["seq_known"], v["last"], v["frame_session"], v["seq"]).decode()
+    assert got == v["verdict"]
 
 
 def test_c_decoder_agrees_with_python_on_mutated_frames(libproto):
@@ -341,8 +351,8 @@ def sim_factory(firmware, tmp_path):
 class Model:
     """The Python reference behind a byte stream: FrameReader + SimRobot._handle (no motion clock)."""
 
-    def __init__(self):
-        self.robot = SimRobot(SimParams())
+    def __init__(self, session: int = 0):
+        self.robot = SimRobot(SimParams(session=session))     # a chip's first boot: session 0
         self.reader = P.FrameReader()
 
     def settle(self):
@@ -382,7 +392,7 @@ def exchange(ser, data: bytes, n_expected: int, quiet_s=0.12, timeout_s=2.0) -> 
 def status_fields(line: bytes):
     f = P.decode(line)
     s = f.status()
-    return f.seq, s.state, s.seq_known, s.last_seq, s.rejected
+    return f.seq, s.state, s.seq_known, s.last_seq, s.rejected, s.session
 
 
 def assert_same_replies(got: list[bytes], want: list[bytes]):
@@ -403,10 +413,10 @@ def test_link_talks_to_the_firmware(sim_factory):
         assert st == P.Status("I", False, 0, 0, 0, 0, 0)
         t0 = time.monotonic()
         ack = link.move(["forward", "turn_left"], linear=207, rotation=90, standby_ms=100, pwm=255)
-        assert (ack.type, ack.payload, ack.seq) == ("A", "E", 2)
+        assert (ack.type, ack.payload, ack.seq) == ("A", "E", 3)      # after the two status queries
         st = link.wait_idle(poll_s=0.05)
         took = time.monotonic() - t0
-        assert (st.state, st.seq_known, st.last_seq) == ("I", True, 2)
+        assert (st.state, st.seq_known, st.last_seq) == ("I", True, 3)
         assert (st.linear, st.lateral, st.rotation, st.rejected) == (207, 0, -90, 0)
         stats = link.stats
     s = sim.state()
@@ -427,7 +437,8 @@ def test_golden_frames_over_the_uart_give_the_reference_replies(sim_factory):
         steps = [frames["query"], frames["move_strafe"]]                  # status after reset; a foreign id
         steps += [bytes.fromhex(v["bytes_hex"]) for v in GOLDEN["rejects"]]
         steps += [frames["query"], frames["move_figure15"], frames["move_figure15"],
-                  P.Frame(1, 3, "M", "00100010000255111").encode(),     # busy
+                  P.Frame(1, 3, "M", "0000" "00100010000255111").encode(),     # busy
+                  P.Frame(1, 4, "M", "0001" "00100010000255111").encode(),     # another session
                   frames["stop"], frames["query"], bytes.fromhex(GOLDEN["stream"]["bytes_hex"])]
         n_replies = {}
         for data in steps:
@@ -437,9 +448,9 @@ def test_golden_frames_over_the_uart_give_the_reference_replies(sim_factory):
             for w in want:
                 k = P.decode(w).type + P.decode(w).payload[:1]
                 n_replies[k] = n_replies.get(k, 0) + 1
-        # every reply kind was seen: status, executed, duplicate, busy, bad CRC, bad format
-        assert {k: n_replies.get(k, 0) > 0 for k in ("RI", "AE", "AD", "NB", "NC", "NF")} == dict.fromkeys(
-            ("RI", "AE", "AD", "NB", "NC", "NF"), True)
+        # every reply kind was seen: status, executed, duplicate, busy, wrong session, bad CRC, bad format
+        kinds = ("RI", "AE", "AD", "NB", "NS", "NC", "NF")
+        assert {k: n_replies.get(k, 0) > 0 for k in kinds} == dict.fromkeys(kinds, True)
         st = P.decode(exchange(ser, P.Frame(1, 9, "Q").encode(), 1)[0]).status()
     assert (st.state, st.last_seq, st.rejected) == ("I", 2, model.robot.rejected)
     assert model.robot.rejected >= len(GOLDEN["rejects"]) - 2         # no_start and too_long never reach decode
@@ -548,7 +559,7 @@ def test_garbage_and_truncated_frames_are_rejected_without_a_reset(sim_factory):
     sim = sim_factory()
     model = Model()
     rng = random.Random(42)
-    good = P.Frame(1, 0x0100, "M", "00200000000255111").encode()
+    good = P.Frame(1, 0x0100, "M", "0000" "00200000000255111").encode()
     with open_raw(sim.port) as ser:
         for data in (P.Frame(1, 0xFFF0, "Q").encode(), good):
             assert_same_replies(exchange(ser, data, len(want := model.feed(data))), want)
@@ -562,7 +573,7 @@ def test_garbage_and_truncated_frames_are_rejected_without_a_reset(sim_factory):
                   good[:-6] + b"0000\n",                                                   # CRC wrong, NACK C
                   good.replace(b"M", b"M\x07"),                                            # control byte
                   P.Frame(1, 0x0101, "A", "E").encode(),                                   # a robot's frame
-                  P.Frame(2, 0x0101, "M", "00200000000255111").encode()[:-3] + b"00\n"]   # foreign, bad CRC
+                  P.Frame(2, 0x0101, "M", "0000" "00200000000255111").encode()[:-3] + b"00\n"]   # foreign, bad CRC
         for data in chunks:
             want = model.feed(data)
             assert_same_replies(exchange(ser, data, len(want), quiet_s=0.08), want)
@@ -592,7 +603,7 @@ def test_watchdog_stops_the_motors(sim_factory):
         fired_after = s["sim_s"] - t_last
         assert 0.95 < fired_after < 1.3, fired_after       # WATCHDOG_MS = 1000
         st = link.status()
-        assert st.state == "W" and st.last_seq == 2 and st.linear == 0
+        assert st.state == "W" and st.last_seq == 3 and st.linear == 0
         assert link.move(["turn_left"], rotation=5, standby_ms=0).payload == "E"     # a new move is accepted
         assert link.status().state == "M" and sim.state()["duty"] == [255] * 4
         assert link.stop().payload == "E"                                            # stop always accepted
@@ -711,7 +722,7 @@ def _flood_stream(n_blocks: int, seq0: int, rng: random.Random) -> bytes:
     out = bytearray()
     for k in range(n_blocks):
         noise = bytes(rng.choice(b"0123456789ABCDEF*\nxyz \x00\xff") for _ in range(33))
-        foreign = P.Frame(2, k, "M", "00200000000255111").encode()
+        foreign = P.Frame(2, k, "M", "0000" "00200000000255111").encode()
         q = P.Frame(1, seq0 + k, "Q").encode()
         bad_crc = q[:-2] + (b"1" if q[-2:-1] == b"0" else b"0") + b"\n"          # answered N C
         block = (noise + foreign + P.Frame(1, seq0 + k, "Q").encode() + bad_crc + good[:9] + b"\n"
@@ -791,23 +802,32 @@ def test_garbage_does_not_feed_the_motion_watchdog(sim_factory):
         assert link.status().state == "W" and sim.state()["resets"] == 0
 
 
-def test_after_a_reset_the_chip_boots_and_the_harness_goes_on_feeding_it(sim_factory):
-    """The harness's `reset` command resets the chip mid-move: it boots (motors off, state idle,
-    sequence unknown), answers, and its encoders still count a new move."""
+def test_after_a_reset_the_chip_boots_answers_and_refuses_a_replayed_move(sim_factory):
+    """The harness's `reset` command resets the chip mid-move: it boots into a new session (the
+    EEPROM boot counter; motors off, state idle, sequence unknown), answers, refuses the move frame
+    captured before the reset (N S, nothing moves), and its encoders still count a new move. The
+    link, told "wrong session", re-reads the status and raises RobotRestarted instead of re-sending."""
     sim = sim_factory()
     with RobotLink(sim.port) as link:
-        link.sync()
-        link.move(["forward"], linear=3000, standby_ms=0)
+        assert link.session == 0                                         # an erased EEPROM's first boot
+        ack = link.move(["forward"], linear=3000, standby_ms=0)
+        captured = P.move_frame(1, ack.seq, 0, P.MovePacket(3000, 0, 0, 255, 1, ("forward",)))
         assert sim.state()["duty"] == [255] * 4
-        s = sim.cmd("reset")
-        assert s["resets"] == 1
+        assert sim.cmd("reset")["resets"] == 1
         sim.wait(lambda s: s["duty"] == [0] * 4)
-        time.sleep(0.05)                                                     # the boot
-        st = link.sync()
-        assert (st.state, st.seq_known, st.linear) == ("I", False, 0)
+        time.sleep(0.05)                                                 # the boot (EEPROM write: 7 ms)
+        with pytest.raises(RobotRestarted, match="session 0000 -> 0001"):
+            link.move(["forward"], linear=50, standby_ms=0)
+        assert link.session == 1 and sim.state()["duty"] == [0] * 4
+        st = link.status()
+        assert (st.state, st.seq_known, st.linear, st.session) == ("I", False, 0, 1)
+        reply = P.decode(exchange(link.port, captured, 1)[0])            # the replay, byte for byte
+        assert (reply.type, reply.payload, reply.seq) == ("N", "S", ack.seq)
+        time.sleep(0.05)
+        assert sim.state()["duty"] == [0] * 4 and link.status().state == "I"
         rises0 = sim.state()["rises"]
         assert link.move(["turn_right"], rotation=30, standby_ms=0).payload == "E"
         st = link.wait_idle(poll_s=0.02)
-        assert st.rotation == 30
+        assert st.rotation == 30 and st.session == 1
         assert [a - b for a, b in zip(sim.state()["rises"], rises0)] == [30] * 4
         assert sim.state()["resets"] == 1

@@ -95,3 +95,21 @@ def test_bad_packet_fields_name_the_field(kw, msg):
     base = dict(linear=1, rotation=1, standby_ms=0, pwm=255, mode=1, moves=("forward",))
     with pytest.raises(P.ProtocolError, match=msg):
         P.MovePacket(**{**base, **kw})
+
+
+@pytest.mark.parametrize("v", GOLDEN["sessions"], ids=lambda v: f"{v['session']}-{v['frame_session']}-{v['seq']}")
+def test_session_and_sequence_verdicts(v):
+    """A command of another session is refused (N S) before the sequence is looked at: a frame sent
+    before a reset never runs again; within a session the half-window rule decides."""
+    assert P.verdict(v["session"], v["seq_known"], v["last"], v["frame_session"], v["seq"]) == v["verdict"]
+
+
+def test_move_and_stop_carry_the_session():
+    pk = P.MovePacket(2070, 900, 250, 255, 1, ("forward", "turn_left"))
+    f = P.decode(P.move_frame(1, 5, 0xBEEF, pk))
+    assert (f.session, f.move()) == (0xBEEF, pk) and f.payload == "BEEF20700900250255112"
+    assert P.decode(P.stop_frame(1, 6, 0x0042)).session == 0x42
+    st = P.Status("I", True, 5, 1, 2, 3, 4, 0xCAFE)
+    assert P.Status.decode(st.encode()) == st and len(st.encode()) == P.STATUS_LEN == 38
+    with pytest.raises(P.ProtocolError, match="no session"):
+        _ = P.Frame(1, 1, "Q").session

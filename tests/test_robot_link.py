@@ -19,9 +19,12 @@ from hsp_lib.robot.simrobot import SimParams, SimRobot, SimRobotProcess
 FAST = dict(reply_timeout_s=0.06, backoff_s=0.005, jitter_s=0.01)
 
 
-def frame(seq, typ="M", payload=None, rid=1):
+def frame(seq, typ="M", payload=None, rid=1, session=0):
+    """A host frame; M and S carry ``session`` (the in-process robots below boot into session 0)."""
     if typ == "M" and payload is None:
         payload = P.MovePacket(690, 0, 0, 255, 1, ("forward",)).encode()
+    if typ in "MS":
+        payload = f"{session:04X}" + (payload or "")
     return P.Frame(rid, seq, typ, payload or "").encode()
 
 
@@ -31,7 +34,7 @@ def replies(robot, line):
 
 # ----------------------------------------------------------------------------- the robot's rules, in process
 def test_sim_executes_each_sequence_once_and_acks_duplicates():
-    r = SimRobot(SimParams(counts_per_cm=69, counts_per_deg=10, slip_sd=0, linear_noise_cm=0,
+    r = SimRobot(SimParams(session=0, counts_per_cm=69, counts_per_deg=10, slip_sd=0, linear_noise_cm=0,
                            drift_deg_per_m=0, lateral_cm_per_m=0, time_scale=1000, heading=0, x=50, y=50))
     a = replies(r, frame(1))
     assert [(f.type, f.payload) for f in a] == [("A", "E")]
@@ -46,7 +49,7 @@ def test_sim_executes_each_sequence_once_and_acks_duplicates():
 
 
 def test_sim_nacks_busy_corrupt_and_ignores_foreign_ids():
-    r = SimRobot(SimParams(time_scale=1.0))
+    r = SimRobot(SimParams(session=0, time_scale=1.0))
     assert replies(r, frame(1))[0].payload == "E"
     assert replies(r, frame(2))[0].payload == "B"          # a move while one runs
     bad = bytearray(frame(3)); bad[12] ^= 1
@@ -58,7 +61,7 @@ def test_sim_nacks_busy_corrupt_and_ignores_foreign_ids():
 
 
 def test_sim_watchdog_stops_a_move_without_frames():
-    r = SimRobot(SimParams(time_scale=1.0, watchdog_s=0.05))
+    r = SimRobot(SimParams(session=0, time_scale=1.0, watchdog_s=0.05))
     replies(r, frame(1, payload=P.MovePacket(9000, 0, 0, 255, 1, ("forward",)).encode()))
     r.tick(0.0)
     assert r.state == "M"
@@ -77,7 +80,9 @@ def test_missing_port_names_the_port():
 
 
 def test_loop_url_without_a_robot_gives_not_responding():
-    link = RobotLink("loop://", retries=2, **FAST)
+    with pytest.raises(RobotNotResponding, match="loop://.*did not answer Q"):
+        RobotLink("loop://", retries=2, **FAST)                         # opening reads the status
+    link = RobotLink("loop://", retries=2, sync=False, **FAST)
     with pytest.raises(RobotNotResponding, match="loop://.*did not answer Q"):
         link.status()
     assert link.stats.timeouts == 3 and link.stats.stale_replies >= 3   # it heard its own frames, ignored them
@@ -329,7 +334,7 @@ def test_unknown_planner_is_refused():
 
 def test_sim_noise_is_of_the_papers_size():
     """Section 4.2: turns to about 3 degrees, linear moves to about 1 cm (95th percentiles here)."""
-    p = SimParams(seed=9, time_scale=1e6)
+    p = SimParams(seed=9, time_scale=1e6, session=0)
     r = SimRobot(p)
     cpc, cpd = p.hidden()
     turn_err, line_err = [], []
@@ -352,7 +357,7 @@ def test_sim_noise_is_of_the_papers_size():
 
 
 def test_sim_odometry_counts_a_move_cut_short():
-    r = SimRobot(SimParams(time_scale=1.0))
+    r = SimRobot(SimParams(session=0, time_scale=1.0))
     replies(r, frame(1, payload=P.MovePacket(6900, 0, 0, 255, 1, ("forward",)).encode()))
     t0 = r.motion.t0
     half = t0 + 0.5 * r.motion.duration

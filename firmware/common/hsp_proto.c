@@ -27,6 +27,15 @@ uint8_t hsp_is_newer(uint16_t seq, uint16_t last)
     return d != 0 && d < 0x8000;
 }
 
+char hsp_verdict(uint16_t session, uint8_t seq_known, uint16_t last_seq, uint16_t frame_session, uint16_t seq)
+{
+    if (frame_session != session)
+        return 'S';
+    if (seq_known && !hsp_is_newer(seq, last_seq))
+        return 'D';
+    return 'E';
+}
+
 /* upper-case hex digit value, or -1 */
 static int8_t hexval(uint8_t c)
 {
@@ -84,26 +93,26 @@ static uint8_t is_robot_type(char t) { return t == 'A' || t == 'N' || t == 'R'; 
 int hsp_packet_decode(const char *digits, uint8_t n, hsp_packet_t *out)
 {
     uint8_t i;
-    if (n < 16 || n > 31)
+    if (n < HSP_PK_MIN || n > HSP_PK_MAX)
         return HSP_ERR_FORMAT;
     for (i = 0; i < n; i++)
         if (digits[i] < '0' || digits[i] > '9')
             return HSP_ERR_FORMAT;
-    for (i = 15; i < n; i++)
+    for (i = HSP_PK_MOVES; i < n; i++)
         if (digits[i] > '6')
             return HSP_ERR_FIELD;                     /* unknown move code */
-    out->linear = dec(digits, 4);
-    out->rotation = dec(digits + 4, 4);
-    out->standby_ms = dec(digits + 8, 3);
-    if (dec(digits + 11, 3) > 255)
+    out->linear = dec(digits + HSP_PK_LINEAR, 4);
+    out->rotation = dec(digits + HSP_PK_ROTATION, 4);
+    out->standby_ms = dec(digits + HSP_PK_STANDBY, 3);
+    if (dec(digits + HSP_PK_PWM, 3) > 255)
         return HSP_ERR_FIELD;
-    out->pwm = (uint8_t)dec(digits + 11, 3);
-    out->mode = (uint8_t)(digits[14] - '0');
+    out->pwm = (uint8_t)dec(digits + HSP_PK_PWM, 3);
+    out->mode = (uint8_t)(digits[HSP_PK_MODE] - '0');
     if (out->mode > 1)
         return HSP_ERR_FIELD;
-    out->n_moves = (uint8_t)(n - 15);                 /* 1..16 by the length check */
+    out->n_moves = (uint8_t)(n - HSP_PK_MOVES);       /* 1..16 by the length check */
     for (i = 0; i < out->n_moves; i++)
-        out->moves[i] = (uint8_t)(digits[15 + i] - '0');
+        out->moves[i] = (uint8_t)(digits[HSP_PK_MOVES + i] - '0');
     return HSP_OK;
 }
 
@@ -113,57 +122,60 @@ uint8_t hsp_packet_encode(const hsp_packet_t *p, char *out)
     if (p->linear > 9999 || p->rotation > 9999 || p->standby_ms > 999 || p->mode > 1 ||
         p->n_moves < 1 || p->n_moves > HSP_MAX_MOVES)
         return 0;
-    put_dec(p->linear, 4, out);
-    put_dec(p->rotation, 4, out + 4);
-    put_dec(p->standby_ms, 3, out + 8);
-    put_dec(p->pwm, 3, out + 11);
-    out[14] = (char)('0' + p->mode);
+    put_dec(p->linear, 4, out + HSP_PK_LINEAR);
+    put_dec(p->rotation, 4, out + HSP_PK_ROTATION);
+    put_dec(p->standby_ms, 3, out + HSP_PK_STANDBY);
+    put_dec(p->pwm, 3, out + HSP_PK_PWM);
+    out[HSP_PK_MODE] = (char)('0' + p->mode);
     for (i = 0; i < p->n_moves; i++) {
         if (p->moves[i] > HSP_MOVE_STRAFE_RIGHT)
             return 0;
-        out[15 + i] = (char)('0' + p->moves[i]);
+        out[HSP_PK_MOVES + i] = (char)('0' + p->moves[i]);
     }
-    return (uint8_t)(15 + p->n_moves);
+    return (uint8_t)(HSP_PK_MOVES + p->n_moves);
 }
 
 /* ------------------------------------------------------------------------- status */
 int hsp_status_decode(const char *s, uint8_t n, hsp_status_t *out)
 {
     const uint8_t *u = (const uint8_t *)s;
-    if (n != HSP_STATUS_LEN || !(s[0] == 'I' || s[0] == 'M' || s[0] == 'W') ||
-        !(s[1] == '0' || s[1] == '1') || !is_hex(u + 2, HSP_STATUS_LEN - 2))
+    char st = s[HSP_ST_STATE], known = s[HSP_ST_KNOWN];
+    if (n != HSP_STATUS_LEN || !(st == 'I' || st == 'M' || st == 'W') || !(known == '0' || known == '1') ||
+        !is_hex(u + HSP_ST_LAST_SEQ, HSP_STATUS_LEN - HSP_ST_LAST_SEQ))
         return HSP_ERR_FORMAT;
-    out->state = s[0];
-    out->seq_known = (uint8_t)(s[1] == '1');
-    out->last_seq = (uint16_t)hex_to_u32(u + 2, 4);
-    out->linear = (int32_t)hex_to_u32(u + 6, 8);
-    out->lateral = (int32_t)hex_to_u32(u + 14, 8);
-    out->rotation = (int32_t)hex_to_u32(u + 22, 8);
-    out->rejected = (uint16_t)hex_to_u32(u + 30, 4);
+    out->state = st;
+    out->seq_known = (uint8_t)(known == '1');
+    out->last_seq = (uint16_t)hex_to_u32(u + HSP_ST_LAST_SEQ, 4);
+    out->session = (uint16_t)hex_to_u32(u + HSP_ST_SESSION, 4);
+    out->linear = (int32_t)hex_to_u32(u + HSP_ST_LINEAR, 8);
+    out->lateral = (int32_t)hex_to_u32(u + HSP_ST_LATERAL, 8);
+    out->rotation = (int32_t)hex_to_u32(u + HSP_ST_ROTATION, 8);
+    out->rejected = (uint16_t)hex_to_u32(u + HSP_ST_REJECTED, 4);
     return HSP_OK;
 }
 
 uint8_t hsp_status_encode(const hsp_status_t *s, char *out)
 {
-    out[0] = s->state;
-    out[1] = s->seq_known ? '1' : '0';
-    u32_to_hex(s->last_seq, 4, out + 2);
-    u32_to_hex((uint32_t)s->linear, 8, out + 6);
-    u32_to_hex((uint32_t)s->lateral, 8, out + 14);
-    u32_to_hex((uint32_t)s->rotation, 8, out + 22);
-    u32_to_hex(s->rejected, 4, out + 30);
+    out[HSP_ST_STATE] = s->state;
+    out[HSP_ST_KNOWN] = s->seq_known ? '1' : '0';
+    u32_to_hex(s->last_seq, 4, out + HSP_ST_LAST_SEQ);
+    u32_to_hex(s->session, 4, out + HSP_ST_SESSION);
+    u32_to_hex((uint32_t)s->linear, 8, out + HSP_ST_LINEAR);
+    u32_to_hex((uint32_t)s->lateral, 8, out + HSP_ST_LATERAL);
+    u32_to_hex((uint32_t)s->rotation, 8, out + HSP_ST_ROTATION);
+    u32_to_hex(s->rejected, 4, out + HSP_ST_REJECTED);
     return HSP_STATUS_LEN;
 }
 
 /* ------------------------------------------------------------------------- frames */
 uint8_t hsp_parse_header(const uint8_t *line, uint8_t n, uint8_t *id, uint16_t *seq, char *type)
 {
-    if (n < 8 || line[0] != '$' || !is_hex(line + 1, 6) ||
-        !(is_host_type((char)line[7]) || is_robot_type((char)line[7])))
+    if (n < HSP_OFF_PAYLOAD || line[0] != '$' || !is_hex(line + HSP_OFF_ID, 6) ||
+        !(is_host_type((char)line[HSP_OFF_TYPE]) || is_robot_type((char)line[HSP_OFF_TYPE])))
         return 0;
-    *id = (uint8_t)hex_to_u32(line + 1, 2);
-    *seq = (uint16_t)hex_to_u32(line + 3, 4);
-    *type = (char)line[7];
+    *id = (uint8_t)hex_to_u32(line + HSP_OFF_ID, 2);
+    *seq = (uint16_t)hex_to_u32(line + HSP_OFF_SEQ, 4);
+    *type = (char)line[HSP_OFF_TYPE];
     return 1;
 }
 
@@ -182,33 +194,39 @@ int hsp_decode(const uint8_t *line, uint8_t n, hsp_frame_t *out)
     for (i = 0; i < n; i++)
         if (line[i] < 0x20 || line[i] > 0x7E)
             return HSP_ERR_FORMAT;
-    if (n < 13 || line[0] != '$' || line[n - 5] != '*')
+    if (n < HSP_MIN_FRAME || line[0] != '$' || line[n - 5] != '*')
         return HSP_ERR_FORMAT;
     if (!is_hex(line + n - 4, 4))
         return HSP_ERR_FORMAT;
-    if (hsp_crc16(line + 1, (uint16_t)(n - 6)) != (uint16_t)hex_to_u32(line + n - 4, 4))
+    if (hsp_crc16(line + HSP_OFF_ID, (uint16_t)(n - 6)) != (uint16_t)hex_to_u32(line + n - 4, 4))
         return HSP_ERR_CRC;
     if (!hsp_parse_header(line, n, &out->id, &out->seq, &out->type))
         return HSP_ERR_FORMAT;
-    payload = line + 8;
-    plen = (uint8_t)(n - 13);
+    payload = line + HSP_OFF_PAYLOAD;
+    plen = (uint8_t)(n - HSP_MIN_FRAME);
     t = out->type;
+    out->session = 0;
+    if (t == 'M' || t == 'S') {
+        if (plen < HSP_SESSION_LEN || !is_hex(payload, HSP_SESSION_LEN))
+            return HSP_ERR_FORMAT;
+        out->session = (uint16_t)hex_to_u32(payload, HSP_SESSION_LEN);
+    }
     if (t == 'M') {
-        int r = hsp_packet_decode((const char *)payload, plen, &pk);
+        int r = hsp_packet_decode((const char *)payload + HSP_SESSION_LEN, (uint8_t)(plen - HSP_SESSION_LEN), &pk);
         if (r != HSP_OK)
             return r;
-    } else if ((t == 'S' || t == 'Q') && plen) {
+    } else if ((t == 'S' && plen != HSP_SESSION_LEN) || (t == 'Q' && plen)) {
         return HSP_ERR_FORMAT;
     } else if (t == 'A' && !(plen == 1 && (payload[0] == 'E' || payload[0] == 'D'))) {
         return HSP_ERR_FORMAT;
-    } else if (t == 'N' && !(plen == 1 && (payload[0] == 'C' || payload[0] == 'F' || payload[0] == 'B'))) {
+    } else if (t == 'N' && !(plen == 1 && (payload[0] == 'C' || payload[0] == 'F' || payload[0] == 'B' || payload[0] == 'S'))) {
         return HSP_ERR_FORMAT;
     } else if (t == 'R') {
         int r = hsp_status_decode((const char *)payload, plen, &st);
         if (r != HSP_OK)
             return r;
     }
-    if (plen > HSP_MAX_PAYLOAD)       /* only M (<= 31) and R (34) carry payloads; never reached */
+    if (plen > HSP_MAX_PAYLOAD)       /* M (<= 35) and R (38) carry the longest payloads; never reached */
         return HSP_ERR_FORMAT;
     for (i = 0; i < plen; i++)
         out->payload[i] = (char)payload[i];
@@ -221,16 +239,16 @@ uint8_t hsp_encode(uint8_t id, uint16_t seq, char type, const char *payload, uin
 {
     uint8_t i, n;
     uint16_t crc;
-    if (!(is_host_type(type) || is_robot_type(type)) || plen + 14 > HSP_MAX_FRAME)
+    if (!(is_host_type(type) || is_robot_type(type)) || plen + HSP_MIN_FRAME + 1 > HSP_MAX_FRAME)
         return 0;
     out[0] = '$';
-    u32_to_hex(id, 2, (char *)out + 1);
-    u32_to_hex(seq, 4, (char *)out + 3);
-    out[7] = (uint8_t)type;
+    u32_to_hex(id, 2, (char *)out + HSP_OFF_ID);
+    u32_to_hex(seq, 4, (char *)out + HSP_OFF_SEQ);
+    out[HSP_OFF_TYPE] = (uint8_t)type;
     for (i = 0; i < plen; i++)
-        out[8 + i] = (uint8_t)payload[i];
-    n = (uint8_t)(8 + plen);
-    crc = hsp_crc16(out + 1, (uint16_t)(n - 1));
+        out[HSP_OFF_PAYLOAD + i] = (uint8_t)payload[i];
+    n = (uint8_t)(HSP_OFF_PAYLOAD + plen);
+    crc = hsp_crc16(out + HSP_OFF_ID, (uint16_t)(n - 1));
     out[n++] = '*';
     u32_to_hex(crc, 4, (char *)out + n);
     n += 4;

@@ -14,9 +14,38 @@
 #include <stdint.h>
 
 #define HSP_MAX_FRAME     64      /* bytes, newline included */
-#define HSP_MAX_PAYLOAD   34      /* the status payload */
+#define HSP_MAX_PAYLOAD   38      /* the status payload */
 #define HSP_MAX_MOVES     16
-#define HSP_STATUS_LEN    34
+#define HSP_STATUS_LEN    38
+#define HSP_SESSION_LEN   4       /* hex digits of the session at the head of M and S payloads */
+
+/* byte offsets in a frame line: '$' id(2) seq(4) type payload '*' crc(4) '\n' */
+#define HSP_OFF_ID        1
+#define HSP_OFF_SEQ       3
+#define HSP_OFF_TYPE      7
+#define HSP_OFF_PAYLOAD   8
+#define HSP_TRAILER       6       /* '*', 4 CRC digits, '\n' */
+#define HSP_MIN_FRAME     13      /* '$' id seq type '*' crc, no payload, no newline */
+
+/* byte offsets in the status payload */
+#define HSP_ST_STATE      0
+#define HSP_ST_KNOWN      1
+#define HSP_ST_LAST_SEQ   2
+#define HSP_ST_SESSION    6
+#define HSP_ST_LINEAR     10
+#define HSP_ST_LATERAL    18
+#define HSP_ST_ROTATION   26
+#define HSP_ST_REJECTED   34
+
+/* byte offsets in the paper's move packet (after the session in an M payload) */
+#define HSP_PK_LINEAR     0
+#define HSP_PK_ROTATION   4
+#define HSP_PK_STANDBY    8
+#define HSP_PK_PWM        11
+#define HSP_PK_MODE       14
+#define HSP_PK_MOVES      15
+#define HSP_PK_MIN        16
+#define HSP_PK_MAX        31
 
 /* decode results: the reasons of hsp_lib.robot.protocol.ProtocolError */
 enum {
@@ -42,6 +71,7 @@ typedef struct {
     char     type;                          /* 'M' 'S' 'Q' (host), 'A' 'N' 'R' (robot) */
     uint8_t  payload_len;
     char     payload[HSP_MAX_PAYLOAD + 1];  /* NUL-terminated copy */
+    uint16_t session;                       /* M and S: the session they carry; else 0 */
 } hsp_frame_t;
 
 typedef struct {
@@ -60,6 +90,7 @@ typedef struct {
     uint16_t last_seq;
     int32_t  linear, lateral, rotation;     /* odometry in encoder counts: forward, right, clockwise + */
     uint16_t rejected;
+    uint16_t session;                       /* the robot's boot session */
 } hsp_status_t;
 
 /* Splits a byte stream into frame lines like hsp_lib.robot.protocol.FrameReader: discards bytes before
@@ -81,6 +112,10 @@ uint16_t hsp_crc16(const uint8_t *data, uint16_t n);
 
 /* 1 if seq is newer than last: 0 < (seq - last) mod 65536 < 32768 */
 uint8_t hsp_is_newer(uint16_t seq, uint16_t last);
+
+/* what a robot in `session` does with an M or S frame (hsp_lib.robot.protocol.verdict): 'S' refuse
+ * (another session), 'D' duplicate (not executed), 'E' execute */
+char hsp_verdict(uint16_t session, uint8_t seq_known, uint16_t last_seq, uint16_t frame_session, uint16_t seq);
 
 int hsp_packet_decode(const char *digits, uint8_t n, hsp_packet_t *out);
 uint8_t hsp_packet_encode(const hsp_packet_t *p, char *out);          /* returns length, 0 if invalid */

@@ -6,8 +6,10 @@
  *  - a frame that fails decoding counts as rejected; it is answered N C (bad CRC) or N F (anything
  *    else) only when its id, sequence and type are readable, the id is ours and the type a host one;
  *  - frames of another robot are ignored; Q answers R (status) and never executes; M and S run only
- *    when their sequence is newer than the last executed one (else A D), M is refused N B while
- *    moving, S is always accepted;
+ *    when they carry this boot's session (else N S) and their sequence is newer than the last
+ *    executed one (else A D), M is refused N B while moving, S is always accepted;
+ *  - the session is a boot counter in EEPROM (session_boot): each reset starts a new one, so a
+ *    frame sent before a reset is refused after it;
  *  - a move drives each of the four motors by PWM until its encoder has counted the move's counts
  *    (the pin-change interrupt cuts that motor's PWM at the count), then waits `standby` ms in
  *    discrete mode and starts the next move;
@@ -20,6 +22,7 @@
  *    per frame, a few ms), and what the receive ring cannot hold meanwhile is dropped (a frame cut
  *    that way fails its CRC, and the host re-sends).
  */
+#include <avr/eeprom.h>
 #include <avr/interrupt.h>
 #include <avr/io.h>
 #include <avr/sleep.h>
@@ -137,7 +140,32 @@ ISR(PCINT1_vect)
     }
 }
 
+/* ------------------------------------------------------------------------- session */
+/* The boot counter lives in a ring of SESSION_SLOTS 16-bit EEPROM words, one written per boot, so
+ * each cell sees 1/SESSION_SLOTS of the writes (100 000 erase/write cycles per cell: 3.2 million
+ * boots). The newest slot is the one whose successor does not hold its value + 1 (an erased
+ * EEPROM, all 0xFFFF, gives session 0 first); a write torn by a power cut leaves a value that breaks
+ * the chain there, so the next boot reuses that never-served session number and goes on. */
+#define SESSION_SLOTS 32
+static uint16_t EEMEM session_ring[SESSION_SLOTS];
+
+static uint16_t session_boot(void)
+{
+    uint8_t i, next;
+    uint16_t v = 0;
+    for (i = 0; i < SESSION_SLOTS; i++) {
+        next = (uint8_t)((i + 1) % SESSION_SLOTS);
+        v = eeprom_read_word(&session_ring[i]);
+        if (eeprom_read_word(&session_ring[next]) != (uint16_t)(v + 1))
+            break;
+    }
+    v++;
+    eeprom_write_word(&session_ring[(i + 1) % SESSION_SLOTS], v);
+    return v;
+}
+
 /* ------------------------------------------------------------------------- robot state */
+static uint16_t session;
 static char state = 'I';
 static uint8_t seq_known;
 static uint16_t last_seq;
@@ -248,6 +276,7 @@ static void status_of(hsp_status_t *st)
     st->lateral = odo[1] + m[1];
     st->rotation = odo[2] + m[2];
     st->rejected = rejected;
+    st->session = session;
 }
 
 /* ------------------------------------------------------------------------- frames */
@@ -294,9 +323,15 @@ static void handle(uint8_t via, const uint8_t *line, uint8_t n)
         reply(via, f.seq, 'R', p, HSP_STATUS_LEN);
         return;
     }
-    if (seq_known && !hsp_is_newer(f.seq, last_seq)) {
+    switch (hsp_verdict(session, seq_known, last_seq, f.session, f.seq)) {
+    case 'S':
+        reply(via, f.seq, 'N', "S", 1);            /* another session: sent before a reset */
+        return;
+    case 'D':
         reply(via, f.seq, 'A', "D", 1);
         return;
+    default:
+        break;
     }
     if (f.type == 'M' && state == 'M') {
         reply(via, f.seq, 'N', "B", 1);
@@ -308,7 +343,7 @@ static void handle(uint8_t via, const uint8_t *line, uint8_t n)
         halt();
         state = 'I';
     } else {
-        hsp_packet_decode(f.payload, f.payload_len, &packet);   /* checked by hsp_decode */
+        hsp_packet_decode(f.payload + HSP_SESSION_LEN, (uint8_t)(f.payload_len - HSP_SESSION_LEN), &packet);
         move_index = 0;
         state = 'M';
         start_move();
@@ -333,7 +368,8 @@ int main(void)
     TCCR2B = _BV(CS22);
     OCR2A = 249;
     TIMSK2 = _BV(OCIE2A);
-    motors_init();
+    motors_init();                                 /* motors off first */
+    session = session_boot();                      /* ~7 ms of EEPROM write, before anything is accepted */
     uart_init();
     hsp_reader_init(&uart_reader);
     hsp_reader_init(&radio_reader);

@@ -12,7 +12,8 @@
  * counted (`rx_off_lost`). simavr 1.6 times its UART with 11 bits a byte (a parity bit that 8N1
  * does not send); the harness sets the byte time to B's 10 bits, both ways.
  * After any reset (the chip's own watchdog, or the `reset` command) the harness goes on feeding
- * the UART and the encoders, so a rebooted chip can be tested.
+ * the UART and the encoders, so a rebooted chip can be tested. The EEPROM starts erased (0xFF, as
+ * after avrdude's chip erase) and keeps what the firmware writes across resets.
  * --speed S paces simulated time to at most S x wall time (1 = real time, 0 = as fast as it goes).
  *
  * One chip (default): the pty is the robot's UART (any image works: the RF controller's too).
@@ -58,6 +59,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "avr_eeprom.h"
 #include "avr_ioport.h"
 #include "avr_spi.h"
 #include "avr_uart.h"
@@ -529,6 +531,12 @@ static int chip_load(chip_t *c, const char *name, const char *elf)
     c->avr->log = LOG_WARNING;
     avr_load_firmware(c->avr, &fw);
     c->avr->frequency = fw.frequency;
+    /* the EEPROM of a chip flashed with the .hex (avrdude's chip erase): all 0xFF, whatever the ELF's
+     * .eeprom section holds; it keeps what the firmware writes across resets, as the chip does */
+    static uint8_t erased[1024];
+    memset(erased, 0xFF, sizeof erased);
+    avr_eeprom_desc_t ee = {.ee = erased, .offset = 0, .size = sizeof erased};
+    avr_ioctl(c->avr, AVR_IOCTL_EEPROM_SET, &ee);
     c->avr->sleep = sleep_hook;
 
     uint32_t flags = 0;

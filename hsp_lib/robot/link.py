@@ -7,10 +7,19 @@ re-sent with the *same* number, after a jittered back-off, until the robot answe
 executes a sequence at most once (see :mod:`hsp_lib.robot.protocol`), so a retry after a lost ACK never
 moves it twice. Replies with another sequence, another robot id or a bad CRC are ignored.
 
+Opening a link reads the robot's status (``sync``): its session (moves and stops must carry it)
+and its last executed sequence (the link continues after it). A stop counts as done only when the
+robot executed it (``A E``) or its status shows it is not moving: a stop answered "duplicate" (its
+sequence was stale: another host commanded the robot meanwhile) is re-sent with a fresh sequence.
+A move answered "wrong session" (``N S``: the robot restarted) is not re-sent: the link re-reads
+the status and raises :class:`RobotRestarted`, because whether the robot had already executed it
+before the reset cannot be known; the caller re-plans from a fresh pose.
+
 Errors name the port: :class:`PortUnavailable` (cannot open: missing, unplugged, busy),
-:class:`RobotNotResponding` (no valid answer after every retry), :class:`LinkLost` (the port
-vanished mid-run). ``close()`` (and leaving a ``with`` block, also on an exception) always tries a
-stop first.
+:class:`RobotNotResponding` (no valid answer after every retry; :class:`RobotRefused` when it
+answered but refused every try, with what it answered), :class:`RobotRestarted`, :class:`LinkLost`
+(the port vanished mid-run). ``close()`` (and leaving a ``with`` block, also on an exception)
+always tries a stop first and returns whether the robot is known to be stopped.
 """
 from __future__ import annotations
 
@@ -37,6 +46,19 @@ class RobotNotResponding(LinkError):
     """No valid answer after every retry."""
 
 
+class RobotRefused(RobotNotResponding):
+    """The robot answered every try, but with a NACK (``answers``: reason -> count)."""
+
+    def __init__(self, port: str, message: str, answers: dict):
+        super().__init__(port, message)
+        self.answers = dict(answers)
+
+
+class RobotRestarted(LinkError):
+    """The robot answered "wrong session": it restarted since the link read its status (a move is
+    then not re-sent; the link has read the new session)."""
+
+
 class LinkLost(LinkError):
     """The port vanished (unplugged, simulator gone) while in use."""
 
@@ -51,6 +73,7 @@ class LinkStats:
     duplicate_acks: int = 0
     bad_replies: int = 0
     stale_replies: int = 0
+    resyncs: int = 0                  # status re-read after a stale sequence or a new session
 
     def as_dict(self) -> dict:
         return {k: (dict(v) if isinstance(v, dict) else v) for k, v in self.__dict__.items()}
@@ -70,7 +93,9 @@ class RobotLink:
 
     def __init__(self, port: str, robot_id: int = 1, *, baudrate: int = 57600, reply_timeout_s: float = 0.25,
                  retries: int = 10, backoff_s: float = 0.02, jitter_s: float = 0.05, seed: int | None = None,
-                 log=None):
+                 log=None, sync: bool = True):
+        """Open ``port`` and (``sync``) read the robot's status; a robot that does not answer raises
+        :class:`RobotNotResponding` here, with the port closed again."""
         if not 0 <= robot_id <= 0xFF:
             raise ValueError(f"robot_id must be 0..255, got {robot_id!r}")
         if retries < 0 or reply_timeout_s <= 0:
@@ -83,8 +108,16 @@ class RobotLink:
         self.stats = LinkStats()
         self.reader = P.FrameReader()
         self.seq = 0
+        self.session: int | None = None      # the robot's session, learnt from its status
+        self.last_attempt = 0
         self.port = open_port(port, baudrate)
         self._closed = False
+        if sync:
+            try:
+                self.sync()
+            except BaseException:
+                self.close(stop=False)
+                raise
 
     # --------------------------------------------------------------------------- plumbing
     def _event(self, **e):
@@ -111,13 +144,15 @@ class RobotLink:
         self.seq = (self.seq + 1) & 0xFFFF
         return self.seq
 
-    def transact(self, typ: str, payload: str = "") -> P.Frame:
-        """Send one command until it is answered; return the answering frame (A or R)."""
+    def transact(self, typ: str, payload: str = "", *, until_nack: str = "") -> P.Frame:
+        """Send one command until it is answered; return the answering frame (A or R, or an N whose
+        reason is in ``until_nack``). ``last_attempt`` says on which try (0: the first) it came."""
         if self._closed:
             raise LinkError(self.url, "link is closed")
         seq = self._next_seq()
         frame = P.Frame(self.robot_id, seq, typ, payload).encode()
         self.stats.commands += 1
+        answers: dict = {}
         for attempt in range(self.retries + 1):
             if attempt:
                 self.stats.retries += 1
@@ -138,7 +173,11 @@ class RobotLink:
                         continue
                     if r.type == "N":
                         self.stats.nacks[r.payload] = self.stats.nacks.get(r.payload, 0) + 1
+                        answers[r.payload] = answers.get(r.payload, 0) + 1
                         self._event(ev="nack", seq=seq, reason=r.payload)
+                        if r.payload in until_nack:
+                            self.last_attempt = attempt
+                            return r
                         nacked = True            # resend (after the back-off)
                         break
                     if typ == "Q" and r.type != "R" or typ != "Q" and r.type != "A":
@@ -147,31 +186,76 @@ class RobotLink:
                     if r.type == "A" and r.payload == P.ACK_DUPLICATE:
                         self.stats.duplicate_acks += 1
                     self._event(ev="reply", seq=seq, type=r.type, payload=r.payload)
+                    self.last_attempt = attempt
                     return r
             if not nacked:
                 self.stats.timeouts += 1
+        tries = f"{self.retries + 1} tries ({self.reply_timeout_s:.2f} s each)"
+        if answers:
+            said = ", ".join(f"N {k} ({P.NACK_REASONS.get(k, '?')}) {n} times" for k, n in answers.items())
+            silent = self.retries + 1 - sum(answers.values())
+            raise RobotRefused(self.url, f"robot {self.robot_id} refused {typ} seq {seq} on all {tries}: it answered "
+                                         f"{said}" + (f" and nothing {silent} times" if silent else ""), answers)
         raise RobotNotResponding(self.url, f"robot {self.robot_id} did not answer {typ} seq {seq} after "
-                                           f"{self.retries + 1} tries ({self.reply_timeout_s:.2f} s each); "
-                                           "is it switched on and in range?")
+                                           f"{tries}; is it switched on and in range?")
 
     # --------------------------------------------------------------------------- commands
     def status(self) -> P.Status:
         return self.transact("Q").status()
 
     def sync(self) -> P.Status:
-        """Read the robot's last executed sequence and continue after it (call once after opening)."""
+        """Read the robot's status: learn its session and continue after its last executed sequence
+        (the link does it on opening; again after a stale sequence or a new session)."""
         st = self.status()
-        if st.seq_known and not P.is_newer(self.seq + 1, st.last_seq):
+        self.session = st.session
+        if st.seq_known:
             self.seq = st.last_seq
         return st
 
+    def _resync(self, why: str) -> P.Status:
+        self.stats.resyncs += 1
+        self._event(ev="resync", why=why)
+        return self.sync()
+
     def move(self, moves, linear: int = 0, rotation: int = 0, standby_ms: int = 250, pwm: int = 255,
              mode: int = P.MODE_DISCRETE) -> P.Frame:
+        """Send one move packet; returns the robot's ``A`` (``E`` executed, or ``D``: a retry of this
+        very frame after a lost ACK found it executed). Raises RobotRestarted on ``N S``."""
         pk = P.MovePacket(int(linear), int(rotation), int(standby_ms), int(pwm), int(mode), tuple(moves))
-        return self.transact("M", pk.encode())
+        if self.session is None:
+            self.sync()
+        for _ in range(3):
+            r = self.transact("M", P.move_payload(self.session, pk), until_nack=P.NACK_SESSION)
+            if r.type == "N":
+                old = self.session
+                st = self._resync("wrong session")
+                raise RobotRestarted(self.url, f"robot {self.robot_id} restarted (session {old:04X} -> "
+                                               f"{st.session:04X}, state {P.STATES[st.state]}): the move seq {r.seq} "
+                                               "was not executed now, and whether it ran before the reset is unknown")
+            if r.payload == P.ACK_DUPLICATE and self.last_attempt == 0:
+                # the first try of this frame was a duplicate: its sequence was stale (another host
+                # commanded the robot since we read its status), so it was never executed
+                self._resync("stale sequence")
+                continue
+            return r
+        raise RobotRefused(self.url, f"robot {self.robot_id} kept answering 'duplicate' to fresh sequences "
+                                     "(another host is commanding it)", {P.ACK_DUPLICATE: 3})
 
     def stop(self) -> P.Frame:
-        return self.transact("S")
+        """Stop the robot; returns once it executed the stop (``A E``) or its status shows it not
+        moving. A stop answered "duplicate" or "wrong session" is re-sent with what a fresh status
+        says; RobotRefused if the robot still moves after every try."""
+        if self.session is None:
+            self.sync()
+        for _ in range(4):
+            r = self.transact("S", P.stop_payload(self.session), until_nack=P.NACK_SESSION)
+            if r.type == "A" and r.payload == P.ACK_EXECUTED:
+                return r
+            st = self._resync("wrong session" if r.type == "N" else "stop answered duplicate")
+            if r.type == "A" and not st.moving:
+                return r                   # a retry's duplicate, or another host's stop: it is stopped
+        raise RobotRefused(self.url, f"robot {self.robot_id} still moving after 4 stops ({P.STATES[st.state]}, "
+                                     f"last seq {st.last_seq}, session {st.session:04X})", {r.payload: 4})
 
     def wait_idle(self, poll_s: float = 0.05, timeout_s: float = 30.0) -> P.Status:
         """Poll the status until the robot is not moving (the polls also feed its watchdog)."""
@@ -185,7 +269,8 @@ class RobotLink:
             time.sleep(poll_s)
 
     def close(self, stop: bool = True) -> bool:
-        """Try a stop (unless ``stop`` is False), then close the port. Returns whether the stop was acknowledged."""
+        """Try a stop (unless ``stop`` is False), then close the port. Returns whether the robot is
+        known to be stopped (the stop executed, or its status showed it not moving)."""
         if self._closed:
             return False
         stopped = False

@@ -7,8 +7,11 @@ CRC-16/CCITT-FALSE(4 hex) ``\\n``; the move payload is the paper's digit string
 ``linear(4) rotation(4) standby(3) pwm(3) mode(1) moves(1-16)``, Figure 15's sample being
 ``20700900250255112`` (the paper's print drops one ``5`` of PWM 255); move codes ``0`` stop,
 ``1`` forward, ``2`` turn left, ``3`` turn right, ``4`` backward, ``5`` strafe left, ``6`` strafe
-right. A robot executes a sequence only if it is newer than the last executed one (mod 65536, half
-window), so a retry never moves it twice.
+right. ``M`` and ``S`` carry the robot's *session* (4 hex, a boot counter the robot keeps in EEPROM
+and reports in its status) before their payload: a robot executes them only if the session is its
+current one (else ``N S``) and the sequence is newer than the last executed one (mod 65536, half
+window; else ``A D``), so a retry never moves it twice and a frame from before a reset never runs
+again (:func:`verdict`).
 """
 from __future__ import annotations
 
@@ -16,6 +19,8 @@ from dataclasses import dataclass
 
 START, SEP, END = b"$", b"*", b"\n"
 MAX_FRAME = 64
+STATUS_LEN = 38                  # state, seq-known flag, last seq, session, 3 x odometry, rejected
+SESSION_LEN = 4                  # hex digits of the session at the head of M and S payloads
 
 MOVE_CODES = {"stop": 0, "forward": 1, "turn_left": 2, "turn_right": 3, "backward": 4,
               "strafe_left": 5, "strafe_right": 6}
@@ -26,7 +31,9 @@ TURN_MOVES = ("turn_left", "turn_right")
 HOST_TYPES = "MSQ"
 ROBOT_TYPES = "ANR"
 ACK_EXECUTED, ACK_DUPLICATE = "E", "D"
-NACK_CRC, NACK_FORMAT, NACK_BUSY = "C", "F", "B"
+NACK_CRC, NACK_FORMAT, NACK_BUSY, NACK_SESSION = "C", "F", "B", "S"
+NACK_REASONS = {NACK_CRC: "bad CRC", NACK_FORMAT: "bad format or field", NACK_BUSY: "busy (a move is running)",
+                NACK_SESSION: "wrong session (the robot restarted, or the host has not read its status)"}
 STATES = {"I": "idle", "M": "moving", "W": "watchdog"}
 MODE_CONTINUOUS, MODE_DISCRETE = 0, 1
 
@@ -101,6 +108,7 @@ class Status:
     lateral: int             # right +
     rotation: int            # clockwise +
     rejected: int            # frames rejected since reset (mod 65536)
+    session: int = 0         # the robot's boot session: M and S must carry it
 
     @property
     def moving(self) -> bool:
@@ -109,19 +117,19 @@ class Status:
     def encode(self) -> str:
         def i32(v):
             return f"{v & 0xFFFFFFFF:08X}"
-        return (f"{self.state}{int(self.seq_known)}{self.last_seq & 0xFFFF:04X}{i32(self.linear)}"
-                f"{i32(self.lateral)}{i32(self.rotation)}{self.rejected & 0xFFFF:04X}")
+        return (f"{self.state}{int(self.seq_known)}{self.last_seq & 0xFFFF:04X}{self.session & 0xFFFF:04X}"
+                f"{i32(self.linear)}{i32(self.lateral)}{i32(self.rotation)}{self.rejected & 0xFFFF:04X}")
 
     @classmethod
     def decode(cls, s: str) -> Status:
-        if len(s) != 34 or s[0] not in STATES or s[1] not in "01" or not _is_hex(s[2:]):
-            raise ProtocolError("format", f"a status payload is 34 bytes (state, flag, 32 hex), got {s!r}")
+        if len(s) != STATUS_LEN or s[0] not in STATES or s[1] not in "01" or not _is_hex(s[2:]):
+            raise ProtocolError("format", f"a status payload is {STATUS_LEN} bytes (state, flag, 36 hex), got {s!r}")
 
         def i32(h):
             v = int(h, 16)
             return v - (1 << 32) if v & 0x80000000 else v
-        return cls(s[0], s[1] == "1", int(s[2:6], 16), i32(s[6:14]), i32(s[14:22]), i32(s[22:30]),
-                   int(s[30:34], 16))
+        return cls(s[0], s[1] == "1", int(s[2:6], 16), i32(s[10:18]), i32(s[18:26]), i32(s[26:34]),
+                   int(s[34:38], 16), int(s[6:10], 16))
 
 
 # ----------------------------------------------------------------------------- frames
@@ -146,8 +154,19 @@ class Frame:
         return out
 
     # typed views
+    @property
+    def session(self) -> int:
+        """The session an M or S frame carries (the first 4 payload bytes)."""
+        if self.type not in "MS":
+            raise ProtocolError("field", f"a {self.type} frame carries no session")
+        h = self.payload[:SESSION_LEN]
+        if len(h) != SESSION_LEN or not _is_hex(h):
+            raise ProtocolError("format", f"an {self.type} payload starts with the session (4 hex), got {self.payload!r}")
+        return int(h, 16)
+
     def move(self) -> MovePacket:
-        return MovePacket.decode(self.payload)
+        _ = self.session                                       # the session field must be there
+        return MovePacket.decode(self.payload[SESSION_LEN:])
 
     def status(self) -> Status:
         return Status.decode(self.payload)
@@ -191,12 +210,14 @@ def decode(line: bytes) -> Frame:
     # payload shape per type
     if typ == "M":
         f.move()
-    elif typ in "SQ" and payload:
-        raise ProtocolError("format", f"a {typ} frame carries no payload, got {payload!r}")
+    elif typ == "S" and (len(payload) != SESSION_LEN or not _is_hex(payload)):
+        raise ProtocolError("format", f"a stop carries the session (4 hex) and nothing else, got {payload!r}")
+    elif typ == "Q" and payload:
+        raise ProtocolError("format", f"a Q frame carries no payload, got {payload!r}")
     elif typ == "A" and payload not in (ACK_EXECUTED, ACK_DUPLICATE):
         raise ProtocolError("format", f"ack payload must be E or D, got {payload!r}")
-    elif typ == "N" and payload not in (NACK_CRC, NACK_FORMAT, NACK_BUSY):
-        raise ProtocolError("format", f"nack payload must be C, F or B, got {payload!r}")
+    elif typ == "N" and payload not in NACK_REASONS:
+        raise ProtocolError("format", f"nack payload must be one of {''.join(NACK_REASONS)}, got {payload!r}")
     elif typ == "R":
         f.status()
     return f
@@ -242,5 +263,29 @@ def is_newer(seq: int, last: int) -> bool:
     return 0 < ((seq - last) & 0xFFFF) < 0x8000
 
 
-def move_frame(robot_id: int, seq: int, packet: MovePacket) -> bytes:
-    return Frame(robot_id, seq, "M", packet.encode()).encode()
+def verdict(session: int, seq_known: bool, last_seq: int, frame_session: int, seq: int) -> str:
+    """What a robot in ``session`` (last executed ``last_seq`` if ``seq_known``) does with an M or S
+    frame: ``"S"`` refuse it (N S: another session, e.g. sent before a reset), ``"D"`` acknowledge it
+    as a duplicate without executing it (A D), ``"E"`` execute it (A E; a move may still be refused
+    N B while one runs). The first command of a session may carry any sequence."""
+    if frame_session != session:
+        return NACK_SESSION
+    if seq_known and not is_newer(seq, last_seq):
+        return ACK_DUPLICATE
+    return ACK_EXECUTED
+
+
+def move_payload(session: int, packet: MovePacket) -> str:
+    return f"{session & 0xFFFF:04X}{packet.encode()}"
+
+
+def stop_payload(session: int) -> str:
+    return f"{session & 0xFFFF:04X}"
+
+
+def move_frame(robot_id: int, seq: int, session: int, packet: MovePacket) -> bytes:
+    return Frame(robot_id, seq, "M", move_payload(session, packet)).encode()
+
+
+def stop_frame(robot_id: int, seq: int, session: int) -> bytes:
+    return Frame(robot_id, seq, "S", stop_payload(session)).encode()

@@ -8,7 +8,8 @@ constants (counts per cm and per degree; by default drawn from ``--seed`` within
 2070 per 30 cm and 900 per 90 degrees, so calibration has something to find). Floor slip and noise
 are of the paper's size: turns land within about 3 degrees, lines within about 1 cm. Faults on
 demand: packet loss, corrupted frames (both directions), ACK loss. A watchdog stops the motors when
-no valid frame has arrived for ``--watchdog-s`` (wall time) while moving.
+no valid frame has arrived for ``--watchdog-s`` (wall time) while moving. SIGUSR1 resets it (motors
+off, sequence forgotten, a new session, as the firmware's boot does).
 
 Its true pose (cm and degrees, :mod:`hsp_lib.vision.scene`'s convention) goes to ``pose_file`` (JSON,
 replaced atomically), which :class:`hsp_lib.robot.camera.SimCamera` renders. On SIGTERM/SIGINT it stops
@@ -67,6 +68,8 @@ class SimParams:
     p_ack_loss: float = 0.0           # probability a reply is lost
     time_scale: float = 1.0           # simulated seconds per wall second
     watchdog_s: float = 1.0           # wall seconds without a valid frame before the motors stop
+    session: int = -1                 # the first boot's session (0..65535); -1 draws it at random (a
+    #                                   process start is a power-up of a robot whose EEPROM counter is unknown)
     x: float = 105.0                  # initial pose, cm / degrees
     y: float = 78.75
     heading: float = 0.0
@@ -105,13 +108,17 @@ class SimRobot:
         self.queue: list[tuple[str, P.MovePacket]] = []
         self.motion: _Motion | None = None
         self.last_seq, self.seq_known = 0, False
+        self.session = p.session if p.session >= 0 else int.from_bytes(os.urandom(2), "little")
+        if not 0 <= self.session <= 0xFFFF:
+            raise ValueError(f"session must be -1 (random) or 0..65535, got {p.session!r}")
         self.odo = [0, 0, 0]
         self.state = "I"
         self.rejected = 0
         self.last_valid_wall = time.monotonic()
         self.executed: list[dict] = []
         self.counts = dict(frames_in=0, lost=0, corrupted_in=0, corrupted_out=0, acks_lost=0, nacks=0,
-                           duplicates=0, busy=0, queries=0, watchdog_stops=0, stops=0, foreign=0)
+                           duplicates=0, busy=0, queries=0, watchdog_stops=0, stops=0, foreign=0,
+                           wrong_session=0, resets=0)
         self.last_command = None          # "M" or "S", the last executed
 
     # ----------------------------------------------------------------------------- radio
@@ -162,14 +169,19 @@ class SimRobot:
         if f.type == "Q":
             self.counts["queries"] += 1
             return P.Frame(pid, f.seq, "R", self.status().encode()).encode()
-        if self.seq_known and not P.is_newer(f.seq, self.last_seq):
+        v = P.verdict(self.session, self.seq_known, self.last_seq, f.session, f.seq)
+        if v == P.NACK_SESSION:
+            self.counts["wrong_session"] += 1
+            return P.Frame(pid, f.seq, "N", P.NACK_SESSION).encode()
+        if v == P.ACK_DUPLICATE:
             self.counts["duplicates"] += 1
             return P.Frame(pid, f.seq, "A", P.ACK_DUPLICATE).encode()
         if f.type == "M" and self.state == "M":
             self.counts["busy"] += 1
             return P.Frame(pid, f.seq, "N", P.NACK_BUSY).encode()
         self.last_seq, self.seq_known = f.seq, True
-        self.executed.append({"seq": f.seq, "type": f.type, "payload": f.payload, "t": now})
+        self.executed.append({"seq": f.seq, "type": f.type, "payload": f.payload, "t": now,
+                              "session": self.session})
         self.last_command = f.type
         if f.type == "S":
             self.counts["stops"] += 1
@@ -183,7 +195,16 @@ class SimRobot:
         return P.Frame(pid, f.seq, "A", P.ACK_EXECUTED).encode()
 
     def status(self) -> P.Status:
-        return P.Status(self.state, self.seq_known, self.last_seq, *self.odo, self.rejected)
+        return P.Status(self.state, self.seq_known, self.last_seq, *self.odo, self.rejected, self.session)
+
+    def reset(self, now: float):
+        """What a power cycle or watchdog reset does to the firmware: motors off, the sequence and the
+        odometry forgotten, the boot counter (the session) one up. The pose stays where the robot is."""
+        self._halt(now)
+        self.state, self.last_seq, self.seq_known = "I", 0, False
+        self.odo, self.rejected = [0, 0, 0], 0
+        self.session = (self.session + 1) & 0xFFFF
+        self.counts["resets"] += 1
 
     # ----------------------------------------------------------------------------- motion
     def _plan(self, move: str, pk: P.MovePacket, now: float) -> _Motion:
@@ -276,6 +297,7 @@ def serve(params: SimParams, pose_file: Path, report_file: Path, out=sys.stdout)
         stop["flag"] = True
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGUSR1, lambda *_: stop.__setitem__("reset", True))     # a reset of the robot
     wall0 = time.monotonic()
     parent = os.getppid()                # if the host dies without ending us (SIGKILL, crash), we end too
 
@@ -311,6 +333,8 @@ def serve(params: SimParams, pose_file: Path, report_file: Path, out=sys.stdout)
                             os.write(master, rep)
                         except OSError:
                             pass
+            if stop.pop("reset", False):
+                robot.reset(sim_now())
             robot.tick(sim_now())
             if (robot.pose, robot.state) != last_pose:
                 publish()
@@ -361,6 +385,11 @@ class SimRobotProcess:
 
     def pose(self) -> dict:
         return json.loads(self.pose_file.read_text())
+
+    def reset(self):
+        """Reset the robot (SIGUSR1): as a watchdog or power cycle would, it forgets its sequence and
+        boots into a new session."""
+        os.kill(self.pid, signal.SIGUSR1)
 
     def kill(self):
         """End it abruptly (the port vanishes): the mid-run failure the tests inject."""
