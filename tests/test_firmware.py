@@ -831,3 +831,19 @@ def test_after_a_reset_the_chip_boots_answers_and_refuses_a_replayed_move(sim_fa
         assert st.rotation == 30 and st.session == 1
         assert [a - b for a, b in zip(sim.state()["rises"], rises0)] == [30] * 4
         assert sim.state()["resets"] == 1
+
+
+def test_a_second_host_stops_a_move_the_first_one_left_running(sim_factory):
+    """Host A starts a long move and goes away without stopping (its process died); host B opens the
+    port, reads the status (session, A's last sequence) and stops it: the motors are off and the
+    robot idle, by the robot's own status, not by an acknowledgement."""
+    sim = sim_factory()
+    a = RobotLink(sim.port)
+    a.move(["forward"], linear=6000, standby_ms=0)
+    a.port.close()                                             # gone, no stop sent
+    assert sim.state()["duty"] == [255] * 4
+    with RobotLink(sim.port) as b:
+        assert b.seq == a.seq and b.session == a.session
+        b.stop()
+        assert sim.state()["duty"] == [0] * 4 and b.status().state == "I"
+    assert sim.state()["resets"] == 0

@@ -12,7 +12,7 @@ from hsp_lib.robot import protocol as P
 from hsp_lib.robot.calibration import Calibration, fit_through_origin, run_calibration
 from hsp_lib.robot.calibration import test_moves as calib_moves
 from hsp_lib.robot.camera import CameraError, OpenCVCamera, SimCamera
-from hsp_lib.robot.link import LinkLost, PortUnavailable, RobotLink, RobotNotResponding
+from hsp_lib.robot.link import LinkLost, PortUnavailable, RobotLink, RobotNotResponding, RobotRefused, RobotRestarted
 from hsp_lib.robot.live import LiveConfig, PoseUnknown, check_log, run_live
 from hsp_lib.robot.simrobot import SimParams, SimRobot, SimRobotProcess
 
@@ -389,3 +389,121 @@ def test_sim_ends_when_its_host_is_killed():
     while alive() and time.monotonic() < deadline:
         time.sleep(0.05)
     assert not alive()
+
+
+# ----------------------------------------------------------------------------- two hosts, resets, refusals
+class SharedChannel:
+    """One in-process SimRobot on a TCP port that any number of hosts connect to (``socket://``);
+    every reply goes to every host, as on a shared radio channel."""
+
+    def __init__(self, params: SimParams):
+        self.robot = SimRobot(params)
+        self.scale = params.time_scale
+        self.srv = socket.socket()
+        self.srv.bind(("127.0.0.1", 0))
+        self.srv.listen(4)
+        self.srv.setblocking(False)
+        self.url = f"socket://127.0.0.1:{self.srv.getsockname()[1]}"
+        self.lock = threading.Lock()
+        self.done = False
+        self.th = threading.Thread(target=self._serve, daemon=True)
+        self.th.start()
+
+    def now(self):
+        return time.monotonic() * self.scale
+
+    def _serve(self):
+        import select as sel
+        conns, readers = [], {}
+        while not self.done:
+            r, _, _ = sel.select([self.srv, *conns], [], [], 0.005)
+            for s in r:
+                if s is self.srv:
+                    c, _ = self.srv.accept()
+                    conns.append(c)
+                    readers[c] = P.FrameReader()
+                    continue
+                data = s.recv(512)
+                if not data:
+                    conns.remove(s)
+                    continue
+                for ln in readers[s].feed(data):
+                    with self.lock:
+                        out = self.robot.receive(ln, self.now())
+                    for rep in out:
+                        for c in conns:
+                            c.sendall(rep)
+            with self.lock:
+                self.robot.tick(self.now())
+        for c in conns:
+            c.close()
+        self.srv.close()
+
+    def close(self):
+        self.done = True
+        self.th.join(2)
+
+
+def test_a_second_host_stops_the_first_hosts_move():
+    """Host A starts a long move; host B opens the channel (reading the status) and stops it. Then A
+    stops and moves again, so B's next stop carries a stale sequence (answered 'duplicate', or
+    matched by A's own ACK of that sequence on the shared channel): it does not count, B reads the
+    status, sees the robot moving and stops it for real. The robot ends idle both times."""
+    ch = SharedChannel(SimParams(time_scale=1.0, session=0x0A0A, watchdog_s=5.0))
+    try:
+        a = RobotLink(ch.url, **FAST)
+        assert a.move(["forward"], linear=9000, standby_ms=0).payload == "E"      # about 5 minutes of motion
+        b = RobotLink(ch.url, **FAST)
+        assert b.session == 0x0A0A and b.seq == a.seq
+        b.stop()
+        assert ch.robot.state == "I" and b.stats.resyncs == 0                     # B's first stop: executed
+        a.stop()
+        assert a.move(["forward"], linear=9000, standby_ms=0).payload == "E"      # B's sequence is stale now
+        assert ch.robot.state == "M"
+        b.stop()
+        assert ch.robot.state == "I" and b.status().state == "I" and b.stats.resyncs == 1
+        assert b.close() is True and a.close() is True
+        # A's stop came after B's with the same sequence (not executed: the robot was idle, which A's
+        # status check saw); B's second stop was re-sent once
+        assert [e["type"] for e in ch.robot.executed][:4] == ["M", "S", "M", "S"]
+    finally:
+        ch.close()
+
+
+def test_busy_robot_refusal_says_what_it_answered():
+    ch = SharedChannel(SimParams(time_scale=1.0, session=1, watchdog_s=5.0))
+    try:
+        with RobotLink(ch.url, retries=2, **FAST) as link:
+            link.move(["forward"], linear=9000, standby_ms=0)
+            with pytest.raises(RobotRefused, match=r"refused M seq \d+ on all 3 tries.*N B \(busy: a move is running\) "
+                                                   r"3 times") as e:
+                link.move(["turn_left"], rotation=10)
+            assert e.value.answers == {"B": 3}
+            assert ch.robot.state == "M"
+        assert ch.robot.state == "I"                                      # leaving the block stopped it
+    finally:
+        ch.close()
+
+
+def test_after_a_reset_moves_raise_restarted_and_stops_still_stop(sim):
+    """The simulated robot reset (SIGUSR1) mid-move boots into the next session: a move of the old
+    session is refused N S and the link raises RobotRestarted (not re-sent); a stop re-reads the
+    status and is executed in the new session."""
+    with RobotLink(sim.port, **FAST) as link:
+        s0 = link.session
+        link.move(["forward"], linear=5000, standby_ms=0)
+        sim.reset()
+        time.sleep(0.1)
+        with pytest.raises(RobotRestarted, match=f"session {s0:04X} -> {(s0 + 1) & 0xFFFF:04X}"):
+            link.move(["forward"], linear=100, standby_ms=0)
+        assert link.session == (s0 + 1) & 0xFFFF
+        sim.reset()
+        time.sleep(0.1)
+        link.stop()
+        assert link.stats.resyncs == 2 and link.status().state == "I"
+        assert link.move(["forward"], linear=100, standby_ms=0).payload == "E"
+        link.wait_idle()
+    rep = sim.stop()
+    assert rep["counts"]["resets"] == 2 and rep["counts"]["wrong_session"] == 2
+    # the stop after the second reset found the robot idle (a reset stops the motors): nothing to execute
+    assert [(e["type"], e["session"] - s0 & 0xFFFF) for e in rep["executed"]] == [("M", 0), ("M", 2), ("S", 2)]

@@ -10,7 +10,8 @@ moves it twice. Replies with another sequence, another robot id or a bad CRC are
 Opening a link reads the robot's status (``sync``): its session (moves and stops must carry it)
 and its last executed sequence (the link continues after it). A stop counts as done only when the
 robot executed it (``A E``) or its status shows it is not moving: a stop answered "duplicate" (its
-sequence was stale: another host commanded the robot meanwhile) is re-sent with a fresh sequence.
+sequence was stale: another host commanded the robot meanwhile) is re-sent with a fresh sequence,
+so each stop costs one status query more.
 A move answered "wrong session" (``N S``: the robot restarted) is not re-sent: the link re-reads
 the status and raises :class:`RobotRestarted`, because whether the robot had already executed it
 before the reset cannot be known; the caller re-plans from a fresh pose.
@@ -140,6 +141,15 @@ class RobotLink:
             raise LinkLost(self.url, f"reading the port failed ({e}): the port vanished") from None
         return self.reader.feed(data) if data else []
 
+    def _drain(self):
+        """Discard what arrived before this command was sent: on a shared channel it may hold the
+        robot's answer to another host's frame of the same sequence, which must not count as ours."""
+        try:
+            while self.port.in_waiting:
+                self.stats.stale_replies += len(self.reader.feed(self.port.read(self.port.in_waiting)))
+        except (serial.SerialException, OSError) as e:
+            raise LinkLost(self.url, f"reading the port failed ({e}): the port vanished") from None
+
     def _next_seq(self) -> int:
         self.seq = (self.seq + 1) & 0xFFFF
         return self.seq
@@ -152,6 +162,7 @@ class RobotLink:
         seq = self._next_seq()
         frame = P.Frame(self.robot_id, seq, typ, payload).encode()
         self.stats.commands += 1
+        self._drain()
         answers: dict = {}
         for attempt in range(self.retries + 1):
             if attempt:
@@ -242,18 +253,19 @@ class RobotLink:
                                      "(another host is commanding it)", {P.ACK_DUPLICATE: 3})
 
     def stop(self) -> P.Frame:
-        """Stop the robot; returns once it executed the stop (``A E``) or its status shows it not
-        moving. A stop answered "duplicate" or "wrong session" is re-sent with what a fresh status
-        says; RobotRefused if the robot still moves after every try."""
+        """Stop the robot; returns the robot's ``A`` once its status, read after it, shows it not
+        moving. On a shared channel an ``A E`` may be the answer to another host's frame of the same
+        sequence, and an ``A D`` or ``N S`` is no stop at all, so only the status counts; a robot
+        still moving gets another stop with a fresh sequence (4 in all), then RobotRefused."""
         if self.session is None:
             self.sync()
         for _ in range(4):
             r = self.transact("S", P.stop_payload(self.session), until_nack=P.NACK_SESSION)
-            if r.type == "A" and r.payload == P.ACK_EXECUTED:
+            st = self.sync() if r.type == "A" else self._resync("wrong session")
+            if not st.moving:
                 return r
-            st = self._resync("wrong session" if r.type == "N" else "stop answered duplicate")
-            if r.type == "A" and not st.moving:
-                return r                   # a retry's duplicate, or another host's stop: it is stopped
+            self._event(ev="stop_not_honoured", seq=r.seq, reply=r.type + r.payload)
+            self.stats.resyncs += 1
         raise RobotRefused(self.url, f"robot {self.robot_id} still moving after 4 stops ({P.STATES[st.state]}, "
                                      f"last seq {st.last_seq}, session {st.session:04X})", {r.payload: 4})
 

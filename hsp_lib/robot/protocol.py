@@ -32,8 +32,8 @@ HOST_TYPES = "MSQ"
 ROBOT_TYPES = "ANR"
 ACK_EXECUTED, ACK_DUPLICATE = "E", "D"
 NACK_CRC, NACK_FORMAT, NACK_BUSY, NACK_SESSION = "C", "F", "B", "S"
-NACK_REASONS = {NACK_CRC: "bad CRC", NACK_FORMAT: "bad format or field", NACK_BUSY: "busy (a move is running)",
-                NACK_SESSION: "wrong session (the robot restarted, or the host has not read its status)"}
+NACK_REASONS = {NACK_CRC: "bad CRC", NACK_FORMAT: "bad format or field", NACK_BUSY: "busy: a move is running",
+                NACK_SESSION: "wrong session: the robot restarted, or the host has not read its status"}
 STATES = {"I": "idle", "M": "moving", "W": "watchdog"}
 MODE_CONTINUOUS, MODE_DISCRETE = 0, 1
 
