@@ -21,8 +21,8 @@ AVR_CFLAGS = -mmcu=$(MCU) -DF_CPU=$(F_CPU) -Os -std=gnu99 -Wall -Wextra -Werror 
 # simavr 1.6 loads .data wrongly unless the (unused) .mmcu section sits where it expects it
 AVR_LDFLAGS = -mmcu=$(MCU) -Wl,--gc-sections -Wl,--section-start=.mmcu=0x910000
 
-COMMON_AVR = common/hsp_proto.c common/uart.c common/sx1278.c
-HDRS = common/hsp_proto.h common/board.h common/uart.h common/sx1278.h
+COMMON_AVR = common/hsp_proto.c common/uart.c common/sx1278.c common/tick.c
+HDRS = common/hsp_proto.h common/board.h common/uart.h common/sx1278.h common/tick.h
 
 SIMAVR_CFLAGS := $(shell pkg-config --cflags simavr 2>/dev/null || echo -I/usr/include/simavr)
 SIMAVR_LIBS   := $(shell pkg-config --libs simavr 2>/dev/null || echo -lsimavr) -lelf -lm

@@ -14,16 +14,13 @@
 #include "board.h"
 #include "hsp_proto.h"
 #include "sx1278.h"
+#include "tick.h"
 #include "uart.h"
 
 #define QUEUE 2                                   /* frames waiting for the transmitter */
 
 static uint8_t q_buf[QUEUE][HSP_MAX_FRAME], q_len[QUEUE], q_head, q_count;
 static hsp_reader_t reader;
-
-ISR(TIMER2_COMPA_vect)
-{
-}
 
 static void enqueue(const uint8_t *p, uint8_t n)
 {
@@ -46,14 +43,7 @@ int main(void)
 
     MCUSR = 0;
     wdt_disable();
-    /* INT0 (PD2, DIO0) and INT1 (PD3) stay disabled; sensing them on rising edges instead of the
-     * reset default "low level" changes nothing on the chip, and keeps simavr 1.6 from polling a
-     * low pin every cycle (its level-trigger emulation runs even with the interrupt masked) */
-    EICRA = _BV(ISC01) | _BV(ISC00) | _BV(ISC11) | _BV(ISC10);
-    TCCR2A = _BV(WGM21);                          /* Timer2 CTC, /64, 250: a 1 ms wake-up tick */
-    TCCR2B = _BV(CS22);
-    OCR2A = 249;
-    TIMSK2 = _BV(OCIE2A);
+    tick_init();                                  /* the 1 ms wake-up tick (shared with the robot) */
     uart_init();
     hsp_reader_init(&reader);
     sei();

@@ -31,6 +31,7 @@
 #include "board.h"
 #include "hsp_proto.h"
 #include "sx1278.h"
+#include "tick.h"
 #include "uart.h"
 
 #ifndef ROBOT_ID
@@ -45,24 +46,6 @@
 #ifndef PWM_MIN
 #define PWM_MIN 30                            /* the least duty that turns an N20 (SimRobot: max(pwm, 30)) */
 #endif
-
-/* ------------------------------------------------------------------------- time */
-static volatile uint32_t ms_now;
-
-ISR(TIMER2_COMPA_vect)
-{
-    ms_now++;
-}
-
-static uint32_t millis(void)
-{
-    uint32_t t;
-    uint8_t s = SREG;
-    cli();
-    t = ms_now;
-    SREG = s;
-    return t;
-}
 
 /* ------------------------------------------------------------------------- motors and encoders */
 /* wheel direction per move code: +1 wheel forward, -1 backward (X-configured omni wheels,
@@ -84,31 +67,41 @@ static volatile uint8_t enc_active;             /* bit i: motor i is driven */
 static volatile uint8_t enc_prev;
 static int8_t move_dir[N_MOTORS];               /* signs of the running move, 0 when none */
 
+/* PWM off: disconnect the compare output, duty 0, pin low */
+#define PWM_OFF(m) do { m##_TCCRA &= (uint8_t)~_BV(m##_COM); m##_OCR = 0; \
+                        m##_PWM_PORT &= (uint8_t)~_BV(m##_PWM_BIT); } while (0)
+/* DIR (low = wheel forward), duty, compare output on */
+#define DRIVE(m, dir, duty) do { if ((dir) < 0) m##_DIR_PORT |= _BV(m##_DIR_BIT); \
+                                 else m##_DIR_PORT &= (uint8_t)~_BV(m##_DIR_BIT); \
+                                 m##_OCR = (duty); m##_TCCRA |= _BV(m##_COM); } while (0)
+
 static void motor_pwm_off(uint8_t i)
 {
     switch (i) {
-    case 0: TCCR0A &= (uint8_t)~_BV(COM0A1); OCR0A = 0; PORTD &= (uint8_t)~_BV(PD6); break;
-    case 1: TCCR0A &= (uint8_t)~_BV(COM0B1); OCR0B = 0; PORTD &= (uint8_t)~_BV(PD5); break;
-    case 2: TCCR1A &= (uint8_t)~_BV(COM1A1); OCR1AL = 0; PORTB &= (uint8_t)~_BV(PB1); break;
-    default: TCCR1A &= (uint8_t)~_BV(COM1B1); OCR1BL = 0; PORTB &= (uint8_t)~_BV(PB2); break;
+    case 0: PWM_OFF(M0); break;
+    case 1: PWM_OFF(M1); break;
+    case 2: PWM_OFF(M2); break;
+    default: PWM_OFF(M3); break;
     }
 }
 
 static void motor_drive(uint8_t i, int8_t dir, uint8_t duty)
 {
-    switch (i) {                                 /* DIR: low = wheel forward */
-    case 0: if (dir < 0) PORTD |= _BV(PD4); else PORTD &= (uint8_t)~_BV(PD4); OCR0A = duty; TCCR0A |= _BV(COM0A1); break;
-    case 1: if (dir < 0) PORTD |= _BV(PD7); else PORTD &= (uint8_t)~_BV(PD7); OCR0B = duty; TCCR0A |= _BV(COM0B1); break;
-    case 2: if (dir < 0) PORTB |= _BV(PB0); else PORTB &= (uint8_t)~_BV(PB0); OCR1AL = duty; TCCR1A |= _BV(COM1A1); break;
-    default: if (dir < 0) PORTD |= _BV(PD3); else PORTD &= (uint8_t)~_BV(PD3); OCR1BL = duty; TCCR1A |= _BV(COM1B1); break;
+    switch (i) {
+    case 0: DRIVE(M0, dir, duty); break;
+    case 1: DRIVE(M1, dir, duty); break;
+    case 2: DRIVE(M2, dir, duty); break;
+    default: DRIVE(M3, dir, duty); break;
     }
 }
 
 static void motors_init(void)
 {
     uint8_t i;
-    DDRD |= _BV(PD6) | _BV(PD5) | _BV(PD4) | _BV(PD7) | _BV(PD3);
-    DDRB |= _BV(PB1) | _BV(PB2) | _BV(PB0);
+    M0_PWM_DDR |= _BV(M0_PWM_BIT); M0_DIR_DDR |= _BV(M0_DIR_BIT);
+    M1_PWM_DDR |= _BV(M1_PWM_BIT); M1_DIR_DDR |= _BV(M1_DIR_BIT);
+    M2_PWM_DDR |= _BV(M2_PWM_BIT); M2_DIR_DDR |= _BV(M2_DIR_BIT);
+    M3_PWM_DDR |= _BV(M3_PWM_BIT); M3_DIR_DDR |= _BV(M3_DIR_BIT);
     TCCR0A = _BV(WGM01) | _BV(WGM00);            /* Timer0 fast PWM, /64: 977 Hz */
     TCCR0B = _BV(CS01) | _BV(CS00);
     TCCR1A = _BV(WGM10);                         /* Timer1 fast PWM 8 bit, /64: 977 Hz */
@@ -118,8 +111,8 @@ static void motors_init(void)
     ENC_DDR &= (uint8_t)~ENC_MASK;               /* encoder inputs with pull-ups */
     ENC_PORT |= ENC_MASK;
     enc_prev = ENC_PIN & ENC_MASK;
-    PCMSK1 = ENC_MASK;                           /* PCINT8..11 */
-    PCICR |= _BV(PCIE1);
+    ENC_PCMSK = ENC_MASK;                        /* PCINT8..11 */
+    PCICR |= _BV(ENC_PCIE);
 }
 
 /* a rising edge on encoder A counts one; at the target that motor's PWM goes off at once */
@@ -360,14 +353,7 @@ int main(void)
 
     MCUSR = 0;
     wdt_disable();
-    /* INT0 (PD2, DIO0) and INT1 (PD3) stay disabled; sensing them on rising edges instead of the
-     * reset default "low level" changes nothing on the chip, and keeps simavr 1.6 from polling a
-     * low pin every cycle (its level-trigger emulation runs even with the interrupt masked) */
-    EICRA = _BV(ISC01) | _BV(ISC00) | _BV(ISC11) | _BV(ISC10);
-    TCCR2A = _BV(WGM21);                           /* Timer2 CTC, /64, 250: 1 kHz tick */
-    TCCR2B = _BV(CS22);
-    OCR2A = 249;
-    TIMSK2 = _BV(OCIE2A);
+    tick_init();                                   /* Timer2 1 ms tick, INT0/INT1 edge sensing */
     motors_init();                                 /* motors off first */
     session = session_boot();                      /* ~7 ms of EEPROM write, before anything is accepted */
     uart_init();

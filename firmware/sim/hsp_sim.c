@@ -145,7 +145,8 @@ static int auto_enc = 1;
 static double enc_rate = 2000.0;            /* pulses / s at duty 255 */
 static const double ENC_TICK_US = 20.0;
 
-/* data-space addresses of the ATmega328P's registers */
+/* data-space addresses of the ATmega328P registers behind common/board.h's motor macros (M0..M3: OCR,
+ * TCCRA/COM and DIR pins); a host program cannot include avr/io.h, so they are spelt out here */
 #define R_PORTB 0x25
 #define R_PORTD 0x2B
 #define R_TCCR0A 0x44
