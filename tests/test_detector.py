@@ -144,3 +144,20 @@ def test_training_reduces_the_loss():
 def test_check_frame_accepts_a_render():
     f, _ = scene.random_frame(9, "all")
     assert check_frame(f) is f
+
+
+@pytest.mark.parametrize("config,problem", [
+    ([], "a detector config is a JSON object, got list"),
+    ({"width": -8}, "field 'width' = -8 must be an integer 1..256"),
+    ({"width": "8"}, "field 'width' = '8' must be an integer"),
+    ({"threshold": 7}, "field 'threshold' = 7 must be a number between 0 and 1"),
+    ({"threshold": "high"}, "field 'threshold' = 'high' must be a number"),
+    ({"threshold": 0}, "field 'threshold' = 0 must be a number between 0 and 1"),
+])
+def test_bad_detector_config_names_the_file_and_the_field(tmp_path, config, problem):
+    m = D.CenterNet(8)
+    p = D.save_detector(m, tmp_path / "m.pt", {"threshold": 0.4})
+    cfg = json.loads(p.with_suffix(".json").read_text())
+    p.with_suffix(".json").write_text(json.dumps(cfg | config if isinstance(config, dict) else config))
+    with pytest.raises(ValueError, match=f"{p.with_suffix('.json')}: {problem}"):
+        D.load_detector(p)

@@ -185,6 +185,23 @@ def test_calibration_file_errors(tmp_path):
     assert Calibration.load(c.save(tmp_path / "ok.json")) == c
 
 
+@pytest.mark.parametrize("content,problem", [
+    ([69, 10], "a calibration is a JSON object, got list"),
+    ({"counts_per_cm": "69", "counts_per_deg": 10}, "field 'counts_per_cm' = '69' must be a number \\(str given\\)"),
+    ({"counts_per_cm": True, "counts_per_deg": 10}, "field 'counts_per_cm' = True must be a number \\(bool given\\)"),
+    ({"counts_per_cm": 69, "counts_per_deg": None}, "field 'counts_per_deg' = None must be a number"),
+    ({"counts_per_cm": 69, "counts_per_deg": float("nan")}, "field 'counts_per_deg' = nan must be a finite number"),
+    ({"counts_per_cm": 1e9, "counts_per_deg": 10}, "field 'counts_per_cm' = 1000000000.0 must be a finite number of counts in 0.5..1000"),
+    ({"counts_per_deg": 10}, "calibration needs .*'counts_per_cm' is missing"),
+    ({"counts_per_cm": 69, "counts_per_deg": 10, "source": 3}, "field 'source' must be a string"),
+])
+def test_bad_calibration_values_name_the_file_and_the_field(tmp_path, content, problem):
+    p = tmp_path / "calibration.json"
+    p.write_text(json.dumps(content))
+    with pytest.raises(ValueError, match=f"{p}: {problem}"):
+        Calibration.load(p)
+
+
 def test_fit_through_origin_recovers_a_slope():
     m = np.array([10.0, 20.0, 30.0])
     k, se = fit_through_origin(m * 69.0, m)

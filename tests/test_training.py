@@ -120,3 +120,39 @@ def test_epsilon_schedule_in_log(tmp_path):
     assert log.epsilon.iloc[499] == pytest.approx(0.9995 ** 499, rel=1e-5)
     assert log.epsilon.iloc[500] == 0.8  # raised when level 2 opens (episode 501)
     assert log.level.iloc[499] == 1 and log.level.iloc[500] == 2
+
+
+@pytest.mark.parametrize("content,problem", [
+    ([], "must be a JSON object of DQNConfig fields, got list"),
+    (None, "must be a JSON object of DQNConfig fields, got NoneType"),
+    ({"lr": "fast"}, "field 'lr' = 'fast' must be a number"),
+    ({"lr": float("nan")}, "field 'lr' = nan must be finite"),
+    ({"size": "16"}, "field 'size' = '16' must be an integer"),
+    ({"hidden": [512, "x"]}, "field 'hidden' = \\[512, 'x'\\] must be a non-empty list of positive integers"),
+    ({"hidden": []}, "field 'hidden' = \\[\\] must be a non-empty list"),
+    ({"bootstrap_timeout": 1}, "field 'bootstrap_timeout' = 1 must be true or false"),
+    ({"algorithm": "a2c"}, "config.json: DQNConfig field 'algorithm' = 'a2c': must be 'dqn'"),
+])
+def test_bad_config_values_name_the_file_and_the_field(trained8, tmp_path, content, problem):
+    bad = tmp_path / "cfg"
+    shutil.copytree(trained8, bad)
+    cfg = json.loads((bad / "config.json").read_text())
+    (bad / "config.json").write_text(json.dumps(cfg | content if isinstance(content, dict) else content))
+    with pytest.raises(ValueError, match=f"{bad / 'config.json'}: .*{problem}" if "config.json:" not in problem
+                       else problem):
+        load_model(bad)
+
+
+@pytest.mark.parametrize("kind", ["non_tensor", "integer", "nan", "inf"])
+def test_bad_weights_name_the_file_and_the_tensor(trained8, tmp_path, kind):
+    bad = tmp_path / kind
+    shutil.copytree(trained8, bad)
+    state = torch.load(bad / "model.pt", weights_only=True)
+    k = "net.0.weight"
+    state[k] = {"non_tensor": lambda t: t.tolist(), "integer": lambda t: t.long(),
+                "nan": lambda t: torch.full_like(t, float("nan")), "inf": lambda t: t.index_fill(0, torch.tensor([3]), float("inf"))}[kind](state[k])
+    torch.save(state, bad / "model.pt")
+    want = {"non_tensor": "entry 'net.0.weight' is a list, not a tensor", "integer": "dtype torch.int64, not floating",
+            "nan": "holds 55296 NaN or infinite value", "inf": "holds 108 NaN or infinite value"}[kind]
+    with pytest.raises(ValueError, match=f"{bad / 'model.pt'}: .*{want}"):
+        load_model(bad)

@@ -23,6 +23,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from .checks import check_fields
 from .gridworld import AGENT, EMPTY, GOAL, MAX_STEPS, N_ACTIONS, check_size, obs_size
 
 
@@ -97,6 +98,8 @@ class DQNConfig:
             if not cond:
                 raise ValueError(f"DQNConfig field {name!r} = {getattr(self, name)!r}: {what}")
 
+        check_fields(type(self), dataclasses.asdict(self), "DQNConfig")     # types first, then ranges
+
         check_size(self.size)
         need(self.algorithm in ("dqn", "hsp-dqn", "hsp-gated"), "algorithm", "must be 'dqn', 'hsp-dqn' or 'hsp-gated'")
         for name in ("n_episodes", "max_steps", "memory", "batch_size", "train_every", "gate_window", "checkpoint_every"):
@@ -122,11 +125,15 @@ class DQNConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], source: str = "config") -> DQNConfig:
+        check_fields(cls, d, source)                      # a JSON object, each field of its type
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(d) - names)
         if unknown:
             raise ValueError(f"{source}: unknown DQNConfig field(s) {unknown}")
-        return cls(**d)
+        try:
+            return cls(**d)
+        except ValueError as e:                           # a range: name the file too
+            raise ValueError(f"{source}: {e}") from None
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=2, sort_keys=True)

@@ -22,6 +22,7 @@ import torch
 import torch.nn.functional as F
 
 from .agent import DQNConfig, QNetwork, ReplayMemory
+from .checks import check_state_dict
 from .curriculum import make_sampler
 from .fastgrid import BatchedGrid
 
@@ -228,6 +229,7 @@ def load_model(run_dir: str | Path, size: int | None = None) -> tuple[QNetwork, 
     if not isinstance(state, dict) or set(state) != set(expected):
         raise ValueError(f"{run_dir / 'model.pt'}: not a Q-network state_dict (keys {sorted(state)[:4]}...)"
                          if isinstance(state, dict) else f"{run_dir / 'model.pt'}: not a state_dict")
+    check_state_dict(state, expected, str(run_dir / "model.pt"))     # tensors, floating point, finite
     for k, v in state.items():
         if tuple(v.shape) != tuple(expected[k].shape):
             n_in = state["net.0.weight"].shape[1] if "net.0.weight" in state else "?"

@@ -26,6 +26,25 @@ import pandas as pd
 from ..vision.scene import ROBOT_DIAMETER_CM
 
 
+def check_calibration_dict(d, path) -> None:
+    """A ``calibration.json`` that :meth:`Calibration.load` can use, or one ValueError naming the file
+    and the field: a JSON object whose ``counts_per_cm`` and ``counts_per_deg`` are JSON numbers
+    (not strings, not booleans), finite and within 0.5..1000 counts (Table 3: 69 per cm, 10 per
+    degree; a robot 20 times off either way is no calibration), and ``source`` (if given) a string."""
+    if not isinstance(d, dict):
+        raise ValueError(f"{path}: a calibration is a JSON object, got {type(d).__name__}")
+    for k in ("counts_per_cm", "counts_per_deg"):
+        if k not in d:
+            raise ValueError(f"{path}: calibration needs counts_per_cm and counts_per_deg; {k!r} is missing")
+        v = d[k]
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ValueError(f"{path}: field {k!r} = {v!r} must be a number ({type(v).__name__} given)")
+        if not math.isfinite(v) or not 0.5 <= v <= 1000:
+            raise ValueError(f"{path}: field {k!r} = {v!r} must be a finite number of counts in 0.5..1000")
+    if not isinstance(d.get("source", ""), str):
+        raise ValueError(f"{path}: field 'source' must be a string")
+
+
 @dataclass
 class Calibration:
     """Encoder counts per cm of linear motion and per degree of turning."""
@@ -36,7 +55,7 @@ class Calibration:
     def __post_init__(self):
         for k in ("counts_per_cm", "counts_per_deg"):
             v = getattr(self, k)
-            if not isinstance(v, (int, float)) or not math.isfinite(v) or not 0.5 <= v <= 1000:
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not 0.5 <= v <= 1000:
                 raise ValueError(f"calibration {k} must be a number in 0.5..1000 counts, got {v!r}")
 
     @classmethod
@@ -66,10 +85,8 @@ class Calibration:
                                     "(or pass a calibration explicitly)") from None
         except json.JSONDecodeError as e:
             raise ValueError(f"{path}: not valid JSON ({e.msg})") from None
-        try:
-            return cls(float(d["counts_per_cm"]), float(d["counts_per_deg"]), str(d.get("source", path)))
-        except (KeyError, TypeError) as e:
-            raise ValueError(f"{path}: calibration needs counts_per_cm and counts_per_deg ({e})") from None
+        check_calibration_dict(d, path)
+        return cls(float(d["counts_per_cm"]), float(d["counts_per_deg"]), str(d.get("source", path)))
 
 
 

@@ -357,6 +357,23 @@ def save_detector(model: CenterNet, path, extra: dict | None = None) -> Path:
     return path
 
 
+def check_detector_config(cfg, cfg_path) -> None:
+    """A detector config (``detector.json``) that ``load_detector`` can use, or one ValueError naming
+    the file and the field: a JSON object, ``arch`` CenterNet, ``width`` an integer 1..256 (channels of
+    the first layer), ``threshold`` (if given) a number strictly between 0 and 1 (a heatmap score)."""
+    if not isinstance(cfg, dict):
+        raise ValueError(f"{cfg_path}: a detector config is a JSON object, got {type(cfg).__name__}")
+    if cfg.get("arch") != "CenterNet":
+        raise ValueError(f"{cfg_path}: not a hsp-kit detector config (arch={cfg.get('arch')!r})")
+    w = cfg.get("width", 16)
+    if isinstance(w, bool) or not isinstance(w, int) or not 1 <= w <= 256:
+        raise ValueError(f"{cfg_path}: field 'width' = {w!r} must be an integer 1..256")
+    if "threshold" in cfg:
+        t = cfg["threshold"]
+        if isinstance(t, bool) or not isinstance(t, (int, float)) or not 0 < t < 1:
+            raise ValueError(f"{cfg_path}: field 'threshold' = {t!r} must be a number between 0 and 1 (a score)")
+
+
 def load_detector(path=DEFAULT_WEIGHTS, threshold: float | None = None) -> Detector:
     """Load ``<path>`` (state_dict) and ``<path>.json`` (config). Clear errors name the file."""
     path = Path(path)
@@ -367,8 +384,7 @@ def load_detector(path=DEFAULT_WEIGHTS, threshold: float | None = None) -> Detec
         raise ValueError(f"{cfg_path}: detector config missing (expected next to {path.name})") from None
     except json.JSONDecodeError as e:
         raise ValueError(f"{cfg_path}: not a JSON detector config ({e})") from None
-    if cfg.get("arch") != "CenterNet":
-        raise ValueError(f"{cfg_path}: not a hsp-kit detector config (arch={cfg.get('arch')!r})")
+    check_detector_config(cfg, cfg_path)
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except FileNotFoundError:
