@@ -233,3 +233,59 @@ def test_stops_at_failing_notebook_with_its_error(tmp_path, monkeypatch, capsys)
     assert "RuntimeError: boom from cell" in capsys.readouterr().err
     man = json.loads((tmp_path / "r" / "manifest.json").read_text())
     assert man["notebooks"]["01_fake"]["status"] == "failed"
+
+
+# ----------------------------------------------------------------------------- bad profiles and values
+@pytest.mark.parametrize("content,problem", [
+    ("notebooks: [01_environment_analysis", "not valid YAML"),
+    (b"\xff\xfe\x00binary\x00", "not a text file"),
+    ("- 01_environment_analysis\n", "a profile is a mapping .*got a list"),
+    ("notebooks: [01_environment_analysis]\n", "notebooks must be a mapping .*got a list"),
+    ("notebooks: {01_environment_analysis: {parameters: [tile_size, 16]}}\n", "notebook 01_environment_analysis: parameters must be a mapping"),
+    ("results_dir: [a, b]\n", "results_dir must be a string"),
+    ("results_dir: !!python/object/apply:os.system ['true']\n", "not valid YAML .*could not determine a constructor"),
+    ("timeout_s: soon\n", "timeout_s must be a positive integer .*'soon'"),
+    ("timeout_s: 0x10\n", "timeout_s must be a positive integer .*'0x10'"),
+    ("notebooks: {01_environment_analysis: {expected_minutes: lots}}\n", "notebook 01_environment_analysis: expected_minutes must be a number >= 0, got 'lots'"),
+    ("notebooks: {01_environment_analysis: {expected_minutes: .inf}}\n", "notebook 01_environment_analysis: expected_minutes must be a number >= 0, got '.inf'"),
+])
+def test_bad_profile_names_the_file_and_the_problem(tmp_path, monkeypatch, content, problem):
+    (tmp_path / "bad.yaml").write_bytes(content if isinstance(content, bytes) else content.encode())
+    monkeypatch.setattr(runner, "PROFILE_DIR", tmp_path)
+    with pytest.raises(runner.RunnerError, match=f"bad.yaml: {problem}"):
+        runner.plan(["01_environment_analysis"], "bad", [])
+
+
+@pytest.mark.parametrize("where,nb,name,value,problem", [
+    ("profile", "01_environment_analysis", "tile_size", "-3", "'tile_size' = -3 must be an integer 1..256"),
+    ("profile", "01_environment_analysis", "tile_size", "0x10", "'tile_size' must be int, got '0x10' \\(str\\)"),
+    ("cli", "01_environment_analysis", "tile_size", "0x10", "'tile_size' must be int, got '0x10' \\(str\\)"),
+    ("cli", "01_environment_analysis", "seed", "010", "'seed' must be int, got '010' \\(str\\)"),
+    ("cli", "02_training", "algorithms", "[dqn, a2c]", "'algorithms' = \\['dqn', 'a2c'\\] must be a non-empty list, each one of"),
+    ("cli", "02_training", "skip_runs", "[16x16/ppo]", "'skip_runs' = \\['16x16/ppo'\\] must be a list of 'SIZExSIZE/algorithm'"),
+    ("cli", "02_training", "sizes", "[12]", "'sizes' = \\[12\\] must be a non-empty list of grid sizes"),
+    ("cli", "02_training", "resume", "yes", "'resume' must be bool, got 'yes' \\(str\\)"),
+    ("cli", "06_robot_calibration", "sim_time_scale", ".inf", "'sim_time_scale' must be float, got '.inf' \\(str\\)"),
+    ("cli", "06_robot_calibration", "sim_time_scale", "0", "'sim_time_scale' = 0.0 must be a finite number in \\(0, 1000\\]"),
+    ("cli", "06_robot_calibration", "p_loss", "1.5", "'p_loss' = 1.5 must be a finite number in \\[0, 1\\)"),
+    ("cli", "07_live_run", "planner", "astar", "'planner' = 'astar' must be one of \\['greedy', 'repair'\\]"),
+    ("cli", "07_live_run", "sim_pose", "[1, 2]", "'sim_pose' = \\[1.0, 2.0\\] must be 3 finite numbers"),
+])
+def test_bad_parameter_values_are_refused_up_front(tmp_path, monkeypatch, where, nb, name, value, problem):
+    """Decimal numbers only (0x10 and 010 are not integers, .inf is not a float), true/false only, and
+    every value within its range or choices, refused before any notebook runs."""
+    (tmp_path / "t.yaml").write_text(f"notebooks: {{{nb}: {{parameters: {{{name}: {value}}}}}}}\n"
+                                     if where == "profile" else "notebooks: {}\n")
+    monkeypatch.setattr(runner, "PROFILE_DIR", tmp_path)
+    with pytest.raises(runner.RunnerError, match=f"{nb}: parameter {problem}"):
+        runner.plan([nb], "t", [(name, value)] if where == "cli" else [])
+
+
+def test_good_values_pass_the_checks():
+    """The shipped profiles and every notebook's defaults are within the rules; decimal spellings parse."""
+    from hsp_lib.kit import checks
+    for nb in runner.notebook_names():
+        checks.check_values(nb, {k: p.default for k, p in runner.parameters(nb).items()})
+    assert checks.strict_yaml("[16, -3, 0.5, 1e-3, true, 0x10, .inf, yes]") == [16, -3, 0.5, 1e-3, True, "0x10", ".inf", "yes"]
+    jobs = runner.plan(["06_robot_calibration"], "smoke", [("p_loss", "0.25"), ("sim_time_scale", "1e2")])
+    assert jobs[0][1]["p_loss"] == 0.25 and jobs[0][1]["sim_time_scale"] == 100.0

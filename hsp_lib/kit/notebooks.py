@@ -31,6 +31,7 @@ from typing import Any
 
 import yaml
 
+from . import checks
 from .record import METRICS_FILE, sha256_of
 
 REPO = Path(__file__).resolve().parents[2]
@@ -176,7 +177,7 @@ def _parse_cli(value: str, p: Param) -> Any:
     if p.type == "str":
         return value
     try:
-        return yaml.safe_load(value)
+        return checks.strict_yaml(value)               # decimal numbers, true/false (hsp_lib.kit.checks)
     except yaml.YAMLError:
         return value
 
@@ -186,7 +187,7 @@ def load_profile(profile: str) -> dict:
     if not path.exists():
         choices = ", ".join(sorted(p.stem for p in PROFILE_DIR.glob("*.yaml")))
         raise RunnerError(f"unknown profile {profile!r}: choose from {choices}")
-    data = yaml.safe_load(path.read_text()) or {}
+    data = checks.read_profile(path, RunnerError)     # YAML, its shape and types (hsp_lib.kit.checks)
     unknown = set(data) - {"results_dir", "timeout_s", "notebooks"}
     if unknown:
         raise RunnerError(f"{path.name}: unknown key(s) {sorted(unknown)}")
@@ -224,6 +225,7 @@ def plan(names: list[str], profile: str, overrides: list[tuple[str, str]]) -> li
                 params[k] = _check_type(nb, declared[k], _parse_cli(raw, declared[k]))
                 used.add(k)
         effective = {k: p.default for k, p in declared.items() if k not in RESERVED} | params
+        checks.check_values(nb, params, RunnerError)         # ranges and choices, before anything runs
         jobs.append((nb, params, effective, float(entry.get("expected_minutes", 0))))
     for k, _ in overrides:
         if k in RESERVED:
