@@ -21,8 +21,8 @@ AVR_CFLAGS = -mmcu=$(MCU) -DF_CPU=$(F_CPU) -Os -std=gnu99 -Wall -Wextra -Werror 
 # simavr 1.6 loads .data wrongly unless the (unused) .mmcu section sits where it expects it
 AVR_LDFLAGS = -mmcu=$(MCU) -Wl,--gc-sections -Wl,--section-start=.mmcu=0x910000
 
-COMMON_AVR = common/hsp_proto.c common/uart.c common/sx1278.c
-HDRS = common/hsp_proto.h common/board.h common/uart.h common/sx1278.h
+COMMON_AVR = common/hsp_proto.c common/uart.c common/sx1278.c common/tick.c
+HDRS = common/hsp_proto.h common/board.h common/uart.h common/sx1278.h common/tick.h
 
 SIMAVR_CFLAGS := $(shell pkg-config --cflags simavr 2>/dev/null || echo -I/usr/include/simavr)
 SIMAVR_LIBS   := $(shell pkg-config --libs simavr 2>/dev/null || echo -lsimavr) -lelf -lm
@@ -59,9 +59,9 @@ size: $(BUILD)/robot.elf $(BUILD)/rfctl.elf
 	$(SIZE) -C --mcu=$(MCU) $^
 
 # ATmega328P, 16 MHz external crystal: lfuse 0xFF (low-power crystal 8-16 MHz, 16K CK + 65 ms, no CKDIV8),
-# hfuse 0xD9 (SPIEN, no bootloader, EESAVE off), efuse 0xFD (brown-out at 2.7 V)
+# hfuse 0xD1 (SPIEN, no bootloader, EESAVE on: the EEPROM boot counter survives reflashing), efuse 0xFD (brown-out at 2.7 V)
 fuses:
-	$(AVRDUDE) -c $(PROGRAMMER) -P $(PORT) -p m328p -U lfuse:w:0xFF:m -U hfuse:w:0xD9:m -U efuse:w:0xFD:m
+	$(AVRDUDE) -c $(PROGRAMMER) -P $(PORT) -p m328p -U lfuse:w:0xFF:m -U hfuse:w:0xD1:m -U efuse:w:0xFD:m
 
 flash-robot: $(BUILD)/robot.hex
 	$(AVRDUDE) -c $(PROGRAMMER) -P $(PORT) -p m328p -U flash:w:$<:i

@@ -12,16 +12,19 @@ from hsp_lib.robot import protocol as P
 from hsp_lib.robot.calibration import Calibration, fit_through_origin, run_calibration
 from hsp_lib.robot.calibration import test_moves as calib_moves
 from hsp_lib.robot.camera import CameraError, OpenCVCamera, SimCamera
-from hsp_lib.robot.link import LinkLost, PortUnavailable, RobotLink, RobotNotResponding
+from hsp_lib.robot.link import LinkLost, PortUnavailable, RobotLink, RobotNotResponding, RobotRefused, RobotRestarted
 from hsp_lib.robot.live import LiveConfig, PoseUnknown, check_log, run_live
 from hsp_lib.robot.simrobot import SimParams, SimRobot, SimRobotProcess
 
 FAST = dict(reply_timeout_s=0.06, backoff_s=0.005, jitter_s=0.01)
 
 
-def frame(seq, typ="M", payload=None, rid=1):
+def frame(seq, typ="M", payload=None, rid=1, session=0):
+    """A host frame; M and S carry ``session`` (the in-process robots below boot into session 0)."""
     if typ == "M" and payload is None:
         payload = P.MovePacket(690, 0, 0, 255, 1, ("forward",)).encode()
+    if typ in "MS":
+        payload = f"{session:04X}" + (payload or "")
     return P.Frame(rid, seq, typ, payload or "").encode()
 
 
@@ -31,7 +34,7 @@ def replies(robot, line):
 
 # ----------------------------------------------------------------------------- the robot's rules, in process
 def test_sim_executes_each_sequence_once_and_acks_duplicates():
-    r = SimRobot(SimParams(counts_per_cm=69, counts_per_deg=10, slip_sd=0, linear_noise_cm=0,
+    r = SimRobot(SimParams(session=0, counts_per_cm=69, counts_per_deg=10, slip_sd=0, linear_noise_cm=0,
                            drift_deg_per_m=0, lateral_cm_per_m=0, time_scale=1000, heading=0, x=50, y=50))
     a = replies(r, frame(1))
     assert [(f.type, f.payload) for f in a] == [("A", "E")]
@@ -46,7 +49,7 @@ def test_sim_executes_each_sequence_once_and_acks_duplicates():
 
 
 def test_sim_nacks_busy_corrupt_and_ignores_foreign_ids():
-    r = SimRobot(SimParams(time_scale=1.0))
+    r = SimRobot(SimParams(session=0, time_scale=1.0))
     assert replies(r, frame(1))[0].payload == "E"
     assert replies(r, frame(2))[0].payload == "B"          # a move while one runs
     bad = bytearray(frame(3)); bad[12] ^= 1
@@ -58,7 +61,7 @@ def test_sim_nacks_busy_corrupt_and_ignores_foreign_ids():
 
 
 def test_sim_watchdog_stops_a_move_without_frames():
-    r = SimRobot(SimParams(time_scale=1.0, watchdog_s=0.05))
+    r = SimRobot(SimParams(session=0, time_scale=1.0, watchdog_s=0.05))
     replies(r, frame(1, payload=P.MovePacket(9000, 0, 0, 255, 1, ("forward",)).encode()))
     r.tick(0.0)
     assert r.state == "M"
@@ -77,7 +80,9 @@ def test_missing_port_names_the_port():
 
 
 def test_loop_url_without_a_robot_gives_not_responding():
-    link = RobotLink("loop://", retries=2, **FAST)
+    with pytest.raises(RobotNotResponding, match="loop://.*did not answer Q"):
+        RobotLink("loop://", retries=2, **FAST)                         # opening reads the status
+    link = RobotLink("loop://", retries=2, sync=False, **FAST)
     with pytest.raises(RobotNotResponding, match="loop://.*did not answer Q"):
         link.status()
     assert link.stats.timeouts == 3 and link.stats.stale_replies >= 3   # it heard its own frames, ignored them
@@ -180,6 +185,23 @@ def test_calibration_file_errors(tmp_path):
     assert Calibration.load(c.save(tmp_path / "ok.json")) == c
 
 
+@pytest.mark.parametrize("content,problem", [
+    ([69, 10], "a calibration is a JSON object, got list"),
+    ({"counts_per_cm": "69", "counts_per_deg": 10}, "field 'counts_per_cm' = '69' must be a number \\(str given\\)"),
+    ({"counts_per_cm": True, "counts_per_deg": 10}, "field 'counts_per_cm' = True must be a number \\(bool given\\)"),
+    ({"counts_per_cm": 69, "counts_per_deg": None}, "field 'counts_per_deg' = None must be a number"),
+    ({"counts_per_cm": 69, "counts_per_deg": float("nan")}, "field 'counts_per_deg' = nan must be a finite number"),
+    ({"counts_per_cm": 1e9, "counts_per_deg": 10}, "field 'counts_per_cm' = 1000000000.0 must be a finite number of counts in 0.5..1000"),
+    ({"counts_per_deg": 10}, "calibration needs .*'counts_per_cm' is missing"),
+    ({"counts_per_cm": 69, "counts_per_deg": 10, "source": 3}, "field 'source' must be a string"),
+])
+def test_bad_calibration_values_name_the_file_and_the_field(tmp_path, content, problem):
+    p = tmp_path / "calibration.json"
+    p.write_text(json.dumps(content))
+    with pytest.raises(ValueError, match=f"{p}: {problem}"):
+        Calibration.load(p)
+
+
 def test_fit_through_origin_recovers_a_slope():
     m = np.array([10.0, 20.0, 30.0])
     k, se = fit_through_origin(m * 69.0, m)
@@ -260,7 +282,7 @@ def test_cli_names_a_missing_port(tmp_path):
 
 def test_sim_noise_is_of_the_papers_size():
     """Section 4.2: turns to about 3 degrees, linear moves to about 1 cm (95th percentiles here)."""
-    p = SimParams(seed=9, time_scale=1e6)
+    p = SimParams(seed=9, time_scale=1e6, session=0)
     r = SimRobot(p)
     cpc, cpd = p.hidden()
     turn_err, line_err = [], []
@@ -283,7 +305,7 @@ def test_sim_noise_is_of_the_papers_size():
 
 
 def test_sim_odometry_counts_a_move_cut_short():
-    r = SimRobot(SimParams(time_scale=1.0))
+    r = SimRobot(SimParams(session=0, time_scale=1.0))
     replies(r, frame(1, payload=P.MovePacket(6900, 0, 0, 255, 1, ("forward",)).encode()))
     t0 = r.motion.t0
     half = t0 + 0.5 * r.motion.duration
@@ -368,3 +390,121 @@ def test_cli_signal_stops_the_robot_and_writes_the_log(tmp_path, sig, status, wo
     assert saved["events"][-1]["stop_acknowledged"]
     report = json.loads((tmp_path / "sim" / "report.json").read_text())
     assert report["last_command"] == "S" and not report["moving"]
+
+
+# ----------------------------------------------------------------------------- two hosts, resets, refusals
+class SharedChannel:
+    """One in-process SimRobot on a TCP port that any number of hosts connect to (``socket://``);
+    every reply goes to every host, as on a shared radio channel."""
+
+    def __init__(self, params: SimParams):
+        self.robot = SimRobot(params)
+        self.scale = params.time_scale
+        self.srv = socket.socket()
+        self.srv.bind(("127.0.0.1", 0))
+        self.srv.listen(4)
+        self.srv.setblocking(False)
+        self.url = f"socket://127.0.0.1:{self.srv.getsockname()[1]}"
+        self.lock = threading.Lock()
+        self.done = False
+        self.th = threading.Thread(target=self._serve, daemon=True)
+        self.th.start()
+
+    def now(self):
+        return time.monotonic() * self.scale
+
+    def _serve(self):
+        import select as sel
+        conns, readers = [], {}
+        while not self.done:
+            r, _, _ = sel.select([self.srv, *conns], [], [], 0.005)
+            for s in r:
+                if s is self.srv:
+                    c, _ = self.srv.accept()
+                    conns.append(c)
+                    readers[c] = P.FrameReader()
+                    continue
+                data = s.recv(512)
+                if not data:
+                    conns.remove(s)
+                    continue
+                for ln in readers[s].feed(data):
+                    with self.lock:
+                        out = self.robot.receive(ln, self.now())
+                    for rep in out:
+                        for c in conns:
+                            c.sendall(rep)
+            with self.lock:
+                self.robot.tick(self.now())
+        for c in conns:
+            c.close()
+        self.srv.close()
+
+    def close(self):
+        self.done = True
+        self.th.join(2)
+
+
+def test_a_second_host_stops_the_first_hosts_move():
+    """Host A starts a long move; host B opens the channel (reading the status) and stops it. Then A
+    stops and moves again, so B's next stop carries a stale sequence (answered 'duplicate', or
+    matched by A's own ACK of that sequence on the shared channel): it does not count, B reads the
+    status, sees the robot moving and stops it for real. The robot ends idle both times."""
+    ch = SharedChannel(SimParams(time_scale=1.0, session=0x0A0A, watchdog_s=5.0))
+    try:
+        a = RobotLink(ch.url, **FAST)
+        assert a.move(["forward"], linear=9000, standby_ms=0).payload == "E"      # about 5 minutes of motion
+        b = RobotLink(ch.url, **FAST)
+        assert b.session == 0x0A0A and b.seq == a.seq
+        b.stop()
+        assert ch.robot.state == "I" and b.stats.resyncs == 0                     # B's first stop: executed
+        a.stop()
+        assert a.move(["forward"], linear=9000, standby_ms=0).payload == "E"      # B's sequence is stale now
+        assert ch.robot.state == "M"
+        b.stop()
+        assert ch.robot.state == "I" and b.status().state == "I" and b.stats.resyncs == 1
+        assert b.close() is True and a.close() is True
+        # A's stop came after B's with the same sequence (not executed: the robot was idle, which A's
+        # status check saw); B's second stop was re-sent once
+        assert [e["type"] for e in ch.robot.executed][:4] == ["M", "S", "M", "S"]
+    finally:
+        ch.close()
+
+
+def test_busy_robot_refusal_says_what_it_answered():
+    ch = SharedChannel(SimParams(time_scale=1.0, session=1, watchdog_s=5.0))
+    try:
+        with RobotLink(ch.url, retries=2, **FAST) as link:
+            link.move(["forward"], linear=9000, standby_ms=0)
+            with pytest.raises(RobotRefused, match=r"refused M seq \d+ on all 3 tries.*N B \(busy: a move is running\) "
+                                                   r"3 times") as e:
+                link.move(["turn_left"], rotation=10)
+            assert e.value.answers == {"B": 3}
+            assert ch.robot.state == "M"
+        assert ch.robot.state == "I"                                      # leaving the block stopped it
+    finally:
+        ch.close()
+
+
+def test_after_a_reset_moves_raise_restarted_and_stops_still_stop(sim):
+    """The simulated robot reset (SIGUSR1) mid-move boots into the next session: a move of the old
+    session is refused N S and the link raises RobotRestarted (not re-sent); a stop re-reads the
+    status and is executed in the new session."""
+    with RobotLink(sim.port, **FAST) as link:
+        s0 = link.session
+        link.move(["forward"], linear=5000, standby_ms=0)
+        sim.reset()
+        time.sleep(0.1)
+        with pytest.raises(RobotRestarted, match=f"session {s0:04X} -> {(s0 + 1) & 0xFFFF:04X}"):
+            link.move(["forward"], linear=100, standby_ms=0)
+        assert link.session == (s0 + 1) & 0xFFFF
+        sim.reset()
+        time.sleep(0.1)
+        link.stop()
+        assert link.stats.resyncs == 2 and link.status().state == "I"
+        assert link.move(["forward"], linear=100, standby_ms=0).payload == "E"
+        link.wait_idle()
+    rep = sim.stop()
+    assert rep["counts"]["resets"] == 2 and rep["counts"]["wrong_session"] == 2
+    # the stop after the second reset found the robot idle (a reset stops the motors): nothing to execute
+    assert [(e["type"], e["session"] - s0 & 0xFFFF) for e in rep["executed"]] == [("M", 0), ("M", 2), ("S", 2)]

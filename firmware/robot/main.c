@@ -6,15 +6,23 @@
  *  - a frame that fails decoding counts as rejected; it is answered N C (bad CRC) or N F (anything
  *    else) only when its id, sequence and type are readable, the id is ours and the type a host one;
  *  - frames of another robot are ignored; Q answers R (status) and never executes; M and S run only
- *    when their sequence is newer than the last executed one (else A D), M is refused N B while
- *    moving, S is always accepted;
+ *    when they carry this boot's session (else N S) and their sequence is newer than the last
+ *    executed one (else A D), M is refused N B while moving, S is always accepted;
+ *  - the session is a boot counter in EEPROM (session_boot): each reset starts a new one, so a
+ *    frame sent before a reset is refused after it;
  *  - a move drives each of the four motors by PWM until its encoder has counted the move's counts
  *    (the pin-change interrupt cuts that motor's PWM at the count), then waits `standby` ms in
  *    discrete mode and starts the next move;
  *  - watchdog: while moving, when no valid frame (of ours, host type) arrived for WATCHDOG_MS, the
  *    motors stop and the state becomes 'W' until the next move or stop;
- *  - the AVR's own watchdog (WDTO_500MS) resets the MCU only if the main loop hangs.
+ *  - the AVR's own watchdog (WDTO_500MS) resets the MCU only if the main loop hangs: each pass of
+ *    the loop handles at most RX_BUDGET received bytes, so no input stream (however fast, however
+ *    malformed, however many replies it asks for) keeps the loop from resetting the watchdog and
+ *    advancing the moves; replies wait for room in the transmit ring (at most one reply's bytes
+ *    per frame, a few ms), and what the receive ring cannot hold meanwhile is dropped (a frame cut
+ *    that way fails its CRC, and the host re-sends).
  */
+#include <avr/eeprom.h>
 #include <avr/interrupt.h>
 #include <avr/io.h>
 #include <avr/sleep.h>
@@ -23,6 +31,7 @@
 #include "board.h"
 #include "hsp_proto.h"
 #include "sx1278.h"
+#include "tick.h"
 #include "uart.h"
 
 #ifndef ROBOT_ID
@@ -31,27 +40,12 @@
 #ifndef WATCHDOG_MS
 #define WATCHDOG_MS 1000UL                    /* SimRobot's default watchdog_s = 1.0 */
 #endif
+#ifndef RX_BUDGET
+#define RX_BUDGET 32                          /* received bytes handled per pass of the main loop */
+#endif
 #ifndef PWM_MIN
 #define PWM_MIN 30                            /* the least duty that turns an N20 (SimRobot: max(pwm, 30)) */
 #endif
-
-/* ------------------------------------------------------------------------- time */
-static volatile uint32_t ms_now;
-
-ISR(TIMER2_COMPA_vect)
-{
-    ms_now++;
-}
-
-static uint32_t millis(void)
-{
-    uint32_t t;
-    uint8_t s = SREG;
-    cli();
-    t = ms_now;
-    SREG = s;
-    return t;
-}
 
 /* ------------------------------------------------------------------------- motors and encoders */
 /* wheel direction per move code: +1 wheel forward, -1 backward (X-configured omni wheels,
@@ -73,31 +67,41 @@ static volatile uint8_t enc_active;             /* bit i: motor i is driven */
 static volatile uint8_t enc_prev;
 static int8_t move_dir[N_MOTORS];               /* signs of the running move, 0 when none */
 
+/* PWM off: disconnect the compare output, duty 0, pin low */
+#define PWM_OFF(m) do { m##_TCCRA &= (uint8_t)~_BV(m##_COM); m##_OCR = 0; \
+                        m##_PWM_PORT &= (uint8_t)~_BV(m##_PWM_BIT); } while (0)
+/* DIR (low = wheel forward), duty, compare output on */
+#define DRIVE(m, dir, duty) do { if ((dir) < 0) m##_DIR_PORT |= _BV(m##_DIR_BIT); \
+                                 else m##_DIR_PORT &= (uint8_t)~_BV(m##_DIR_BIT); \
+                                 m##_OCR = (duty); m##_TCCRA |= _BV(m##_COM); } while (0)
+
 static void motor_pwm_off(uint8_t i)
 {
     switch (i) {
-    case 0: TCCR0A &= (uint8_t)~_BV(COM0A1); OCR0A = 0; PORTD &= (uint8_t)~_BV(PD6); break;
-    case 1: TCCR0A &= (uint8_t)~_BV(COM0B1); OCR0B = 0; PORTD &= (uint8_t)~_BV(PD5); break;
-    case 2: TCCR1A &= (uint8_t)~_BV(COM1A1); OCR1AL = 0; PORTB &= (uint8_t)~_BV(PB1); break;
-    default: TCCR1A &= (uint8_t)~_BV(COM1B1); OCR1BL = 0; PORTB &= (uint8_t)~_BV(PB2); break;
+    case 0: PWM_OFF(M0); break;
+    case 1: PWM_OFF(M1); break;
+    case 2: PWM_OFF(M2); break;
+    default: PWM_OFF(M3); break;
     }
 }
 
 static void motor_drive(uint8_t i, int8_t dir, uint8_t duty)
 {
-    switch (i) {                                 /* DIR: low = wheel forward */
-    case 0: if (dir < 0) PORTD |= _BV(PD4); else PORTD &= (uint8_t)~_BV(PD4); OCR0A = duty; TCCR0A |= _BV(COM0A1); break;
-    case 1: if (dir < 0) PORTD |= _BV(PD7); else PORTD &= (uint8_t)~_BV(PD7); OCR0B = duty; TCCR0A |= _BV(COM0B1); break;
-    case 2: if (dir < 0) PORTB |= _BV(PB0); else PORTB &= (uint8_t)~_BV(PB0); OCR1AL = duty; TCCR1A |= _BV(COM1A1); break;
-    default: if (dir < 0) PORTD |= _BV(PD3); else PORTD &= (uint8_t)~_BV(PD3); OCR1BL = duty; TCCR1A |= _BV(COM1B1); break;
+    switch (i) {
+    case 0: DRIVE(M0, dir, duty); break;
+    case 1: DRIVE(M1, dir, duty); break;
+    case 2: DRIVE(M2, dir, duty); break;
+    default: DRIVE(M3, dir, duty); break;
     }
 }
 
 static void motors_init(void)
 {
     uint8_t i;
-    DDRD |= _BV(PD6) | _BV(PD5) | _BV(PD4) | _BV(PD7) | _BV(PD3);
-    DDRB |= _BV(PB1) | _BV(PB2) | _BV(PB0);
+    M0_PWM_DDR |= _BV(M0_PWM_BIT); M0_DIR_DDR |= _BV(M0_DIR_BIT);
+    M1_PWM_DDR |= _BV(M1_PWM_BIT); M1_DIR_DDR |= _BV(M1_DIR_BIT);
+    M2_PWM_DDR |= _BV(M2_PWM_BIT); M2_DIR_DDR |= _BV(M2_DIR_BIT);
+    M3_PWM_DDR |= _BV(M3_PWM_BIT); M3_DIR_DDR |= _BV(M3_DIR_BIT);
     TCCR0A = _BV(WGM01) | _BV(WGM00);            /* Timer0 fast PWM, /64: 977 Hz */
     TCCR0B = _BV(CS01) | _BV(CS00);
     TCCR1A = _BV(WGM10);                         /* Timer1 fast PWM 8 bit, /64: 977 Hz */
@@ -107,8 +111,8 @@ static void motors_init(void)
     ENC_DDR &= (uint8_t)~ENC_MASK;               /* encoder inputs with pull-ups */
     ENC_PORT |= ENC_MASK;
     enc_prev = ENC_PIN & ENC_MASK;
-    PCMSK1 = ENC_MASK;                           /* PCINT8..11 */
-    PCICR |= _BV(PCIE1);
+    ENC_PCMSK = ENC_MASK;                        /* PCINT8..11 */
+    PCICR |= _BV(ENC_PCIE);
 }
 
 /* a rising edge on encoder A counts one; at the target that motor's PWM goes off at once */
@@ -129,7 +133,32 @@ ISR(PCINT1_vect)
     }
 }
 
+/* ------------------------------------------------------------------------- session */
+/* The boot counter lives in a ring of SESSION_SLOTS 16-bit EEPROM words, one written per boot, so
+ * each cell sees 1/SESSION_SLOTS of the writes (100 000 erase/write cycles per cell: 3.2 million
+ * boots). The newest slot is the one whose successor does not hold its value + 1 (an erased
+ * EEPROM, all 0xFFFF, gives session 0 first); a write torn by a power cut leaves a value that breaks
+ * the chain there, so the next boot reuses that never-served session number and goes on. */
+#define SESSION_SLOTS 32
+static uint16_t EEMEM session_ring[SESSION_SLOTS];
+
+static uint16_t session_boot(void)
+{
+    uint8_t i, next;
+    uint16_t v = 0;
+    for (i = 0; i < SESSION_SLOTS; i++) {
+        next = (uint8_t)((i + 1) % SESSION_SLOTS);
+        v = eeprom_read_word(&session_ring[i]);
+        if (eeprom_read_word(&session_ring[next]) != (uint16_t)(v + 1))
+            break;
+    }
+    v++;
+    eeprom_write_word(&session_ring[(i + 1) % SESSION_SLOTS], v);
+    return v;
+}
+
 /* ------------------------------------------------------------------------- robot state */
+static uint16_t session;
 static char state = 'I';
 static uint8_t seq_known;
 static uint16_t last_seq;
@@ -240,6 +269,7 @@ static void status_of(hsp_status_t *st)
     st->lateral = odo[1] + m[1];
     st->rotation = odo[2] + m[2];
     st->rejected = rejected;
+    st->session = session;
 }
 
 /* ------------------------------------------------------------------------- frames */
@@ -286,9 +316,15 @@ static void handle(uint8_t via, const uint8_t *line, uint8_t n)
         reply(via, f.seq, 'R', p, HSP_STATUS_LEN);
         return;
     }
-    if (seq_known && !hsp_is_newer(f.seq, last_seq)) {
+    switch (hsp_verdict(session, seq_known, last_seq, f.session, f.seq)) {
+    case 'S':
+        reply(via, f.seq, 'N', "S", 1);            /* another session: sent before a reset */
+        return;
+    case 'D':
         reply(via, f.seq, 'A', "D", 1);
         return;
+    default:
+        break;
     }
     if (f.type == 'M' && state == 'M') {
         reply(via, f.seq, 'N', "B", 1);
@@ -300,7 +336,7 @@ static void handle(uint8_t via, const uint8_t *line, uint8_t n)
         halt();
         state = 'I';
     } else {
-        hsp_packet_decode(f.payload, f.payload_len, &packet);   /* checked by hsp_decode */
+        hsp_packet_decode(f.payload + HSP_SESSION_LEN, (uint8_t)(f.payload_len - HSP_SESSION_LEN), &packet);
         move_index = 0;
         state = 'M';
         start_move();
@@ -317,15 +353,9 @@ int main(void)
 
     MCUSR = 0;
     wdt_disable();
-    /* INT0 (PD2, DIO0) and INT1 (PD3) stay disabled; sensing them on rising edges instead of the
-     * reset default "low level" changes nothing on the chip, and keeps simavr 1.6 from polling a
-     * low pin every cycle (its level-trigger emulation runs even with the interrupt masked) */
-    EICRA = _BV(ISC01) | _BV(ISC00) | _BV(ISC11) | _BV(ISC10);
-    TCCR2A = _BV(WGM21);                           /* Timer2 CTC, /64, 250: 1 kHz tick */
-    TCCR2B = _BV(CS22);
-    OCR2A = 249;
-    TIMSK2 = _BV(OCIE2A);
-    motors_init();
+    tick_init();                                   /* Timer2 1 ms tick, INT0/INT1 edge sensing */
+    motors_init();                                 /* motors off first */
+    session = session_boot();                      /* ~7 ms of EEPROM write, before anything is accepted */
     uart_init();
     hsp_reader_init(&uart_reader);
     hsp_reader_init(&radio_reader);
@@ -336,8 +366,9 @@ int main(void)
 
     for (;;) {
         int16_t c;
+        uint8_t budget = RX_BUDGET;
         wdt_reset();
-        while ((c = uart_getc()) >= 0) {
+        while (budget-- && (c = uart_getc()) >= 0) {
             uint8_t n = hsp_reader_feed(&uart_reader, (uint8_t)c);
             if (n)
                 handle(VIA_UART, uart_reader.buf, n);
