@@ -1,7 +1,10 @@
 # hsp-kit: two commands on a fresh clone (see README): `make reproduce` and `make test`.
-PYTHON ?= python3.11
-VENV   ?= .venv
-PY     := $(VENV)/bin/python
+# Python 3.11 named differently: `PYTHON=python3 make test` (any Python >= 3.11).
+PYTHON   ?= python3.11
+VENV     ?= .venv
+PY       := $(VENV)/bin/python
+LAB_PORT ?= 8888
+LAB_ROOT ?= $(CURDIR)
 
 .PHONY: install reproduce smoke test lint lab sync bench
 
@@ -26,10 +29,18 @@ test: install  ## the test suite (runs every notebook in the smoke profile)
 lint: install  ## ruff on the whole tree (configured in pyproject.toml)
 	$(PY) -m ruff check .
 
-lab: install  ## open the notebooks in JupyterLab
-	$(VENV)/bin/jupyter lab notebooks/
+# Works as root (--allow-root only then) and headless (no browser is started without a display:
+# open the URL with its token that JupyterLab prints). Each .py/.ipynb pair opens as one notebook
+# (notebooks/jupytext.toml); outputs of a run from Lab go to results/scratch/ (see README).
+lab: install  ## JupyterLab on the repository, notebooks/ open (prints the URL with its token)
+	@root=; if [ "$$(id -u)" = 0 ]; then root=--allow-root; fi; \
+	browser=; if [ -z "$$DISPLAY$$WAYLAND_DISPLAY" ]; then browser=--no-browser; fi; \
+	echo "make lab: JupyterLab on port $(LAB_PORT) (or the next free one); open the http://127.0.0.1:...?token=... URL it prints below."; \
+	echo "make lab: on a remote machine, first ssh -L $(LAB_PORT):127.0.0.1:$(LAB_PORT) <this machine>, then open that URL locally."; \
+	exec $(VENV)/bin/jupyter lab --ServerApp.root_dir="$(LAB_ROOT)" --LabApp.default_url=/lab/tree/notebooks \
+		--ServerApp.ip=127.0.0.1 --ServerApp.port=$(LAB_PORT) $$root $$browser
 
-sync: install  ## regenerate notebooks/*.ipynb from the .py sources
+sync: install  ## bring notebooks/*.py and their .ipynb in step (never deletes work: refuses, naming the notebook)
 	$(PY) -m hsp_lib.kit.notebooks sync
 
 bench: install  ## the benchmarks under bench/ (train_throughput needs bench/requirements.txt)

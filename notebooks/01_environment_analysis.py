@@ -19,7 +19,7 @@
 # observation grid is indexed `[x][y]`; the agent's direction sits in its cell's third channel.
 
 # %% tags=["parameters"]
-results_dir: str = "results"  # where figures, tables and metrics go
+results_dir: str = ""         # where figures, tables and metrics go (empty: the git-ignored results/scratch/; relative: from the repo root)
 example_state: list[int] = [3, 2, 1]  # (x, y, dir) of the 8x8 state shown in Figures 2-3
 tile_size: int = 32  # pixels per cell in the rendered images (minigrid's default)
 seed: int = 0  # seed of the random action sequences used in the twin check

@@ -38,7 +38,7 @@
 # parallel processes, one per core, with one torch thread each.
 
 # %% tags=["parameters"]
-results_dir: str = "results"  # where figures, tables, metrics and the runs go
+results_dir: str = ""         # where figures, tables, metrics and the runs go (empty: the git-ignored results/scratch/; relative: from the repo root)
 sizes: list[int] = [8, 16]  # grid sizes to train on
 algorithms: list[str] = ["dqn", "hsp-dqn", "hsp-gated"]  # which algorithms to train
 episodes_8: int = 3000  # training episodes on 8x8 (paper: 3000)
@@ -74,7 +74,7 @@ from hsp_lib.rl.agent import DQNConfig, fields_doc
 from hsp_lib.rl.training import train_many
 
 rec = Recorder("02_training", results_dir)
-runs_root = Path(results_dir) / "runs"
+runs_root = rec.root / "runs"
 episodes = {8: episodes_8, 16: episodes_16}
 
 

@@ -15,7 +15,7 @@
 # executing the mapped plan in a real minigrid room with the goal placed there.
 
 # %% tags=["parameters"]
-results_dir: str = "results"  # where figures, tables and metrics go; the runs are read from <results_dir>/runs
+results_dir: str = ""         # where figures, tables and metrics go; the runs are read from <results_dir>/runs (empty: the git-ignored results/scratch/; relative: from the repo root)
 sizes: list[int] = [8, 16]  # grid sizes to evaluate
 algorithms: list[str] = ["dqn", "hsp-dqn", "hsp-gated"]  # algorithms to evaluate (as trained by notebook 02)
 seeds: list[int] = [0]  # seeds of the runs to evaluate
@@ -39,7 +39,7 @@ from hsp_lib.rl import zones
 from hsp_lib.rl.training import load_model
 
 rec = Recorder("03_evaluation", results_dir)
-runs_root = Path(results_dir) / "runs"
+runs_root = rec.root / "runs"
 paper = json.loads(Path("data/paper_results.json").read_text())
 
 

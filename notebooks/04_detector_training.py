@@ -1,13 +1,3 @@
-# ---
-# jupyter:
-#   jupytext:
-#     formats: py:percent
-#   kernelspec:
-#     display_name: Python 3
-#     language: python
-#     name: python3
-# ---
-
 # %% [markdown]
 # # 04 Detecting the robot and the target (Section 5.1, Figures 17-19)
 #
@@ -39,7 +29,7 @@
 # `train_time_limit_s`, so on a slower machine it runs fewer steps than the shipped weights did.
 
 # %% tags=["parameters"]
-results_dir: str = "results"     # where figures, tables and metrics go
+results_dir: str = ""            # where figures, tables and metrics go (empty: the git-ignored results/scratch/; relative: from the repo root)
 seed: int = 0                    # seed of the "single" recipe (the shipped recipe fixes its seeds, 0 and 1)
 eval_seed: int = 10_000          # seed of the held-out renders (never used for training)
 retrain: bool = True             # train a detector in this run

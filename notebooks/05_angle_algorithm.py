@@ -1,13 +1,3 @@
-# ---
-# jupyter:
-#   jupytext:
-#     formats: py:percent
-#   kernelspec:
-#     display_name: Python 3
-#     language: python
-#     name: python3
-# ---
-
 # %% [markdown]
 # # 05 The angle algorithm (Section 5.3, Figures 21 and 22)
 #
@@ -28,7 +18,7 @@
 # parameters (the paper gives none).
 
 # %% tags=["parameters"]
-results_dir: str = "results"      # where figures, tables and metrics go
+results_dir: str = ""             # where figures, tables and metrics go (empty: the git-ignored results/scratch/; relative: from the repo root)
 seed: int = 0                     # seed of the sweep (poses, conditions, box jitter)
 heading_step_deg: float = 1.0     # the sweep visits 0, step, 2 step, ... < 360 degrees in every bucket
 box_jitter: float = 0.1           # each detector-box edge moves by up to this fraction of the box side

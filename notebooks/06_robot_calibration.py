@@ -1,13 +1,3 @@
-# ---
-# jupyter:
-#   jupytext:
-#     formats: py:percent
-#   kernelspec:
-#     display_name: Python 3
-#     language: python
-#     name: python3
-# ---
-
 # %% [markdown]
 # # 06 Robot calibration (Section 4.2, Figure 13, Table 3)
 #
@@ -31,7 +21,7 @@
 # test moves themselves do not depend on the reading: they are given in encoder counts.
 
 # %% tags=["parameters"]
-results_dir: str = "results"          # where figures, tables, metrics and the calibration file go
+results_dir: str = ""                 # where figures, tables, metrics and the calibration file go (empty: the git-ignored results/scratch/; relative: from the repo root)
 port: str = ""                        # serial port of a real robot's RF controller; empty starts the simulated robot
 camera: str = ""                      # camera of a real rig (index, file or URL); empty uses the simulated camera
 robot_id: int = 1                     # robot id in the radio frames

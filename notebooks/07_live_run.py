@@ -1,13 +1,3 @@
-# ---
-# jupyter:
-#   jupytext:
-#     formats: py:percent
-#   kernelspec:
-#     display_name: Python 3
-#     language: python
-#     name: python3
-# ---
-
 # %% [markdown]
 # # 07 The live run (Section 5, Figures 20-28, Table 11)
 #
@@ -42,7 +32,7 @@
 # the kit's "sending the motion signal" is the whole round trip, send to ACK, which includes it.
 
 # %% tags=["parameters"]
-results_dir: str = "results"          # where figures, tables, metrics and the run log go
+results_dir: str = ""                 # where figures, tables, metrics and the run log go (empty: the git-ignored results/scratch/; relative: from the repo root)
 port: str = ""                        # serial port of a real robot's RF controller; empty starts the simulated robot
 camera: str = ""                      # camera of a real rig (index, file or URL); empty uses the simulated camera
 robot_id: int = 1                     # robot id in the radio frames
@@ -89,7 +79,7 @@ if len(sim_pose) != 3 or len(target_cm) != 2:
 torch.set_num_threads(1)
 rec = Recorder("07_live_run", results_dir)
 simulated = not port
-calibration = Calibration.load(Path(results_dir) / calibration_file)
+calibration = Calibration.load(rec.root / calibration_file)
 cfg = LiveConfig(heading_method=heading_method, turn_tolerance_deg=turn_tolerance_deg,
                  position_tolerance_cm=position_tolerance_cm, planner=planner)
 sim = SimParams(robot_id=robot_id, seed=sim_seed, x=sim_pose[0], y=sim_pose[1], heading=sim_pose[2],

@@ -15,12 +15,18 @@ Before running anything the runner refuses: a notebook without exactly one cell 
 It stops at the first failing notebook with a non-zero exit and that cell's error. For every
 executed notebook ``<results>/manifest.json`` records commit, profile, parameters, seeds, times,
 library versions and the files written (path, sha256).
+
+Where results go: ``--results`` if given, else the profile's ``results_dir``, else the git-ignored
+scratch folder ``results/scratch/``. Only the ``paper`` profile may write the committed ``results/``
+(``hsp_lib.kit.record.results_root`` refuses it to everything else, plain papermill and JupyterLab
+included), so the committed files and their manifest stay in step.
 """
 from __future__ import annotations
 
 import argparse
 import datetime as dt
 import json
+import os
 import platform
 import subprocess
 import sys
@@ -31,13 +37,17 @@ from typing import Any
 
 import yaml
 
-from .record import METRICS_FILE, sha256_of
+from .record import COMMITTED_RESULTS, METRICS_FILE, PROFILE_ENV, scratch_root, sha256_of
 
 REPO = Path(__file__).resolve().parents[2]
 NOTEBOOK_DIR = REPO / "notebooks"
 PROFILE_DIR = NOTEBOOK_DIR / "profiles"
 KERNEL = "python3"
 RESERVED = {"results_dir"}  # set by the runner, not by profiles or -p
+# The kernel's own log carries nothing about the notebook (cell errors come back through the notebook):
+# ipykernel's warning that a local kernel talks TCP without encryption, and the 'KeyboardInterrupt caught
+# in kernel' that jupyter_client's interrupt-before-shutdown triggers, printed before a failing cell's error.
+KERNEL_ARGS = ["--IPKernelApp.log_level=CRITICAL"]
 
 
 class RunnerError(Exception):
@@ -64,10 +74,8 @@ def resolve(names: list[str]) -> list[str]:
     return out
 
 
-def to_notebook(py: Path):
-    import jupytext
-
-    nb = jupytext.read(py, fmt="py:percent")
+def _canonical(nb):
+    """The output-free, id-free form the repository keeps (``nb`` is changed in place)."""
     nb.metadata["kernelspec"] = {"display_name": "Python 3", "language": "python", "name": KERNEL}
     nb.metadata["language_info"] = {"name": "python"}
     nb.metadata.pop("jupytext", None)
@@ -80,22 +88,94 @@ def to_notebook(py: Path):
     return nb
 
 
+def to_notebook(py: Path):
+    import jupytext
+
+    return _canonical(jupytext.read(py, fmt="py:percent"))
+
+
 def notebook_text(py: Path) -> str:
     import nbformat
 
     return nbformat.writes(to_notebook(py), version=4) + "\n"
 
 
-def sync(check: bool = False) -> list[str]:
-    """Write (or, with ``check``, compare) each ``.ipynb`` from its ``.py``; returns stale names."""
-    stale = []
+def _cells(nb) -> list[tuple]:
+    """What counts as the notebook's work: each cell's type, source and tags (not outputs or ids)."""
+    return [(c.cell_type, c.source.strip(), tuple(c.metadata.get("tags", ()))) for c in nb.cells]
+
+
+def _write_py(nb, py: Path) -> None:
+    """The percent-format source from a notebook, with only the cells' tags kept (as the sources are)."""
+    import copy
+
+    import jupytext
+
+    nb = copy.deepcopy(nb)
+    nb.metadata = {"jupytext": {"notebook_metadata_filter": "-all", "cell_metadata_filter": "tags,-all"}}
+    jupytext.write(nb, py, fmt="py:percent")
+
+
+def sync(check: bool = False, prefer: str | None = None) -> list[str]:
+    """Keep each ``notebooks/NN_name.py`` and its output-free ``.ipynb`` in step; returns the names
+    that were (or, with ``check``, are) out of step.
+
+    Never deletes work. When the cells (source and tags) agree, the ``.ipynb`` is rewritten in the
+    repository's form (outputs and cell ids dropped). When they differ:
+
+    * an ``.ipynb`` in the repository's form was written by ``sync`` or git, so holds no edits: it is
+      rewritten from the ``.py``;
+    * an ``.ipynb`` saved by Jupyter (outside the pairing) newer than its ``.py``: the ``.py`` is
+      regenerated from it (as ``jupytext --sync`` takes the newer file), then the ``.ipynb``;
+    * an ``.ipynb`` saved by Jupyter but older than a ``.py`` edited since: both hold edits, and
+      :class:`RunnerError` names the notebook; ``prefer="py"`` or ``"ipynb"`` picks a side.
+
+    The ``.ipynb`` gets its ``.py``'s modification time, so jupytext's pairing in JupyterLab (which
+    refuses an ``.ipynb`` newer than its text file when they differ) opens it.
+    """
+    import os
+
+    import nbformat
+
+    if prefer not in (None, "py", "ipynb"):
+        raise RunnerError(f"sync: --from must be 'py' or 'ipynb', got {prefer!r}")
+    stale, conflicts = [], []
     for name in notebook_names():
-        text = notebook_text(NOTEBOOK_DIR / f"{name}.py")
-        target = ipynb_path(name)
-        if not target.exists() or target.read_text() != text:
-            stale.append(name)
-            if not check:
-                target.write_text(text)
+        py, target = NOTEBOOK_DIR / f"{name}.py", ipynb_path(name)
+        text = notebook_text(py)
+        if target.exists() and target.read_text() == text:
+            continue
+        stale.append(name)
+        if check:
+            continue
+        if target.exists():
+            current = target.read_text()
+            try:
+                nb = nbformat.reads(current, as_version=4)
+            except Exception as exc:  # not a notebook at all: the .py is the only source left
+                raise RunnerError(f"{target}: not a readable notebook ({exc}); move it away and run sync again") from exc
+            if _cells(nb) != _cells(to_notebook(py)):
+                import copy
+
+                saved_by_jupyter = nbformat.writes(_canonical(copy.deepcopy(nb)), version=4) + "\n" != current
+                ipynb_newer = target.stat().st_mtime > py.stat().st_mtime
+                side = prefer or ("py" if not saved_by_jupyter else "ipynb" if ipynb_newer else None)
+                if side is None:
+                    conflicts.append(name)
+                    continue
+                if side == "ipynb":
+                    _write_py(nb, py)
+                    print(f"{name}: {py.name} regenerated from {target.name} (the newer file, saved by Jupyter)")
+                    text = notebook_text(py)
+        target.write_text(text)
+        st = py.stat()
+        os.utime(target, ns=(st.st_atime_ns, st.st_mtime_ns))
+    if conflicts:
+        raise RunnerError(
+            "both files were edited (the .ipynb saved by Jupyter without the pairing, the .py changed after it): "
+            + ", ".join(f"notebooks/{n}.ipynb has cells notebooks/{n}.py lacks" for n in conflicts)
+            + ". Nothing was overwritten for them; merge by hand, or run `python -m hsp_lib.kit.notebooks sync "
+            "--from py` (keeps the .py) or `--from ipynb` (keeps the .ipynb)")
     return stale
 
 
@@ -229,8 +309,15 @@ def plan(names: list[str], profile: str, overrides: list[tuple[str, str]]) -> li
         if k in RESERVED:
             raise RunnerError(f"-p {k}: set by the runner; use --results instead")
         if k not in used:
-            raise RunnerError(f"-p {k}: unknown parameter name for {', '.join(names)}")
+            valid = sorted({p for nb in names for p in parameters(nb)} - RESERVED)
+            raise RunnerError(f"-p {k}: unknown parameter name for {', '.join(names)}; valid names: {', '.join(valid)} "
+                              "(`python -m hsp_lib.kit.notebooks --list` shows each notebook's parameters with types and defaults)")
     return jobs
+
+
+def minutes_str(minutes: float) -> str:
+    """'under 1 min' below a minute, else 'about N min'."""
+    return "under 1 min" if minutes < 1 else f"about {minutes:.0f} min"
 
 
 # ----------------------------------------------------------------------------- manifest
@@ -270,7 +357,6 @@ def machine() -> dict[str, Any]:
 def update_manifest(results: Path, nb: str, record: dict) -> None:
     """Merge one notebook's record into ``manifest.json`` (locked: two runners may share a folder)."""
     import fcntl
-    import os
 
     path = results / "manifest.json"
     with open(results / ".manifest.lock", "w") as lock:
@@ -291,18 +377,22 @@ def run(names: list[str], profile: str, overrides: list[tuple[str, str]], result
     from papermill.exceptions import PapermillExecutionError
 
     prof = load_profile(profile)
-    results = Path(results or prof.get("results_dir") or "results")
+    results = Path(results or prof.get("results_dir") or scratch_root())
     if not results.is_absolute():
         results = REPO / results
+    if results.resolve() == COMMITTED_RESULTS.resolve() and profile != "paper":
+        raise RunnerError(f"--results {results}: the committed results are written by the paper profile only "
+                          "(with their manifest); leave --results out to write under the profile's folder or scratch")
     stale = sync(check=True)
     if stale:
         raise RunnerError(f"notebooks out of sync with their .py sources: {stale}; run `python -m hsp_lib.kit.notebooks sync`")
     jobs = plan(names, profile, overrides)
     # Cell-by-cell progress and the notebooks' own output (tqdm bars included) go to the log.
     logging.basicConfig(level=logging.INFO, format="    %(message)s")
+    os.environ[PROFILE_ENV] = profile  # the kernels inherit it: results_root() lets only 'paper' write results/
     timeout = int(timeout_s or prof.get("timeout_s") or 3600)
     total = sum(job[-1] for job in jobs)
-    print(f"profile {profile}: {len(jobs)} notebook(s), expected about {total:.0f} min on 2 cores; results -> {results}")
+    print(f"profile {profile}: {len(jobs)} notebook(s), expected {minutes_str(total)} on 2 cores; results -> {results}")
     commit = _git("rev-parse", "HEAD") or "unknown"
     dirty = bool(_git("status", "--porcelain", "--untracked-files=no"))
     for i, (nb, params, effective, minutes) in enumerate(jobs, 1):
@@ -311,14 +401,14 @@ def run(names: list[str], profile: str, overrides: list[tuple[str, str]], result
         (out_dir / METRICS_FILE).unlink(missing_ok=True)
         executed = out_dir / f"{nb}.ipynb"
         all_params = {**params, "results_dir": str(results)}
-        print(f"[{i}/{len(jobs)}] {nb} (about {minutes:g} min) parameters {params}", flush=True)
+        print(f"[{i}/{len(jobs)}] {nb} ({minutes_str(minutes)}) parameters {params}", flush=True)
         start, t0 = dt.datetime.now(dt.UTC), time.perf_counter()
         error = None
         try:
             pm.execute_notebook(
                 str(ipynb_path(nb)), str(executed), parameters=all_params, kernel_name=KERNEL,
                 cwd=str(REPO), execution_timeout=timeout, log_output=True, progress_bar=False,
-                report_mode=False,
+                report_mode=False, extra_arguments=KERNEL_ARGS,
             )
         except PapermillExecutionError as exc:
             error = f"cell {exc.exec_count}: {exc.ename}: {exc.evalue}"
@@ -378,6 +468,8 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--timeout", type=int, default=None, help="per-cell execution timeout in seconds")
     s = sub.add_parser("sync", help="write notebooks/*.ipynb from the .py sources")
     s.add_argument("--check", action="store_true", help="only report notebooks out of sync (exit 1 if any)")
+    s.add_argument("--from", dest="prefer", choices=("py", "ipynb"), default=None,
+                   help="where both files were edited: keep this side (default: refuse, naming the notebook)")
     args = ap.parse_args(argv)
     try:
         if args.list:
@@ -387,7 +479,7 @@ def main(argv: list[str] | None = None) -> int:
             names = resolve(args.names) if args.names else notebook_names()
             return run(names, args.profile, [tuple(p) for p in args.p], args.results, args.timeout)
         if args.cmd == "sync":
-            stale = sync(check=args.check)
+            stale = sync(check=args.check, prefer=args.prefer)
             print(("out of sync: " if args.check else "wrote: ") + (", ".join(stale) or "nothing"))
             return 1 if (args.check and stale) else 0
         ap.print_help()

@@ -1,10 +1,23 @@
-"""What a notebook writes into ``results/``, and the key numbers it records.
+"""What a notebook writes into its results folder, and the key numbers it records.
 
-Every notebook makes one :class:`Recorder`. Figures go to ``results/figures/``, tables to
-``results/tables/`` as CSV plus Markdown, other artefacts (logs, checkpoints) wherever the notebook
-asks under ``results/``, and the key numbers to ``results/<notebook>/metrics.json``. The notebook
-runner reads that JSON back to fill ``results/manifest.json`` (files with sha256) and the tests
+Every notebook makes one :class:`Recorder`. Figures go to ``<results>/figures/``, tables to
+``<results>/tables/`` as CSV plus Markdown, other artefacts (logs, checkpoints) wherever the notebook
+asks under ``<results>/``, and the key numbers to ``<results>/<notebook>/metrics.json``. The notebook
+runner reads that JSON back to fill ``<results>/manifest.json`` (files with sha256) and the tests
 assert on the numbers in it, not on the fact that the notebook ran.
+
+Where ``<results>`` is (:func:`results_root`):
+
+* ``results_dir`` empty (every notebook's default, so a plain papermill run or a run from JupyterLab):
+  the git-ignored scratch folder ``results/scratch/`` (or ``$HSP_SCRATCH_DIR``), shared by the
+  notebooks so that 03 finds 02's runs and 07 finds 06's calibration there too;
+* a relative ``results_dir``: taken from the repository root, whatever the kernel's working
+  directory (JupyterLab starts kernels in ``notebooks/``);
+* the committed ``results/`` itself: only for the runner's ``paper`` profile, which writes
+  ``results/manifest.json`` with it. Anything else is refused with the command to use instead.
+
+The Recorder also moves the kernel to the repository root, so the notebooks' other relative paths
+(``data/...``, ``model_dir``, detector weights) mean the same in JupyterLab as under the runner.
 
     rec = Recorder("01_environment_analysis", results_dir)
     rec.figure(fig, "fig01_environments")          # results/figures/fig01_environments.png
@@ -17,10 +30,54 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 from pathlib import Path
 from typing import Any
 
 METRICS_FILE = "metrics.json"
+REPO = Path(__file__).resolve().parents[2]
+COMMITTED_RESULTS = REPO / "results"      # the paper profile's results, committed with their manifest
+SCRATCH_ENV = "HSP_SCRATCH_DIR"           # overrides the scratch folder (the tests point it at a tmp folder)
+PROFILE_ENV = "HSP_KIT_PROFILE"           # set by the runner for its kernels: the profile being run
+
+
+class SavedPath(type(Path())):
+    """The path of a file a Recorder wrote; shows nothing as a notebook cell's value (no
+    ``PosixPath(...)`` line under every figure)."""
+
+    def _ipython_display_(self):
+        pass
+
+
+class CommittedResultsError(RuntimeError):
+    """A notebook was about to write into the committed results/ outside the paper profile."""
+
+
+def scratch_root() -> Path:
+    """Where notebooks write when no results folder is named: ``results/scratch/`` (git-ignored)."""
+    env = os.environ.get(SCRATCH_ENV)
+    return Path(env).expanduser().resolve() if env else REPO / "results" / "scratch"
+
+
+def repo_path(path: str | Path) -> Path:
+    """``path`` taken from the repository root when relative (not from the kernel's working directory)."""
+    p = Path(path).expanduser()
+    return p if p.is_absolute() else REPO / p
+
+
+def results_root(results_dir: str | Path | None) -> Path:
+    """The folder a notebook writes into: empty means scratch, relative means from the repo root.
+
+    Raises :class:`CommittedResultsError` for the committed ``results/`` unless the runner is
+    executing the ``paper`` profile (it keeps ``results/manifest.json`` in step with the files)."""
+    root = scratch_root() if not str(results_dir or "").strip() else repo_path(results_dir).resolve()
+    if root == COMMITTED_RESULTS.resolve() and os.environ.get(PROFILE_ENV) != "paper":
+        raise CommittedResultsError(
+            f"results_dir {str(results_dir)!r} is the committed results folder {COMMITTED_RESULTS}: only the paper "
+            "profile writes there, together with results/manifest.json. Run "
+            "`python -m hsp_lib.kit.notebooks run NN --profile paper`, or leave results_dir empty (scratch: "
+            f"{scratch_root()}) or name another folder.")
+    return root
 
 
 def sha256_of(path: Path) -> str:
@@ -49,9 +106,11 @@ def _jsonable(value: Any) -> Any:
 class Recorder:
     """Collects the files and numbers one notebook run produces."""
 
-    def __init__(self, notebook: str, results_dir: str | Path = "results"):
+    def __init__(self, notebook: str, results_dir: str | Path | None = ""):
         self.notebook = notebook
-        self.root = Path(results_dir)
+        self.root = results_root(results_dir)
+        if Path.cwd().resolve() != REPO.resolve():
+            os.chdir(REPO)  # see the module docstring: relative paths in notebooks are from the repo root
         self.dir = self.root / notebook
         self.figures = self.root / "figures"
         self.tables = self.root / "tables"
@@ -66,7 +125,7 @@ class Recorder:
         p.parent.mkdir(parents=True, exist_ok=True)
         if p not in self.files:
             self.files.append(p)
-        return p
+        return SavedPath(p)
 
     def metric(self, key: str, value: Any) -> Any:
         self.metrics[key] = _jsonable(value)
@@ -97,7 +156,8 @@ class Recorder:
             ],
         }
         p.write_text(json.dumps(payload, indent=2, sort_keys=True) + "\n")
-        return p
+        print(f"{self.notebook}: {len(self.metrics)} metrics and {len(payload['files'])} files recorded in {p}")
+        return SavedPath(p)
 
 
 def markdown_table(df, index: bool = False, floatfmt: str = ".4g") -> str:

@@ -130,5 +130,12 @@ def bootstrap_ci(values, n_boot: int = 2000, seed: int = 0, alpha: float = 0.05)
 
 
 def mean_ci_str(values) -> str:
+    """``mean`` (one value) or ``mean [lo, hi]``; counts (integer inputs) print as integers where they are."""
     m, lo, hi = bootstrap_ci(values)
-    return f"{m:.2f}" if len(values) == 1 else f"{m:.2f} [{lo:.2f}, {hi:.2f}]"
+    counts = all(float(v).is_integer() for v in np.asarray(values, float))
+
+    def f(x):
+        if counts:
+            return f"{x:.0f}" if float(x).is_integer() else f"{x:.1f}"
+        return f"{x:.2f}"
+    return f(m) if len(values) == 1 else f"{f(m)} [{f(lo)}, {f(hi)}]"
