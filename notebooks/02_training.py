@@ -74,7 +74,7 @@ from hsp_lib.rl.agent import DQNConfig, fields_doc
 from hsp_lib.rl.training import train_many
 
 rec = Recorder("02_training", results_dir)
-runs_root = rec.root / "runs"
+runs_root = Path(rec.root) / "runs"
 episodes = {8: episodes_8, 16: episodes_16}
 
 
