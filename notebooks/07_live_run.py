@@ -57,14 +57,12 @@ reply_timeout_s: float = 0.25         # radio: wait for an answer before a retry
 import json
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
 import cv2
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 import torch
+from IPython.display import Image, display
 
 from hsp_lib.kit.record import Recorder
 from hsp_lib.robot import liveplot
@@ -79,6 +77,9 @@ if len(sim_pose) != 3 or len(target_cm) != 2:
 torch.set_num_threads(1)
 rec = Recorder("07_live_run", results_dir)
 simulated = not port
+if not (rec.root / calibration_file).exists():
+    raise FileNotFoundError(f"{rec.root / calibration_file}: no calibration there; run notebook 06 first with the same "
+                            "results_dir (notebook 07 reads the calibration 06 writes)")
 calibration = Calibration.load(rec.root / calibration_file)
 cfg = LiveConfig(heading_method=heading_method, turn_tolerance_deg=turn_tolerance_deg,
                  position_tolerance_cm=position_tolerance_cm, planner=planner)
@@ -95,10 +96,12 @@ def rgb(img):
 # ## The run
 
 # %%
+tape = liveplot.FrameTape()  # keeps every camera frame the run reads, for the animation below
 summary, run, report = run_live(port or None, camera or None, model_dir=model_dir, calibration=calibration,
                                 out_dir=rec.root / "live", sim=sim, target_cm=tuple(target_cm), config=cfg,
                                 robot_id=robot_id, link_kw=dict(reply_timeout_s=reply_timeout_s),
-                                sim_camera=dict(p_drop=p_drop_frame, p_black=p_black_frame, seed=sim_seed))
+                                sim_camera=dict(p_drop=p_drop_frame, p_black=p_black_frame, seed=sim_seed),
+                                on_start=tape.attach)
 rec.path("live/live_log.json")
 if simulated:
     rec.path("live/sim/report.json")  # the simulator's own record: every executed sequence, fault counts, true pose
@@ -126,7 +129,6 @@ axes[1].set_title("Figure 23: after the rotation and position corrections")
 for ax in axes:
     ax.axis("off")
 rec.figure(fig, "fig20_23_plotted_and_positioned")
-plt.close(fig)
 
 # %% [markdown]
 # ## Figures 26-28: zones, the conversion to the virtual room, and the plan
@@ -146,20 +148,28 @@ axes[2].set_title("Figure 28: the plan on the real plots")
 for ax in (axes[0], axes[2]):
     ax.axis("off")
 rec.figure(fig, "fig26_28_zones_and_plan")
-plt.close(fig)
+
+# %% [markdown]
+# ## The run, as the camera saw it
+# Every frame the host read, with the plotted grid (orange), the target's plot (green), the first plan
+# (magenta arrows) and the robot's measured track so far (red). Written to `<results>/figures/live_run.gif`.
+
+# %%
+gif = liveplot.write_animation(tape, rec.path("figures/live_run.gif"))
+rec.metric("animation_frames", len(tape.frames))
+display(Image(filename=str(gif)))
 
 # %% [markdown]
 # ## The trajectory
 # Red: the robot's centre as the camera measured it at every pose; on the simulator, cyan: its true
-# centre at the same moments.
+# centre at the same moments. Axes in cm at the camera's scale (measured from the robot's known
+# 16 cm diameter when the grid was plotted); orange: the 30 cm plots, green: the target's plot.
 
 # %%
-fig, ax = plt.subplots(figsize=(8, 6))
-ax.imshow(rgb(liveplot.trajectory(run)))
-ax.axis("off")
-ax.set_title(f"{summary['actions']} actions, {summary['corrections']} corrections: {summary['outcome']}")
+fig = liveplot.trajectory_figure(run)
+fig.axes[0].set_title(f"{summary['actions']} actions, {summary['corrections']} corrections: {summary['outcome']} "
+                      f"({fig.axes[0].get_title()})")
 rec.figure(fig, "fig_live_trajectory")
-plt.close(fig)
 
 # %% [markdown]
 # ## Table 11: the time of each stage
@@ -172,20 +182,24 @@ stages = [("object detection", "object_detection"), ("parceling the environment"
           ("path planning", "path_planning"), ("sending the motion signal", "radio")]
 rows = []
 for name, key in stages:
-    v = np.array(run.timings.get(name, [np.nan]))
-    rows.append({"operation": name, "calls": int(np.isfinite(v).sum()), "kit min ms": float(np.nanmin(v)),
-                 "kit median ms": float(np.nanmedian(v)), "kit max ms": float(np.nanmax(v)),
-                 "paper min ms": paper11[key][0], "paper max ms": paper11[key][1]})
-rows.append({"operation": "decoding by the robot (inside the round trip above)", "calls": 0, "kit min ms": np.nan,
-             "kit median ms": np.nan, "kit max ms": np.nan, "paper min ms": paper11["decoding"][0],
-             "paper max ms": paper11["decoding"][1]})
+    v = np.array(run.timings.get(name, []), float)
+    if not len(v):
+        raise RuntimeError(f"the run timed no '{name}' call")
+    rows.append({"operation": name, "calls": len(v), "kit min ms": v.min(), "kit median ms": float(np.median(v)),
+                 "kit max ms": v.max(), "paper min ms": paper11[key][0], "paper max ms": paper11[key][1]})
 t11 = pd.DataFrame(rows)
-cycle = float(t11["kit median ms"].iloc[:6].sum())
-t11 = pd.concat([t11, pd.DataFrame([{"operation": "one cycle (sum of medians)", "calls": 0, "kit min ms": np.nan,
-                                      "kit median ms": cycle, "kit max ms": np.nan,
-                                      "paper min ms": paper11["total"][0], "paper max ms": paper11["total"][1]}])])
-rec.table(t11.round(2), "table11_stage_times")
-print(t11.round(2).to_string(index=False))
+cycle = float(t11["kit median ms"].sum())
+# One cycle: each stage once, so the sums of the per-stage minimum, median and maximum (as the paper's total);
+# its 'calls' are the moves sent (one cycle each).
+t11 = pd.concat([t11, pd.DataFrame([{"operation": "one cycle (each stage once: sums)", "calls": len(run.timings["sending the motion signal"]),
+                                      "kit min ms": t11["kit min ms"].sum(), "kit median ms": cycle,
+                                      "kit max ms": t11["kit max ms"].sum(),
+                                      "paper min ms": paper11["total"][0], "paper max ms": paper11["total"][1]}])],
+                ignore_index=True)
+print(f"Not in the table: the paper's 'decoding by the robot' ({paper11['decoding'][0]}-{paper11['decoding'][1]} ms) "
+      "cannot be timed from the host; it is inside 'sending the motion signal' (send to ACK).")
+rec.table(t11.round(2), "table11_stage_times", floatfmt=".2f")
+t11.round(2)
 
 # %%
 log = check_log(run.events)

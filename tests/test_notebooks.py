@@ -132,6 +132,10 @@ def test_07_live_run_numbers(smoke_results):
         assert m["actions"] == len(m["plan"])
     t11 = (smoke_results / "tables" / "table11_stage_times.csv").read_text()
     assert "object detection" in t11 and "sending the motion signal" in t11
+    assert "nan" not in t11.lower() and "nan" not in (smoke_results / "tables" / "table11_stage_times.md").read_text()
+    from PIL import Image
+    with Image.open(smoke_results / "figures" / "live_run.gif") as gif:
+        assert gif.n_frames == m["animation_frames"] > 0
 
 
 @pytest.mark.notebook

@@ -249,8 +249,16 @@ def run_cli(*args):
 def test_cli_defaults_to_the_simulator(tmp_path):
     p = run_cli("--calibration", "table3", "--sim-time-scale", "50", "--out", str(tmp_path))
     assert p.returncode == 0, p.stderr[-2000:]
-    assert json.loads(p.stdout.strip().splitlines()[-1])["outcome"] == "reached"
-    assert json.loads((tmp_path / "live_log.json").read_text())["summary"]["outcome"] == "reached"
+    out = json.loads(p.stdout.strip().splitlines()[-1])
+    assert out["outcome"] == "reached"
+    log = json.loads((tmp_path / "live_log.json").read_text())
+    assert log["summary"]["outcome"] == "reached"
+    from pathlib import Path
+
+    from PIL import Image
+    with Image.open(out["animation"]) as gif:  # the run as the camera saw it: one frame per pose at least
+        assert Path(out["animation"]) == tmp_path / "live_run.gif"
+        assert gif.n_frames >= len(log["trajectory"]) and gif.size == (400, 300)
 
 
 def test_cli_names_a_missing_port(tmp_path):

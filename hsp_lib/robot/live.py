@@ -540,18 +540,25 @@ def main(argv=None):
     ap.add_argument("--sim-pose", type=float, nargs=3, default=(45.0, 40.0, 200.0), metavar=("X_CM", "Y_CM", "DEG"))
     ap.add_argument("--sim-target", type=float, nargs=2, default=(150.0, 100.0), metavar=("X_CM", "Y_CM"))
     ap.add_argument("--sim-time-scale", type=float, default=1.0, help="simulated seconds per wall second")
+    ap.add_argument("--animation", default="live_run.gif", help="GIF of the run under --out ('' for none)")
     a = ap.parse_args(argv)
+    from .liveplot import FrameTape, write_animation
     from .simrobot import SimParams
+    tape = FrameTape()
     cal = Calibration.table3("unit") if a.calibration == "table3" else a.calibration
     sim = SimParams(robot_id=a.robot_id, seed=a.sim_seed, x=a.sim_pose[0], y=a.sim_pose[1], heading=a.sim_pose[2],
                     time_scale=a.sim_time_scale)
     try:
         summary, run, report = run_live(a.port, a.camera, model_dir=a.model, calibration=cal, out_dir=a.out, sim=sim,
-                                        target_cm=tuple(a.sim_target), robot_id=a.robot_id)
+                                        target_cm=tuple(a.sim_target), robot_id=a.robot_id, on_start=tape.attach)
     except (LinkError, PoseUnknown, CameraError, FileNotFoundError, ValueError) as e:
-        print(f"live run failed: {e}\n(log and last known pose in {a.out}/live_log.json)", file=sys.stderr)
+        gif = write_animation(tape, Path(a.out) / a.animation) if a.animation and tape.run is not None else None
+        print(f"live run failed: {e}\n(log and last known pose in {a.out}/live_log.json"
+              + (f", what the camera saw in {gif}" if gif else "") + ")", file=sys.stderr)
         return 2
-    print(json.dumps({k: summary[k] for k in ("outcome", "actions", "corrections", "plan", "wall_s")}))
+    gif = write_animation(tape, Path(a.out) / a.animation) if a.animation else None
+    print(json.dumps({k: summary[k] for k in ("outcome", "actions", "corrections", "plan", "wall_s")}
+                     | {"animation": str(gif) if gif else None}))
     return 0 if summary["outcome"] == "reached" else 1
 
 

@@ -119,3 +119,146 @@ def trajectory(run, last_frame=None) -> np.ndarray:
         for a, b in zip(true[:-1], true[1:]):
             cv2.line(img, a, b, (255, 200, 0), 1, cv2.LINE_AA)
     return img
+
+
+# ----------------------------------------------------------------------------- the trajectory, in cm
+def trajectory_figure(run, last_frame=None, ax=None):
+    """The trajectory over the last frame on axes in cm (the camera's scale, measured from the
+    robot's known diameter when the grid was plotted), with the plot grid, the target's plot, the
+    camera-measured track and, on the simulator, the true one. Returns the matplotlib figure."""
+    import matplotlib.pyplot as plt
+
+    img = last_frame if last_frame is not None else run.last.frame
+    g = run.grid
+    ppc = g.px_per_cm
+    h, w = img.shape[:2]
+    if ax is None:
+        _, ax = plt.subplots(figsize=(9, 7))
+    ax.imshow(cv2.cvtColor(img, cv2.COLOR_BGR2RGB), extent=(0, w / ppc, h / ppc, 0))
+    half = g.step_px / 2
+    for x in np.append(g.xs - half, g.xs[-1] + half):
+        ax.axvline(x / ppc, color="orange", lw=0.8, alpha=0.8)
+    for y in np.append(g.ys - half, g.ys[-1] + half):
+        ax.axhline(y / ppc, color="orange", lw=0.8, alpha=0.8)
+    tc = g.target_cell
+    ax.add_patch(Rectangle(((g.xs[tc[0]] - half) / ppc, (g.ys[tc[1]] - half) / ppc), g.step_px / ppc, g.step_px / ppc,
+                           fill=False, ec="lime", lw=2, label="target's plot"))
+    if run.trajectory:
+        mx = np.array([p["x_px"] for p in run.trajectory]) / ppc
+        my = np.array([p["y_px"] for p in run.trajectory]) / ppc
+        ax.plot(mx, my, "-o", color="red", ms=3, lw=1.8, label="measured by the camera")
+        ax.plot(mx[0], my[0], "s", color="red", ms=8, mfc="none", mew=2, label="start")
+        if "true_x_cm" in run.trajectory[0]:
+            true = np.array([scene.cm_to_px(p["true_x_cm"], p["true_y_cm"]) for p in run.trajectory]) / ppc
+            ax.plot(true[:, 0], true[:, 1], "-", color="cyan", lw=1.2, label="true (simulator)")
+    ax.set_xlim(0, w / ppc)
+    ax.set_ylim(h / ppc, 0)
+    ax.set_xlabel("x (cm)")
+    ax.set_ylabel("y (cm)")
+    ax.legend(loc="upper right", fontsize=8, framealpha=0.85)
+    ax.set_title(f"plots of {g.step_px / ppc:.0f} cm; {ppc:.2f} px/cm")
+    return ax.figure
+
+
+# ----------------------------------------------------------------------------- the run as an animation
+class FrameTape:
+    """Records every camera frame a live run reads (JPEG in memory), with how far the run had got,
+    so that :func:`write_animation` can replay it. Attach it with ``run_live(..., on_start=tape.attach)``
+    (the CLI and notebook 07 do); it wraps the run's camera and changes nothing else."""
+
+    def __init__(self, max_frames: int = 600, jpeg_quality: int = 85):
+        self.max_frames, self.quality = max_frames, jpeg_quality
+        self.frames: list[tuple[bytes, int, int]] = []   # (jpeg, poses measured before it, plans made before it)
+        self.run = None
+
+    def attach(self, run, proc=None) -> None:
+        self.run = run
+        camera, tape = run.camera, self
+
+        class _Tapped:
+            def read(self):
+                frame = camera.read()
+                tape._keep(frame)
+                return frame
+
+            def __getattr__(self, name):
+                return getattr(camera, name)
+
+        run.camera = _Tapped()
+
+    def _keep(self, frame) -> None:
+        if frame is None or len(self.frames) >= self.max_frames:
+            return
+        ok, buf = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, self.quality])
+        if ok:
+            plans = sum(1 for e in self.run.events if e["ev"] == "plan")
+            self.frames.append((buf.tobytes(), len(self.run.trajectory), plans))
+
+
+def _plan_points(run) -> list[tuple[int, int]]:
+    """The first plan's path on the real plots, px (as Figure 28 draws it)."""
+    if run.mapping is None or run.grid is None:
+        return []
+    pts = []
+    for st in virtual_states(run):
+        x, y, _ = zones.to_real(run.cfg.size, st, run.mapping["k"], run.grid.target_cell)
+        pts.append((int(round(run.grid.xs[x])), int(round(run.grid.ys[y]))))
+    tc = run.grid.target_cell
+    pts.append((int(round(run.grid.xs[tc[0]])), int(round(run.grid.ys[tc[1]]))))
+    return pts
+
+
+def animation_frames(tape: FrameTape, scale: float = 0.5) -> list[np.ndarray]:
+    """Each recorded camera frame (RGB, scaled) with the plot grid, the plan and the track so far."""
+    run = tape.run
+    g = run.grid
+    plan = _plan_points(run)
+    track = [(int(round(p["x_px"])), int(round(p["y_px"]))) for p in run.trajectory]
+    out = []
+    # a frame's own pose (if it gave one) is measured after it was read: count it with that frame
+    poses_after = [f[1] for f in tape.frames[1:]] + [len(run.trajectory)]
+    for i, ((jpeg, _, n_plans), n_poses) in enumerate(zip(tape.frames, poses_after)):
+        img = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+        h, w = img.shape[:2]
+        if g is not None and n_poses > 0:
+            half = g.step_px / 2
+            for x in np.append(g.xs - half, g.xs[-1] + half):
+                cv2.line(img, (int(round(x)), 0), (int(round(x)), h - 1), (0, 200, 255), 1, cv2.LINE_AA)
+            for y in np.append(g.ys - half, g.ys[-1] + half):
+                cv2.line(img, (0, int(round(y))), (w - 1, int(round(y))), (0, 200, 255), 1, cv2.LINE_AA)
+            p0, p1 = _cell_rect(g, g.target_cell)
+            cv2.rectangle(img, p0, p1, (60, 220, 60), 2)
+        if n_plans > 0:
+            for a, b in zip(plan[:-1], plan[1:]):
+                cv2.arrowedLine(img, a, b, (255, 0, 255), 2, cv2.LINE_AA, tipLength=0.12)
+        seen = track[:n_poses]
+        for a, b in zip(seen[:-1], seen[1:]):
+            cv2.line(img, a, b, (0, 0, 255), 3, cv2.LINE_AA)
+        if seen:
+            cv2.circle(img, seen[-1], 6, (0, 0, 255), -1, cv2.LINE_AA)
+        small = cv2.resize(img, (int(w * scale), int(h * scale)), interpolation=cv2.INTER_AREA)
+        label = f"frame {i + 1}/{len(tape.frames)}  poses {n_poses}  " + ("plan drawn" if n_plans else "plotting")
+        cv2.rectangle(small, (0, 0), (small.shape[1], 18), (0, 0, 0), -1)
+        cv2.putText(small, label, (5, 13), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (255, 255, 255), 1, cv2.LINE_AA)
+        out.append(cv2.cvtColor(small, cv2.COLOR_BGR2RGB))
+    return out
+
+
+def write_animation(tape: FrameTape, path, fps: float = 4.0, scale: float = 0.5, hold_last_s: float = 2.0):
+    """The live run as a looping GIF: camera frames with the plotted grid (orange), the target's plot
+    (green), the first plan (magenta arrows) and the measured track (red). Returns the path, or None
+    when the tape holds no frame."""
+    from pathlib import Path
+
+    from PIL import Image
+
+    frames = animation_frames(tape, scale)
+    if not frames:
+        return None
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    images = [Image.fromarray(f).quantize(colors=128, method=Image.Quantize.MEDIANCUT) for f in frames]
+    ms = int(round(1000 / fps))
+    durations = [ms] * (len(images) - 1) + [int(1000 * hold_last_s)]
+    images[0].save(path, save_all=True, append_images=images[1:], duration=durations, loop=0, optimize=True)
+    return path
