@@ -147,12 +147,15 @@ colors = {"dqn": "tab:red", "hsp-dqn": "tab:blue", "hsp-gated": "tab:green"}
 for size in sizes:
     fig, axes = plt.subplots(len(algos_for(size)), 1, figsize=(11, 2.6 * len(algos_for(size))), sharex=True, squeeze=False)
     for ax, algo in zip(axes[:, 0], algos_for(size)):
-        for seed in seeds:
+        for i, seed in enumerate(seeds):
             log = logs[f"{size}x{size}/{algo}/seed{seed}"]
-            ax.scatter(log.episode, log.reward, s=1, alpha=0.25, color=colors[algo])
-            ax.plot(log.episode, log.reward.rolling(100, min_periods=1).mean(), color="k", lw=0.8)
+            window = max(1, min(100, len(log) // 5))  # the paper's 100, shorter for a short (smoke) run
+            ax.scatter(log.episode, log.reward, s=1, alpha=0.25, color=colors[algo], label="episodes" if i == 0 else None)
+            ax.plot(log.episode, log.reward.rolling(window, min_periods=1).mean(), lw=0.9,
+                    color=plt.cm.Greys(0.55 + 0.45 * i / max(1, len(seeds) - 1)), label=f"seed {seed}: {window}-episode mean")
         ax.set_ylabel("reward"); ax.set_ylim(-0.02, 1.0)
-        ax.set_title(f"{algo}, {size}x{size} (dots: episodes; line: 100-episode mean)", fontsize=10)
+        ax.set_title(f"{algo}, {size}x{size}", fontsize=10)
+        ax.legend(loc="lower right", fontsize=7, ncol=min(4, len(seeds) + 1), markerscale=6)
     axes[-1, 0].set_xlabel("episode")
     rec.figure(fig, f"fig{7 if size == 8 else 9}_rewards_{size}x{size}")
 

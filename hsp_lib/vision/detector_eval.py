@@ -129,6 +129,8 @@ def draw_detections(frame: np.ndarray, dets) -> np.ndarray:
         x0, y0, x1, y1 = (int(round(v)) for v in det.box)
         cv2.rectangle(img, (x0, y0), (x1, y1), col, 2)
         cv2.drawMarker(img, tuple(int(round(v)) for v in det.center), col, cv2.MARKER_CROSS, 10, 2)
-        cv2.putText(img, f"{det.cls} {det.score:.2f}", (x0, max(12, y0 - 4)), cv2.FONT_HERSHEY_SIMPLEX, 0.5, col, 1,
-                    cv2.LINE_AA)
+        # large enough to read when six frames share one figure: dark outline, then the colour
+        label, org = f"{det.cls} {det.score:.2f}", (x0, max(26, y0 - 8))
+        cv2.putText(img, label, org, cv2.FONT_HERSHEY_SIMPLEX, 1.0, (0, 0, 0), 5, cv2.LINE_AA)
+        cv2.putText(img, label, org, cv2.FONT_HERSHEY_SIMPLEX, 1.0, col, 2, cv2.LINE_AA)
     return img
