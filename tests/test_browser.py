@@ -105,9 +105,8 @@ def lab(tmp_path):
             m = re.search(r"(http://127\.0\.0\.1:\d+)/lab[^\s?]*\?token=(\w+)", (tmp_path / "lab.log").read_text())
             url = m and (m.group(1), m.group(2))
             time.sleep(0.5)
-        text = (tmp_path / "lab.log").read_text()
-        assert url, "make lab printed no URL with a token:\n" + text[-3000:]
-        assert "Running as root is not recommended" not in text or "--allow-root" in " ".join(proc.args)
+        # As root (CI), JupyterLab refuses to start without --allow-root: a URL means make lab added it.
+        assert url, "make lab printed no URL with a token:\n" + (tmp_path / "lab.log").read_text()[-3000:]
         yield url, scratch
     finally:
         os.killpg(proc.pid, signal.SIGTERM)  # the session make started: make and jupyter lab, ended by id

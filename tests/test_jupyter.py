@@ -184,3 +184,21 @@ def test_unknown_parameter_lists_the_valid_names_and_points_to_list():
 def test_expected_minutes_wording():
     assert runner.minutes_str(0) == "under 1 min" and runner.minutes_str(0.5) == "under 1 min"
     assert runner.minutes_str(1.2) == "about 1 min" and runner.minutes_str(45) == "about 45 min"
+
+
+def test_runner_tells_its_kernels_the_profile(tmp_path, monkeypatch):
+    """The kernel sees HSP_KIT_PROFILE, which is what lets the paper profile (only) write results/."""
+    nbdir = tmp_path / "notebooks"
+    (nbdir / "profiles").mkdir(parents=True)
+    (nbdir / "profiles" / "paper.yaml").write_text("notebooks: {}\n")
+    (nbdir / "01_probe.py").write_text(
+        '# %% tags=["parameters"]\nresults_dir: str = ""  # out\n\n'
+        "# %%\nimport os\nfrom hsp_lib.kit.record import Recorder\nrec = Recorder('01_probe', results_dir)\n"
+        "rec.metric('profile', os.environ.get('HSP_KIT_PROFILE'))\nrec.save()\n")
+    monkeypatch.setattr(runner, "NOTEBOOK_DIR", nbdir)
+    monkeypatch.setattr(runner, "PROFILE_DIR", nbdir / "profiles")
+    monkeypatch.delenv(record.PROFILE_ENV, raising=False)
+    runner.sync()
+    assert runner.main(["run", "--profile", "paper", "--results", str(tmp_path / "r")]) == 0
+    assert json.loads((tmp_path / "r" / "01_probe" / "metrics.json").read_text())["metrics"]["profile"] == "paper"
+    assert record.PROFILE_ENV not in os.environ  # restored after the run

@@ -389,64 +389,71 @@ def run(names: list[str], profile: str, overrides: list[tuple[str, str]], result
     jobs = plan(names, profile, overrides)
     # Cell-by-cell progress and the notebooks' own output (tqdm bars included) go to the log.
     logging.basicConfig(level=logging.INFO, format="    %(message)s")
-    os.environ[PROFILE_ENV] = profile  # the kernels inherit it: results_root() lets only 'paper' write results/
     timeout = int(timeout_s or prof.get("timeout_s") or 3600)
     total = sum(job[-1] for job in jobs)
     print(f"profile {profile}: {len(jobs)} notebook(s), expected {minutes_str(total)} on 2 cores; results -> {results}")
     commit = _git("rev-parse", "HEAD") or "unknown"
     dirty = bool(_git("status", "--porcelain", "--untracked-files=no"))
-    for i, (nb, params, effective, minutes) in enumerate(jobs, 1):
-        out_dir = results / nb
-        out_dir.mkdir(parents=True, exist_ok=True)
-        (out_dir / METRICS_FILE).unlink(missing_ok=True)
-        executed = out_dir / f"{nb}.ipynb"
-        all_params = {**params, "results_dir": str(results)}
-        print(f"[{i}/{len(jobs)}] {nb} ({minutes_str(minutes)}) parameters {params}", flush=True)
-        start, t0 = dt.datetime.now(dt.UTC), time.perf_counter()
-        error = None
-        try:
-            pm.execute_notebook(
-                str(ipynb_path(nb)), str(executed), parameters=all_params, kernel_name=KERNEL,
-                cwd=str(REPO), execution_timeout=timeout, log_output=True, progress_bar=False,
-                report_mode=False, extra_arguments=KERNEL_ARGS,
-            )
-        except PapermillExecutionError as exc:
-            error = f"cell {exc.exec_count}: {exc.ename}: {exc.evalue}"
-        except Exception as exc:  # kernel died, timeout, ...
-            error = f"{type(exc).__name__}: {exc}"
-        wall = time.perf_counter() - t0
-        files = []
-        metrics_path = out_dir / METRICS_FILE
-        if metrics_path.exists():
-            recorded = json.loads(metrics_path.read_text())
-            files = recorded.get("files", [])
-            files.append({"path": str(metrics_path.relative_to(results)), "sha256": sha256_of(metrics_path)})
-        if executed.exists():
-            files.append({"path": str(executed.relative_to(results)), "sha256": sha256_of(executed)})
-        update_manifest(results, nb, {
-            "status": "failed" if error else "ok",
-            "error": error,
-            "git_commit": commit,
-            "git_dirty": dirty,
-            "profile": profile,
-            "parameters": effective | {"results_dir": str(results.relative_to(REPO)) if results.is_relative_to(REPO) else str(results)},
-            "overridden": sorted(params),
-            "seeds": {k: v for k, v in effective.items() if "seed" in k},
-            "start": start.isoformat(timespec="seconds"),
-            "end": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
-            "wall_s": round(wall, 2),
-            "versions": versions(),
-            "machine": machine(),
-            "files": files,
-        })
-        if error:
-            print(f"FAILED {nb} after {wall:.1f}s: {error}\n  executed copy: {executed}", file=sys.stderr)
-            return 1
-        if not metrics_path.exists():
-            print(f"FAILED {nb}: it recorded no {METRICS_FILE} (the notebook must call rec.save())", file=sys.stderr)
-            return 1
-        print(f"[{i}/{len(jobs)}] {nb} done in {wall:.1f}s", flush=True)
-    return 0
+    previous = os.environ.get(PROFILE_ENV)
+    os.environ[PROFILE_ENV] = profile  # the kernels inherit it: results_root() lets only 'paper' write results/
+    try:
+        for i, (nb, params, effective, minutes) in enumerate(jobs, 1):
+            out_dir = results / nb
+            out_dir.mkdir(parents=True, exist_ok=True)
+            (out_dir / METRICS_FILE).unlink(missing_ok=True)
+            executed = out_dir / f"{nb}.ipynb"
+            all_params = {**params, "results_dir": str(results)}
+            print(f"[{i}/{len(jobs)}] {nb} ({minutes_str(minutes)}) parameters {params}", flush=True)
+            start, t0 = dt.datetime.now(dt.UTC), time.perf_counter()
+            error = None
+            try:
+                pm.execute_notebook(
+                    str(ipynb_path(nb)), str(executed), parameters=all_params, kernel_name=KERNEL,
+                    cwd=str(REPO), execution_timeout=timeout, log_output=True, progress_bar=False,
+                    report_mode=False, extra_arguments=KERNEL_ARGS,
+                )
+            except PapermillExecutionError as exc:
+                error = f"cell {exc.exec_count}: {exc.ename}: {exc.evalue}"
+            except Exception as exc:  # kernel died, timeout, ...
+                error = f"{type(exc).__name__}: {exc}"
+            wall = time.perf_counter() - t0
+            files = []
+            metrics_path = out_dir / METRICS_FILE
+            if metrics_path.exists():
+                recorded = json.loads(metrics_path.read_text())
+                files = recorded.get("files", [])
+                files.append({"path": str(metrics_path.relative_to(results)), "sha256": sha256_of(metrics_path)})
+            if executed.exists():
+                files.append({"path": str(executed.relative_to(results)), "sha256": sha256_of(executed)})
+            update_manifest(results, nb, {
+                "status": "failed" if error else "ok",
+                "error": error,
+                "git_commit": commit,
+                "git_dirty": dirty,
+                "profile": profile,
+                "parameters": effective | {"results_dir": str(results.relative_to(REPO)) if results.is_relative_to(REPO) else str(results)},
+                "overridden": sorted(params),
+                "seeds": {k: v for k, v in effective.items() if "seed" in k},
+                "start": start.isoformat(timespec="seconds"),
+                "end": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
+                "wall_s": round(wall, 2),
+                "versions": versions(),
+                "machine": machine(),
+                "files": files,
+            })
+            if error:
+                print(f"FAILED {nb} after {wall:.1f}s: {error}\n  executed copy: {executed}", file=sys.stderr)
+                return 1
+            if not metrics_path.exists():
+                print(f"FAILED {nb}: it recorded no {METRICS_FILE} (the notebook must call rec.save())", file=sys.stderr)
+                return 1
+            print(f"[{i}/{len(jobs)}] {nb} done in {wall:.1f}s", flush=True)
+        return 0
+    finally:
+        if previous is None:
+            os.environ.pop(PROFILE_ENV, None)
+        else:
+            os.environ[PROFILE_ENV] = previous
 
 
 def list_notebooks() -> None:
