@@ -166,7 +166,12 @@ def markdown_table(df, index: bool = False, floatfmt: str = ".4g") -> str:
 
     def fmt(v):
         if isinstance(v, float):
-            return format(v, floatfmt)
+            if not math.isfinite(v):
+                return "not measured" if math.isnan(v) else str(v)
+            if v.is_integer() and abs(v) < 1e15:
+                return str(int(v))  # a count stored as float (a column that once held a NaN) stays a count
+            text = format(v, floatfmt)
+            return f"{v:.1f}" if "e" in text and 1e-3 < abs(v) < 1e12 else text
         return str(v)
 
     cols = [str(c) for c in frame.columns]
