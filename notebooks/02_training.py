@@ -153,9 +153,9 @@ for size in sizes:
             ax.scatter(log.episode, log.reward, s=1, alpha=0.25, color=colors[algo], label="episodes" if i == 0 else None)
             ax.plot(log.episode, log.reward.rolling(window, min_periods=1).mean(), lw=0.9,
                     color=plt.cm.Greys(0.55 + 0.45 * i / max(1, len(seeds) - 1)), label=f"seed {seed}: {window}-episode mean")
-        ax.set_ylabel("reward"); ax.set_ylim(-0.02, 1.0)
+        ax.set_ylabel("reward"); ax.set_ylim(-0.02, 1.3); ax.set_yticks([0, 0.25, 0.5, 0.75, 1.0])
         ax.set_title(f"{algo}, {size}x{size}", fontsize=10)
-        ax.legend(loc="lower right", fontsize=7, ncol=min(4, len(seeds) + 1), markerscale=6)
+        ax.legend(loc="upper right", fontsize=7, ncol=min(4, len(seeds) + 1), markerscale=6)  # above reward 1
     axes[-1, 0].set_xlabel("episode")
     rec.figure(fig, f"fig{7 if size == 8 else 9}_rewards_{size}x{size}")
 

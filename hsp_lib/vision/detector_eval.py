@@ -130,7 +130,9 @@ def draw_detections(frame: np.ndarray, dets) -> np.ndarray:
         cv2.rectangle(img, (x0, y0), (x1, y1), col, 2)
         cv2.drawMarker(img, tuple(int(round(v)) for v in det.center), col, cv2.MARKER_CROSS, 10, 2)
         # large enough to read when six frames share one figure: dark outline, then the colour
-        label, org = f"{det.cls} {det.score:.2f}", (x0, max(26, y0 - 8))
+        label = f"{det.cls} {det.score:.2f}"
+        (tw, _), _ = cv2.getTextSize(label, cv2.FONT_HERSHEY_SIMPLEX, 1.0, 5)
+        org = (min(x0, img.shape[1] - tw - 4), max(26, y0 - 8))  # kept inside the frame
         cv2.putText(img, label, org, cv2.FONT_HERSHEY_SIMPLEX, 1.0, (0, 0, 0), 5, cv2.LINE_AA)
         cv2.putText(img, label, org, cv2.FONT_HERSHEY_SIMPLEX, 1.0, col, 2, cv2.LINE_AA)
     return img
