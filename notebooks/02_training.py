@@ -38,7 +38,7 @@
 # parallel processes, one per core, with one torch thread each.
 
 # %% tags=["parameters"]
-results_dir: str = "results"  # where figures, tables, metrics and the runs go
+results_dir: str = ""         # where figures, tables, metrics and the runs go (empty: the git-ignored results/scratch/; relative: from the repo root)
 sizes: list[int] = [8, 16]  # grid sizes to train on
 algorithms: list[str] = ["dqn", "hsp-dqn", "hsp-gated"]  # which algorithms to train
 episodes_8: int = 3000  # training episodes on 8x8 (paper: 3000)
@@ -75,7 +75,7 @@ from hsp_lib.rl.runs import algos_for, block_summary, run_name
 from hsp_lib.rl.training import train_many
 
 rec = Recorder("02_training", results_dir)
-runs_root = Path(results_dir) / "runs"
+runs_root = Path(rec.root) / "runs"
 episodes = {8: episodes_8, 16: episodes_16}
 runs_of = {size: algos_for(size, algorithms, skip_runs) for size in sizes}
 
@@ -144,12 +144,15 @@ colors = {"dqn": "tab:red", "hsp-dqn": "tab:blue", "hsp-gated": "tab:green"}
 for size in sizes:
     fig, axes = plt.subplots(len(runs_of[size]), 1, figsize=(11, 2.6 * len(runs_of[size])), sharex=True, squeeze=False)
     for ax, algo in zip(axes[:, 0], runs_of[size]):
-        for seed in seeds:
+        for i, seed in enumerate(seeds):
             log = logs[run_name(size, algo, seed)]
-            ax.scatter(log.episode, log.reward, s=1, alpha=0.25, color=colors[algo])
-            ax.plot(log.episode, log.reward.rolling(100, min_periods=1).mean(), color="k", lw=0.8)
-        ax.set_ylabel("reward"); ax.set_ylim(-0.02, 1.0)
-        ax.set_title(f"{algo}, {size}x{size} (dots: episodes; line: 100-episode mean)", fontsize=10)
+            window = max(1, min(100, len(log) // 5))  # the paper's 100, shorter for a short (smoke) run
+            ax.scatter(log.episode, log.reward, s=1, alpha=0.25, color=colors[algo], label="episodes" if i == 0 else None)
+            ax.plot(log.episode, log.reward.rolling(window, min_periods=1).mean(), lw=0.9,
+                    color=plt.cm.Greys(0.55 + 0.45 * i / max(1, len(seeds) - 1)), label=f"seed {seed}: {window}-episode mean")
+        ax.set_ylabel("reward"); ax.set_ylim(-0.02, 1.3); ax.set_yticks([0, 0.25, 0.5, 0.75, 1.0])
+        ax.set_title(f"{algo}, {size}x{size}", fontsize=10)
+        ax.legend(loc="upper right", fontsize=7, ncol=min(4, len(seeds) + 1), markerscale=6)  # above reward 1
     axes[-1, 0].set_xlabel("episode")
     rec.figure(fig, f"fig{7 if size == 8 else 9}_rewards_{size}x{size}")
 

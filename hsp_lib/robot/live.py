@@ -371,7 +371,10 @@ def main(argv=None) -> int:
     ap.add_argument("--sim-target", type=float, nargs=2, default=(150.0, 100.0), metavar=("X_CM", "Y_CM"),
                     help="simulated camera: where the target lies")
     ap.add_argument("--sim-time-scale", type=float, default=1.0, help="simulated seconds per wall second")
+    ap.add_argument("--animation", default="live_run.gif", help="GIF of the run under --out ('' for none)")
     a = ap.parse_args(argv)
+    from .liveplot import FrameTape, write_animation
+    tape = FrameTape()
     cal = Calibration.table3("unit") if a.calibration == "table3" else a.calibration
     sim = SimParams(robot_id=a.robot_id, seed=a.sim_seed, x=a.sim_pose[0], y=a.sim_pose[1], heading=a.sim_pose[2],
                     time_scale=a.sim_time_scale)
@@ -386,7 +389,8 @@ def main(argv=None) -> int:
     previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         summary, _run, _report = run_live(a.port, a.camera, model_dir=a.model, calibration=cal, out_dir=a.out, sim=sim,
-                                          target_cm=tuple(a.sim_target), robot_id=a.robot_id)
+                                          target_cm=tuple(a.sim_target), robot_id=a.robot_id,
+                                          on_start=tape.attach)
     except KeyboardInterrupt:
         print(f"live run interrupted (Ctrl-C): robot told to stop; log and last known pose in {log}", file=sys.stderr)
         return EXIT_SIGINT
@@ -394,12 +398,16 @@ def main(argv=None) -> int:
         print(f"live run terminated (SIGTERM): robot told to stop; log and last known pose in {log}", file=sys.stderr)
         return EXIT_SIGTERM
     except (LinkError, PoseUnknown, CameraError, OSError, ValueError) as e:
-        print(f"live run failed: {e} (log and last known pose in {log})", file=sys.stderr)
+        gif = write_animation(tape, Path(a.out) / a.animation) if a.animation and tape.run is not None else None
+        print(f"live run failed: {e} (log and last known pose in {log}"
+              + (f", what the camera saw in {gif}" if gif else "") + ")", file=sys.stderr)
         return EXIT_FAILED
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-    print(json.dumps({k: summary[k] for k in ("outcome", "actions", "corrections", "plan", "wall_s")}))
+    gif = write_animation(tape, Path(a.out) / a.animation) if a.animation else None
+    print(json.dumps({k: summary[k] for k in ("outcome", "actions", "corrections", "plan", "wall_s")}
+                     | {"animation": str(gif) if gif else None}))
     return EXIT_REACHED if summary["outcome"] == "reached" else EXIT_NOT_REACHED
 
 
