@@ -1,0 +1,627 @@
+"""Sweeps of many training runs on Ray: local by default, a cluster when one machine is not enough.
+
+    python -m hsp_lib.rl.sweep grid.yaml --root runs/study                 # local Ray, all cores
+    python -m hsp_lib.rl.sweep --size 16 --algorithm dqn hsp-dqn --seeds 0 1 2 --set gamma=0.9,0.95 --root runs/g
+    python -m hsp_lib.rl.sweep grid.yaml --root /shared/study --address head-node:6379   # or RAY_ADDRESS
+
+Why Ray. A serious answer to the paper's question needs tens of 16x16 runs (readings of the open
+choices x algorithms x seeds): overnight on a laptop, or minutes on a lab cluster. Ray is the usual
+engine of RL research (RLlib and Tune run on it); the same code runs on the local cores (an embedded
+Ray started inside the process, nothing to set up) and on a cluster (``ray start`` on each machine,
+then ``--address``). Ray does the scheduling, resource accounting and retries (a task whose worker
+process or machine dies is run again, ``max_retries`` / ``retry_exceptions``); this module only says
+what to train. It replaces the kit's former home-made process pool (``training.train_many``).
+
+The grid. A mapping of :class:`~hsp_lib.rl.agent.DQNConfig` fields (YAML or JSON file, or a dict):
+
+    size: [8, 16]                        # a list is an axis: one run per value (a product over axes)
+    algorithm: [dqn, hsp-dqn]
+    seed: [0, 1, 2]
+    gamma: [0.9, 0.95]
+    n_episodes: {8: 3000, 16: 8000}      # a mapping keyed by grid size: the value for that size
+    checkpoint_every: 500                # a scalar is fixed for every run
+    hidden: [512, 256, 64]               # (``hidden`` is one value; a list of lists is an axis)
+
+Each run is named ``<size>x<size>/<algorithm>/[<field>=<value>,.../]seed<k>`` (the fields of the
+other axes with more than one value) and trains in ``<root>/<name>/`` as
+:class:`~hsp_lib.rl.training.Trainer` writes it (config.json, log.csv, checkpoint.pt, model.pt,
+summary.json), plus ``sweep_attempts.jsonl`` (one line per task attempt that trained it: node, pid,
+the checkpoint it resumed from).
+
+The unit of work. One Ray task trains one *population*: runs of the same grid size trained by
+:func:`~hsp_lib.rl.training.train_population` in one worker process. A task asks Ray for
+``cpus_per_task`` CPUs; by default the runs of each size are split into as many populations as the
+sweep has task slots (its CPUs / ``cpus_per_task``), so every slot holds one; ``population`` fixes
+the number of runs per task instead.
+
+Where results go: a shared results folder. Workers write each run's folder under ``root`` themselves
+(the driver writes nothing but the sweep's table), so a run's checkpoint survives its worker, its
+machine and the driver: a retried task, or a sweep started again, resumes from it on whichever node
+it lands. On one machine that is any folder; on a cluster ``root`` must be the same path on every
+node (an NFS mount, say). Every task first checks that it sees the driver's marker file in ``root``
+and otherwise fails with an error naming the folder and the node, instead of training into a folder
+that nobody reads. (The alternative, results returned to the driver, would lose every checkpoint of
+an unfinished run with its node or its driver, and with it the resume.)
+
+Resume. Finished runs (``model.pt`` and a ``summary.json`` of all ``n_episodes``) are skipped, with
+their config checked against the grid's; unfinished ones resume from their checkpoint. A run folder
+is locked (``flock``) while a task trains it, so a task retried while its predecessor is still being
+torn down, or two sweeps on one folder, never train one run twice at once.
+"""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import dataclasses
+import difflib
+import fcntl
+import itertools
+import json
+import math
+import os
+import socket
+import sys
+import threading
+import time
+import uuid
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from ..kit.record import markdown_table
+from .agent import DQNConfig
+
+FIELDS = [f.name for f in dataclasses.fields(DQNConfig)]
+MARKER = ".hsp-sweep"  # written by the driver in root; every task checks it sees the same one
+ATTEMPTS = "sweep_attempts.jsonl"
+LOCK = ".sweep.lock"
+DEFAULT_PORT = 6379
+
+
+class SweepError(RuntimeError):
+    """A sweep that could not complete: the runs that failed and why (printed without a traceback)."""
+
+
+# ----------------------------------------------------------------------------- the grid
+def _check_field(name: str, source: str) -> None:
+    if name not in FIELDS:
+        close = difflib.get_close_matches(name, FIELDS, n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise ValueError(f"{source}: unknown DQNConfig field {name!r}{hint}; known fields: {', '.join(FIELDS)}")
+
+
+def _is_axis(name: str, value: Any) -> bool:
+    if name == "hidden":
+        return isinstance(value, list | tuple) and len(value) > 0 and all(isinstance(v, list | tuple) for v in value)
+    return isinstance(value, list | tuple)
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, list | tuple):
+        return "-".join(str(v) for v in value)
+    return str(value)
+
+
+def expand(grid: Mapping[str, Any], source: str = "grid") -> dict[str, DQNConfig]:
+    """The runs of a grid, ``name -> DQNConfig``, in grid order (see the module docstring)."""
+    if not isinstance(grid, Mapping):
+        raise ValueError(f"{source}: a grid is a mapping of DQNConfig fields to values, not {type(grid).__name__}")
+    if not grid:
+        raise ValueError(f"{source}: empty grid (no fields, so no runs)")
+    for name in grid:
+        _check_field(str(name), source)
+    axes = {k: list(v) for k, v in grid.items() if _is_axis(k, v)}
+    for k, v in axes.items():
+        if not v:
+            raise ValueError(f"{source}: axis {k!r} is an empty list: the grid has no runs")
+    fixed = {k: v for k, v in grid.items() if k not in axes}
+    sizes = axes.get("size", [fixed.get("size", DQNConfig.size)])
+    for k, v in fixed.items():
+        if isinstance(v, Mapping):
+            missing = [s for s in sizes if s not in v and str(s) not in v]
+            if missing:
+                raise ValueError(f"{source}: field {k!r} is given per grid size but has no value for size {missing[0]}")
+    named = [k for k, v in axes.items() if len(v) > 1 and k not in ("size", "algorithm", "seed")]
+    configs: dict[str, DQNConfig] = {}
+    keys = list(axes)
+    for values in itertools.product(*(axes[k] for k in keys)):
+        point = dict(zip(keys, values))
+        size = point.get("size", fixed.get("size", DQNConfig.size))
+        d = {k: (v.get(size, v.get(str(size))) if isinstance(v, Mapping) else v) for k, v in fixed.items()}
+        d.update(point)
+        try:
+            cfg = DQNConfig.from_dict(d, source=source)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{source}: run {point}: {exc}") from None
+        configs[run_name(cfg, named)] = cfg
+    return configs
+
+
+def run_name(cfg: DQNConfig, named: Iterable[str] = ()) -> str:
+    """``16x16/dqn/seed0``, or ``16x16/dqn/gamma=0.9,target_update=500/seed0`` with other axes named."""
+    extra = ",".join(f"{k}={_fmt(getattr(cfg, k))}" for k in named)
+    return f"{cfg.size}x{cfg.size}/{cfg.algorithm}/" + (f"{extra}/" if extra else "") + f"seed{cfg.seed}"
+
+
+def varying_fields(configs: Iterable[DQNConfig]) -> list[str]:
+    """The DQNConfig fields whose value differs between the given configs, in field order."""
+    dicts = [c.to_dict() for c in configs]
+    return [k for k in FIELDS if len({json.dumps(d[k]) for d in dicts}) > 1]
+
+
+def as_runs(configs_or_grid: Any, source: str = "grid") -> dict[str, DQNConfig]:
+    """Accept a grid mapping, a ``name -> DQNConfig`` dict or a list of configs; ``name -> DQNConfig``."""
+    if isinstance(configs_or_grid, Mapping) and configs_or_grid and all(
+            isinstance(v, DQNConfig) for v in configs_or_grid.values()):
+        runs = dict(configs_or_grid)
+    elif isinstance(configs_or_grid, Mapping):
+        runs = expand(configs_or_grid, source)
+    elif isinstance(configs_or_grid, list | tuple):
+        if not all(isinstance(c, DQNConfig) for c in configs_or_grid):
+            raise ValueError(f"{source}: a list of runs must hold DQNConfig objects")
+        named = [k for k in varying_fields(configs_or_grid) if k not in ("size", "algorithm", "seed")]
+        runs = {}
+        for c in configs_or_grid:
+            name = run_name(c, named)
+            if name in runs:
+                raise ValueError(f"{source}: two runs would share the folder {name!r} (identical configs?)")
+            runs[name] = c
+    else:
+        raise ValueError(f"{source}: expected a grid mapping, a dict of DQNConfig or a list of DQNConfig, "
+                         f"not {type(configs_or_grid).__name__}")
+    if not runs:
+        raise ValueError(f"{source}: empty grid (no runs)")
+    for name in runs:
+        if name.startswith("/") or ".." in Path(name).parts:
+            raise ValueError(f"{source}: run name {name!r} must be a relative folder inside the sweep root")
+    return runs
+
+
+def load_grid(path: str | Path) -> dict[str, Any]:
+    """A grid from a YAML or JSON file (JSON is YAML), with errors naming the file."""
+    import yaml
+
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: no such grid file") from None
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{path}: not valid YAML/JSON ({exc})") from None
+    if data is None:
+        raise ValueError(f"{path}: empty grid (the file holds no fields)")
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: a grid file holds a mapping of DQNConfig fields, not a {type(data).__name__}")
+    return data
+
+
+# ----------------------------------------------------------------------------- run folders
+def is_finished(run_dir: Path, cfg: DQNConfig) -> bool:
+    """``model.pt`` and a ``summary.json`` of all episodes, made with this config (else a clear error)."""
+    summary, model, saved = run_dir / "summary.json", run_dir / "model.pt", run_dir / "config.json"
+    if not (summary.exists() and model.exists()):
+        return False
+    try:
+        done = json.loads(summary.read_text()).get("episodes") == cfg.n_episodes
+        old = DQNConfig.from_dict(json.loads(saved.read_text()), source=str(saved))
+    except (OSError, ValueError, TypeError):
+        return False  # half-written: the task resumes it from its checkpoint
+    if old != cfg:
+        diff = {k: (v, getattr(cfg, k)) for k, v in old.to_dict().items() if cfg.to_dict()[k] != v}
+        raise ValueError(f"{run_dir}: finished run was trained with a different config {diff} (folder, grid); "
+                         "delete the folder or use another root")
+    return done
+
+
+@contextlib.contextmanager
+def _locked(dirs: list[Path], timeout_s: float):
+    """Hold an exclusive ``flock`` on every run folder (sorted order: no deadlock between tasks)."""
+    handles = []
+    try:
+        for d in sorted(dirs):
+            d.mkdir(parents=True, exist_ok=True)
+            fh = open(d / LOCK, "a+")
+            handles.append(fh)
+            t0 = time.monotonic()
+            while True:
+                try:
+                    fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                    break
+                except BlockingIOError:
+                    if time.monotonic() - t0 > timeout_s:
+                        raise SweepError(f"{d}: locked by another process for {timeout_s:.0f} s "
+                                         "(another sweep training the same folder?)") from None
+                    time.sleep(0.2)
+        yield
+    finally:
+        for fh in handles:
+            fh.close()  # closing releases the lock; a killed process releases it too
+
+
+def _checkpoint_episode(run_dir: Path) -> int | None:
+    from .training import load_torch_file
+
+    ckpt = run_dir / "checkpoint.pt"
+    if not ckpt.exists():
+        return None
+    try:
+        return int(load_torch_file(ckpt)["episode"])
+    except (ValueError, KeyError, TypeError):
+        return None
+
+
+def _train_task(names: list[str], cfg_dicts: list[dict], root: str, marker: str, device: str,
+                lock_timeout_s: float) -> list[dict]:
+    """One Ray task: train a population of same-size runs in this worker (skipping finished ones)."""
+    from .training import train_population
+
+    node = socket.gethostname()
+    seen = Path(root) / MARKER
+    if not seen.exists() or seen.read_text().strip() != marker:
+        raise SweepError(f"results folder {root} is not the driver's on node {node}: on a cluster the sweep "
+                         "root must be the same shared folder (e.g. an NFS mount) at the same path on every node")
+    configs = [DQNConfig.from_dict(d) for d in cfg_dicts]
+    dirs = [Path(root) / n for n in names]
+    with _locked(dirs, lock_timeout_s):
+        todo = [i for i, (c, d) in enumerate(zip(configs, dirs)) if not is_finished(d, c)]
+        for i in todo:
+            attempt = {"time": time.strftime("%Y-%m-%dT%H:%M:%S"), "node": node, "pid": os.getpid(),
+                       "checkpoint_episode": _checkpoint_episode(dirs[i])}
+            with open(dirs[i] / ATTEMPTS, "a") as fh:
+                fh.write(json.dumps(attempt) + "\n")
+        if todo:
+            train_population([configs[i] for i in todo], [dirs[i] for i in todo], progress=False, device=device)
+    return [{"name": n, "node": node, "pid": os.getpid(), "trained": i in todo} for i, n in enumerate(names)]
+
+
+def _cost(cfg: DQNConfig) -> float:
+    """Rough relative cost of a run (for longest-first ordering): episodes x cells, DQN's longer episodes."""
+    return cfg.n_episodes * cfg.size ** 2 * (2 if cfg.algorithm == "dqn" else 1)
+
+
+def populations(runs: Mapping[str, DQNConfig], slots: int, population: int | None = None) -> list[list[str]]:
+    """Split runs into populations of one grid size: ``population`` runs each, or by default as many
+    populations per size as there are task slots; most expensive first."""
+    by_size: dict[int, list[str]] = {}
+    for name, cfg in runs.items():
+        by_size.setdefault(cfg.size, []).append(name)
+    out = []
+    for names in by_size.values():
+        names.sort(key=lambda n: -_cost(runs[n]))
+        per = population or math.ceil(len(names) / max(1, slots))
+        n_pop = math.ceil(len(names) / per)
+        out += [names[i::n_pop] for i in range(n_pop)]  # round robin: populations of similar cost
+    out.sort(key=lambda p: -sum(_cost(runs[n]) for n in p))
+    return out
+
+
+# ----------------------------------------------------------------------------- Ray
+def _split_address(address: str) -> tuple[str, int]:
+    hostport = address.split("://", 1)[-1]
+    host, _, port = hostport.rpartition(":")
+    if not host:
+        return hostport, DEFAULT_PORT
+    try:
+        return host.strip("[]"), int(port)
+    except ValueError:
+        raise ConnectionError(f"Ray address {address!r}: port {port!r} is not a number (expected host:port)") from None
+
+
+def probe(address: str, timeout_s: float = 10.0) -> None:
+    """Fail within about ``timeout_s`` with one clear error if no Ray head answers at ``address``.
+
+    (``ray.init(address=...)`` itself retries an unreachable head for minutes, or aborts the process.)
+    """
+    if address == "auto":
+        return  # Ray reads the local cluster's address file and fails at once if there is none
+    host, port = _split_address(address)
+    where = f"Ray cluster at {address!r}"
+    hint = "start one with `ray start --head` (see the README), or leave the address out for a local Ray"
+    try:
+        socket.create_connection((host, port), timeout=timeout_s).close()
+    except socket.gaierror:
+        raise ConnectionError(f"{where}: cannot resolve host {host!r}; {hint}") from None
+    except ConnectionRefusedError:
+        raise ConnectionError(f"{where}: connection refused (nothing listens on port {port}); {hint}") from None
+    except TimeoutError:
+        raise ConnectionError(f"{where}: no answer within {timeout_s:g} s (host down or port filtered); {hint}") from None
+    except OSError as exc:
+        raise ConnectionError(f"{where}: unreachable ({exc.strerror or exc}); {hint}") from None
+    if address.startswith("ray://"):
+        return  # a Ray Client server: the TCP check is what we can do without connecting
+    try:
+        from ray._raylet import GcsClient  # internal, pinned ray version: a bounded check of the head
+    except ImportError:
+        return
+    outcome: dict[str, Any] = {}
+
+    def check():
+        try:
+            GcsClient(address=f"{host}:{port}")
+            outcome["ok"] = True
+        except Exception as exc:  # RpcError, AuthenticationError...
+            outcome["error"] = exc
+
+    t = threading.Thread(target=check, daemon=True)  # the client blocks in C++ (GIL released)
+    t.start()
+    t.join(timeout_s)
+    if "ok" in outcome:
+        return
+    if "error" in outcome:
+        err = outcome["error"]
+        if "auth" in type(err).__name__.lower() or "token" in str(err).lower():
+            raise ConnectionError(f"{where}: the head refused this client's authentication token ({err}); set "
+                                  "RAY_AUTH_MODE=token and the cluster's token (RAY_AUTH_TOKEN or ~/.ray/auth_token)") from None
+        raise ConnectionError(f"{where}: port {port} answers but is not a Ray head ({type(err).__name__}: {err})") from None
+    raise ConnectionError(f"{where}: port {port} is open but no Ray head answered within {timeout_s:g} s") from None
+
+
+@contextlib.contextmanager
+def ray_session(address: str | None = None, cpus: int | None = None, connect_timeout_s: float = 10.0,
+                ship_code: bool | None = None):
+    """Ray for one sweep: an existing connection of this process as it is; else the cluster at
+    ``address`` (or ``RAY_ADDRESS``); else an embedded local Ray with ``cpus`` CPUs, shut down after."""
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+    import ray
+
+    address = address or os.environ.get("RAY_ADDRESS") or None
+    if address:
+        probe(address, connect_timeout_s)
+    if ray.is_initialized():
+        if address and address != "auto":
+            current = ray.get_runtime_context().gcs_address
+            if _split_address(current) != _split_address(address) and not address.startswith("ray://"):
+                raise ConnectionError(f"Ray cluster at {address!r}: this process is already connected to Ray at "
+                                      f"{current}; call ray.shutdown() first")
+        yield ray
+        return
+    if address:
+        env = {}
+        if ship_code is None or ship_code:  # the driver's hsp_lib on every node (same code as the driver)
+            import hsp_lib
+            env = {"py_modules": [str(Path(hsp_lib.__file__).parent)], "excludes": ["__pycache__"]}
+        ray.init(address=address, runtime_env=env or None, log_to_driver=True, logging_level="WARNING")
+    else:
+        os.environ.pop("RAY_ADDRESS", None)  # an empty RAY_ADDRESS would make ray.init look for a cluster
+        ray.init(num_cpus=cpus or os.cpu_count(), include_dashboard=False, object_store_memory=150 * 2 ** 20,
+                 logging_level="WARNING")
+    try:
+        yield ray
+    finally:
+        ray.shutdown()
+
+
+# ----------------------------------------------------------------------------- progress
+class _Episodes:
+    """Episodes logged so far per run, read incrementally from the shared ``log.csv`` files."""
+
+    def __init__(self, dirs: dict[str, Path]):
+        self.dirs = dirs
+        self.state = {n: (0, 0) for n in dirs}  # name -> (bytes read, newlines seen)
+
+    def count(self, name: str) -> int:
+        path = self.dirs[name] / "log.csv"
+        offset, lines = self.state[name]
+        try:
+            size = path.stat().st_size
+            if size < offset:  # truncated on resume: count again
+                offset, lines = 0, 0
+            with open(path, "rb") as fh:
+                fh.seek(offset)
+                chunk = fh.read()
+        except OSError:
+            return 0
+        self.state[name] = (offset + len(chunk), lines + chunk.count(b"\n"))
+        return max(0, self.state[name][1] - 1)  # minus the header
+
+
+# ----------------------------------------------------------------------------- the sweep
+@dataclasses.dataclass
+class SweepResult:
+    runs: dict[str, DQNConfig]
+    dirs: dict[str, Path]
+    summaries: dict[str, dict]
+    table: pd.DataFrame
+    trained: list[str]
+    """The runs a task trained in this call (the others were finished before it)."""
+    wall_s: float
+
+
+def run(configs_or_grid: Any, root: str | Path, address: str | None = None, cpus: int | None = None,
+        cpus_per_task: float = 1, population: int | None = None, max_retries: int = 3, device: str = "cpu",
+        gpus_per_task: float = 0, progress: bool = True, connect_timeout_s: float = 10.0,
+        lock_timeout_s: float = 300.0, table_name: str | None = "sweep", ship_code: bool | None = None,
+        poll_s: float = 1.0) -> SweepResult:
+    """Train every run of a sweep on Ray into ``root/<name>/``; the sweep's results table.
+
+    ``configs_or_grid``: a grid mapping (see the module docstring), a ``name -> DQNConfig`` dict or a
+    list of configs. ``address``: a Ray cluster (``host:port``, ``ray://host:10001``, ``auto``; default
+    ``RAY_ADDRESS``); none starts Ray inside this process with ``cpus`` CPUs (default: all) and stops
+    it after; a Ray this process already started is used as it is. ``cpus`` on a cluster caps the CPUs
+    the sweep uses at once. ``max_retries``: times Ray reruns a task whose worker died or that raised
+    an ``OSError`` (each retry resumes from the checkpoints). Finished runs are skipped; the table
+    (one row per run) is written to ``root/<table_name>.csv`` and ``.md`` unless ``table_name`` is None.
+    """
+    t_start = time.perf_counter()
+    runs = as_runs(configs_or_grid)
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    dirs = {n: root / n for n in runs}
+    done = {n for n in runs if is_finished(dirs[n], runs[n])}
+    todo = {n: c for n, c in runs.items() if n not in done}
+    trained: list[str] = []
+    failures: dict[str, str] = {}
+    if todo:
+        with ray_session(address, cpus, connect_timeout_s, ship_code) as ray:
+            total_cpus = ray.cluster_resources().get("CPU", 1)
+            usable = min(total_cpus, cpus) if cpus else total_cpus
+            slots = max(1, int(usable // cpus_per_task))
+            marker = uuid.uuid4().hex
+            (root / MARKER).write_text(marker + "\n")
+            task = ray.remote(_train_task).options(
+                num_cpus=cpus_per_task, num_gpus=gpus_per_task, max_retries=max_retries,
+                retry_exceptions=[OSError], name="hsp-sweep-population")
+            queue = populations(todo, slots, population)
+            trained, failures = _drive(ray, task, queue, runs, dirs, done, str(root.resolve()), marker, device,
+                                       lock_timeout_s, slots, progress, poll_s)
+    summaries = {n: json.loads((dirs[n] / "summary.json").read_text()) for n in runs if n not in failures}
+    table = results_table({n: runs[n] for n in runs if n not in failures}, dirs, summaries)
+    if table_name:
+        table.to_csv(root / f"{table_name}.csv", index=False)
+        (root / f"{table_name}.md").write_text(markdown_table(table) + "\n")
+    if failures:
+        lines = "\n".join(f"  {n}: {e}" for n, e in failures.items())
+        raise SweepError(f"{len(failures)} of {len(runs)} runs failed (the others are in {root}; "
+                         f"run the sweep again to retry):\n{lines}")
+    return SweepResult(runs, dirs, summaries, table, trained, round(time.perf_counter() - t_start, 3))
+
+
+def _drive(ray, task, queue, runs, dirs, done, root, marker, device, lock_timeout_s, slots, progress, poll_s):
+    """Submit the populations (at most ``slots`` at once), follow them, one progress bar for all."""
+    from tqdm.auto import tqdm
+
+    counter = _Episodes(dirs)
+    total_eps = sum(c.n_episodes for c in runs.values())
+    finished_eps = sum(runs[n].n_episodes for n in done)
+    open_runs = [n for n in runs if n not in done]
+    bar = tqdm(total=total_eps, initial=finished_eps + sum(counter.count(n) for n in open_runs), unit="ep",
+               desc="sweep", disable=not progress, mininterval=1, dynamic_ncols=True)
+    pending: dict[Any, list[str]] = {}
+    trained: list[str] = []
+    failures: dict[str, str] = {}
+    n_done = len(done)
+
+    def refresh():
+        eps = finished_eps + sum(runs[n].n_episodes if n in finished else counter.count(n) for n in open_runs)
+        bar.set_postfix_str(f"runs {n_done}/{len(runs)}", refresh=False)
+        bar.update(max(0, eps - bar.n))
+
+    finished: set[str] = set()
+    try:
+        refresh()
+        while queue or pending:
+            while queue and len(pending) < slots:
+                names = queue.pop(0)
+                ref = task.remote(names, [runs[n].to_dict() for n in names], root, marker, device, lock_timeout_s)
+                pending[ref] = names
+            ready, _ = ray.wait(list(pending), num_returns=1, timeout=poll_s)
+            for ref in ready:
+                names = pending.pop(ref)
+                try:
+                    for r in ray.get(ref):
+                        if r["trained"]:
+                            trained.append(r["name"])
+                except Exception as exc:  # RayTaskError (its cause), WorkerCrashedError after the retries
+                    cause = getattr(exc, "cause", None) or exc
+                    for n in names:
+                        if not is_finished(dirs[n], runs[n]):
+                            failures[n] = f"{type(cause).__name__}: {str(cause).strip().splitlines()[-1]}"
+                for n in names:
+                    if n not in failures:
+                        finished.add(n)
+                        n_done += 1
+            refresh()
+    except KeyboardInterrupt:
+        for ref in pending:
+            ray.cancel(ref, force=True)
+        bar.close()
+        print(f"sweep interrupted: {n_done} of {len(runs)} runs finished; run it again to resume the others "
+              "from their checkpoints", file=sys.stderr)
+        raise
+    bar.close()
+    return trained, failures
+
+
+def results_table(runs: Mapping[str, DQNConfig], dirs: Mapping[str, Path], summaries: Mapping[str, dict]) -> pd.DataFrame:
+    """One row per run: the config values that vary (size and algorithm always), seed, greedy success
+    over all start states, path length over the BFS optimum, training steps and wall time."""
+    from .evaluation import evaluate, over_optimal
+    from .training import load_model
+
+    vary = [k for k in varying_fields(runs.values()) if k not in ("size", "algorithm", "seed")]
+    rows = []
+    for name, cfg in runs.items():
+        net, _ = load_model(dirs[name], cfg.size)
+        ev = evaluate(net, cfg.size, cfg.max_steps)
+        s = summaries[name]
+        ratio = over_optimal(ev)
+        row = {"run": name, "size": cfg.size, "algorithm": cfg.algorithm}
+        row.update({k: _fmt(getattr(cfg, k)) if k == "hidden" else getattr(cfg, k) for k in vary})
+        row.update({
+            "seed": cfg.seed, "episodes": int(s["episodes"]),
+            "success_pct": round(100 * float(ev.success.mean()), 2),
+            "succeeded": int(ev.success.sum()), "starts": len(ev),
+            "path_ratio": round(ratio, 4) if math.isfinite(ratio) else None,
+            "train_steps": int(s["env_steps"]), "wall_s": round(float(s["wall_s"]), 1),
+        })
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+# ----------------------------------------------------------------------------- CLI
+def _parse_value(text: str) -> Any:
+    import yaml
+
+    return yaml.safe_load(text)
+
+
+def grid_from_args(args: argparse.Namespace) -> dict[str, Any]:
+    grid: dict[str, Any] = load_grid(args.grid) if args.grid else {}
+    if args.size:
+        grid["size"] = args.size
+    if args.algorithm:
+        grid["algorithm"] = args.algorithm
+    if args.seeds:
+        grid["seed"] = args.seeds
+    for item in args.set or []:
+        field, eq, value = item.partition("=")
+        if not eq:
+            raise ValueError(f"--set {item!r}: expected FIELD=VALUE or FIELD=V1,V2,...")
+        field = field.strip()
+        _check_field(field, f"--set {item!r}")
+        parts = [_parse_value(v) for v in value.split(",")]
+        grid[field] = parts if len(parts) > 1 else parts[0]
+    return grid
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m hsp_lib.rl.sweep", description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("grid", nargs="?", help="grid file (YAML or JSON mapping of DQNConfig fields); flags override it")
+    ap.add_argument("--root", required=True, help="the sweep's results folder (shared by every node on a cluster)")
+    ap.add_argument("--size", type=int, nargs="+", help="grid sizes (axis)")
+    ap.add_argument("--algorithm", nargs="+", help="algorithms (axis): dqn hsp-dqn hsp-gated")
+    ap.add_argument("--seeds", type=int, nargs="+", help="seeds (axis)")
+    ap.add_argument("--set", action="append", metavar="FIELD=V[,V...]", help="any DQNConfig field; several values make an axis")
+    ap.add_argument("--address", default=None, help="Ray cluster address (default: RAY_ADDRESS, else a local Ray)")
+    ap.add_argument("--cpus", type=int, default=None, help="CPUs for the sweep (local Ray: its size; cluster: a cap)")
+    ap.add_argument("--cpus-per-task", type=float, default=1, help="CPUs each population task asks for")
+    ap.add_argument("--population", type=int, default=None, help="runs per task (default: one population per task slot)")
+    ap.add_argument("--max-retries", type=int, default=3, help="Ray reruns of a task whose worker died")
+    ap.add_argument("--connect-timeout", type=float, default=10.0, help="seconds to wait for the cluster's head")
+    ap.add_argument("--dry-run", action="store_true", help="print the runs and their state, train nothing")
+    ap.add_argument("--no-progress", action="store_true")
+    args = ap.parse_args(argv)
+    try:
+        runs = as_runs(grid_from_args(args), source=args.grid or "flags")
+        if args.dry_run:
+            for n, c in runs.items():
+                state = "finished" if is_finished(Path(args.root) / n, c) else "to train"
+                print(f"{n}  ({c.n_episodes} episodes, {state})")
+            return 0
+        result = run(runs, args.root, address=args.address, cpus=args.cpus, cpus_per_task=args.cpus_per_task,
+                     population=args.population, max_retries=args.max_retries, progress=not args.no_progress,
+                     connect_timeout_s=args.connect_timeout)
+    except (ValueError, FileNotFoundError, ConnectionError, SweepError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(markdown_table(result.table))
+    print(f"{len(result.runs)} runs ({len(result.trained)} trained now) in {result.wall_s / 60:.1f} min; "
+          f"table: {Path(args.root) / 'sweep.csv'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
