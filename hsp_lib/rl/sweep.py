@@ -470,7 +470,7 @@ def run(configs_or_grid: Any, root: str | Path, address: str | None = None, cpus
     table = results_table({n: runs[n] for n in runs if n not in failures}, dirs, summaries)
     if table_name:
         table.to_csv(root / f"{table_name}.csv", index=False)
-        (root / f"{table_name}.md").write_text(markdown_table(table) + "\n")
+        (root / f"{table_name}.md").write_text(table_markdown(table) + "\n")
     if failures:
         lines = "\n".join(f"  {n}: {e}" for n, e in failures.items())
         raise SweepError(f"{len(failures)} of {len(runs)} runs failed (the others are in {root}; "
@@ -491,14 +491,14 @@ def _drive(ray, task, queue, runs, dirs, done, root, marker, device, lock_timeou
     pending: dict[Any, list[str]] = {}
     trained: list[str] = []
     failures: dict[str, str] = {}
-    n_done = len(done)
+    finished: set[str] = set()  # runs of completed tasks
 
     def refresh():
-        eps = finished_eps + sum(runs[n].n_episodes if n in finished else counter.count(n) for n in open_runs)
-        bar.set_postfix_str(f"runs {n_done}/{len(runs)}", refresh=False)
+        complete = [n for n in open_runs if n in finished or (dirs[n] / "model.pt").exists()]
+        eps = finished_eps + sum(runs[n].n_episodes if n in complete else counter.count(n) for n in open_runs)
+        bar.set_postfix_str(f"runs {len(done) + len(complete)}/{len(runs)}", refresh=False)
         bar.update(max(0, eps - bar.n))
 
-    finished: set[str] = set()
     try:
         refresh()
         while queue or pending:
@@ -518,15 +518,13 @@ def _drive(ray, task, queue, runs, dirs, done, root, marker, device, lock_timeou
                     for n in names:
                         if not is_finished(dirs[n], runs[n]):
                             failures[n] = f"{type(cause).__name__}: {str(cause).strip().splitlines()[-1]}"
-                for n in names:
-                    if n not in failures:
-                        finished.add(n)
-                        n_done += 1
+                finished.update(n for n in names if n not in failures)
             refresh()
     except KeyboardInterrupt:
         for ref in pending:
             ray.cancel(ref, force=True)
         bar.close()
+        n_done = len(done) + sum(is_finished(dirs[n], runs[n]) for n in open_runs)
         print(f"sweep interrupted: {n_done} of {len(runs)} runs finished; run it again to resume the others "
               "from their checkpoints", file=sys.stderr)
         raise
@@ -558,6 +556,18 @@ def results_table(runs: Mapping[str, DQNConfig], dirs: Mapping[str, Path], summa
         })
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+COLUMN_FORMATS = {"success_pct": "{:.2f}", "path_ratio": "{:.3f}", "wall_s": "{:.1f}"}
+
+
+def table_markdown(table: pd.DataFrame) -> str:
+    """The results table as Markdown: integers as integers, fixed decimals for the measured columns."""
+    shown = table.copy()
+    for col, fmt in COLUMN_FORMATS.items():
+        if col in shown:
+            shown[col] = [fmt.format(v) if v is not None and v == v else "" for v in shown[col]]
+    return markdown_table(shown, floatfmt="g")
 
 
 # ----------------------------------------------------------------------------- CLI
@@ -617,7 +627,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, FileNotFoundError, ConnectionError, SweepError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    print(markdown_table(result.table))
+    except KeyboardInterrupt:
+        return 130  # the sweep printed what was finished; the checkpoints are kept
+    print(table_markdown(result.table))
     print(f"{len(result.runs)} runs ({len(result.trained)} trained now) in {result.wall_s / 60:.1f} min; "
           f"table: {Path(args.root) / 'sweep.csv'}")
     return 0

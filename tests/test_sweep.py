@@ -1,0 +1,195 @@
+"""Sweeps on Ray: same results as training in process, a killed worker, an interrupted driver, bad input.
+
+One local Ray (2 CPUs) serves the whole session (``ray_local`` in conftest.py).
+"""
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import torch
+
+from hsp_lib.rl import sweep
+from hsp_lib.rl.training import train_population
+
+REPO = Path(__file__).resolve().parents[1]
+GRID = {"size": [8], "algorithm": ["dqn", "hsp-dqn"], "seed": [0, 1], "n_episodes": 16, "checkpoint_every": 4,
+        "memory": 300}
+
+
+def log_without_time(path):
+    return pd.read_csv(path).drop(columns=["wall_s"])
+
+
+def attempts(run_dir):
+    p = Path(run_dir) / sweep.ATTEMPTS
+    return [json.loads(line) for line in p.read_text().splitlines()] if p.exists() else []
+
+
+def assert_same_run(a, b):
+    pd.testing.assert_frame_equal(log_without_time(Path(a) / "log.csv"), log_without_time(Path(b) / "log.csv"))
+    sa = torch.load(Path(a) / "model.pt", weights_only=True)
+    sb = torch.load(Path(b) / "model.pt", weights_only=True)
+    assert sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The grid's four runs trained directly in this process (no Ray)."""
+    root = tmp_path_factory.mktemp("direct")
+    runs = sweep.expand(GRID)
+    train_population(list(runs.values()), [root / n for n in runs], progress=False)
+    return root
+
+
+def test_grid_names_axes_and_per_size_values():
+    runs = sweep.expand({"size": [8, 16], "algorithm": "dqn", "seed": [0, 1], "gamma": [0.9, 0.95],
+                         "n_episodes": {8: 30, 16: 80}, "hidden": [[64], [32, 32]]})
+    assert len(runs) == 16
+    cfg = runs["16x16/dqn/gamma=0.9,hidden=32-32/seed1"]
+    assert (cfg.size, cfg.n_episodes, cfg.hidden, cfg.gamma, cfg.seed) == (16, 80, (32, 32), 0.9, 1)
+    assert runs["8x8/dqn/gamma=0.95,hidden=64/seed0"].n_episodes == 30
+    assert list(sweep.expand({"seed": [3], "hidden": [16, 16]})) == ["16x16/hsp-dqn/seed3"]  # one hidden value
+    pops = sweep.populations(runs, slots=2)
+    assert sorted(n for p in pops for n in p) == sorted(runs)
+    assert all(len({runs[n].size for n in p}) == 1 for p in pops) and len(pops) == 4  # 2 per size
+    assert all(len(p) == 1 for p in sweep.populations(runs, slots=2, population=1))
+
+
+def test_sweep_on_ray_equals_direct_training(ray_local, reference, tmp_path):
+    result = sweep.run(GRID, tmp_path, progress=False)
+    assert sorted(result.trained) == sorted(result.runs) and len(result.runs) == 4
+    for name in result.runs:
+        assert_same_run(tmp_path / name, reference / name)
+        (att,) = attempts(tmp_path / name)
+        assert att["pid"] != os.getpid() and att["checkpoint_episode"] is None  # a Ray worker, from scratch
+    table = pd.read_csv(tmp_path / "sweep.csv")
+    assert list(table.run) == list(result.runs) and (table.episodes == 16).all() and (table.starts == 140).all()
+    md = (tmp_path / "sweep.md").read_text()
+    assert "| 8x8/dqn/seed0 | 8 | dqn | 0 | 16 |" in md  # integers printed as integers
+
+
+def test_killed_worker_is_retried_and_its_run_resumes(ray_local, reference, tmp_path):
+    target = tmp_path / "8x8/hsp-dqn/seed1"
+    out: dict = {}
+    driver = threading.Thread(target=lambda: out.update(result=sweep.run(GRID, tmp_path, progress=False, poll_s=0.2)))
+    driver.start()
+    killed = None
+    deadline = time.monotonic() + 300
+    while killed is None and time.monotonic() < deadline and driver.is_alive():
+        att = attempts(target)
+        log = target / "log.csv"
+        rows = log.read_text().count("\n") - 1 if log.exists() else 0
+        if att and rows >= 4 and (target / "checkpoint.pt").exists() and not (target / "model.pt").exists():
+            killed = att[-1]["pid"]
+            os.kill(killed, signal.SIGKILL)  # the worker process training the target run, mid-run
+        time.sleep(0.05)
+    driver.join(300)
+    assert killed is not None, "the target run finished before the test could kill its worker"
+    result = out["result"]
+    first, second = attempts(target)
+    assert first["pid"] == killed and second["pid"] != killed and second["checkpoint_episode"] >= 4
+    for name in result.runs:
+        assert_same_run(tmp_path / name, reference / name)
+    table = pd.read_csv(tmp_path / "sweep.csv")
+    assert sorted(table.run) == sorted(result.runs) and len(table) == 4
+
+
+def test_interrupted_driver_restarts_without_retraining_finished_runs(ray_local, reference, tmp_path):
+    order = list(sweep.expand(GRID))
+    env = dict(os.environ, PYTHONPATH=str(REPO), RAY_AUTH_MODE="token")
+    grid_file = tmp_path / "grid.json"
+    grid_file.write_text(json.dumps(GRID))
+    cmd = [sys.executable, "-m", "hsp_lib.rl.sweep", str(grid_file), "--root", str(tmp_path / "s"),
+           "--address", ray_local, "--cpus", "1", "--population", "1", "--no-progress"]
+    proc = subprocess.Popen(cmd, env=env, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    root = tmp_path / "s"
+    deadline = time.monotonic() + 300
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            done = [n for n in order if (root / n / "summary.json").exists() and (root / n / "model.pt").exists()]
+            started = [n for n in order if n not in done and (root / n / "checkpoint.pt").exists()]
+            if done and started:
+                proc.send_signal(signal.SIGINT)  # Ctrl-C: one run finished, one part-trained
+                break
+            time.sleep(0.05)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert "sweep interrupted" in err
+    finished, unfinished = done[0], started[0]
+    mtime = (root / finished / "model.pt").stat().st_mtime_ns
+    result = sweep.run(GRID, root, progress=False)  # the driver again (this process, same cluster)
+    assert finished not in result.trained and unfinished in result.trained
+    assert (root / finished / "model.pt").stat().st_mtime_ns == mtime and len(attempts(root / finished)) == 1
+    assert attempts(root / unfinished)[-1]["checkpoint_episode"] >= 4  # resumed, not restarted
+    for name in order:
+        assert_same_run(root / name, reference / name)
+    assert len(pd.read_csv(root / "sweep.csv")) == 4
+    again = sweep.run(GRID, root, progress=False)
+    assert again.trained == []
+
+
+# ----------------------------------------------------------------------------- bad input
+def _main(capsys, *argv):
+    rc = sweep.main([str(a) for a in argv])
+    return rc, capsys.readouterr().err
+
+
+def test_unknown_config_field_is_named(tmp_path, capsys):
+    grid = tmp_path / "grid.yaml"
+    grid.write_text("size: [8]\ngama: [0.9, 0.95]\n")
+    rc, err = _main(capsys, grid, "--root", tmp_path / "r")
+    assert rc == 2 and "grid.yaml" in err and "unknown DQNConfig field 'gama'" in err and "'gamma'" in err
+    rc, err = _main(capsys, "--root", tmp_path / "r", "--set", "gamm=0.9")
+    assert rc == 2 and "--set 'gamm=0.9'" in err and "'gamm'" in err
+    with pytest.raises(ValueError, match="unknown DQNConfig field 'lr_decay'"):
+        sweep.run({"seed": [0], "lr_decay": 0.5}, tmp_path / "r")
+    assert not (tmp_path / "r").exists()
+
+
+def test_empty_grid_is_refused(tmp_path, capsys):
+    grid = tmp_path / "grid.yaml"
+    for text, what in [("", "empty grid"), ("{}", "empty grid"), ("size: [8]\nseed: []\n", "axis 'seed' is an empty list")]:
+        grid.write_text(text)
+        rc, err = _main(capsys, grid, "--root", tmp_path / "r")
+        assert rc == 2 and "grid.yaml" in err and what in err, err
+    with pytest.raises(ValueError, match="empty grid"):
+        sweep.run([], tmp_path / "r")
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_unreachable_address_fails_quickly_naming_it(tmp_path):
+    address = f"127.0.0.1:{_free_port()}"
+    proc = subprocess.run([sys.executable, "-m", "hsp_lib.rl.sweep", "--root", str(tmp_path), "--size", "8",
+                           "--set", "n_episodes=2", "--address", address], env=dict(os.environ, PYTHONPATH=str(REPO)),
+                          cwd=REPO, capture_output=True, text=True, timeout=120)  # a hang fails here
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.count("error:") == 1 and f"Ray cluster at '{address}'" in proc.stderr
+    assert "connection refused" in proc.stderr
+
+
+def test_open_port_that_is_not_a_ray_head_fails_within_the_timeout(tmp_path, monkeypatch):
+    with socket.socket() as srv:  # listens (TCP connects succeed) but never answers Ray's protocol
+        srv.bind(("127.0.0.1", 0))
+        srv.listen()
+        address = f"127.0.0.1:{srv.getsockname()[1]}"
+        with pytest.raises(ConnectionError, match=f"Ray cluster at '{address}': port .* (no Ray head answered within 2 s|is not a Ray head)"):
+            sweep.probe(address, timeout_s=2)
+        monkeypatch.setenv("RAY_ADDRESS", address)  # the environment variable is read the same way
+        with pytest.raises(ConnectionError, match=f"Ray cluster at '{address}'"):
+            sweep.run({"size": [8], "n_episodes": 2}, tmp_path, connect_timeout_s=2)
