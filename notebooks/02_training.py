@@ -34,8 +34,9 @@
 #
 # Speed: the observation of the empty room is a constant grid except for the agent's cell, so the
 # kit computes the first layer from the agent's cell alone (`QNetwork.q_states`); it is the same
-# network and the tests prove values and gradients equal to the dense forward pass. Runs go in
-# parallel processes, one per core, with one torch thread each.
+# network and the tests prove values and gradients equal to the dense forward pass. Runs are a sweep
+# on Ray (`hsp_lib.rl.sweep`): a local Ray with `workers` CPUs started inside this notebook, or the
+# cluster at `ray_address`; one torch thread per task.
 
 # %% tags=["parameters"]
 results_dir: str = "results"  # where figures, tables, metrics and the runs go
@@ -52,7 +53,8 @@ learning_starts: int = 64  # transitions in memory before updates begin (open)
 loss_reduction: str = "sum"  # minibatch squared errors summed (Keras per-sample fits) or averaged (open)
 gate_threshold: float = 0.9  # hsp-gated: rolling success rate that opens the next level
 gate_window: int = 100  # hsp-gated: episodes in the rolling window
-workers: int = 2  # parallel training processes (one per core)
+workers: int = 2  # CPUs the sweep asks Ray for (local Ray: its size; on a cluster: the most used at once)
+ray_address: str = ""  # a Ray cluster (host:port) to train on; empty: RAY_ADDRESS, else a local Ray
 checkpoint_every: int = 500  # episodes between resumable checkpoints
 resume: bool = True  # continue runs from their checkpoints if present
 
@@ -68,10 +70,9 @@ import pandas as pd
 
 from hsp_lib.kit.notebooks import machine
 from hsp_lib.kit.record import Recorder
-from hsp_lib.rl import curriculum
+from hsp_lib.rl import curriculum, sweep
 from hsp_lib.rl import evaluation as ev
 from hsp_lib.rl.agent import DQNConfig, fields_doc
-from hsp_lib.rl.training import train_many
 
 rec = Recorder("02_training", results_dir)
 runs_root = Path(results_dir) / "runs"
@@ -125,12 +126,17 @@ for size in sizes:
 # %% [markdown]
 # ## Training
 # Each run writes `runs/<size>/<algorithm>/seed<k>/` (config, per-episode log, checkpoint, model). A run
-# interrupted mid-way resumes from its last checkpoint when this notebook is run again.
+# interrupted mid-way resumes from its last checkpoint when this notebook is run again; finished runs
+# are not trained again. `runs/sweep.csv` (and `.md`) has one row per run: greedy success from all
+# start states, path length over the optimum, steps, wall time.
 
 # %%
 t0 = time.perf_counter()
-summaries = train_many(configs, runs_root, workers=workers)
+swept = sweep.run(configs, runs_root, address=ray_address or None, cpus=workers)
+summaries = swept.summaries
 train_wall = time.perf_counter() - t0
+for f in ("sweep.csv", "sweep.md"):
+    rec.path(f"runs/{f}")
 logs = {name: pd.read_csv(runs_root / name / "log.csv") for name in configs}
 for name in configs:  # compressed copy of each log for the repository
     with open(runs_root / name / "log.csv", "rb") as src, gzip.GzipFile(rec.path(f"runs/{name}/log.csv.gz"), "wb", mtime=0) as dst:
