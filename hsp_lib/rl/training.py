@@ -250,25 +250,3 @@ def train_population(configs: list[DQNConfig], out_dirs: list[str | Path], progr
     if device != "cpu":
         raise ValueError(f"train_population: device {device!r} not supported yet")
     return [Trainer(c, d).train(progress=progress) for c, d in zip(configs, out_dirs)]
-
-
-def train_run(cfg_dict: dict, out_dir: str, position: int = 0, progress: bool = True) -> dict:
-    """Process-pool entry point: train one run, return its summary."""
-    cfg = DQNConfig.from_dict(cfg_dict)
-    return Trainer(cfg, out_dir).train(progress=progress, position=position)
-
-
-def train_many(configs: dict[str, DQNConfig], root: str | Path, workers: int = 2, progress: bool = True) -> dict[str, dict]:
-    """Train several runs, each in its own process (``root/<name>``), longest first."""
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
-
-    root = Path(root)
-    cost = {n: c.n_episodes * (c.size ** 2) * (2 if c.algorithm == "dqn" else 1) for n, c in configs.items()}
-    order = sorted(configs, key=lambda n: -cost[n])
-    if workers <= 1:
-        return {n: train_run(configs[n].to_dict(), str(root / n), 0, progress) for n in order}
-    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
-        futures = {n: pool.submit(train_run, configs[n].to_dict(), str(root / n), i % workers, progress)
-                   for i, n in enumerate(order)}
-        return {n: futures[n].result() for n in configs}
