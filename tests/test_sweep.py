@@ -4,6 +4,7 @@ One local Ray (2 CPUs) serves the whole session (``ray_local`` in conftest.py).
 """
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -17,6 +18,7 @@ import pytest
 import torch
 
 from hsp_lib.rl import sweep
+from hsp_lib.rl.agent import DQNConfig
 from hsp_lib.rl.training import train_population
 
 REPO = Path(__file__).resolve().parents[1]
@@ -137,6 +139,30 @@ def test_interrupted_driver_restarts_without_retraining_finished_runs(ray_local,
     assert len(pd.read_csv(root / "sweep.csv")) == 4
     again = sweep.run(GRID, root, progress=False)
     assert again.trained == []
+
+
+def test_a_failing_run_is_reported_and_the_others_finish(ray_local, tmp_path):
+    grid = dict(GRID, algorithm=["dqn"], n_episodes=4)
+    bad = tmp_path / "8x8/dqn/seed1"
+    bad.mkdir(parents=True)
+    (bad / "checkpoint.pt").write_bytes(b"not a checkpoint")  # not retried: a ValueError, not an OSError
+    with pytest.raises(sweep.SweepError, match=r"1 of 2 runs failed(.|\n)*8x8/dqn/seed1: ValueError: .*checkpoint.pt: not a readable"):
+        sweep.run(grid, tmp_path, progress=False)
+    assert (tmp_path / "8x8/dqn/seed0/model.pt").exists() and len(attempts(bad)) == 1
+    assert list(pd.read_csv(tmp_path / "sweep.csv").run) == ["8x8/dqn/seed0"]
+    assert not list(tmp_path.glob(".hsp-sweep-*"))  # the sweep's marker is removed
+
+
+def test_task_refuses_a_results_folder_it_does_not_share(tmp_path):
+    with pytest.raises(sweep.SweepError, match=f"results folder {tmp_path} is not the driver's on node .*shared folder"):
+        sweep._train_task(["8x8/dqn/seed0"], [DQNConfig(size=8).to_dict()], str(tmp_path), "0" * 32, "cpu", 1)
+    assert not (tmp_path / "8x8").exists()
+
+
+def test_finished_run_with_another_config_is_refused(reference, tmp_path):
+    shutil.copytree(reference / "8x8/dqn/seed0", tmp_path / "8x8/dqn/seed0")
+    with pytest.raises(ValueError, match=r"8x8/dqn/seed0: finished run was trained with a different config \{'gamma'"):
+        sweep.run(dict(GRID, gamma=0.5), tmp_path, progress=False)
 
 
 # ----------------------------------------------------------------------------- bad input

@@ -74,7 +74,7 @@ from ..kit.record import markdown_table
 from .agent import DQNConfig
 
 FIELDS = [f.name for f in dataclasses.fields(DQNConfig)]
-MARKER = ".hsp-sweep"  # written by the driver in root; every task checks it sees the same one
+MARKER = ".hsp-sweep-{}"  # written by the driver in root for one sweep; every task checks it sees it
 ATTEMPTS = "sweep_attempts.jsonl"
 LOCK = ".sweep.lock"
 DEFAULT_PORT = 6379
@@ -258,8 +258,7 @@ def _train_task(names: list[str], cfg_dicts: list[dict], root: str, marker: str,
     from .training import train_population
 
     node = socket.gethostname()
-    seen = Path(root) / MARKER
-    if not seen.exists() or seen.read_text().strip() != marker:
+    if not (Path(root) / MARKER.format(marker)).exists():
         raise SweepError(f"results folder {root} is not the driver's on node {node}: on a cluster the sweep "
                          "root must be the same shared folder (e.g. an NFS mount) at the same path on every node")
     configs = [DQNConfig.from_dict(d) for d in cfg_dicts]
@@ -459,13 +458,17 @@ def run(configs_or_grid: Any, root: str | Path, address: str | None = None, cpus
             usable = min(total_cpus, cpus) if cpus else total_cpus
             slots = max(1, int(usable // cpus_per_task))
             marker = uuid.uuid4().hex
-            (root / MARKER).write_text(marker + "\n")
+            marker_file = root / MARKER.format(marker)
+            marker_file.write_text(f"{socket.gethostname()} {os.getpid()}\n")
             task = ray.remote(_train_task).options(
                 num_cpus=cpus_per_task, num_gpus=gpus_per_task, max_retries=max_retries,
                 retry_exceptions=[OSError], name="hsp-sweep-population")
             queue = populations(todo, slots, population)
-            trained, failures = _drive(ray, task, queue, runs, dirs, done, str(root.resolve()), marker, device,
-                                       lock_timeout_s, slots, progress, poll_s)
+            try:
+                trained, failures = _drive(ray, task, queue, runs, dirs, done, str(root.resolve()), marker, device,
+                                           lock_timeout_s, slots, progress, poll_s)
+            finally:
+                marker_file.unlink(missing_ok=True)
     summaries = {n: json.loads((dirs[n] / "summary.json").read_text()) for n in runs if n not in failures}
     table = results_table({n: runs[n] for n in runs if n not in failures}, dirs, summaries)
     if table_name:
@@ -515,9 +518,10 @@ def _drive(ray, task, queue, runs, dirs, done, root, marker, device, lock_timeou
                             trained.append(r["name"])
                 except Exception as exc:  # RayTaskError (its cause), WorkerCrashedError after the retries
                     cause = getattr(exc, "cause", None) or exc
+                    first = (str(cause).strip().splitlines() or [""])[0]
                     for n in names:
                         if not is_finished(dirs[n], runs[n]):
-                            failures[n] = f"{type(cause).__name__}: {str(cause).strip().splitlines()[-1]}"
+                            failures[n] = f"{type(cause).__name__}: {first}"
                 finished.update(n for n in names if n not in failures)
             refresh()
     except KeyboardInterrupt:
