@@ -57,10 +57,13 @@ def main() -> None:
         steps16 = json.loads(PAPER_RUN.read_text())["env_steps"] if PAPER_RUN.exists() else 8000 * 50
         run16_s = step_s * steps16
 
-        t0 = time.perf_counter()
-        train_population(list(runs.values()), [tmp / "loop" / name for name in runs], progress=False)
-        loop_s = time.perf_counter() - t0
-        loop_train = sum(json.loads((tmp / "loop" / name / "summary.json").read_text())["wall_s"] for name in runs)
+        def loop(tag: str) -> tuple[float, float]:
+            t0 = time.perf_counter()
+            train_population(list(runs.values()), [tmp / tag / name for name in runs], progress=False)
+            wall = time.perf_counter() - t0
+            return wall, sum(json.loads((tmp / tag / name / "summary.json").read_text())["wall_s"] for name in runs)
+
+        loops = [loop("loop_before")]
 
         os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
         import ray
@@ -76,13 +79,16 @@ def main() -> None:
                 ray_train[cpus] = sum(s["wall_s"] for s in res.summaries.values())
         finally:
             ray.shutdown()
+        loops.append(loop("loop_after"))  # the loop before and after Ray: how much the machine's load drifted
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
+    loop_s, loop_train = (sum(x) / 2 for x in zip(*loops))
     per_task = (ray_s[1] - ray_train[1]) / n
     loop_per_run = (loop_s - loop_train) / n
     print(f"16x16 cost: {1000 * step_s:.2f} ms per step x {steps16} steps "
           f"({'paper-profile run' if PAPER_RUN.exists() else 'upper bound'}) = {run16_s / 60:.1f} min per 16x16 run\n")
+    print(f"in-process loop before / after Ray: {loops[0][0]:.1f} s / {loops[1][0]:.1f} s (the table uses the mean)")
     rows = [("in-process loop, 1 CPU", loop_s, loop_train), ("Ray, 1 CPU", ray_s[1], ray_train[1]),
             ("Ray, 2 CPUs", ray_s[2], ray_train[2])]
     print(f"{'way':<24}{'wall s':>9}{'runs/min':>10}{'vs loop':>9}{'train s (sum of runs)':>24}")
