@@ -36,5 +36,6 @@ bench: install  ## the benchmarks under bench/ (train_throughput needs bench/req
 	$(PY) bench/eval_speed.py
 	$(PY) bench/perception.py
 	$(PY) bench/live_reliability.py
+	$(PY) bench/sweep_scaling.py
 	$(PY) -m pip install -q -r bench/requirements.txt
 	$(PY) bench/train_throughput.py

@@ -405,7 +405,7 @@ class _Episodes:
         offset, lines = self.state[name]
         try:
             size = path.stat().st_size
-            if size < offset:  # truncated on resume: count again
+            if size < offset:  # truncated on resume (a resume caught after it regrew is over-counted until the run ends)
                 offset, lines = 0, 0
             with open(path, "rb") as fh:
                 fh.seek(offset)
