@@ -3,7 +3,8 @@
     python bench/sweep_scaling.py [--episodes 25] [--runs 4]
 
 Prints runs per minute for each way, Ray's start-up and its overhead per task (sweep wall time minus
-the runs' own training time, over the tasks; it includes each worker's first import of torch), and
+the runs' own training time, over the tasks; it includes each worker's first import of torch; and,
+stricter, Ray's wall time minus the loop's, over the tasks), and
 both as fractions of one 16x16 paper run, estimated from a measured 16x16 cost per step times the
 steps of the committed paper-profile 16x16 DQN run (results/runs/16x16/dqn/seed0/summary.json; 8000
 episodes at 50 steps if it is missing). Goals (issue 13): overhead under 5% of a 16x16 run; 2 CPUs at
@@ -98,6 +99,9 @@ def main() -> None:
     print(f"Ray start-up (ray.init, once per sweep): {start_s:.1f} s = {100 * start_s / run16_s:.2f}% of a 16x16 run")
     print(f"Ray overhead per task (1 CPU: wall - training, per task): {per_task:.2f} s "
           f"= {100 * per_task / run16_s:.3f}% of a 16x16 run (goal < 5%); in-process loop's own per run: {loop_per_run:.2f} s")
+    vs_loop = (ray_s[1] - loop_s) / n
+    print(f"Ray 1 CPU vs the loop, wall difference per task (also counts Ray's own processes slowing training): "
+          f"{vs_loop:.2f} s = {100 * vs_loop / run16_s:.3f}% of a 16x16 run")
     print(f"2 CPUs vs 1 CPU through Ray: {ray_s[1] / ray_s[2]:.2f}x runs/min (goal >= 1.6x where the cores allow); "
           f"training time per run {ray_train[2] / ray_train[1]:.2f}x longer side by side")
 
