@@ -63,6 +63,16 @@ class Member:
     log_fh: Any = None
 
 
+SHARED_FIELDS = ("size", "hidden", "lr", "rms_rho", "rms_eps")
+"""DQNConfig fields every member of one population shares (tensor shapes, the fused optimiser step)."""
+
+
+def population_key(cfg: DQNConfig) -> tuple:
+    """Runs with the same key can train in one population. The literal Keras reading gets populations of its
+    own: its 64 sequential single-sample steps per environment step would otherwise hold the others back."""
+    return tuple(getattr(cfg, f) for f in SHARED_FIELDS) + (cfg.loss_reduction == "keras_per_sample",)
+
+
 def _keep_freed_memory() -> None:
     """Ask glibc to keep freed blocks instead of returning them to the OS: every update allocates
     temporaries of a few MB (gradients, ``sqrt(v)``), which otherwise come back as fresh pages to fault
@@ -100,8 +110,7 @@ class PopulationTrainer:
             raise ValueError("PopulationTrainer: no configs (a population needs at least one member)")
         if len(configs) != len(out_dirs):
             raise ValueError(f"PopulationTrainer: {len(configs)} configs but {len(out_dirs)} folders")
-        for name, why in (("size", "tensor shapes"), ("hidden", "tensor shapes"), ("lr", "the fused optimiser step"),
-                          ("rms_rho", "the fused optimiser step"), ("rms_eps", "the fused optimiser step")):
+        for name, why in zip(SHARED_FIELDS, ["tensor shapes"] * 2 + ["the fused optimiser step"] * 3):
             values = sorted({getattr(c, name) for c in configs})
             if len(values) > 1:
                 raise ValueError(f"PopulationTrainer: members must share {name} ({why}), got {values}; "
@@ -521,25 +530,3 @@ def train_population(configs: list[DQNConfig], out_dirs: list[str | Path], progr
     The unit of work of a sweep: one :class:`PopulationTrainer` (all configs must share ``size`` and ``hidden``).
     """
     return PopulationTrainer(configs, out_dirs, device=device).train(progress=progress)
-
-
-def train_run(cfg_dict: dict, out_dir: str, position: int = 0, progress: bool = True) -> dict:
-    """Process-pool entry point: train one run, return its summary."""
-    cfg = DQNConfig.from_dict(cfg_dict)
-    return Trainer(cfg, out_dir).train(progress=progress, position=position)
-
-
-def train_many(configs: dict[str, DQNConfig], root: str | Path, workers: int = 2, progress: bool = True) -> dict[str, dict]:
-    """Train several runs, each in its own process (``root/<name>``), longest first."""
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
-
-    root = Path(root)
-    cost = {n: c.n_episodes * (c.size ** 2) * (2 if c.algorithm == "dqn" else 1) for n, c in configs.items()}
-    order = sorted(configs, key=lambda n: -cost[n])
-    if workers <= 1:
-        return {n: train_run(configs[n].to_dict(), str(root / n), 0, progress) for n in order}
-    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
-        futures = {n: pool.submit(train_run, configs[n].to_dict(), str(root / n), i % workers, progress)
-                   for i, n in enumerate(order)}
-        return {n: futures[n].result() for n in configs}
