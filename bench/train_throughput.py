@@ -6,7 +6,8 @@
 Rows (all on one torch thread, interleaved so that machine load hits every row alike):
 - SB3: env steps per second with one update per step, 16x16 paper network.
 - kit N=1: the same for a population of one (the ordinary run); ratio to SB3.
-- kit N=8: agent-steps per second of a population of 8 (seeds 0-7), per agent against SB3.
+- kit N=8: agent-steps per second of a population of 8 (seeds 0-7; all members together) against SB3's
+  steps per second: how much more training one core does per second as a population.
 - the physical limit: the FLOPs of one update divided by a single-core matmul peak measured here.
 - the literal Keras reading (``keras_per_sample``): ms per environment step on 8x8 and 16x16.
 
@@ -70,6 +71,38 @@ def kit_agent_steps_per_s(steps: int, pop: int, device: str = "cpu", **kw) -> fl
     return (sum(m.env_steps for m in tr.members) - n0) / (time.perf_counter() - t0)
 
 
+def keras_gap(size: int, warm_updates: int) -> float:
+    """Relative difference of one environment step's weight change, ``keras_batched`` against the literal
+    ``keras_per_sample``, from the same network, memory and minibatch: ||d_batched - d_literal|| / ||d_literal||."""
+    import copy
+
+    import numpy as np
+
+    from hsp_lib.rl.gridworld import start_states
+
+    cfg = bench_config(0, size=size, loss_reduction="keras_per_sample", target_update=0, memory=2000)
+    tr = PopulationTrainer([cfg], [tempfile.mkdtemp(prefix="bench_gap_")])
+    rng, pool = np.random.default_rng(1), start_states(size)
+    for _ in range(2000):  # a replay memory of random transitions (reward 1 for a few)
+        s, s2 = pool[rng.integers(len(pool))], pool[rng.integers(len(pool))]
+        tr._push([0], s[None], np.array([rng.integers(3)]), np.array([float(rng.random() < 0.1)]), s2[None],
+                 np.array([rng.random() < 0.1]))
+    for _ in range(warm_updates):  # train a little, so RMSprop's squares are no longer zero
+        tr.update([0])
+    start_net, start_rng = copy.deepcopy(tr.net), copy.deepcopy(tr.members[0].rng.bit_generator.state)
+    w0 = tr.net.member_state(0)
+    tr.update([0])  # the literal reading: 64 single-sample steps
+    literal = tr.net.member_state(0)
+    tr.net, tr.per_sample = start_net, [False]  # the same start, the batched reading (scale 2/3 of the sum)
+    tr.scale = torch.tensor([2.0 / 3.0])
+    tr.members[0].rng.bit_generator.state = start_rng
+    tr.update([0])
+    batched = tr.net.member_state(0)
+    num = sum(float(((batched[k] - w0[k]) - (literal[k] - w0[k])).pow(2).sum()) for k in w0)
+    den = sum(float((literal[k] - w0[k]).pow(2).sum()) for k in w0)
+    return (num / den) ** 0.5
+
+
 def matmul_peak_flops() -> float:
     """Single-thread float32 matmul rate at the network's own sizes (64x512 @ 512x256), best of 5."""
     a, b = torch.randn(64, 512), torch.randn(512, 256)
@@ -115,7 +148,7 @@ def main():
     for _ in range(a.repeats):  # interleaved so that machine load affects every row alike
         sb3.append(sb3_steps_per_s(a.steps))
         k1.append(kit_agent_steps_per_s(a.steps, 1, a.device))
-        kn.append(kit_agent_steps_per_s(a.steps // 2, a.pop, a.device) / a.pop)
+        kn.append(kit_agent_steps_per_s(a.steps // 2, a.pop, a.device))
     s, one, many = max(sb3), max(k1), max(kn)
     peak = matmul_peak_flops()
     limit = peak / FLOPS_PER_UPDATE_16
@@ -123,16 +156,18 @@ def main():
     print(f"Stable-Baselines3 DQN      : {s:7.1f} steps/s   ({1000 / s:.2f} ms/step)  runs {[round(v, 1) for v in sb3]}")
     print(f"kit, population N=1        : {one:7.1f} steps/s   ({1000 / one:.2f} ms/step)  runs {[round(v, 1) for v in k1]}"
           f"   ratio to SB3 {one / s:.2f}x (goal 2x)")
-    print(f"kit, population N={a.pop:<2} (each): {many:7.1f} steps/s   ({1000 / many:.2f} ms/agent-step)  runs {[round(v, 1) for v in kn]}"
+    print(f"kit, population N={a.pop:<2}       : {many:7.1f} agent-steps/s ({1000 / many:.2f} ms/agent-step)  runs {[round(v, 1) for v in kn]}"
           f"   ratio to SB3 {many / s:.2f}x (goal 3x)")
     print(f"physical limit: {FLOPS_PER_UPDATE_16 / 1e6:.1f} MFLOP per update (dense: {DENSE_FLOPS_PER_UPDATE_16 / 1e6:.1f}), "
           f"matmul peak {peak / 1e9:.1f} GFLOP/s on one thread -> {limit:.0f} updates/s; "
-          f"the kit reaches {one / limit:.0%} of it at N=1, {many / limit:.0%} per agent at N={a.pop}")
+          f"the kit reaches {one / limit:.0%} of it at N=1, {many / limit:.0%} at N={a.pop}")
     for size in (8, 16):
         t = kit_agent_steps_per_s(a.keras_steps, 1, a.device, size=size, loss_reduction="keras_per_sample", target_update=0)
         b = kit_agent_steps_per_s(max(a.keras_steps, 300), 1, a.device, size=size, loss_reduction="keras_batched", target_update=0)
+        gaps = {w: keras_gap(size, w) for w in (0, 200)}
         print(f"literal Keras reading (keras_per_sample), {size}x{size}: {1000 / t:6.1f} ms per env step "
-              f"({b / t:.0f}x the batched keras_batched at {1000 / b:.2f} ms)")
+              f"({b / t:.0f}x the batched keras_batched at {1000 / b:.2f} ms); one step's weight change, "
+              f"batched vs literal: relative difference {gaps[0]:.1%} from a fresh network, {gaps[200]:.1%} after 200 updates")
 
 
 if __name__ == "__main__":

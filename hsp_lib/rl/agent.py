@@ -85,11 +85,12 @@ class DQNConfig:
     (the other two copied from the prediction, so ``(q - y)**2 / 3``, gradient ``2 (q - y) / 3``);
     ``keras_batched`` its cheap batched counterpart, one update on the sum of those per-sample losses
     (``2 (q - y) / 3`` summed). The paper's Table 8 (331,681 steps in 8.3 h on an RTX 2070, about 90 ms per
-    step) points to the template's 64 ``fit`` calls per step. With RMSprop's large epsilon (0.01) a step is
-    nearly linear in the gradient while ``sqrt(v) << eps``, and then ``keras_batched`` moves the weights about
-    as far as the 64 sequential steps at 1/64 of the cost; it differs where ``sqrt(v)`` approaches ``eps``
-    (the 64 steps decay ``v`` 64 times per environment step) and where one sample's step changes another
-    sample's target (``bench/train_throughput.py`` measures the gap). ``sum`` is ``keras_batched`` times 3."""
+    step) points to the template's 64 ``fit`` calls per step. ``keras_batched`` equals the literal reading to
+    first order only while every single-sample step is linear in its gradient (``sqrt(v) << eps``) and no
+    sample's step changes another's target; neither holds here: the 64 steps decay RMSprop's ``v`` 64 times
+    per environment step and ``sqrt(v)`` reaches ``eps`` within a few updates. Measured by
+    ``bench/train_throughput.py``: one environment step's weight change differs by 40-65% between the two.
+    ``sum`` is ``keras_batched`` times 3."""
     gate_threshold: float = 0.9
     """hsp-gated: rolling success rate on the current region that opens the next level."""
     gate_window: int = 100

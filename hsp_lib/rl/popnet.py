@@ -44,7 +44,8 @@ def room_base(size: int) -> torch.Tensor:
 class PopulationNet:
     """The weights, RMSprop state and target networks of N Q-networks of one shape.
 
-    The first layer is held by observation channel: ``A[k]`` (N, H1, cells) is ``W1[:, cell * 3 + k]``.
+    The first layer is held by observation channel, transposed: ``A[k][n, cell]`` (a row of H1 weights) is
+    ``W1[:, cell * 3 + k]`` of member n, so that a cell's weights are one contiguous row to read or update.
     Channel 0 (object type) is nonzero in every cell of the room, so its gradient is dense. Channels 1
     (colour) and 2 (state) are zero in the room except at the goal's colour, so their gradient is zero
     except in the columns of the cells the minibatch's agents stand in (and the goal's colour): the
@@ -64,7 +65,7 @@ class PopulationNet:
         self.agent = torch.tensor(AGENT[:2], dtype=torch.float32, device=self.device)
         z = dict(dtype=torch.float32, device=self.device)
         h1 = self.dims[1]
-        self.A = [torch.zeros((self.n, h1, self.cells), **z) for _ in range(3)]
+        self.A = [torch.zeros((self.n, self.cells, h1), **z) for _ in range(3)]
         self.W = [torch.zeros((self.n, o, i), **z) for i, o in zip(self.dims[1:], self.dims[2:])]  # layers 2..L
         self.b = [torch.zeros((self.n, o), **z) for o in self.dims[1:]]
         self.vA = [torch.zeros_like(a) for a in self.A]
@@ -82,7 +83,7 @@ class PopulationNet:
         return [(f"net.{2 * i}.weight", f"net.{2 * i}.bias") for i in range(len(self.b))]
 
     def _first_dense(self, A: list[torch.Tensor], m: int) -> torch.Tensor:
-        return torch.stack([a[m] for a in A], -1).reshape(A[0].shape[1], -1)  # (H1, cells * 3)
+        return torch.stack([a[m].t() for a in A], -1).reshape(A[0].shape[2], -1)  # (H1, cells * 3)
 
     def set_member(self, m: int, state: dict[str, torch.Tensor], which: str = "online") -> None:
         A, W, b = (self.A, self.W, self.b) if which == "online" else (self.tA, self.tW, self.tb)
@@ -90,7 +91,7 @@ class PopulationNet:
         names = self.layer_names()
         w1 = state[names[0][0]].view(self.dims[1], self.cells, 3)
         for k in range(3):
-            A[k][m].copy_(w1[:, :, k])
+            A[k][m].copy_(w1[:, :, k].t())
         for (kw, _), w in zip(names[1:], W):
             w[m].copy_(state[kw])
         for (_, kb), bb in zip(names, b):
@@ -119,7 +120,7 @@ class PopulationNet:
         sq = state["square_avg"]
         v1 = sq[0].view(self.dims[1], self.cells, 3)
         for k in range(3):
-            self.vA[k][m].copy_(v1[:, :, k])
+            self.vA[k][m].copy_(v1[:, :, k].t())
         self.vb[0][m].copy_(sq[1])
         for i, (w, b) in enumerate(zip(self.vW, self.vb[1:])):
             w[m].copy_(sq[2 + 2 * i])
@@ -164,22 +165,20 @@ class PopulationNet:
     # ------------------------------------------------------------------ maths
     def _first(self, A: list[torch.Tensor], b1: torch.Tensor, states: torch.Tensor):
         """First layer pre-activation (N, B, H1) from states (N, B, 3), and what its gradient needs."""
-        n, bsz = states.shape[0], states.shape[1]
         x, y, d = states[..., 0], states[..., 1], states[..., 2]
         cell = (x - 1) * (self.size - 2) + (y - 1)  # (N, B)
         agent = (self.agent[0].expand_as(x), self.agent[1].expand_as(x), d.float())
-        h1 = A[0].shape[1]
-        gidx = cell.unsqueeze(1).expand(n, h1, bsz)
-        z = b1.clone()
+        rows = torch.arange(states.shape[0], device=self.device).unsqueeze(1)
+        z = b1
         for k in range(3):  # the room's contribution, per channel (only where the room is nonzero)
             if self.dense[k]:
-                z = z + torch.matmul(A[k], self.base[k])
+                z = z + torch.matmul(self.base[k], A[k])
             elif len(self.nz[k]):
-                z = z + torch.matmul(A[k][:, :, self.nz[k]], self.base[k][self.nz[k]])
+                z = z + torch.matmul(self.base[k][self.nz[k]], A[k][:, self.nz[k]])
         deltas = [agent[k] - self.base[k][cell] for k in range(3)]  # (N, B) each: the agent's cell minus the room
         z1 = z.unsqueeze(1)
-        for k in range(3):
-            z1 = z1 + (torch.gather(A[k], 2, gidx) * deltas[k].unsqueeze(1)).transpose(1, 2)
+        for k in range(3):  # plus the agent's cell: one row of weights per sample and channel
+            z1 = z1 + A[k][rows, cell] * deltas[k].unsqueeze(2)
         return z1, cell, deltas
 
     def forward(self, states: torch.Tensor, target: bool = False, keep: bool = False):
@@ -199,9 +198,9 @@ class PopulationNet:
         return (z, (cell, deltas, acts, hs)) if keep else z
 
     def backward(self, gq: torch.Tensor, cache):
-        """Gradients from ``gq`` = dL/dQ (N, B, 3): ``(gA, gW, gb)``; ``gA[k]`` is dense (N, H1, cells) for a
-        dense channel, else ``(columns, grads)``: the cells (N, L) whose columns have a nonzero gradient
-        (repeats allowed) and that gradient (N, H1, L), the same for every repeat of a cell."""
+        """Gradients from ``gq`` = dL/dQ (N, B, 3): ``(gA, gW, gb)``; ``gA[k]`` is dense (N, cells, H1) for a
+        dense channel, else ``(cells, grads)``: the cells (N, L) whose rows have a nonzero gradient
+        (repeats allowed) and that gradient (N, L, H1)."""
         cell, deltas, acts, hs = cache
         L = len(self.W)
         gW: list[torch.Tensor] = [torch.empty(0)] * L
@@ -214,26 +213,25 @@ class PopulationNet:
         n, bsz, h1 = g.shape
         gsum = g.sum(1)  # (N, H1)
         gb[0] = gsum
-        gt = g.transpose(1, 2)  # (N, H1, B)
         same = (cell.unsqueeze(2) == cell.unsqueeze(1)).float()  # (N, B, B): samples in the same cell
         gA: list[Any] = []
         for k in range(3):
-            contrib = gt * deltas[k].unsqueeze(1)  # (N, H1, B): each sample's gradient at its cell's column
+            contrib = g * deltas[k].unsqueeze(2)  # (N, B, H1): each sample's gradient at its cell's row
             if self.dense[k]:
-                gk = gsum.unsqueeze(2) * self.base[k]  # outer(sum_b g_b, room)
-                gk.scatter_add_(2, cell.unsqueeze(1).expand(n, h1, bsz), contrib)
+                gk = self.base[k].view(1, -1, 1) * gsum.unsqueeze(1)  # outer(room, sum_b g_b)
+                gk.scatter_add_(1, cell.unsqueeze(2).expand(n, bsz, h1), contrib)
                 gA.append(gk)
             else:
-                cols = torch.bmm(contrib, same)  # each sample's cell's summed gradient, per sample
+                rows = torch.bmm(same, contrib)  # each sample's cell's summed gradient, per sample
                 where = cell
                 nz = self.nz[k]
-                if len(nz):  # columns the room itself feeds (the goal's colour): gsum * room there
-                    room = gsum.unsqueeze(2) * self.base[k][nz]  # (N, H1, |nz|)
+                if len(nz):  # rows the room itself feeds (the goal's colour): room * sum_b g_b there
+                    room = self.base[k][nz].view(1, -1, 1) * gsum.unsqueeze(1)  # (N, |nz|, H1)
                     hit = (cell.unsqueeze(2) == nz).float()  # (N, B, |nz|): a sample in such a cell
-                    cols = cols + torch.bmm(room, hit.transpose(1, 2))
-                    cols = torch.cat([cols, room + torch.bmm(contrib, hit)], 2)
+                    rows = rows + torch.bmm(hit, room)
+                    rows = torch.cat([rows, room + torch.bmm(hit.transpose(1, 2), contrib)], 1)
                     where = torch.cat([cell, nz.expand(n, len(nz))], 1)
-                gA.append((where, cols))
+                gA.append((where, rows))
         return gA, gW, gb
 
     def rmsprop(self, grads, lr: float, rho: float, eps: float, frozen: list[int] | None = None) -> None:
@@ -249,14 +247,14 @@ class PopulationNet:
             v.mul_(rho).addcmul_(g, g, value=1 - rho)
             p.addcdiv_(g, v.sqrt().add_(eps), value=-lr)
         for p, v, g in zip(self.A, self.vA, gA):
-            if isinstance(g, tuple):  # zero gradient outside the given columns: there v decays, p stays
-                where, cols = g
+            if isinstance(g, tuple):  # zero gradient outside the given rows: there v decays, p stays
+                where, grad = g
                 v.mul_(rho)
-                ix2 = where.unsqueeze(1).expand(-1, p.shape[1], -1)
-                vc = torch.gather(v, 2, ix2).addcmul_(cols, cols, value=1 - rho)
-                pc = torch.gather(p, 2, ix2).addcdiv_(cols, vc.sqrt().add_(eps), value=-lr)
-                v.scatter_(2, ix2, vc)
-                p.scatter_(2, ix2, pc)
+                rows = torch.arange(p.shape[0], device=self.device).unsqueeze(1)
+                vc = v[rows, where].addcmul_(grad, grad, value=1 - rho)
+                pc = p[rows, where].addcdiv_(grad, vc.sqrt().add_(eps), value=-lr)
+                v[rows, where] = vc
+                p[rows, where] = pc
         if keep is not None:
             for t, saved in keep:
                 t.index_copy_(0, ix, saved)
@@ -265,11 +263,12 @@ class PopulationNet:
 def dense_first_grad(net: PopulationNet, gA) -> torch.Tensor:
     """The first layer's gradient as the dense (N, H1, cells * 3) tensor of ``QNetwork`` (for tests)."""
     n, h1 = net.n, net.dims[1]
-    out = torch.zeros((n, h1, net.cells, 3), device=net.device)
+    out = torch.zeros((n, net.cells, h1, 3), device=net.device)
+    rows = torch.arange(n, device=net.device).unsqueeze(1)
     for k, g in enumerate(gA):
         if isinstance(g, tuple):
-            where, cols = g
-            out[..., k].scatter_(2, where.unsqueeze(1).expand(n, h1, -1), cols)
+            where, grad = g
+            out[..., k][rows, where] = grad
         else:
             out[..., k] = g
-    return out.reshape(n, h1, -1)
+    return out.permute(0, 2, 1, 3).reshape(n, h1, -1)
