@@ -89,12 +89,7 @@ def planned_path(run) -> np.ndarray:
     img = draw_grid(run.corrected_frame, run.grid, run.target_center)
     if run.mapping is None:
         return img
-    pts = []
-    for st in virtual_states(run):
-        x, y, _ = zones.to_real(run.cfg.size, st, run.mapping["k"], run.grid.target_cell)
-        pts.append((int(round(run.grid.xs[x])), int(round(run.grid.ys[y]))))
-    tc = run.grid.target_cell
-    pts.append((int(round(run.grid.xs[tc[0]])), int(round(run.grid.ys[tc[1]]))))
+    pts = _plan_points(run)
     for a, b in zip(pts[:-1], pts[1:]):
         cv2.arrowedLine(img, a, b, (0, 0, 255), 3, cv2.LINE_AA, tipLength=0.15)
     return img
