@@ -24,17 +24,19 @@ from __future__ import annotations
 
 from collections.abc import Callable, Hashable, Mapping, Sequence
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, TypeAlias
 
 import numpy as np
 import pandas as pd
 
-ArrayLike = Sequence[float] | np.ndarray | pd.Series
-Strata = Mapping[Hashable, ArrayLike]
+# Explicit aliases: pandas has no type information here (pd.Series is Any to mypy), and an implicit
+# alias involving Any is not accepted as a type.
+ArrayLike: TypeAlias = Sequence[float] | np.ndarray | pd.Series
+Strata: TypeAlias = Mapping[Hashable, ArrayLike]
 # A statistic maps resampled values, shape (B, n), to one number per resample, shape (B,).
-Statistic = Callable[[np.ndarray], np.ndarray]
+Statistic: TypeAlias = Callable[[np.ndarray], np.ndarray]
 # An aggregate maps one (B, n_k) array per stratum to one number per resample, shape (B,).
-Aggregate = Callable[[list[np.ndarray]], np.ndarray]
+Aggregate: TypeAlias = Callable[[list[np.ndarray]], np.ndarray]
 
 N_BOOT = 10_000
 
@@ -133,10 +135,15 @@ def iqm(values: np.ndarray, axis: int = -1) -> np.ndarray | float:
     return float(out) if np.ndim(out) == 0 else out
 
 
+def _iqm_rows(samples: np.ndarray) -> np.ndarray:
+    """:func:`iqm` of each row of a (B, n) array, shape (B,) (an array, never a lone float)."""
+    return np.asarray(iqm(samples, axis=-1))
+
+
 STATISTICS: dict[str, Statistic] = {
     "mean": lambda a: a.mean(axis=-1),
     "median": lambda a: np.median(a, axis=-1),
-    "iqm": lambda a: iqm(a, axis=-1),
+    "iqm": _iqm_rows,
 }
 
 
@@ -155,7 +162,7 @@ def aggregate_mean(samples: list[np.ndarray]) -> np.ndarray:
 
 def aggregate_iqm(samples: list[np.ndarray]) -> np.ndarray:
     """IQM of all seeds of all strata pooled (rliable's ``aggregate_iqm``; strata weigh by their seed count)."""
-    return iqm(np.concatenate(samples, axis=-1), axis=-1)
+    return _iqm_rows(np.concatenate(samples, axis=-1))
 
 
 AGGREGATES: dict[str, Aggregate] = {"mean": aggregate_mean, "iqm": aggregate_iqm}
@@ -210,11 +217,11 @@ def stratified_bootstrap(strata: Strata, aggregate: str | Aggregate = "mean", n_
 
 
 def _two_groups(x: ArrayLike | Strata, y: ArrayLike | Strata) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    if isinstance(x, Mapping) != isinstance(y, Mapping):
-        raise ValueError("x and y must both be per-seed arrays or both be {stratum: values} mappings")
-    if isinstance(x, Mapping):
+    if isinstance(x, Mapping) and isinstance(y, Mapping):
         xs, ys = _matched(x, y, ("x", "y"))
         return list(xs.values()), list(ys.values())
+    if isinstance(x, Mapping) or isinstance(y, Mapping):
+        raise ValueError("x and y must both be per-seed arrays or both be {stratum: values} mappings")
     return [check_values(x, "x")], [check_values(y, "y")]
 
 
@@ -271,7 +278,7 @@ def summarize(values: ArrayLike, n_boot: int = N_BOOT, seed: int = 0, level: flo
     conv = int if as_int else float
     return Summary(
         n=len(v), mean=bootstrap_interval(v, "mean", n_boot, seed, level),
-        median=float(np.median(v)), iqm=iqm(v), std=float(v.std(ddof=1)) if len(v) > 1 else 0.0,
+        median=float(np.median(v)), iqm=float(iqm(v)), std=float(v.std(ddof=1)) if len(v) > 1 else 0.0,
         min=conv(v.min()), max=conv(v.max()), values=tuple(conv(a) for a in v),
     )
 
@@ -357,16 +364,20 @@ def curve_distance(curves: pd.DataFrame | np.ndarray | Mapping[Hashable, pd.Data
     Several groups (e.g. both algorithms): mappings with the same keys; the estimate is the mean over
     groups of each group's mean ``d_s``, with the stratified bootstrap interval (seeds within groups).
     """
-    if isinstance(curves, Mapping) != isinstance(reference, Mapping):
+    curve_map: Mapping[Hashable, pd.DataFrame | np.ndarray]
+    ref_map: Mapping[Hashable, pd.Series | ArrayLike]
+    if isinstance(curves, Mapping) and isinstance(reference, Mapping):
+        curve_map, ref_map = curves, reference
+    elif not isinstance(curves, Mapping) and not isinstance(reference, Mapping):
+        curve_map, ref_map = {"all": curves}, {"all": reference}
+    else:
         raise ValueError("curves and reference must both be single curves or both be {group: ...} mappings")
-    if not isinstance(curves, Mapping):
-        curves, reference = {"all": curves}, {"all": reference}
-    if set(curves) != set(reference):
-        raise ValueError(f"mismatched strata: curves only {sorted(map(str, set(curves) - set(reference)))}, "
-                         f"reference only {sorted(map(str, set(reference) - set(curves)))}")
+    if set(curve_map) != set(ref_map):
+        raise ValueError(f"mismatched strata: curves only {sorted(map(str, set(curve_map) - set(ref_map)))}, "
+                         f"reference only {sorted(map(str, set(ref_map) - set(curve_map)))}")
     per_seed, per_block = {}, {}
-    for k in curves:
-        c, r, idx = _curve_frame(curves[k], reference[k], f"group {k!r}")
+    for k in curve_map:
+        c, r, idx = _curve_frame(curve_map[k], ref_map[k], f"group {k!r}")
         per_seed[k] = tuple(float(v) for v in np.abs(c - r).mean(axis=1))
         per_block[k] = pd.Series((c - r).mean(axis=0), index=idx, name="mean_diff_pts")
     interval = stratified_bootstrap(per_seed, "mean", n_boot, seed, level)

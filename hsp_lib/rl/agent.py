@@ -154,11 +154,13 @@ def fields_doc() -> dict[str, str]:
     import ast
     import inspect
 
-    tree = ast.parse(inspect.getsource(DQNConfig))
-    body = tree.body[0].body
+    cls = ast.parse(inspect.getsource(DQNConfig)).body[0]
+    assert isinstance(cls, ast.ClassDef), "inspect.getsource(DQNConfig) parses to its class statement"
     out = {}
-    for a, b in zip(body, body[1:]):
-        if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant):
+    for a, b in zip(cls.body, cls.body[1:]):
+        # a field (``name: type = default``) followed by a string statement: that field's docstring
+        if (isinstance(a, ast.AnnAssign) and isinstance(a.target, ast.Name)
+                and isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant) and isinstance(b.value.value, str)):
             out[a.target.id] = " ".join(b.value.value.split())
     return out
 
@@ -191,6 +193,8 @@ class _SparseFirstLayer(torch.autograd.Function):
 
 class QNetwork(nn.Module):
     """Table 5's MLP. ``forward`` takes observations; ``q_states`` takes ``(x, y, dir)`` states."""
+
+    base: torch.Tensor  # the empty room's observation, flat (a non-persistent buffer)
 
     def __init__(self, size: int, hidden: tuple[int, ...] = (512, 256, 64), n_actions: int = N_ACTIONS):
         super().__init__()

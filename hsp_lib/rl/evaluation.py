@@ -154,13 +154,12 @@ def paper_block_curve(size: int, algorithm: str, paper: dict | str | Path = PAPE
     prints ``"500-1000"`` for episodes 501 to 1000, so every block but the first starts one later.
     """
     size = gw.check_size(size)
-    if not isinstance(paper, dict):
-        paper = json.loads(Path(paper).read_text())
+    results: dict = paper if isinstance(paper, dict) else json.loads(Path(paper).read_text())
     key = {8: "table1_8x8", 16: "table2_16x16"}[size]
     try:
-        table = paper[key][algorithm]
+        table = results[key][algorithm]
     except KeyError:
-        have = sorted(paper.get(key, {}))
+        have = sorted(results.get(key, {}))
         raise ValueError(f"paper results: no {key}[{algorithm!r}] (algorithms there: {have})") from None
     labels = []
     for block in table["blocks"]:
@@ -306,6 +305,7 @@ def plot_greedy_failures(rollouts: pd.DataFrame, size: int, n_cycles: int = 3, s
     (a cycle that only turns on the spot is a fan of arrows in one cell). Returns the figure.
     """
     import matplotlib.pyplot as plt
+    from matplotlib.artist import Artist
     from matplotlib.collections import PolyCollection
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch, Rectangle
@@ -330,7 +330,7 @@ def plot_greedy_failures(rollouts: pd.DataFrame, size: int, n_cycles: int = 3, s
         ax.add_patch(Rectangle((lo, lo), s, s, fill=False, ls="--", lw=0.8, ec="0.35"))
     loops = rollouts[rollouts.outcome == "loop"]
     top = sorted(loops.groupby("cycle_id"), key=lambda kv: (-len(kv[1]), kv[0]))[:n_cycles]
-    handles = [Patch(color=OUTCOME_COLOURS[o], label=f"{o} ({int((rollouts.outcome == o).sum())})") for o in OUTCOMES]
+    handles: list[Artist] = [Patch(color=OUTCOME_COLOURS[o], label=f"{o} ({int((rollouts.outcome == o).sum())})") for o in OUTCOMES]
     handles.append(Patch(color="#2ca02c", label="goal"))
     handles.append(Line2D([], [], ls="--", color="0.35", label="curriculum regions"))
     palette = plt.get_cmap("tab10")

@@ -62,11 +62,12 @@ class PopulationNet:
         self.nz = [torch.nonzero(bk).flatten() for bk in self.base]  # cells where the room is nonzero, per channel
         self.dense = [len(nz) > self.cells // 2 for nz in self.nz]
         self.agent = torch.tensor(AGENT[:2], dtype=torch.float32, device=self.device)
-        z = dict(dtype=torch.float32, device=self.device)
+        f32, dev = torch.float32, self.device
         h1 = self.dims[1]
-        self.A = [torch.zeros((self.n, h1, self.cells), **z) for _ in range(3)]
-        self.W = [torch.zeros((self.n, o, i), **z) for i, o in zip(self.dims[1:], self.dims[2:])]  # layers 2..L
-        self.b = [torch.zeros((self.n, o), **z) for o in self.dims[1:]]
+        self.A = [torch.zeros((self.n, h1, self.cells), dtype=f32, device=dev) for _ in range(3)]
+        self.W = [torch.zeros((self.n, o, i), dtype=f32, device=dev)
+                  for i, o in zip(self.dims[1:], self.dims[2:])]  # layers 2..L
+        self.b = [torch.zeros((self.n, o), dtype=f32, device=dev) for o in self.dims[1:]]
         self.vA = [torch.zeros_like(a) for a in self.A]
         self.vW = [torch.zeros_like(w) for w in self.W]
         self.vb = [torch.zeros_like(b) for b in self.b]

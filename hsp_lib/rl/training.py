@@ -141,18 +141,18 @@ class PopulationTrainer:
             self.net.enable_targets()
         self.no_target = torch.tensor([p == 0 for p in self.periods], device=self.device)
         dev = self.device
-        f32 = dict(dtype=torch.float32, device=dev)
+        f32 = torch.float32
         self.lr, self.rho, self.eps = c0.lr, c0.rms_rho, c0.rms_eps
-        self.gamma = torch.tensor([c.gamma for c in configs], **f32)
+        self.gamma = torch.tensor([c.gamma for c in configs], dtype=f32, device=dev)
         # dL/dq = scale * (q - y): 'sum' 2, 'mean' 2/B, Keras mse over the 3 outputs 2/3 (one sample or summed)
-        self.scale = torch.tensor([LOSS_SCALE[c.loss_reduction](c.batch_size) for c in configs], **f32)
+        self.scale = torch.tensor([LOSS_SCALE[c.loss_reduction](c.batch_size) for c in configs], dtype=f32, device=dev)
         self.per_sample = [c.loss_reduction == "keras_per_sample" for c in configs]
         cap = max(c.memory for c in configs)
         self.mem_s = torch.zeros((self.n, cap, 3), dtype=torch.long, device=dev)
         self.mem_a = torch.zeros((self.n, cap), dtype=torch.long, device=dev)
-        self.mem_r = torch.zeros((self.n, cap), **f32)
+        self.mem_r = torch.zeros((self.n, cap), dtype=f32, device=dev)
         self.mem_s2 = torch.zeros((self.n, cap, 3), dtype=torch.long, device=dev)
-        self.mem_done = torch.zeros((self.n, cap), **f32)
+        self.mem_done = torch.zeros((self.n, cap), dtype=f32, device=dev)
         self.mem_pos = [0] * self.n
         self.mem_full = [False] * self.n
         self.env = BatchedGrid(self.size, self.n, max(c.max_steps for c in configs))
@@ -201,9 +201,10 @@ class PopulationTrainer:
             sel = list(range(self.n)) if whole else keras
             net = self.net if whole else self.net.subset(sel)
             ix = torch.tensor(sel, device=self.device)
-            sub = [t.index_select(0, ix) for t in (s, a, r, s2, done, mask)]
-            par = [t.index_select(0, ix) for t in (self.gamma, self.no_target)]
-            got = self._per_sample_steps(net, *sub, *par, [sel.index(m) for m in keras])
+            ks, ka, kr, ks2, kdone, kmask = (t.index_select(0, ix) for t in (s, a, r, s2, done, mask))
+            kgamma, kno_target = (t.index_select(0, ix) for t in (self.gamma, self.no_target))
+            got = self._per_sample_steps(net, ks, ka, kr, ks2, kdone, kmask, kgamma, kno_target,
+                                         [sel.index(m) for m in keras])
             losses.update({sel[k]: v for k, v in got.items()})
             if not whole:
                 self.net.write_back(sel, net)
@@ -237,7 +238,8 @@ class PopulationTrainer:
                                      net.forward(s2, target=True).max(2).values)
             return r + gamma.unsqueeze(1) * q_next * (1 - done)
 
-    def _batched_step(self, s, a, r, s2, done, mask, due) -> dict[int, float]:
+    def _batched_step(self, s: torch.Tensor, a: torch.Tensor, r: torch.Tensor, s2: torch.Tensor, done: torch.Tensor,
+                      mask: torch.Tensor, due: list[int]) -> dict[int, float]:
         """One update on the whole minibatch: the 'sum', 'mean' and 'keras_batched' readings."""
         frozen = [m for m in range(self.n) if not bool(mask[m, 0] > 0)]
         y = self._bootstrap(self.net, s2, r, done, self.gamma, self.no_target)
@@ -254,7 +256,9 @@ class PopulationTrainer:
                 out[m] = float(sq[m]) / (c.batch_size if c.loss_reduction == "mean" else 1) / (3 if c.loss_reduction == "keras_batched" else 1)
         return out
 
-    def _per_sample_steps(self, net, s, a, r, s2, done, mask, gamma, no_target, due) -> dict[int, float]:
+    def _per_sample_steps(self, net: PopulationNet, s: torch.Tensor, a: torch.Tensor, r: torch.Tensor,
+                          s2: torch.Tensor, done: torch.Tensor, mask: torch.Tensor, gamma: torch.Tensor,
+                          no_target: torch.Tensor, due: list[int]) -> dict[int, float]:
         """The literal Keras template: ``batch_size`` single-sample fits in sequence, each target taken from
         the network as it is at that moment, Keras' ``mse`` over the 3 outputs (the other two copied from
         the prediction, so the loss is the chosen action's squared error / 3)."""

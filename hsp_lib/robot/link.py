@@ -223,6 +223,12 @@ class RobotLink:
             self.seq = st.last_seq
         return st
 
+    def _known_session(self) -> int:
+        """The robot's session, read from its status first if the link has not learnt it yet."""
+        if self.session is None:
+            return self.sync().session
+        return self.session
+
     def _resync(self, why: str) -> P.Status:
         self.stats.resyncs += 1
         self._event(ev="resync", why=why)
@@ -233,10 +239,8 @@ class RobotLink:
         """Send one move packet; returns the robot's ``A`` (``E`` executed, or ``D``: a retry of this
         very frame after a lost ACK found it executed). Raises RobotRestarted on ``N S``."""
         pk = P.MovePacket(int(linear), int(rotation), int(standby_ms), int(pwm), int(mode), tuple(moves))
-        if self.session is None:
-            self.sync()
         for _ in range(3):
-            r = self.transact("M", P.move_payload(self.session, pk), until_nack=P.NACK_SESSION)
+            r = self.transact("M", P.move_payload(self._known_session(), pk), until_nack=P.NACK_SESSION)
             if r.type == "N":
                 old = self.session
                 st = self._resync("wrong session")
@@ -257,10 +261,8 @@ class RobotLink:
         moving. On a shared channel an ``A E`` may be the answer to another host's frame of the same
         sequence, and an ``A D`` or ``N S`` is no stop at all, so only the status counts; a robot
         still moving gets another stop with a fresh sequence (4 in all), then RobotRefused."""
-        if self.session is None:
-            self.sync()
         for _ in range(4):
-            r = self.transact("S", P.stop_payload(self.session), until_nack=P.NACK_SESSION)
+            r = self.transact("S", P.stop_payload(self._known_session()), until_nack=P.NACK_SESSION)
             st = self.sync() if r.type == "A" else self._resync("wrong session")
             if not st.moving:
                 return r

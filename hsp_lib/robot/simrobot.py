@@ -101,7 +101,7 @@ class SimRobot:
     params: SimParams
     pose: list = field(default_factory=list)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         p = self.params
         self.rng = np.random.default_rng([p.seed, 11])
         self.fault_rng = np.random.default_rng([p.seed, 13])
@@ -121,7 +121,7 @@ class SimRobot:
         self.counts = dict(frames_in=0, lost=0, corrupted_in=0, corrupted_out=0, acks_lost=0, nacks=0,
                            duplicates=0, busy=0, queries=0, watchdog_stops=0, stops=0, foreign=0,
                            wrong_session=0, resets=0)
-        self.last_command = None          # "M" or "S", the last executed
+        self.last_command: str | None = None  # "M" or "S", the last executed
 
     # ----------------------------------------------------------------------------- radio
     def receive(self, line: bytes, now: float) -> list[bytes]:
