@@ -32,7 +32,7 @@ import json
 import math
 import os
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 METRICS_FILE = "metrics.json"
 REPO = Path(__file__).resolve().parents[2]
@@ -41,7 +41,13 @@ SCRATCH_ENV = "HSP_SCRATCH_DIR"           # overrides the scratch folder (the te
 PROFILE_ENV = "HSP_KIT_PROFILE"           # set by the runner for its kernels: the profile being run
 
 
-class SavedPath(type(Path())):
+if TYPE_CHECKING:
+    _ConcretePath = Path
+else:  # Python 3.11 cannot subclass Path itself, only the concrete class Path() makes (PosixPath, WindowsPath)
+    _ConcretePath = type(Path())
+
+
+class SavedPath(_ConcretePath):
     """The path of a file a Recorder wrote; shows nothing as a notebook cell's value (no
     ``PosixPath(...)`` line under every figure)."""
 
@@ -70,7 +76,10 @@ def results_root(results_dir: str | Path | None) -> Path:
 
     Raises :class:`CommittedResultsError` for the committed ``results/`` unless the runner is
     executing the ``paper`` profile (it keeps ``results/manifest.json`` in step with the files)."""
-    root = scratch_root() if not str(results_dir or "").strip() else repo_path(results_dir).resolve()
+    if results_dir is None or not str(results_dir).strip():
+        root = scratch_root()
+    else:
+        root = repo_path(results_dir).resolve()
     if root == COMMITTED_RESULTS.resolve() and os.environ.get(PROFILE_ENV) != "paper":
         raise CommittedResultsError(
             f"results_dir {str(results_dir)!r} is the committed results folder {COMMITTED_RESULTS}: only the paper "

@@ -57,6 +57,7 @@ import difflib
 import fcntl
 import itertools
 import json
+import logging
 import math
 import os
 import socket
@@ -333,7 +334,9 @@ def probe(address: str, timeout_s: float = 10.0) -> None:
     if address.startswith("ray://"):
         return  # a Ray Client server: the TCP check is what we can do without connecting
     try:
-        from ray._raylet import GcsClient  # internal, pinned ray version: a bounded check of the head
+        # internal, pinned ray version: a bounded check of the head. ray's _raylet.pyi stub lists only the
+        # id classes and ObjectRef, not GcsClient (defined in _raylet.so), hence the targeted ignore.
+        from ray._raylet import GcsClient  # type: ignore[attr-defined]
     except ImportError:
         return
     outcome: dict[str, Any] = {}
@@ -383,11 +386,11 @@ def ray_session(address: str | None = None, cpus: int | None = None, connect_tim
         if ship_code is None or ship_code:  # the driver's hsp_lib on every node (same code as the driver)
             import hsp_lib
             env = {"py_modules": [str(Path(hsp_lib.__file__).parent)], "excludes": ["__pycache__"]}
-        ray.init(address=address, runtime_env=env or None, log_to_driver=True, logging_level="WARNING")
+        ray.init(address=address, runtime_env=env or None, log_to_driver=True, logging_level=logging.WARNING)
     else:
         os.environ.pop("RAY_ADDRESS", None)  # an empty RAY_ADDRESS would make ray.init look for a cluster
         ray.init(num_cpus=cpus or os.cpu_count(), include_dashboard=False, object_store_memory=150 * 2 ** 20,
-                 logging_level="WARNING")
+                 logging_level=logging.WARNING)
     try:
         yield ray
     finally:
@@ -483,7 +486,8 @@ def run(configs_or_grid: Any, root: str | Path, address: str | None = None, cpus
     return SweepResult(runs, dirs, summaries, table, trained, round(time.perf_counter() - t_start, 3))
 
 
-def _drive(ray, task, queue, runs, dirs, done, root, marker, device, lock_timeout_s, slots, progress, poll_s):
+def _drive(ray, task, queue, runs, dirs, done, root, marker, device, lock_timeout_s, slots, progress, poll_s
+           ) -> tuple[list[str], dict[str, str]]:
     """Submit the populations (at most ``slots`` at once), follow them, one progress bar for all."""
     from tqdm.auto import tqdm
 
@@ -498,7 +502,7 @@ def _drive(ray, task, queue, runs, dirs, done, root, marker, device, lock_timeou
     failures: dict[str, str] = {}
     finished: set[str] = set()  # runs of completed tasks
 
-    def refresh():
+    def refresh() -> None:
         complete = [n for n in open_runs if n in finished or (dirs[n] / "model.pt").exists()]
         eps = finished_eps + sum(runs[n].n_episodes if n in complete else counter.count(n) for n in open_runs)
         bar.set_postfix_str(f"runs {len(done) + len(complete)}/{len(runs)}", refresh=False)

@@ -1,6 +1,8 @@
 """Figures of the live run (Figures 20, 23, 26-28 and the trajectory), drawn from a finished LiveRun."""
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import cv2
 import numpy as np
 from matplotlib.patches import Rectangle
@@ -10,6 +12,9 @@ from ..rl import zones
 from ..vision.gridplot import draw_grid, locate
 from ..vision.rig import RIG
 from .planner import path_states
+
+if TYPE_CHECKING:
+    from .live import LiveRun  # live imports this module (lazily): the type only
 
 ZONE_BGR = {1: (230, 160, 60), 2: (60, 200, 230), 3: (90, 90, 230), 4: (120, 210, 120)}
 
@@ -161,7 +166,7 @@ class FrameTape:
     def __init__(self, max_frames: int = 600, jpeg_quality: int = 85):
         self.max_frames, self.quality = max_frames, jpeg_quality
         self.frames: list[tuple[bytes, int, int]] = []   # (jpeg, poses measured before it, plans made before it)
-        self.run = None
+        self.run: LiveRun | None = None  # set by attach()
 
     def attach(self, run, proc=None) -> None:
         self.run = run
@@ -179,13 +184,20 @@ class FrameTape:
 
         session.camera = _Tapped()
 
+    def _attached_run(self) -> LiveRun:
+        """The run this tape records; ValueError if :meth:`attach` was never called."""
+        if self.run is None:
+            raise ValueError("FrameTape: not attached to a run (pass on_start=tape.attach to run_live)")
+        return self.run
+
     def _keep(self, frame) -> None:
         if frame is None or len(self.frames) >= self.max_frames:
             return
         ok, buf = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, self.quality])
         if ok:
-            plans = sum(1 for e in self.run.events if e["ev"] == "plan")
-            self.frames.append((buf.tobytes(), len(self.run.trajectory), plans))
+            run = self._attached_run()
+            plans = sum(1 for e in run.events if e["ev"] == "plan")
+            self.frames.append((buf.tobytes(), len(run.trajectory), plans))
 
 
 def _plan_points(run) -> list[tuple[int, int]]:
@@ -203,7 +215,7 @@ def _plan_points(run) -> list[tuple[int, int]]:
 
 def animation_frames(tape: FrameTape, scale: float = 0.5) -> list[np.ndarray]:
     """Each recorded camera frame (RGB, scaled) with the plot grid, the plan and the track so far."""
-    run = tape.run
+    run = tape._attached_run()
     g = run.grid
     plan = _plan_points(run)
     track = [(int(round(p["x_px"])), int(round(p["y_px"]))) for p in run.trajectory]
@@ -212,6 +224,8 @@ def animation_frames(tape: FrameTape, scale: float = 0.5) -> list[np.ndarray]:
     poses_after = [f[1] for f in tape.frames[1:]] + [len(run.trajectory)]
     for i, ((jpeg, _, n_plans), n_poses) in enumerate(zip(tape.frames, poses_after)):
         img = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+        if img is None:
+            raise ValueError(f"FrameTape: recorded frame {i + 1} does not decode as a JPEG image")
         h, w = img.shape[:2]
         if g is not None and n_poses > 0:
             half = g.step_px / 2
