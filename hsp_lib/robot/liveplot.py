@@ -1,7 +1,7 @@
 """Figures of the live run (Figures 20, 23, 26-28 and the trajectory), drawn from a finished LiveRun."""
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import cv2
 import numpy as np
@@ -9,12 +9,9 @@ from matplotlib.patches import Rectangle
 
 from ..rl import gridworld as gw
 from ..rl import zones
-from ..vision.gridplot import draw_grid, locate
+from ..vision.gridplot import GridPlot, draw_grid, locate
 from ..vision.rig import RIG
 from .planner import path_states
-
-if TYPE_CHECKING:
-    from .live import LiveRun  # live imports this module (lazily): the type only
 
 ZONE_BGR = {1: (230, 160, 60), 2: (60, 200, 230), 3: (90, 90, 230), 4: (120, 210, 120)}
 
@@ -158,6 +155,19 @@ def trajectory_figure(run, last_frame=None, ax=None):
 
 
 # ----------------------------------------------------------------------------- the run as an animation
+class TapedRun(Protocol):
+    """What a :class:`FrameTape` reads of the run it records (a ``hsp_lib.robot.live.LiveRun``, which
+    imports this module, so it is described here rather than imported)."""
+
+    grid: GridPlot | None
+
+    @property
+    def events(self) -> list[dict]: ...
+
+    @property
+    def trajectory(self) -> list[dict]: ...
+
+
 class FrameTape:
     """Records every camera frame a live run reads (JPEG in memory), with how far the run had got,
     so that :func:`write_animation` can replay it. Attach it with ``run_live(..., on_start=tape.attach)``
@@ -166,7 +176,7 @@ class FrameTape:
     def __init__(self, max_frames: int = 600, jpeg_quality: int = 85):
         self.max_frames, self.quality = max_frames, jpeg_quality
         self.frames: list[tuple[bytes, int, int]] = []   # (jpeg, poses measured before it, plans made before it)
-        self.run: LiveRun | None = None  # set by attach()
+        self.run: TapedRun | None = None  # set by attach()
 
     def attach(self, run, proc=None) -> None:
         self.run = run
@@ -184,7 +194,7 @@ class FrameTape:
 
         session.camera = _Tapped()
 
-    def _attached_run(self) -> LiveRun:
+    def _attached_run(self) -> TapedRun:
         """The run this tape records; ValueError if :meth:`attach` was never called."""
         if self.run is None:
             raise ValueError("FrameTape: not attached to a run (pass on_start=tape.attach to run_live)")
