@@ -1,13 +1,15 @@
 """Figures of the live run (Figures 20, 23, 26-28 and the trajectory), drawn from a finished LiveRun."""
 from __future__ import annotations
 
+from typing import Protocol
+
 import cv2
 import numpy as np
 from matplotlib.patches import Rectangle
 
 from ..rl import gridworld as gw
 from ..rl import zones
-from ..vision.gridplot import draw_grid, locate
+from ..vision.gridplot import GridPlot, draw_grid, locate
 from ..vision.rig import RIG
 from .planner import path_states
 
@@ -148,6 +150,19 @@ def trajectory_figure(run, last_frame=None, ax=None):
 
 
 # ----------------------------------------------------------------------------- the run as an animation
+class TapedRun(Protocol):
+    """What a :class:`FrameTape` reads of the run it records (a ``hsp_lib.robot.live.LiveRun``, which
+    imports this module, so it is described here rather than imported)."""
+
+    grid: GridPlot | None
+
+    @property
+    def events(self) -> list[dict]: ...
+
+    @property
+    def trajectory(self) -> list[dict]: ...
+
+
 class FrameTape:
     """Records every camera frame a live run reads (JPEG in memory), with how far the run had got,
     so that :func:`write_animation` can replay it. Attach it with ``run_live(..., on_start=tape.attach)``
@@ -156,7 +171,7 @@ class FrameTape:
     def __init__(self, max_frames: int = 600, jpeg_quality: int = 85):
         self.max_frames, self.quality = max_frames, jpeg_quality
         self.frames: list[tuple[bytes, int, int]] = []   # (jpeg, poses measured before it, plans made before it)
-        self.run = None
+        self.run: TapedRun | None = None  # set by attach()
 
     def attach(self, run, proc=None) -> None:
         self.run = run
@@ -174,13 +189,20 @@ class FrameTape:
 
         session.camera = _Tapped()
 
+    def _attached_run(self) -> TapedRun:
+        """The run this tape records; ValueError if :meth:`attach` was never called."""
+        if self.run is None:
+            raise ValueError("FrameTape: not attached to a run (pass on_start=tape.attach to run_live)")
+        return self.run
+
     def _keep(self, frame) -> None:
         if frame is None or len(self.frames) >= self.max_frames:
             return
         ok, buf = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, self.quality])
         if ok:
-            plans = sum(1 for e in self.run.events if e["ev"] == "plan")
-            self.frames.append((buf.tobytes(), len(self.run.trajectory), plans))
+            run = self._attached_run()
+            plans = sum(1 for e in run.events if e["ev"] == "plan")
+            self.frames.append((buf.tobytes(), len(run.trajectory), plans))
 
 
 def _plan_points(run) -> list[tuple[int, int]]:
@@ -198,7 +220,7 @@ def _plan_points(run) -> list[tuple[int, int]]:
 
 def animation_frames(tape: FrameTape, scale: float = 0.5) -> list[np.ndarray]:
     """Each recorded camera frame (RGB, scaled) with the plot grid, the plan and the track so far."""
-    run = tape.run
+    run = tape._attached_run()
     g = run.grid
     plan = _plan_points(run)
     track = [(int(round(p["x_px"])), int(round(p["y_px"]))) for p in run.trajectory]
@@ -207,6 +229,8 @@ def animation_frames(tape: FrameTape, scale: float = 0.5) -> list[np.ndarray]:
     poses_after = [f[1] for f in tape.frames[1:]] + [len(run.trajectory)]
     for i, ((jpeg, _, n_plans), n_poses) in enumerate(zip(tape.frames, poses_after)):
         img = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+        if img is None:
+            raise ValueError(f"FrameTape: recorded frame {i + 1} does not decode as a JPEG image")
         h, w = img.shape[:2]
         if g is not None and n_poses > 0:
             half = g.step_px / 2
