@@ -23,9 +23,12 @@
 #   template: gamma 0.95, no target network, a timeout treated as terminal. The paper profile takes these.
 # * Table 8 gives 331,681 steps in 8.3 hours on an RTX 2070: about 90 ms per environment step, far more
 #   than one minibatch update costs; it fits the template's 64 separate `fit` calls per step (one per
-#   sampled transition). With RMSprop's epsilon of 0.01 the update is almost linear in the gradient, so
-#   summing the minibatch's squared errors (`loss_reduction = "sum"`) takes about the same total step in
-#   one batched update, at 1/64 of the cost. `bench/open_choices.py` measures the four combinations
+#   sampled transition). That literal reading is `loss_reduction = "keras_per_sample"` (tested against a
+#   reference loop; 20-30x the cost of a batched update). The paper profile uses `sum`, one batched update
+#   of the summed squared errors, on the argument that with RMSprop's epsilon of 0.01 an update is nearly
+#   linear in the gradient; `bench/train_throughput.py` measures that argument only partly holds (one
+#   environment step's weight change differs by 40-65% between `keras_batched`, which is `sum` / 3, and
+#   the literal reading), so issue 16's study runs the literal reading beside it. `bench/open_choices.py` measures the four combinations
 #   of `loss_reduction` and `target_update` on 8x8 DQN (greedy success from all 140 starts after 500
 #   episodes); when this profile was chosen it gave 99.3% for `sum` without a target network, 48.6% with a
 #   target network every 500 updates, and 23.6% and 10.0% for the `mean` variants, which learn far more
@@ -33,8 +36,9 @@
 # * One update per environment step once the memory holds a minibatch.
 #
 # Speed: the observation of the empty room is a constant grid except for the agent's cell, so the
-# kit computes the first layer from the agent's cell alone (`QNetwork.q_states`); it is the same
-# network and the tests prove values and gradients equal to the dense forward pass. Runs are a sweep
+# kit computes the first layer from the agent's cell alone (`hsp_lib.rl.popnet`); it is the same
+# network and the tests prove values and gradients equal to the dense forward pass. The runs of one
+# grid size train as a population in one process (each member bit-identical to a lone run). Runs are a sweep
 # on Ray (`hsp_lib.rl.sweep`): a local Ray with `workers` CPUs started inside this notebook, or the
 # cluster at `ray_address`; one torch thread per task.
 
@@ -50,7 +54,7 @@ gamma: float = 0.95  # discount factor (open in the paper)
 target_update: int = 0  # updates between target-network syncs; 0 means no target network (open)
 bootstrap_timeout: bool = False  # bootstrap the last transition of a timed-out episode (open)
 learning_starts: int = 64  # transitions in memory before updates begin (open)
-loss_reduction: str = "sum"  # minibatch squared errors summed (Keras per-sample fits) or averaged (open)
+loss_reduction: str = "sum"  # sum, mean, keras_batched or keras_per_sample (the literal Keras template) (open)
 gate_threshold: float = 0.9  # hsp-gated: rolling success rate that opens the next level
 gate_window: int = 100  # hsp-gated: episodes in the rolling window
 workers: int = 2  # CPUs the sweep asks Ray for (local Ray: its size; on a cluster: the most used at once)
