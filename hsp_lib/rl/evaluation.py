@@ -31,7 +31,13 @@ def greedy_actions(net: QNetwork, size: int) -> np.ndarray:
 
 def evaluate(net: QNetwork, size: int, max_steps: int = gw.MAX_STEPS) -> pd.DataFrame:
     """Roll out the greedy policy from every start state; one row per start state."""
-    table = greedy_actions(net, size)
+    return evaluate_table(greedy_actions(net, size), size, max_steps)
+
+
+def evaluate_table(table: np.ndarray, size: int, max_steps: int = gw.MAX_STEPS) -> pd.DataFrame:
+    """:func:`evaluate` for a greedy action table (one action per start state, start_states order), e.g.
+    the argmax of a run's ``qvalues.csv.gz``."""
+    table = _action_table(np.asarray(table), size)
     starts = gw.start_states(size)
     g = BatchedGrid(size, len(starts), max_steps)
     g.reset(starts)

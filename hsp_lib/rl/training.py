@@ -3,13 +3,18 @@
 A run lives in a folder: ``config.json`` (the :class:`~hsp_lib.rl.agent.DQNConfig`), ``log.csv`` (one
 row per episode: episode, level, start, steps, reward, success, epsilon, mean loss, wall seconds),
 ``checkpoint.pt`` (everything needed to resume: networks, optimiser, replay memory, random generator
-states, epsilon, curriculum) and, when finished, ``model.pt`` (the Q-network's ``state_dict``).
+states, epsilon, curriculum) and, when finished, ``model.pt`` (the Q-network's ``state_dict``),
+``qvalues.csv.gz`` (its Q-values of every start state: all a greedy evaluation needs, small enough to
+commit for a study of hundreds of runs), ``log.csv.gz`` (the log, compressed) and ``summary.json``
+(counts, wall time and the :func:`code_fingerprint` of the code that trained it).
 A run killed mid-way resumes from its last checkpoint and produces the same log as an uninterrupted
 one (apart from the wall-time column). Same seed on CPU gives bit-identical logs.
 """
 from __future__ import annotations
 
 import csv
+import gzip
+import hashlib
 import json
 import os
 import time
@@ -20,6 +25,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from . import gridworld as gw
 from .agent import DQNConfig, QNetwork
 from .checks import check_state_dict
 from .curriculum import StartSampler, make_sampler
@@ -30,6 +36,64 @@ LOG_FIELDS = ["episode", "level", "start_x", "start_y", "start_dir", "steps", "r
               "epsilon", "mean_loss", "wall_s"]
 CHECKPOINT_FORMAT = "hsp-kit-checkpoint-v2"  # v2: one member of a population (v1: the single-run trainer)
 OLD_CHECKPOINT_FORMATS = ("hsp-kit-checkpoint-v1",)
+_REPO = Path(__file__).resolve().parents[2]
+TRAINING_CODE = ("hsp_lib/rl/agent.py", "hsp_lib/rl/checks.py", "hsp_lib/rl/curriculum.py", "hsp_lib/rl/fastgrid.py",
+                 "hsp_lib/rl/gridworld.py", "hsp_lib/rl/popnet.py", "hsp_lib/rl/training.py", "environment.txt")
+"""The files whose content decides what a run trains to (the modules training imports and the pinned
+environment). A study resumes a finished run only when its fingerprint equals today's."""
+
+
+def code_fingerprint() -> str:
+    """sha256 (first 16 hex digits) over :data:`TRAINING_CODE`, names and bytes, in order."""
+    h = hashlib.sha256()
+    for rel in TRAINING_CODE:
+        path = _REPO / rel
+        h.update(rel.encode() + b"\0" + (path.read_bytes() if path.exists() else b"<missing>") + b"\0")
+    return h.hexdigest()[:16]
+
+
+def q_table(net: QNetwork, size: int) -> np.ndarray:
+    """Q(s, a) of every start state (:func:`gridworld.start_states` order), float32, shape (N, 3)."""
+    with torch.no_grad():
+        return net.q_states(torch.from_numpy(gw.start_states(size))).numpy().astype(np.float32)
+
+
+def write_qvalues(path: str | Path, q: np.ndarray, size: int) -> None:
+    """``x, y, dir, q0, q1, q2`` per start state, gzip (mtime 0: same bytes for the same values). Nine
+    significant digits: float32 values read back exactly, so the greedy actions are the network's."""
+    starts = gw.start_states(size)
+    lines = ["x,y,dir," + ",".join(f"q{a}" for a in range(q.shape[1]))]
+    lines += [",".join(map(str, s)) + "," + ",".join(f"{v:.9g}" for v in row) for s, row in zip(starts.tolist(), q)]
+    with gzip.GzipFile(path, "wb", mtime=0) as fh:
+        fh.write(("\n".join(lines) + "\n").encode())
+
+
+def read_qvalues(path: str | Path, size: int) -> np.ndarray:
+    """The Q-table written by :func:`write_qvalues`, checked against the grid's start states."""
+    import pandas as pd
+
+    path = Path(path)
+    try:
+        df = pd.read_csv(path)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: missing (a finished run writes qvalues.csv.gz)") from None
+    except Exception as exc:  # truncated gzip, not CSV
+        raise ValueError(f"{path}: not a readable Q-table ({type(exc).__name__}: {exc})") from None
+    starts = gw.start_states(size)
+    cols = [f"q{a}" for a in range(gw.N_ACTIONS)]
+    if list(df.columns) != ["x", "y", "dir", *cols]:
+        raise ValueError(f"{path}: columns {list(df.columns)}, expected x, y, dir, {', '.join(cols)}")
+    if df[["x", "y", "dir"]].to_numpy().shape != starts.shape or (df[["x", "y", "dir"]].to_numpy() != starts).any():
+        raise ValueError(f"{path}: rows are not the {len(starts)} start states of the {size}x{size} grid in order")
+    q = df[cols].to_numpy(np.float32)
+    if not np.isfinite(q).all():
+        raise ValueError(f"{path}: Q-values hold NaN or inf")
+    return q
+
+
+def _gzip_copy(src: Path, dst: Path) -> None:
+    with open(src, "rb") as fh, gzip.GzipFile(dst, "wb", mtime=0) as out:
+        out.write(fh.read())
 
 
 def seed_everything(seed: int) -> np.random.Generator:
@@ -387,11 +451,18 @@ class PopulationTrainer:
             for mb in self.members:
                 mb.log_fh.close()
         summaries = []
+        fingerprint = code_fingerprint()
         for m, mb in enumerate(self.members):
             if mb.episode == mb.cfg.n_episodes:
-                torch.save(self.net.member_state(m), mb.out / "model.pt")
+                state = self.net.member_state(m)
+                torch.save(state, mb.out / "model.pt")
+                net = QNetwork(mb.cfg.size, mb.cfg.hidden)
+                net.load_state_dict(state)
+                write_qvalues(mb.out / "qvalues.csv.gz", q_table(net, mb.cfg.size), mb.cfg.size)
+                _gzip_copy(mb.out / "log.csv", mb.out / "log.csv.gz")
             summary = {"episodes": mb.episode, "env_steps": mb.env_steps, "updates": mb.updates,
-                       "wall_s": round(mb.wall_s, 2), "final_epsilon": mb.epsilon, "population": self.n}
+                       "wall_s": round(mb.wall_s, 2), "final_epsilon": mb.epsilon, "population": self.n,
+                       "code": fingerprint}
             (mb.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
             summaries.append(summary)
         return summaries

@@ -1,0 +1,667 @@
+"""The open-choice study (notebook 08): which reading of the paper's open training choices reproduces
+its curves, and does its central claim (HSP-DQN above DQN on 16x16, Table 9) hold under it?
+
+The paper leaves open how the minibatch's errors make an update, whether a target network is used and
+the discount factor (see the *open* fields of :class:`~hsp_lib.rl.agent.DQNConfig`). A **reading** is
+one set of values for those fields (:data:`READINGS`, each with the argument for it). The study trains
+every reading x algorithm x seed through the Ray sweep (:mod:`hsp_lib.rl.sweep`), in three stages:
+
+``8x8``       every 8x8 reading x {DQN, HSP-DQN} x ``seeds_8`` seeds, the paper's 3000 episodes;
+``8x8-short`` the literal Keras reading (64 single-sample fits per step, about 25x the cost of the
+              others) and its batched counterpart on the same budget: ``literal_episodes`` episodes
+              and ``literal_seeds`` seeds each (a run over the first 1000 episodes is the exact prefix of
+              a 3000-episode run: epsilon decays per episode and every random stream is the run's own);
+``16x16``     the readings the 8x8 stages cannot rule out (:func:`choose_readings_16`, always the paper
+              profile's) x {DQN, HSP-DQN, HSP-gated} x ``seeds_16`` seeds, 8000 episodes; a cell whose
+              95% interval is wider than +-``ci_halfwidth_16`` points gets ``seeds_16_max`` seeds.
+
+Run folders: ``<root>/<stage>/<reading>/<size>x<size>/<algorithm>/seed<k>/`` as the trainer writes them.
+What a finished run commits is small: ``config.json``, ``summary.json``, ``log.csv.gz`` and
+``qvalues.csv.gz`` (the Q-values of every start state, which is all a greedy evaluation needs); the
+weights and checkpoints stay on the machine that trained them (git-ignored). A run counts as finished
+only when its ``summary.json`` names the :func:`~hsp_lib.rl.training.code_fingerprint` of today's
+training code: a run trained by other code is refused with a clear error (:class:`StaleRunError`), never
+silently mixed in. Everything resumes: finished runs are skipped, unfinished ones continue from their
+checkpoints (the sweep's resume), so the study can be stopped and started again at any time.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ..kit import stats
+from . import evaluation as ev
+from .agent import DQNConfig
+from .training import code_fingerprint, read_qvalues
+
+
+@dataclass(frozen=True)
+class Reading:
+    """One reading of the paper's open training choices."""
+
+    key: str
+    """Short label used in run folders and tables (``a`` .. ``e``, as in the study's issue)."""
+    name: str
+    """What the reading is, in a few words."""
+    fields: Mapping[str, Any]
+    """The :class:`DQNConfig` values that make the reading (every other field keeps the paper's value)."""
+    argument: str
+    """Why a careful reader of the paper could pick it."""
+
+
+READINGS: dict[str, Reading] = {r.key: r for r in [
+    Reading("a", "paper profile: summed loss, no target network, gamma 0.95",
+            {"loss_reduction": "sum", "target_update": 0, "gamma": 0.95},
+            "The kit's paper profile. The paper's Table 6 (memory 2000, per-episode epsilon decay 0.9995, "
+            "epsilon floor 0.001) matches the widely copied Keras DQN template, which has gamma 0.95, no target "
+            "network and a timeout treated as terminal; the summed squared error is the simplest batched form."),
+    Reading("b", "literal Keras template: 64 single-sample fits per step",
+            {"loss_reduction": "keras_per_sample", "target_update": 0, "gamma": 0.95},
+            "The template calls model.fit on each of the 64 sampled transitions in turn (Keras mse over the 3 "
+            "outputs, each target from the network as it is at that moment). The paper's Table 8 (331,681 steps "
+            "in 8.3 h on an RTX 2070, about 90 ms a step) fits 64 fit calls a step, not one batched update."),
+    Reading("c", "batched Keras mse: one update on the sum of the per-sample mse losses",
+            {"loss_reduction": "keras_batched", "target_update": 0, "gamma": 0.95},
+            "The cheap batched counterpart of (b): the same per-sample losses (squared error / 3) summed into one "
+            "update. Equal to (b) only to first order (bench/train_throughput.py measures the gap); also what a "
+            "re-implementer who batches the template's loop would write."),
+    Reading("d", "batch-mean loss, no target network",
+            {"loss_reduction": "mean", "target_update": 0, "gamma": 0.95},
+            "The default of every modern DQN library (mean squared or Huber error over the minibatch). Its "
+            "updates are 64x smaller than (a)'s, which slows DQN's learning towards the paper's slow DQN curves."),
+    Reading("e", "batch-mean loss with a target network (every 500 updates)",
+            {"loss_reduction": "mean", "target_update": 500, "gamma": 0.95},
+            "Textbook DQN (Mnih et al. 2015): a target network stabilises bootstrapping. The paper says 'DQN' "
+            "and cites the standard algorithm, so a reader may assume its target network; the period is open."),
+]}
+"""The readings of the study, in the order of the issue that asked for it."""
+
+PAPER_READING = "a"
+STAGES = ("8x8", "8x8-short", "16x16")
+ALGORITHMS = {"8x8": ("dqn", "hsp-dqn"), "8x8-short": ("dqn", "hsp-dqn"), "16x16": ("dqn", "hsp-dqn", "hsp-gated")}
+FINISHED_FILES = ("config.json", "summary.json", "log.csv.gz", "qvalues.csv.gz")
+
+
+@dataclass
+class StudyPlan:
+    """What the study trains: readings, seeds and budgets per stage (the notebook's parameters)."""
+
+    readings_8: tuple[str, ...] = ("a", "c", "d", "e")
+    """Readings trained at full budget on 8x8."""
+    seeds_8: int = 10
+    """Seeds per 8x8 reading and algorithm (seeds 0 .. n-1)."""
+    episodes_8: int = 3000
+    """8x8 training episodes (the paper's)."""
+    literal_reading: str = "b"
+    """The expensive literal Keras reading, trained on the short budget only ('' to leave it out)."""
+    literal_partner: str = "c"
+    """The reading trained beside it on the same short budget (its cheap counterpart)."""
+    literal_seeds: int = 5
+    """Seeds of the short-budget stage."""
+    literal_episodes: int = 1000
+    """Episodes of the short-budget stage."""
+    seeds_16: int = 5
+    """Seeds per 16x16 cell at first."""
+    seeds_16_max: int = 10
+    """Seeds of a 16x16 cell whose interval is still wider than +-``ci_halfwidth_16`` after ``seeds_16``."""
+    episodes_16: int = 8000
+    """16x16 training episodes (the paper's)."""
+    ci_halfwidth_16: float = 10.0
+    """Half-width (points of greedy success) above which a 16x16 cell gets more seeds."""
+    min_readings_16: int = 2
+    """At least this many readings on 16x16 (the paper profile's always among them)."""
+    readings_16: tuple[str, ...] | None = None
+    """Fix the 16x16 readings instead of choosing them from the 8x8 results (None: choose)."""
+    base: dict[str, Any] = field(default_factory=lambda: {"checkpoint_every": 250})
+    """Other :class:`DQNConfig` fields for every run (e.g. ``checkpoint_every``)."""
+
+    def __post_init__(self) -> None:
+        for name in ("readings_8", "readings_16"):
+            for key in getattr(self, name) or ():
+                if key not in READINGS:
+                    raise ValueError(f"study plan: {name}: unknown reading {key!r} (readings: {', '.join(READINGS)})")
+        for name in ("literal_reading", "literal_partner"):
+            key = getattr(self, name)
+            if key and key not in READINGS:
+                raise ValueError(f"study plan: {name}: unknown reading {key!r} (readings: {', '.join(READINGS)})")
+        if PAPER_READING not in self.readings_8:
+            raise ValueError(f"study plan: readings_8 must include the paper profile's reading {PAPER_READING!r}")
+        for name in ("seeds_8", "episodes_8", "literal_seeds", "literal_episodes", "seeds_16", "seeds_16_max",
+                     "episodes_16", "min_readings_16"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"study plan: {name} must be a positive integer, got {v!r}")
+        if self.seeds_16_max < self.seeds_16:
+            raise ValueError(f"study plan: seeds_16_max ({self.seeds_16_max}) is below seeds_16 ({self.seeds_16})")
+        bad = [k for k in self.base if k not in DQNConfig.__dataclass_fields__ or k in ("size", "algorithm", "seed",
+                                                                                        "n_episodes")]
+        if bad:
+            raise ValueError(f"study plan: base: {bad[0]!r} is not a DQNConfig field a plan may fix")
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+class StudyError(RuntimeError):
+    """A study folder that cannot be used as it is."""
+
+
+class StaleRunError(StudyError):
+    """A finished run trained by other training code than today's."""
+
+
+# ----------------------------------------------------------------------------- the runs
+def run_name(stage: str, reading: str, cfg: DQNConfig) -> str:
+    """``8x8/a/8x8/dqn/seed3``: stage, reading, then the sweep's own ``size/algorithm/seed`` naming."""
+    return f"{stage}/{reading}/{cfg.size}x{cfg.size}/{cfg.algorithm}/seed{cfg.seed}"
+
+
+def make_config(reading: str, size: int, algorithm: str, seed: int, episodes: int,
+                base: Mapping[str, Any] | None = None) -> DQNConfig:
+    """The :class:`DQNConfig` of one run: paper values, then the plan's ``base``, then the reading."""
+    d: dict[str, Any] = dict(base or {})
+    d.update(READINGS[reading].fields)
+    d.update(size=size, algorithm=algorithm, seed=seed, n_episodes=episodes)
+    return DQNConfig.from_dict(d, source=f"reading {reading}")
+
+
+def stage_runs(plan: StudyPlan, stage: str, readings: Sequence[str] | None = None,
+               seeds: Mapping[tuple[str, str], int] | None = None) -> dict[str, DQNConfig]:
+    """The runs of one stage, ``name -> DQNConfig``, reading by reading (the order they train in).
+
+    ``readings`` (16x16 only: the readings to train; default ``plan.readings_16`` or an error) and
+    ``seeds`` (per ``(reading, algorithm)``, the number of seeds; default the plan's) override the plan.
+    """
+    if stage == "8x8":
+        size, eps, keys, n = 8, plan.episodes_8, list(plan.readings_8), plan.seeds_8
+    elif stage == "8x8-short":
+        size, eps, n = 8, plan.literal_episodes, plan.literal_seeds
+        keys = [k for k in (plan.literal_reading, plan.literal_partner) if k]
+    elif stage == "16x16":
+        size, eps, n = 16, plan.episodes_16, plan.seeds_16
+        chosen = readings if readings is not None else plan.readings_16
+        if chosen is None:
+            raise StudyError("16x16 stage: no readings given (choose them with choose_readings_16 from the 8x8 results)")
+        keys = list(chosen)
+    else:
+        raise ValueError(f"unknown stage {stage!r} (stages: {', '.join(STAGES)})")
+    runs: dict[str, DQNConfig] = {}
+    for key in keys:
+        for algo in ALGORITHMS[stage]:
+            for seed in range((seeds or {}).get((key, algo), n)):
+                cfg = make_config(key, size, algo, seed, eps, plan.base)
+                runs[run_name(stage, key, cfg)] = cfg
+    return runs
+
+
+def run_state(run_dir: Path, cfg: DQNConfig, fingerprint: str | None = None) -> str:
+    """``finished`` (every committed file there, this config, today's code), ``open`` (not finished)."""
+    if not all((run_dir / f).exists() for f in FINISHED_FILES):
+        return "open"
+    try:
+        summary = json.loads((run_dir / "summary.json").read_text())
+        saved = DQNConfig.from_dict(json.loads((run_dir / "config.json").read_text()), source=str(run_dir / "config.json"))
+    except (OSError, ValueError, TypeError) as exc:
+        raise StudyError(f"{run_dir}: unreadable summary.json or config.json ({exc}); delete the folder to retrain it") from None
+    if saved != cfg:
+        diff = {k: (v, getattr(cfg, k)) for k, v in saved.to_dict().items() if cfg.to_dict()[k] != v}
+        raise StudyError(f"{run_dir}: trained with a different config {diff} (folder, plan); delete it or use another root")
+    if summary.get("episodes") != cfg.n_episodes:
+        return "open"
+    code = fingerprint or code_fingerprint()
+    if summary.get("code") != code:
+        raise StaleRunError(f"{run_dir}: trained by other training code (fingerprint {summary.get('code')!r}, today's "
+                            f"{code!r}); results of different code are never mixed: delete the study's run folders "
+                            "(or use another root) to retrain them")
+    return "finished"
+
+
+def split_runs(runs: Mapping[str, DQNConfig], root: str | Path) -> tuple[list[str], list[str]]:
+    """``(finished, open)`` run names (a stale or foreign run folder is an error)."""
+    code = code_fingerprint()
+    finished: list[str] = []
+    todo: list[str] = []
+    for name, cfg in runs.items():
+        (finished if run_state(Path(root) / name, cfg, code) == "finished" else todo).append(name)
+    return finished, todo
+
+
+def train(runs: Mapping[str, DQNConfig], root: str | Path, workers: int | None = 1, address: str | None = None,
+          population: int | None = 10, progress: bool = True, max_runs: int | None = None) -> list[str]:
+    """Train the open runs (reading by reading, through the sweep), skipping finished ones; the runs trained.
+
+    ``workers``: CPUs of the local Ray (None: all), or the cap on a cluster at ``address``. ``population``:
+    runs trained together in one task (one population; more runs per task means less overhead per run,
+    fewer means runs finish, and can be committed, sooner). ``max_runs``: train at most this many open runs
+    (in order) and return, for a study that is spread over sessions.
+    """
+    from . import sweep
+
+    root = Path(root)
+    _, todo = split_runs(runs, root)
+    if max_runs is not None:
+        todo = todo[:max_runs]
+    if not todo:
+        return []
+    groups: dict[str, dict[str, DQNConfig]] = {}
+    for name in todo:
+        groups.setdefault(name.rsplit("/", 3)[0], {})[name] = runs[name]  # stage/reading
+    trained: list[str] = []
+    with sweep.ray_session(address, workers):
+        for group in groups.values():
+            result = sweep.run(group, root, address=address, cpus=workers, population=population,
+                               progress=progress, table_name=None)
+            trained += result.trained
+    return trained
+
+
+# ----------------------------------------------------------------------------- results of the runs
+def mean_ratio(rollout: pd.DataFrame) -> float:
+    """Mean over the solved starts of steps / optimal steps (nan if none solved)."""
+    ok = rollout["success"]
+    return float((rollout.loc[ok, "steps"] / rollout.loc[ok, "optimal"]).mean()) if ok.any() else float("nan")
+
+
+def block_label(a: int, b: int) -> str:
+    return f"{a}-{b}"
+
+
+def collect(runs: Mapping[str, DQNConfig], root: str | Path) -> pd.DataFrame:
+    """One row per finished run: its cell, greedy results from every start, training cost, and its
+    per-block training success (columns ``block <a-b>``, percent, the paper's blocks)."""
+    root = Path(root)
+    finished, _ = split_runs(runs, root)
+    rows = []
+    for name in finished:
+        cfg, d = runs[name], root / name
+        stage, reading = name.split("/")[:2]
+        summary = json.loads((d / "summary.json").read_text())
+        q = read_qvalues(d / "qvalues.csv.gz", cfg.size)
+        roll = ev.evaluate_table(q.argmax(1), cfg.size, cfg.max_steps)
+        log = pd.read_csv(d / "log.csv.gz")
+        ratio = ev.over_optimal(roll)
+        row: dict[str, Any] = {
+            "run": name, "stage": stage, "reading": reading, "size": cfg.size, "algorithm": cfg.algorithm,
+            "seed": cfg.seed, "episodes": int(summary["episodes"]),
+            "success_pct": 100 * float(roll.success.mean()), "succeeded": int(roll.success.sum()),
+            "starts": len(roll),
+            "ratio_total": ratio, "ratio_mean": mean_ratio(roll),
+            "train_steps": int(summary["env_steps"]), "wall_s": float(summary["wall_s"]),
+            "population": int(summary.get("population", 1)),
+            "train_success_last1000_pct": 100 * float(log.success.iloc[-1000:].mean()),
+        }
+        for _, b in ev.block_table(log).iterrows():
+            row[f"block {b['episodes']}"] = float(b["success_rate_pct"])
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def learning_curves(runs: Mapping[str, DQNConfig], root: str | Path, window: int = 100,
+                    every: int = 10) -> pd.DataFrame:
+    """Long frame: stage, reading, algorithm, seed, episode, success (``window``-episode rolling, percent),
+    one row every ``every`` episodes."""
+    root = Path(root)
+    finished, _ = split_runs(runs, root)
+    parts = []
+    for name in finished:
+        cfg = runs[name]
+        stage, reading = name.split("/")[:2]
+        log = pd.read_csv(root / name / "log.csv.gz", usecols=["episode", "success"])
+        roll = 100 * log.success.astype(float).rolling(window, min_periods=1).mean()
+        keep = (log.episode % every == 0) | (log.episode == log.episode.max())
+        parts.append(pd.DataFrame({"stage": stage, "reading": reading, "algorithm": cfg.algorithm, "seed": cfg.seed,
+                                   "episode": log.episode[keep].to_numpy(), "success": roll[keep].to_numpy()}))
+    cols = ["stage", "reading", "algorithm", "seed", "episode", "success"]
+    return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=cols)
+
+
+# ----------------------------------------------------------------------------- statistics
+CELL = ["stage", "reading", "algorithm"]
+CELL_VALUES = ("success_pct", "ratio_total", "ratio_mean", "train_steps", "wall_s", "train_success_last1000_pct")
+
+
+def cell_table(df: pd.DataFrame, values: Iterable[str] = CELL_VALUES, n_boot: int = stats.N_BOOT) -> pd.DataFrame:
+    """Per cell (stage, reading, algorithm) and value: n seeds, mean with its 95% bootstrap interval over
+    seeds, median, min, max and the per-seed values."""
+    parts = []
+    for value in values:
+        sub = df.dropna(subset=[value])
+        if sub.empty:
+            continue
+        t = stats.summarize_cells(sub, value, CELL, n_boot=n_boot)
+        t.insert(3, "value", value)
+        parts.append(t)
+    return pd.concat(parts, ignore_index=True)
+
+
+def block_columns(df: pd.DataFrame) -> list[str]:
+    return [c for c in df.columns if c.startswith("block ")]
+
+
+def paper_curve(size: int, algorithm: str, episodes: int | None = None) -> pd.Series:
+    """The paper's per-block training success (Tables 1, 2) with ``block <a-b>`` labels, cut to ``episodes``."""
+    ref = ev.paper_block_curve(size, algorithm)
+    ref.index = [f"block {b}" for b in ref.index]
+    if episodes is not None:
+        ref = ref[[int(b.split("-")[1]) <= episodes for b in ref.index]]
+    return ref
+
+
+def paper_algorithms(size: int) -> list[str]:
+    """The algorithms the paper's training tables give for this grid size."""
+    key = {8: "table1_8x8", 16: "table2_16x16"}[size]
+    return sorted(json.loads(ev.PAPER_RESULTS.read_text())[key])
+
+
+def distance_table(df: pd.DataFrame, n_boot: int = stats.N_BOOT) -> pd.DataFrame:
+    """Per stage and reading: mean absolute difference (points) between the kit's per-block training
+    success and the paper's (Tables 1, 2), over the blocks the stage trains and both of the paper's
+    algorithms, with its 95% stratified bootstrap interval over seeds (algorithms as strata)."""
+    rows = []
+    for (stage, reading), g in df.groupby(["stage", "reading"], sort=False):
+        size, episodes = int(g["size"].iloc[0]), int(g["episodes"].iloc[0])
+        curves, refs = {}, {}
+        for algo in paper_algorithms(size):
+            a = g[g.algorithm == algo]
+            if a.empty:
+                continue
+            ref = paper_curve(size, algo, episodes)
+            curves[algo] = a[list(ref.index)].reset_index(drop=True)
+            refs[algo] = ref
+        if not curves:
+            continue
+        cd = stats.curve_distance(curves, refs, n_boot=n_boot)
+        row = {"stage": stage, "reading": reading, "size": size, "episodes": episodes,
+               "blocks": ", ".join(b.removeprefix("block ") for b in next(iter(refs.values())).index),
+               "distance_pts": cd.distance.estimate, "ci_lo": cd.distance.lo, "ci_hi": cd.distance.hi,
+               "seeds": {k: len(v) for k, v in cd.per_seed.items()}}
+        for group, per in cd.per_seed.items():
+            row[f"distance_{group}"] = float(np.mean(per))
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def ordering_table(df: pd.DataFrame, better: str = "hsp-dqn", baseline: str = "dqn",
+                   n_boot: int = stats.N_BOOT) -> pd.DataFrame:
+    """Per stage and reading: greedy success of ``better`` minus ``baseline`` (points) with its bootstrap
+    interval, the probability of improvement (share of seed pairs where ``better`` beats ``baseline``)
+    with its interval, and whether the paper's ordering (Table 9: HSP-DQN above DQN) holds: ``yes`` when
+    the difference's interval lies above 0, ``no`` when it lies below, ``undecided`` otherwise."""
+    rows = []
+    for (stage, reading), g in df.groupby(["stage", "reading"], sort=False):
+        x = g[g.algorithm == better].success_pct.to_numpy()
+        y = g[g.algorithm == baseline].success_pct.to_numpy()
+        if len(x) == 0 or len(y) == 0:
+            continue
+        d = stats.difference(x, y, n_boot=n_boot)
+        p = stats.probability_of_improvement(x, y, n_boot=n_boot)
+        holds = "yes" if d.lo > 0 else "no" if d.hi < 0 else "undecided"
+        rows.append({"stage": stage, "reading": reading, "comparison": f"{better} - {baseline}",
+                     "n_better": len(x), "n_baseline": len(y),
+                     "mean_better": float(x.mean()), "mean_baseline": float(y.mean()),
+                     "difference_pts": d.estimate, "ci_lo": d.lo, "ci_hi": d.hi,
+                     "p_improvement": p.estimate, "p_lo": p.lo, "p_hi": p.hi, "ordering_holds": holds})
+    return pd.DataFrame(rows)
+
+
+def choose_readings_16(distances: pd.DataFrame, plan: StudyPlan, n_boot: int = stats.N_BOOT,
+                       per_seed: pd.DataFrame | None = None) -> tuple[list[str], pd.DataFrame]:
+    """The readings the 8x8 stages cannot rule out, and the table of the decision.
+
+    A reading is *ruled out* when its distance to the paper's 8x8 curves is larger than the closest
+    reading's with the difference's 95% bootstrap interval above 0 (compared within a stage: the short
+    stage compares the literal reading with its partner on the same blocks). The paper profile's reading
+    is always kept; if fewer than ``plan.min_readings_16`` remain, the closest ruled-out ones are added
+    back. The literal Keras reading is never trained on 16x16 (it would cost about 25x): if it is not ruled
+    out, its batched partner stands in for it, and the table says so.
+    ``per_seed``: the runs frame (:func:`collect`), for the per-seed distances.
+    """
+    if per_seed is None:
+        raise ValueError("choose_readings_16 needs the runs frame (per_seed=collect(...)) for per-seed distances")
+    rows = []
+    for stage in ("8x8", "8x8-short"):
+        dist = distances[distances.stage == stage]
+        if dist.empty:
+            continue
+        seeds = {r: _seed_distances(per_seed[(per_seed.stage == stage) & (per_seed.reading == r)]) for r in dist.reading}
+        best = dist.sort_values("distance_pts").reading.iloc[0]
+        for r in dist.reading:
+            d = stats.difference(seeds[r], seeds[best], n_boot=n_boot)
+            rows.append({"stage": stage, "reading": r, "distance_pts": float(dist[dist.reading == r].distance_pts.iloc[0]),
+                         "closest": best, "minus_closest_pts": d.estimate, "ci_lo": d.lo, "ci_hi": d.hi,
+                         "ruled_out": bool(r != best and d.lo > 0)})
+    table = pd.DataFrame(rows)
+    if table.empty:
+        raise StudyError("no 8x8 results to choose the 16x16 readings from")
+    full = table[table.stage == "8x8"].sort_values("distance_pts")
+    keep = [r for r in full.reading if not bool(full[full.reading == r].ruled_out.iloc[0])]
+    short = table[table.stage == "8x8-short"]
+    notes = {}
+    if plan.literal_reading and plan.literal_reading in set(short.reading):
+        lit = short[short.reading == plan.literal_reading].iloc[0]
+        if not lit.ruled_out and plan.literal_partner not in keep:
+            keep.append(plan.literal_partner)
+            notes[plan.literal_partner] = f"stands in for {plan.literal_reading} (not ruled out on the short budget)"
+    if PAPER_READING not in keep:
+        keep.insert(0, PAPER_READING)
+        notes[PAPER_READING] = "the paper profile: always kept"
+    for r in full.reading:
+        if len(keep) >= plan.min_readings_16:
+            break
+        if r not in keep:
+            keep.append(r)
+            notes[r] = f"added back to reach {plan.min_readings_16} readings (the closest ruled-out one)"
+    keep = [r for r in READINGS if r in keep]
+    table["on_16x16"] = [r in keep and s == "8x8" or (s == "8x8-short" and r in keep) for s, r in zip(table.stage, table.reading)]
+    table["note"] = [notes.get(r, "") for r in table.reading]
+    return keep, table
+
+
+def _seed_distances(g: pd.DataFrame) -> dict[str, np.ndarray]:
+    """Per paper algorithm: each seed's mean |kit block - paper block| (points) over the run's blocks."""
+    out = {}
+    size, episodes = int(g["size"].iloc[0]), int(g["episodes"].iloc[0])
+    for algo in paper_algorithms(size):
+        a = g[g.algorithm == algo]
+        if a.empty:
+            continue
+        ref = paper_curve(size, algo, episodes)
+        out[algo] = np.abs(a[list(ref.index)].to_numpy(float) - ref.to_numpy(float)).mean(axis=1)
+    return out
+
+
+def seeds_needed_16(df: pd.DataFrame, plan: StudyPlan, n_boot: int = stats.N_BOOT) -> dict[tuple[str, str], int]:
+    """Per 16x16 ``(reading, algorithm)``: ``plan.seeds_16_max`` where the mean greedy success's 95%
+    interval over the first ``plan.seeds_16`` seeds is wider than +-``plan.ci_halfwidth_16`` points,
+    else ``plan.seeds_16``. Cells without ``seeds_16`` finished seeds yet keep ``seeds_16``."""
+    out = {}
+    sub = df[df.stage == "16x16"]
+    for (reading, algo), g in sub.groupby(["reading", "algorithm"]):
+        first = g[g.seed < plan.seeds_16].success_pct.to_numpy()
+        if len(first) < plan.seeds_16:
+            out[(reading, algo)] = plan.seeds_16
+            continue
+        ci = stats.bootstrap_interval(first, n_boot=n_boot)
+        out[(reading, algo)] = plan.seeds_16_max if (ci.hi - ci.lo) / 2 > plan.ci_halfwidth_16 else plan.seeds_16
+    return out
+
+
+def worst_run(df: pd.DataFrame, stage: str, reading: str, algorithm: str) -> pd.Series | None:
+    """The run of a cell with the lowest greedy success (None if the cell has no finished run)."""
+    g = df[(df.stage == stage) & (df.reading == reading) & (df.algorithm == algorithm)]
+    return None if g.empty else g.sort_values(["success_pct", "seed"]).iloc[0]
+
+
+# ----------------------------------------------------------------------------- the verdict
+def closest_reading(distances: pd.DataFrame, stage: str) -> str | None:
+    d = distances[distances.stage == stage]
+    return None if d.empty else str(d.sort_values("distance_pts").reading.iloc[0])
+
+
+def verdict(distances: pd.DataFrame, ordering: pd.DataFrame, readings_16: Sequence[str]) -> list[str]:
+    """The study's conclusions as sentences, each computed from the tables (nothing typed in)."""
+    lines = []
+    for stage, size in (("8x8", 8), ("16x16", 16)):
+        best = closest_reading(distances, stage)
+        if best is None:
+            lines.append(f"{stage}: no finished runs yet.")
+            continue
+        row = distances[(distances.stage == stage) & (distances.reading == best)].iloc[0]
+        others = distances[(distances.stage == stage) & (distances.reading != best)]
+        lines.append(f"{stage}: the reading closest to the paper's training curves (Table {1 if size == 8 else 2}) is "
+                     f"({best}) {READINGS[best].name}: mean absolute difference {row.distance_pts:.1f} points "
+                     f"[{row.ci_lo:.1f}, {row.ci_hi:.1f}] over {sum(row.seeds.values())} runs"
+                     + ("; the others: " + ", ".join(f"({r.reading}) {r.distance_pts:.1f} [{r.ci_lo:.1f}, {r.ci_hi:.1f}]"
+                                                     for r in others.itertuples()) if len(others) else "") + ".")
+    od = ordering[ordering.stage == "16x16"]
+    if od.empty:
+        lines.append("16x16: the paper's ordering (HSP-DQN above DQN, Table 9) is not yet tested: no finished 16x16 cells.")
+        return lines
+    for r in od.itertuples():
+        word = {"yes": "holds", "no": "is reversed", "undecided": "is not decided"}[r.ordering_holds]
+        lines.append(f"16x16, reading ({r.reading}): HSP-DQN minus DQN greedy success {r.difference_pts:+.1f} points "
+                     f"[{r.ci_lo:+.1f}, {r.ci_hi:+.1f}] ({r.n_better} and {r.n_baseline} seeds), probability of "
+                     f"improvement {r.p_improvement:.2f} [{r.p_lo:.2f}, {r.p_hi:.2f}]: the paper's ordering {word}.")
+    best16 = closest_reading(distances, "16x16")
+    if best16 is not None and best16 in set(od.reading):
+        r = od[od.reading == best16].iloc[0]
+        word = {"yes": "holds", "no": "does not hold (reversed)", "undecided": "is not decided"}[r.ordering_holds]
+        lines.append(f"Under the reading that reproduces the paper's 16x16 curves best, ({best16}), the paper's claim {word}.")
+    verdicts = set(od.ordering_holds)
+    robust = ("the same under every 16x16 reading tested" if len(verdicts) == 1
+              else "not the same across readings: " + ", ".join(f"({r.reading}) {r.ordering_holds}" for r in od.itertuples()))
+    lines.append(f"Across the {len(od)} readings run on 16x16 ({', '.join(readings_16)}), the conclusion is {robust}.")
+    return lines
+
+
+# ----------------------------------------------------------------------------- figures
+def plot_learning_curves(curves: pd.DataFrame, stage: str, ax_grid=None, band: tuple[float, float] = (0.25, 0.75)):
+    """100-episode training success per reading (one panel each) and algorithm: median over seeds and an
+    interquartile band, with the paper's block values (Tables 1, 2) as points at the block ends."""
+    import matplotlib.pyplot as plt
+
+    sub = curves[curves.stage == stage]
+    readings = [r for r in READINGS if r in set(sub.reading)]
+    if not readings:
+        raise StudyError(f"no finished runs of stage {stage} to plot")
+    size = 16 if stage == "16x16" else 8
+    colours = {"dqn": "tab:blue", "hsp-dqn": "tab:orange", "hsp-gated": "tab:green"}
+    if ax_grid is None:
+        fig, axes = plt.subplots(1, len(readings), figsize=(3.6 * len(readings), 3.2), sharey=True, squeeze=False)
+        axes = axes[0]
+    else:
+        fig, axes = ax_grid[0].figure, ax_grid
+    paper_algos = paper_algorithms(size)
+    for ax, reading in zip(axes, readings):
+        r = sub[sub.reading == reading]
+        for algo, g in r.groupby("algorithm"):
+            w = g.pivot_table(index="episode", columns="seed", values="success")
+            q = w.quantile([band[0], 0.5, band[1]], axis=1).T
+            c = colours.get(str(algo), "grey")
+            ax.plot(q.index, q[0.5], color=c, lw=1.2, label=f"{algo} (median of {w.shape[1]} seeds)")
+            ax.fill_between(q.index, q[band[0]], q[band[1]], color=c, alpha=0.2, lw=0)
+            if algo in paper_algos:
+                ref = paper_curve(size, str(algo), int(g.episode.max()))
+                ends = [int(b.split("-")[1]) for b in ref.index]
+                ax.plot(ends, ref.to_numpy(), "o", color=c, mec="k", ms=5, label=f"paper {algo} (block success)")
+        ax.set_title(f"({reading}) {READINGS[reading].name}", fontsize=8, wrap=True)
+        ax.set_xlabel("episode")
+        ax.set_ylim(-2, 102)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("training success, 100-episode window (%)")
+    axes[0].legend(fontsize=6, loc="lower right")
+    fig.suptitle(f"{stage}: training success per reading (band: interquartile range over seeds)", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def plot_forest(ordering: pd.DataFrame, ax=None):
+    """HSP-DQN minus DQN greedy success per stage and reading, with 95% intervals; 0 marked."""
+    import matplotlib.pyplot as plt
+
+    if ordering.empty:
+        raise StudyError("no finished cells to compare")
+    o = ordering.iloc[::-1].reset_index(drop=True)
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(6.5, 0.45 * len(o) + 1.2))
+    else:
+        fig = ax.figure
+    colours = {"yes": "tab:green", "no": "tab:red", "undecided": "tab:grey"}
+    for i, r in o.iterrows():
+        ax.errorbar(r.difference_pts, i, xerr=[[r.difference_pts - r.ci_lo], [r.ci_hi - r.difference_pts]],
+                    fmt="o", color=colours[r.ordering_holds], capsize=3)
+    for holds, c in colours.items():
+        ax.plot([], [], "o", color=c, label={"yes": "ordering holds", "no": "reversed", "undecided": "undecided"}[holds])
+    ax.axvline(0, color="k", lw=0.8)
+    ax.set_yticks(range(len(o)))
+    ax.set_yticklabels([f"{r.stage} ({r.reading}) n={r.n_better}+{r.n_baseline}" for r in o.itertuples()], fontsize=8)
+    ax.set_xlabel("HSP-DQN minus DQN, greedy success from all starts (points, 95% bootstrap interval)")
+    ax.legend(fontsize=7, loc="best")
+    ax.grid(alpha=0.3, axis="x")
+    fig.tight_layout()
+    return fig
+
+
+# ----------------------------------------------------------------------------- command line
+def plan_from_args(args: argparse.Namespace) -> StudyPlan:
+    kw: dict[str, Any] = {}
+    for name in ("seeds_8", "literal_seeds", "literal_episodes", "seeds_16", "episodes_8", "episodes_16"):
+        v = getattr(args, name)
+        if v is not None:
+            kw[name] = v
+    if args.readings_16:
+        kw["readings_16"] = tuple(args.readings_16)
+    return StudyPlan(**kw)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m hsp_lib.rl.study",
+                                 description="Train (or resume) one stage of the open-choice study; notebook 08 analyses it.")
+    ap.add_argument("stage", choices=STAGES)
+    ap.add_argument("--root", default="results/study/runs", help="study run folders (default: %(default)s)")
+    ap.add_argument("--workers", type=int, default=1, help="CPUs of the local Ray, or the cap on a cluster (default: %(default)s)")
+    ap.add_argument("--address", default=None, help="a Ray cluster (host:port); default: a local Ray")
+    ap.add_argument("--population", type=int, default=10, help="runs per task (default: %(default)s)")
+    ap.add_argument("--max-runs", type=int, default=None, help="train at most this many open runs, then stop")
+    ap.add_argument("--readings-16", nargs="+", default=None, help="16x16 readings (default: chosen from the 8x8 results)")
+    for name in ("seeds_8", "literal_seeds", "literal_episodes", "seeds_16", "episodes_8", "episodes_16"):
+        ap.add_argument("--" + name.replace("_", "-"), type=int, default=None)
+    args = ap.parse_args(argv)
+    try:
+        plan = plan_from_args(args)
+        readings = None
+        seeds = None
+        if args.stage == "16x16":
+            readings = list(plan.readings_16) if plan.readings_16 else None
+            if readings is None:
+                eight = {**stage_runs(plan, "8x8"), **stage_runs(plan, "8x8-short")}
+                df = collect(eight, args.root)
+                readings, _ = choose_readings_16(distance_table(df), plan, per_seed=df)
+            sixteen = stage_runs(plan, "16x16", readings)
+            seeds = seeds_needed_16(collect(sixteen, args.root), plan)
+        runs = stage_runs(plan, args.stage, readings, seeds)
+        finished, todo = split_runs(runs, args.root)
+        print(f"stage {args.stage}: {len(runs)} runs, {len(finished)} finished, {len(todo)} to train", flush=True)
+        trained = train(runs, args.root, args.workers, args.address, args.population, max_runs=args.max_runs)
+        print(f"trained {len(trained)} runs", flush=True)
+    except (StudyError, ValueError, ConnectionError) as exc:
+        print(f"study: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+
+
+__all__ = ["READINGS", "Reading", "StudyPlan", "StudyError", "StaleRunError", "stage_runs", "train", "collect",
+           "learning_curves", "cell_table", "distance_table", "ordering_table", "choose_readings_16",
+           "seeds_needed_16", "verdict", "plot_learning_curves", "plot_forest"]
