@@ -8,7 +8,7 @@ LAB_ROOT ?= $(CURDIR)
 # Where torch's CPU wheel comes from: this machine's wheel folder when it has one, else PyTorch's CPU index.
 TORCH_CPU ?= $(if $(wildcard /opt/wheels/torch-*),--find-links /opt/wheels,--extra-index-url https://download.pytorch.org/whl/cpu)
 
-.PHONY: install reproduce smoke test lint lock lab sync bench
+.PHONY: install reproduce smoke test lint lock lab sync bench check-results
 
 $(VENV)/.installed: environment.txt pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -50,6 +50,9 @@ lab: install  ## JupyterLab on the repository, notebooks/ open (prints the URL w
 	echo "make lab: on a remote machine, first ssh -L $(LAB_PORT):127.0.0.1:$(LAB_PORT) <this machine>, then open that URL locally."; \
 	exec $(VENV)/bin/jupyter lab --ServerApp.root_dir="$(LAB_ROOT)" --LabApp.default_url=/lab/tree/notebooks \
 		--ServerApp.ip=127.0.0.1 --ServerApp.port=$(LAB_PORT) $$root $$browser
+
+check-results: install  ## per notebook: do the committed results still match the current code? (not part of the tests)
+	$(PY) -m hsp_lib.kit.notebooks check-results
 
 sync: install  ## bring notebooks/*.py and their .ipynb in step (never deletes work: refuses, naming the notebook)
 	$(PY) -m hsp_lib.kit.notebooks sync

@@ -83,8 +83,11 @@ def test_03_evaluation_numbers(smoke_results):
     assert z["bfs_policy_arrived"] == z["conditions"]  # the mapping itself loses nothing
     assert 0 <= z["arrived"] <= z["conditions"]
     assert all(ms < 5000 for ms in m["eval_ms_per_checkpoint"].values())
-    text = (smoke_results / "paper_vs_kit.md").read_text()
+    text = (smoke_results / "03_evaluation" / "paper_vs_kit.md").read_text()
     assert "Table 9" in text and "97.95" in text and "56.67" in text
+    joined = (smoke_results / "paper_vs_kit.md").read_text()  # the runner joins the sections in notebook order
+    assert joined.index("notebooks/03_evaluation") < joined.index("notebooks/08_open_choices")
+    assert "Section 5.4 and Table 9" in joined
 
 
 @pytest.mark.notebook
@@ -293,3 +296,57 @@ def test_good_values_pass_the_checks():
     assert checks.strict_yaml("[16, -3, 0.5, 1e-3, true, 0x10, .inf, yes]") == [16, -3, 0.5, 1e-3, True, "0x10", ".inf", "yes"]
     jobs = runner.plan(["06_robot_calibration"], "smoke", [("p_loss", "0.25"), ("sim_time_scale", "1e2")])
     assert jobs[0][1]["p_loss"] == 0.25 and jobs[0][1]["sim_time_scale"] == 100.0
+
+
+@pytest.mark.notebook
+def test_08_open_choices_numbers(smoke_results):
+    m = metrics(smoke_results, "08_open_choices")
+    # smoke plan: 8x8 readings a, d x 2 algorithms x 2 seeds, short stage b, c x 2 x 2, 16x16 a x 3 x 2
+    assert m["runs_8x8"] == {"planned": 16, "finished": 16, "open": 0}
+    assert m["runs_16x16"] == {"planned": 6, "finished": 6}
+    assert m["readings_16"] == ["a"]
+    assert any("16x16, reading (a)" in line for line in m["verdict"])
+    worst = m["worst_hsp_run"]
+    assert worst["run"].startswith("16x16/a/16x16/hsp-dqn/")
+    assert sum(worst[k] for k in ("reached", "loop", "timeout")) == 780
+    import pandas as pd
+    runs = pd.read_csv(smoke_results / "tables" / "study_runs.csv")
+    assert len(runs) == 22 and runs.succeeded.between(0, runs.starts).all()
+    assert set(runs.reading) == {"a", "b", "c", "d"}
+    section = (smoke_results / "08_open_choices" / "paper_vs_kit.md").read_text()
+    assert "All 22 planned runs finished." in section
+    for fig in ("study_curves_8x8", "study_curves_16x16", "study_forest_hsp_minus_dqn", "study_worst_hsp_failures"):
+        assert (smoke_results / "figures" / f"{fig}.png").exists()
+
+
+def test_the_report_joins_the_sections_in_notebook_order(tmp_path, monkeypatch):
+    monkeypatch.setattr(runner, "notebook_names", lambda: ["03_evaluation", "05_angle_algorithm", "08_open_choices"])
+    assert runner.write_report(tmp_path) is None  # no section: no report
+    for nb, text in (("08_open_choices", "## Study\nverdict"), ("03_evaluation", "## Tables\n774 of 780")):
+        (tmp_path / nb).mkdir()
+        (tmp_path / nb / "paper_vs_kit.md").write_text(text + "\n")
+    (tmp_path / "manifest.json").write_text(json.dumps({"notebooks": {
+        "03_evaluation": {"git_commit": "abcdef0123", "git_dirty": True, "profile": "paper", "status": "ok"}}}))
+    text = runner.write_report(tmp_path).read_text()
+    assert text.index("774 of 780") < text.index("verdict")
+    assert "commit abcdef0 (dirty), profile paper, status ok" in text
+    assert "08_open_choices: commit unknown" in text  # a section without a manifest entry says so
+
+
+def test_check_results_names_what_is_stale(tmp_path, monkeypatch):
+    monkeypatch.setattr(runner, "notebook_names", lambda: ["01_a", "02_b", "03_c", "04_d"])
+    head = runner._git("rev-parse", "HEAD")
+    first = runner._git("rev-list", "--max-parents=0", "HEAD").splitlines()[0]
+    (tmp_path / "f.txt").write_text("bytes\n")
+    good = {"status": "ok", "git_commit": head, "git_dirty": False, "profile": "paper",
+            "files": [{"path": "f.txt", "sha256": sha256_of(tmp_path / "f.txt")}]}
+    (tmp_path / "manifest.json").write_text(json.dumps({"notebooks": {
+        "01_a": good,
+        "02_b": {**good, "git_commit": first},
+        "03_c": {**good, "git_dirty": True, "files": [{"path": "f.txt", "sha256": "0" * 64}]},
+    }}))
+    rows = {nb: (ok, why) for nb, ok, why in runner.check_results(tmp_path)}
+    assert rows["01_a"][0] and "matches HEAD" in rows["01_a"][1]
+    assert not rows["02_b"][0] and "hsp_lib" in rows["02_b"][1] and "changed since" in rows["02_b"][1]
+    assert not rows["03_c"][0] and "uncommitted code changes" in rows["03_c"][1] and "differ or are missing" in rows["03_c"][1]
+    assert rows["04_d"] == (False, "never run by the runner into this folder")

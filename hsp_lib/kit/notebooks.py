@@ -371,6 +371,77 @@ def update_manifest(results: Path, nb: str, record: dict) -> None:
         os.replace(tmp, path)
 
 
+CODE_PATHS = ("hsp_lib", "notebooks", "environment.txt")
+"""What decides a notebook's results: a manifest entry matches today's code when these are the same at its
+commit as at HEAD (and the run was not made from a working tree with changes under them)."""
+
+
+def code_dirty() -> bool:
+    """Changes (tracked or new files) under :data:`CODE_PATHS` not in HEAD. Results written by an earlier
+    notebook of the same run do not count: they are outputs, not code."""
+    return bool(_git("status", "--porcelain", "--untracked-files=normal", "--", *CODE_PATHS))
+
+
+def check_results(results: Path = COMMITTED_RESULTS) -> list[tuple[str, bool, str]]:
+    """Per notebook: ``(name, ok, why)``, whether its committed results still match the current code:
+    its manifest entry is ``ok``, not made from a changed working tree, made at a commit whose
+    :data:`CODE_PATHS` equal HEAD's, and every file it recorded has the bytes it recorded."""
+    path = results / "manifest.json"
+    entries = json.loads(path.read_text()).get("notebooks", {}) if path.exists() else {}
+    head = {p: _git("rev-parse", f"HEAD:{p}") for p in CODE_PATHS}
+    out = []
+    for nb in notebook_names():
+        e = entries.get(nb)
+        if e is None:
+            out.append((nb, False, "never run by the runner into this folder"))
+            continue
+        commit, problems = str(e.get("git_commit", "")), []
+        if e.get("status") != "ok":
+            problems.append(f"status {e.get('status')!r}")
+        if e.get("profile") != "paper" and results.resolve() == COMMITTED_RESULTS.resolve():
+            problems.append(f"profile {e.get('profile')!r}, not paper")
+        if e.get("git_dirty"):
+            problems.append("made from a working tree with uncommitted code changes")
+        changed = [p for p in CODE_PATHS if _git("rev-parse", f"{commit}:{p}") != head[p]]
+        if changed:
+            problems.append(f"commit {commit[:7]}: {', '.join(changed)} changed since")
+        bad = [f["path"] for f in e.get("files", []) if not (results / f["path"]).exists()
+               or sha256_of(results / f["path"]) != f["sha256"]]
+        if bad:
+            problems.append(f"{len(bad)} recorded file(s) differ or are missing, e.g. {bad[0]}")
+        out.append((nb, not problems, "; ".join(problems) or f"matches HEAD (commit {commit[:7]}, {e.get('wall_s')} s)"))
+    return out
+
+
+REPORT = "paper_vs_kit.md"
+"""Each notebook that compares with the paper writes ``<results>/<notebook>/paper_vs_kit.md`` (its section);
+the runner joins the sections, in notebook order, into ``<results>/paper_vs_kit.md`` after every notebook."""
+
+
+def write_report(results: Path) -> Path | None:
+    """``<results>/paper_vs_kit.md`` from the notebooks' sections there (None if none wrote one). Each
+    section is headed by the commit and status its manifest entry records, so a section from an older run
+    says so."""
+    sections = [(nb, results / nb / REPORT) for nb in notebook_names() if (results / nb / REPORT).exists()]
+    if not sections:
+        return None
+    manifest = json.loads((results / "manifest.json").read_text()) if (results / "manifest.json").exists() else {}
+    entries = manifest.get("notebooks", {})
+    lines = ["# The paper beside the kit", "",
+             "Joined by the notebook runner from the sections the notebooks write (`<results>/<notebook>/paper_vs_kit.md`); "
+             "each number is computed by the notebook named above its section, from the runs its manifest entry records.", ""]
+    for nb, path in sections:
+        e = entries.get(nb, {})
+        commit = str(e.get("git_commit", "unknown"))[:7]
+        lines += [f"<!-- {nb}: commit {commit}{' (dirty)' if e.get('git_dirty') else ''}, profile {e.get('profile', '?')}, "
+                  f"status {e.get('status', 'not run by the runner')} -->",
+                  f"*From `notebooks/{nb}` (commit {commit}, profile {e.get('profile', '?')}).*", "",
+                  path.read_text().rstrip(), ""]
+    out = results / REPORT
+    out.write_text("\n".join(lines).rstrip() + "\n")
+    return out
+
+
 # ----------------------------------------------------------------------------- execution
 def run(names: list[str], profile: str, overrides: list[tuple[str, str]], results: Path | None, timeout_s: int | None) -> int:
     import logging
@@ -395,7 +466,7 @@ def run(names: list[str], profile: str, overrides: list[tuple[str, str]], result
     total = sum(job[-1] for job in jobs)
     print(f"profile {profile}: {len(jobs)} notebook(s), expected {minutes_str(total)} on 2 cores; results -> {results}")
     commit = _git("rev-parse", "HEAD") or "unknown"
-    dirty = bool(_git("status", "--porcelain", "--untracked-files=no"))
+    dirty = code_dirty()
     previous = os.environ.get(PROFILE_ENV)
     os.environ[PROFILE_ENV] = profile  # the kernels inherit it: results_root() lets only 'paper' write results/
     try:
@@ -449,6 +520,7 @@ def run(names: list[str], profile: str, overrides: list[tuple[str, str]], result
             if not metrics_path.exists():
                 print(f"FAILED {nb}: it recorded no {METRICS_FILE} (the notebook must call rec.save())", file=sys.stderr)
                 return 1
+            write_report(results)
             print(f"[{i}/{len(jobs)}] {nb} done in {wall:.1f}s", flush=True)
         return 0
     finally:
@@ -475,6 +547,8 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("-p", nargs=2, action="append", default=[], metavar=("NAME", "VALUE"), help="override a parameter")
     r.add_argument("--results", type=Path, default=None, help="results folder (default: the profile's)")
     r.add_argument("--timeout", type=int, default=None, help="per-cell execution timeout in seconds")
+    c = sub.add_parser("check-results", help="per notebook: do its committed results still match the current code?")
+    c.add_argument("--results", type=Path, default=COMMITTED_RESULTS, help="results folder (default: the committed one)")
     s = sub.add_parser("sync", help="write notebooks/*.ipynb from the .py sources")
     s.add_argument("--check", action="store_true", help="only report notebooks out of sync (exit 1 if any)")
     s.add_argument("--from", dest="prefer", choices=("py", "ipynb"), default=None,
@@ -487,6 +561,13 @@ def main(argv: list[str] | None = None) -> int:
         if args.cmd == "run":
             names = resolve(args.names) if args.names else notebook_names()
             return run(names, args.profile, [tuple(p) for p in args.p], args.results, args.timeout)
+        if args.cmd == "check-results":
+            rows = check_results(args.results)
+            for nb, ok, why in rows:
+                print(f"{'ok   ' if ok else 'STALE'} {nb}: {why}")
+            if code_dirty():
+                print("note: the working tree has uncommitted changes under " + ", ".join(CODE_PATHS))
+            return 0 if all(ok for _, ok, _ in rows) else 1
         if args.cmd == "sync":
             stale = sync(check=args.check, prefer=args.prefer)
             print(("out of sync: " if args.check else "wrote: ") + (", ".join(stale) or "nothing"))

@@ -371,9 +371,9 @@ def distance_table(df: pd.DataFrame, n_boot: int = stats.N_BOOT) -> pd.DataFrame
         curves, refs = {}, {}
         for algo in paper_algorithms(size):
             a = g[g.algorithm == algo]
-            if a.empty:
-                continue
             ref = paper_curve(size, algo, episodes)
+            if a.empty or ref.empty:  # no run of it, or runs shorter than the paper's first block
+                continue
             curves[algo] = a[list(ref.index)].reset_index(drop=True)
             refs[algo] = ref
         if not curves:
@@ -386,7 +386,8 @@ def distance_table(df: pd.DataFrame, n_boot: int = stats.N_BOOT) -> pd.DataFrame
         for group, per in cd.per_seed.items():
             row[f"distance_{group}"] = float(np.mean(per))
         rows.append(row)
-    return pd.DataFrame(rows)
+    return pd.DataFrame(rows, columns=None if rows else ["stage", "reading", "size", "episodes", "blocks",
+                                                          "distance_pts", "ci_lo", "ci_hi", "seeds"])
 
 
 def ordering_table(df: pd.DataFrame, better: str = "hsp-dqn", baseline: str = "dqn",
@@ -471,9 +472,9 @@ def _seed_distances(g: pd.DataFrame) -> dict[str, np.ndarray]:
     size, episodes = int(g["size"].iloc[0]), int(g["episodes"].iloc[0])
     for algo in paper_algorithms(size):
         a = g[g.algorithm == algo]
-        if a.empty:
-            continue
         ref = paper_curve(size, algo, episodes)
+        if a.empty or ref.empty:
+            continue
         out[algo] = np.abs(a[list(ref.index)].to_numpy(float) - ref.to_numpy(float)).mean(axis=1)
     return out
 
@@ -510,9 +511,10 @@ def verdict(distances: pd.DataFrame, ordering: pd.DataFrame, readings_16: Sequen
     """The study's conclusions as sentences, each computed from the tables (nothing typed in)."""
     lines = []
     for stage, size in (("8x8", 8), ("16x16", 16)):
-        best = closest_reading(distances, stage)
+        best = closest_reading(distances, stage) if not distances.empty else None
         if best is None:
-            lines.append(f"{stage}: no finished runs yet.")
+            lines.append(f"{stage}: no distance to the paper computed (no finished run covers a whole block of the "
+                         f"paper's Table {1 if size == 8 else 2}).")
             continue
         row = distances[(distances.stage == stage) & (distances.reading == best)].iloc[0]
         others = distances[(distances.stage == stage) & (distances.reading != best)]
@@ -521,7 +523,7 @@ def verdict(distances: pd.DataFrame, ordering: pd.DataFrame, readings_16: Sequen
                      f"[{row.ci_lo:.1f}, {row.ci_hi:.1f}] over {sum(row.seeds.values())} runs"
                      + ("; the others: " + ", ".join(f"({r.reading}) {r.distance_pts:.1f} [{r.ci_lo:.1f}, {r.ci_hi:.1f}]"
                                                      for r in others.itertuples()) if len(others) else "") + ".")
-    od = ordering[ordering.stage == "16x16"]
+    od = ordering[ordering.stage == "16x16"] if not ordering.empty else ordering
     if od.empty:
         lines.append("16x16: the paper's ordering (HSP-DQN above DQN, Table 9) is not yet tested: no finished 16x16 cells.")
         return lines
@@ -665,3 +667,45 @@ if __name__ == "__main__":
 __all__ = ["READINGS", "Reading", "StudyPlan", "StudyError", "StaleRunError", "stage_runs", "train", "collect",
            "learning_curves", "cell_table", "distance_table", "ordering_table", "choose_readings_16",
            "seeds_needed_16", "verdict", "plot_learning_curves", "plot_forest"]
+
+
+def blocks_vs_paper(df: pd.DataFrame, stage: str, n_boot: int = stats.N_BOOT) -> pd.DataFrame:
+    """Per reading, algorithm and episode block of a stage: the kit's training success (mean over seeds
+    with its 95% bootstrap interval, and the seeds' range) beside the paper's (Tables 1, 2)."""
+    sub = df[df.stage == stage]
+    rows = []
+    for (reading, algo), g in sub.groupby(["reading", "algorithm"], sort=False):
+        size = int(g["size"].iloc[0])
+        ref = paper_curve(size, str(algo)) if str(algo) in paper_algorithms(size) else None
+        for col in block_columns(g):
+            v = g[col].dropna().to_numpy(float)
+            if len(v) == 0:
+                continue
+            ci = stats.bootstrap_interval(v, n_boot=n_boot)
+            rows.append({"reading": reading, "algorithm": algo, "episodes": col.removeprefix("block "), "n": len(v),
+                         "kit_mean_pct": ci.estimate, "ci_lo": ci.lo, "ci_hi": ci.hi,
+                         "kit_min_pct": float(v.min()), "kit_max_pct": float(v.max()),
+                         "paper_pct": float(ref[col]) if ref is not None and col in ref.index else float("nan")})
+    return pd.DataFrame(rows)
+
+
+def cost_table(df: pd.DataFrame, open_runs: Mapping[str, DQNConfig] | None = None) -> pd.DataFrame:
+    """Per stage and reading: finished runs, their training steps and compute (seconds of one worker per
+    run: a population's wall time over its size), and the projected compute of the open ones (the
+    finished runs' mean per run of the same stage, reading and algorithm; nan where none finished)."""
+    d = df.assign(cpu_s=df.wall_s / df.population.clip(lower=1))
+    rows = []
+    opened: dict[tuple[str, str, str], int] = {}
+    for name, cfg in (open_runs or {}).items():
+        stage, reading = name.split("/")[:2]
+        opened[(stage, reading, cfg.algorithm)] = opened.get((stage, reading, cfg.algorithm), 0) + 1
+    keys = sorted({(s, r, a) for s, r, a in zip(d.stage, d.reading, d.algorithm)} | set(opened))
+    for stage, reading, algo in keys:
+        g = d[(d.stage == stage) & (d.reading == reading) & (d.algorithm == algo)]
+        per = float(g.cpu_s.mean()) if len(g) else float("nan")
+        n_open = opened.get((stage, reading, algo), 0)
+        rows.append({"stage": stage, "reading": reading, "algorithm": algo, "finished": len(g), "open": n_open,
+                     "mean_train_steps": float(g.train_steps.mean()) if len(g) else float("nan"),
+                     "cpu_min_per_run": per / 60, "cpu_h_finished": float(g.cpu_s.sum()) / 3600,
+                     "cpu_h_open_projected": n_open * per / 3600 if n_open else 0.0})
+    return pd.DataFrame(rows)

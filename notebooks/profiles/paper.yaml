@@ -25,3 +25,6 @@ notebooks:
   07_live_run:
     expected_minutes: 0.5
     parameters: {}
+  08_open_choices:
+    expected_minutes: 1300  # about 22 CPU-hours on this 2-core machine (see the notebook's cost table); resumes when run again
+    parameters: {}

@@ -31,3 +31,8 @@ notebooks:
   07_live_run:
     expected_minutes: 0.3
     parameters: {sim_time_scale: 50.0}
+  08_open_choices:
+    expected_minutes: 2
+    parameters: {readings_8: ["a", "d"], seeds_8: 2, episodes_8: 30, literal_seeds: 2, literal_episodes: 5,
+                 readings_16: ["a"], min_readings_16: 1, seeds_16: 2, seeds_16_max: 2, episodes_16: 10, n_boot: 500,
+                 checkpoint_every: 10}

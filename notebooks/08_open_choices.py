@@ -1,0 +1,267 @@
+# %% [markdown]
+# # 08 · The open choices: which reading reproduces the paper, and does its claim hold? (Tables 1, 2, 9)
+#
+# The paper's headline is Table 9: on 16x16, HSP-DQN's greedy policy succeeds from 97.95% of the 780
+# starts and DQN's from 56.67%. The paper leaves open how the minibatch's errors make an update, whether
+# a target network is used, and the discount factor (notebook 02 lists every *open* field). One seed under
+# one reading cannot say whether the claim holds: a second seed of the kit's paper profile gave HSP-DQN
+# 24.5% where the first gave 92.95%. This notebook trains each **reading** (a set of values for the open
+# fields, table below, each with the argument for it) over many seeds and answers, with intervals over
+# seeds:
+#
+# 1. which reading reproduces the paper's training curves (Tables 1 and 2) best: the mean absolute
+#    difference, in points, between the kit's per-block training success and the paper's;
+# 2. whether the paper's ordering (HSP-DQN above DQN in greedy success) holds under each reading: the
+#    difference HSP-DQN minus DQN with its 95% bootstrap interval, and the probability of improvement
+#    (the share of seed pairs in which HSP-DQN beats DQN);
+# 3. why a policy can succeed in most training episodes and still fail greedily from many starts.
+#
+# **Stages.** 8x8 first: every cheap reading x {DQN, HSP-DQN} x `seeds_8` seeds, 3000 episodes. The
+# literal Keras reading (b) costs about 25x as much, so it runs on a short budget (`literal_episodes`)
+# beside its batched counterpart (c) on the same budget. 16x16 then trains the readings the 8x8 stages
+# cannot rule out (always the paper profile's (a)) x {DQN, HSP-DQN, HSP-gated} x `seeds_16` seeds, 8000
+# episodes, and `seeds_16_max` seeds for a cell whose interval is wider than +-`ci_halfwidth_16` points.
+#
+# **Statistics.** Intervals are 95% percentile bootstrap intervals over seeds (`hsp_lib.kit.stats`,
+# rliable's conventions; rliable itself does not import with pandas 3); every table says how many seeds
+# stand behind each number and lists the per-seed values. Path length over the BFS optimum is given both
+# ways: `ratio_total` (total steps over total optimal steps, on the solved starts) and `ratio_mean` (the
+# mean of the per-start ratios).
+#
+# **Cost and resuming.** The runs go through the Ray sweep (`hsp_lib.rl.sweep`): `workers` CPUs of a
+# local Ray, or the cluster at `ray_address`. Every finished run is skipped and every open one resumes
+# from its checkpoint, so the notebook can be stopped and run again; `python -m hsp_lib.rl.study <stage>`
+# trains one stage the same way outside the notebook. A finished run is used only when it was trained by
+# today's training code (its fingerprint, `hsp_lib.rl.training.code_fingerprint`).
+
+# %% tags=["parameters"]
+results_dir: str = ""  # where figures, tables and metrics go (empty: the git-ignored results/scratch/; relative: from the repo root)
+study_root: str = ""  # the study's run folders (empty: <results_dir>/study/runs)
+readings_8: list[str] = ["a", "c", "d", "e"]  # readings trained at full budget on 8x8 (keys of hsp_lib.rl.study.READINGS)
+seeds_8: int = 10  # seeds per 8x8 reading and algorithm
+episodes_8: int = 3000  # 8x8 training episodes (paper: 3000)
+literal_reading: str = "b"  # the literal Keras reading, trained on the short budget only ("" leaves the short stage out)
+literal_partner: str = "c"  # the reading trained beside it on the same budget
+literal_seeds: int = 5  # seeds of the short-budget stage
+literal_episodes: int = 1000  # episodes of the short-budget stage
+readings_16: list[str] = []  # 16x16 readings; empty: chosen from the 8x8 results (the ones they cannot rule out)
+min_readings_16: int = 2  # at least this many 16x16 readings (always including the paper profile's "a")
+seeds_16: int = 5  # seeds per 16x16 cell at first
+seeds_16_max: int = 10  # seeds of a 16x16 cell whose interval is wider than +-ci_halfwidth_16 after seeds_16
+ci_halfwidth_16: float = 10.0  # points of greedy success
+episodes_16: int = 8000  # 16x16 training episodes (paper: 8000)
+stages: list[str] = ["8x8", "8x8-short", "16x16"]  # stages to train and analyse, in order
+train: bool = True  # train the open runs (false: analyse the finished runs only, and say how many are open)
+workers: int = 1  # CPUs of the local Ray (two processes on this 2-core machine run at about half speed each)
+ray_address: str = ""  # a Ray cluster (host:port) to train on instead of the local machine
+population: int = 10  # runs trained together in one Ray task
+checkpoint_every: int = 250  # episodes between resumable checkpoints
+n_boot: int = 10000  # bootstrap resamples for every interval
+
+# %%
+import json
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import pandas as pd
+from IPython.display import Markdown, display
+
+from hsp_lib.kit.record import Recorder, markdown_table
+from hsp_lib.rl import evaluation as ev
+from hsp_lib.rl import study
+from hsp_lib.rl.training import code_fingerprint, read_qvalues
+
+rec = Recorder("08_open_choices", results_dir)
+root = Path(study_root) if study_root else rec.root / "study" / "runs"
+plan = study.StudyPlan(readings_8=tuple(readings_8), seeds_8=seeds_8, episodes_8=episodes_8,
+                       literal_reading=literal_reading, literal_partner=literal_partner, literal_seeds=literal_seeds,
+                       literal_episodes=literal_episodes, seeds_16=seeds_16, seeds_16_max=seeds_16_max,
+                       episodes_16=episodes_16, ci_halfwidth_16=ci_halfwidth_16, min_readings_16=min_readings_16,
+                       readings_16=tuple(readings_16) or None, base={"checkpoint_every": checkpoint_every})
+rec.metric("plan", plan.as_dict())
+rec.metric("training_code_fingerprint", code_fingerprint())
+
+# %% [markdown]
+# ## The readings
+
+# %%
+readings = pd.DataFrame([{"reading": r.key, "what": r.name, **{k: str(v) for k, v in r.fields.items()},
+                          "argument": r.argument} for r in study.READINGS.values()])
+rec.table(readings, "study_readings")
+display(Markdown(markdown_table(readings)))
+
+# %% [markdown]
+# ## 8x8: train (or resume) and compare with Table 1
+
+# %%
+runs: dict = {}
+for stage in [s for s in stages if s != "16x16"]:
+    if stage == "8x8-short" and not literal_reading:
+        continue
+    stage_runs = study.stage_runs(plan, stage)
+    runs.update(stage_runs)
+    if train:
+        study.train(stage_runs, root, workers, ray_address or None, population)
+df = study.collect(runs, root)
+finished, open_runs = study.split_runs(runs, root)
+print(f"8x8 stages: {len(finished)} of {len(runs)} runs finished, {len(open_runs)} open")
+rec.metric("runs_8x8", {"planned": len(runs), "finished": len(finished), "open": len(open_runs)})
+
+# %%
+def show(table: pd.DataFrame, name: str, floatfmt: str = ".2f") -> pd.DataFrame:
+    rec.table(table, name, floatfmt=floatfmt)
+    display(Markdown(markdown_table(table, floatfmt=floatfmt)))
+    return table
+
+
+if not df.empty:
+    eight = df[df.stage != "16x16"]
+    cells8 = study.cell_table(eight, n_boot=n_boot)
+    show(cells8[cells8.value == "success_pct"].drop(columns="value"), "study_8x8_greedy_success")
+    show(cells8[cells8.value != "success_pct"], "study_8x8_cells")
+    for stage in eight.stage.unique():
+        show(study.blocks_vs_paper(eight, stage, n_boot=n_boot), f"study_{stage}_blocks_vs_paper")
+
+# %% [markdown]
+# ### Distance to the paper's Table 1, and the 16x16 readings
+# A reading is ruled out when its distance to the paper's 8x8 curves exceeds the closest reading's with
+# the difference's 95% interval above zero (the short stage compares (b) with its partner on the same
+# blocks). The 16x16 stage trains the rest, the paper profile's always.
+
+# %%
+distances = study.distance_table(df, n_boot=n_boot) if not df.empty else pd.DataFrame()
+if not distances.empty:
+    show(distances.drop(columns="seeds"), "study_8x8_distance_to_paper")
+if readings_16:
+    chosen16, choice = list(readings_16), pd.DataFrame()
+    print(f"16x16 readings fixed by the parameter: {chosen16}")
+else:
+    chosen16, choice = study.choose_readings_16(distances, plan, n_boot=n_boot, per_seed=df)
+    show(choice, "study_16x16_choice")
+rec.metric("readings_16", chosen16)
+
+# %% [markdown]
+# ## 16x16: train (or resume) the chosen readings
+
+# %%
+if "16x16" in stages:
+    runs16 = study.stage_runs(plan, "16x16", chosen16)
+    if train:
+        study.train(runs16, root, workers, ray_address or None, population)
+    extra = study.seeds_needed_16(study.collect(runs16, root), plan, n_boot=n_boot)
+    if any(n > seeds_16 for n in extra.values()):
+        runs16 = study.stage_runs(plan, "16x16", chosen16, seeds=extra)
+        print("cells given more seeds:", {f"{r}/{a}": n for (r, a), n in extra.items() if n > seeds_16})
+        if train:
+            study.train(runs16, root, workers, ray_address or None, population)
+    runs.update(runs16)
+    df = study.collect(runs, root)
+    finished, open_runs = study.split_runs(runs, root)
+    print(f"all stages: {len(finished)} of {len(runs)} runs finished, {len(open_runs)} open")
+    rec.metric("runs_16x16", {"planned": len(runs16), "finished": sum(n in finished for n in runs16)})
+    sixteen = df[df.stage == "16x16"] if not df.empty else df
+    if not sixteen.empty:
+        cells16 = study.cell_table(sixteen, n_boot=n_boot)
+        show(cells16[cells16.value == "success_pct"].drop(columns="value"), "study_16x16_greedy_success")
+        show(cells16[cells16.value != "success_pct"], "study_16x16_cells")
+        show(study.blocks_vs_paper(sixteen, "16x16", n_boot=n_boot), "study_16x16_blocks_vs_paper")
+        distances = study.distance_table(df, n_boot=n_boot)
+        if not distances.empty:
+            show(distances.drop(columns="seeds"), "study_distance_to_paper")
+
+# %% [markdown]
+# ## Every run, one row each
+# The distribution is the result: the per-seed values behind every mean above.
+
+# %%
+per_run = df.drop(columns=[c for c in df.columns if c.startswith("block ")]) if not df.empty else df
+if not per_run.empty:
+    show(per_run.sort_values(["stage", "reading", "algorithm", "seed"]), "study_runs")
+    cost = study.cost_table(df, {n: runs[n] for n in open_runs})
+    show(cost, "study_cost")
+    rec.metric("cpu_hours", {"finished": float(cost.cpu_h_finished.sum()),
+                             "open_projected": float(cost.cpu_h_open_projected.sum())})
+
+# %% [markdown]
+# ## Learning curves per reading
+# The median over seeds of the 100-episode training success, its interquartile band, and the paper's
+# block values (Tables 1 and 2) as points at each block's end.
+
+# %%
+curves = study.learning_curves(runs, root)
+for stage in [s for s in stages if s in set(curves.stage)]:
+    fig = study.plot_learning_curves(curves, stage)
+    rec.figure(fig, f"study_curves_{stage}")
+    plt.show()
+
+# %% [markdown]
+# ## Does the paper's ordering hold? HSP-DQN minus DQN, per reading and size
+
+# %%
+ordering = study.ordering_table(df, n_boot=n_boot) if not df.empty else pd.DataFrame()
+gated = study.ordering_table(df, better="hsp-gated", n_boot=n_boot) if not df.empty else pd.DataFrame()
+if not ordering.empty:
+    show(pd.concat([ordering, gated], ignore_index=True), "study_ordering")
+    fig = study.plot_forest(ordering)
+    rec.figure(fig, "study_forest_hsp_minus_dqn")
+    plt.show()
+
+# %% [markdown]
+# ## Why a policy that succeeds while exploring fails greedily
+# The HSP-DQN run with the lowest greedy success on the largest grid trained: how each start's greedy
+# episode ends (reached, loop: a state repeats, so the episode cycles for ever; timeout), by start.
+
+# %%
+worst = None
+for stage in ("16x16", "8x8"):
+    for reading in [r for r in study.READINGS if r in set(df.reading)] if not df.empty else []:
+        cand = study.worst_run(df, stage, reading, "hsp-dqn")
+        if cand is not None and (worst is None or cand.success_pct < worst.success_pct):
+            worst = cand
+    if worst is not None:
+        break
+if worst is not None:
+    q = read_qvalues(root / worst.run / "qvalues.csv.gz", int(worst["size"]))
+    rollouts = ev.greedy_rollouts(q, int(worst["size"]))
+    overview = ev.failure_overview(rollouts)
+    rec.metric("worst_hsp_run", {"run": worst.run, "greedy_success_pct": float(worst.success_pct),
+                                 "train_success_last1000_pct": float(worst.train_success_last1000_pct), **overview})
+    show(ev.failure_summary(rollouts, "level"), "study_worst_hsp_failures_by_level")
+    fig = ev.plot_greedy_failures(rollouts, int(worst["size"]))
+    fig.suptitle(f"{worst.run}: greedy success {worst.success_pct:.1f}%, training success in the last 1000 "
+                 f"episodes {worst.train_success_last1000_pct:.1f}%", fontsize=9)
+    rec.figure(fig, "study_worst_hsp_failures")
+    plt.show()
+    print(json.dumps(overview, indent=1))
+
+# %% [markdown]
+# ## The verdict
+# Computed from the tables above; written to `results/08_open_choices/paper_vs_kit.md`, which the runner
+# folds into `results/paper_vs_kit.md`.
+
+# %%
+lines = study.verdict(distances, ordering, chosen16) if not df.empty else ["No finished runs yet."]
+n_open = len(open_runs)
+status = (f"All {len(runs)} planned runs finished." if not n_open else
+          f"**Partial: {len(runs) - n_open} of {len(runs)} planned runs finished; {n_open} still to train** "
+          "(run this notebook again, or `python -m hsp_lib.rl.study <stage>`, to resume).")
+section = ["## The open-choice study (notebook 08)", "", status, ""] + [f"- {line}" for line in lines]
+if not distances.empty:
+    section += ["", "Distance of each reading's per-block training success from the paper's (points, 95% interval over seeds):", "",
+                markdown_table(distances.drop(columns="seeds"), floatfmt=".2f")]
+if not ordering.empty:
+    section += ["", "HSP-DQN minus DQN, greedy success from all starts (points):", "",
+                markdown_table(ordering, floatfmt=".2f")]
+rec.path("08_open_choices/paper_vs_kit.md").write_text("\n".join(section) + "\n")
+rec.metric("verdict", lines)
+display(Markdown("\n".join(section)))
+
+# %%
+# What the reader should see: every finished cell has its planned seeds or says how many it has, and each
+# interval contains its mean.
+if not df.empty:
+    for t in (study.cell_table(df, ["success_pct"], n_boot=200),):
+        assert ((t.ci_lo <= t["mean"] + 1e-9) & (t["mean"] <= t.ci_hi + 1e-9)).all()
+    assert set(df.run) == set(finished)
+assert len(lines) >= 1
+rec.save()

@@ -1,0 +1,221 @@
+"""The open-choice study (hsp_lib.rl.study): plan, run bookkeeping, statistics, the 16x16 choice, the verdict."""
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from hsp_lib.rl import evaluation as ev
+from hsp_lib.rl import study, training
+from hsp_lib.rl.agent import DQNConfig
+from hsp_lib.rl.training import Trainer, read_qvalues, write_qvalues
+
+
+# ----------------------------------------------------------------------------- the plan
+def test_readings_are_valid_configs_and_the_paper_profile_is_a():
+    for key, r in study.READINGS.items():
+        cfg = study.make_config(key, 8, "dqn", 0, 10)
+        for k, v in r.fields.items():
+            assert getattr(cfg, k) == v
+        assert r.argument and r.name
+    a = study.make_config("a", 16, "hsp-dqn", 0, 8000)
+    assert (a.loss_reduction, a.target_update, a.gamma) == ("sum", 0, 0.95)
+    assert a == DQNConfig(size=16, algorithm="hsp-dqn", seed=0, n_episodes=8000, checkpoint_every=a.checkpoint_every)
+
+
+def test_stage_runs_follow_the_plan():
+    plan = study.StudyPlan()
+    eight = study.stage_runs(plan, "8x8")
+    assert len(eight) == 4 * 2 * 10
+    assert {c.n_episodes for c in eight.values()} == {3000}
+    short = study.stage_runs(plan, "8x8-short")
+    assert len(short) == 2 * 2 * 5 and {n.split("/")[1] for n in short} == {"b", "c"}
+    assert {c.n_episodes for c in short.values()} == {1000}
+    assert short["8x8-short/b/8x8/dqn/seed4"].loss_reduction == "keras_per_sample"
+    with pytest.raises(study.StudyError, match="no readings"):
+        study.stage_runs(plan, "16x16")
+    sixteen = study.stage_runs(plan, "16x16", ["a", "d"], seeds={("d", "hsp-dqn"): 10})
+    assert len(sixteen) == 2 * 3 * 5 + 5
+    assert "16x16/d/16x16/hsp-dqn/seed9" in sixteen and "16x16/d/16x16/dqn/seed5" not in sixteen
+    assert len(set(eight) | set(short) | set(sixteen)) == len(eight) + len(short) + len(sixteen)
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"readings_8": ("a", "z")}, "unknown reading 'z'"),
+    ({"readings_8": ("c", "d")}, "must include the paper profile"),
+    ({"seeds_8": 0}, "seeds_8 must be a positive integer"),
+    ({"seeds_16": 6, "seeds_16_max": 5}, "seeds_16_max"),
+    ({"base": {"size": 16}}, "'size' is not a DQNConfig field a plan may fix"),
+])
+def test_bad_plans_are_refused_by_name(kw, match):
+    with pytest.raises(ValueError, match=match):
+        study.StudyPlan(**kw)
+
+
+# ----------------------------------------------------------------------------- run folders
+@pytest.fixture(scope="module")
+def tiny_study(tmp_path_factory):
+    root = tmp_path_factory.mktemp("study")
+    plan = study.StudyPlan(seeds_8=1, episodes_8=6, base={"checkpoint_every": 3})
+    runs = {n: c for n, c in study.stage_runs(plan, "8x8").items() if "/a/" in n}
+    for name, cfg in runs.items():
+        Trainer(cfg, root / name).train(progress=False, resume=False)
+    return root, runs
+
+
+def test_a_finished_run_commits_what_its_evaluation_needs(tiny_study):
+    root, runs = tiny_study
+    name = "8x8/a/8x8/dqn/seed0"
+    d = root / name
+    for f in study.FINISHED_FILES:
+        assert (d / f).exists(), f
+    net, _ = training.load_model(d)
+    q = read_qvalues(d / "qvalues.csv.gz", 8)
+    assert np.array_equal(q, training.q_table(net, 8))  # nine digits: float32 read back exactly
+    pd.testing.assert_frame_equal(ev.evaluate_table(q.argmax(1), 8), ev.evaluate(net, 8))
+    assert json.loads((d / "summary.json").read_text())["code"] == training.code_fingerprint()
+    finished, todo = study.split_runs(runs, root)
+    assert sorted(finished) == sorted(runs) and todo == []
+    df = study.collect(runs, root)
+    assert len(df) == 2 and set(df.algorithm) == {"dqn", "hsp-dqn"}
+    assert (df.succeeded <= df.starts).all() and (df.starts == 140).all()
+
+
+def test_qvalues_round_trip_and_bad_files(tmp_path):
+    q = np.random.default_rng(0).normal(size=(140, 3)).astype(np.float32)
+    write_qvalues(tmp_path / "q.csv.gz", q, 8)
+    assert np.array_equal(read_qvalues(tmp_path / "q.csv.gz", 8), q)
+    with pytest.raises(ValueError, match="start states of the 16x16 grid"):
+        read_qvalues(tmp_path / "q.csv.gz", 16)
+    (tmp_path / "bad.csv.gz").write_bytes(b"\x1f\x8b garbage")
+    with pytest.raises(ValueError, match="bad.csv.gz: not a readable Q-table"):
+        read_qvalues(tmp_path / "bad.csv.gz", 8)
+    with pytest.raises(FileNotFoundError, match="missing"):
+        read_qvalues(tmp_path / "none.csv.gz", 8)
+
+
+def test_runs_of_other_training_code_or_config_are_refused(tiny_study, tmp_path):
+    root, runs = tiny_study
+    name = "8x8/a/8x8/dqn/seed0"
+    cfg = runs[name]
+    assert study.run_state(root / name, cfg) == "finished"
+    with pytest.raises(study.StaleRunError, match="trained by other training code"):
+        study.run_state(root / name, cfg, fingerprint="0" * 16)
+    other = DQNConfig.from_dict({**cfg.to_dict(), "gamma": 0.9})
+    with pytest.raises(study.StudyError, match="different config"):
+        study.run_state(root / name, other)
+    assert study.run_state(tmp_path / "nothing", cfg) == "open"
+
+
+def test_the_fingerprint_covers_the_training_code(tmp_path, monkeypatch):
+    for rel in training.TRAINING_CODE:
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_text("x = 1\n")
+    monkeypatch.setattr(training, "_REPO", tmp_path)
+    before = training.code_fingerprint()
+    (tmp_path / "hsp_lib/rl/popnet.py").write_text("x = 2\n")
+    assert training.code_fingerprint() != before
+    (tmp_path / "hsp_lib/rl/popnet.py").write_text("x = 1\n")
+    assert training.code_fingerprint() == before
+    (tmp_path / "hsp_lib/vision").mkdir(parents=True)
+    (tmp_path / "hsp_lib/vision/heading.py").write_text("y = 3\n")  # not training code
+    assert training.code_fingerprint() == before
+
+
+# ----------------------------------------------------------------------------- statistics on synthetic runs
+def synthetic(offsets: dict[str, float], success: dict[tuple[str, str], list[float]], seeds: int = 10,
+              noise: float = 1.0) -> pd.DataFrame:
+    """8x8 runs whose block success is the paper's plus ``offsets[reading]`` (+ noise), and the given greedy
+    success per (reading, algorithm) and seed."""
+    rng = np.random.default_rng(0)
+    rows = []
+    for reading, off in offsets.items():
+        for algo in ("dqn", "hsp-dqn"):
+            ref = study.paper_curve(8, algo)
+            for s in range(seeds):
+                row = {"run": f"8x8/{reading}/8x8/{algo}/seed{s}", "stage": "8x8", "reading": reading, "size": 8,
+                       "algorithm": algo, "seed": s, "episodes": 3000,
+                       "success_pct": success.get((reading, algo), [50.0] * seeds)[s]}
+                for b, v in ref.items():
+                    row[b] = float(np.clip(v - off + noise * rng.normal(), 0, 100))
+                rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def test_distance_ordering_and_the_16x16_choice():
+    df = synthetic({"a": 2.0, "c": 2.5, "d": 30.0, "e": 45.0},
+                   {("a", "hsp-dqn"): [90.0 + s for s in range(10)], ("a", "dqn"): [60.0 + s for s in range(10)],
+                    ("d", "hsp-dqn"): [20.0 + s for s in range(10)], ("d", "dqn"): [70.0 + s for s in range(10)]})
+    dist = study.distance_table(df, n_boot=500)
+    got = dict(zip(dist.reading, dist.distance_pts))
+    assert got["a"] < got["c"] < got["d"] < got["e"]
+    assert got["d"] == pytest.approx(30.0, abs=3.0)  # the paper's 8x8 curves are near 100%: clipping costs little
+    assert (dist.ci_lo <= dist.distance_pts).all() and (dist.distance_pts <= dist.ci_hi).all()
+    keep, table = study.choose_readings_16(dist, study.StudyPlan(), n_boot=500, per_seed=df)
+    assert keep == ["a", "c"]  # d and e are ruled out; c is within noise of a
+    assert table.set_index("reading").loc[["d", "e"], "ruled_out"].all()
+    order = study.ordering_table(df, n_boot=500).set_index("reading")
+    assert order.loc["a", "ordering_holds"] == "yes" and order.loc["a", "difference_pts"] == pytest.approx(30.0)
+    assert order.loc["a", "p_improvement"] == pytest.approx(1.0)
+    assert order.loc["d", "ordering_holds"] == "no" and order.loc["d", "p_improvement"] == pytest.approx(0.0)
+    assert order.loc["c", "ordering_holds"] == "undecided"  # same success for both algorithms
+
+
+def test_the_paper_reading_is_always_kept_and_the_minimum_is_met():
+    df = synthetic({"a": 40.0, "c": 1.0, "d": 60.0, "e": 70.0}, {})
+    dist = study.distance_table(df, n_boot=500)
+    keep, table = study.choose_readings_16(dist, study.StudyPlan(min_readings_16=3), n_boot=500, per_seed=df)
+    assert keep == ["a", "c", "d"]  # c closest, a always, d added back (the closest ruled-out one)
+    assert "always kept" in table.set_index("reading").loc["a", "note"]
+    assert "added back" in table.set_index("reading").loc["d", "note"]
+
+
+def test_a_literal_reading_not_ruled_out_brings_its_partner():
+    full = synthetic({"a": 1.0, "d": 30.0, "e": 40.0}, {})
+    short = synthetic({"b": 5.0, "c": 5.5}, {})
+    short = short.assign(stage="8x8-short", episodes=1000)
+    df = pd.concat([full, short], ignore_index=True)
+    dist = study.distance_table(df, n_boot=500)
+    assert set(dist[dist.stage == "8x8-short"].blocks) == {"1-500, 501-1000"}
+    keep, table = study.choose_readings_16(dist, study.StudyPlan(readings_8=("a", "d", "e")), n_boot=500, per_seed=df)
+    assert keep == ["a", "c"]
+    assert "stands in for b" in table[(table.reading == "c")].note.iloc[0]
+
+
+def test_more_seeds_only_for_wide_16x16_cells():
+    plan = study.StudyPlan()
+    rows = [{"stage": "16x16", "reading": "a", "algorithm": "dqn", "seed": s, "success_pct": 98.0 + 0.1 * s} for s in range(5)]
+    rows += [{"stage": "16x16", "reading": "a", "algorithm": "hsp-dqn", "seed": s, "success_pct": v}
+             for s, v in enumerate([24.5, 92.9, 60.0, 85.0, 30.0])]
+    rows += [{"stage": "16x16", "reading": "a", "algorithm": "hsp-gated", "seed": s, "success_pct": 90.0} for s in range(3)]
+    need = study.seeds_needed_16(pd.DataFrame(rows), plan, n_boot=500)
+    assert need == {("a", "dqn"): 5, ("a", "hsp-dqn"): 10, ("a", "hsp-gated"): 5}
+
+
+def test_the_verdict_is_computed_from_the_tables():
+    df = synthetic({"a": 2.0, "d": 30.0}, {})
+    sixteen = df.assign(stage="16x16")
+    sixteen.loc[sixteen.algorithm == "hsp-dqn", "success_pct"] = 20.0
+    dist = study.distance_table(df, n_boot=500)
+    order = study.ordering_table(pd.concat([df, sixteen]), n_boot=500)
+    lines = study.verdict(dist, order, ["a", "d"])
+    text = "\n".join(lines)
+    a = dist.set_index("reading").loc["a"]
+    assert f"({'a'}) {study.READINGS['a'].name}: mean absolute difference {a.distance_pts:.1f} points" in text
+    assert "16x16, reading (a): HSP-DQN minus DQN greedy success -30.0 points" in text
+    assert "the paper's ordering is reversed" in text
+    assert "no distance to the paper computed" in lines[1]  # no 16x16 blocks in the distance table
+    empty = study.verdict(study.distance_table(df.iloc[:0], n_boot=100), order.iloc[:0], [])
+    assert any("not yet tested" in line for line in empty)
+
+
+def test_blocks_and_cost_tables():
+    df = synthetic({"a": 2.0}, {}, seeds=3).assign(wall_s=600.0, population=10, train_steps=60000)
+    blocks = study.blocks_vs_paper(df, "8x8", n_boot=200)
+    assert len(blocks) == 2 * 4 and (blocks.n == 3).all()
+    assert blocks.paper_pct.tolist()[:4] == study.paper_curve(8, "dqn").tolist()
+    open_runs = {"8x8/a/8x8/dqn/seed3": study.make_config("a", 8, "dqn", 3, 3000)}
+    cost = study.cost_table(df, open_runs).set_index("algorithm")
+    assert cost.loc["dqn", "cpu_min_per_run"] == pytest.approx(1.0)  # 600 s over a population of 10
+    assert cost.loc["dqn", "cpu_h_open_projected"] == pytest.approx(1 / 60)
+    assert cost.loc["hsp-dqn", "open"] == 0
