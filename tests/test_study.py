@@ -219,3 +219,13 @@ def test_blocks_and_cost_tables():
     assert cost.loc["dqn", "cpu_min_per_run"] == pytest.approx(1.0)  # 600 s over a population of 10
     assert cost.loc["dqn", "cpu_h_open_projected"] == pytest.approx(1 / 60)
     assert cost.loc["hsp-dqn", "open"] == 0
+
+
+def test_a_run_resumed_under_other_code_is_recorded_as_mixed_and_refused(tmp_path, monkeypatch):
+    cfg = study.make_config("a", 8, "dqn", 0, 6, {"checkpoint_every": 3})
+    Trainer(cfg, tmp_path).train(progress=False, resume=False, stop_after=3)
+    monkeypatch.setattr(training, "code_fingerprint", lambda: "f" * 16)  # the code changed between the two parts
+    summary = Trainer(cfg, tmp_path).train(progress=False)
+    assert summary["episodes"] == 6 and summary["code"] == "mixed"
+    with pytest.raises(study.StaleRunError, match="'mixed'"):
+        study.run_state(tmp_path, cfg, fingerprint="f" * 16)

@@ -115,6 +115,7 @@ class Member:
     updates: int = 0
     env_steps: int = 0
     wall_s: float = 0.0
+    code: str = ""  # fingerprint of the code that trained it ("mixed" after resuming another code's checkpoint)
     # the episode under way
     running: bool = False
     start: np.ndarray = field(default_factory=lambda: np.zeros(3, np.int64))
@@ -189,6 +190,7 @@ class PopulationTrainer:
         torch.set_num_threads(1)  # measured faster than 2 threads for this MLP on 2 cores
         torch.set_flush_denormal(True)  # RMSprop averages of never-used weights decay into slow denormals
         self.device = torch.device(device)
+        self.code = code_fingerprint()  # the code this process loaded (read once, when training starts)
         self.n = len(configs)
         c0 = configs[0]
         self.size, self.max_b = c0.size, max(c.batch_size for c in configs)
@@ -451,7 +453,6 @@ class PopulationTrainer:
             for mb in self.members:
                 mb.log_fh.close()
         summaries = []
-        fingerprint = code_fingerprint()
         for m, mb in enumerate(self.members):
             if mb.episode == mb.cfg.n_episodes:
                 state = self.net.member_state(m)
@@ -462,7 +463,7 @@ class PopulationTrainer:
                 _gzip_copy(mb.out / "log.csv", mb.out / "log.csv.gz")
             summary = {"episodes": mb.episode, "env_steps": mb.env_steps, "updates": mb.updates,
                        "wall_s": round(mb.wall_s, 2), "final_epsilon": mb.epsilon, "population": self.n,
-                       "code": fingerprint}
+                       "code": mb.code or self.code}
             (mb.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
             summaries.append(summary)
         return summaries
@@ -475,7 +476,7 @@ class PopulationTrainer:
             "format": CHECKPOINT_FORMAT,
             "config": mb.cfg.to_dict(),
             "episode": mb.episode, "updates": mb.updates, "env_steps": mb.env_steps,
-            "epsilon": mb.epsilon, "wall_s": mb.wall_s,
+            "epsilon": mb.epsilon, "wall_s": mb.wall_s, "code": mb.code or self.code,
             "model": self.net.member_state(m),
             "target": self.net.member_state(m, "target") if self.net.tA is not None else self.net.member_state(m),
             "optimizer": self.net.optimizer_state(m),
@@ -517,6 +518,8 @@ class PopulationTrainer:
         mb.sampler.load_state_dict(state["sampler"])
         mb.episode, mb.updates, mb.env_steps = int(state["episode"]), int(state["updates"]), int(state["env_steps"])
         mb.epsilon, mb.wall_s = float(state["epsilon"]), float(state["wall_s"])
+        # A run resumed under other training code is recorded as such (a study refuses it; nothing is hidden).
+        mb.code = self.code if state.get("code") == self.code else "mixed"
 
 
 class Trainer(PopulationTrainer):
