@@ -59,6 +59,7 @@ import torch
 from hsp_lib.kit.record import Recorder
 from hsp_lib.vision import detector as D
 from hsp_lib.vision import detector_eval as E
+from hsp_lib.vision import report as paper_report
 
 torch.set_num_threads(1)
 rec = Recorder("04_detector_training", results_dir)
@@ -182,6 +183,8 @@ if real_folder:
     for cls, v in rs.items():
         rec.metric(f"real_{cls}_recall", v["recall"])
 
+# The paper beside the kit: this notebook's section of results/paper_vs_kit.md (the runner joins them).
+rec.path("04_detector_training/paper_vs_kit.md").write_text(paper_report.detector_section(rec.metrics))
 rec.save()
 
 # %% [markdown]

@@ -40,6 +40,7 @@ import numpy as np
 
 from hsp_lib.kit.record import Recorder
 from hsp_lib.vision import heading_eval, scene
+from hsp_lib.vision import report as paper_report
 from hsp_lib.vision.detector import load_detector
 from hsp_lib.vision.heading import direction_correction, paper_heading, robust_heading
 
@@ -191,6 +192,8 @@ for _, r in det_summary.iterrows():
     rec.metric(f"{r['method']}_detector_boxes_flip_rate", float(r.flip_rate))
     rec.metric(f"{r['method']}_detector_boxes_not_found_rate", float(r.not_found_rate))
 rec.metric("n_frames_swept", int(len(df) // 2))
+# The paper beside the kit: this notebook's section of results/paper_vs_kit.md (the runner joins them).
+rec.path("05_angle_algorithm/paper_vs_kit.md").write_text(paper_report.heading_section(overall, rec.metrics))
 rec.save()
 
 # %% [markdown]

@@ -45,6 +45,7 @@ import pandas as pd
 import torch
 
 from hsp_lib.kit.record import Recorder
+from hsp_lib.robot import report as paper_report
 from hsp_lib.robot.calibration import Calibration, run_calibration, test_moves
 from hsp_lib.robot.simrobot import SimParams
 
@@ -143,4 +144,6 @@ if simulated:
     print(f"fit vs hidden: counts per cm {100 * err_cm:+.2f} %, counts per degree {100 * err_deg:+.2f} %")
     assert abs(err_cm) < 0.02 and abs(err_deg) < 0.02, "calibration missed the simulator's constants by 2 % or more"
     assert report["last_command"] == "S" and not report["moving"]
+# The paper beside the kit: this notebook's section of results/paper_vs_kit.md (the runner joins them).
+rec.path("06_robot_calibration/paper_vs_kit.md").write_text(paper_report.calibration_section(table3.round(3), rec.metrics))
 rec.save()

@@ -66,6 +66,7 @@ from IPython.display import Image, display
 
 from hsp_lib.kit.record import Recorder
 from hsp_lib.robot import liveplot
+from hsp_lib.robot import report as paper_report
 from hsp_lib.robot.calibration import Calibration
 from hsp_lib.robot.live import TABLE11_STAGES, LiveConfig, check_log, run_live
 from hsp_lib.robot.simrobot import SimParams
@@ -227,4 +228,6 @@ if simulated:
     rec.metric("stopped_at_exit", report["last_command"] == "S" and not report["moving"])
     print(f"true final position {miss:.1f} cm from the target centre; {len(sent)} moves sent, {len(executed)} executed")
     assert miss < 15.0 and len(executed) == len(sent) and report["last_command"] == "S"
+# The paper beside the kit: this notebook's section of results/paper_vs_kit.md (the runner joins them).
+rec.path("07_live_run/paper_vs_kit.md").write_text(paper_report.live_section(t11.round(2), rec.metrics))
 rec.save()

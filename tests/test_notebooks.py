@@ -350,3 +350,24 @@ def test_check_results_names_what_is_stale(tmp_path, monkeypatch):
     assert not rows["02_b"][0] and "hsp_lib" in rows["02_b"][1] and "changed since" in rows["02_b"][1]
     assert not rows["03_c"][0] and "uncommitted code changes" in rows["03_c"][1] and "differ or are missing" in rows["03_c"][1]
     assert rows["04_d"] == (False, "never run by the runner into this folder")
+
+
+@pytest.mark.notebook
+def test_paper_vs_kit_has_every_section(smoke_results):
+    joined = (smoke_results / "paper_vs_kit.md").read_text()
+    heads = ["## Training and greedy evaluation", "## Object detection", "## Heading of the robot",
+             "## Robot calibration", "## Live run and stage times", "## The open-choice study"]
+    at = [joined.index(h) for h in heads]
+    assert at == sorted(at)  # notebook order
+    assert "820-920 ms" in joined and "1085-1467 ms" in joined  # the paper's numbers, read from data/
+    assert re.search(r"\| robot \| 1 \| 1 \| 0 \|", joined)  # smoke: every robot found, nothing false
+
+
+def test_report_sections_name_a_missing_metric():
+    from hsp_lib.robot import report as robot_report
+    from hsp_lib.vision import report as vision_report
+
+    with pytest.raises(KeyError, match="robot_recall"):
+        vision_report.detector_section({})
+    with pytest.raises(KeyError, match="'outcome'"):
+        robot_report.live_section(__import__("pandas").DataFrame(), {})

@@ -469,6 +469,9 @@ def run(names: list[str], profile: str, overrides: list[tuple[str, str]], result
     dirty = code_dirty()
     previous = os.environ.get(PROFILE_ENV)
     os.environ[PROFILE_ENV] = profile  # the kernels inherit it: results_root() lets only 'paper' write results/
+    def cell_timeout(nb: str) -> int:  # --timeout, else the notebook's own timeout_s, else the profile's
+        return int(timeout_s or ((prof.get("notebooks") or {}).get(nb) or {}).get("timeout_s") or timeout)
+
     try:
         for i, (nb, params, effective, minutes) in enumerate(jobs, 1):
             out_dir = results / nb
@@ -482,7 +485,7 @@ def run(names: list[str], profile: str, overrides: list[tuple[str, str]], result
             try:
                 pm.execute_notebook(
                     str(ipynb_path(nb)), str(executed), parameters=all_params, kernel_name=KERNEL,
-                    cwd=str(REPO), execution_timeout=timeout, log_output=True, progress_bar=False,
+                    cwd=str(REPO), execution_timeout=cell_timeout(nb), log_output=True, progress_bar=False,
                     report_mode=False, extra_arguments=KERNEL_ARGS,
                 )
             except PapermillExecutionError as exc:

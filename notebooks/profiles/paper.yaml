@@ -27,4 +27,5 @@ notebooks:
     parameters: {}
   08_open_choices:
     expected_minutes: 1300  # about 22 CPU-hours on this 2-core machine (see the notebook's cost table); resumes when run again
+    timeout_s: 259200  # its training cells run for hours: three days per cell
     parameters: {}
