@@ -181,6 +181,12 @@ if not per_run.empty:
     show(cost, "study_cost")
     rec.metric("cpu_hours", {"finished": float(cost.cpu_h_finished.sum()),
                              "open_projected": float(cost.cpu_h_open_projected.sum())})
+    # On N machines: the runs are independent Ray tasks (one population each), so the compute divides by
+    # the task slots, plus Ray's start (about 12 s here, once per sweep; bench/sweep_scaling.py).
+    total_h = float(cost.cpu_h_finished.sum() + cost.cpu_h_open_projected.sum())
+    print("whole study, one worker of this machine: " + f"{total_h:.1f} h; " +
+          ", ".join(f"{n} workers: {total_h / n:.1f} h" for n in (2, 8, 32)) +
+          " (a worker: one core of this machine; two processes on its 2 cores run at about half speed each)")
 
 # %% [markdown]
 # ## Learning curves per reading
