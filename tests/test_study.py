@@ -229,3 +229,12 @@ def test_a_run_resumed_under_other_code_is_recorded_as_mixed_and_refused(tmp_pat
     assert summary["episodes"] == 6 and summary["code"] == "mixed"
     with pytest.raises(study.StaleRunError, match="'mixed'"):
         study.run_state(tmp_path, cfg, fingerprint="f" * 16)
+
+
+def test_the_runner_knows_the_reading_keys():
+    from hsp_lib.kit import checks
+
+    assert checks.READING_KEYS == tuple(study.READINGS)
+    with pytest.raises(ValueError, match="'readings_8' = \\['a', 'z'\\] must be"):
+        checks.check_values("08_open_choices", {"readings_8": ["a", "z"]})
+    checks.check_values("02_training", {"loss_reduction": "keras_per_sample"})  # every reading is accepted

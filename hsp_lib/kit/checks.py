@@ -119,6 +119,7 @@ def _each(rule, n=None):
             f"a list of {n if n is not None else 'any number of'} values, each {what}")
 
 
+READING_KEYS = ("a", "b", "c", "d", "e")  # tests check these are hsp_lib.rl.study.READINGS' keys
 _RUN = re.compile(r"^(8x8|16x16)/(dqn|hsp-dqn|hsp-gated)$")
 _POS = _int_in(1)
 _NONNEG = _int_in(0)
@@ -133,7 +134,7 @@ RULES: dict[str, tuple] = {
     "skip_runs": (lambda v: all(_RUN.match(x) for x in v), "a list of 'SIZExSIZE/algorithm' names, e.g. '16x16/hsp-gated'"),
     "seeds": (lambda v: len(v) > 0 and all(x >= 0 for x in v), "a non-empty list of integers >= 0"),
     "episodes_8": _POS, "episodes_16": _POS, "gamma": _num_in(0, 1, lo_open=True), "target_update": _NONNEG,
-    "learning_starts": _NONNEG, "loss_reduction": _one_of("mean", "sum"), "gate_threshold": _PROB,
+    "learning_starts": _NONNEG, "loss_reduction": _one_of("sum", "mean", "keras_batched", "keras_per_sample"), "gate_threshold": _PROB,
     "gate_window": _POS, "workers": _int_in(1, 64), "checkpoint_every": _POS, "zone_goals": _int_in(1, 196),
     "train_recipe": _one_of("shipped", "single"), "n_train_images": _POS, "train_steps": _POS,
     "train_time_limit_s": _num_in(0, None), "evaluate": _one_of("trained", "shipped"), "n_eval_images": _POS,
@@ -153,6 +154,15 @@ RULES: dict[str, tuple] = {
     "heading_method": _one_of("robust", "paper"), "planner": _one_of("greedy", "repair"),
     "turn_tolerance_deg": _num_in(0, 180), "position_tolerance_cm": _num_in(0, None),
     "reply_timeout_s": _num_in(0, 60, lo_open=True),
+    # notebook 08, the open-choice study (reading keys as in hsp_lib.rl.study.READINGS)
+    "readings_8": (lambda v: len(v) > 0 and all(x in READING_KEYS for x in v), f"a non-empty list, each one of {list(READING_KEYS)}"),
+    "readings_16": _each(_one_of(*READING_KEYS)),
+    "literal_reading": _one_of("", *READING_KEYS), "literal_partner": _one_of("", *READING_KEYS),
+    "stages": (lambda v: len(v) > 0 and all(x in ("8x8", "8x8-short", "16x16") for x in v),
+               "a non-empty list, each one of ['8x8', '8x8-short', '16x16']"),
+    "seeds_8": _POS, "literal_seeds": _POS, "literal_episodes": _POS, "seeds_16": _POS, "seeds_16_max": _POS,
+    "min_readings_16": _int_in(1, len(READING_KEYS)), "ci_halfwidth_16": _num_in(0, 100, lo_open=True),
+    "population": _POS, "n_boot": _int_in(100, 1_000_000),
 }
 
 
