@@ -5,7 +5,10 @@
   800x600 (the detector and grid code expect it).
 - :class:`SimCamera`: renders the simulated robot's true pose (the pose file the simulator
   publishes) and the target with :func:`hsp_lib.vision.scene.render`; it can drop frames or return black
-  ones at set rates, the faults the live run must survive.
+  ones at set rates, the faults the live run must survive. With ``hidden_camera`` it sees the floor
+  through a camera tilted off vertical, hung at the wrong height and with a wide-angle lens's
+  barrel distortion, all drawn from its seed and hidden from the kit (``camera_model`` holds it, for
+  checks only), and it can show the printed calibration board (:meth:`SimCamera.show_board`).
 
 ``open_camera("sim", ...)`` or ``open_camera("rtsp://...")`` picks one.
 """
@@ -56,11 +59,14 @@ class SimCamera:
     ``pose_file``: the simulator's published pose; ``target_cm``: (x, y) of the target marker (None: no target in view);
     ``conditions``: a :class:`hsp_lib.vision.scene.Conditions` draw (fixed for the session, like a real
     room); ``p_drop`` / ``p_black``: probabilities that a read raises CameraError / returns a
-    black frame.
+    black frame; ``hidden_camera``: the camera is a real rig's (tilt up to ``tilt_max_deg``, height
+    error, barrel distortion; :func:`hsp_lib.vision.scene.sample_camera` from ``seed``), or
+    ``camera_model`` gives one (default: the perfect camera, the renders as before).
     """
 
     def __init__(self, pose_file, target_cm, conditions: scene.Conditions | None = None,
-                 p_drop: float = 0.0, p_black: float = 0.0, seed: int = 0):
+                 p_drop: float = 0.0, p_black: float = 0.0, seed: int = 0, hidden_camera: bool = False,
+                 tilt_max_deg: float = 8.0, camera_model: scene.CameraModel | None = None):
         from ..vision import scene  # the renderer: only the simulated camera needs it
         self._scene = scene
         self.pose_file = Path(pose_file)
@@ -70,6 +76,10 @@ class SimCamera:
         self.rng = np.random.default_rng([seed, 17])
         self.counts = {"frames": 0, "dropped": 0, "black": 0}
         self.last_truth: scene.Truth | None = None
+        if hidden_camera and camera_model is None:
+            camera_model = scene.sample_camera(np.random.default_rng([seed, 23]), tilt_max_deg=tilt_max_deg)
+        self.camera_model = camera_model
+        self.board: tuple | None = None      # (Board, BoardPose) shown instead of the robot, or None
 
     def true_pose(self) -> scene.Pose:
         for _ in range(20):
@@ -84,6 +94,8 @@ class SimCamera:
 
     def read(self) -> np.ndarray:
         self.counts["frames"] += 1
+        if self.board is not None:           # the board on the floor: no robot in view, no pose file needed
+            return self._scene.render_board(self.board[0], self.board[1], self.camera_model, seed=self.counts["frames"])
         pose = self.true_pose()
         u = self.rng.random()
         if u < self.p_drop:
@@ -92,8 +104,13 @@ class SimCamera:
         if u < self.p_drop + self.p_black:
             self.counts["black"] += 1
             return np.zeros((RIG.image_h, RIG.image_w, 3), np.uint8)
-        frame, self.last_truth = self._scene.render(pose, self.target, self.cond)
+        frame, self.last_truth = self._scene.render(pose, self.target, self.cond, camera=self.camera_model)
         return frame
+
+    def show_board(self, board, pose) -> None:
+        """From now on the frames show the printed ``board`` (a :class:`hsp_lib.vision.floorcal.Board`)
+        at ``pose`` (a :class:`hsp_lib.vision.scene.BoardPose`); ``pose`` None: the rig again."""
+        self.board = None if pose is None else (board, pose)
 
     def close(self):
         pass

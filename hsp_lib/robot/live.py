@@ -21,7 +21,9 @@ on every exit path. :func:`run_live` writes ``live_log.json`` (events, trajector
 outcome, error) to its output folder on every exit: a finished run, a failure mid-run (the port
 vanishing), a failure while setting up (model, calibration, port, camera), Ctrl-C or SIGTERM.
 
-Calibration (counts per cm and per degree) comes from notebook 06's file; see :class:`Calibration`.
+Calibration (counts per cm and per degree, and the camera's floor calibration when the file has
+one: then every pixel becomes a floor position through it) comes from notebook 06's file; see
+:class:`Calibration`.
 The command line is :func:`main` (``python -m hsp_lib.robot.live --help``).
 """
 from __future__ import annotations
@@ -257,7 +259,7 @@ class LiveRun:
 
     def save(self) -> Path | None:
         return write_log(self.out_dir, summary=self.summary(), events=self.events, trajectory=self.trajectory,
-                         timings_ms=self.timings, config=asdict(self.cfg), calibration=asdict(self.cal))
+                         timings_ms=self.timings, config=asdict(self.cfg), calibration=self.cal.as_dict())
 
 
 def summarise(session: Session | None, outcome: str, error: str | None, *, plan=(), mapping=None, grid=None,
@@ -322,7 +324,7 @@ use it to inject faults). ``out_dir``'s ``live_log.json`` is removed first and w
         calibration = calibration or Calibration.table3("unit")
         net, _ = load_model(model_dir, size=cfg.size)
         with open_session(port, camera, detector=detector, sim=sim, target_cm=target_cm, sim_camera=sim_camera,
-                          config=cfg, robot_id=robot_id, link_kw=link_kw,
+                          config=cfg, robot_id=robot_id, link_kw=link_kw, floor=calibration.floor,
                           workdir=None if out_dir is None else Path(out_dir) / "sim") as session:
             run = LiveRun(session, net, calibration, cfg, out_dir)
             if on_start is not None:
@@ -334,7 +336,7 @@ use it to inject faults). ``out_dir``'s ``live_log.json`` is removed first and w
             write_log(out_dir, summary=summarise(None, "failed", error, wall_s=round(time.monotonic() - t0, 3)),
                       events=[{"t": round(time.monotonic() - t0, 4), "ev": "setup_failed", "error": error}],
                       trajectory=[], timings_ms={}, config=asdict(cfg),
-                      calibration=asdict(calibration) if isinstance(calibration, Calibration) else None)
+                      calibration=calibration.as_dict() if isinstance(calibration, Calibration) else None)
         raise
     return summary, run, session.report
 

@@ -16,7 +16,6 @@ the command line all open their hardware here, so they cannot drift apart:
 from __future__ import annotations
 
 import json
-import math
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -26,8 +25,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..vision.floorcal import FloorCalibration
 from ..vision.frames import check_frame
-from ..vision.gridplot import GridPlot
+from ..vision.gridplot import GridPlot, floor_distance_cm
 from ..vision.heading import METHODS, angle_error
 from ..vision.perception import Perception, perceive
 from ..vision.rig import RIG
@@ -88,8 +88,10 @@ class Observation:
 class Session:
     """An open link and camera plus the detector; see the module docstring."""
 
-    def __init__(self, link: RobotLink, camera, detector, config: SessionConfig | None = None, truth=None):
+    def __init__(self, link: RobotLink, camera, detector, config: SessionConfig | None = None, truth=None,
+                 floor: FloorCalibration | None = None):
         self.link, self.camera, self.detector = link, camera, detector
+        self.floor = floor                   # the camera's floor calibration (None: scale mode)
         self.cfg = config or SessionConfig()
         self.truth = truth                   # callable -> true pose dict (simulator only; for the trajectory figure)
         self.events: list[dict] = []
@@ -123,7 +125,8 @@ class Session:
                 reasons.append(str(e).split(":")[0][:60])
                 self.event("frame_bad", reason=str(e)[:120])
                 continue
-            p = perceive(frame, self.detector, self.cfg.heading_method, grid=grid, timings=self.timings)
+            p = perceive(frame, self.detector, self.cfg.heading_method, grid=grid, timings=self.timings,
+                         floor=self.floor)
             det = p.detections
             if det.robot is None:
                 reasons.append("robot not found")
@@ -154,8 +157,8 @@ class Session:
         prev = self.observe(grid)
         for _ in range(self.cfg.max_settle_frames):
             cur = self.observe(grid)
-            ppc = grid.px_per_cm if grid is not None else cur.px_per_cm
-            moved = math.hypot(cur.center[0] - prev.center[0], cur.center[1] - prev.center[1]) / ppc
+            moved = floor_distance_cm(grid.floor if grid is not None else self.floor, prev.center, cur.center,
+                                      grid.px_per_cm if grid is not None else cur.px_per_cm)
             if moved <= self.cfg.settle_cm and angle_error(cur.heading, prev.heading) <= self.cfg.settle_deg:
                 return cur
             prev = cur
@@ -209,11 +212,13 @@ def write_log(out_dir, **sections) -> Path | None:
 @contextmanager
 def open_session(port: str | None = None, camera: str | None = None, *, detector=None, sim=None,
                  target_cm=None, sim_camera: dict | None = None, config: SessionConfig | None = None,
-                 robot_id: int = 1, link_kw: dict | None = None, workdir=None) -> Iterator[Session]:
+                 robot_id: int = 1, link_kw: dict | None = None, workdir=None,
+                 floor: FloorCalibration | None = None) -> Iterator[Session]:
     """Open a session. ``port`` None starts the simulated robot (``sim``: SimParams) and, with
     ``camera`` None, the simulated camera (target at ``target_cm``, None: no target in view). A real
     robot needs a real camera. On every exit the robot is told to stop, the port and the camera are
-    closed and the simulator is ended; its report is then ``session.report``."""
+    closed and the simulator is ended; its report is then ``session.report``. ``floor``: the
+    camera's floor calibration the session measures with (None: scale mode)."""
     from ..vision.detector import load_detector
 
     if camera is None and port is not None:
@@ -237,7 +242,7 @@ def open_session(port: str | None = None, camera: str | None = None, *, detector
         except BaseException:
             link.close()
             raise
-        session = Session(link, cam, detector, config, truth=proc.pose if proc else None)
+        session = Session(link, cam, detector, config, truth=proc.pose if proc else None, floor=floor)
         session.sim = proc
         try:
             yield session

@@ -57,21 +57,31 @@ def distort_normalised(xy, dist) -> np.ndarray:
     return np.column_stack([xd, yd])
 
 
-def undistort_normalised(xy_d, dist, iters: int = 40) -> np.ndarray:
-    """Inverse of :func:`distort_normalised` by fixed-point iteration (converges to ~1e-12 for
-    barrel distortion as strong as k1 = -0.35 across the frame)."""
+def undistort_normalised(xy_d, dist, iters: int = 30, tol: float = 1e-13) -> np.ndarray:
+    """Inverse of :func:`distort_normalised` by Newton's method on the 2x2 Jacobian, until no
+    coordinate moves by ``tol`` (a handful of steps for barrel distortion as strong as k1 = -0.3 in
+    the frame's corners)."""
     xy_d = np.asarray(xy_d, float).reshape(-1, 2)
     k1, k2, p1, p2, k3 = (list(dist) + [0.0] * 5)[:5]
     if not any((k1, k2, p1, p2, k3)):
         return xy_d.copy()
-    x, y = xy_d[:, 0].copy(), xy_d[:, 1].copy()
+    xy = xy_d.copy()
     for _ in range(iters):
+        x, y = xy[:, 0], xy[:, 1]
         r2 = x * x + y * y
         rad = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
-        dx = 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
-        dy = p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
-        x, y = (xy_d[:, 0] - dx) / rad, (xy_d[:, 1] - dy) / rad
-    return np.column_stack([x, y])
+        drad = k1 + r2 * (2 * k2 + 3 * k3 * r2)
+        fx = x * rad + 2 * p1 * x * y + p2 * (r2 + 2 * x * x) - xy_d[:, 0]
+        fy = y * rad + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y - xy_d[:, 1]
+        a = rad + 2 * x * x * drad + 2 * p1 * y + 6 * p2 * x
+        b = 2 * x * y * drad + 2 * p1 * x + 2 * p2 * y
+        d = rad + 2 * y * y * drad + 6 * p1 * y + 2 * p2 * x
+        det = a * d - b * b
+        sx, sy = (d * fx - b * fy) / det, (a * fy - b * fx) / det
+        xy = np.column_stack([x - sx, y - sy])
+        if max(float(np.max(np.abs(sx), initial=0.0)), float(np.max(np.abs(sy), initial=0.0))) < tol:
+            break
+    return xy
 
 
 def _apply_h(h: np.ndarray, pts) -> np.ndarray:
@@ -122,7 +132,11 @@ class Board:
         return b @ rot.T + (x_cm, y_cm)
 
 
-def find_board(image: np.ndarray, board: Board = Board(), subpix: bool = True) -> np.ndarray | None:
+BOARD = Board()
+"""The kit's board: 9 x 6 inner corners of 4 cm."""
+
+
+def find_board(image: np.ndarray, board: Board = BOARD, subpix: bool = True) -> np.ndarray | None:
     """The board's inner corners in ``image`` px, (N, 2) in :meth:`Board.corners` order, or None when
     the whole board is not found (``cv2.findChessboardCorners``, refined by ``cv2.cornerSubPix``)."""
     grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
@@ -149,17 +163,17 @@ fixed at zero (enough for a typical IP camera and far better conditioned from a 
 ``flags=0`` for all five coefficients and two focal lengths)."""
 
 
-def calibrate_intrinsics(views: list[np.ndarray], board: Board, image_wh=RIG.image_wh,
+def calibrate_intrinsics(views: list[np.ndarray | None], board: Board, image_wh=RIG.image_wh,
                          flags: int = CALIB_FLAGS) -> tuple[np.ndarray, np.ndarray, float]:
     """``cv2.calibrateCamera`` on the board corners of several views (each (N, 2) px from
     :func:`find_board`). Returns (camera matrix 3x3, distortion (k1, k2, p1, p2, k3), RMS
     reprojection error px). The views must not all be of one plane seen from one place: include
     the board tilted (propped up or held) in a few of them, or the focal length is not determined."""
-    views = [v for v in views if v is not None]
-    if len(views) < 3:
-        raise ValueError(f"intrinsic calibration needs the board found in at least 3 views, got {len(views)}")
+    found = [v for v in views if v is not None]
+    if len(found) < 3:
+        raise ValueError(f"intrinsic calibration needs the board found in at least 3 views, got {len(found)}")
     obj = np.column_stack([board.corners(), np.zeros(board.cols * board.rows)]).astype(np.float32)
-    rms, k, d, _, _ = cv2.calibrateCamera([obj] * len(views), [v.astype(np.float32).reshape(-1, 1, 2) for v in views],
+    rms, k, d, _, _ = cv2.calibrateCamera([obj] * len(found), [v.astype(np.float32).reshape(-1, 1, 2) for v in found],
                                           tuple(int(s) for s in image_wh), None, None, flags=flags)
     dist = (list(np.asarray(d, float).ravel()) + [0.0] * 5)[:5]
     return np.asarray(k, float), np.asarray(dist, float), float(rms)
@@ -184,7 +198,9 @@ def floor_homography(points_px, floor_cm, camera_matrix, dist) -> np.ndarray:
 class FloorModel(Protocol):
     """Pixels <-> floor cm and image heading -> floor heading."""
 
-    name: str
+    @property
+    def name(self) -> str:
+        """Which floor model this is ("scale" or "calibrated")."""
 
     def to_floor(self, px) -> np.ndarray:
         """(N, 2) px -> (N, 2) floor cm."""
@@ -238,11 +254,11 @@ def _matrix(v, shape, what) -> np.ndarray:
 class FloorCalibration:
     """A calibrated camera's floor: undistort with the intrinsics, then the floor homography."""
 
-    camera_matrix: tuple
+    camera_matrix: tuple | list | np.ndarray
     """3x3 intrinsics (fx, 0, cx; 0, fy, cy; 0, 0, 1), px, row by row."""
-    dist_coeffs: tuple
+    dist_coeffs: tuple | list | np.ndarray
     """Lens distortion (k1, k2, p1, p2, k3), OpenCV's model on normalised coordinates."""
-    homography: tuple
+    homography: tuple | list | np.ndarray
     """3x3 map from undistorted px (homogeneous) to floor cm, row by row."""
     image_wh: tuple = RIG.image_wh
     """Frame size the calibration holds for, px."""
@@ -396,15 +412,16 @@ def floor_rms(model: FloorModel, points_px, floor_cm) -> float:
     return float(np.sqrt(np.mean(np.sum(e ** 2, axis=1))))
 
 
-def calibrate_floor(views: list[np.ndarray], floor_px: np.ndarray, floor_cm: np.ndarray, board: Board = Board(),
+def calibrate_floor(views: list[np.ndarray | None], floor_px: np.ndarray, floor_cm: np.ndarray, board: Board = BOARD,
                     image_wh=RIG.image_wh, flags: int = CALIB_FLAGS, source: str = "") -> FloorCalibration:
     """The whole calibration: intrinsics from the board ``views`` (corners px of each), the floor
     homography from ``floor_px`` (corners of the board lying flat, or floor marks) whose floor
     positions are ``floor_cm``."""
     k, d, rms = calibrate_intrinsics(views, board, image_wh, flags)
     h = floor_homography(floor_px, floor_cm, k, d)
-    cal = FloorCalibration(k, d, h, tuple(image_wh), rms, 0.0, len(views), source)
-    return FloorCalibration(k, d, h, tuple(image_wh), rms, floor_rms(cal, floor_px, floor_cm), len(views), source)
+    cal = FloorCalibration(k, d, h, tuple(image_wh), rms)
+    n = sum(v is not None for v in views)
+    return FloorCalibration(k, d, h, tuple(image_wh), rms, floor_rms(cal, floor_px, floor_cm), n, source)
 
 
 # ----------------------------------------------------------------------------- the heading on the floor

@@ -15,7 +15,9 @@ cells, corrections and headings with and without the calibration.
 
 A cell decision is only counted when the true robot centre lies at least ``margin_cm`` inside its
 cell (and the true heading ``margin_deg`` inside its direction's quarter): closer to a border, the
-measurement noise of any camera decides the cell (the table also gives the rate over all scenes).
+measurement noise of any camera decides the cell (the table also gives the rate over all scenes);
+and only when the robot's true plot is one of the plotted grid's (the grid holds the plots whose
+centres are in view; ``off_grid_pct`` says how often it is not).
 """
 from __future__ import annotations
 
@@ -27,18 +29,28 @@ import pandas as pd
 
 from . import scene
 from .detector import Detector
-from .floorcal import Board, FloorCalibration, FloorModel, ScaleFloor, calibrate_floor, find_board, floor_rms, order_like
+from .floorcal import BOARD, Board, FloorCalibration, FloorModel, ScaleFloor, calibrate_floor, find_board, floor_rms, order_like
 from .heading import angle_error, wrap_deg
 from .perception import perceive
 from .rig import RIG
 
 
-def calibrate_sim_camera(camera: scene.CameraModel | None, board: Board = Board(), n_flat: int = 6,
+def calibrate_sim_camera(camera: scene.CameraModel | None, board: Board = BOARD, n_flat: int = 6,
                          n_lifted: int = 10, seed: int = 0) -> tuple[FloorCalibration, dict]:
-    """Calibrate ``camera`` (None: the perfect one) from rendered board views. Returns the
-    calibration and {"poses", "found" (per view), "n_floor_points"}."""
+    """Calibrate ``camera`` (None: the perfect one) from rendered board views in
+    :func:`~hsp_lib.vision.scene.calibration_poses`. Returns what :func:`calibrate_views` does."""
     poses = scene.calibration_poses(board, n_flat, n_lifted, seed)
-    views = [find_board(scene.render_board(board, p, camera, seed=1000 * seed + k), board) for k, p in enumerate(poses)]
+    frames = [scene.render_board(board, p, camera, seed=1000 * seed + k) for k, p in enumerate(poses)]
+    return calibrate_views(frames, poses, board, source=f"rendered board views (seed {seed})")
+
+
+def calibrate_views(frames: list[np.ndarray], poses: list[scene.BoardPose], board: Board = BOARD,
+                    source: str = "") -> tuple[FloorCalibration, dict]:
+    """Calibrate from camera ``frames`` of the board at ``poses``: all views give the intrinsics;
+    those lying flat (lift and height 0; the board laid at marked places) give the floor homography
+    with their corners' floor positions. Returns the calibration and {"found" (per view),
+    "n_floor_points"}."""
+    views = [find_board(f, board) for f in frames]
     nominal = ScaleFloor(RIG.px_per_cm)
     fpx, fcm = [], []
     for p, v in zip(poses, views):
@@ -49,8 +61,8 @@ def calibrate_sim_camera(camera: scene.CameraModel | None, board: Board = Board(
     if not fpx:
         raise ValueError("the board lying flat was found in no view; no floor homography")
     cal = calibrate_floor(views, np.concatenate(fpx), np.concatenate(fcm), board,
-                          source=f"{sum(v is not None for v in views)} rendered board views (seed {seed})")
-    return cal, {"poses": poses, "found": [v is not None for v in views], "n_floor_points": int(sum(len(x) for x in fpx))}
+                          source=f"{sum(v is not None for v in views)} of {len(views)} board views found; {source}")
+    return cal, {"found": [v is not None for v in views], "n_floor_points": int(sum(len(x) for x in fpx))}
 
 
 def recovery(camera: scene.CameraModel, cal: FloorCalibration) -> pd.DataFrame:
@@ -69,7 +81,7 @@ def recovery(camera: scene.CameraModel, cal: FloorCalibration) -> pd.DataFrame:
     return df
 
 
-def check_reprojection(model: FloorModel, camera: scene.CameraModel | None, board: Board = Board(),
+def check_reprojection(model: FloorModel, camera: scene.CameraModel | None, board: Board = BOARD,
                        pose: scene.BoardPose | None = None) -> float:
     """RMS px between a board lying flat at a fresh place (not one calibrated on) and where ``model``
     puts its corners (nan when the board is not found)."""
@@ -82,7 +94,8 @@ def check_reprojection(model: FloorModel, camera: scene.CameraModel | None, boar
 
 
 def sample_floor_scene(rng: np.random.Generator, camera: scene.CameraModel | None) -> tuple[scene.Pose, tuple]:
-    """A robot pose and a target position on the floor, both wholly in the camera's view, apart."""
+    """A robot pose and a target position on the floor, both wholly in the camera's view, apart, and
+    the centre of the robot's true plot (the target's + whole 30 cm steps) in view too."""
     cam = camera or scene.CameraModel()
     r, ht = RIG.robot_radius_cm, RIG.target_side_cm / 2
     ring = np.linspace(0, 2 * np.pi, 24, endpoint=False)
@@ -94,7 +107,9 @@ def sample_floor_scene(rng: np.random.Generator, camera: scene.CameraModel | Non
 
     for _ in range(1000):
         rp, tp = rng.uniform(lo, hi), rng.uniform(lo, hi)
-        if (np.hypot(*(rp - tp)) > r + ht * 1.5 + 4 and visible(rp, r + 2) and visible(tp, ht * 1.5 + 2)):
+        plot = tp + RIG.cell_cm * np.round((rp - tp) / RIG.cell_cm)
+        if (np.hypot(*(rp - tp)) > r + ht * 1.5 + 4 and visible(rp, r + 2) and visible(tp, ht * 1.5 + 2)
+                and visible(plot, 1.0)):
             return scene.Pose(float(rp[0]), float(rp[1]), float(rng.uniform(0, 360))), (float(tp[0]), float(tp[1]))
     raise RuntimeError("no scene fits in this camera's view")
 
@@ -115,14 +130,16 @@ def evaluate(detector: Detector, camera: scene.CameraModel | None, floor: FloorM
         clear = float(np.min(RIG.cell_cm / 2 - np.abs(true_rel - RIG.cell_cm * ab)))
         d_true = int(round(robot.heading / 90.0)) % 4
         clear_deg = 45.0 - abs(wrap_deg(robot.heading - 90.0 * d_true))
-        row = {"found": p.ok, "ms": ms, "clear_cm": clear, "clear_deg": clear_deg, "centre_err_cm": np.nan,
+        row = {"found": p.ok, "ms": ms, "clear_cm": clear, "clear_deg": clear_deg, "in_grid": False, "centre_err_cm": np.nan,
                "heading_err_deg": np.nan, "wrong_cell": np.nan, "wrong_direction": np.nan, "correction_err_cm": np.nan}
         if p.ok and p.robot_floor is not None and p.target_floor is not None:
             rel = np.subtract(p.robot_floor, p.target_floor)
             row["centre_err_cm"] = float(np.hypot(*(rel - true_rel)))
-            row["heading_err_deg"] = angle_error(p.heading.heading, robot.heading)           # type: ignore[union-attr]
+            row["heading_err_deg"] = angle_error(p.heading.heading, robot.heading)  # type: ignore[union-attr,arg-type]
             row["wrong_cell"] = float(tuple(p.grid.robot_offset) != (int(ab[0]), int(ab[1])))  # type: ignore[union-attr]
             row["wrong_direction"] = float(p.correction.turn.direction != d_true)            # type: ignore[union-attr]
+            g = p.grid
+            row["in_grid"] = bool(0 <= g.target_cell[0] + ab[0] < g.shape[0] and 0 <= g.target_cell[1] + ab[1] < g.shape[1])  # type: ignore
             a, b = p.grid.robot_offset                                                       # type: ignore[union-attr]
             want = np.array([target[0] + RIG.cell_cm * a - robot.x, target[1] + RIG.cell_cm * b - robot.y])
             row["correction_err_cm"] = float(np.hypot(*(np.array([p.correction.dx_cm, p.correction.dy_cm]) - want)))  # type: ignore
@@ -147,7 +164,7 @@ def render_scenes(camera: scene.CameraModel | None, n: int, seed: int = 0, bucke
 def summarise(df: pd.DataFrame, margin_cm: float = 1.0, margin_deg: float = 3.0) -> dict:
     """The table's numbers from :func:`evaluate`'s rows."""
     got = df[df.found.astype(bool)]
-    clear = got[got.clear_cm >= margin_cm]
+    clear = got[(got.clear_cm >= margin_cm) & got.in_grid.astype(bool)]
     clear_d = got[got.clear_deg >= margin_deg]
 
     def pct(s):
@@ -158,6 +175,7 @@ def summarise(df: pd.DataFrame, margin_cm: float = 1.0, margin_deg: float = 3.0)
             "heading_err_mean_deg": float(got.heading_err_deg.mean()),
             "heading_err_p99_deg": float(np.percentile(got.heading_err_deg, 99)),
             "wrong_cell_pct": pct(clear.wrong_cell), "wrong_cell_all_pct": pct(got.wrong_cell),
+            "off_grid_pct": pct(~got.in_grid.astype(bool)),
             "wrong_direction_pct": pct(clear_d.wrong_direction), "wrong_direction_all_pct": pct(got.wrong_direction),
             "correction_err_mean_cm": float(got.correction_err_cm.mean()),
             "correction_err_p99_cm": float(np.percentile(got.correction_err_cm, 99)),

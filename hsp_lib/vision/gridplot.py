@@ -116,7 +116,7 @@ class GridPlot:
     @property
     def centres_cm(self) -> np.ndarray:
         """All plot centres, (rows * columns, 2) floor cm, row-major."""
-        gx, gy = np.meshgrid(self.xs_cm, self.ys_cm)
+        gx, gy = np.meshgrid(np.asarray(self.xs_cm), np.asarray(self.ys_cm))
         return np.column_stack([gx.ravel(), gy.ravel()])
 
     def centre_px(self, cell) -> tuple[float, float]:
@@ -232,7 +232,7 @@ def locate(plot: GridPlot, robot_center, cell=None) -> GridPlot:
     if plot.calibrated:
         rf = plot.floor.to_floor([(ax, ay)])[0]                         # type: ignore[union-attr]
         if cell is None:
-            cell = (int(np.argmin(np.abs(plot.xs_cm - rf[0]))), int(np.argmin(np.abs(plot.ys_cm - rf[1]))))  # type: ignore
+            cell = (int(np.argmin(np.abs(plot.xs_cm - rf[0]))), int(np.argmin(np.abs(plot.ys_cm - rf[1]))))
         c, r = int(cell[0]), int(cell[1])
         nf = (float(plot.xs_cm[c]), float(plot.ys_cm[r]))              # type: ignore[index]
         nx, ny = (float(v) for v in plot.floor.to_pixel([nf])[0])      # type: ignore[union-attr]

@@ -29,7 +29,7 @@ from functools import cached_property, lru_cache
 import cv2
 import numpy as np
 
-from .floorcal import Board, distort_normalised, undistort_normalised
+from .floorcal import BOARD, Board, distort_normalised, undistort_normalised
 from .rig import RIG
 
 # The rig's constants (hsp_lib.vision.rig), under the names the renderer uses.
@@ -546,7 +546,7 @@ def _subpixel_rays(cam: CameraModel, ss: int) -> list[np.ndarray]:
             for dy in off for dx in off]
 
 
-def calibration_poses(board: Board = Board(), n_flat: int = 6, n_lifted: int = 10, seed: int = 0,
+def calibration_poses(board: Board = BOARD, n_flat: int = 6, n_lifted: int = 10, seed: int = 0,
                       lift_deg: tuple = (25.0, 40.0), held_cm: float = 30.0) -> list[BoardPose]:
     """Board poses for the calibration: ``n_flat`` lying flat across the floor (the frame's centre and
     towards its corners, where the distortion is strongest; laid at marked places, so their corners
