@@ -57,6 +57,7 @@ sync: install  ## bring notebooks/*.py and their .ipynb in step (never deletes w
 bench: install  ## the benchmarks under bench/ (train_throughput needs bench/requirements.txt)
 	$(PY) bench/eval_speed.py
 	$(PY) bench/perception.py
+	$(PY) bench/floor_calibration.py
 	$(PY) bench/live_reliability.py
 	$(PY) bench/sweep_scaling.py
 	$(PY) -m pip install -q -r bench/requirements.txt

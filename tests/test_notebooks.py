@@ -117,6 +117,11 @@ def test_06_calibration_numbers(smoke_results):
     assert cal["counts_per_cm"] == pytest.approx(m["counts_per_cm"])
     t3 = (smoke_results / "tables" / "table3_encoder_counts.csv").read_text()
     assert "2070" in t3 and "900" in t3
+    # the floor-plane calibration recovers the hidden camera and beats the single scale under it
+    assert abs(m["floor_error_tilt_deg"]) < 0.5 and abs(m["floor_error_height_cm"]) < 3.0 and abs(m["floor_error_k1"]) < 0.02
+    assert m["floor_calibrated_centre_err_mean_cm"] < m["floor_uncalibrated_centre_err_mean_cm"]
+    assert m["floor_calibrated_wrong_cell_pct"] <= m["floor_uncalibrated_wrong_cell_pct"]
+    assert "floor" not in cal and m["floor_saved"] is False    # off by default: notebook 07's camera is the perfect one
 
 
 @pytest.mark.notebook

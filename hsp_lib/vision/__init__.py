@@ -1,12 +1,15 @@
 """Perception from the top-view camera, Sections 4.1 and 5.1-5.3 of the paper.
 
 - ``rig``        the physical rig's constants as one frozen dataclass (frame, px/cm, robot, target, plots)
-- ``scene``      the simulated top-view camera (800x600, 2.1 x 1.6 m) with seeded domain randomisation
+- ``scene``      the simulated top-view camera (800x600, 2.1 x 1.6 m) with seeded domain randomisation,
+                 an optional tilted, distorted camera model and the printed calibration board
 - ``frames``     checks that a camera frame is usable; bad input raises ValueError naming the problem
 - ``detector``   the CNN that finds robot and target: model, training, inference, checkpoints, real photos
 - ``detector_eval`` recall, precision, AP@0.5, centre error, latency and Figure 19 drawing
 - ``heading``    the robot's heading: the paper's Figure 21 algorithm, a robust variant, Figure 22 turn logic
 - ``heading_eval`` sweeps of the heading methods over headings, randomisations and box jitter
+- ``floorcal``   floor-plane calibration: lens and camera-to-floor homography from a chessboard, floor models
+- ``floorcal_eval`` the calibration on the simulated camera: recovery, cells/corrections with and without it
 - ``gridplot``   equations 2-4: plot step and centres, nearest plot, corrections, Figures 20/23
 - ``perception`` one perception cycle: detect, heading, grid plot (or a fixed one), corrections
 """

@@ -426,20 +426,28 @@ def calibrate_floor(views: list[np.ndarray | None], floor_px: np.ndarray, floor_
 
 # ----------------------------------------------------------------------------- the heading on the floor
 def floor_patch(frame: np.ndarray, floor: FloorCalibration, centre_cm, size_cm: float,
-                px_per_cm: float = RIG.px_per_cm) -> tuple[np.ndarray, np.ndarray]:
+                px_per_cm: float = RIG.px_per_cm, knot_px: int = 8) -> tuple[np.ndarray, np.ndarray]:
     """The floor around ``centre_cm`` as a perfect camera would see it: a square patch ``size_cm``
     wide at ``px_per_cm``, resampled from ``frame`` through the calibration (only the patch's
-    pixels are mapped, never the whole frame). Returns (patch, the floor cm of the patch's (0, 0))."""
-    n = int(math.ceil(size_cm * px_per_cm)) | 1
+    pixels are mapped, never the whole frame; the map is exact every ``knot_px`` px and bilinear
+    between, far below a hundredth of a px off for any real lens). Returns (patch, the floor cm of
+    the patch's (0, 0))."""
+    m = max(2, int(math.ceil(size_cm * px_per_cm / knot_px)))
+    n = m * knot_px + 1
     origin = np.asarray(centre_cm, float) - (n - 1) / 2 / px_per_cm
-    j, i = np.mgrid[0:n, 0:n].astype(float)
-    cm = origin + np.column_stack([i.ravel(), j.ravel()]) / px_per_cm
-    px = floor.to_pixel(cm).astype(np.float32).reshape(n, n, 2)
-    patch = cv2.remap(frame, px[..., 0], px[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    j, i = np.mgrid[0:m + 1, 0:m + 1].astype(float) * knot_px
+    knots = floor.to_pixel(origin + np.column_stack([i.ravel(), j.ravel()]) / px_per_cm).reshape(m + 1, m + 1, 2)
+    t = np.arange(n) / knot_px                           # bilinear between the knots, exact at them
+    k0 = np.minimum(t.astype(int), m - 1)
+    f = (t - k0)[:, None]
+    rows = knots[k0] * (1 - f)[..., None] + knots[k0 + 1] * f[..., None]            # (n, m+1, 2)
+    full = rows[:, k0] * (1 - f.T)[..., None] + rows[:, k0 + 1] * f.T[..., None]     # (n, n, 2)
+    mp = full.astype(np.float32)
+    patch = cv2.remap(frame, mp[..., 0], mp[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     return patch, origin
 
 
-def heading_on_floor(frame: np.ndarray, box, floor: FloorCalibration, method, size_diameters: float = 2.2):
+def heading_on_floor(frame: np.ndarray, box, floor: FloorCalibration, method, size_diameters: float = 1.8):
     """The heading measured on the floor: the detector's ``box`` is taken to the floor, the robot's
     surroundings resampled as a perfect camera would see them (:func:`floor_patch`) and ``method``
     (a :data:`hsp_lib.vision.heading.METHODS` function) run there, so its heading is the floor

@@ -114,37 +114,38 @@ def sample_floor_scene(rng: np.random.Generator, camera: scene.CameraModel | Non
     raise RuntimeError("no scene fits in this camera's view")
 
 
-def evaluate(detector: Detector, camera: scene.CameraModel | None, floor: FloorModel | None, n: int = 200,
-             seed: int = 0, bucket: str = "clean", frames=None) -> pd.DataFrame:
-    """One row per scene (seeded by ``(seed, i)``): the perception cycle through ``camera`` with
-    ``floor`` (None: scale mode) against the floor truth. ``frames``: the scenes already rendered
-    (a list of (frame, robot, target)) so several floor models see the same frames."""
-    rows = []
-    frames = frames if frames is not None else render_scenes(camera, n, seed, bucket)
+def evaluate(detector: Detector, frames: list, floors: dict[str, FloorModel | None]) -> dict[str, pd.DataFrame]:
+    """One row per scene for each floor model (None: scale mode): the perception cycle against the
+    floor truth. ``frames``: (frame, robot pose, target) from :func:`render_scenes`; every model
+    sees every frame, one after the other (so their cycle times are measured side by side)."""
+    out: dict[str, list] = {k: [] for k in floors}
     for frame, robot, target in frames:
-        t = time.perf_counter()
-        p = perceive(frame, detector, "robust", floor=floor)
-        ms = (time.perf_counter() - t) * 1000
         true_rel = np.array([robot.x - target[0], robot.y - target[1]])
         ab = np.round(true_rel / RIG.cell_cm)
         clear = float(np.min(RIG.cell_cm / 2 - np.abs(true_rel - RIG.cell_cm * ab)))
         d_true = int(round(robot.heading / 90.0)) % 4
         clear_deg = 45.0 - abs(wrap_deg(robot.heading - 90.0 * d_true))
-        row = {"found": p.ok, "ms": ms, "clear_cm": clear, "clear_deg": clear_deg, "in_grid": False, "centre_err_cm": np.nan,
-               "heading_err_deg": np.nan, "wrong_cell": np.nan, "wrong_direction": np.nan, "correction_err_cm": np.nan}
-        if p.ok and p.robot_floor is not None and p.target_floor is not None:
-            rel = np.subtract(p.robot_floor, p.target_floor)
-            row["centre_err_cm"] = float(np.hypot(*(rel - true_rel)))
-            row["heading_err_deg"] = angle_error(p.heading.heading, robot.heading)  # type: ignore[union-attr,arg-type]
-            row["wrong_cell"] = float(tuple(p.grid.robot_offset) != (int(ab[0]), int(ab[1])))  # type: ignore[union-attr]
-            row["wrong_direction"] = float(p.correction.turn.direction != d_true)            # type: ignore[union-attr]
-            g = p.grid
-            row["in_grid"] = bool(0 <= g.target_cell[0] + ab[0] < g.shape[0] and 0 <= g.target_cell[1] + ab[1] < g.shape[1])  # type: ignore
-            a, b = p.grid.robot_offset                                                       # type: ignore[union-attr]
-            want = np.array([target[0] + RIG.cell_cm * a - robot.x, target[1] + RIG.cell_cm * b - robot.y])
-            row["correction_err_cm"] = float(np.hypot(*(np.array([p.correction.dx_cm, p.correction.dy_cm]) - want)))  # type: ignore
-        rows.append(row)
-    return pd.DataFrame(rows)
+        for name, floor in floors.items():
+            t = time.perf_counter()
+            p = perceive(frame, detector, "robust", floor=floor)
+            ms = (time.perf_counter() - t) * 1000
+            row = {"found": p.ok, "ms": ms, "clear_cm": clear, "clear_deg": clear_deg, "in_grid": False,
+                   "centre_err_cm": np.nan, "heading_err_deg": np.nan, "wrong_cell": np.nan, "wrong_direction": np.nan,
+                   "correction_err_cm": np.nan}
+            if p.ok and p.robot_floor is not None and p.target_floor is not None:
+                g, fix = p.grid, p.correction
+                assert g is not None and fix is not None and p.heading is not None and p.heading.heading is not None
+                rel = np.subtract(p.robot_floor, p.target_floor)
+                row["centre_err_cm"] = float(np.hypot(*(rel - true_rel)))
+                row["heading_err_deg"] = angle_error(p.heading.heading, robot.heading)
+                row["in_grid"] = bool(0 <= g.target_cell[0] + ab[0] < g.shape[0] and 0 <= g.target_cell[1] + ab[1] < g.shape[1])
+                row["wrong_cell"] = float(tuple(g.robot_offset) != (int(ab[0]), int(ab[1])))
+                row["wrong_direction"] = float(fix.turn.direction != d_true)
+                a, b = g.robot_offset
+                want = np.array([target[0] + RIG.cell_cm * a - robot.x, target[1] + RIG.cell_cm * b - robot.y])
+                row["correction_err_cm"] = float(np.hypot(fix.dx_cm - want[0], fix.dy_cm - want[1]))
+            out[name].append(row)
+    return {k: pd.DataFrame(v) for k, v in out.items()}
 
 
 def render_scenes(camera: scene.CameraModel | None, n: int, seed: int = 0, bucket: str = "clean") -> list:
@@ -182,38 +183,45 @@ def summarise(df: pd.DataFrame, margin_cm: float = 1.0, margin_deg: float = 3.0)
             "cycle_ms_median": float(np.median(df.ms))}
 
 
+ROWS = {"perfect": "perfect camera, scale mode (the paper's)", "perfect_cal": "perfect camera, calibrated",
+        "tilted": "tilt + distortion, scale mode (uncalibrated)", "calibrated": "tilt + distortion, calibrated"}
+"""The table's rows."""
+
+
 def compare(detector: Detector, camera_seeds=(0, 1, 2), n_per_camera: int = 100, seed: int = 7_000,
             tilt_deg: tuple = (6.0, 8.0), bucket: str = "clean", margin_cm: float = 1.0,
             margin_deg: float = 3.0) -> tuple[pd.DataFrame, list[pd.DataFrame]]:
-    """The table: perfect camera (scale mode, the paper's setting) / tilted, distorted camera in scale
-    mode / the same camera calibrated, on ``n_per_camera`` held-out scenes for each of the hidden
-    cameras ``camera_seeds`` (tilt in ``tilt_deg``, k1 -0.2..-0.3). Returns the table and, per
-    hidden camera, its recovery (:func:`recovery`)."""
-    perfect, tilted, calibrated, recov = [], [], [], []
-    reproj: dict[str, list[float]] = {"perfect": [], "tilted": [], "calibrated": []}
+    """The table (:data:`ROWS`): a perfect camera in scale mode (the paper's setting) and
+    calibrated, a tilted, distorted camera in scale mode and calibrated, each on ``n_per_camera``
+    held-out scenes (seeds from ``seed``) for each hidden camera of ``camera_seeds`` (tilt in
+    ``tilt_deg``, k1 -0.2..-0.3). Returns the table and, per hidden camera, its recovery
+    (:func:`recovery`)."""
+    parts: dict[str, list[pd.DataFrame]] = {k: [] for k in ROWS}
+    reproj: dict[str, list[float]] = {k: [] for k in ROWS}
+    recov = []
+    perfect_cal, _ = calibrate_sim_camera(None, seed=99)
     for cs in camera_seeds:
         cam = scene.sample_camera(np.random.default_rng([cs, 23]), tilt_max_deg=tilt_deg[1], tilt_min_deg=tilt_deg[0])
         cal, _ = calibrate_sim_camera(cam, seed=cs)
         recov.append(recovery(cam, cal))
         s = seed + 1000 * cs
-        perfect.append(evaluate(detector, None, None, frames=render_scenes(None, n_per_camera, s, bucket)))
-        fr = render_scenes(cam, n_per_camera, s, bucket)
-        tilted.append(evaluate(detector, cam, None, frames=fr))
-        calibrated.append(evaluate(detector, cam, cal, frames=fr))
+        res = evaluate(detector, render_scenes(None, n_per_camera, s, bucket), {"perfect": None, "perfect_cal": perfect_cal})
+        res.update(evaluate(detector, render_scenes(cam, n_per_camera, s, bucket), {"tilted": None, "calibrated": cal}))
+        for k, df in res.items():
+            parts[k].append(df)
         reproj["perfect"].append(check_reprojection(ScaleFloor(RIG.px_per_cm), None))
+        reproj["perfect_cal"].append(check_reprojection(perfect_cal, None))
         reproj["tilted"].append(check_reprojection(ScaleFloor(RIG.px_per_cm), cam))
         reproj["calibrated"].append(check_reprojection(cal, cam))
-    names = {"perfect": "perfect camera, scale mode", "tilted": "tilt + distortion, scale mode (uncalibrated)",
-             "calibrated": "tilt + distortion, calibrated"}
     rows = []
-    for key, dfs in (("perfect", perfect), ("tilted", tilted), ("calibrated", calibrated)):
-        r = summarise(pd.concat(dfs, ignore_index=True), margin_cm, margin_deg)
-        rows.append({"camera": names[key], **r, "reprojection_px": float(np.nanmean(reproj[key]))})
+    for key, name in ROWS.items():
+        r = summarise(pd.concat(parts[key], ignore_index=True), margin_cm, margin_deg)
+        rows.append({"camera": name, **r, "reprojection_px": float(np.nanmean(reproj[key]))})
     return pd.DataFrame(rows), recov
 
 
 def goal_met(table: pd.DataFrame, limit_pct: float = 1.0) -> bool:
     """Issue 14's goal: wrong cell and wrong direction at most ``limit_pct`` % after calibration."""
-    row = table[table.camera.str.endswith("calibrated") & ~table.camera.str.contains("uncalibrated")].iloc[0]
+    row = table[table.camera == ROWS["calibrated"]].iloc[0]
     return bool(row.wrong_cell_pct <= limit_pct and row.wrong_direction_pct <= limit_pct
                 and math.isfinite(row.wrong_cell_pct))

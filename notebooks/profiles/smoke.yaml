@@ -26,8 +26,8 @@ notebooks:
     expected_minutes: 1
     parameters: {heading_step_deg: 10.0, n_detector_headings: 24}
   06_robot_calibration:
-    expected_minutes: 0.3
-    parameters: {repeats: 1, sim_time_scale: 50.0}
+    expected_minutes: 1
+    parameters: {repeats: 1, sim_time_scale: 50.0, floor_cameras: 1, floor_scenes: 30}
   07_live_run:
     expected_minutes: 0.3
     parameters: {sim_time_scale: 50.0}
