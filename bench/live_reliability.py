@@ -11,7 +11,11 @@ sent while the pose was unknown, and runs that ended without the motors stopped.
 adds N runs in which the simulator is killed mid-run: each must fail with LinkLost and leave its log
 and last known pose on disk. ``--calibration table3`` (default) drives every robot with Table 3's
 nominal constants, up to 15 % off its hidden ones, so the closed loop has to absorb the error;
-``hidden`` gives it the true constants (a perfect calibration).
+``hidden`` gives it the true constants (a perfect calibration). ``--camera hidden`` sees the floor
+through real rigs' cameras (tilted up to 8 degrees, height error, wide-angle barrel distortion;
+``--cameras`` of them, cycled through the runs), each calibrated once from the printed board shown to
+the simulated camera (hsp_lib.vision.floorcal_eval.calibrate_views), and the runs use that floor
+calibration; robot and target are then drawn where the camera sees them.
 """
 from __future__ import annotations
 
@@ -31,21 +35,45 @@ import numpy as np
 import torch
 
 from hsp_lib.robot.calibration import Calibration
+from hsp_lib.robot.camera import SimCamera
 from hsp_lib.robot.link import LinkLost
 from hsp_lib.robot.live import check_log, run_live
 from hsp_lib.robot.simrobot import ARENA_H_CM, ARENA_W_CM, SimParams
+from hsp_lib.vision import floorcal_eval, scene
 from hsp_lib.vision.detector import load_detector
+from hsp_lib.vision.floorcal import BOARD
 
 FAULTS = dict(p_loss=0.2, p_corrupt=0.05, p_ack_loss=0.25)
 CAMERA = dict(p_drop=0.05, p_black=0.05)
 
 
-def draw(rng):
+def in_view(cam, xy, radius_cm, margin_px=4.0) -> bool:
+    """The disc of ``radius_cm`` around floor point ``xy`` lies inside the frame of camera ``cam``."""
+    if cam is None:
+        return True
+    t = np.linspace(0, 2 * np.pi, 24, endpoint=False)
+    px = cam.floor_to_px(np.column_stack([xy[0] + radius_cm * np.cos(t), xy[1] + radius_cm * np.sin(t)]))
+    return bool(np.all((px > margin_px) & (px < np.array([799, 599]) - margin_px)))
+
+
+def draw(rng, cam=None):
     while True:
         robot = (rng.uniform(11, ARENA_W_CM - 11), rng.uniform(11, ARENA_H_CM - 11), rng.uniform(0, 360))
         target = (rng.uniform(10, ARENA_W_CM - 10), rng.uniform(10, ARENA_H_CM - 10))
-        if np.hypot(robot[0] - target[0], robot[1] - target[1]) > 20:
+        if (np.hypot(robot[0] - target[0], robot[1] - target[1]) > 20 and in_view(cam, robot, 14.0)
+                and in_view(cam, target, 12.0)):
             return robot, target
+
+
+def board_calibration(cam, workdir: Path):
+    """The floor calibration of the simulated camera ``cam`` from the printed board shown to it."""
+    sc = SimCamera(workdir / "no_pose.json", None, camera_model=cam)
+    poses = scene.calibration_poses(BOARD)
+    frames = []
+    for p in poses:
+        sc.show_board(BOARD, p)
+        frames.append(sc.read())
+    return floorcal_eval.calibrate_views(frames, poses, BOARD, source="bench/live_reliability.py")[0]
 
 
 def main(argv=None):
@@ -54,6 +82,8 @@ def main(argv=None):
     ap.add_argument("--vanish", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--calibration", choices=("table3", "hidden"), default="table3")
+    ap.add_argument("--camera", choices=("perfect", "hidden"), default="perfect")
+    ap.add_argument("--cameras", type=int, default=5, help="hidden cameras cycled through the runs (--camera hidden)")
     ap.add_argument("--time-scale", type=float, default=40.0)
     ap.add_argument("--out", default=None, help="folder for per-run logs (default: a temporary folder)")
     a = ap.parse_args(argv)
@@ -64,14 +94,22 @@ def main(argv=None):
     tally = dict(runs=0, reached=0, failed=0, executed_twice=0, executed_not_sent=0, blind_moves=0,
                  not_stopped=0, plans_repaired=0, moves=0, retries=0, duplicate_acks=0, frames_bad=0, deviations=0)
     t0 = time.perf_counter()
+    cams, floors = [None], [None]
+    if a.camera == "hidden":
+        cams = [scene.sample_camera(np.random.default_rng([a.seed, k, 23])) for k in range(a.cameras)]
+        floors = [board_calibration(c, out) for c in cams]
+        print("  hidden cameras (tilt deg, k1) -> recovered tilt: " + "; ".join(
+            f"({c.tilt_deg:.1f}, {c.dist[0]:.2f}) -> {f.camera_pose()['tilt_deg']:.1f}" for c, f in zip(cams, floors)))
     for i in range(a.runs):
-        robot, target = draw(rng)
+        cam, floor = cams[i % len(cams)], floors[i % len(floors)]
+        robot, target = draw(rng, cam)
         sim = SimParams(seed=a.seed * 100000 + i, x=robot[0], y=robot[1], heading=robot[2], time_scale=a.time_scale,
                         **FAULTS)
         cal = Calibration.table3("unit") if a.calibration == "table3" else Calibration(*sim.hidden(), "hidden")
+        cal.floor = floor
         try:
             summary, run, rep = run_live(sim=sim, calibration=cal, detector=det, out_dir=out / f"run{i:03d}",
-                                         target_cm=target, sim_camera=dict(CAMERA, seed=i),
+                                         target_cm=target, sim_camera=dict(CAMERA, seed=i, camera_model=cam),
                                          link_kw=dict(reply_timeout_s=0.08, retries=25, seed=i))
             ok = summary["outcome"] == "reached"
         except Exception as e:                      # counted, never hidden
@@ -118,7 +156,8 @@ def main(argv=None):
             vanish["log_saved"] += 1
             vanish["last_pose_saved"] += int(json.loads(p.read_text())["summary"]["last_pose"] is not None)
     wall = time.perf_counter() - t0
-    print(json.dumps({"calibration": a.calibration, "faults": FAULTS, "camera": CAMERA, "random_runs": tally,
+    print(json.dumps({"calibration": a.calibration, "camera_model": a.camera, "faults": FAULTS, "camera": CAMERA,
+                      "random_runs": tally,
                       "port_vanishing": vanish, "wall_s": round(wall, 1), "logs": str(out)}, indent=1))
     bad = (tally["failed"] or tally["executed_twice"] or tally["executed_not_sent"] or tally["blind_moves"]
            or tally["not_stopped"] or vanish["link_lost"] != vanish["runs"] or vanish["log_saved"] != vanish["runs"])

@@ -17,7 +17,7 @@ ZONE_BGR = {1: (230, 160, 60), 2: (60, 200, 230), 3: (90, 90, 230), 4: (120, 210
 
 
 def _cell_rect(grid, cell):
-    cx, cy = float(grid.xs[cell[0]]), float(grid.ys[cell[1]])
+    cx, cy = grid.centre_px(cell)
     h = grid.step_px / 2
     return (int(round(cx - h)), int(round(cy - h))), (int(round(cx + h)), int(round(cy + h)))
 
@@ -212,9 +212,10 @@ def _plan_points(run) -> list[tuple[int, int]]:
     pts = []
     for st in virtual_states(run):
         x, y, _ = zones.to_real(run.cfg.size, st, run.mapping["k"], run.grid.target_cell)
-        pts.append((int(round(run.grid.xs[x])), int(round(run.grid.ys[y]))))
-    tc = run.grid.target_cell
-    pts.append((int(round(run.grid.xs[tc[0]])), int(round(run.grid.ys[tc[1]]))))
+        cx, cy = run.grid.centre_px((x, y))
+        pts.append((int(round(cx)), int(round(cy))))
+    cx, cy = run.grid.centre_px(run.grid.target_cell)
+    pts.append((int(round(cx)), int(round(cy))))
     return pts
 
 

@@ -77,7 +77,7 @@ def perceive(frame: np.ndarray, detector: Detector, method: str = "robust", grid
         p.notes.append("target not found")
     if det.robot is None:
         return p
-    if grid is not None and grid.calibrated:
+    if grid is not None:                  # a grid plotted earlier keeps the floor model it was plotted with
         floor = grid.floor
     calibrated = isinstance(floor, FloorCalibration)
     if calibrated:
