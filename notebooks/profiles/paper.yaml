@@ -20,7 +20,7 @@ notebooks:
     expected_minutes: 5
     parameters: {heading_step_deg: 1.0, n_detector_headings: 360}
   06_robot_calibration:
-    expected_minutes: 0.5
+    expected_minutes: 5
     parameters: {}
   07_live_run:
     expected_minutes: 0.5
