@@ -32,6 +32,16 @@ def calibration_section(table3: pd.DataFrame, metrics: Mapping[str, Any]) -> str
         lines[-1:] = [f"- On the simulated robot the fit is {100 * metrics['error_counts_per_cm']:+.2f}% (per cm) and "
                       f"{100 * metrics['error_counts_per_deg']:+.2f}% (per degree) off its hidden constants.", ""]
     lines += [markdown_table(table3)]
+    if "floor_recovered_tilt_deg" in metrics:  # the floor-plane calibration (beyond the paper: it uses one px/cm scale)
+        m = metrics
+        lines += ["", "- Beyond the paper, which maps pixels to the floor with one scale: the floor-plane calibration "
+                  f"recovers the simulated camera's hidden tilt {m['floor_hidden_tilt_deg']:.2f} degrees as "
+                  f"{m['floor_recovered_tilt_deg']:.2f}, its height {m['floor_hidden_height_cm']:.1f} cm as "
+                  f"{m['floor_recovered_height_cm']:.1f}, its lens k1 {m['floor_hidden_k1']:.3f} as {m['floor_recovered_k1']:.3f}. "
+                  f"Wrong cells through that camera: {m['floor_uncalibrated_wrong_cell_pct']:.1f}% with one scale, "
+                  f"{m['floor_calibrated_wrong_cell_pct']:.1f}% calibrated (a perfect camera with one scale: "
+                  f"{m['floor_perfect_wrong_cell_pct']:.1f}%); wrong directions {m['floor_uncalibrated_wrong_direction_pct']:.1f}% "
+                  f"and {m['floor_calibrated_wrong_direction_pct']:.1f}%."]
     return "\n".join(lines) + "\n"
 
 
