@@ -261,7 +261,7 @@ def test_stops_at_failing_notebook_with_its_error(tmp_path, monkeypatch, capsys)
     ("notebooks: {01_environment_analysis: {expected_minutes: lots}}\n", "notebook 01_environment_analysis: expected_minutes must be a number >= 0, got 'lots'"),
     ("notebooks: {01_environment_analysis: {expected_minutes: .inf}}\n", "notebook 01_environment_analysis: expected_minutes must be a number >= 0, got '.inf'"),
     ("notebooks: {01_environment_analysis: {timeout_s: -5}}\n", "notebook 01_environment_analysis: timeout_s must be a positive integer"),
-    ("notebooks: {01_environment_analysis: {timeout: 5}}\n", "notebook 01_environment_analysis: unknown setting\\(s\\) \\['timeout'\\]"),
+    ("notebooks: {01_environment_analysis: {timeout: 5}}\n", "notebook 01_environment_analysis: unknown key\\(s\\) \\['timeout'\\]"),
 ])
 def test_bad_profile_names_the_file_and_the_problem(tmp_path, monkeypatch, content, problem):
     (tmp_path / "bad.yaml").write_bytes(content if isinstance(content, bytes) else content.encode())

@@ -81,10 +81,6 @@ def read_profile(path: Path, error=ValueError) -> dict:
         if "parameters" in entry and not isinstance(entry["parameters"] or {}, dict):
             raise error(f"{path.name}: notebook {nb}: parameters must be a mapping of name to value, got a "
                         f"{type(entry['parameters']).__name__}")
-        unknown = set(entry) - {"parameters", "expected_minutes", "timeout_s"}
-        if unknown:
-            raise error(f"{path.name}: notebook {nb}: unknown setting(s) {sorted(unknown)} (parameters, "
-                        "expected_minutes, timeout_s)")
         t = entry.get("timeout_s", 1)
         if isinstance(t, bool) or not isinstance(t, int) or t <= 0:
             raise error(f"{path.name}: notebook {nb}: timeout_s must be a positive integer (seconds per cell), got {t!r}")

@@ -274,7 +274,7 @@ def load_profile(profile: str) -> dict:
     for nb, entry in (data.get("notebooks") or {}).items():
         if nb not in notebook_names():
             raise RunnerError(f"{path.name}: unknown notebook {nb!r}")
-        extra = set(entry or {}) - {"parameters", "expected_minutes"}
+        extra = set(entry or {}) - {"parameters", "expected_minutes", "timeout_s"}
         if extra:
             raise RunnerError(f"{path.name}: notebook {nb}: unknown key(s) {sorted(extra)}")
     return data
