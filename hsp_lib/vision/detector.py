@@ -336,6 +336,9 @@ class Detections:
     target: Detection | None
     notes: list = field(default_factory=list)     # why something is reported not found
     candidates: dict = field(default_factory=dict)
+    alternatives: dict = field(default_factory=dict)
+    """Class name -> every separate peak of that class as a :class:`Detection`, best first, when there
+    were two or more (the ambiguous case; the caller may resolve it, e.g. by a known position)."""
 
 
 def _decode(heat, off, box, threshold: float, min_sep_cells: float = 2.5) -> Detections:
@@ -345,6 +348,7 @@ def _decode(heat, off, box, threshold: float, min_sep_cells: float = 2.5) -> Det
     found: dict[str, Detection | None] = {}
     notes: list[str] = []
     cands: dict[str, int] = {}
+    alts: dict[str, list[Detection]] = {}
     for ci, name in enumerate(CLASSES):
         ky, kx = torch.nonzero(peaks[ci], as_tuple=True)
         scores = heat[ci, ky, kx]
@@ -362,16 +366,21 @@ def _decode(heat, off, box, threshold: float, min_sep_cells: float = 2.5) -> Det
             continue
         if len(dets) > 1:
             found[name] = None
+            alts[name] = [_detection(name, d, box) for d in dets]
             notes.append(f"{len(dets)} {name}s found (scores {', '.join(f'{d[2]:.2f}' for d in dets)}); "
                          f"ambiguous, reporting the {name} as not found")
             continue
-        gx, gy, s, y, x = dets[0]
-        cx = float(np.clip(_from_cell(gx), 0, RIG.image_w - 1))
-        cy = float(np.clip(_from_cell(gy), 0, RIG.image_h - 1))
-        l, t, r, b = (float(v) * BOX_UNIT for v in box[:, y, x])
-        bx = (max(0.0, cx - l), max(0.0, cy - t), min(float(RIG.image_w), cx + r), min(float(RIG.image_h), cy + b))
-        found[name] = Detection(name, s, (cx, cy), bx)
-    return Detections(found["robot"], found["target"], notes, cands)
+        found[name] = _detection(name, dets[0], box)
+    return Detections(found["robot"], found["target"], notes, cands, alts)
+
+
+def _detection(name: str, peak: tuple, box) -> Detection:
+    gx, gy, s, y, x = peak
+    cx = float(np.clip(_from_cell(gx), 0, RIG.image_w - 1))
+    cy = float(np.clip(_from_cell(gy), 0, RIG.image_h - 1))
+    l, t, r, b = (float(v) * BOX_UNIT for v in box[:, y, x])
+    bx = (max(0.0, cx - l), max(0.0, cy - t), min(float(RIG.image_w), cx + r), min(float(RIG.image_h), cy + b))
+    return Detection(name, s, (cx, cy), bx)
 
 
 class Detector:

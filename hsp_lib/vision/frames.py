@@ -10,7 +10,7 @@ import numpy as np
 
 from .rig import RIG
 
-MIN_STD = 3.0             # a frame flatter than this (grey levels) carries no scene
+MIN_STD = 1.5             # a frame flatter than this (grey levels) carries no scene (a dim room at gain 0.1-0.3 has 2-4)
 MAX_SATURATED = 0.97      # fraction of pixels clipped at 255 in every channel that marks a blown-out frame
                           # (a rendered floor at gain 1.5 may clip to 90 %; the objects still show)
 

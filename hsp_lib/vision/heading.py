@@ -45,10 +45,58 @@ class HeadingResult:
     base_mid: tuple | None = None
     corners: list = field(default_factory=list)
     stages: dict = field(default_factory=dict)
+    confidence: float | None = None
+    """In [0, 1] for a returned robust heading: the smallest margin left by the shape checks
+    (:class:`TriangleCheck`); None where no check ran (the paper's method, or no heading)."""
+    checks: dict = field(default_factory=dict)
+    """The measured shape values and their limits (what a refusal's ``reason`` refers to)."""
+    refused_heading: float | None = None
+    """The heading a refused measurement would have given (for the record only; never to act on)."""
 
     @property
     def found(self) -> bool:
         return self.heading is not None
+
+    @property
+    def refused(self) -> bool:
+        """A triangle was measured but failed the shape checks (``reason`` says which)."""
+        return self.reason.startswith(REFUSED)
+
+
+REFUSED = "refused: "
+
+
+@dataclass(frozen=True)
+class TriangleCheck:
+    """When a robust heading is refused: the red blob must look like the rig's triangle
+    (:data:`hsp_lib.vision.rig.RIG` ``triangle_uv``) on the robot's plate. R is the plate radius
+    (half the larger side of the detector's box); every limit is a named tolerance."""
+
+    area_range: tuple[float, float] = (0.7, 1.45)
+    """Blob area / the rig triangle's area at this R (0.6075 R^2): outside it the blob is a fragment
+    or has merged with something red."""
+    fill_min: float = 0.8
+    """Blob area / the area of its minimum enclosing triangle: lower means not a filled triangle."""
+    leg_ratio_min: float = 0.9
+    """Shorter leg / longer leg of the fitted triangle (the rig's is isosceles: 1.0)."""
+    base_ratio_range: tuple[float, float] = (0.55, 0.71)
+    """Base (shortest side) / longer leg (the rig's: 0.632)."""
+    apex_angle_range_deg: tuple[float, float] = (31.0, 43.0)
+    """Angle at the apex, opposite the base (the rig's: 36.9 degrees)."""
+    axis_agree_deg: float = 3.0
+    """The fitted triangle's base-to-apex direction and the moments' heading must agree this well."""
+    centre_offset_max: float = 0.3
+    """Blob centroid to the plate centre (the detector's centre), in R (the rig's: 0.05 R)."""
+    apex_radius_range: tuple[float, float] = (0.68, 1.08)
+    """Apex to the plate centre, in R (the rig's: 0.85 R): the apex must lie on the plate's outline."""
+    fragment_frac: float = 0.12
+    """Another red blob of at least this fraction of the triangle's area within ``fragment_radius``
+    of the plate centre means the triangle is split (a cable across it): refused."""
+    fragment_radius: float = 0.8
+    """In R: where pieces of a split triangle are looked for."""
+
+
+RIG_TRIANGLE_CHECK = TriangleCheck()
 
 
 def _check_box(box, frame) -> tuple[int, int, int, int]:
@@ -137,7 +185,8 @@ def paper_heading(frame: np.ndarray, box, *, bilateral_d: int = 5, sigma_color: 
 
 def robust_heading(frame: np.ndarray, box, *, margin: float = 0.15, region: float = 0.55,
                    min_area_frac: float = 0.25, plate_tol: float = 0.25, plate_probe: float = 0.375,
-                   keep_stages: bool = False) -> HeadingResult:
+                   keep_stages: bool = False, center=None,
+                   check: TriangleCheck | None = RIG_TRIANGLE_CHECK) -> HeadingResult:
     """Heading that tolerates a shifted or wrongly sized box, colour casts and floors of any colour.
 
     The crop is the box grown by ``margin`` of its side; the disc region searched is a circle of
@@ -145,16 +194,23 @@ def robust_heading(frame: np.ndarray, box, *, margin: float = 0.15, region: floa
     of the plate's white-balanced colour, holes filled; the plate's colour is the median within
     ``plate_probe`` x box side of the box centre); blobs smaller than ``min_area_frac`` of the
     expected triangle area are ignored.
+
+    ``check`` (default: the rig's :class:`TriangleCheck`; None: no check, the old behaviour) refuses
+    a heading whose blob does not look like the rig's triangle on the plate: the result then has no
+    heading and ``reason`` starts with "refused: ". ``center``: the plate centre in px (the
+    detector's centre; default the box centre), which the triangle must agree with.
     """
     check_frame(frame, shape=None, content=False)
     _check_box(box, frame)
     bx0, by0, bx1, by1 = (float(v) for v in box)
-    side = 0.5 * ((bx1 - bx0) + (by1 - by0))
+    # with the detector's centre, a box clipped at the border still measures the robot by its larger side
+    side = 0.5 * ((bx1 - bx0) + (by1 - by0)) if center is None else max(bx1 - bx0, by1 - by0)
     m = margin * side
     x0, y0, x1, y1 = _check_box((bx0 - m, by0 - m, bx1 + m, by1 + m), frame)
     crop = frame[y0:y1, x0:x1].astype(np.float32)
     h, w = crop.shape[:2]
-    c = np.array([(bx0 + bx1) / 2 - x0, (by0 + by1) / 2 - y0])
+    c = np.array([(bx0 + bx1) / 2 - x0, (by0 + by1) / 2 - y0]) if center is None else \
+        np.asarray(center, float) - (x0, y0)
     yy, xx = np.mgrid[0:h, 0:w]
     disc = (xx - c[0]) ** 2 + (yy - c[1]) ** 2 <= (region * side) ** 2
     if disc.sum() < 50:
@@ -218,12 +274,20 @@ def robust_heading(frame: np.ndarray, box, *, margin: float = 0.15, region: floa
     heading = float(np.degrees(theta) % 360.0)
     off = np.array([x0, y0], float)
     corners = []
+    tri_area = 0.0
     pts = np.column_stack(np.nonzero(blob)[::-1]).astype(np.float32).reshape(-1, 1, 2)
     try:
-        _, tri = cv2.minEnclosingTriangle(pts)
+        tri_area, tri = cv2.minEnclosingTriangle(pts)
         corners = [tuple(p + off) for p in tri.reshape(-1, 2)]
     except cv2.error:
         pass
+    confidence, checks, why = None, {}, ""
+    if check is not None:
+        r_plate = max(bx1 - bx0, by1 - by0) / 2
+        pc = (np.asarray(center, float) - off) if center is not None else c
+        others = [(float(st[i, cv2.CC_STAT_AREA]), cen[i]) for i in range(1, n) if i != best]
+        confidence, checks, why = check_triangle(check, area, float(tri_area), [np.array(p) - off for p in corners],
+                                                 heading, np.array([mx, my]), pc, r_plate, others)
     reach = float(proj[blob].max())
     apex = np.array([mx, my]) + ax * reach
     base_mid = np.array([mx, my]) - ax * reach / 2                        # centroid is 1/3 up from the base
@@ -238,7 +302,65 @@ def robust_heading(frame: np.ndarray, box, *, margin: float = 0.15, region: floa
             cv2.polylines(vis, [np.array([np.array(p) - off for p in corners], np.int32)], True, (0, 255, 0), 1)
         cv2.line(vis, tuple(base_mid.astype(int)), tuple(apex.astype(int)), (255, 0, 0), 1)
         stages["fitted"] = vis
-    return HeadingResult(heading, "robust", "", tuple(apex + off), tuple(base_mid + off), corners, stages)
+    if why:
+        return HeadingResult(None, "robust", REFUSED + why, tuple(apex + off), tuple(base_mid + off), corners, stages,
+                             None, checks, heading)
+    return HeadingResult(heading, "robust", "", tuple(apex + off), tuple(base_mid + off), corners, stages,
+                         confidence, checks)
+
+
+def _margin(value: float, lo: float, hi: float) -> float:
+    """1 at the middle of [lo, hi], 0 at its ends, negative outside."""
+    mid, half = (lo + hi) / 2, (hi - lo) / 2
+    return 1.0 - abs(value - mid) / half
+
+
+def check_triangle(ck: TriangleCheck, area: float, tri_area: float, corners: list, heading: float, centroid,
+                   plate_centre, r_plate: float, others: list) -> tuple[float, dict, str]:
+    """The shape checks of :class:`TriangleCheck` on a measured blob (crop px): (confidence, the
+    measured values, the first failed check's reason or "")."""
+    expected = RIG.triangle_area_r2 * r_plate ** 2
+    vals: dict[str, float] = {"area_ratio": area / expected if expected > 0 else float("inf"),
+                              "fill": area / tri_area if tri_area > 0 else 0.0}
+    margins = {"area_ratio": _margin(vals["area_ratio"], *ck.area_range),
+               "fill": (vals["fill"] - ck.fill_min) / (1.0 - ck.fill_min)}
+    if len(corners) == 3:
+        p = [np.asarray(q, float) for q in corners]
+        sides = [float(np.linalg.norm(p[(i + 1) % 3] - p[(i + 2) % 3])) for i in range(3)]   # side i faces corner i
+        order = np.argsort(sides)
+        base, leg1, leg2 = (sides[k] for k in order)
+        apex = p[int(order[0])]
+        b0, b1 = (p[int(k)] for k in order[1:])
+        v0, v1 = b0 - apex, b1 - apex
+        ang = float(np.degrees(np.arccos(np.clip(v0 @ v1 / (np.linalg.norm(v0) * np.linalg.norm(v1) + 1e-9), -1, 1))))
+        tri_heading = float(np.degrees(np.arctan2(*(apex - (b0 + b1) / 2)[::-1])) % 360)
+        vals.update(leg_ratio=leg1 / leg2 if leg2 > 0 else 0.0, base_ratio=base / leg2 if leg2 > 0 else 0.0,
+                    apex_angle_deg=ang, axis_disagree_deg=angle_error(tri_heading, heading),
+                    apex_radius=float(np.linalg.norm(apex - plate_centre)) / r_plate)
+        margins.update(leg_ratio=(vals["leg_ratio"] - ck.leg_ratio_min) / (1.0 - ck.leg_ratio_min),
+                       base_ratio=_margin(vals["base_ratio"], *ck.base_ratio_range),
+                       apex_angle_deg=_margin(ang, *ck.apex_angle_range_deg),
+                       axis_disagree_deg=1.0 - vals["axis_disagree_deg"] / ck.axis_agree_deg,
+                       apex_radius=_margin(vals["apex_radius"], *ck.apex_radius_range))
+    else:
+        margins["triangle_fit"] = -1.0
+    vals["centre_offset"] = float(np.linalg.norm(np.asarray(centroid) - plate_centre)) / r_plate
+    margins["centre_offset"] = 1.0 - vals["centre_offset"] / ck.centre_offset_max
+    pieces = [a for a, q in others if a >= ck.fragment_frac * expected
+              and np.linalg.norm(np.asarray(q) - plate_centre) <= ck.fragment_radius * r_plate]
+    vals["fragments"] = float(len(pieces))
+    margins["fragments"] = 1.0 if not pieces else -1.0
+    names = {"area_ratio": "blob area {v:.2f} x the rig triangle's", "fill": "blob fills {v:.2f} of its triangle",
+             "leg_ratio": "legs unequal (ratio {v:.2f})", "base_ratio": "base / leg {v:.2f} unlike the rig's 0.63",
+             "apex_angle_deg": "apex angle {v:.0f} deg unlike the rig's 37",
+             "axis_disagree_deg": "triangle axis and moments disagree by {v:.0f} deg",
+             "apex_radius": "apex {v:.2f} R from the plate centre (rig: 0.85)",
+             "centre_offset": "triangle {v:.2f} R off the plate centre", "fragments": "triangle split ({v:.0f} more pieces)",
+             "triangle_fit": "no triangle fits the blob{v}"}
+    failed = [k for k, m in margins.items() if m < 0]
+    why = "; ".join(names[k].format(v=vals.get(k, "")) for k in failed)
+    conf = float(np.clip(min(margins.values()), 0.0, 1.0))
+    return conf, {"values": vals, "margins": margins}, why
 
 
 METHODS: dict[str, Callable[..., HeadingResult]] = {"paper": paper_heading, "robust": robust_heading}

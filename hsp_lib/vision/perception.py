@@ -6,6 +6,13 @@ confident wrong pose: a frame that is not a usable BGR image raises ``ValueError
 :mod:`hsp_lib.vision.frames`); a robot or target that is missing or ambiguous (two robots) gives
 ``ok = False`` with the reason in ``notes``. Angles follow :mod:`hsp_lib.vision.heading` (degrees,
 clockwise in the image, 0 = +x).
+
+Refuse rather than guess (issue 14): the robust heading is refused (no heading, the reason in
+``notes`` and :attr:`Perception.refusal`) when its red blob does not look like the rig's triangle on
+the plate (:class:`hsp_lib.vision.heading.TriangleCheck`); a returned heading carries its
+``confidence``. Two target-like detections are resolved by a ``known_target`` position when the
+caller has one (the target does not move during a run), instead of being dropped. The paper's
+heading method is kept as printed (no checks, confidence None); it is never the default.
 """
 from __future__ import annotations
 
@@ -14,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .detector import Detections, Detector
+from .detector import Detection, Detections, Detector
 from .frames import check_frame
 from .gridplot import Correction, GridPlot, correction, locate, plot_grid
 from .heading import METHODS, HeadingResult
@@ -32,20 +39,46 @@ class Perception:
     grid: GridPlot | None = None
     correction: Correction | None = None
     notes: list = field(default_factory=list)
+    target_resolved: bool = False
+    """The target was one of several target-like detections, picked by the known target position."""
 
     @property
     def ok(self) -> bool:
         return self.correction is not None
 
+    @property
+    def confidence(self) -> float | None:
+        """The returned heading's confidence (0..1; None: no heading, or a method without checks)."""
+        return self.heading.confidence if self.heading is not None and self.heading.found else None
+
+    @property
+    def refusal(self) -> str:
+        """Why no correction was given ("" when one was): the first reason in ``notes``."""
+        return "" if self.ok else (self.notes[0] if self.notes else "no correction")
+
+
+KNOWN_TARGET_TOL_PX = 40.0
+"""Largest distance (px, about 10 cm) from the known target position at which one of several
+target-like detections is taken as the target; none within it leaves the target not found."""
+
+
+def resolve_by_position(candidates: list[Detection], known, tol_px: float = KNOWN_TARGET_TOL_PX) -> Detection | None:
+    """The candidate nearest ``known`` (px) if it lies within ``tol_px`` and no other does; else None."""
+    near = [d for d in candidates if np.hypot(d.center[0] - known[0], d.center[1] - known[1]) <= tol_px]
+    return near[0] if len(near) == 1 else None
+
 
 def perceive(frame: np.ndarray, detector: Detector, method: str = "robust", grid: GridPlot | None = None,
-             timings: dict[str, list] | None = None) -> Perception:
+             timings: dict[str, list] | None = None, known_target=None,
+             known_target_tol_px: float = KNOWN_TARGET_TOL_PX) -> Perception:
     """Detect the robot and target, measure the heading with ``method`` ("robust" or "paper"),
     plot the grid and compute the corrections.
 
     ``grid``: a grid plotted earlier (the live run fixes it from its first frame, as the paper does):
     the robot is located on it (:func:`hsp_lib.vision.gridplot.locate`) and the target is not needed.
-    ``timings``: a dict that gets each stage's milliseconds appended under Table 11's names."""
+    ``timings``: a dict that gets each stage's milliseconds appended under Table 11's names.
+    ``known_target``: the target's position (px) known from earlier frames; it resolves several
+    target-like detections (:func:`resolve_by_position`)."""
     if method not in METHODS:
         raise ValueError(f"unknown heading method {method!r}; choose one of {sorted(METHODS)}")
     check_frame(frame)
@@ -58,6 +91,12 @@ def perceive(frame: np.ndarray, detector: Detector, method: str = "robust", grid
     det = detector.detect(frame, check=False)
     timed(DETECTION, t)
     p = Perception(det, notes=list(det.notes))
+    if det.target is None and known_target is not None and det.alternatives.get("target"):
+        pick = resolve_by_position(det.alternatives["target"], known_target, known_target_tol_px)
+        if pick is not None:
+            det.target, p.target_resolved = pick, True
+            p.notes = [n for n in p.notes if "targets found" not in n]
+            p.notes.append(f"target: {len(det.alternatives['target'])} candidates, the one at the known position kept")
     if det.robot is None:
         p.notes.append("robot not found")
     if det.target is None:
@@ -65,10 +104,15 @@ def perceive(frame: np.ndarray, detector: Detector, method: str = "robust", grid
     if det.robot is None:
         return p
     t = time.perf_counter()
-    p.heading = METHODS[method](frame, det.robot.box)
+    if method == "robust":
+        p.heading = METHODS[method](frame, det.robot.box, center=det.robot.center)
+    else:
+        p.heading = METHODS[method](frame, det.robot.box)
     timed(HEADING, t)
-    if not p.heading.found:
-        p.notes.append(f"heading not found: {p.heading.reason}")
+    if p.heading.refused:
+        p.notes.insert(0, f"heading {p.heading.reason}")
+    elif not p.heading.found:
+        p.notes.insert(0, f"heading not found: {p.heading.reason}")
     if grid is not None:
         p.grid = locate(grid, det.robot.center)
     elif det.target is None:

@@ -22,7 +22,7 @@ frame byte for byte. A *bucket* names which randomisation family is active ("cle
 """
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 
 import cv2
@@ -255,15 +255,23 @@ def _box(center, half) -> tuple:
 
 
 def render(robot: Pose | None, target: tuple | None, cond: Conditions | None = None,
-           extra_robots: Sequence[Pose] = ()) -> tuple[np.ndarray, Truth]:
+           extra_robots: Sequence[Pose] = (), *, floor: Callable[[Conditions], np.ndarray] | None = None,
+           overlay: Callable[[np.ndarray, Truth], None] | None = None,
+           exposure: Callable[[np.ndarray], np.ndarray] | None = None) -> tuple[np.ndarray, Truth]:
     """Render one 800x600 BGR uint8 frame and its ground truth.
 
     ``robot`` is a :class:`Pose` (cm, degrees) or None (no robot in view); ``target`` is (x, y) in cm
     or None. ``extra_robots`` draws further robots (only used to make bad input).
+
+    Hooks for further condition families (:mod:`hsp_lib.vision.stress`), all None by default:
+    ``floor(cond)`` returns the float32 HxWx3 floor instead of the palette floor; ``overlay(img,
+    truth)`` draws on the float32 scene in place after the robot and target (occluders, parts at the
+    rim, shadows, highlights), before the camera; ``exposure(img)`` maps the float32 image after the
+    illumination and before blur and noise (values may exceed 255 there: bloom).
     """
     c = cond or Conditions()
     s = PX_PER_CM * c.scale
-    img = _floor(c)
+    img = _floor(c) if floor is None else floor(c)
     if c.n_distractors:
         _draw_distractors(img, c)
     r_px = ROBOT_DIAMETER_CM / 2 * s
@@ -279,6 +287,8 @@ def render(robot: Pose | None, target: tuple | None, cond: Conditions | None = N
         truth.robot_centers.append(rc)
         if k == 0 and robot is not None:
             truth.robot_center, truth.robot_heading, truth.robot_box = rc, float(p.heading % 360), _box(rc, r_px)
+    if overlay is not None:
+        overlay(img, truth)
     # Camera: illumination (gain, cast, gradient), blur, sensor noise, quantisation, JPEG.
     light = np.float32(c.gain) * np.asarray(c.cast_bgr, np.float32)
     if c.gradient[0] > 0:
@@ -287,6 +297,8 @@ def render(robot: Pose | None, target: tuple | None, cond: Conditions | None = N
         g = 1.0 + c.gradient[0] * (np.cos(c.gradient[1]) * xs[None, :] + np.sin(c.gradient[1]) * ys[:, None])
         img *= g[..., None]
     img *= light
+    if exposure is not None:
+        img = exposure(img)
     if c.blur_sigma > 0:
         img = cv2.GaussianBlur(img, (0, 0), c.blur_sigma)
     if c.noise_sigma > 0:
