@@ -5,7 +5,8 @@
   800x600 (the detector and grid code expect it).
 - :class:`SimCamera`: renders the simulated robot's true pose (the pose file the simulator
   publishes) and the target with :func:`hsp_lib.vision.scene.render`; it can drop frames or return black
-  ones at set rates, the faults the live run must survive.
+  ones at set rates, the faults the live run must survive, and switch on a harsher condition family
+  of :mod:`hsp_lib.vision.stress` (``stress="dark"``, ...).
 
 ``open_camera("sim", ...)`` or ``open_camera("rtsp://...")`` picks one.
 """
@@ -56,11 +57,14 @@ class SimCamera:
     ``pose_file``: the simulator's published pose; ``target_cm``: (x, y) of the target marker (None: no target in view);
     ``conditions``: a :class:`hsp_lib.vision.scene.Conditions` draw (fixed for the session, like a real
     room); ``p_drop`` / ``p_black``: probabilities that a read raises CameraError / returns a
-    black frame.
+    black frame; ``stress``: a :data:`hsp_lib.vision.stress.FAMILIES` name (None: none): every frame
+    then shows that family's condition, drawn anew per frame from ``seed`` and the frame count (a
+    cable or a highlight in another place each frame, as a re-measurement would see), with the
+    family's own conditions instead of ``conditions``; the robot and the target are where they truly are.
     """
 
     def __init__(self, pose_file, target_cm, conditions: scene.Conditions | None = None,
-                 p_drop: float = 0.0, p_black: float = 0.0, seed: int = 0):
+                 p_drop: float = 0.0, p_black: float = 0.0, seed: int = 0, stress: str | None = None):
         from ..vision import scene  # the renderer: only the simulated camera needs it
         self._scene = scene
         self.pose_file = Path(pose_file)
@@ -70,6 +74,11 @@ class SimCamera:
         self.rng = np.random.default_rng([seed, 17])
         self.counts = {"frames": 0, "dropped": 0, "black": 0}
         self.last_truth: scene.Truth | None = None
+        self.stress, self.seed = stress, int(seed)
+        if stress is not None:
+            from ..vision import stress as stress_mod
+            self._stress_mod = stress_mod
+            stress_mod.check_family(stress)
 
     def true_pose(self) -> scene.Pose:
         for _ in range(20):
@@ -92,7 +101,11 @@ class SimCamera:
         if u < self.p_drop + self.p_black:
             self.counts["black"] += 1
             return np.zeros((RIG.image_h, RIG.image_w, 3), np.uint8)
-        frame, self.last_truth = self._scene.render(pose, self.target, self.cond)
+        if self.stress is None:
+            frame, self.last_truth = self._scene.render(pose, self.target, self.cond)
+            return frame
+        s = self._stress_mod.family_scene(self.stress, self.seed * 100_003 + self.counts["frames"])
+        frame, self.last_truth = self._stress_mod.render_scene(s, pose, self.target)
         return frame
 
     def close(self):

@@ -56,6 +56,9 @@ TABLE11_STAGES = ((perception.DETECTION, "object_detection"), (perception.PARCEL
 ``data/paper_results.json``'s ``table11_ms``)."""
 
 LINEAR_MOVES = {"forward": "forward", "backward": "backward", "right": "strafe_right", "left": "strafe_left"}
+SHIFTS = {"forward": lambda cm: (cm, 0.0), "backward": lambda cm: (-cm, 0.0), "right": lambda cm: (0.0, cm),
+          "left": lambda cm: (0.0, -cm)}
+"""What a linear correction of ``cm`` is meant to do, (forward, right) cm in the robot's frame."""
 
 __all__ = ["ACTION_NAMES", "LiveConfig", "LiveRun", "Observation", "PoseUnknown", "TABLE11_STAGES", "check_log",
            "run_live", "main"]
@@ -70,6 +73,9 @@ class LiveConfig(SessionConfig):
     max_corrections: int = 6           # per alignment, before giving up
     max_actions: int = 60              # policy actions before giving up
     planner: str = "repair"            # "greedy" (argmax Q) or "repair" (greedy unless it loops or leaves the grid)
+    known_target_px: tuple | None = None
+    """Where the target marker lies in the image (px), when the operator knows it: resolves look-alike
+    green objects from the first frame on (None: the first accepted target detection is the known one)."""
 
     def __post_init__(self):
         super().__post_init__()
@@ -129,6 +135,8 @@ class LiveRun:
     def start(self):
         """Stage 1: the first frame with the target, the grid fixed from it."""
         self.session.sync()
+        if self.cfg.known_target_px is not None:
+            self.session.known_target = tuple(float(v) for v in self.cfg.known_target_px)
         obs = None
         for _ in range(self.cfg.perception_retries):
             obs = self.session.observe()
@@ -160,7 +168,8 @@ class LiveRun:
                 continue
             if off > c.position_tolerance_cm:
                 mv, cm = max(fix.moves, key=lambda m: m[1])
-                ses.move([LINEAR_MOVES[mv]], linear=self.counts(cm=cm), why="position correction")
+                ses.move([LINEAR_MOVES[mv]], linear=self.counts(cm=cm), why="position correction",
+                         shift_cm=SHIFTS[mv](cm))
                 obs = ses.settle(g)
                 continue
             ses.event("aligned", cell=list(cl), direction=d, off_cm=round(off, 2), off_deg=round(turn, 2))
@@ -176,7 +185,7 @@ class LiveRun:
         n = self.counts(deg=deg)
         if n == 0:
             return False
-        self.session.move(["turn_right" if deg > 0 else "turn_left"], rotation=n, why=why)
+        self.session.move(["turn_right" if deg > 0 else "turn_left"], rotation=n, why=why, turn_deg=deg)
         return True
 
     def virtual(self, cell, direction) -> dict:
@@ -197,9 +206,10 @@ class LiveRun:
 
     def act(self, a: int):
         if ACTION_NAMES[a] == "forward":
-            self.session.move(["forward"], linear=self.counts(cm=RIG.cell_cm), why="action")
+            self.session.move(["forward"], linear=self.counts(cm=RIG.cell_cm), why="action", shift_cm=(RIG.cell_cm, 0.0))
         else:
-            self.session.move([ACTION_NAMES[a]], rotation=self.counts(deg=90), why="action")
+            self.session.move([ACTION_NAMES[a]], rotation=self.counts(deg=90), why="action",
+                              turn_deg=90.0 if ACTION_NAMES[a] == "turn_right" else -90.0)
 
     # ----------------------------------------------------------------------------- the run
     def run(self) -> dict:
@@ -281,19 +291,27 @@ def summarise(session: Session | None, outcome: str, error: str | None, *, plan=
 
 
 def check_log(events: list[dict]) -> dict:
-    """Properties of a run's event log: moves sent without a pose measured since the previous move,
-    and whether the last link action was a stop attempt."""
-    blind, fresh = 0, False
+    """Properties of a run's event log: ``blind_moves``, moves sent without a heading accepted (a
+    measured ``pose``) since the previous move, and apart from them ``tracked_moves``, those made on a
+    flagged tracked pose (``pose_tracked``: the last accepted pose plus the commanded moves);
+    refusals and unconfirmed headings; whether the last link action was a stop attempt."""
+    blind, tracked, fresh = 0, 0, ""
     for e in events:
         if e["ev"] == "pose":
-            fresh = True
+            fresh = "measured"
+        elif e["ev"] == "pose_tracked":
+            fresh = fresh or "tracked"
         elif e["ev"] == "move":
-            if not fresh:
+            if fresh == "tracked":
+                tracked += 1
+            elif fresh != "measured":
                 blind += 1
-            fresh = False
+            fresh = ""
     exits = [e for e in events if e["ev"] == "exit"]
-    return {"blind_moves": blind, "exit_logged": bool(exits),
-            "stop_acknowledged": bool(exits and exits[-1]["stop_acknowledged"])}
+    return {"blind_moves": blind, "tracked_moves": tracked,
+            "refusals": sum(1 for e in events if e["ev"] == "heading_refused"),
+            "unconfirmed": sum(1 for e in events if e["ev"] == "heading_unconfirmed"),
+            "exit_logged": bool(exits), "stop_acknowledged": bool(exits and exits[-1]["stop_acknowledged"])}
 
 
 # ----------------------------------------------------------------------------- one call: hardware or simulator

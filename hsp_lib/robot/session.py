@@ -7,6 +7,14 @@ the command line all open their hardware here, so they cannot drift apart:
   opens the port first (its error names it), then the camera (a device, a file, a stream, or the
   simulated camera rendering the simulator's true pose), and on *every* exit tries a stop, closes
   the port and the camera and ends the simulator.
+- What the loop knows (issue 14): a heading is *accepted* only when perception returned it (its
+  shape checks passed) and it agrees with the last accepted heading plus the turns commanded since
+  (``heading_contradiction_deg``), or, failing that (and for the first heading of a session), when
+  two fresh frames agree on it (``confirm_agree_deg``). A refusal means another frame. The target
+  does not move: several target-like detections are resolved by ``known_target`` (the first
+  accepted target position). A robot near the frame edge that cannot be measured is *tracked* from
+  its last accepted pose and the commanded moves (``track_*``), logged as ``pose_tracked``, never
+  as a measured ``pose``.
 - :class:`Session` is what a run asks of the robot: :meth:`Session.observe` (a fresh pose through
   :func:`hsp_lib.vision.perception.perceive`, retried, never a guess), :meth:`Session.move` (only with
   a pose measured since the previous move), :meth:`Session.settle` (robot idle and two frames agreeing),
@@ -55,6 +63,19 @@ class SessionConfig:
     settle_deg: float = 1.5
     max_settle_frames: int = 12
     idle_timeout_s: float = 30.0
+    heading_contradiction_deg: float = 30.0
+    """A measured heading further than this from the last accepted heading plus the commanded turns
+    is not accepted unless two fresh frames agree on it (the turn calibration may be 15 % off: 13.5
+    degrees on a quarter turn; a flip is 180)."""
+    confirm_agree_deg: float = 3.0
+    """Two fresh frames agree on a heading within this (and on the position within ``settle_cm`` x 5)."""
+    confirm_first: bool = True
+    """The first heading of a session (nothing to compare with) needs two agreeing frames too."""
+    track_edge_cm: float = 16.0
+    """A robot predicted within this of the frame's border (one plate diameter) that cannot be
+    measured is tracked from its last accepted pose and the commanded moves."""
+    track_max_moves: int = 1
+    """Moves in a row allowed on a tracked pose before a measured one is needed (0: never track)."""
 
     def __post_init__(self):
         if self.heading_method not in METHODS:
@@ -71,6 +92,8 @@ class Observation:
     target: tuple | None
     frame: np.ndarray | None = field(repr=False, default=None)
     perception: Perception | None = field(repr=False, default=None)
+    tracked: bool = False
+    """True: not measured, predicted from the last accepted pose and the commanded moves."""
 
     @property
     def cell(self) -> tuple[int, int]:
@@ -101,6 +124,11 @@ class Session:
         self.report: dict | None = None      # the simulator's report, once it has ended
         self.t0 = time.monotonic()
         self._stopped: bool | None = None
+        self.known_target: tuple | None = None     # px: the first accepted target position (it does not move)
+        self.predicted: tuple | None = None        # (centre px, heading) from the last accepted pose + commands
+        self._ppc: float = RIG.px_per_cm
+        self._tracked_moves = 0                    # moves in a row made on tracked poses
+        self._on_tracked = False                   # the pose a move would act on is a tracked one
 
     # ----------------------------------------------------------------------------- bookkeeping
     def event(self, ev: str, **kw):
@@ -112,10 +140,13 @@ class Session:
 
     # ----------------------------------------------------------------------------- measuring
     def observe(self, grid: GridPlot | None = None) -> Observation:
-        """A fresh pose of the robot (and the target, when seen), located on ``grid`` when given;
-        PoseUnknown after the retries."""
+        """A fresh accepted pose of the robot (and the target, when seen), located on ``grid`` when
+        given; a tracked pose near the frame edge (see the module docstring); else PoseUnknown after
+        the retries."""
         reasons = []
-        for _attempt in range(self.cfg.perception_retries):
+        pending: Observation | None = None           # a heading waiting for a second frame to agree
+        c = self.cfg
+        for _attempt in range(c.perception_retries):
             try:
                 frame = self.camera.read()
                 check_frame(frame)
@@ -123,30 +154,86 @@ class Session:
                 reasons.append(str(e).split(":")[0][:60])
                 self.event("frame_bad", reason=str(e)[:120])
                 continue
-            p = perceive(frame, self.detector, self.cfg.heading_method, grid=grid, timings=self.timings)
+            p = perceive(frame, self.detector, c.heading_method, grid=grid, timings=self.timings,
+                         known_target=self.known_target)
             det = p.detections
             if det.robot is None:
                 reasons.append("robot not found")
                 self.event("robot_not_found", notes=det.notes[:2])
                 continue
             if p.heading is None or p.heading.heading is None:
-                reasons.append("heading not found")
-                self.event("heading_not_found", reason=p.heading.reason if p.heading else "")
+                refused = p.heading is not None and p.heading.refused
+                reasons.append("heading refused" if refused else "heading not found")
+                self.event("heading_refused" if refused else "heading_not_found",
+                           reason=p.heading.reason[:160] if p.heading else "")
                 continue
             obs = Observation(time.monotonic() - self.t0, det.robot.center, det.robot.box, p.heading.heading,
                               det.target.center if det.target is not None else None, frame, p)
-            self.last, self.pose_fresh = obs, True
-            rec = {"t": round(obs.t, 3), "x_px": obs.center[0], "y_px": obs.center[1], "heading": obs.heading}
-            if self.truth is not None:
-                tp = self.truth()
-                rec.update(true_x_cm=tp["x"], true_y_cm=tp["y"], true_heading=tp["heading"])
-            self.trajectory.append(rec)
-            self.event("pose", x_px=round(obs.center[0], 1), y_px=round(obs.center[1], 1), heading=round(obs.heading, 2),
-                       cell=list(p.grid.robot_cell) if grid is not None and p.grid is not None else None)
-            return obs
+            expect = None if self.predicted is None else self.predicted[1]
+            if (expect is None and c.confirm_first) or (expect is not None and
+                                                        angle_error(obs.heading, expect) > c.heading_contradiction_deg):
+                if pending is not None and self._agree(pending, obs, grid):
+                    self.event("heading_confirmed", heading=round(obs.heading, 2),
+                               expected=None if expect is None else round(expect, 2))
+                else:
+                    pending = obs
+                    reasons.append("heading unconfirmed")
+                    self.event("heading_unconfirmed", heading=round(obs.heading, 2),
+                               expected=None if expect is None else round(expect, 2))
+                    continue
+            return self._accept(obs, grid)
+        tracked = self._track(grid)
+        if tracked is not None:
+            return tracked
         self.pose_fresh = False
-        raise PoseUnknown(f"no usable robot pose in {self.cfg.perception_retries} frames "
+        raise PoseUnknown(f"no usable robot pose in {c.perception_retries} frames "
                           f"({'; '.join(sorted(set(reasons)))}); not moving blind")
+
+    def _agree(self, a: Observation, b: Observation, grid: GridPlot | None) -> bool:
+        ppc = grid.px_per_cm if grid is not None else b.px_per_cm
+        moved = math.hypot(a.center[0] - b.center[0], a.center[1] - b.center[1]) / ppc
+        return angle_error(a.heading, b.heading) <= self.cfg.confirm_agree_deg and moved <= 5 * self.cfg.settle_cm
+
+    def _accept(self, obs: Observation, grid: GridPlot | None) -> Observation:
+        p = obs.perception
+        assert p is not None
+        self.last, self.pose_fresh, self._tracked_moves, self._on_tracked = obs, True, 0, False
+        self.predicted = (obs.center, obs.heading)
+        self._ppc = grid.px_per_cm if grid is not None else obs.px_per_cm
+        if self.known_target is None and obs.target is not None:
+            self.known_target = obs.target
+        rec = {"t": round(obs.t, 3), "x_px": obs.center[0], "y_px": obs.center[1], "heading": obs.heading}
+        if self.truth is not None:
+            tp = self.truth()
+            rec.update(true_x_cm=tp["x"], true_y_cm=tp["y"], true_heading=tp["heading"])
+        self.trajectory.append(rec)
+        self.event("pose", x_px=round(obs.center[0], 1), y_px=round(obs.center[1], 1), heading=round(obs.heading, 2),
+                   confidence=None if p.confidence is None else round(p.confidence, 3),
+                   cell=list(p.grid.robot_cell) if grid is not None and p.grid is not None else None)
+        return obs
+
+    def _track(self, grid: GridPlot | None) -> Observation | None:
+        """The predicted pose as a tracked observation, when allowed (see ``track_*``); else None."""
+        c = self.cfg
+        if self.predicted is None or self.last is None or self._tracked_moves >= c.track_max_moves:
+            return None
+        (x, y), hd = self.predicted
+        edge = c.track_edge_cm * self._ppc
+        if min(x, y, RIG.image_w - 1 - x, RIG.image_h - 1 - y) > edge:
+            return None
+        from ..vision.detector import Detections
+        from ..vision.gridplot import locate
+        px = (float(np.clip(x, 0, RIG.image_w - 1)), float(np.clip(y, 0, RIG.image_h - 1)))
+        r = RIG.robot_radius_cm * self._ppc
+        p = Perception(Detections(None, None), notes=["tracked: predicted from the last accepted pose and the commanded moves"])
+        if grid is not None:
+            p.grid = locate(grid, px)
+        obs = Observation(time.monotonic() - self.t0, px, (px[0] - r, px[1] - r, px[0] + r, px[1] + r), float(hd),
+                          self.known_target, None, p, tracked=True)
+        self.pose_fresh, self._on_tracked = True, True
+        self.event("pose_tracked", x_px=round(px[0], 1), y_px=round(px[1], 1), heading=round(float(hd), 2),
+                   cell=list(p.grid.robot_cell) if p.grid is not None else None)
+        return obs
 
     def settle(self, grid: GridPlot | None = None) -> Observation:
         """Wait until the robot says it is idle and two consecutive frames agree on its pose."""
@@ -167,16 +254,29 @@ class Session:
         """Learn the robot's sequence and state (the protocol's first step after opening the port)."""
         return self.link.sync()
 
-    def move(self, moves: list[str], linear: int = 0, rotation: int = 0, why: str = ""):
-        """Send one move packet; refused (PoseUnknown) unless a pose was measured since the previous move."""
+    def move(self, moves: list[str], linear: int = 0, rotation: int = 0, why: str = "", turn_deg: float = 0.0,
+             shift_cm: tuple[float, float] = (0.0, 0.0)):
+        """Send one move packet; refused (PoseUnknown) unless a pose was accepted (or tracked) since
+        the previous move. ``turn_deg`` (+ = clockwise) and ``shift_cm`` (forward, right in the
+        robot's frame) are what the move is meant to do: the prediction the next heading is checked
+        against and a tracked pose is drawn from."""
         if not self.pose_fresh:
             raise PoseUnknown("internal: a move was about to be sent without a fresh pose")
+        on_tracked, self._on_tracked = self._on_tracked, False
+        self._tracked_moves += int(on_tracked)
         self.pose_fresh = False
+        if self.predicted is not None:
+            (x, y), hd = self.predicted
+            th = math.radians(hd)
+            fwd, rgt = shift_cm
+            x += (fwd * math.cos(th) - rgt * math.sin(th)) * self._ppc
+            y += (fwd * math.sin(th) + rgt * math.cos(th)) * self._ppc
+            self.predicted = ((x, y), (hd + turn_deg) % 360.0)
         t = time.perf_counter()
         r = self.link.move(moves, linear=linear, rotation=rotation, standby_ms=self.cfg.standby_ms, pwm=self.cfg.pwm)
         self.timed(SENDING, t)
         self.event("move", seq=r.seq, moves=list(moves), linear=int(linear), rotation=int(rotation), why=why,
-                   ack=r.payload)
+                   ack=r.payload, turn_deg=round(float(turn_deg), 2), on_tracked=on_tracked)
 
     def stop(self, outcome: str = "") -> bool:
         """Try a stop and close the port (once; later calls return the first answer). Logged as ``exit``."""

@@ -79,15 +79,15 @@ class TriangleCheck:
     """Blob area / the area of its minimum enclosing triangle: lower means not a filled triangle."""
     leg_ratio_min: float = 0.9
     """Shorter leg / longer leg of the fitted triangle (the rig's is isosceles: 1.0)."""
-    base_ratio_range: tuple[float, float] = (0.55, 0.71)
+    base_ratio_range: tuple[float, float] = (0.53, 0.74)
     """Base (shortest side) / longer leg (the rig's: 0.632)."""
     apex_angle_range_deg: tuple[float, float] = (31.0, 43.0)
     """Angle at the apex, opposite the base (the rig's: 36.9 degrees)."""
     axis_agree_deg: float = 3.0
     """The fitted triangle's base-to-apex direction and the moments' heading must agree this well."""
-    centre_offset_max: float = 0.3
+    centre_offset_max: float = 0.35
     """Blob centroid to the plate centre (the detector's centre), in R (the rig's: 0.05 R)."""
-    apex_radius_range: tuple[float, float] = (0.68, 1.08)
+    apex_radius_range: tuple[float, float] = (0.55, 1.15)
     """Apex to the plate centre, in R (the rig's: 0.85 R): the apex must lie on the plate's outline."""
     fragment_frac: float = 0.12
     """Another red blob of at least this fraction of the triangle's area within ``fragment_radius``
@@ -281,7 +281,9 @@ def robust_heading(frame: np.ndarray, box, *, margin: float = 0.15, region: floa
         corners = [tuple(p + off) for p in tri.reshape(-1, 2)]
     except cv2.error:
         pass
-    confidence, checks, why = None, {}, ""
+    confidence: float | None = None
+    checks: dict = {}
+    why = ""
     if check is not None:
         r_plate = max(bx1 - bx0, by1 - by0) / 2
         pc = (np.asarray(center, float) - off) if center is not None else c

@@ -113,9 +113,7 @@ def _centre(truth: scene.Truth) -> np.ndarray:
 def _blurred_mask(draw: Callable[[np.ndarray], None], sigma: float) -> np.ndarray:
     m = np.zeros((scene.IMAGE_H, scene.IMAGE_W), np.float32)
     draw(m)
-    if sigma > 0:
-        m = cv2.GaussianBlur(m, (0, 0), sigma)
-    return m
+    return np.asarray(cv2.GaussianBlur(m, (0, 0), sigma), np.float32) if sigma > 0 else m
 
 
 # ----------------------------------------------------------------------------------------- the families
@@ -321,7 +319,7 @@ def _lookalike(s: StressScene, rng: np.random.Generator) -> None:
         placed = [np.asarray(p, float) for p in (truth.robot_center, truth.target_center) if p is not None]
         for side_cm, col, centre, rot, u in items:
             side = side_cm * RIG.px_per_cm
-            for t in range(50):                             # away from the robot, the target and each other
+            for _t in range(50):                            # away from the robot, the target and each other
                 p = np.array([60 + u[0] * (scene.IMAGE_W - 120), 60 + u[1] * (scene.IMAGE_H - 120)])
                 if all(np.hypot(*(p - q)) > 2.2 * R_PX + side for q in placed):
                     break
@@ -369,14 +367,22 @@ def family_scene(name: str, seed: int) -> StressScene:
     return s
 
 
+def render_scene(s: StressScene, robot: scene.Pose | None = None, target: tuple | None = None):
+    """Render a family draw (frame, truth), optionally with another robot pose and target (the
+    simulated camera's: the robot where it truly is, the family's condition around it)."""
+    def overlay(img, truth):
+        if truth.robot_center is None:
+            return
+        for f in s.overlays:
+            f(img, truth)
+    return scene.render(robot or s.robot, target if target is not None else s.target, s.cond, floor=s.floor,
+                        overlay=overlay, exposure=s.exposure)
+
+
 def render_family(name: str, seed: int) -> StressFrame:
     """Render family ``name``'s frame for ``seed`` (deterministic: the same seed, the same bytes)."""
     s = family_scene(name, seed)
-
-    def overlay(img, truth):
-        for f in s.overlays:
-            f(img, truth)
-    frame, truth = scene.render(s.robot, s.target, s.cond, floor=s.floor, overlay=overlay, exposure=s.exposure)
+    frame, truth = render_scene(s)
     return StressFrame(frame, truth, name, int(seed), s.info)
 
 
@@ -413,6 +419,7 @@ def stress_rows(detector, families: Sequence[str] = FAMILIES, seeds: Iterable[in
             f = render_family(fam, sd)
             t = f.truth
             assert t.robot_heading is not None and t.target_center is not None and t.robot_box is not None
+            assert t.robot_center is not None
             row: dict = {"family": fam, "seed": sd, "frame_refused": "", "robot_detected": False, "robot_tp": False,
                          "target_detected": False, "target_tp": False, "target_known_tp": False, "err_cm": np.nan,
                          "heading_returned": False, "heading_refused": False, "heading_err": np.nan,
