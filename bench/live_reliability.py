@@ -11,7 +11,12 @@ sent while the pose was unknown, and runs that ended without the motors stopped.
 adds N runs in which the simulator is killed mid-run: each must fail with LinkLost and leave its log
 and last known pose on disk. ``--calibration table3`` (default) drives every robot with Table 3's
 nominal constants, up to 15 % off its hidden ones, so the closed loop has to absorb the error;
-``hidden`` gives it the true constants (a perfect calibration).
+``hidden`` gives it the true constants (a perfect calibration). ``--stress all`` switches the
+harsher camera conditions on (issue 14): run i's simulated camera shows stress family
+``LIVE_FAMILIES[i % len]`` of :mod:`hsp_lib.vision.stress` in every frame (drawn anew per frame);
+``--stress NAME`` one family in every run. The tally then also counts ``tracked_moves`` (moves made
+on a flagged tracked pose), refused and unconfirmed headings; ``blind_moves`` counts moves made
+without a heading accepted since the previous move.
 """
 from __future__ import annotations
 
@@ -34,10 +39,13 @@ from hsp_lib.robot.calibration import Calibration
 from hsp_lib.robot.link import LinkLost
 from hsp_lib.robot.live import check_log, run_live
 from hsp_lib.robot.simrobot import ARENA_H_CM, ARENA_W_CM, SimParams
+from hsp_lib.vision import stress
 from hsp_lib.vision.detector import load_detector
 
 FAULTS = dict(p_loss=0.2, p_corrupt=0.05, p_ack_loss=0.25)
 CAMERA = dict(p_drop=0.05, p_black=0.05)
+LIVE_FAMILIES = tuple(f for f in stress.FAMILIES if f not in stress.EXTREME + ("clean",) and not f.startswith("out_of_frame"))
+"""The families a live run can show (the robot's own position decides how much of it is in view)."""
 
 
 def draw(rng):
@@ -55,23 +63,28 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--calibration", choices=("table3", "hidden"), default="table3")
     ap.add_argument("--time-scale", type=float, default=40.0)
+    ap.add_argument("--stress", default="none", choices=("none", "all") + stress.FAMILIES,
+                    help="harsher camera conditions: none, all (run i shows LIVE_FAMILIES[i %% n]) or one family")
     ap.add_argument("--out", default=None, help="folder for per-run logs (default: a temporary folder)")
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
     out = Path(a.out or tempfile.mkdtemp(prefix="hsp-reliability-"))
     det = load_detector()
     rng = np.random.default_rng(a.seed)
-    tally = dict(runs=0, reached=0, failed=0, executed_twice=0, executed_not_sent=0, blind_moves=0,
-                 not_stopped=0, plans_repaired=0, moves=0, retries=0, duplicate_acks=0, frames_bad=0, deviations=0)
+    tally = dict(runs=0, reached=0, failed=0, executed_twice=0, executed_not_sent=0, blind_moves=0, tracked_moves=0,
+                 not_stopped=0, plans_repaired=0, moves=0, retries=0, duplicate_acks=0, frames_bad=0, deviations=0,
+                 refusals=0, unconfirmed=0)
+    by_family: dict[str, list[int]] = {}
     t0 = time.perf_counter()
     for i in range(a.runs):
         robot, target = draw(rng)
+        fam = None if a.stress == "none" else (LIVE_FAMILIES[i % len(LIVE_FAMILIES)] if a.stress == "all" else a.stress)
         sim = SimParams(seed=a.seed * 100000 + i, x=robot[0], y=robot[1], heading=robot[2], time_scale=a.time_scale,
                         **FAULTS)
         cal = Calibration.table3("unit") if a.calibration == "table3" else Calibration(*sim.hidden(), "hidden")
         try:
             summary, run, rep = run_live(sim=sim, calibration=cal, detector=det, out_dir=out / f"run{i:03d}",
-                                         target_cm=target, sim_camera=dict(CAMERA, seed=i),
+                                         target_cm=target, sim_camera=dict(CAMERA, seed=i, stress=fam),
                                          link_kw=dict(reply_timeout_s=0.08, retries=25, seed=i))
             ok = summary["outcome"] == "reached"
         except Exception as e:                      # counted, never hidden
@@ -80,6 +93,8 @@ def main(argv=None):
             summary, ok, rep, run = saved["summary"], False, None, None
         tally["runs"] += 1
         tally["reached" if ok else "failed"] += 1
+        fr = by_family.setdefault(str(fam), [0, 0])
+        fr[0], fr[1] = fr[0] + 1, fr[1] + int(ok)
         if run is not None:
             log = check_log(run.events)
             sent = [e["seq"] for e in run.events if e["ev"] == "move"]
@@ -87,6 +102,8 @@ def main(argv=None):
             tally["executed_twice"] += len(executed) - len(set(executed))
             tally["executed_not_sent"] += len(set(executed) - set(sent)) + max(0, len(executed) - len(sent))
             tally["blind_moves"] += log["blind_moves"]
+            for k in ("tracked_moves", "refusals", "unconfirmed"):
+                tally[k] += log[k]
             tally["not_stopped"] += int(rep["moving"] or rep["last_command"] != "S")
             tally["moves"] += len(sent)
             tally["retries"] += summary["link"]["retries"]
@@ -118,7 +135,8 @@ def main(argv=None):
             vanish["log_saved"] += 1
             vanish["last_pose_saved"] += int(json.loads(p.read_text())["summary"]["last_pose"] is not None)
     wall = time.perf_counter() - t0
-    print(json.dumps({"calibration": a.calibration, "faults": FAULTS, "camera": CAMERA, "random_runs": tally,
+    print(json.dumps({"calibration": a.calibration, "faults": FAULTS, "camera": CAMERA, "stress": a.stress,
+                      "runs_reached_by_family": by_family, "random_runs": tally,
                       "port_vanishing": vanish, "wall_s": round(wall, 1), "logs": str(out)}, indent=1))
     bad = (tally["failed"] or tally["executed_twice"] or tally["executed_not_sent"] or tally["blind_moves"]
            or tally["not_stopped"] or vanish["link_lost"] != vanish["runs"] or vanish["log_saved"] != vanish["runs"])

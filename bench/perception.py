@@ -1,11 +1,16 @@
 """Times one perception cycle on an 800x600 frame, single-threaded on CPU, against the paper's Table 11.
 
-    python bench/perception.py [--frames 50] [--weights data/detector/detector.pt]
+    python bench/perception.py [--frames 50] [--weights data/detector/detector.pt] [--stress-frames 100]
 
 The cycle is what the robot link runs per frame: detect robot and target (shrink + CNN + decode),
 the robust heading on the robot's box, the grid plot (equations 2-4) and the corrections. The paper's
 lower bound for detecting the state of the environment is 1085 ms (Table 11, sum of the minimum
 times); its object detection alone took 820-920 ms, its angle step 40-60 ms. A benchmark, not a test.
+
+Then the stress table (issue 14, :mod:`hsp_lib.vision.stress`): ``--stress-frames`` held-out frames
+per condition family through the same cycle: recall, precision, centre error (cm, the rig's single
+px/cm scale), heading error of the returned headings, flips, refusals, wrong cell or direction among
+the corrections given, the cycle time per family, and the issue's goals per family.
 """
 from __future__ import annotations
 
@@ -18,7 +23,9 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from hsp_lib.vision import scene  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from hsp_lib.vision import scene, stress  # noqa: E402
 from hsp_lib.vision.detector import DEFAULT_WEIGHTS, load_detector  # noqa: E402
 from hsp_lib.vision.frames import check_frame  # noqa: E402
 from hsp_lib.vision.gridplot import correction, plot_grid  # noqa: E402
@@ -46,6 +53,7 @@ def main(argv=None):
     ap.add_argument("--frames", type=int, default=30)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--weights", default=str(DEFAULT_WEIGHTS))
+    ap.add_argument("--stress-frames", type=int, default=100, help="held-out frames per stress family (0: no table)")
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
     det = load_detector(a.weights)
@@ -84,6 +92,28 @@ def main(argv=None):
     full = rows[0][1][0]
     print(f"goal: full cycle <= 40 ms (ratio >= 25x): {'met' if full <= 40 else 'NOT met'} "
           f"({full:.1f} ms, {PAPER_TOTAL_MIN_MS / full:.0f}x)")
+    if a.stress_frames > 0:
+        stress_report(det, a.stress_frames)
+
+
+def stress_report(det, n: int):
+    t0 = time.perf_counter()
+    rows = stress.stress_rows(det, stress.FAMILIES, stress.held_out_seeds(n))
+    table = stress.stress_table(rows)
+    goals = stress.goals(table)
+    with pd.option_context("display.width", 250, "display.max_columns", 40):
+        print(f"\nstress families ({n} held-out frames each, seeds {stress.HELD_OUT_START}..; "
+              f"{time.perf_counter() - t0:.0f} s), shipped detector + robust heading with its shape checks")
+        cols = ["family", "n", "robot_recall", "robot_precision", "target_recall", "target_recall_known",
+                "centre_err_cm_mean", "centre_err_cm_max", "returned", "heading_mean_deg", "heading_p99_deg",
+                "heading_max_deg", "flips", "refused_frames", "refused_headings", "corrections", "wrong_cell",
+                "wrong_dir", "wrong_cell_or_dir", "ms_median"]
+        print(table[cols].round(3).to_string(index=False))
+        print("\ngoals (zero flips, p99 <= 3 deg, robot and target recall >= 0.98 except the extreme families):")
+        print(goals.to_string(index=False))
+    ms = rows.ms.dropna()
+    print(f"perception cycle over all stress frames: median {ms.median():.1f} ms, p95 {np.percentile(ms, 95):.1f} ms, "
+          f"goal <= 20 ms: {'met' if ms.median() <= 20 else 'NOT met'} (median)")
 
 
 if __name__ == "__main__":

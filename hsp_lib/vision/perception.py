@@ -19,6 +19,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 
 from .detector import Detection, Detections, Detector
@@ -57,6 +58,26 @@ class Perception:
         return "" if self.ok else (self.notes[0] if self.notes else "no correction")
 
 
+AUTO_GAIN_BELOW = 50.0
+"""A frame whose median grey level (the floor, mostly) is below this is brightened before detection:
+a dim room (camera gain under about 0.3) is outside what the detector was trained on (0.5-1.5)."""
+AUTO_GAIN_TARGET = 90.0
+"""The median grey level a dim frame is brightened to (inside the training range)."""
+AUTO_GAIN_MAX = 5.0
+"""The largest digital gain applied (beyond it the sensor noise dominates)."""
+
+
+def auto_gain(frame: np.ndarray, below: float = AUTO_GAIN_BELOW, target: float = AUTO_GAIN_TARGET,
+              max_gain: float = AUTO_GAIN_MAX) -> tuple[np.ndarray, float]:
+    """``frame`` brightened (digital gain, clipped at 255) when its median grey is under ``below``;
+    returns (frame, gain applied; 1.0 = unchanged)."""
+    med = float(np.median(frame[::8, ::8]))
+    if med >= below:
+        return frame, 1.0
+    g = float(min(target / max(med, 1.0), max_gain))
+    return cv2.convertScaleAbs(frame, alpha=g), g
+
+
 KNOWN_TARGET_TOL_PX = 40.0
 """Largest distance (px, about 10 cm) from the known target position at which one of several
 target-like detections is taken as the target; none within it leaves the target not found."""
@@ -70,7 +91,7 @@ def resolve_by_position(candidates: list[Detection], known, tol_px: float = KNOW
 
 def perceive(frame: np.ndarray, detector: Detector, method: str = "robust", grid: GridPlot | None = None,
              timings: dict[str, list] | None = None, known_target=None,
-             known_target_tol_px: float = KNOWN_TARGET_TOL_PX) -> Perception:
+             known_target_tol_px: float = KNOWN_TARGET_TOL_PX, gain: bool = True) -> Perception:
     """Detect the robot and target, measure the heading with ``method`` ("robust" or "paper"),
     plot the grid and compute the corrections.
 
@@ -78,7 +99,8 @@ def perceive(frame: np.ndarray, detector: Detector, method: str = "robust", grid
     the robot is located on it (:func:`hsp_lib.vision.gridplot.locate`) and the target is not needed.
     ``timings``: a dict that gets each stage's milliseconds appended under Table 11's names.
     ``known_target``: the target's position (px) known from earlier frames; it resolves several
-    target-like detections (:func:`resolve_by_position`)."""
+    target-like detections (:func:`resolve_by_position`). ``gain``: brighten a dim frame first
+    (:func:`auto_gain`; the note says by how much)."""
     if method not in METHODS:
         raise ValueError(f"unknown heading method {method!r}; choose one of {sorted(METHODS)}")
     check_frame(frame)
@@ -88,9 +110,14 @@ def perceive(frame: np.ndarray, detector: Detector, method: str = "robust", grid
             timings.setdefault(stage, []).append((time.perf_counter() - t0) * 1000)
 
     t = time.perf_counter()
+    applied = 1.0
+    if gain:
+        frame, applied = auto_gain(frame)
     det = detector.detect(frame, check=False)
     timed(DETECTION, t)
     p = Perception(det, notes=list(det.notes))
+    if applied != 1.0:
+        p.notes.append(f"dim frame brightened x{applied:.2f} before detection")
     if det.target is None and known_target is not None and det.alternatives.get("target"):
         pick = resolve_by_position(det.alternatives["target"], known_target, known_target_tol_px)
         if pick is not None:

@@ -4,6 +4,7 @@ Each family is a named, seeded generator of (frame, truth) pairs built on the re
 (:func:`hsp_lib.vision.scene.render` and its ``floor`` / ``overlay`` / ``exposure`` hooks):
 
 ========================  ==================================================================
+``clean``                 none of them: the reference row (the kit's clean renders)
 ``shadow``                a soft shadow (blurred polygon, 35-70 % light) across the plate
 ``highlight``             specular highlights (blurred bright ellipses) on the plate
 ``occluder``              a cable or a hand across the robot
@@ -42,7 +43,7 @@ from .gridplot import correction, plot_grid
 from .heading import angle_error
 from .rig import RIG
 
-FAMILIES = ("shadow", "highlight", "occluder", "out_of_frame", "out_of_frame_extreme", "rim_parts", "dark",
+FAMILIES = ("clean", "shadow", "highlight", "occluder", "out_of_frame", "out_of_frame_extreme", "rim_parts", "dark",
             "dark_extreme", "bright", "wood", "lookalike", "combined")
 EXTREME = ("out_of_frame_extreme", "dark_extreme")
 """Families where a refusal is the right answer (the recall goal does not apply)."""
@@ -355,7 +356,9 @@ def family_scene(name: str, seed: int) -> StressScene:
     robot, target, cond = scene.sample_scene(rng, "clean", p_robot=1.0, p_target=1.0)
     assert robot is not None and target is not None
     s = StressScene(robot, target, cond, info={"families": [name]})
-    if name == "combined":
+    if name == "clean":
+        pass
+    elif name == "combined":
         picks = [str(f) for f in rng.choice(COMBINABLE, size=int(rng.integers(2, 4)), replace=False)]
         if "dark" in picks and "bright" in picks:
             picks.remove("bright")
@@ -432,9 +435,9 @@ def stress_rows(detector, families: Sequence[str] = FAMILIES, seeds: Iterable[in
                 row.update(frame_refused=str(e)[:60], reason=str(e)[:60])
                 rows.append(row)
                 continue
+            row["ms"] = (time.perf_counter() - t0) * 1000
             tk = perceive(f.frame, detector, method, known_target=t.target_center) if (
                 p.detections.target is None and p.detections.candidates.get("target", 0) > 1) else p
-            row["ms"] = (time.perf_counter() - t0) * 1000
             d = p.detections
             if d.robot is not None:
                 row["robot_detected"] = True
@@ -492,6 +495,7 @@ def stress_table(rows: pd.DataFrame) -> pd.DataFrame:
             "refused_headings": int(d.heading_refused.sum()),
             "corrections": int(len(given)),
             "wrong_cell_or_dir": float((given.wrong_cell | given.wrong_direction).mean()) if len(given) else float("nan"),
+            "wrong_cell": int(given.wrong_cell.sum()), "wrong_dir": int(given.wrong_direction.sum()),
             "ms_median": float(d.ms.median()),
         })
     return pd.DataFrame(out)
