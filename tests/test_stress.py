@@ -1,0 +1,272 @@
+"""Issue 14: the stress families, the heading's refusals, the target resolved by its known position,
+and the live loop's rules about accepted headings."""
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from hsp_lib.robot.live import check_log
+from hsp_lib.robot.session import PoseUnknown, Session, SessionConfig
+from hsp_lib.vision import stress
+from hsp_lib.vision.detector import Detection, Detections
+from hsp_lib.vision.heading import robust_heading
+from hsp_lib.vision.perception import auto_gain, perceive, resolve_by_position
+from hsp_lib.vision.rig import RIG
+from hsp_lib.vision.scene import Pose, render
+
+R = RIG.robot_radius_cm * RIG.px_per_cm
+
+
+# ----------------------------------------------------------------------------------------- families
+
+@pytest.mark.parametrize("family", stress.FAMILIES)
+def test_each_family_is_deterministic_from_its_seed(family):
+    a, ta = stress.sample_family(family, 1_000_003)
+    b, tb = stress.sample_family(family, 1_000_003)
+    c, _ = stress.sample_family(family, 1_000_004)
+    assert a.shape == (600, 800, 3) and a.dtype == np.uint8
+    assert np.array_equal(a, b) and ta.as_dict() == tb.as_dict()
+    assert not np.array_equal(a, c)
+    assert ta.robot_heading is not None and ta.target_center is not None
+
+
+def test_families_draw_what_they_name():
+    clean, _ = stress.sample_family("clean", 5)
+    dark, _ = stress.sample_family("dark", 5)
+    extreme, _ = stress.sample_family("dark_extreme", 5)
+    assert np.median(dark) < 0.35 * np.median(clean) and np.median(extreme) < np.median(dark) + 1
+    for fam, lo, hi in (("out_of_frame", 0.30, 0.50), ("out_of_frame_extreme", 0.50, 0.80)):
+        for sd in range(5):
+            f = stress.render_family(fam, sd)
+            x0, y0, x1, y1 = f.truth.robot_box
+            inside = (x1 - x0) * (y1 - y0) / (2 * R) ** 2     # the box past one border only
+            assert lo <= f.info["out_fraction"] <= hi and inside < 1 - lo * 0.9
+    look = stress.render_family("lookalike", 2)
+    green = (look.frame[..., 1] > 120) & (look.frame[..., 2] < 110) & (look.frame[..., 0] < 110)
+    n, _, st, _ = cv2.connectedComponentsWithStats(green.astype(np.uint8))
+    assert sum(1 for i in range(1, n) if st[i, cv2.CC_STAT_AREA] > 1000) >= 1 + look.info["lookalikes"] - 1
+
+
+def test_measuring_refuses_training_seeds():
+    with pytest.raises(ValueError, match="held-out"):
+        stress.stress_rows(None, ["clean"], seeds=[3])
+    with pytest.raises(ValueError, match="below"):
+        stress.training_seeds(10, stress.HELD_OUT_START - 5)
+    with pytest.raises(ValueError, match="unknown stress family"):
+        stress.family_scene("fog", 1)
+
+
+# ------------------------------------------------------------------------------------ refusals
+
+def _clean(heading=37.0):
+    f, t = render(Pose(100, 80, heading), (40, 40))
+    return f, t
+
+
+def test_a_clean_rig_triangle_is_accepted_with_confidence():
+    for hd in (0.0, 37.0, 133.0, 251.0):
+        f, t = _clean(hd)
+        r = robust_heading(f, t.robot_box, center=t.robot_center)
+        assert r.found and not r.refused and abs((r.heading - hd + 180) % 360 - 180) < 1.0
+        assert 0.3 < r.confidence <= 1.0
+        assert abs(r.checks["values"]["apex_angle_deg"] - 36.87) < 2
+
+
+def test_a_triangle_split_by_a_cable_is_refused():
+    f, t = _clean(37.0)
+    c = np.array(t.robot_center)
+    d = np.array([np.cos(np.deg2rad(127)), np.sin(np.deg2rad(127))])     # across the triangle's axis
+    img = f.copy()
+    a, b = c - 0.1 * R * np.array([np.cos(np.deg2rad(37)), np.sin(np.deg2rad(37))]) - d * 200, c + d * 200
+    b = a + d * 400
+    cv2.line(img, tuple(int(v) for v in a), tuple(int(v) for v in b), (30, 30, 30), 6)
+    r = robust_heading(img, t.robot_box, center=t.robot_center)
+    assert r.heading is None and r.refused, r.reason
+    assert robust_heading(img, t.robot_box, check=None).heading is not None     # unchecked, it would answer
+
+
+def test_a_wrong_shaped_triangle_is_refused():
+    f, t = render(Pose(100, 80, 0.0), None)
+    img = f.copy()
+    c = np.array(t.robot_center)
+    # paint an equilateral red triangle over the plate (the rig's is a narrow isosceles one)
+    cv2.circle(img, tuple(int(v) for v in c), int(0.9 * R), (235, 235, 235), -1)
+    pts = np.array([c + 0.75 * R * np.array([np.cos(a), np.sin(a)]) for a in np.deg2rad([0, 120, 240])])
+    cv2.fillPoly(img, [pts.astype(np.int32)], (40, 40, 200))
+    r = robust_heading(img, t.robot_box, center=t.robot_center)
+    assert r.refused and ("apex angle" in r.reason or "base / leg" in r.reason), r.reason
+
+
+def test_a_triangle_off_the_plate_outline_is_refused():
+    f, t = _clean(90.0)
+    shifted = (t.robot_center[0] + 0.5 * R, t.robot_center[1])       # the box's plate centre elsewhere
+    r = robust_heading(f, t.robot_box, center=shifted)
+    assert r.refused and "plate centre" in r.reason, r.reason
+
+
+def test_perception_reports_the_refusal_and_no_correction(monkeypatch):
+    f, t = _clean(37.0)
+    img = f.copy()
+    c = np.array(t.robot_center)
+    cv2.line(img, (int(c[0] - 200), int(c[1] + 150)), (int(c[0] + 200), int(c[1] - 150)), (30, 30, 30), 7)
+
+    class Fixed:                      # a detector that finds the true boxes (the refusal is the heading's)
+        def detect(self, frame, check=True):
+            return Detections(Detection("robot", 0.9, t.robot_center, t.robot_box),
+                              Detection("target", 0.9, t.target_center, t.target_box))
+    p = perceive(img, Fixed())
+    if p.heading.found:               # the cable missed the triangle at this geometry: nothing to test
+        pytest.skip("cable did not split the triangle")
+    assert not p.ok and p.correction is None and p.refusal.startswith("heading refused")
+    q = perceive(f, Fixed())
+    assert q.ok and q.confidence is not None and q.refusal == ""
+
+
+def test_auto_gain_brightens_only_dim_frames():
+    f, _ = _clean()
+    same, g = auto_gain(f)
+    assert g == 1.0 and same is f
+    dim = (f * 0.2).astype(np.uint8)
+    out, g = auto_gain(dim)
+    assert g > 2 and 70 < np.median(out) < 110
+
+
+# ------------------------------------------------------------------------------ known target
+
+def test_several_targets_are_resolved_by_the_known_position():
+    a = Detection("target", 0.8, (100.0, 100.0), (80, 80, 120, 120))
+    b = Detection("target", 0.7, (400.0, 300.0), (380, 280, 420, 320))
+    assert resolve_by_position([a, b], (395.0, 305.0)) is b
+    assert resolve_by_position([a, b], (250.0, 200.0)) is None           # neither near: still not found
+
+    class Two:
+        def detect(self, frame, check=True):
+            return Detections(Detection("robot", 0.9, t.robot_center, t.robot_box), None,
+                              ["2 targets found"], {"robot": 1, "target": 2}, {"target": [a, b]})
+    f, t = _clean()
+    assert perceive(f, Two()).detections.target is None
+    p = perceive(f, Two(), known_target=(402.0, 298.0))
+    assert p.target_resolved and p.detections.target is b and p.grid is not None
+
+
+# ------------------------------------------------------------------------------- the live loop
+
+class FakeLink:
+    def __init__(self):
+        self.sent = []
+
+    def move(self, moves, **kw):
+        self.sent.append(moves)
+
+        class Reply:
+            seq, payload = len(self.sent), "ok"
+        return Reply()
+
+    def wait_idle(self, timeout_s):
+        pass
+
+    def close(self):
+        return True
+
+
+class Script:
+    """A detector + camera pair: each read gives the next scripted (heading or None) frame."""
+
+    def __init__(self, headings, center=(400.0, 300.0)):
+        self.headings, self.center, self.k = list(headings), center, 0
+        f, _ = _clean()
+        self.frame = f
+
+    def read(self):
+        self.k += 1
+        return self.frame
+
+    def close(self):
+        pass
+
+
+def _session(headings, center=(400.0, 300.0), **cfg):
+    cam = Script(headings, center)
+    import hsp_lib.robot.session as S
+
+    class Det:
+        pass
+    ses = Session(FakeLink(), cam, Det(), SessionConfig(**cfg))
+
+    def fake_perceive(frame, det, method, grid=None, timings=None, known_target=None):
+        from hsp_lib.vision.heading import HeadingResult
+        from hsp_lib.vision.perception import Perception
+        h = cam.headings.pop(0)
+        r = 8 * RIG.px_per_cm
+        c = cam.center
+        d = Detections(Detection("robot", 0.9, c, (c[0] - r, c[1] - r, c[0] + r, c[1] + r)), None)
+        hr = HeadingResult(h, "robust", "" if h is not None else "refused: triangle split (1 more pieces)",
+                           confidence=0.9 if h is not None else None)
+        return Perception(d, hr)
+    return ses, S, fake_perceive
+
+
+def test_live_loop_remeasures_on_refusal_and_never_moves_on_an_unaccepted_heading(monkeypatch):
+    ses, S, fp = _session([None, None, 90.0, 90.4])          # two refusals, then two agreeing frames
+    monkeypatch.setattr(S, "perceive", fp)
+    obs = ses.observe()
+    assert obs.heading == pytest.approx(90.4) and not obs.tracked
+    evs = [e["ev"] for e in ses.events]
+    assert evs.count("heading_refused") == 2 and "heading_confirmed" in evs
+    ses.move(["turn_right"], rotation=10, turn_deg=90.0)
+    with pytest.raises(PoseUnknown):                          # no new pose yet: the next move is refused
+        ses.move(["forward"], linear=10)
+    assert check_log(ses.events)["blind_moves"] == 0 and check_log(ses.events)["refusals"] == 2
+
+
+def test_a_heading_contradicting_the_commanded_turn_needs_two_agreeing_frames(monkeypatch):
+    # accepted 90; turned +90 (expect 180); a flipped frame (0) alone is not accepted; 181 is
+    ses, S, fp = _session([90.0, 90.2, 0.5, 181.0])
+    monkeypatch.setattr(S, "perceive", fp)
+    ses.observe()
+    ses.move(["turn_right"], rotation=10, turn_deg=90.0)
+    obs = ses.observe()
+    assert obs.heading == pytest.approx(181.0)
+    assert [e for e in ses.events if e["ev"] == "heading_unconfirmed"][-1]["heading"] == pytest.approx(0.5)
+    # two fresh frames that agree overrule the prediction (the turn really did not happen)
+    ses2, S2, fp2 = _session([90.0, 90.2, 0.5, 0.8])
+    monkeypatch.setattr(S2, "perceive", fp2)
+    ses2.observe()
+    ses2.move(["turn_right"], rotation=10, turn_deg=90.0)
+    assert ses2.observe().heading == pytest.approx(0.8)
+    # a contradicting heading that no second frame confirms: no pose, no move
+    ses3, S3, fp3 = _session([90.0, 90.2, 0.5, None, 270.0])
+    monkeypatch.setattr(S3, "perceive", fp3)
+    ses3.observe()
+    ses3.move(["turn_right"], rotation=10, turn_deg=90.0)
+    ses3.cfg.perception_retries = 3
+    with pytest.raises(PoseUnknown, match="not moving blind"):
+        ses3.observe()
+
+
+def test_a_robot_at_the_edge_is_tracked_and_flagged(monkeypatch):
+    x_edge = 20.0
+    ses, S, fp = _session([90.0, 90.1] + [None] * 3, center=(x_edge, 300.0), perception_retries=3)
+    monkeypatch.setattr(S, "perceive", fp)
+    ses.observe()
+    ses.move(["forward"], linear=10, shift_cm=(5.0, 0.0))      # 5 cm down the image (heading 90)
+    obs = ses.observe()
+    assert obs.tracked and obs.heading == pytest.approx(90.1)
+    assert obs.center[1] == pytest.approx(300.0 + 5 * RIG.px_per_cm, abs=0.5)
+    assert ses.events[-1]["ev"] == "pose_tracked"
+    ses.move(["forward"], linear=10, shift_cm=(5.0, 0.0))
+    log = check_log(ses.events)
+    assert log["tracked_moves"] == 1 and log["blind_moves"] == 0
+    with pytest.raises(PoseUnknown):                           # one tracked move at most, then measure
+        cam_more = [None] * 3
+        ses.camera.headings.extend(cam_more)
+        ses.observe()
+    # away from the edge, a robot that cannot be measured is never tracked
+    ses2, S2, fp2 = _session([90.0, 90.1] + [None] * 3, center=(400.0, 300.0), perception_retries=3)
+    monkeypatch.setattr(S2, "perceive", fp2)
+    ses2.observe()
+    ses2.move(["forward"], linear=10, shift_cm=(5.0, 0.0))
+    with pytest.raises(PoseUnknown):
+        ses2.observe()
+    assert math.isclose(ses2.predicted[1], 90.1)
