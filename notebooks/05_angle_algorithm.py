@@ -29,6 +29,7 @@ bilateral_d: int = 5              # paper method: bilateral filter diameter, px
 sigma_color: float = 50.0         # paper method: bilateral filter colour sigma
 n_detector_headings: int = 72     # headings swept with the shipped detector's own boxes (bucket "all")
 weights: str = "data/detector/detector.pt"  # detector used for the detector-box sweep
+n_stress_frames: int = 100        # held-out frames per stress family (issue 14) in the stress table; 0: no table
 
 # %%
 import matplotlib
@@ -176,6 +177,45 @@ rec.metric("corrected_turn_remeasured_deg", abs(p2.correction.turn.turn_deg))
 print(f"after the corrections: {true_dist:.2f} cm from the true plot centre, "
       f"{p2.grid.distance_px / p2.grid.px_per_cm:.2f} cm as measured again")
 assert true_dist < 1.0 and abs(p2.correction.turn.turn_deg) < 3.0
+
+# %% [markdown]
+# ## The stress table (issue 14): conditions a real room has and the kit's randomisation lacks
+# Each family of `hsp_lib.vision.stress` (soft shadows, highlights, a cable or a hand across the
+# robot, the plate partly out of frame, parts at the rim, very dark and over-exposed frames, a wood
+# floor, look-alike green squares, and a mix) renders `n_stress_frames` held-out frames (seeds from
+# `stress.HELD_OUT_START`, never a training seed) through the full perception cycle with the shipped
+# detector and the robust heading with its shape checks. A heading that does not look like the rig's
+# triangle on the plate is refused (`refused_headings`), never returned: the flips column counts
+# returned headings off by more than 90 degrees. `target_recall_known` resolves several target-like
+# detections by the known target position (what the live loop does). The same table is
+# `bench/perception.py`'s; the goals: zero flips and p99 <= 3 degrees in every family, recall >= 0.98
+# except the extreme families (where a refusal is the right answer).
+
+# %%
+from hsp_lib.vision import stress
+
+if n_stress_frames > 0:
+    s_rows = stress.stress_rows(det, stress.FAMILIES, stress.held_out_seeds(n_stress_frames))
+    s_table = stress.stress_table(s_rows)
+    s_goals = stress.goals(s_table)
+    rec.table(s_table, "heading_stress_table")
+    rec.table(s_goals, "heading_stress_goals")
+    print(s_table.drop(columns=["extreme"]).round(3).to_string(index=False))
+    print(s_goals.to_string(index=False))
+    rec.metric("stress_flips_returned", int(s_table.flips.sum()))
+    rec.metric("stress_p99_deg_worst", float(s_table.heading_p99_deg.max()))
+    rec.metric("stress_families_meeting_goals", int(s_goals["all"].sum()))
+    fig, axes = plt.subplots(2, (len(stress.FAMILIES) + 1) // 2, figsize=(16, 5.5))
+    for ax, fam in zip(axes.ravel(), stress.FAMILIES):
+        f = stress.render_family(fam, stress.HELD_OUT_START)
+        cx, cy = (int(v) for v in f.truth.robot_center)
+        pad = cv2.copyMakeBorder(f.frame, 120, 120, 120, 120, cv2.BORDER_CONSTANT, value=(255, 0, 255))
+        ax.imshow(cv2.cvtColor(pad[cy:cy + 240, cx:cx + 240], cv2.COLOR_BGR2RGB))
+        ax.set_title(fam, fontsize=8)
+        ax.axis("off")
+    fig.suptitle("one held-out frame per stress family, around the robot (magenta: outside the image)")
+    rec.figure(fig, "stress_families")
+    plt.close(fig)
 
 # %%
 for _, r in overall.iterrows():

@@ -18,7 +18,12 @@ Two methods with the same output (:class:`HeadingResult`):
   (median colour of the disc), finds the plate (plate-coloured pixels, holes filled), scores redness
   inside it, thresholds it with Otsu, keeps the blob nearest the disc centre, takes its orientation from second moments (the triangle's symmetry axis is its long
   principal axis) and its sense from the third moment (the tail points to the apex). A triangle
-  fitted to the blob gives the corners.
+  fitted to the blob gives the corners. It refuses rather than guesses (issue 14): a blob that does
+  not look like the rig's triangle on the plate (area, fill, side ratios, apex angle, the fitted
+  triangle's axis against the moments, its place on the plate outline, a second piece: a split
+  triangle) gives no heading, the reason starting "refused: " (:class:`TriangleCheck`); a returned
+  heading carries a ``confidence`` (the smallest margin the checks left). The paper's method is kept
+  as printed, without checks.
 
 :func:`direction_correction` is Figure 22: the nearest of the four grid directions, which way to
 turn and by how many degrees (and in the robot's 3-degree turning steps, Table 3).

@@ -426,7 +426,8 @@ def stress_rows(detector, families: Sequence[str] = FAMILIES, seeds: Iterable[in
             row: dict = {"family": fam, "seed": sd, "frame_refused": "", "robot_detected": False, "robot_tp": False,
                          "target_detected": False, "target_tp": False, "target_known_tp": False, "err_cm": np.nan,
                          "heading_returned": False, "heading_refused": False, "heading_err": np.nan,
-                         "correction": False, "wrong_cell": False, "wrong_direction": False, "reason": "",
+                         "correction": False, "wrong_cell": False, "wrong_direction": False,
+                         "wrong_cell_rig_scale": False, "reason": "",
                          "confidence": np.nan, "ms": np.nan}
             t0 = time.perf_counter()
             try:
@@ -459,11 +460,17 @@ def stress_rows(detector, families: Sequence[str] = FAMILIES, seeds: Iterable[in
                 else:
                     row["heading_refused"] = True
             row["reason"] = "; ".join(p.notes)[:80]
-            if p.correction is not None and p.grid is not None:
+            if p.correction is not None and p.grid is not None and d.robot is not None and d.target is not None:
                 row["correction"] = True
                 g, c = _true_correction(t)
                 row["wrong_cell"] = tuple(p.grid.robot_offset) != tuple(g.robot_offset)
                 row["wrong_direction"] = p.correction.turn.direction != c.turn.direction
+                # the same answer with the grid's step from the rig's scale instead of the robot's box
+                # (equation 2): how much of the wrong cells the box's size causes
+                rc, tc = d.robot.center, d.target.center
+                r = RIG.robot_radius_cm * RIG.px_per_cm
+                g2 = plot_grid((rc[0] - r, rc[1] - r, rc[0] + r, rc[1] + r), rc, tc)
+                row["wrong_cell_rig_scale"] = tuple(g2.robot_offset) != tuple(g.robot_offset)
             rows.append(row)
     return pd.DataFrame(rows)
 
@@ -472,7 +479,9 @@ def stress_table(rows: pd.DataFrame) -> pd.DataFrame:
     """Per family: robot recall and precision, target recall (plain, and resolved by the known
     target position), robot centre error (cm, the rig's single px/cm scale), heading error
     mean/p99/max and flips (> 90 degrees) among the returned headings, refusal rate (frames refused,
-    headings refused), and wrong cell or direction among the corrections returned."""
+    headings refused), and wrong cell or direction among the corrections returned
+    (``wrong_cell_rig_scale``: the wrong cells had the grid's step come from the rig's px/cm instead
+    of the robot's box, equation 2: how many of them the box's size causes)."""
     out = []
     for fam, d in rows.groupby("family", sort=False):
         n = len(d)
@@ -496,6 +505,7 @@ def stress_table(rows: pd.DataFrame) -> pd.DataFrame:
             "corrections": int(len(given)),
             "wrong_cell_or_dir": float((given.wrong_cell | given.wrong_direction).mean()) if len(given) else float("nan"),
             "wrong_cell": int(given.wrong_cell.sum()), "wrong_dir": int(given.wrong_direction.sum()),
+            "wrong_cell_rig_scale": int(given.wrong_cell_rig_scale.sum()),
             "ms_median": float(d.ms.median()),
         })
     return pd.DataFrame(out)
