@@ -14,7 +14,8 @@ nominal constants, up to 15 % off its hidden ones, so the closed loop has to abs
 ``hidden`` gives it the true constants (a perfect calibration). ``--stress all`` switches the
 harsher camera conditions on (issue 14): run i's simulated camera shows stress family
 ``LIVE_FAMILIES[i % len]`` of :mod:`hsp_lib.vision.stress` in every frame (drawn anew per frame);
-``--stress NAME`` one family in every run. The tally then also counts ``tracked_moves`` (moves made
+``--stress NAME`` one family in every run; ``--stress-p`` below 1 shows it in that share of the
+frames only (a hand or a cable that comes and goes). The tally then also counts ``tracked_moves`` (moves made
 on a flagged tracked pose), refused and unconfirmed headings; ``blind_moves`` counts moves made
 without a heading accepted since the previous move.
 """
@@ -65,6 +66,8 @@ def main(argv=None):
     ap.add_argument("--time-scale", type=float, default=40.0)
     ap.add_argument("--stress", default="none", choices=("none", "all") + stress.FAMILIES,
                     help="harsher camera conditions: none, all (run i shows LIVE_FAMILIES[i %% n]) or one family")
+    ap.add_argument("--stress-p", type=float, default=1.0,
+                    help="probability that a frame shows the run's stress family (1.0: every frame)")
     ap.add_argument("--out", default=None, help="folder for per-run logs (default: a temporary folder)")
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
@@ -84,7 +87,7 @@ def main(argv=None):
         cal = Calibration.table3("unit") if a.calibration == "table3" else Calibration(*sim.hidden(), "hidden")
         try:
             summary, run, rep = run_live(sim=sim, calibration=cal, detector=det, out_dir=out / f"run{i:03d}",
-                                         target_cm=target, sim_camera=dict(CAMERA, seed=i, stress=fam),
+                                         target_cm=target, sim_camera=dict(CAMERA, seed=i, stress=fam, stress_p=a.stress_p),
                                          link_kw=dict(reply_timeout_s=0.08, retries=25, seed=i))
             ok = summary["outcome"] == "reached"
         except Exception as e:                      # counted, never hidden
@@ -135,7 +138,7 @@ def main(argv=None):
             vanish["log_saved"] += 1
             vanish["last_pose_saved"] += int(json.loads(p.read_text())["summary"]["last_pose"] is not None)
     wall = time.perf_counter() - t0
-    print(json.dumps({"calibration": a.calibration, "faults": FAULTS, "camera": CAMERA, "stress": a.stress,
+    print(json.dumps({"calibration": a.calibration, "faults": FAULTS, "camera": CAMERA, "stress": a.stress, "stress_p": a.stress_p,
                       "runs_reached_by_family": by_family, "random_runs": tally,
                       "port_vanishing": vanish, "wall_s": round(wall, 1), "logs": str(out)}, indent=1))
     bad = (tally["failed"] or tally["executed_twice"] or tally["executed_not_sent"] or tally["blind_moves"]

@@ -236,7 +236,7 @@ def test_a_heading_contradicting_the_commanded_turn_needs_two_agreeing_frames(mo
     ses2.move(["turn_right"], rotation=10, turn_deg=90.0)
     assert ses2.observe().heading == pytest.approx(0.8)
     # a contradicting heading that no second frame confirms: no pose, no move
-    ses3, S3, fp3 = _session([90.0, 90.2, 0.5, None, 270.0])
+    ses3, S3, fp3 = _session([90.0, 90.2, 0.5, 270.0, 5.0])
     monkeypatch.setattr(S3, "perceive", fp3)
     ses3.observe()
     ses3.move(["turn_right"], rotation=10, turn_deg=90.0)
@@ -262,11 +262,22 @@ def test_a_robot_at_the_edge_is_tracked_and_flagged(monkeypatch):
         cam_more = [None] * 3
         ses.camera.headings.extend(cam_more)
         ses.observe()
-    # away from the edge, a robot that cannot be measured is never tracked
+    # away from the edge, a robot seen far from where the commanded move should have put it, heading
+    # refused, is not tracked
     ses2, S2, fp2 = _session([90.0, 90.1] + [None] * 3, center=(400.0, 300.0), perception_retries=3)
     monkeypatch.setattr(S2, "perceive", fp2)
     ses2.observe()
-    ses2.move(["forward"], linear=10, shift_cm=(5.0, 0.0))
+    ses2.move(["forward"], linear=10, shift_cm=(10.0, 0.0))
     with pytest.raises(PoseUnknown):
         ses2.observe()
     assert math.isclose(ses2.predicted[1], 90.1)
+
+
+def test_a_partly_hidden_robot_where_the_move_put_it_is_tracked(monkeypatch):
+    ses, S, fp = _session([90.0, 90.1] + [None] * 3, center=(400.0, 300.0), perception_retries=3)
+    monkeypatch.setattr(S, "perceive", fp)
+    ses.observe()
+    ses.move(["turn_left"], rotation=10, turn_deg=-90.0)        # turned on the spot: seen where predicted
+    obs = ses.observe()
+    assert obs.tracked and obs.heading == pytest.approx(0.1) and obs.center == pytest.approx((400.0, 300.0))
+    assert ses.events[-1]["ev"] == "pose_tracked" and ses.events[-1]["why"] == "partly hidden"

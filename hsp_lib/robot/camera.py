@@ -60,11 +60,14 @@ class SimCamera:
     black frame; ``stress``: a :data:`hsp_lib.vision.stress.FAMILIES` name (None: none): every frame
     then shows that family's condition, drawn anew per frame from ``seed`` and the frame count (a
     cable or a highlight in another place each frame, as a re-measurement would see), with the
-    family's own conditions instead of ``conditions``; the robot and the target are where they truly are.
+    family's own conditions instead of ``conditions``; the robot and the target are where they truly are;
+    ``stress_p``: the probability that a frame shows the family (a hand or a cable that comes and
+    goes; 1.0: every frame), else the frame is rendered with ``conditions``.
     """
 
     def __init__(self, pose_file, target_cm, conditions: scene.Conditions | None = None,
-                 p_drop: float = 0.0, p_black: float = 0.0, seed: int = 0, stress: str | None = None):
+                 p_drop: float = 0.0, p_black: float = 0.0, seed: int = 0, stress: str | None = None,
+                 stress_p: float = 1.0):
         from ..vision import scene  # the renderer: only the simulated camera needs it
         self._scene = scene
         self.pose_file = Path(pose_file)
@@ -74,7 +77,9 @@ class SimCamera:
         self.rng = np.random.default_rng([seed, 17])
         self.counts = {"frames": 0, "dropped": 0, "black": 0}
         self.last_truth: scene.Truth | None = None
-        self.stress, self.seed = stress, int(seed)
+        self.stress, self.seed, self.stress_p = stress, int(seed), float(stress_p)
+        if not 0.0 <= self.stress_p <= 1.0:
+            raise ValueError(f"simulated camera: stress_p must be a probability in [0, 1], got {stress_p!r}")
         if stress is not None:
             from ..vision import stress as stress_mod
             self._stress_mod = stress_mod
@@ -101,7 +106,7 @@ class SimCamera:
         if u < self.p_drop + self.p_black:
             self.counts["black"] += 1
             return np.zeros((RIG.image_h, RIG.image_w, 3), np.uint8)
-        if self.stress is None:
+        if self.stress is None or (self.stress_p < 1.0 and self.rng.random() >= self.stress_p):
             frame, self.last_truth = self._scene.render(pose, self.target, self.cond)
             return frame
         s = self._stress_mod.family_scene(self.stress, self.seed * 100_003 + self.counts["frames"])

@@ -74,6 +74,9 @@ class SessionConfig:
     track_edge_cm: float = 16.0
     """A robot predicted within this of the frame's border (one plate diameter) that cannot be
     measured is tracked from its last accepted pose and the commanded moves."""
+    track_near_cm: float = 4.0
+    """A robot the detector finds within this of its predicted position but whose heading is refused
+    (partly hidden: a cable, a hand) is tracked too, at the detected centre with the predicted heading."""
     track_max_moves: int = 1
     """Moves in a row allowed on a tracked pose before a measured one is needed (0: never track)."""
 
@@ -145,6 +148,7 @@ class Session:
         the retries."""
         reasons = []
         pending: Observation | None = None           # a heading waiting for a second frame to agree
+        seen: tuple | None = None                    # a robot found near the prediction, heading refused
         c = self.cfg
         for _attempt in range(c.perception_retries):
             try:
@@ -163,6 +167,9 @@ class Session:
                 continue
             if p.heading is None or p.heading.heading is None:
                 refused = p.heading is not None and p.heading.refused
+                if self.predicted is not None and math.dist(det.robot.center, self.predicted[0]) <= \
+                        c.track_near_cm * self._ppc:
+                    seen = det.robot.center
                 reasons.append("heading refused" if refused else "heading not found")
                 self.event("heading_refused" if refused else "heading_not_found",
                            reason=p.heading.reason[:160] if p.heading else "")
@@ -182,7 +189,7 @@ class Session:
                                expected=None if expect is None else round(expect, 2))
                     continue
             return self._accept(obs, grid)
-        tracked = self._track(grid)
+        tracked = self._track(grid, seen)
         if tracked is not None:
             return tracked
         self.pose_fresh = False
@@ -212,14 +219,17 @@ class Session:
                    cell=list(p.grid.robot_cell) if grid is not None and p.grid is not None else None)
         return obs
 
-    def _track(self, grid: GridPlot | None) -> Observation | None:
-        """The predicted pose as a tracked observation, when allowed (see ``track_*``); else None."""
+    def _track(self, grid: GridPlot | None, seen: tuple | None = None) -> Observation | None:
+        """The predicted pose as a tracked observation, when allowed (see ``track_*``; ``seen``: the
+        detected centre of a partly hidden robot near the prediction); else None."""
         c = self.cfg
         if self.predicted is None or self.last is None or self._tracked_moves >= c.track_max_moves:
             return None
         (x, y), hd = self.predicted
         edge = c.track_edge_cm * self._ppc
-        if min(x, y, RIG.image_w - 1 - x, RIG.image_h - 1 - y) > edge:
+        if seen is not None:
+            x, y = seen
+        elif min(x, y, RIG.image_w - 1 - x, RIG.image_h - 1 - y) > edge:
             return None
         from ..vision.detector import Detections
         from ..vision.gridplot import locate
@@ -232,6 +242,7 @@ class Session:
                           self.known_target, None, p, tracked=True)
         self.pose_fresh, self._on_tracked = True, True
         self.event("pose_tracked", x_px=round(px[0], 1), y_px=round(px[1], 1), heading=round(float(hd), 2),
+                   why="partly hidden" if seen is not None else "near the frame edge",
                    cell=list(p.grid.robot_cell) if p.grid is not None else None)
         return obs
 
