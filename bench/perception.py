@@ -73,11 +73,16 @@ def main(argv=None):
     rows = [
         ("full cycle (detect + robust heading + grid)", timed(lambda f: perceive(f, det), frames, a.repeats),
          PAPER_TOTAL_MIN_MS),
+        ("full cycle without auto gain", timed(lambda f: perceive(f, det, gain=False), frames, a.repeats),
+         PAPER_TOTAL_MIN_MS),
         ("full cycle with the paper's heading", timed(lambda f: perceive(f, det, "paper"), frames, a.repeats),
          PAPER_TOTAL_MIN_MS),
         ("detector alone", timed(det.detect, frames, a.repeats), PAPER_DETECT_MIN_MS),
-        ("robust heading alone", timed(lambda fd: robust_heading(fd[0], fd[1].robot.box), ok, a.repeats),
+        ("robust heading alone (with its shape checks)",
+         timed(lambda fd: robust_heading(fd[0], fd[1].robot.box, center=fd[1].robot.center), ok, a.repeats),
          PAPER_ANGLE_MIN_MS),
+        ("robust heading alone, no shape checks", timed(lambda fd: robust_heading(fd[0], fd[1].robot.box, check=None),
+                                                        ok, a.repeats), PAPER_ANGLE_MIN_MS),
         ("paper heading alone", timed(lambda fd: paper_heading(fd[0], fd[1].robot.box), ok, a.repeats),
          PAPER_ANGLE_MIN_MS),
         ("grid plot + corrections", timed(lambda fd: correction(plot_grid(fd[1].robot.box, fd[1].robot.center,
@@ -91,7 +96,8 @@ def main(argv=None):
         print(f"{name:46s} {med:10.2f} {p95:8.2f} {paper:13.0f} {paper / med:7.0f}x")
     full = rows[0][1][0]
     print(f"goal: full cycle <= 40 ms (ratio >= 25x): {'met' if full <= 40 else 'NOT met'} "
-          f"({full:.1f} ms, {PAPER_TOTAL_MIN_MS / full:.0f}x)")
+          f"({full:.1f} ms, {PAPER_TOTAL_MIN_MS / full:.0f}x); issue 14's goal <= 20 ms: "
+          f"{'met' if full <= 20 else 'NOT met'}")
     if a.stress_frames > 0:
         stress_report(det, a.stress_frames)
 

@@ -264,7 +264,10 @@ def robust_heading(frame: np.ndarray, box, *, margin: float = 0.15, region: floa
         return HeadingResult(None, "robust", f"red blob of {area} px is too large for the robot's triangle")
     # Soft weights on the blob's rim reduce pixel quantisation (anti-aliased, blurred edges).
     grown = cv2.dilate(blob.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
-    cls_lo, cls_hi = np.median(u8[disc & ~grown]), np.median(u8[blob])
+    around = disc & ~grown
+    if not around.any():
+        return HeadingResult(None, "robust", "no plate around the red blob (the disc is all blob)")
+    cls_lo, cls_hi = np.median(u8[around]), np.median(u8[blob])
     wgt = np.clip((u8.astype(np.float32) - cls_lo) / max(cls_hi - cls_lo, 1.0), 0, 1) * grown
     W = wgt.sum()
     mx, my = (wgt * xx).sum() / W, (wgt * yy).sum() / W
@@ -277,6 +280,8 @@ def robust_heading(frame: np.ndarray, box, *, margin: float = 0.15, region: floa
         theta += np.pi
         ax = -ax
     heading = float(np.degrees(theta) % 360.0)
+    if not np.isfinite(heading):
+        return HeadingResult(None, "robust", "the blob's moments are not finite")
     off = np.array([x0, y0], float)
     corners = []
     tri_area = 0.0
@@ -364,9 +369,9 @@ def check_triangle(ck: TriangleCheck, area: float, tri_area: float, corners: lis
              "apex_radius": "apex {v:.2f} R from the plate centre (rig: 0.85)",
              "centre_offset": "triangle {v:.2f} R off the plate centre", "fragments": "triangle split ({v:.0f} more pieces)",
              "triangle_fit": "no triangle fits the blob{v}"}
-    failed = [k for k, m in margins.items() if m < 0]
+    failed = [k for k, m in margins.items() if not m >= 0]            # a NaN (nothing measurable) fails too
     why = "; ".join(names[k].format(v=vals.get(k, "")) for k in failed)
-    conf = float(np.clip(min(margins.values()), 0.0, 1.0))
+    conf = 0.0 if failed else float(np.clip(min(margins.values()), 0.0, 1.0))
     return conf, {"values": vals, "margins": margins}, why
 
 
