@@ -209,9 +209,11 @@ if n_stress_frames > 0:
     for ax, fam in zip(axes.ravel(), stress.FAMILIES):
         f = stress.render_family(fam, stress.HELD_OUT_START)
         cx, cy = (int(v) for v in f.truth.robot_center)
-        pad = cv2.copyMakeBorder(f.frame, 120, 120, 120, 120, cv2.BORDER_CONSTANT, value=(255, 0, 255))
-        ax.imshow(cv2.cvtColor(pad[cy:cy + 240, cx:cx + 240], cv2.COLOR_BGR2RGB))
+        pad = cv2.copyMakeBorder(f.frame, 150, 150, 150, 150, cv2.BORDER_CONSTANT, value=(255, 0, 255))
+        ax.imshow(cv2.cvtColor(pad[cy + 30:cy + 270, cx + 30:cx + 270], cv2.COLOR_BGR2RGB))   # 240 px around it
         ax.set_title(fam, fontsize=8)
+        ax.axis("off")
+    for ax in axes.ravel()[len(stress.FAMILIES):]:
         ax.axis("off")
     fig.suptitle("one held-out frame per stress family, around the robot (magenta: outside the image)")
     rec.figure(fig, "stress_families")
