@@ -6,18 +6,21 @@ Each run draws a robot pose anywhere in the arena (any heading) and a target any
 simulated robot (its own hidden calibration constants, slip and noise) behind a pty, and drives it
 with 20 % packet loss, 5 % corrupted frames, 25 % ACK loss and 10 % dropped or black camera frames.
 It counts, from the run's own event log and the simulator's independent report: runs that reached
-the target, commands executed more than once (executed sequence numbers against moves sent), moves
-sent while the pose was unknown, and runs that ended without the motors stopped. ``--vanish N``
-adds N runs in which the simulator is killed mid-run: each must fail with LinkLost and leave its log
-and last known pose on disk. ``--calibration table3`` (default) drives every robot with Table 3's
-nominal constants, up to 15 % off its hidden ones, so the closed loop has to absorb the error;
-``hidden`` gives it the true constants (a perfect calibration). ``--stress all`` switches the
-harsher camera conditions on (issue 14): run i's simulated camera shows stress family
-``LIVE_FAMILIES[i % len]`` of :mod:`hsp_lib.vision.stress` in every frame (drawn anew per frame);
-``--stress NAME`` one family in every run; ``--stress-p`` below 1 shows it in that share of the
-frames only (a hand or a cable that comes and goes). The tally then also counts ``tracked_moves`` (moves made
-on a flagged tracked pose), refused and unconfirmed headings; ``blind_moves`` counts moves made
-without a heading accepted since the previous move.
+the target (and of those, ``reached_truly``: the simulator's true pose within 15 cm of it), commands
+executed more than once (executed sequence numbers against moves sent), moves sent while the pose
+was unknown, and runs that ended without the motors stopped. ``--vanish N`` adds N runs in which
+the simulator is killed mid-run: each must fail with LinkLost and leave its log and last known pose
+on disk. ``--calibration table3`` (default) drives every robot with Table 3's nominal constants, up
+to 15 % off its hidden ones, so the closed loop has to absorb the error; ``hidden`` gives it the
+true constants (a perfect calibration).
+
+``--stress all`` switches the harsher camera conditions on (issue 14): run i's simulated camera
+shows stress family ``LIVE_FAMILIES[i % len]`` of :mod:`hsp_lib.vision.stress` in every frame
+(drawn anew per frame); ``--stress NAME`` one family in every run; ``--stress-p`` below 1 shows it
+in that share of the frames only (a hand or a cable that comes and goes). The tally then also
+counts ``tracked_moves`` (moves made on a flagged tracked pose), refused and unconfirmed headings;
+``blind_moves`` counts moves made without a heading accepted (or a pose tracked) since the previous
+move.
 """
 from __future__ import annotations
 
@@ -45,6 +48,9 @@ from hsp_lib.vision.detector import load_detector
 
 FAULTS = dict(p_loss=0.2, p_corrupt=0.05, p_ack_loss=0.25)
 CAMERA = dict(p_drop=0.05, p_black=0.05)
+TRUE_REACH_CM = 15.0
+"""A run that says "reached" truly did when the simulator's true pose is this close to the target
+(half a 30 cm plot): a wrong target or grid would make the loop believe it arrived elsewhere."""
 LIVE_FAMILIES = tuple(f for f in stress.FAMILIES if f not in stress.EXTREME + ("clean",) and not f.startswith("out_of_frame"))
 """The families a live run can show (the robot's own position decides how much of it is in view)."""
 
@@ -76,7 +82,7 @@ def main(argv=None):
     rng = np.random.default_rng(a.seed)
     tally = dict(runs=0, reached=0, failed=0, executed_twice=0, executed_not_sent=0, blind_moves=0, tracked_moves=0,
                  not_stopped=0, plans_repaired=0, moves=0, retries=0, duplicate_acks=0, frames_bad=0, deviations=0,
-                 refusals=0, unconfirmed=0)
+                 refusals=0, unconfirmed=0, reached_truly=0, reached_elsewhere=0)
     by_family: dict[str, list[int]] = {}
     t0 = time.perf_counter()
     for i in range(a.runs):
@@ -95,6 +101,9 @@ def main(argv=None):
             saved = json.loads((out / f"run{i:03d}" / "live_log.json").read_text())
             summary, ok, rep, run = saved["summary"], False, None, None
         tally["runs"] += 1
+        if ok and rep is not None:           # the simulator's true pose, not the loop's belief
+            truly = bool(np.hypot(rep["pose"]["x"] - target[0], rep["pose"]["y"] - target[1]) < TRUE_REACH_CM)
+            tally["reached_truly" if truly else "reached_elsewhere"] += 1
         tally["reached" if ok else "failed"] += 1
         fr = by_family.setdefault(str(fam), [0, 0])
         fr[0], fr[1] = fr[0] + 1, fr[1] + int(ok)

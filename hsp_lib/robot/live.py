@@ -133,18 +133,28 @@ class LiveRun:
 
     # ----------------------------------------------------------------------------- the stages
     def start(self):
-        """Stage 1: the first frame with the target, the grid fixed from it."""
+        """Stage 1: the first frame with the target, the grid fixed from it. The target becomes the
+        known one (it does not move during a run) only when two frames agree on where it is (within
+        ``perception.KNOWN_TARGET_TOL_PX``), or the operator gave it (``known_target_px``)."""
         self.session.sync()
-        if self.cfg.known_target_px is not None:
+        given = self.cfg.known_target_px is not None
+        if given:
             self.session.known_target = tuple(float(v) for v in self.cfg.known_target_px)
-        obs = None
+        obs, prev = None, None
         for _ in range(self.cfg.perception_retries):
             obs = self.session.observe()
-            if obs.perception is not None and obs.perception.grid is not None:
-                break
-            self.session.event("target_not_found")
+            if obs.perception is not None and obs.perception.grid is not None and obs.target is not None:
+                if given or (prev is not None and math.dist(prev, obs.target) <= perception.KNOWN_TARGET_TOL_PX):
+                    break
+                prev = obs.target
+                self.session.event("target_unconfirmed", x_px=round(obs.target[0], 1), y_px=round(obs.target[1], 1))
+            else:
+                self.session.event("target_not_found")
+            obs = None
         if obs is None or obs.perception is None or obs.perception.grid is None:
-            raise PoseUnknown("target not found in the first frames; cannot plot the grid")
+            raise PoseUnknown("target not found (or not twice in the same place) in the first frames; "
+                              "cannot plot the grid")
+        self.session.known_target = obs.target
         g = self.grid = obs.perception.grid
         self.first_frame, self.target_center = obs.frame, obs.target
         self.session.event("grid", step_px=round(g.step_px, 2), shape=list(g.shape),

@@ -127,7 +127,7 @@ class Session:
         self.report: dict | None = None      # the simulator's report, once it has ended
         self.t0 = time.monotonic()
         self._stopped: bool | None = None
-        self.known_target: tuple | None = None     # px: the first accepted target position (it does not move)
+        self.known_target: tuple | None = None     # px: the target's known position (set by the live run's start)
         self.predicted: tuple | None = None        # (centre px, heading) from the last accepted pose + commands
         self._ppc: float = RIG.px_per_cm
         self._tracked_moves = 0                    # moves in a row made on tracked poses
@@ -207,8 +207,6 @@ class Session:
         self.last, self.pose_fresh, self._tracked_moves, self._on_tracked = obs, True, 0, False
         self.predicted = (obs.center, obs.heading)
         self._ppc = grid.px_per_cm if grid is not None else obs.px_per_cm
-        if self.known_target is None and obs.target is not None:
-            self.known_target = obs.target
         rec = {"t": round(obs.t, 3), "x_px": obs.center[0], "y_px": obs.center[1], "heading": obs.heading}
         if self.truth is not None:
             tp = self.truth()
