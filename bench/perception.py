@@ -112,7 +112,7 @@ def stress_report(det, n: int):
               f"{time.perf_counter() - t0:.0f} s), shipped detector + robust heading with its shape checks")
         cols = ["family", "n", "robot_recall", "robot_precision", "target_recall", "target_recall_known",
                 "centre_err_cm_mean", "centre_err_cm_max", "returned", "heading_mean_deg", "heading_p99_deg",
-                "heading_max_deg", "flips", "refused_frames", "refused_headings", "corrections", "wrong_cell",
+                "heading_max_deg", "flips", "unchecked_returned", "unchecked_p99_deg", "unchecked_flips", "refused_frames", "refused_headings", "corrections", "wrong_cell",
                 "wrong_dir", "wrong_cell_or_dir", "wrong_cell_rig_scale", "ms_median"]
         print(table[cols].round(3).to_string(index=False))
         print("\ngoals (zero flips, p99 <= 3 deg, robot and target recall >= 0.98 except the extreme families):")

@@ -281,3 +281,32 @@ def test_a_partly_hidden_robot_where_the_move_put_it_is_tracked(monkeypatch):
     obs = ses.observe()
     assert obs.tracked and obs.heading == pytest.approx(0.1) and obs.center == pytest.approx((400.0, 300.0))
     assert ses.events[-1]["ev"] == "pose_tracked" and ses.events[-1]["why"] == "partly hidden"
+
+
+# ----------------------------------------------------------------------------------- the table
+
+def test_stress_table_counts_flips_refusals_and_wrong_cells():
+    import pandas as pd
+    base = dict(family="occluder", frame_refused="", robot_detected=True, robot_tp=True, target_detected=True,
+                target_tp=True, target_known_tp=True, err_cm=0.5, heading_returned=True, heading_refused=False,
+                heading_err=1.0, correction=True, wrong_cell=False, wrong_direction=False, wrong_cell_rig_scale=False,
+                ms=10.0, heading_err_unchecked=1.0)
+    rows = pd.DataFrame([base, dict(base, heading_err=170.0, heading_err_unchecked=170.0, wrong_direction=True),
+                         dict(base, heading_returned=False, heading_refused=True, heading_err=np.nan,
+                              correction=False, heading_err_unchecked=120.0),
+                         dict(base, robot_detected=False, robot_tp=False, heading_returned=False, heading_err=np.nan,
+                              correction=False, err_cm=np.nan, heading_err_unchecked=np.nan)])
+    t = stress.stress_table(rows).iloc[0]
+    assert t.n == 4 and t.robot_recall == 0.75 and t.returned == 2 and t.flips == 1
+    assert t.refused_headings == 1 and t.unchecked_flips == 2 and t.heading_max_deg == 170.0
+    assert t.corrections == 2 and t.wrong_cell_or_dir == 0.5 and t.wrong_dir == 1
+    g = stress.goals(stress.stress_table(rows)).iloc[0]
+    assert not g.zero_flips and not g.recall_ok and not g["all"]
+
+
+def test_stress_rows_on_clean_frames_with_the_shipped_detector():
+    from hsp_lib.vision.detector import load_detector
+    rows = stress.stress_rows(load_detector(), ["clean"], stress.held_out_seeds(3))
+    t = stress.stress_table(rows).iloc[0]
+    assert t.robot_recall == 1.0 and t.target_recall == 1.0 and t.flips == 0 and t.heading_max_deg < 3
+    assert t.corrections == 3 and t.centre_err_cm_max < 2

@@ -40,6 +40,8 @@ class Perception:
     grid: GridPlot | None = None
     correction: Correction | None = None
     notes: list = field(default_factory=list)
+    frame_used: np.ndarray | None = field(repr=False, default=None)
+    """The frame detection and heading ran on (brightened when dim: :func:`auto_gain`)."""
     target_resolved: bool = False
     """The target was one of several target-like detections, picked by the known target position."""
 
@@ -115,7 +117,7 @@ def perceive(frame: np.ndarray, detector: Detector, method: str = "robust", grid
         frame, applied = auto_gain(frame)
     det = detector.detect(frame, check=False)
     timed(DETECTION, t)
-    p = Perception(det, notes=list(det.notes))
+    p = Perception(det, notes=list(det.notes), frame_used=frame)
     if applied != 1.0:
         p.notes.append(f"dim frame brightened x{applied:.2f} before detection")
     if det.target is None and known_target is not None and det.alternatives.get("target"):

@@ -40,7 +40,7 @@ import pandas as pd
 
 from . import scene
 from .gridplot import correction, plot_grid
-from .heading import angle_error
+from .heading import angle_error, robust_heading
 from .rig import RIG
 
 FAMILIES = ("clean", "shadow", "highlight", "occluder", "out_of_frame", "out_of_frame_extreme", "rim_parts", "dark",
@@ -428,7 +428,7 @@ def stress_rows(detector, families: Sequence[str] = FAMILIES, seeds: Iterable[in
                          "heading_returned": False, "heading_refused": False, "heading_err": np.nan,
                          "correction": False, "wrong_cell": False, "wrong_direction": False,
                          "wrong_cell_rig_scale": False, "reason": "",
-                         "confidence": np.nan, "ms": np.nan}
+                         "confidence": np.nan, "ms": np.nan, "heading_err_unchecked": np.nan}
             t0 = time.perf_counter()
             try:
                 p = perceive(f.frame, detector, method)
@@ -451,6 +451,10 @@ def stress_rows(detector, families: Sequence[str] = FAMILIES, seeds: Iterable[in
                     if key == "target":
                         row["target_detected"] = True
                     row[f"{key}_tp"] = iou(dd.box, t.target_box) >= 0.5
+            if d.robot is not None and method == "robust":   # the same box without the shape checks (before issue 14)
+                u = robust_heading(p.frame_used if p.frame_used is not None else f.frame, d.robot.box, check=None)
+                if u.heading is not None:
+                    row["heading_err_unchecked"] = angle_error(u.heading, t.robot_heading)
             h = p.heading
             if h is not None:
                 row["confidence"] = h.confidence if h.confidence is not None else np.nan
@@ -480,7 +484,8 @@ def stress_table(rows: pd.DataFrame) -> pd.DataFrame:
     target position), robot centre error (cm, the rig's single px/cm scale), heading error
     mean/p99/max and flips (> 90 degrees) among the returned headings, refusal rate (frames refused,
     headings refused), and wrong cell or direction among the corrections returned
-    (``wrong_cell_rig_scale``: the wrong cells had the grid's step come from the rig's px/cm instead
+    (``unchecked_*``: the robust heading without its shape checks on the same boxes, as before
+    issue 14; ``wrong_cell_rig_scale``: the wrong cells had the grid's step come from the rig's px/cm instead
     of the robot's box, equation 2: how many of them the box's size causes)."""
     out = []
     for fam, d in rows.groupby("family", sort=False):
@@ -500,6 +505,10 @@ def stress_table(rows: pd.DataFrame) -> pd.DataFrame:
             "heading_p99_deg": float(np.percentile(e, 99)) if len(e) else float("nan"),
             "heading_max_deg": float(e.max()) if len(e) else float("nan"),
             "flips": int((e > 90).sum()),
+            "unchecked_returned": int(d.heading_err_unchecked.notna().sum()),
+            "unchecked_p99_deg": float(np.nanpercentile(d.heading_err_unchecked, 99)) if d.heading_err_unchecked.notna().any()
+            else float("nan"),
+            "unchecked_flips": int((d.heading_err_unchecked > 90).sum()),
             "refused_frames": int((d.frame_refused != "").sum()),
             "refused_headings": int(d.heading_refused.sum()),
             "corrections": int(len(given)),
