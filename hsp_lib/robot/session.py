@@ -68,7 +68,9 @@ class SessionConfig:
     is not accepted unless two fresh frames agree on it (the turn calibration may be 15 % off: 13.5
     degrees on a quarter turn; a flip is 180)."""
     confirm_agree_deg: float = 3.0
-    """Two fresh frames agree on a heading within this (and on the position within ``settle_cm`` x 5)."""
+    """Two fresh frames agree on a heading within this (and on the position within ``confirm_agree_cm``)."""
+    confirm_agree_cm: float = 3.0
+    """Two fresh frames that confirm a heading must also agree on the robot's centre within this."""
     confirm_first: bool = True
     """The first heading of a session (nothing to compare with) needs two agreeing frames too."""
     track_edge_cm: float = 16.0
@@ -199,7 +201,7 @@ class Session:
     def _agree(self, a: Observation, b: Observation, grid: GridPlot | None) -> bool:
         ppc = grid.px_per_cm if grid is not None else b.px_per_cm
         moved = math.hypot(a.center[0] - b.center[0], a.center[1] - b.center[1]) / ppc
-        return angle_error(a.heading, b.heading) <= self.cfg.confirm_agree_deg and moved <= 5 * self.cfg.settle_cm
+        return angle_error(a.heading, b.heading) <= self.cfg.confirm_agree_deg and moved <= self.cfg.confirm_agree_cm
 
     def _accept(self, obs: Observation, grid: GridPlot | None) -> Observation:
         p = obs.perception
