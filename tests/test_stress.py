@@ -73,14 +73,30 @@ def test_a_clean_rig_triangle_is_accepted_with_confidence():
         assert abs(r.checks["values"]["apex_angle_deg"] - 36.87) < 2
 
 
-def test_a_triangle_split_by_a_cable_is_refused():
-    f, t = _clean(37.0)
+def _cable(img, t, width=6, shift=-0.1, heading=37.0):
+    """A dark line across the triangle's axis, ``shift`` R along the heading from the plate centre."""
     c = np.array(t.robot_center)
-    d = np.array([np.cos(np.deg2rad(127)), np.sin(np.deg2rad(127))])     # across the triangle's axis
-    img = f.copy()
-    a, b = c - 0.1 * R * np.array([np.cos(np.deg2rad(37)), np.sin(np.deg2rad(37))]) - d * 200, c + d * 200
+    u = np.array([np.cos(np.deg2rad(heading)), np.sin(np.deg2rad(heading))])
+    d = np.array([-u[1], u[0]])
+    a = c + shift * R * u - d * 200
     b = a + d * 400
-    cv2.line(img, tuple(int(v) for v in a), tuple(int(v) for v in b), (30, 30, 30), 6)
+    cv2.line(img, tuple(int(v) for v in a), tuple(int(v) for v in b), (30, 30, 30), width)
+    return img
+
+
+def test_a_triangle_split_by_a_cable_is_refused_as_fragments_or_measured_whole():
+    f, t = _clean(37.0)
+    img = _cable(f.copy(), t)
+    r = robust_heading(img, t.robot_box, center=t.robot_center, merge_pieces=False)
+    assert r.heading is None and r.refused and "split" in r.reason, r.reason
+    # the pieces' convex hull is the rig's triangle again: measured, and it must be right
+    m = robust_heading(img, t.robot_box, center=t.robot_center)
+    assert m.found and m.checks["values"]["merged"] == 2 and abs((m.heading - 37.0 + 180) % 360 - 180) < 3.0
+
+
+def test_a_fragment_is_refused():
+    f, t = _clean(37.0)
+    img = _cable(f.copy(), t, width=int(0.6 * R), shift=0.5)       # a bar hides the apex: a fragment
     r = robust_heading(img, t.robot_box, center=t.robot_center)
     assert r.heading is None and r.refused, r.reason
     assert robust_heading(img, t.robot_box, check=None).heading is not None     # unchecked, it would answer
@@ -105,19 +121,16 @@ def test_a_triangle_off_the_plate_outline_is_refused():
     assert r.refused and "plate centre" in r.reason, r.reason
 
 
-def test_perception_reports_the_refusal_and_no_correction(monkeypatch):
+def test_perception_reports_the_refusal_and_no_correction():
     f, t = _clean(37.0)
-    img = f.copy()
-    c = np.array(t.robot_center)
-    cv2.line(img, (int(c[0] - 200), int(c[1] + 150)), (int(c[0] + 200), int(c[1] - 150)), (30, 30, 30), 7)
+    img = _cable(f.copy(), t, width=int(0.6 * R), shift=0.5)       # the apex hidden: a fragment
 
     class Fixed:                      # a detector that finds the true boxes (the refusal is the heading's)
         def detect(self, frame, check=True):
             return Detections(Detection("robot", 0.9, t.robot_center, t.robot_box),
                               Detection("target", 0.9, t.target_center, t.target_box))
     p = perceive(img, Fixed())
-    if p.heading.found:               # the cable missed the triangle at this geometry: nothing to test
-        pytest.skip("cable did not split the triangle")
+    assert not p.heading.found and p.heading.refused and p.heading.refused_heading is not None
     assert not p.ok and p.correction is None and p.refusal.startswith("heading refused")
     q = perceive(f, Fixed())
     assert q.ok and q.confidence is not None and q.refusal == ""

@@ -191,7 +191,8 @@ def paper_heading(frame: np.ndarray, box, *, bilateral_d: int = 5, sigma_color: 
 def robust_heading(frame: np.ndarray, box, *, margin: float = 0.15, region: float = 0.55,
                    min_area_frac: float = 0.25, plate_tol: float = 0.25, plate_probe: float = 0.375,
                    keep_stages: bool = False, center=None,
-                   check: TriangleCheck | None = RIG_TRIANGLE_CHECK) -> HeadingResult:
+                   check: TriangleCheck | None = RIG_TRIANGLE_CHECK, merge_pieces: bool = True,
+                   plate_hull: bool = True) -> HeadingResult:
     """Heading that tolerates a shifted or wrongly sized box, colour casts and floors of any colour.
 
     The crop is the box grown by ``margin`` of its side; the disc region searched is a circle of
@@ -203,7 +204,12 @@ def robust_heading(frame: np.ndarray, box, *, margin: float = 0.15, region: floa
     ``check`` (default: the rig's :class:`TriangleCheck`; None: no check, the old behaviour) refuses
     a heading whose blob does not look like the rig's triangle on the plate: the result then has no
     heading and ``reason`` starts with "refused: ". ``center``: the plate centre in px (the
-    detector's centre; default the box centre), which the triangle must agree with.
+    detector's centre; default the box centre), which the triangle must agree with. ``merge_pieces``
+    (with a check): a triangle split into pieces (a cable across it) is measured as the convex hull
+    of its pieces, which must then pass every check (``checks["values"]["merged"]`` says how many).
+    ``plate_hull``: the plate is the convex hull of its largest plate-coloured part and the parts of at
+    least 2 % of its area (else the largest part with its holes filled, which loses a triangle an
+    occluder has cut open and the pieces in the other parts).
     """
     check_frame(frame, shape=None, content=False)
     _check_box(box, frame)
@@ -233,9 +239,16 @@ def robust_heading(frame: np.ndarray, box, *, margin: float = 0.15, region: floa
     n, lab, st, _ = cv2.connectedComponentsWithStats(plate_like, connectivity=4)
     if n > 1:
         big = 1 + int(np.argmax(st[1:, cv2.CC_STAT_AREA]))
-        contours, _ = cv2.findContours((lab == big).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
         filled = np.zeros_like(plate_like)
-        cv2.drawContours(filled, contours, -1, 1, -1)
+        parts = [i for i in range(1, n) if i == big or st[i, cv2.CC_STAT_AREA] >= 0.02 * np.pi * (side / 2) ** 2]
+        if plate_hull:
+            # the plate is convex: its hull also covers a triangle an occluder has cut open to the rim,
+            # and the parts an occluder across the robot has cut it into
+            pts_p = np.column_stack(np.nonzero(np.isin(lab, parts))[::-1]).astype(np.int32)
+            cv2.fillConvexPoly(filled, cv2.convexHull(pts_p), 1)
+        else:
+            contours, _ = cv2.findContours((lab == big).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+            cv2.drawContours(filled, contours, -1, 1, -1)
         inside = filled.astype(bool) & disc
         if inside.sum() >= 0.5 * np.pi * (side / 2) ** 2 * 0.8:            # most of the plate was found
             disc = inside
@@ -259,6 +272,18 @@ def robust_heading(frame: np.ndarray, box, *, margin: float = 0.15, region: floa
     if best == 0:
         return HeadingResult(None, "robust", "no blob of triangle size near the box centre")
     blob = lab == best
+    merged = 0
+    if merge_pieces and check is not None:
+        # a thin occluder (a cable) splits the triangle: the convex hull of the pieces near the plate
+        # centre is the triangle again when the cut left its corners; the shape checks then judge it
+        pc0 = (np.asarray(center, float) - (x0, y0)) if center is not None else c
+        pieces = [i for i in range(1, n) if st[i, cv2.CC_STAT_AREA] >= check.fragment_frac * expected
+                  and np.hypot(*(cen[i] - pc0)) <= check.fragment_radius * side / 2]
+        if best in pieces and len(pieces) > 1:
+            pts_u = np.column_stack(np.nonzero(np.isin(lab, pieces))[::-1]).astype(np.int32)
+            hull = np.zeros(blob.shape, np.uint8)
+            cv2.fillConvexPoly(hull, cv2.convexHull(pts_u), 1)
+            blob, merged = hull.astype(bool), len(pieces)
     area = int(blob.sum())
     if area > 3.0 * expected:
         return HeadingResult(None, "robust", f"red blob of {area} px is too large for the robot's triangle")
@@ -269,6 +294,8 @@ def robust_heading(frame: np.ndarray, box, *, margin: float = 0.15, region: floa
         return HeadingResult(None, "robust", "no plate around the red blob (the disc is all blob)")
     cls_lo, cls_hi = np.median(u8[around]), np.median(u8[blob])
     wgt = np.clip((u8.astype(np.float32) - cls_lo) / max(cls_hi - cls_lo, 1.0), 0, 1) * grown
+    if merged:
+        wgt = blob.astype(np.float32)               # the occluded strip counts as triangle
     W = wgt.sum()
     mx, my = (wgt * xx).sum() / W, (wgt * yy).sum() / W
     dx, dy = xx - mx, yy - my
@@ -297,7 +324,8 @@ def robust_heading(frame: np.ndarray, box, *, margin: float = 0.15, region: floa
     if check is not None:
         r_plate = max(bx1 - bx0, by1 - by0) / 2
         pc = (np.asarray(center, float) - off) if center is not None else c
-        others = [(float(st[i, cv2.CC_STAT_AREA]), cen[i]) for i in range(1, n) if i != best]
+        others = [(float(st[i, cv2.CC_STAT_AREA]), cen[i]) for i in range(1, n)
+                  if i != best and not (merged and np.hypot(*(cen[i] - pc)) <= check.fragment_radius * r_plate)]
         confidence, checks, why = check_triangle(check, area, float(tri_area), [np.array(p) - off for p in corners],
                                                  heading, np.array([mx, my]), pc, r_plate, others)
     reach = float(proj[blob].max())
@@ -314,6 +342,8 @@ def robust_heading(frame: np.ndarray, box, *, margin: float = 0.15, region: floa
             cv2.polylines(vis, [np.array([np.array(p) - off for p in corners], np.int32)], True, (0, 255, 0), 1)
         cv2.line(vis, tuple(base_mid.astype(int)), tuple(apex.astype(int)), (255, 0, 0), 1)
         stages["fitted"] = vis
+    if checks:
+        checks["values"]["merged"] = float(merged)
     if why:
         return HeadingResult(None, "robust", REFUSED + why, tuple(apex + off), tuple(base_mid + off), corners, stages,
                              None, checks, heading)
