@@ -171,8 +171,8 @@ def test_heading_measured_on_the_floor(calibrated):
     for x, y in [(5.0, 5.0), (205.0, 150.0), (200.0, 10.0), (10.0, 150.0), (105.0, 80.0)]:
         for h in (20.0, 115.0, 250.0):
             f, t = scene.render(scene.Pose(x, y, h), None, camera=cam)
-            img = robust_heading(f, t.robot_box)
-            fl = heading_on_floor(f, t.robot_box, cal, robust_heading)
+            img = robust_heading(f, t.robot_box, check=None)   # in the image, without the rig-shape checks
+            fl = heading_on_floor(f, t.robot_box, cal, robust_heading)                # on the floor, checked
             errs_img.append(angle_error(img.heading, h))
             errs_floor.append(angle_error(fl.heading, h))
             assert fl.apex is not None and np.hypot(*np.subtract(fl.apex, t.robot_center)) < 8 * t.px_per_cm

@@ -8,7 +8,9 @@
   ones at set rates, the faults the live run must survive. With ``hidden_camera`` it sees the floor
   through a camera tilted off vertical, hung at the wrong height and with a wide-angle lens's
   barrel distortion, all drawn from its seed and hidden from the kit (``camera_model`` holds it, for
-  checks only), and it can show the printed calibration board (:meth:`SimCamera.show_board`).
+  checks only), and it can show the printed calibration board (:meth:`SimCamera.show_board`). It
+  can switch on a harsher condition family of :mod:`hsp_lib.vision.stress` (``stress="dark"``, ...),
+  also through a hidden camera.
 
 ``open_camera("sim", ...)`` or ``open_camera("rtsp://...")`` picks one.
 """
@@ -61,12 +63,19 @@ class SimCamera:
     room); ``p_drop`` / ``p_black``: probabilities that a read raises CameraError / returns a
     black frame; ``hidden_camera``: the camera is a real rig's (tilt up to ``tilt_max_deg``, height
     error, barrel distortion; :func:`hsp_lib.vision.scene.sample_camera` from ``seed``), or
-    ``camera_model`` gives one (default: the perfect camera, the renders as before).
+    ``camera_model`` gives one (default: the perfect camera, the renders as before);
+    ``stress``: a :data:`hsp_lib.vision.stress.FAMILIES` name (None: none): every frame
+    then shows that family's condition, drawn anew per frame from ``seed`` and the frame count (a
+    cable or a highlight in another place each frame, as a re-measurement would see), with the
+    family's own conditions instead of ``conditions``; the robot and the target are where they truly are;
+    ``stress_p``: the probability that a frame shows the family (a hand or a cable that comes and
+    goes; 1.0: every frame), else the frame is rendered with ``conditions``.
     """
 
     def __init__(self, pose_file, target_cm, conditions: scene.Conditions | None = None,
                  p_drop: float = 0.0, p_black: float = 0.0, seed: int = 0, hidden_camera: bool = False,
-                 tilt_max_deg: float = 8.0, camera_model: scene.CameraModel | None = None):
+                 tilt_max_deg: float = 8.0, camera_model: scene.CameraModel | None = None,
+                 stress: str | None = None, stress_p: float = 1.0):
         from ..vision import scene  # the renderer: only the simulated camera needs it
         self._scene = scene
         self.pose_file = Path(pose_file)
@@ -80,6 +89,13 @@ class SimCamera:
             camera_model = scene.sample_camera(np.random.default_rng([seed, 23]), tilt_max_deg=tilt_max_deg)
         self.camera_model = camera_model
         self.board: tuple | None = None      # (Board, BoardPose) shown instead of the robot, or None
+        self.stress, self.seed, self.stress_p = stress, int(seed), float(stress_p)
+        if not 0.0 <= self.stress_p <= 1.0:
+            raise ValueError(f"simulated camera: stress_p must be a probability in [0, 1], got {stress_p!r}")
+        if stress is not None:
+            from ..vision import stress as stress_mod
+            self._stress_mod = stress_mod
+            stress_mod.check_family(stress)
 
     def true_pose(self) -> scene.Pose:
         for _ in range(20):
@@ -104,7 +120,11 @@ class SimCamera:
         if u < self.p_drop + self.p_black:
             self.counts["black"] += 1
             return np.zeros((RIG.image_h, RIG.image_w, 3), np.uint8)
-        frame, self.last_truth = self._scene.render(pose, self.target, self.cond, camera=self.camera_model)
+        if self.stress is None or (self.stress_p < 1.0 and self.rng.random() >= self.stress_p):
+            frame, self.last_truth = self._scene.render(pose, self.target, self.cond, camera=self.camera_model)
+            return frame
+        s = self._stress_mod.family_scene(self.stress, self.seed * 100_003 + self.counts["frames"])
+        frame, self.last_truth = self._stress_mod.render_scene(s, pose, self.target, camera=self.camera_model)
         return frame
 
     def show_board(self, board, pose) -> None:

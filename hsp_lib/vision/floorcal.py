@@ -447,13 +447,15 @@ def floor_patch(frame: np.ndarray, floor: FloorCalibration, centre_cm, size_cm: 
     return patch, origin
 
 
-def heading_on_floor(frame: np.ndarray, box, floor: FloorCalibration, method, size_diameters: float = 1.8):
+def heading_on_floor(frame: np.ndarray, box, floor: FloorCalibration, method, size_diameters: float = 1.8,
+                     center=None):
     """The heading measured on the floor: the detector's ``box`` is taken to the floor, the robot's
     surroundings resampled as a perfect camera would see them (:func:`floor_patch`) and ``method``
     (a :data:`hsp_lib.vision.heading.METHODS` function) run there, so its heading is the floor
     heading (a tilted camera and the lens stretch the triangle unevenly, which biases a heading
     taken in the image even when its direction is then mapped to the floor). The result's apex,
-    base and corners are mapped back to ``frame`` px."""
+    base and corners are mapped back to ``frame`` px. ``center`` (px, the detector's plate centre;
+    None: not given) is taken to the floor too and passed to ``method`` as its ``center``."""
     x0, y0, x1, y1 = (float(v) for v in box)
     mids = floor.to_floor([((x0 + x1) / 2, (y0 + y1) / 2), (x0, (y0 + y1) / 2), (x1, (y0 + y1) / 2),
                            ((x0 + x1) / 2, y0), ((x0 + x1) / 2, y1)])
@@ -462,7 +464,8 @@ def heading_on_floor(frame: np.ndarray, box, floor: FloorCalibration, method, si
     s = RIG.px_per_cm
     patch, origin = floor_patch(frame, floor, c, size_diameters * max(w_cm, h_cm, RIG.robot_diameter_cm / 2))
     pc = (c - origin) * s
-    res = method(patch, (pc[0] - w_cm * s / 2, pc[1] - h_cm * s / 2, pc[0] + w_cm * s / 2, pc[1] + h_cm * s / 2))
+    kw = {} if center is None else {"center": tuple((floor.to_floor([center])[0] - origin) * s)}
+    res = method(patch, (pc[0] - w_cm * s / 2, pc[1] - h_cm * s / 2, pc[0] + w_cm * s / 2, pc[1] + h_cm * s / 2), **kw)
 
     def back(p):
         return None if p is None else tuple(float(v) for v in floor.to_pixel([origin + np.asarray(p, float) / s])[0])

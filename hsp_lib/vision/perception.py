@@ -13,15 +13,23 @@ takes the detector's centres to floor cm (``robot_floor``, ``target_floor``), me
 on the floor (:func:`hsp_lib.vision.floorcal.heading_on_floor`: the robot's surroundings resampled
 as a perfect camera would see them, so ``heading.heading`` is the floor heading) and plots the grid
 on the floor.
+
+Refuse rather than guess (issue 14): the robust heading is refused (no heading, the reason in
+``notes`` and :attr:`Perception.refusal`) when its red blob does not look like the rig's triangle on
+the plate (:class:`hsp_lib.vision.heading.TriangleCheck`); a returned heading carries its
+``confidence``. Two target-like detections are resolved by a ``known_target`` position when the
+caller has one (the target does not move during a run), instead of being dropped. The paper's
+heading method is kept as printed (no checks, confidence None); it is never the default.
 """
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 
-from .detector import Detections, Detector
+from .detector import Detection, Detections, Detector
 from .floorcal import FloorCalibration, FloorModel, heading_on_floor
 from .frames import check_frame
 from .gridplot import Correction, GridPlot, correction, locate, plot_grid
@@ -44,21 +52,70 @@ class Perception:
     """The robot's centre on the floor, cm (scale mode: px over the box's scale)."""
     target_floor: tuple | None = None
     """The target's centre on the floor, cm."""
+    frame_used: np.ndarray | None = field(repr=False, default=None)
+    """The frame detection and heading ran on (brightened when dim: :func:`auto_gain`)."""
+    target_resolved: bool = False
+    """The target was one of several target-like detections, picked by the known target position."""
 
     @property
     def ok(self) -> bool:
         return self.correction is not None
 
+    @property
+    def confidence(self) -> float | None:
+        """The returned heading's confidence (0..1; None: no heading, or a method without checks)."""
+        return self.heading.confidence if self.heading is not None and self.heading.found else None
+
+    @property
+    def refusal(self) -> str:
+        """Why no correction was given ("" when one was): the first reason in ``notes``."""
+        return "" if self.ok else (self.notes[0] if self.notes else "no correction")
+
+
+AUTO_GAIN_BELOW = 50.0
+"""A frame whose median grey level (the floor, mostly) is below this is brightened before detection:
+a dim room (camera gain under about 0.3) is outside what the detector was trained on (0.5-1.5)."""
+AUTO_GAIN_TARGET = 90.0
+"""The median grey level a dim frame is brightened to (inside the training range)."""
+AUTO_GAIN_MAX = 5.0
+"""The largest digital gain applied (beyond it the sensor noise dominates)."""
+
+
+def auto_gain(frame: np.ndarray, below: float = AUTO_GAIN_BELOW, target: float = AUTO_GAIN_TARGET,
+              max_gain: float = AUTO_GAIN_MAX) -> tuple[np.ndarray, float]:
+    """``frame`` brightened (digital gain, clipped at 255) when its median grey is under ``below``;
+    returns (frame, gain applied; 1.0 = unchanged)."""
+    med = float(np.median(frame[::8, ::8]))
+    if med >= below:
+        return frame, 1.0
+    g = float(min(target / max(med, 1.0), max_gain))
+    return cv2.convertScaleAbs(frame, alpha=g), g
+
+
+KNOWN_TARGET_TOL_PX = 40.0
+"""Largest distance (px, about 10 cm) from the known target position at which one of several
+target-like detections is taken as the target; none within it leaves the target not found."""
+
+
+def resolve_by_position(candidates: list[Detection], known, tol_px: float = KNOWN_TARGET_TOL_PX) -> Detection | None:
+    """The candidate nearest ``known`` (px) if it lies within ``tol_px`` and no other does; else None."""
+    near = [d for d in candidates if np.hypot(d.center[0] - known[0], d.center[1] - known[1]) <= tol_px]
+    return near[0] if len(near) == 1 else None
+
 
 def perceive(frame: np.ndarray, detector: Detector, method: str = "robust", grid: GridPlot | None = None,
-             timings: dict[str, list] | None = None, floor: FloorModel | None = None) -> Perception:
+             timings: dict[str, list] | None = None, floor: FloorModel | None = None, known_target=None,
+             known_target_tol_px: float = KNOWN_TARGET_TOL_PX, gain: bool = True) -> Perception:
     """Detect the robot and target, measure the heading with ``method`` ("robust" or "paper"),
     plot the grid and compute the corrections.
 
     ``grid``: a grid plotted earlier (the live run fixes it from its first frame, as the paper does):
     the robot is located on it (:func:`hsp_lib.vision.gridplot.locate`) and the target is not needed.
     ``timings``: a dict that gets each stage's milliseconds appended under Table 11's names.
-    ``floor``: the floor model (module docstring; a given ``grid`` carries its own)."""
+    ``floor``: the floor model (module docstring; a given ``grid`` carries its own).
+    ``known_target``: the target's position (px) known from earlier frames; it resolves several
+    target-like detections (:func:`resolve_by_position`). ``gain``: brighten a dim frame first
+    (:func:`auto_gain`; the note says by how much)."""
     if method not in METHODS:
         raise ValueError(f"unknown heading method {method!r}; choose one of {sorted(METHODS)}")
     check_frame(frame)
@@ -68,9 +125,20 @@ def perceive(frame: np.ndarray, detector: Detector, method: str = "robust", grid
             timings.setdefault(stage, []).append((time.perf_counter() - t0) * 1000)
 
     t = time.perf_counter()
+    applied = 1.0
+    if gain:
+        frame, applied = auto_gain(frame)
     det = detector.detect(frame, check=False)
     timed(DETECTION, t)
-    p = Perception(det, notes=list(det.notes))
+    p = Perception(det, notes=list(det.notes), frame_used=frame)
+    if applied != 1.0:
+        p.notes.append(f"dim frame brightened x{applied:.2f} before detection")
+    if det.target is None and known_target is not None and det.alternatives.get("target"):
+        pick = resolve_by_position(det.alternatives["target"], known_target, known_target_tol_px)
+        if pick is not None:
+            det.target, p.target_resolved = pick, True
+            p.notes = [n for n in p.notes if "targets found" not in n]
+            p.notes.append(f"target: {len(det.alternatives['target'])} candidates, the one at the known position kept")
     if det.robot is None:
         p.notes.append("robot not found")
     if det.target is None:
@@ -87,13 +155,18 @@ def perceive(frame: np.ndarray, detector: Detector, method: str = "robust", grid
         if det.target is not None:
             p.target_floor = (float(f[1, 0]), float(f[1, 1]))
     t = time.perf_counter()
+    kw = {"center": det.robot.center} if method == "robust" else {}
     if calibrated:                    # measured on the floor around the robot (floorcal.heading_on_floor)
-        p.heading = heading_on_floor(frame, det.robot.box, floor, METHODS[method])  # type: ignore[arg-type]
+        p.heading = heading_on_floor(frame, det.robot.box, floor, METHODS[method], **kw)  # type: ignore[arg-type]
+    elif method == "robust":
+        p.heading = METHODS[method](frame, det.robot.box, center=det.robot.center)
     else:
         p.heading = METHODS[method](frame, det.robot.box)
     timed(HEADING, t)
-    if not p.heading.found:
-        p.notes.append(f"heading not found: {p.heading.reason}")
+    if p.heading.refused:
+        p.notes.insert(0, f"heading {p.heading.reason}")
+    elif not p.heading.found:
+        p.notes.insert(0, f"heading not found: {p.heading.reason}")
     if grid is not None:
         p.grid = locate(grid, det.robot.center)
     elif det.target is None:

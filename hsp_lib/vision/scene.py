@@ -22,7 +22,7 @@ frame byte for byte. A *bucket* names which randomisation family is active ("cle
 """
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from functools import cached_property, lru_cache
 
@@ -259,7 +259,10 @@ def _box(center, half) -> tuple:
 
 
 def render(robot: Pose | None, target: tuple | None, cond: Conditions | None = None,
-           extra_robots: Sequence[Pose] = (), camera: CameraModel | None = None) -> tuple[np.ndarray, Truth]:
+           extra_robots: Sequence[Pose] = (), camera: CameraModel | None = None, *,
+           floor: Callable[[Conditions], np.ndarray] | None = None,
+           overlay: Callable[[np.ndarray, Truth], None] | None = None,
+           exposure: Callable[[np.ndarray], np.ndarray] | None = None) -> tuple[np.ndarray, Truth]:
     """Render one 800x600 BGR uint8 frame and its ground truth.
 
     ``robot`` is a :class:`Pose` (cm, degrees) or None (no robot in view); ``target`` is (x, y) in cm
@@ -268,6 +271,15 @@ def render(robot: Pose | None, target: tuple | None, cond: Conditions | None = N
     through a tilted pinhole camera with lens distortion: the floor is drawn as the perfect camera
     sees it on a canvas with a margin and resampled through ``camera`` (everything drawn lies flat on
     the floor); the truth's pixels are then the camera's projections, its heading the floor heading.
+
+    Hooks for further condition families (:mod:`hsp_lib.vision.stress`), all None by default:
+    ``floor(cond)`` returns the float32 HxWx3 floor instead of the palette floor; ``overlay(img,
+    truth)`` draws on the float32 scene in place after the robot and target (occluders, parts at the
+    rim, shadows, highlights), before the camera; ``exposure(img)`` maps the float32 image after the
+    illumination and before blur and noise (values may exceed 255 there: bloom). With a ``camera``
+    the hooks see the perfect camera's 800x600 view of the floor (the canvas without its margin; the
+    hook's floor is extended into the margin by reflection), so a family can be shown through a
+    tilted, distorted camera too.
     """
     c = cond or Conditions()
     if camera is not None and c.scale != 1.0:
@@ -275,7 +287,12 @@ def render(robot: Pose | None, target: tuple | None, cond: Conditions | None = N
                          f"got scale {c.scale!r} with a camera")
     m = 0 if camera is None else camera.margin_px()
     s = PX_PER_CM * c.scale
-    img = _floor(c, (IMAGE_W + 2 * m, IMAGE_H + 2 * m), m)
+    if floor is None:
+        img = _floor(c, (IMAGE_W + 2 * m, IMAGE_H + 2 * m), m)
+    else:
+        img = np.asarray(floor(c), np.float32)
+        if m:
+            img = cv2.copyMakeBorder(img, m, m, m, m, cv2.BORDER_REFLECT)
     if c.n_distractors:
         _draw_distractors(img, c, m)
     r_px = ROBOT_DIAMETER_CM / 2 * s
@@ -296,11 +313,13 @@ def render(robot: Pose | None, target: tuple | None, cond: Conditions | None = N
         truth.robot_centers.append(rc)
         if k == 0 and robot is not None:
             truth.robot_center, truth.robot_heading, truth.robot_box = rc, float(p.heading % 360), _box(rc, r_px)
+    if overlay is not None:
+        overlay(img[m:m + IMAGE_H, m:m + IMAGE_W] if m else img, truth)
     if camera is not None:
         mx, my = camera.canvas_maps(m)
         img = cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         _camera_truth(truth, camera, robot, target, extra_robots)
-    return _sensor(img, c), truth
+    return _sensor(img, c, exposure), truth
 
 
 def _camera_truth(truth: Truth, camera: CameraModel, robot, target, extra_robots) -> None:
@@ -328,8 +347,9 @@ def _clip_box(pts: np.ndarray) -> tuple:
     return (max(0.0, float(x0)), max(0.0, float(y0)), min(float(IMAGE_W), float(x1)), min(float(IMAGE_H), float(y1)))
 
 
-def _sensor(img: np.ndarray, c: Conditions) -> np.ndarray:
-    """The camera's imperfections: illumination (gain, cast, gradient), blur, sensor noise, quantisation, JPEG."""
+def _sensor(img: np.ndarray, c: Conditions, exposure: Callable[[np.ndarray], np.ndarray] | None = None) -> np.ndarray:
+    """The camera's imperfections: illumination (gain, cast, gradient), ``exposure`` (a family's hook,
+    e.g. bloom), blur, sensor noise, quantisation, JPEG."""
     light = np.float32(c.gain) * np.asarray(c.cast_bgr, np.float32)
     if c.gradient[0] > 0:
         xs = (np.arange(IMAGE_W, dtype=np.float32) / IMAGE_W - 0.5)
@@ -337,6 +357,8 @@ def _sensor(img: np.ndarray, c: Conditions) -> np.ndarray:
         g = 1.0 + c.gradient[0] * (np.cos(c.gradient[1]) * xs[None, :] + np.sin(c.gradient[1]) * ys[:, None])
         img *= g[..., None]
     img *= light
+    if exposure is not None:
+        img = exposure(img)
     if c.blur_sigma > 0:
         img = cv2.GaussianBlur(img, (0, 0), c.blur_sigma)
     if c.noise_sigma > 0:
