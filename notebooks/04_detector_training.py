@@ -27,13 +27,18 @@
 # phases of at most 8 minutes each: a full training, then a fine-tune on frames with more distractors
 # and more frames without a robot) and evaluates what it trained. Each phase stops at
 # `train_time_limit_s`, so on a slower machine it runs fewer steps than the shipped weights did.
+#
+# `train_recipe = "widened"` (no profile sets it) trains issue 14's widened recipe instead: a
+# fine-tune of the shipped weights on the buckets plus the stress families of `hsp_lib.vision.stress`
+# (training seeds only, below the stress table's held-out seeds) and frames through random tilted,
+# distorted cameras; `bench/detector_widened.py` compares its weights with the shipped ones.
 
 # %% tags=["parameters"]
 results_dir: str = ""            # where figures, tables and metrics go (empty: the git-ignored results/scratch/; relative: from the repo root)
 seed: int = 0                    # seed of the "single" recipe (the shipped recipe fixes its seeds, 0 and 1)
 eval_seed: int = 10_000          # seed of the held-out renders (never used for training)
 retrain: bool = True             # train a detector in this run
-train_recipe: str = "shipped"    # "shipped": the two phases (hsp_lib.vision.detector.PHASES) that made data/detector; "single": one phase as below
+train_recipe: str = "shipped"    # "shipped": the two phases (hsp_lib.vision.detector.PHASES) that made data/detector; "single": one phase as below; "widened": hsp_lib.vision.detector.WidenedRecipe (issue 14's stress families and tilted cameras, a fine-tune of the shipped weights; its defaults made data/detector/detector_widened.pt)
 n_train_images: int = 4000       # "single" recipe: synthetic training frames
 train_steps: int = 2400          # "single" recipe: optimiser steps (batch 16)
 train_time_limit_s: float = 0.0  # each training phase stops early past this many seconds (0: no limit, reproducible)
@@ -64,7 +69,7 @@ from hsp_lib.vision import report as paper_report
 torch.set_num_threads(1)
 rec = Recorder("04_detector_training", results_dir)
 assert evaluate in ("trained", "shipped"), evaluate
-assert train_recipe in ("shipped", "single"), train_recipe
+D.check_recipe(train_recipe)
 shipped_log = Path(weights).with_suffix(".log.csv")
 
 # %% [markdown]
@@ -76,6 +81,9 @@ if retrain:
     out = rec.path("detector/detector.pt")
     if train_recipe == "shipped":
         trained, run_log = D.fit_shipped_detector(out, time_limit_s=train_time_limit_s or None)
+    elif train_recipe == "widened":
+        trained, run_log = D.fit_widened_detector(D.WidenedRecipe(time_limit_s=train_time_limit_s or None), out,
+                                                  base_weights=weights)
     else:
         trained, run_log = D.fit_detector(D.DetectorConfig(n_train=n_train_images, steps=train_steps, seed=seed,
                                                            time_limit_s=train_time_limit_s or None), out=out)

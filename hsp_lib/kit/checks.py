@@ -120,6 +120,7 @@ def _each(rule, n=None):
 
 
 READING_KEYS = ("a", "b", "c", "d", "e")  # tests check these are hsp_lib.rl.study.READINGS' keys
+TRAIN_RECIPES = ("shipped", "single", "widened")  # tests check these are hsp_lib.vision.detector.TRAIN_RECIPES
 _RUN = re.compile(r"^(8x8|16x16)/(dqn|hsp-dqn|hsp-gated)$")
 _POS = _int_in(1)
 _NONNEG = _int_in(0)
@@ -136,7 +137,7 @@ RULES: dict[str, tuple] = {
     "episodes_8": _POS, "episodes_16": _POS, "gamma": _num_in(0, 1, lo_open=True), "target_update": _NONNEG,
     "learning_starts": _NONNEG, "loss_reduction": _one_of("sum", "mean", "keras_batched", "keras_per_sample"), "gate_threshold": _PROB,
     "gate_window": _POS, "workers": _int_in(1, 64), "checkpoint_every": _POS, "zone_goals": _int_in(1, 196),
-    "train_recipe": _one_of("shipped", "single"), "n_train_images": _POS, "train_steps": _POS,
+    "train_recipe": _one_of(*TRAIN_RECIPES), "n_train_images": _POS, "train_steps": _POS,
     "train_time_limit_s": _num_in(0, None), "evaluate": _one_of("trained", "shipped"), "n_eval_images": _POS,
     "n_latency_frames": _POS, "real_finetune_steps": _NONNEG,
     "heading_step_deg": _num_in(0, 360, lo_open=True), "box_jitter": _num_in(0, 0.5), "colour_tol": _num_in(0, 255),

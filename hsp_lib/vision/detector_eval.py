@@ -17,6 +17,10 @@ import pandas as pd
 from .detector import CLASSES, Detector, Sample
 from .rig import RIG
 
+EVAL_SEED = 10_000
+"""Seed of the held-out rendered frames of the evaluation table (notebook 04's ``eval_seed``,
+``bench/detector_widened.py``): no training recipe renders from it."""
+
 
 def iou(a, b) -> float:
     ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))

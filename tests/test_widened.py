@@ -1,0 +1,110 @@
+"""The widened detector training recipe (issue 14): deterministic data, training seeds disjoint from
+the measuring seeds, the recipe option validated."""
+from __future__ import annotations
+
+import json
+import re
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hsp_lib.kit import checks
+from hsp_lib.vision import detector as D
+from hsp_lib.vision import detector_eval as E
+from hsp_lib.vision import scene, stress
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = D.WidenedRecipe(n_train=26, share_stress=0.4, share_camera=0.2, n_cameras=2, p_family_camera=0.5,
+                       families=("occluder", "dark", "lookalike"))
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    return D.widened_dataset(TINY)
+
+
+def test_tiny_widened_dataset_is_deterministic_from_its_recipe(tiny):
+    a, b = tiny, D.widened_dataset(TINY)
+    n = TINY.counts()
+    assert len(a) == len(b) == n["buckets"] + 3 * n["per_family"] + n["camera"] == 26
+    for x, y in zip(a, b):
+        assert x.bucket == y.bucket and np.array_equal(x.image, y.image) and x.objects == y.objects
+    kinds = [s.bucket.split(":")[0] for s in a]
+    assert kinds.count("stress") == 3 * n["per_family"] and kinds.count("camera") == n["camera"]
+    # another bucket seed gives other frames (the seed is what decides them)
+    c = D.widened_dataset(replace(TINY, bucket_seed=3))
+    assert not np.array_equal(a[0].image, c[0].image)
+    # a dark family frame is trained on as the perception cycle shows it (auto gain): brighter than rendered
+    dark = [s for s in a if s.bucket.startswith("stress:dark")]
+    raw = D.preprocess(stress.render_scene(stress.family_scene("dark", 0))[0])
+    assert dark and np.median(dark[0].image) > np.median(raw) + 10
+
+
+def test_camera_frames_carry_the_cameras_truth(tiny):
+    cam_frames = [s for s in tiny if s.bucket.startswith("camera:")]
+    assert cam_frames
+    for s in cam_frames:
+        for o in s.objects:
+            assert 0 <= o[3] < o[5] <= scene.IMAGE_W and 0 <= o[4] < o[6] <= scene.IMAGE_H
+
+
+def _measured_cameras():
+    """The hidden cameras the measuring code uses: floorcal_eval.compare / bench and SimCamera(hidden_camera)."""
+    return [scene.sample_camera(np.random.default_rng([cs, 23])) for cs in range(10)] + \
+        [scene.sample_camera(np.random.default_rng([cs, 23]), tilt_max_deg=8.0, tilt_min_deg=6.0) for cs in range(10)]
+
+
+def test_training_seeds_never_overlap_the_measurement_seeds():
+    r = D.WidenedRecipe()
+    plan = D.widened_seed_plan(r)
+    # stress families: training seeds all below the held-out range the stress table measures on
+    held = set(stress.held_out_seeds(5000))
+    assert max(plan["stress_seeds"]) < stress.HELD_OUT_START and not held & set(plan["stress_seeds"])
+    with pytest.raises(ValueError, match="held-out"):
+        stress.stress_rows(None, ["clean"], seeds=[plan["stress_seeds"][0]])
+    with pytest.raises(ValueError, match="below"):
+        D.widened_seed_plan(D.WidenedRecipe(stress_offset=stress.HELD_OUT_START - 10))
+    # bucket frames: not the shipped phases' seeds nor any held-out evaluation seed of notebook 04's profiles
+    eval_seeds = {E.EVAL_SEED}
+    for prof in (ROOT / "notebooks" / "profiles").glob("*.yaml"):
+        eval_seeds |= {int(v) for v in re.findall(r"eval_seed: (\d+)", prof.read_text())}
+    nb = (ROOT / "notebooks" / "04_detector_training.py").read_text()
+    eval_seeds.add(int(re.search(r"^eval_seed: int = ([\d_]+)", nb, re.M).group(1)))
+    assert E.EVAL_SEED in eval_seeds and r.bucket_seed not in eval_seeds | {p.seed for p in D.PHASES}
+    # cameras: no training camera is one the floor-calibration measurement or SimCamera draws
+    measured = _measured_cameras()
+    train = [D.training_camera(k, r.camera_tilt_max_deg) for k in range(r.n_cameras)]
+    assert not [c for c in train if c in measured]
+    assert all(s[0] == D.WIDEN_CAMERA_TAG for s in plan["camera_seqs"] + plan["camera_scene_seqs"])
+    # the check can fail: the measured cameras' own sequence is caught
+    assert scene.sample_camera(np.random.default_rng([0, 23])) in measured
+
+
+def test_recipe_option_is_validated():
+    assert checks.TRAIN_RECIPES == D.TRAIN_RECIPES
+    checks.check_values("04_detector_training", {"train_recipe": "widened"})
+    with pytest.raises(ValueError, match="train_recipe.*'bogus'"):
+        checks.check_values("04_detector_training", {"train_recipe": "bogus"})
+    assert D.check_recipe("widened") == "widened"
+    with pytest.raises(ValueError, match="unknown detector training recipe 'wide'"):
+        D.check_recipe("wide")
+    with pytest.raises(ValueError, match="extreme"):
+        D.WidenedRecipe(families=("dark_extreme",))
+    with pytest.raises(ValueError, match="share_stress"):
+        D.WidenedRecipe(share_stress=0.8, share_camera=0.4)
+    with pytest.raises(ValueError, match="base"):
+        D.WidenedRecipe(base="imagenet")
+
+
+def test_widened_fit_saves_a_new_file_with_its_recipe(tmp_path, tiny):
+    r = D.WidenedRecipe(base="scratch", steps=2, batch=2, time_limit_s=None)
+    samples = tiny[:6]
+    out = tmp_path / "detector_widened.pt"
+    det, log = D.fit_widened_detector(r, out, samples=samples)
+    cfg = json.loads(out.with_suffix(".json").read_text())
+    assert cfg["recipe"] == "widened" and cfg["steps_run"] == 2 and cfg["widened"]["families"] == list(r.families)
+    assert D.load_detector(out).threshold == r.threshold and log[-1]["step"] == 2
+    with pytest.raises(ValueError, match="does not overwrite"):
+        D.fit_widened_detector(r, out, base_weights=out, samples=samples)
