@@ -73,6 +73,10 @@ class LiveConfig(SessionConfig):
     max_corrections: int = 6           # per alignment, before giving up
     max_actions: int = 60              # policy actions before giving up
     planner: str = "repair"            # "greedy" (argmax Q) or "repair" (greedy unless it loops or leaves the grid)
+    start_retries: int = 48
+    """Frames tried for each pose of the start (before the first move nothing is at stake, so the
+    loop may wait longer for a frame it can accept: a hand or a cable over the robot, a dim room);
+    later poses use ``perception_retries``."""
     known_target_px: tuple | None = None
     """Where the target marker lies in the image (px), when the operator knows it: resolves look-alike
     green objects from the first frame on (None: the first accepted target detection is the known one)."""
@@ -142,7 +146,7 @@ class LiveRun:
             self.session.known_target = tuple(float(v) for v in self.cfg.known_target_px)
         obs, prev = None, None
         for _ in range(self.cfg.perception_retries):
-            obs = self.session.observe()
+            obs = self.session.observe(retries=self.cfg.start_retries)
             if obs.perception is not None and obs.perception.grid is not None and obs.target is not None:
                 if given or (prev is not None and math.dist(prev, obs.target) <= perception.KNOWN_TARGET_TOL_PX):
                     break

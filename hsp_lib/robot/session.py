@@ -144,15 +144,16 @@ class Session:
         self.timings.setdefault(stage, []).append((time.perf_counter() - t0) * 1000)
 
     # ----------------------------------------------------------------------------- measuring
-    def observe(self, grid: GridPlot | None = None) -> Observation:
+    def observe(self, grid: GridPlot | None = None, retries: int | None = None) -> Observation:
         """A fresh accepted pose of the robot (and the target, when seen), located on ``grid`` when
         given; a tracked pose near the frame edge (see the module docstring); else PoseUnknown after
-        the retries."""
+        ``retries`` frames (default ``perception_retries``)."""
+        n_frames = self.cfg.perception_retries if retries is None else int(retries)
         reasons = []
         pending: Observation | None = None           # a heading waiting for a second frame to agree
         seen: tuple | None = None                    # a robot found near the prediction, heading refused
         c = self.cfg
-        for _attempt in range(c.perception_retries):
+        for _attempt in range(n_frames):
             try:
                 frame = self.camera.read()
                 check_frame(frame)
@@ -195,7 +196,7 @@ class Session:
         if tracked is not None:
             return tracked
         self.pose_fresh = False
-        raise PoseUnknown(f"no usable robot pose in {c.perception_retries} frames "
+        raise PoseUnknown(f"no usable robot pose in {n_frames} frames "
                           f"({'; '.join(sorted(set(reasons)))}); not moving blind")
 
     def _agree(self, a: Observation, b: Observation, grid: GridPlot | None) -> bool:
