@@ -110,7 +110,7 @@ def stress_report(det, n: int):
     with pd.option_context("display.width", 250, "display.max_columns", 40):
         print(f"\nstress families ({n} held-out frames each, seeds {stress.HELD_OUT_START}..; "
               f"{time.perf_counter() - t0:.0f} s), shipped detector + robust heading with its shape checks")
-        cols = ["family", "n", "robot_recall", "robot_precision", "target_recall", "target_recall_known",
+        cols = ["family", "n", "robot_recall", "robot_recall_no_gain", "robot_precision", "target_recall", "target_recall_known",
                 "centre_err_cm_mean", "centre_err_cm_max", "returned", "heading_mean_deg", "heading_p99_deg",
                 "heading_max_deg", "flips", "unchecked_returned", "unchecked_p99_deg", "unchecked_flips", "refused_frames", "refused_headings", "corrections", "wrong_cell",
                 "wrong_dir", "wrong_cell_or_dir", "wrong_cell_rig_scale", "ms_median"]

@@ -311,12 +311,12 @@ def test_stress_table_counts_flips_refusals_and_wrong_cells():
     base = dict(family="occluder", frame_refused="", robot_detected=True, robot_tp=True, target_detected=True,
                 target_tp=True, target_known_tp=True, err_cm=0.5, heading_returned=True, heading_refused=False,
                 heading_err=1.0, correction=True, wrong_cell=False, wrong_direction=False, wrong_cell_rig_scale=False,
-                ms=10.0, heading_err_unchecked=1.0)
+                ms=10.0, heading_err_unchecked=1.0, robot_tp_no_gain=True)
     rows = pd.DataFrame([base, dict(base, heading_err=170.0, heading_err_unchecked=170.0, wrong_direction=True),
                          dict(base, heading_returned=False, heading_refused=True, heading_err=np.nan,
                               correction=False, heading_err_unchecked=120.0),
                          dict(base, robot_detected=False, robot_tp=False, heading_returned=False, heading_err=np.nan,
-                              correction=False, err_cm=np.nan, heading_err_unchecked=np.nan)])
+                              correction=False, err_cm=np.nan, heading_err_unchecked=np.nan, robot_tp_no_gain=False)])
     t = stress.stress_table(rows).iloc[0]
     assert t.n == 4 and t.robot_recall == 0.75 and t.returned == 2 and t.flips == 1
     assert t.refused_headings == 1 and t.unchecked_flips == 2 and t.heading_max_deg == 170.0

@@ -441,7 +441,8 @@ def stress_rows(detector, families: Sequence[str] = FAMILIES, seeds: Iterable[in
                          "heading_returned": False, "heading_refused": False, "heading_err": np.nan,
                          "correction": False, "wrong_cell": False, "wrong_direction": False,
                          "wrong_cell_rig_scale": False, "reason": "",
-                         "confidence": np.nan, "ms": np.nan, "heading_err_unchecked": np.nan}
+                         "confidence": np.nan, "ms": np.nan, "heading_err_unchecked": np.nan,
+                         "robot_tp_no_gain": False}
             t0 = time.perf_counter()
             try:
                 p = perceive(f.frame, detector, method)
@@ -450,6 +451,8 @@ def stress_rows(detector, families: Sequence[str] = FAMILIES, seeds: Iterable[in
                 rows.append(row)
                 continue
             row["ms"] = (time.perf_counter() - t0) * 1000
+            plain = detector.detect(f.frame, check=False).robot if p.frame_used is not f.frame else p.detections.robot
+            row["robot_tp_no_gain"] = plain is not None and iou(plain.box, t.robot_box) >= 0.5
             tk = perceive(f.frame, detector, method, known_target=t.target_center) if (
                 p.detections.target is None and p.detections.candidates.get("target", 0) > 1) else p
             d = p.detections
@@ -498,7 +501,7 @@ def stress_table(rows: pd.DataFrame) -> pd.DataFrame:
     mean/p99/max and flips (> 90 degrees) among the returned headings, refusal rate (frames refused,
     headings refused), and wrong cell or direction among the corrections returned
     (``unchecked_*``: the robust heading without its shape checks on the same boxes, as before
-    issue 14; ``wrong_cell_rig_scale``: the wrong cells had the grid's step come from the rig's px/cm instead
+    issue 14; ``robot_recall_no_gain``: the detector on the frame as it came, without auto gain; ``wrong_cell_rig_scale``: the wrong cells had the grid's step come from the rig's px/cm instead
     of the robot's box, equation 2: how many of them the box's size causes)."""
     out = []
     for fam, d in rows.groupby("family", sort=False):
@@ -509,6 +512,7 @@ def stress_table(rows: pd.DataFrame) -> pd.DataFrame:
         out.append({
             "family": fam, "extreme": fam in EXTREME, "n": n,
             "robot_recall": float(d.robot_tp.mean()),
+            "robot_recall_no_gain": float(d.robot_tp_no_gain.mean()),
             "robot_precision": float(d.robot_tp.sum() / n_det) if n_det else float("nan"),
             "target_recall": float(d.target_tp.mean()),
             "target_recall_known": float((d.target_tp | d.target_known_tp).mean()),
