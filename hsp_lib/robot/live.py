@@ -58,6 +58,9 @@ TABLE11_STAGES = ((perception.DETECTION, "object_detection"), (perception.PARCEL
 ``data/paper_results.json``'s ``table11_ms``)."""
 
 LINEAR_MOVES = {"forward": "forward", "backward": "backward", "right": "strafe_right", "left": "strafe_left"}
+SHIFTS = {"forward": lambda cm: (cm, 0.0), "backward": lambda cm: (-cm, 0.0), "right": lambda cm: (0.0, cm),
+          "left": lambda cm: (0.0, -cm)}
+"""What a linear correction of ``cm`` is meant to do, (forward, right) cm in the robot's frame."""
 
 __all__ = ["ACTION_NAMES", "LiveConfig", "LiveRun", "Observation", "PoseUnknown", "TABLE11_STAGES", "check_log",
            "run_live", "main"]
@@ -72,6 +75,13 @@ class LiveConfig(SessionConfig):
     max_corrections: int = 6           # per alignment, before giving up
     max_actions: int = 60              # policy actions before giving up
     planner: str = "repair"            # "greedy" (argmax Q) or "repair" (greedy unless it loops or leaves the grid)
+    start_retries: int = 48
+    """Frames tried for each pose of the start (before the first move nothing is at stake, so the
+    loop may wait longer for a frame it can accept: a hand or a cable over the robot, a dim room);
+    later poses use ``perception_retries``."""
+    known_target_px: tuple | None = None
+    """Where the target marker lies in the image (px), when the operator knows it: resolves look-alike
+    green objects from the first frame on (None: the first accepted target detection is the known one)."""
 
     def __post_init__(self):
         super().__post_init__()
@@ -129,16 +139,28 @@ class LiveRun:
 
     # ----------------------------------------------------------------------------- the stages
     def start(self):
-        """Stage 1: the first frame with the target, the grid fixed from it."""
+        """Stage 1: the first frame with the target, the grid fixed from it. The target becomes the
+        known one (it does not move during a run) only when two frames agree on where it is (within
+        ``perception.KNOWN_TARGET_TOL_PX``), or the operator gave it (``known_target_px``)."""
         self.session.sync()
-        obs = None
+        given = self.cfg.known_target_px is not None
+        if given:
+            self.session.known_target = tuple(float(v) for v in self.cfg.known_target_px)
+        obs, prev = None, None
         for _ in range(self.cfg.perception_retries):
-            obs = self.session.observe()
-            if obs.perception is not None and obs.perception.grid is not None:
-                break
-            self.session.event("target_not_found")
+            obs = self.session.observe(retries=self.cfg.start_retries)
+            if obs.perception is not None and obs.perception.grid is not None and obs.target is not None:
+                if given or (prev is not None and math.dist(prev, obs.target) <= perception.KNOWN_TARGET_TOL_PX):
+                    break
+                prev = obs.target
+                self.session.event("target_unconfirmed", x_px=round(obs.target[0], 1), y_px=round(obs.target[1], 1))
+            else:
+                self.session.event("target_not_found")
+            obs = None
         if obs is None or obs.perception is None or obs.perception.grid is None:
-            raise PoseUnknown("target not found in the first frames; cannot plot the grid")
+            raise PoseUnknown("target not found (or not twice in the same place) in the first frames; "
+                              "cannot plot the grid")
+        self.session.known_target = obs.target
         g = self.grid = obs.perception.grid
         self.first_frame, self.target_center = obs.frame, obs.target
         self.session.event("grid", step_px=round(g.step_px, 2), shape=list(g.shape),
@@ -162,7 +184,8 @@ class LiveRun:
                 continue
             if off > c.position_tolerance_cm:
                 mv, cm = max(fix.moves, key=lambda m: m[1])
-                ses.move([LINEAR_MOVES[mv]], linear=self.counts(cm=cm), why="position correction")
+                ses.move([LINEAR_MOVES[mv]], linear=self.counts(cm=cm), why="position correction",
+                         shift_cm=SHIFTS[mv](cm))
                 obs = ses.settle(g)
                 continue
             ses.event("aligned", cell=list(cl), direction=d, off_cm=round(off, 2), off_deg=round(turn, 2))
@@ -178,7 +201,7 @@ class LiveRun:
         n = self.counts(deg=deg)
         if n == 0:
             return False
-        self.session.move(["turn_right" if deg > 0 else "turn_left"], rotation=n, why=why)
+        self.session.move(["turn_right" if deg > 0 else "turn_left"], rotation=n, why=why, turn_deg=deg)
         return True
 
     def virtual(self, cell, direction) -> dict:
@@ -199,9 +222,10 @@ class LiveRun:
 
     def act(self, a: int):
         if ACTION_NAMES[a] == "forward":
-            self.session.move(["forward"], linear=self.counts(cm=RIG.cell_cm), why="action")
+            self.session.move(["forward"], linear=self.counts(cm=RIG.cell_cm), why="action", shift_cm=(RIG.cell_cm, 0.0))
         else:
-            self.session.move([ACTION_NAMES[a]], rotation=self.counts(deg=90), why="action")
+            self.session.move([ACTION_NAMES[a]], rotation=self.counts(deg=90), why="action",
+                              turn_deg=90.0 if ACTION_NAMES[a] == "turn_right" else -90.0)
 
     # ----------------------------------------------------------------------------- the run
     def run(self) -> dict:
@@ -283,19 +307,27 @@ def summarise(session: Session | None, outcome: str, error: str | None, *, plan=
 
 
 def check_log(events: list[dict]) -> dict:
-    """Properties of a run's event log: moves sent without a pose measured since the previous move,
-    and whether the last link action was a stop attempt."""
-    blind, fresh = 0, False
+    """Properties of a run's event log: ``blind_moves``, moves sent without a heading accepted (a
+    measured ``pose``) since the previous move, and apart from them ``tracked_moves``, those made on a
+    flagged tracked pose (``pose_tracked``: the last accepted pose plus the commanded moves);
+    refusals and unconfirmed headings; whether the last link action was a stop attempt."""
+    blind, tracked, fresh = 0, 0, ""
     for e in events:
         if e["ev"] == "pose":
-            fresh = True
+            fresh = "measured"
+        elif e["ev"] == "pose_tracked":
+            fresh = fresh or "tracked"
         elif e["ev"] == "move":
-            if not fresh:
+            if fresh == "tracked":
+                tracked += 1
+            elif fresh != "measured":
                 blind += 1
-            fresh = False
+            fresh = ""
     exits = [e for e in events if e["ev"] == "exit"]
-    return {"blind_moves": blind, "exit_logged": bool(exits),
-            "stop_acknowledged": bool(exits and exits[-1]["stop_acknowledged"])}
+    return {"blind_moves": blind, "tracked_moves": tracked,
+            "refusals": sum(1 for e in events if e["ev"] == "heading_refused"),
+            "unconfirmed": sum(1 for e in events if e["ev"] == "heading_unconfirmed"),
+            "exit_logged": bool(exits), "stop_acknowledged": bool(exits and exits[-1]["stop_acknowledged"])}
 
 
 # ----------------------------------------------------------------------------- one call: hardware or simulator
