@@ -242,8 +242,10 @@ rec.save()
 # What the reader should see: the robust variant meets the goal (mean at most 1 degree, p99 at most 3
 # degrees, no flips) in every bucket; the paper's method is accurate on clean frames but its
 # reference colour, read at the box centre, fails when the box is off-centre, the floor is close to
-# the triangle's colour or the light changes the contrast, and those failures are flips.
+# the triangle's colour or the light changes the contrast, and those failures are flips. The robust
+# heading refuses a triangle unlike the rig's instead of guessing (issue 14): on these frames it may
+# refuse a few (at most 1%; the live loop then measures another frame), and it never returns a flip.
 
 # %%
 rob = overall.set_index("method").loc["robust"]
-assert rob.mean_deg <= 1.0 and rob.p99_deg <= 3.0 and rob.flip_rate == 0.0 and rob.not_found_rate == 0.0, rob
+assert rob.mean_deg <= 1.0 and rob.p99_deg <= 3.0 and rob.flip_rate == 0.0 and rob.not_found_rate <= 0.01, rob
