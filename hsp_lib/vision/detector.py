@@ -698,6 +698,11 @@ def widened_dataset(r: WidenedRecipe = WidenedRecipe()) -> list[Sample]:
     return out
 
 
+def _repo_relative(path) -> str:
+    p, root = Path(path).resolve(), DEFAULT_WEIGHTS.parents[2]
+    return str(p.relative_to(root)) if p.is_relative_to(root) else str(p)
+
+
 def fit_widened_detector(recipe: WidenedRecipe = WidenedRecipe(), out: str | Path | None = None, progress=None,
                          base_weights: str | Path = DEFAULT_WEIGHTS, samples: list[Sample] | None = None):
     """Train the widened recipe: its phase from ``recipe.base`` (``base_weights`` for "shipped") on
@@ -721,7 +726,7 @@ def fit_widened_detector(recipe: WidenedRecipe = WidenedRecipe(), out: str | Pat
                 progress=progress)
     if out is not None:
         save_detector(model, out, {"threshold": r.threshold, "recipe": "widened", "widened": asdict(r),
-                                   "base_weights": str(base_weights) if r.base == "shipped" else r.base,
+                                   "base_weights": _repo_relative(base_weights) if r.base == "shipped" else r.base,
                                    "steps_run": log[-1]["step"], "n_samples": len(data),
                                    "train_seconds": round(time.perf_counter() - t0, 1)})
         import pandas as pd
