@@ -38,7 +38,7 @@ results_dir: str = ""            # where figures, tables and metrics go (empty: 
 seed: int = 0                    # seed of the "single" recipe (the shipped recipe fixes its seeds, 0 and 1)
 eval_seed: int = 10_000          # seed of the held-out renders (never used for training)
 retrain: bool = True             # train a detector in this run
-train_recipe: str = "shipped"    # "shipped": the two phases (hsp_lib.vision.detector.PHASES) that made data/detector; "single": one phase as below; "widened": hsp_lib.vision.detector.WidenedRecipe (issue 14's stress families and tilted cameras, a fine-tune of the shipped weights; its defaults made data/detector/detector_widened.pt)
+train_recipe: str = "shipped"    # "shipped": the two phases (hsp_lib.vision.detector.PHASES) that made data/detector; "single": one phase as below; "widened": hsp_lib.vision.detector.WIDENED_PHASES (issue 14's stress families and tilted cameras, two fine-tune phases from the shipped weights; made data/detector/detector_widened.pt)
 n_train_images: int = 4000       # "single" recipe: synthetic training frames
 train_steps: int = 2400          # "single" recipe: optimiser steps (batch 16)
 train_time_limit_s: float = 0.0  # each training phase stops early past this many seconds (0: no limit, reproducible)
@@ -53,6 +53,7 @@ real_finetune_steps: int = 300   # fine-tuning steps on the real train split
 import matplotlib
 
 matplotlib.use("Agg")
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -82,8 +83,8 @@ if retrain:
     if train_recipe == "shipped":
         trained, run_log = D.fit_shipped_detector(out, time_limit_s=train_time_limit_s or None)
     elif train_recipe == "widened":
-        trained, run_log = D.fit_widened_detector(D.WidenedRecipe(time_limit_s=train_time_limit_s or None), out,
-                                                  base_weights=weights)
+        trained, run_log = D.fit_widened_detector([replace(p, time_limit_s=train_time_limit_s or None)
+                                                   for p in D.WIDENED_PHASES], out, base_weights=weights)
     else:
         trained, run_log = D.fit_detector(D.DetectorConfig(n_train=n_train_images, steps=train_steps, seed=seed,
                                                            time_limit_s=train_time_limit_s or None), out=out)

@@ -56,8 +56,17 @@ def _measured_cameras():
         [scene.sample_camera(np.random.default_rng([cs, 23]), tilt_max_deg=8.0, tilt_min_deg=6.0) for cs in range(10)]
 
 
-def test_training_seeds_never_overlap_the_measurement_seeds():
-    r = D.WidenedRecipe()
+def test_the_phases_train_on_disjoint_seeds():
+    a, b = (D.widened_seed_plan(p) for p in D.WIDENED_PHASES)
+    assert a["bucket_seed"] != b["bucket_seed"] and not set(a["stress_seeds"]) & set(b["stress_seeds"])
+    assert not set(a["camera_scene_seqs"]) & set(b["camera_scene_seqs"])
+    with pytest.raises(ValueError, match="previous"):
+        D.fit_widened_detector(D.WIDENED_PHASES[1], samples=[])
+
+
+@pytest.mark.parametrize("phase", range(len(D.WIDENED_PHASES)))
+def test_training_seeds_never_overlap_the_measurement_seeds(phase):
+    r = D.WIDENED_PHASES[phase]
     plan = D.widened_seed_plan(r)
     # stress families: training seeds all below the held-out range the stress table measures on
     held = set(stress.held_out_seeds(5000))
@@ -104,7 +113,7 @@ def test_widened_fit_saves_a_new_file_with_its_recipe(tmp_path, tiny):
     out = tmp_path / "detector_widened.pt"
     det, log = D.fit_widened_detector(r, out, samples=samples)
     cfg = json.loads(out.with_suffix(".json").read_text())
-    assert cfg["recipe"] == "widened" and cfg["steps_run"] == 2 and cfg["widened"]["families"] == list(r.families)
+    assert cfg["recipe"] == "widened" and cfg["steps_run"] == [2] and cfg["widened_phases"][0]["families"] == list(r.families)
     assert D.load_detector(out).threshold == r.threshold and log[-1]["step"] == 2
     with pytest.raises(ValueError, match="does not overwrite"):
         D.fit_widened_detector(r, out, base_weights=out, samples=samples)

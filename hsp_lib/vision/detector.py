@@ -548,8 +548,8 @@ would teach boxes around a sliver of plate that the heading then has to refuse a
 
 @dataclass(frozen=True)
 class WidenedRecipe:
-    """The "widened" detector training recipe (``train_recipe="widened"``): one fine-tune phase,
-    from ``base`` weights, on a mix of the shipped recipe's buckets, the stress families and frames
+    """One phase of the "widened" detector training recipe (``train_recipe="widened"``,
+    :data:`WIDENED_PHASES`): a fine-tune from ``base`` weights on a mix of the shipped recipe's buckets, the stress families and frames
     seen through random tilted, distorted cameras.
 
     Seeds (training only; :func:`widened_seed_plan` lists them, and a test checks them against the
@@ -579,6 +579,8 @@ class WidenedRecipe:
     """Seed of the bucket frames (``make_dataset``), distinct from every measuring seed."""
     stress_offset: int = 0
     """First stress training seed (:func:`hsp_lib.vision.stress.training_seeds`)."""
+    camera_offset: int = 0
+    """First camera-scene index (scene ``i`` is drawn from ``[WIDEN_CAMERA_TAG, i % n_cameras, i]``)."""
     gain_like_perceive: bool = True
     """Stress and camera frames pass through :func:`hsp_lib.vision.perception.auto_gain` first, so
     the detector trains on a dim frame as the perception cycle shows it to the detector."""
@@ -590,7 +592,8 @@ class WidenedRecipe:
     """Bucket frames: probability the target is in view."""
     base: str = "shipped"
     """Weights the phase starts from: "shipped" (:data:`DEFAULT_WEIGHTS`, the shipped recipe's
-    result), "retrain" (run the shipped recipe's phases first) or "scratch" (fresh weights)."""
+    result), "retrain" (run the shipped recipe's phases first), "scratch" (fresh weights) or
+    "previous" (the previous phase's result, :data:`WIDENED_PHASES`)."""
     steps: int = 1500
     """Optimiser steps of the phase (AdamW, cosine schedule)."""
     lr: float = 1e-3
@@ -631,7 +634,7 @@ class WidenedRecipe:
                 "camera": n_camera}
 
 
-WIDEN_BASES = ("shipped", "retrain", "scratch")
+WIDEN_BASES = ("shipped", "retrain", "scratch", "previous")
 """Where the widened phase starts (:attr:`WidenedRecipe.base`)."""
 
 TRAIN_RECIPES = ("shipped", "single", "widened")
@@ -658,7 +661,8 @@ def widened_seed_plan(r: WidenedRecipe = WidenedRecipe()) -> dict:
     n = r.counts()
     return {"bucket_seed": r.bucket_seed, "stress_seeds": stress.training_seeds(n["per_family"], r.stress_offset),
             "camera_seqs": [(WIDEN_CAMERA_TAG, k) for k in range(r.n_cameras)],
-            "camera_scene_seqs": [(WIDEN_CAMERA_TAG, k % r.n_cameras, i) for i, k in enumerate(range(n["camera"]))]}
+            "camera_scene_seqs": [(WIDEN_CAMERA_TAG, i % r.n_cameras, i)
+                                  for i in range(r.camera_offset, r.camera_offset + n["camera"])]}
 
 
 def _seen(frame: np.ndarray, r: WidenedRecipe) -> np.ndarray:
@@ -703,32 +707,67 @@ def _repo_relative(path) -> str:
     return str(p.relative_to(root)) if p.is_relative_to(root) else str(p)
 
 
-def fit_widened_detector(recipe: WidenedRecipe = WidenedRecipe(), out: str | Path | None = None, progress=None,
-                         base_weights: str | Path = DEFAULT_WEIGHTS, samples: list[Sample] | None = None):
-    """Train the widened recipe: its phase from ``recipe.base`` (``base_weights`` for "shipped") on
-    :func:`widened_dataset` (or ``samples``); saved to ``out`` (never the shipped file by default)
-    with the recipe and the steps run in its json and the loss log as ``<out>.log.csv``.
-    Returns (Detector, log rows)."""
-    r = recipe
+WIDENED_PHASES = (WidenedRecipe(),
+                  WidenedRecipe(n_train=1600, share_stress=0.3, share_camera=0.1, p_all=0.8, p_robot=0.7, p_target=0.8,
+                                bucket_seed=3, stress_offset=1000, camera_offset=10_000, base="previous", steps=600,
+                                lr=5e-4, seed=3))
+"""The widened recipe's two phases, like the shipped recipe's: the widening phase from the shipped
+weights, then a hard-negative fine-tune at half the rate on frames with more "all"-bucket
+distractors and more frames without the robot (the shipped phase 2's proportions), with a smaller
+share of the stress families and cameras so that they are not forgotten. Phase 1 alone made the
+detector take the empty white plates among the distractors for robots whose triangle is hidden
+(an occluder's), losing 1 of 17 robots in the "distractors" bucket; phase 2 trains that apart.
+The phases draw disjoint training seeds (bucket seeds 2 and 3, stress seeds 0-153 and 1000-1047,
+camera scenes 0-659 and 10 000-10 159)."""
+
+
+def fit_widened_detector(recipe: WidenedRecipe | Sequence[WidenedRecipe] = WIDENED_PHASES,
+                         out: str | Path | None = None, progress=None,
+                         base_weights: str | Path = DEFAULT_WEIGHTS, samples: list[Sample] | None = None,
+                         resume: tuple[int, str | Path] | None = None):
+    """Train the widened recipe (one :class:`WidenedRecipe` or phases of them, default
+    :data:`WIDENED_PHASES`): the first phase from its ``base`` (``base_weights`` for "shipped"),
+    each "previous" phase from the one before, on :func:`widened_dataset` (or ``samples``, for every
+    phase); saved to ``out`` (never the file it starts from) with the phases and the steps run in its
+    json and the loss log as ``<out>.log.csv``. ``resume`` = (k, weights): skip phases before ``k``
+    and start phase ``k`` from ``weights`` (a saved result of phases 0..k-1). Returns (Detector, log
+    rows; steps counted on across phases, ``phase`` 1, 2, ...)."""
+    phases = (recipe,) if isinstance(recipe, WidenedRecipe) else tuple(recipe)
     torch.set_num_threads(1)
-    if out is not None and Path(out).resolve() == Path(base_weights).resolve():
+    if out is not None and Path(out).resolve() in {Path(base_weights).resolve()} | (
+            {Path(resume[1]).resolve()} if resume else set()):
         raise ValueError(f"{out}: the widened recipe does not overwrite the weights it starts from")
-    if r.base == "shipped":
-        model = load_detector(base_weights).model
-    elif r.base == "retrain":
-        model = fit_shipped_detector(time_limit_s=r.time_limit_s)[0].model
-    else:
-        torch.manual_seed(r.seed)
-        model = CenterNet()
-    data = widened_dataset(r) if samples is None else samples
+    first = 0 if resume is None else int(resume[0])
+    model: CenterNet | None = None if resume is None else load_detector(resume[1]).model
+    log: list[dict] = []
     t0 = time.perf_counter()
-    log = train(model, data, steps=r.steps, batch=r.batch, lr=r.lr, seed=r.seed, time_limit_s=r.time_limit_s,
-                progress=progress)
+    for k, r in enumerate(phases):
+        if k < first:
+            continue
+        if model is None or r.base != "previous":
+            if r.base == "shipped":
+                model = load_detector(base_weights).model
+            elif r.base == "retrain":
+                model = fit_shipped_detector(time_limit_s=r.time_limit_s)[0].model
+            elif r.base == "scratch":
+                torch.manual_seed(r.seed)
+                model = CenterNet()
+            else:
+                raise ValueError("widened recipe: phase 1 cannot start from 'previous' (no phase before it)")
+        data = widened_dataset(r) if samples is None else samples
+        lg = train(model, data, steps=r.steps, batch=r.batch, lr=r.lr, seed=r.seed, time_limit_s=r.time_limit_s,
+                   progress=progress)
+        base = log[-1]["step"] if log else 0
+        log += [dict(row, step=row["step"] + base, phase=k + 1) for row in lg]
+    assert model is not None
     if out is not None:
-        save_detector(model, out, {"threshold": r.threshold, "recipe": "widened", "widened": asdict(r),
-                                   "base_weights": _repo_relative(base_weights) if r.base == "shipped" else r.base,
-                                   "steps_run": log[-1]["step"], "n_samples": len(data),
-                                   "train_seconds": round(time.perf_counter() - t0, 1)})
+        steps_run = [max(row["step"] for row in log if row["phase"] == i + 1) - (
+            max([row["step"] for row in log if row["phase"] == i] or [0])) for i in range(first, len(phases))]
+        save_detector(model, out, {"threshold": phases[-1].threshold, "recipe": "widened",
+                                   "widened_phases": [asdict(p) for p in phases],
+                                   "base_weights": _repo_relative(base_weights) if phases[0].base == "shipped" else phases[0].base,
+                                   "resumed": None if resume is None else [first, _repo_relative(resume[1])],
+                                   "steps_run": steps_run, "train_seconds": round(time.perf_counter() - t0, 1)})
         import pandas as pd
         pd.DataFrame(log).to_csv(Path(out).with_suffix(".log.csv"), index=False)
-    return Detector(model, r.threshold), log
+    return Detector(model, phases[-1].threshold), log
