@@ -38,7 +38,7 @@ results_dir: str = ""            # where figures, tables and metrics go (empty: 
 seed: int = 0                    # seed of the "single" recipe (the shipped recipe fixes its seeds, 0 and 1)
 eval_seed: int = 10_000          # seed of the held-out renders (never used for training)
 retrain: bool = True             # train a detector in this run
-train_recipe: str = "shipped"    # "shipped": the two phases (hsp_lib.vision.detector.PHASES) that made data/detector; "single": one phase as below; "widened": hsp_lib.vision.detector.WIDENED_PHASES (issue 14's stress families and tilted cameras, two fine-tune phases from the shipped weights; made data/detector/detector_widened.pt)
+train_recipe: str = "shipped"    # "shipped": the two phases (hsp_lib.vision.detector.PHASES) that made data/detector; "single": one phase as below; "widened": hsp_lib.vision.widened.WIDENED_PHASES (issue 14's stress families and tilted cameras, two fine-tune phases from the shipped weights; made data/detector/detector_widened.pt)
 n_train_images: int = 4000       # "single" recipe: synthetic training frames
 train_steps: int = 2400          # "single" recipe: optimiser steps (batch 16)
 train_time_limit_s: float = 0.0  # each training phase stops early past this many seconds (0: no limit, reproducible)
@@ -66,6 +66,7 @@ from hsp_lib.kit.record import Recorder
 from hsp_lib.vision import detector as D
 from hsp_lib.vision import detector_eval as E
 from hsp_lib.vision import report as paper_report
+from hsp_lib.vision import widened as W
 
 torch.set_num_threads(1)
 rec = Recorder("04_detector_training", results_dir)
@@ -83,8 +84,8 @@ if retrain:
     if train_recipe == "shipped":
         trained, run_log = D.fit_shipped_detector(out, time_limit_s=train_time_limit_s or None)
     elif train_recipe == "widened":
-        trained, run_log = D.fit_widened_detector([replace(p, time_limit_s=train_time_limit_s or None)
-                                                   for p in D.WIDENED_PHASES], out, base_weights=weights)
+        trained, run_log = W.fit_widened_detector([replace(p, time_limit_s=train_time_limit_s or None)
+                                                   for p in W.WIDENED_PHASES], out, base_weights=weights)
     else:
         trained, run_log = D.fit_detector(D.DetectorConfig(n_train=n_train_images, steps=train_steps, seed=seed,
                                                            time_limit_s=train_time_limit_s or None), out=out)

@@ -14,19 +14,20 @@ from hsp_lib.kit import checks
 from hsp_lib.vision import detector as D
 from hsp_lib.vision import detector_eval as E
 from hsp_lib.vision import scene, stress
+from hsp_lib.vision import widened as W
 
 ROOT = Path(__file__).resolve().parents[1]
-TINY = D.WidenedRecipe(n_train=26, share_stress=0.4, share_camera=0.2, n_cameras=2, p_family_camera=0.5,
+TINY = W.WidenedRecipe(n_train=26, share_stress=0.4, share_camera=0.2, n_cameras=2, p_family_camera=0.5,
                        families=("occluder", "dark", "lookalike"))
 
 
 @pytest.fixture(scope="module")
 def tiny():
-    return D.widened_dataset(TINY)
+    return W.widened_dataset(TINY)
 
 
 def test_tiny_widened_dataset_is_deterministic_from_its_recipe(tiny):
-    a, b = tiny, D.widened_dataset(TINY)
+    a, b = tiny, W.widened_dataset(TINY)
     n = TINY.counts()
     assert len(a) == len(b) == n["buckets"] + 3 * n["per_family"] + n["camera"] == 26
     for x, y in zip(a, b):
@@ -34,7 +35,7 @@ def test_tiny_widened_dataset_is_deterministic_from_its_recipe(tiny):
     kinds = [s.bucket.split(":")[0] for s in a]
     assert kinds.count("stress") == 3 * n["per_family"] and kinds.count("camera") == n["camera"]
     # another bucket seed gives other frames (the seed is what decides them)
-    c = D.widened_dataset(replace(TINY, bucket_seed=3))
+    c = W.widened_dataset(replace(TINY, bucket_seed=3))
     assert not np.array_equal(a[0].image, c[0].image)
     # a dark family frame is trained on as the perception cycle shows it (auto gain): brighter than rendered
     dark = [s for s in a if s.bucket.startswith("stress:dark")]
@@ -57,24 +58,24 @@ def _measured_cameras():
 
 
 def test_the_phases_train_on_disjoint_seeds():
-    a, b = (D.widened_seed_plan(p) for p in D.WIDENED_PHASES)
+    a, b = (W.widened_seed_plan(p) for p in W.WIDENED_PHASES)
     assert a["bucket_seed"] != b["bucket_seed"] and not set(a["stress_seeds"]) & set(b["stress_seeds"])
     assert not set(a["camera_scene_seqs"]) & set(b["camera_scene_seqs"])
     with pytest.raises(ValueError, match="previous"):
-        D.fit_widened_detector(D.WIDENED_PHASES[1], samples=[])
+        W.fit_widened_detector(W.WIDENED_PHASES[1], samples=[])
 
 
-@pytest.mark.parametrize("phase", range(len(D.WIDENED_PHASES)))
+@pytest.mark.parametrize("phase", range(len(W.WIDENED_PHASES)))
 def test_training_seeds_never_overlap_the_measurement_seeds(phase):
-    r = D.WIDENED_PHASES[phase]
-    plan = D.widened_seed_plan(r)
+    r = W.WIDENED_PHASES[phase]
+    plan = W.widened_seed_plan(r)
     # stress families: training seeds all below the held-out range the stress table measures on
     held = set(stress.held_out_seeds(5000))
     assert max(plan["stress_seeds"]) < stress.HELD_OUT_START and not held & set(plan["stress_seeds"])
     with pytest.raises(ValueError, match="held-out"):
         stress.stress_rows(None, ["clean"], seeds=[plan["stress_seeds"][0]])
     with pytest.raises(ValueError, match="below"):
-        D.widened_seed_plan(D.WidenedRecipe(stress_offset=stress.HELD_OUT_START - 10))
+        W.widened_seed_plan(W.WidenedRecipe(stress_offset=stress.HELD_OUT_START - 10))
     # bucket frames: not the shipped phases' seeds nor any held-out evaluation seed of notebook 04's profiles
     eval_seeds = {E.EVAL_SEED}
     for prof in (ROOT / "notebooks" / "profiles").glob("*.yaml"):
@@ -84,9 +85,9 @@ def test_training_seeds_never_overlap_the_measurement_seeds(phase):
     assert E.EVAL_SEED in eval_seeds and r.bucket_seed not in eval_seeds | {p.seed for p in D.PHASES}
     # cameras: no training camera is one the floor-calibration measurement or SimCamera draws
     measured = _measured_cameras()
-    train = [D.training_camera(k, r.camera_tilt_max_deg) for k in range(r.n_cameras)]
+    train = [W.training_camera(k, r.camera_tilt_max_deg) for k in range(r.n_cameras)]
     assert not [c for c in train if c in measured]
-    assert all(s[0] == D.WIDEN_CAMERA_TAG for s in plan["camera_seqs"] + plan["camera_scene_seqs"])
+    assert all(s[0] == W.WIDEN_CAMERA_TAG for s in plan["camera_seqs"] + plan["camera_scene_seqs"])
     # the check can fail: the measured cameras' own sequence is caught
     assert scene.sample_camera(np.random.default_rng([0, 23])) in measured
 
@@ -100,20 +101,20 @@ def test_recipe_option_is_validated():
     with pytest.raises(ValueError, match="unknown detector training recipe 'wide'"):
         D.check_recipe("wide")
     with pytest.raises(ValueError, match="extreme"):
-        D.WidenedRecipe(families=("dark_extreme",))
+        W.WidenedRecipe(families=("dark_extreme",))
     with pytest.raises(ValueError, match="share_stress"):
-        D.WidenedRecipe(share_stress=0.8, share_camera=0.4)
+        W.WidenedRecipe(share_stress=0.8, share_camera=0.4)
     with pytest.raises(ValueError, match="base"):
-        D.WidenedRecipe(base="imagenet")
+        W.WidenedRecipe(base="imagenet")
 
 
 def test_widened_fit_saves_a_new_file_with_its_recipe(tmp_path, tiny):
-    r = D.WidenedRecipe(base="scratch", steps=2, batch=2, time_limit_s=None)
+    r = W.WidenedRecipe(base="scratch", steps=2, batch=2, time_limit_s=None)
     samples = tiny[:6]
     out = tmp_path / "detector_widened.pt"
-    det, log = D.fit_widened_detector(r, out, samples=samples)
+    det, log = W.fit_widened_detector(r, out, samples=samples)
     cfg = json.loads(out.with_suffix(".json").read_text())
     assert cfg["recipe"] == "widened" and cfg["steps_run"] == [2] and cfg["widened_phases"][0]["families"] == list(r.families)
     assert D.load_detector(out).threshold == r.threshold and log[-1]["step"] == 2
     with pytest.raises(ValueError, match="does not overwrite"):
-        D.fit_widened_detector(r, out, base_weights=out, samples=samples)
+        W.fit_widened_detector(r, out, base_weights=out, samples=samples)

@@ -1,0 +1,269 @@
+"""The "widened" detector training recipe (issue 14): the shipped recipe's buckets plus the
+stress-condition families of :mod:`hsp_lib.vision.stress` and frames through random tilted,
+distorted cameras (:func:`hsp_lib.vision.scene.sample_camera`), as fine-tune phases of the shipped
+weights (:data:`WIDENED_PHASES`, :func:`fit_widened_detector`; notebook 04's
+``train_recipe="widened"``; ``bench/detector_widened.py`` compares the weights with the shipped ones).
+
+A module of its own: it renders (scene, stress, floorcal_eval) and runs the perception cycle's auto
+gain, which :mod:`hsp_lib.vision.detector` (the inference path, also on the real rig) must not import.
+"""
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from . import floorcal_eval, scene, stress
+from .detector import (
+    DEFAULT_THRESHOLD,
+    DEFAULT_WEIGHTS,
+    CenterNet,
+    Detector,
+    Sample,
+    fit_shipped_detector,
+    load_detector,
+    make_dataset,
+    preprocess,
+    save_detector,
+    train,
+    truth_objects,
+)
+from .perception import auto_gain
+
+WIDEN_CAMERA_TAG = 14_015
+"""First word of every training camera's and camera scene's seed sequence
+(``default_rng([WIDEN_CAMERA_TAG, k])``, ``default_rng([WIDEN_CAMERA_TAG, k, i])``): the measuring
+code draws its hidden cameras from ``default_rng([cs, 23])`` and their scenes from
+``default_rng([seed, i, 41])`` (:mod:`hsp_lib.vision.floorcal_eval`, ``SimCamera``), sequences that
+never start with this tag, so no training camera or scene is a measured one."""
+
+WIDEN_FAMILIES = tuple(f for f in ("shadow", "highlight", "occluder", "out_of_frame", "rim_parts", "dark", "bright",
+                                   "wood", "lookalike", "combined"))
+"""The stress families the widened recipe trains on: every non-extreme family but ``clean`` (the
+buckets hold the clean renders). The extreme families (``dark_extreme``: gain under 0.2;
+``out_of_frame_extreme``: more than half the plate out of view) are left out, neither positives nor
+negatives: there a refusal is the right answer, and refusing is the heading's and the perception
+cycle's job (the rig-triangle checks, the frame check), not the detector's. Labelling a robot that is
+plainly there as absent would teach the detector to miss robots in the neighbouring non-extreme
+ranges (gain 0.2-0.3, 30-50 % out of view), where the goal is recall 0.98; labelling it present
+would teach boxes around a sliver of plate that the heading then has to refuse anyway."""
+
+
+@dataclass(frozen=True)
+class WidenedRecipe:
+    """One phase of the "widened" detector training recipe (``train_recipe="widened"``,
+    :data:`WIDENED_PHASES`): a fine-tune from ``base`` weights on a mix of the shipped recipe's buckets, the stress families and frames
+    seen through random tilted, distorted cameras.
+
+    Seeds (training only; :func:`widened_seed_plan` lists them, and a test checks them against the
+    measuring code's): bucket frames from ``make_dataset(..., bucket_seed)`` (the shipped phases use
+    seeds 0 and 1, notebook 04's held-out renders 10 000, ``detector_eval``/notebook 05 their own
+    eval seeds); stress frames from :func:`hsp_lib.vision.stress.training_seeds` (``stress_offset`` up,
+    always below :data:`hsp_lib.vision.stress.HELD_OUT_START` = 1 000 000, where the held-out
+    measurement seeds of the stress table start); cameras and camera scenes from sequences tagged
+    :data:`WIDEN_CAMERA_TAG` (the floor-calibration measurement uses ``[cs, 23]`` and ``[7000 + ..., i, 41]``)."""
+
+    n_train: int = 4400
+    """Training frames rendered in all (the shares below split them)."""
+    share_stress: float = 0.35
+    """Share of ``n_train`` drawn from the stress families (:data:`WIDEN_FAMILIES`, equal parts)."""
+    share_camera: float = 0.15
+    """Share of ``n_train`` from the buckets seen through a random training camera
+    (:func:`hsp_lib.vision.scene.sample_camera`, tilt up to ``camera_tilt_max_deg``, barrel distortion)."""
+    p_family_camera: float = 0.25
+    """Probability that a stress-family frame is seen through a random training camera too."""
+    families: tuple = WIDEN_FAMILIES
+    """The stress families trained on (no extreme family: see :data:`WIDEN_FAMILIES`)."""
+    n_cameras: int = 64
+    """Distinct training cameras the camera frames cycle through."""
+    camera_tilt_max_deg: float = 10.0
+    """Largest training camera tilt off vertical (a little past the 8 degrees the goals name)."""
+    bucket_seed: int = 2
+    """Seed of the bucket frames (``make_dataset``), distinct from every measuring seed."""
+    stress_offset: int = 0
+    """First stress training seed (:func:`hsp_lib.vision.stress.training_seeds`)."""
+    camera_offset: int = 0
+    """First camera-scene index (scene ``i`` is drawn from ``[WIDEN_CAMERA_TAG, i % n_cameras, i]``)."""
+    gain_like_perceive: bool = True
+    """Stress and camera frames pass through :func:`hsp_lib.vision.perception.auto_gain` first, so
+    the detector trains on a dim frame as the perception cycle shows it to the detector."""
+    p_all: float = 0.6
+    """Bucket frames: probability of the "all" bucket (as the shipped phase 1)."""
+    p_robot: float = 0.85
+    """Bucket frames: probability the robot is in view (the rest are negatives)."""
+    p_target: float = 0.85
+    """Bucket frames: probability the target is in view."""
+    base: str = "shipped"
+    """Weights the phase starts from: "shipped" (:data:`DEFAULT_WEIGHTS`, the shipped recipe's
+    result), "retrain" (run the shipped recipe's phases first), "scratch" (fresh weights) or
+    "previous" (the previous phase's result, :data:`WIDENED_PHASES`)."""
+    steps: int = 1500
+    """Optimiser steps of the phase (AdamW, cosine schedule)."""
+    lr: float = 1e-3
+    """Peak learning rate (the shipped fine-tune phase's)."""
+    batch: int = 16
+    """Frames per minibatch."""
+    seed: int = 2
+    """Seeds the batch order and, with ``base="scratch"``, the initial weights."""
+    threshold: float = DEFAULT_THRESHOLD
+    """Detection threshold saved with the weights."""
+    time_limit_s: float | None = 900.0
+    """Wall seconds after which the phase stops early (the log says at which step); None: no limit."""
+
+    def __post_init__(self):
+        for k in ("n_train", "n_cameras", "steps", "batch"):
+            if int(getattr(self, k)) < 1:
+                raise ValueError(f"widened recipe: {k} must be a positive integer, got {getattr(self, k)!r}")
+        for k in ("share_stress", "share_camera", "p_family_camera", "p_all", "p_robot", "p_target"):
+            if not 0.0 <= getattr(self, k) <= 1.0:
+                raise ValueError(f"widened recipe: {k} must be a proportion in [0, 1], got {getattr(self, k)!r}")
+        if self.share_stress + self.share_camera > 1.0:
+            raise ValueError(f"widened recipe: share_stress + share_camera must be at most 1, got "
+                             f"{self.share_stress} + {self.share_camera}")
+        bad = [f for f in self.families if f not in stress.FAMILIES or f in stress.EXTREME]
+        if bad:
+            raise ValueError(f"widened recipe: families {bad} are unknown or extreme; choose from "
+                             f"{[f for f in stress.FAMILIES if f not in stress.EXTREME]}")
+        if self.base not in WIDEN_BASES:
+            raise ValueError(f"widened recipe: base {self.base!r} unknown; choose one of {WIDEN_BASES}")
+
+    def counts(self) -> dict:
+        """Frames of each part: buckets, per stress family, through cameras."""
+        n_stress = int(round(self.n_train * self.share_stress))
+        per_family = n_stress // max(1, len(self.families)) if self.families else 0
+        n_camera = int(round(self.n_train * self.share_camera))
+        return {"buckets": self.n_train - per_family * len(self.families) - n_camera, "per_family": per_family,
+                "camera": n_camera}
+
+
+WIDEN_BASES = ("shipped", "retrain", "scratch", "previous")
+"""Where the widened phase starts (:attr:`WidenedRecipe.base`)."""
+
+def training_camera(k: int, tilt_max_deg: float = 10.0):
+    """Training camera ``k``: :func:`hsp_lib.vision.scene.sample_camera` from ``[WIDEN_CAMERA_TAG, k]``."""
+    return scene.sample_camera(np.random.default_rng([WIDEN_CAMERA_TAG, int(k)]), tilt_max_deg=tilt_max_deg)
+
+
+def widened_seed_plan(r: WidenedRecipe = WidenedRecipe()) -> dict:
+    """Every seed the recipe's data uses: ``bucket_seed``, the stress seeds (one range for every
+    family), the camera sequences and the camera-scene sequences."""
+    n = r.counts()
+    return {"bucket_seed": r.bucket_seed, "stress_seeds": stress.training_seeds(n["per_family"], r.stress_offset),
+            "camera_seqs": [(WIDEN_CAMERA_TAG, k) for k in range(r.n_cameras)],
+            "camera_scene_seqs": [(WIDEN_CAMERA_TAG, i % r.n_cameras, i)
+                                  for i in range(r.camera_offset, r.camera_offset + n["camera"])]}
+
+
+def _seen(frame: np.ndarray, r: WidenedRecipe) -> np.ndarray:
+    if not r.gain_like_perceive:
+        return frame
+    return auto_gain(frame)[0]
+
+
+def widened_dataset(r: WidenedRecipe = WidenedRecipe()) -> list[Sample]:
+    """The recipe's training samples (deterministic from the recipe: the same recipe, the same
+    samples), buckets first, then each stress family, then the camera frames."""
+    plan, n = widened_seed_plan(r), r.counts()
+    out = make_dataset(n["buckets"], r.bucket_seed, p_all=r.p_all, p_robot=r.p_robot, p_target=r.p_target)
+    cams = [training_camera(k, r.camera_tilt_max_deg) for k in range(r.n_cameras)]
+    for fi, fam in enumerate(r.families):
+        for sd in plan["stress_seeds"]:
+            s = stress.family_scene(fam, sd)
+            pick = np.random.default_rng([WIDEN_CAMERA_TAG, 1_000_000 + fi, sd])   # camera or not, which one
+            cam = cams[int(pick.integers(len(cams)))] if pick.random() < r.p_family_camera else None
+            frame, truth = stress.render_scene(s, camera=cam)
+            out.append(Sample(preprocess(_seen(frame, r)), truth_objects(truth), f"stress:{fam}" + (":camera" if cam else ""),
+                              truth.robot_heading, truth.px_per_cm))
+    buckets = [b for b in scene.BUCKETS if b != "scale"]     # the camera's height error is the scale change
+    for seq in plan["camera_scene_seqs"]:
+        cam = cams[seq[1]]
+        rng = np.random.default_rng(list(seq))
+        robot, target = floorcal_eval.sample_floor_scene(rng, cam)
+        bucket = "all" if rng.random() < r.p_all else buckets[seq[2] % len(buckets)]
+        cond = scene.sample_conditions(rng, bucket)
+        cond.scale = 1.0
+        show_r, show_t = rng.random() < r.p_robot, rng.random() < r.p_target
+        frame, truth = scene.render(robot if show_r else None, target if show_t else None, cond, camera=cam)
+        out.append(Sample(preprocess(_seen(frame, r)), truth_objects(truth), f"camera:{bucket}", truth.robot_heading,
+                          truth.px_per_cm))
+    return out
+
+
+def _repo_relative(path) -> str:
+    p, root = Path(path).resolve(), DEFAULT_WEIGHTS.parents[2]
+    return str(p.relative_to(root)) if p.is_relative_to(root) else str(p)
+
+
+WIDENED_PHASES = (WidenedRecipe(),
+                  WidenedRecipe(n_train=1600, share_stress=0.3, share_camera=0.1, p_all=0.8, p_robot=0.7, p_target=0.8,
+                                bucket_seed=3, stress_offset=1000, camera_offset=10_000, base="previous", steps=600,
+                                lr=5e-4, seed=3))
+"""The widened recipe's two phases, like the shipped recipe's: the widening phase from the shipped
+weights, then a hard-negative fine-tune at half the rate on frames with more "all"-bucket
+distractors and more frames without the robot (the shipped phase 2's proportions), with a smaller
+share of the stress families and cameras so that they are not forgotten. Phase 1 alone
+(``data/detector/detector_widened_phase1.pt``) lost robots on notebook 04's held-out bucket renders
+that the shipped weights found (recall 0.994 against 1.0, one false robot detection; the
+"distractors" bucket the worst): the shipped recipe's remedy for that is its hard-negative phase.
+After phase 2 the false detection is gone but 2 of 515 robots are still lost, both to a second
+robot-like peak (an empty white plate under a coloured rectangle, a red-orange rectangle on a pale
+floor: what an occluded robot looks like), which the detector reports as ambiguous
+(``bench/detector_widened.py``).
+The phases draw disjoint training seeds (bucket seeds 2 and 3, stress seeds 0-153 and 1000-1047,
+camera scenes 0-659 and 10 000-10 159)."""
+
+
+def fit_widened_detector(recipe: WidenedRecipe | Sequence[WidenedRecipe] = WIDENED_PHASES,
+                         out: str | Path | None = None, progress=None,
+                         base_weights: str | Path = DEFAULT_WEIGHTS, samples: list[Sample] | None = None,
+                         resume: tuple[int, str | Path] | None = None):
+    """Train the widened recipe (one :class:`WidenedRecipe` or phases of them, default
+    :data:`WIDENED_PHASES`): the first phase from its ``base`` (``base_weights`` for "shipped"),
+    each "previous" phase from the one before, on :func:`widened_dataset` (or ``samples``, for every
+    phase); saved to ``out`` (never the file it starts from) with the phases and the steps run in its
+    json and the loss log as ``<out>.log.csv``. ``resume`` = (k, weights): skip phases before ``k``
+    and start phase ``k`` from ``weights`` (a saved result of phases 0..k-1). Returns (Detector, log
+    rows; steps counted on across phases, ``phase`` 1, 2, ...)."""
+    phases = (recipe,) if isinstance(recipe, WidenedRecipe) else tuple(recipe)
+    torch.set_num_threads(1)
+    if out is not None and Path(out).resolve() in {Path(base_weights).resolve()} | (
+            {Path(resume[1]).resolve()} if resume else set()):
+        raise ValueError(f"{out}: the widened recipe does not overwrite the weights it starts from")
+    first = 0 if resume is None else int(resume[0])
+    model: CenterNet | None = None if resume is None else load_detector(resume[1]).model
+    log: list[dict] = []
+    t0 = time.perf_counter()
+    for k, r in enumerate(phases):
+        if k < first:
+            continue
+        if model is None or r.base != "previous":
+            if r.base == "shipped":
+                model = load_detector(base_weights).model
+            elif r.base == "retrain":
+                model = fit_shipped_detector(time_limit_s=r.time_limit_s)[0].model
+            elif r.base == "scratch":
+                torch.manual_seed(r.seed)
+                model = CenterNet()
+            else:
+                raise ValueError("widened recipe: phase 1 cannot start from 'previous' (no phase before it)")
+        data = widened_dataset(r) if samples is None else samples
+        lg = train(model, data, steps=r.steps, batch=r.batch, lr=r.lr, seed=r.seed, time_limit_s=r.time_limit_s,
+                   progress=progress)
+        base = log[-1]["step"] if log else 0
+        log += [dict(row, step=row["step"] + base, phase=k + 1) for row in lg]
+    assert model is not None
+    if out is not None:
+        steps_run = [max(row["step"] for row in log if row["phase"] == i + 1) - (
+            max([row["step"] for row in log if row["phase"] == i] or [0])) for i in range(first, len(phases))]
+        save_detector(model, out, {"threshold": phases[-1].threshold, "recipe": "widened",
+                                   "widened_phases": [asdict(p) for p in phases],
+                                   "base_weights": _repo_relative(base_weights) if phases[0].base == "shipped" else phases[0].base,
+                                   "resumed": None if resume is None else [first, _repo_relative(resume[1])],
+                                   "steps_run": steps_run, "train_seconds": round(time.perf_counter() - t0, 1)})
+        import pandas as pd
+        pd.DataFrame(log).to_csv(Path(out).with_suffix(".log.csv"), index=False)
+    return Detector(model, phases[-1].threshold), log
