@@ -190,6 +190,8 @@ def test_more_seeds_only_for_wide_16x16_cells():
     rows += [{"stage": "16x16", "reading": "a", "algorithm": "hsp-gated", "seed": s, "success_pct": 90.0} for s in range(3)]
     need = study.seeds_needed_16(pd.DataFrame(rows), plan, n_boot=500)
     assert need == {("a", "dqn"): 5, ("a", "hsp-dqn"): 10, ("a", "hsp-gated"): 5}
+    assert study.seeds_needed_16(pd.DataFrame(), plan) == {}  # nothing finished yet (what collect returns then)
+    assert study.stage_runs(plan, "16x16", ["a"], seeds={}) == study.stage_runs(plan, "16x16", ["a"])
 
 
 def test_the_verdict_is_computed_from_the_tables():

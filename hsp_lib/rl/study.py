@@ -483,7 +483,9 @@ def seeds_needed_16(df: pd.DataFrame, plan: StudyPlan, n_boot: int = stats.N_BOO
     """Per 16x16 ``(reading, algorithm)``: ``plan.seeds_16_max`` where the mean greedy success's 95%
     interval over the first ``plan.seeds_16`` seeds is wider than +-``plan.ci_halfwidth_16`` points,
     else ``plan.seeds_16``. Cells without ``seeds_16`` finished seeds yet keep ``seeds_16``."""
-    out = {}
+    out: dict[tuple[str, str], int] = {}
+    if df.empty:  # no finished 16x16 run yet: every cell keeps seeds_16
+        return out
     sub = df[df.stage == "16x16"]
     for (reading, algo), g in sub.groupby(["reading", "algorithm"]):
         first = g[g.seed < plan.seeds_16].success_pct.to_numpy()
