@@ -184,9 +184,12 @@ if not per_run.empty:
     # On N machines: the runs are independent Ray tasks (one population each), so the compute divides by
     # the task slots, plus Ray's start (about 12 s here, once per sweep; bench/sweep_scaling.py).
     total_h = float(cost.cpu_h_finished.sum() + cost.cpu_h_open_projected.sum())
-    print("whole study, one worker of this machine: " + f"{total_h:.1f} h; " +
-          ", ".join(f"{n} workers: {total_h / n:.1f} h" for n in (2, 8, 32)) +
-          " (a worker: one core of this machine; two processes on its 2 cores run at about half speed each)")
+    unknown = int(cost.loc[cost.cpu_h_open_projected.isna(), "open"].sum())  # open runs of cells with no finished run
+    rec.metric("open_runs_without_cost_estimate", unknown)
+    print("study so far plus the open runs of cells with a finished run, one worker of this machine: "
+          f"{total_h:.1f} h; " + ", ".join(f"{n} workers: {total_h / n:.1f} h" for n in (2, 8, 32)) +
+          " (a worker: one core of this machine; two processes on its 2 cores run at about half speed each)"
+          + (f"; not included: {unknown} open runs of cells with no finished run yet" if unknown else ""))
 
 # %% [markdown]
 # ## Learning curves per reading
