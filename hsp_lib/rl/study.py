@@ -124,13 +124,10 @@ class StudyPlan:
     """Other :class:`DQNConfig` fields for every run (e.g. ``checkpoint_every``)."""
 
     def __post_init__(self) -> None:
-        for name in ("readings_8", "readings_16"):
-            for key in getattr(self, name) or ():
-                if key not in READINGS:
-                    raise ValueError(f"study plan: {name}: unknown reading {key!r} (readings: {', '.join(READINGS)})")
-        for name in ("literal_reading", "literal_partner"):
-            key = getattr(self, name)
-            if key and key not in READINGS:
+        named = [(n, k) for n in ("readings_8", "readings_16") for k in getattr(self, n) or ()]
+        named += [(n, getattr(self, n)) for n in ("literal_reading", "literal_partner") if getattr(self, n)]
+        for name, key in named:
+            if key not in READINGS:
                 raise ValueError(f"study plan: {name}: unknown reading {key!r} (readings: {', '.join(READINGS)})")
         if PAPER_READING not in self.readings_8:
             raise ValueError(f"study plan: readings_8 must include the paper profile's reading {PAPER_READING!r}")

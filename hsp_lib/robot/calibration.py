@@ -20,7 +20,6 @@ Figure 15's sample packet uses exactly those counts for one unit and one quarter
 """
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..kit.jsonio import read_json, write_json
 from ..vision.floorcal import FloorCalibration, FloorModel, ScaleFloor, check_floor_dict
 from ..vision.heading import wrap_deg
 from ..vision.rig import RIG
@@ -93,21 +93,13 @@ class Calibration:
         raise ValueError(f"table3 reading must be 'unit' or 'small', got {reading!r}")
 
     def save(self, path) -> Path:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(self.as_dict(), indent=1) + "\n")
-        return path
+        return write_json(path, self.as_dict())
 
     @classmethod
     def load(cls, path) -> Calibration:
         path = Path(path)
-        try:
-            d = json.loads(path.read_text())
-        except FileNotFoundError:
-            raise FileNotFoundError(f"{path}: no calibration file; run notebook 06_robot_calibration first "
-                                    "(or pass a calibration explicitly)") from None
-        except json.JSONDecodeError as e:
-            raise ValueError(f"{path}: not valid JSON ({e.msg})") from None
+        d = read_json(path, "no calibration file; run notebook 06_robot_calibration first "
+                            "(or pass a calibration explicitly)")
         check_calibration_dict(d, path)
         floor = None if d.get("floor") is None else FloorCalibration.from_dict(d["floor"], path, "floor.")
         return cls(float(d["counts_per_cm"]), float(d["counts_per_deg"]), str(d.get("source", path)), floor)

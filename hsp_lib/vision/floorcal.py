@@ -30,7 +30,6 @@ from +x.
 """
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import asdict, dataclass, field
 from functools import cached_property
@@ -40,6 +39,7 @@ from typing import Protocol, runtime_checkable
 import cv2
 import numpy as np
 
+from ..kit.jsonio import read_json, write_json
 from .rig import RIG
 
 
@@ -344,21 +344,11 @@ class FloorCalibration:
                    str(d.get("source", "")))
 
     def save(self, path) -> Path:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(self.as_dict(), indent=1) + "\n")
-        return path
+        return write_json(path, self.as_dict())
 
     @classmethod
     def load(cls, path) -> FloorCalibration:
-        path = Path(path)
-        try:
-            d = json.loads(path.read_text())
-        except FileNotFoundError:
-            raise FileNotFoundError(f"{path}: no floor calibration file") from None
-        except json.JSONDecodeError as e:
-            raise ValueError(f"{path}: not valid JSON ({e.msg})") from None
-        return cls.from_dict(d, path)
+        return cls.from_dict(read_json(path, "no floor calibration file"), Path(path))
 
 
 def _is_num(v) -> bool:
