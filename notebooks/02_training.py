@@ -54,6 +54,7 @@ gamma: float = 0.95  # discount factor (open in the paper)
 target_update: int = 0  # updates between target-network syncs; 0 means no target network (open)
 bootstrap_timeout: bool = False  # bootstrap the last transition of a timed-out episode (open)
 learning_starts: int = 64  # transitions in memory before updates begin (open)
+eps_decay_per: str = "episode"  # when epsilon decays: "episode" (Tables 1-2 print it so) or "update" (the Keras template's replay()) (open)
 loss_reduction: str = "sum"  # sum, mean, keras_batched or keras_per_sample (the literal Keras template) (open)
 gate_threshold: float = 0.9  # hsp-gated: rolling success rate that opens the next level
 gate_window: int = 100  # hsp-gated: episodes in the rolling window
@@ -88,6 +89,7 @@ configs = {
     run_name(size, algo, seed): DQNConfig(
         size=size, algorithm=algo, n_episodes=episodes[size], seed=seed, gamma=gamma,
         target_update=target_update, loss_reduction=loss_reduction, bootstrap_timeout=bootstrap_timeout, learning_starts=learning_starts,
+        eps_decay_per=eps_decay_per,
         gate_threshold=gate_threshold, gate_window=gate_window, checkpoint_every=checkpoint_every)
     for size in sizes for algo in runs_of[size] for seed in seeds
 }

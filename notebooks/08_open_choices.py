@@ -3,7 +3,9 @@
 #
 # The paper's headline is Table 9: on 16x16, HSP-DQN's greedy policy succeeds from 97.95% of the 780
 # starts and DQN's from 56.67%. The paper leaves open how the minibatch's errors make an update, whether
-# a target network is used, and the discount factor (notebook 02 lists every *open* field). One seed under
+# a target network is used, the discount factor, and when epsilon decays (Tables 1 and 2 print it per
+# episode; their step counts need it decayed per update, as the Keras template does; reading (f))
+# (notebook 02 lists every *open* field). One seed under
 # one reading cannot say whether the claim holds: a second seed of the kit's paper profile gave HSP-DQN
 # 24.5% where the first gave 92.95%. This notebook trains each **reading** (a set of values for the open
 # fields, table below, each with the argument for it) over many seeds and answers, with intervals over
@@ -37,7 +39,7 @@
 # %% tags=["parameters"]
 results_dir: str = ""  # where figures, tables and metrics go (empty: the git-ignored results/scratch/; relative: from the repo root)
 study_root: str = ""  # the study's run folders (empty: <results_dir>/study/runs)
-readings_8: list[str] = ["a", "c", "d", "e"]  # readings trained at full budget on 8x8 (keys of hsp_lib.rl.study.READINGS)
+readings_8: list[str] = ["f", "a", "c", "d", "e"]  # readings trained at full budget on 8x8, in this order (keys of hsp_lib.rl.study.READINGS)
 seeds_8: int = 10  # seeds per 8x8 reading and algorithm
 episodes_8: int = 3000  # 8x8 training episodes (paper: 3000)
 literal_reading: str = "b"  # the literal Keras reading, trained on the short budget only ("" leaves the short stage out)

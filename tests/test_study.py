@@ -26,8 +26,11 @@ def test_readings_are_valid_configs_and_the_paper_profile_is_a():
 def test_stage_runs_follow_the_plan():
     plan = study.StudyPlan()
     eight = study.stage_runs(plan, "8x8")
-    assert len(eight) == 4 * 2 * 10
+    assert len(eight) == 5 * 2 * 10
     assert {c.n_episodes for c in eight.values()} == {3000}
+    assert list(dict.fromkeys(n.split("/")[1] for n in eight)) == ["f", "a", "c", "d", "e"]  # (f) first
+    assert eight["8x8/f/8x8/hsp-dqn/seed3"].eps_decay_per == "update"
+    assert {c.eps_decay_per for n, c in eight.items() if n.split("/")[1] != "f"} == {"episode"}
     short = study.stage_runs(plan, "8x8-short")
     assert len(short) == 2 * 2 * 5 and {n.split("/")[1] for n in short} == {"b", "c"}
     assert {c.n_episodes for c in short.values()} == {1000}

@@ -122,6 +122,24 @@ def test_epsilon_schedule_in_log(tmp_path):
     assert log.level.iloc[499] == 1 and log.level.iloc[500] == 2
 
 
+def test_epsilon_decays_per_update_when_asked(tmp_path):
+    """``eps_decay_per="update"`` (reading (f)): epsilon is multiplied once per gradient update, so each
+    episode starts at 0.9995 ** (updates so far); no update, no decay (unlike the per-episode schedule)."""
+    cfg = DQNConfig(algorithm="dqn", size=8, n_episodes=40, checkpoint_every=40, memory=200, batch_size=16,
+                    learning_starts=100, hidden=(16,), eps_decay_per="update")
+    Trainer(cfg, tmp_path).train(progress=False)
+    log = pd.read_csv(tmp_path / "log.csv")
+    steps_before = log.steps.cumsum().shift(fill_value=0)
+    updates_before = (steps_before - 100 + 1).clip(lower=0)  # the first update comes at the 100th transition
+    expected = [max(0.001, 0.9995 ** int(u)) for u in updates_before]
+    assert log.epsilon.tolist() == pytest.approx(expected, rel=1e-5)
+    assert log.epsilon.iloc[0] == 1.0 and log.epsilon.iloc[-1] < 0.9995 ** 40  # faster than per episode here
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["final_epsilon"] == pytest.approx(max(0.001, 0.9995 ** summary["updates"]), rel=1e-9)
+    with pytest.raises(ValueError, match="eps_decay_per"):
+        DQNConfig(eps_decay_per="step")
+
+
 @pytest.mark.parametrize("content,problem", [
     ([], "must be a JSON object of DQNConfig fields, got list"),
     (None, "must be a JSON object of DQNConfig fields, got NoneType"),

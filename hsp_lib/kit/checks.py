@@ -115,7 +115,7 @@ def _each(rule, n=None):
             f"a list of {n if n is not None else 'any number of'} values, each {what}")
 
 
-READING_KEYS = ("a", "b", "c", "d", "e")  # tests check these are hsp_lib.rl.study.READINGS' keys
+READING_KEYS = ("a", "b", "c", "d", "e", "f")  # tests check these are hsp_lib.rl.study.READINGS' keys
 TRAIN_RECIPES = ("shipped", "single", "widened")  # tests check these are hsp_lib.vision.detector.TRAIN_RECIPES
 _RUN = re.compile(r"^(8x8|16x16)/(dqn|hsp-dqn|hsp-gated)$")
 _POS = _int_in(1)
@@ -132,6 +132,7 @@ RULES: dict[str, tuple] = {
     "seeds": (lambda v: len(v) > 0 and all(x >= 0 for x in v), "a non-empty list of integers >= 0"),
     "episodes_8": _POS, "episodes_16": _POS, "gamma": _num_in(0, 1, lo_open=True), "target_update": _NONNEG,
     "learning_starts": _NONNEG, "loss_reduction": _one_of("sum", "mean", "keras_batched", "keras_per_sample"), "gate_threshold": _PROB,
+    "eps_decay_per": _one_of("episode", "update"),
     "gate_window": _POS, "workers": _int_in(1, 64), "checkpoint_every": _POS, "zone_goals": _int_in(1, 196),
     "train_recipe": _one_of(*TRAIN_RECIPES), "n_train_images": _POS, "train_steps": _POS,
     "train_time_limit_s": _num_in(0, None), "evaluate": _one_of("trained", "shipped"), "n_eval_images": _POS,

@@ -28,6 +28,8 @@ from .gridworld import AGENT, EMPTY, GOAL, MAX_STEPS, N_ACTIONS, check_size, obs
 
 LOSS_READINGS = ("sum", "mean", "keras_batched", "keras_per_sample")
 """The values of :attr:`DQNConfig.loss_reduction`."""
+EPS_DECAY_PER = ("episode", "update")
+"""The values of :attr:`DQNConfig.eps_decay_per`."""
 
 
 @dataclass
@@ -58,14 +60,20 @@ class DQNConfig:
     eps_start: float = 1.0
     """Initial epsilon of epsilon-greedy (Table 6)."""
     eps_decay: float = 0.9995
-    """Epsilon is multiplied by this after every episode (Table 6)."""
+    """Epsilon is multiplied by this after every episode, or every update (``eps_decay_per``) (Table 6)."""
+    eps_decay_per: str = "episode"
+    """*open* When epsilon decays: ``"episode"`` (after every episode: Tables 1 and 2 print epsilon per episode
+    block as 0.9995 ** episode, 1 > epsilon > 0.779 over episodes 1-500) or ``"update"`` (after every gradient
+    update, where the Keras DQN template decays it, inside ``replay()``, which runs every step). The
+    tables' step counts point to the second: 8x8 DQN takes 4127 steps over episodes 500-1000 at 99.8%
+    success (8.3 a episode), which an agent acting at random 60-78% of the time cannot do."""
     eps_min: float = 0.001
     """Epsilon floor (Table 6)."""
     eps_level: float = 0.8
     """HSP-DQN: epsilon is raised to this when a new level opens (Section 3; Table 2 shows 0.800)."""
     gamma: float = 0.95
     """*open* Discount factor. The paper prints none; 0.95 is the value of the Keras DQN template whose
-    memory of 2000 and per-episode epsilon decay the paper's Table 6 matches."""
+    memory of 2000 and epsilon schedule (1.0, x 0.9995, floor 0.001) the paper's Table 6 matches."""
     target_update: int = 0
     """*open* Copy the online network to a target network every this many updates; 0 = no target network
     (bootstrap from the online network, as the Keras template does). The paper mentions none."""
@@ -126,6 +134,7 @@ class DQNConfig:
             need(0 < getattr(self, name) <= 1, name, "must be in (0, 1]")
         for name in ("eps_start", "eps_min", "eps_level", "gate_threshold"):
             need(0 <= getattr(self, name) <= 1, name, "must be in [0, 1]")
+        need(self.eps_decay_per in EPS_DECAY_PER, "eps_decay_per", f"must be one of {', '.join(map(repr, EPS_DECAY_PER))}")
         need(self.loss_reduction in LOSS_READINGS, "loss_reduction", f"must be one of {', '.join(map(repr, LOSS_READINGS))}")
         need(self.batch_size <= self.memory, "batch_size", f"must not exceed memory ({self.memory})")
 
@@ -289,5 +298,5 @@ class ReplayMemory:
 
 
 def epsilon_after(n_episodes: int, cfg: DQNConfig) -> float:
-    """Plain DQN's epsilon after ``n_episodes`` episodes of decay."""
+    """Plain DQN's epsilon after ``n_episodes`` episodes of decay (``eps_decay_per="episode"``)."""
     return max(cfg.eps_min, cfg.eps_start * math.pow(cfg.eps_decay, n_episodes))

@@ -81,8 +81,17 @@ READINGS: dict[str, Reading] = {r.key: r for r in [
             {"loss_reduction": "mean", "target_update": 500, "gamma": 0.95},
             "Textbook DQN (Mnih et al. 2015): a target network stabilises bootstrapping. The paper says 'DQN' "
             "and cites the standard algorithm, so a reader may assume its target network; the period is open."),
+    Reading("f", "paper profile with epsilon decayed after every update",
+            {"loss_reduction": "sum", "target_update": 0, "gamma": 0.95, "eps_decay_per": "update"},
+            "Reading (a) with one change: the Keras template multiplies epsilon by 0.9995 inside replay(), "
+            "after every update, not after every episode. Tables 1 and 2 print epsilon per episode, but their "
+            "step counts need a near-greedy agent early: 8x8 DQN takes 4127 steps over episodes 500-1000 at "
+            "99.8% success, while under (a) epsilon is still 0.6-0.78 there (the kit's (a) takes about 13,600). "
+            "Added by the study after the 8x8 results of (a) and (c) (the issue's 'if the 8x8 results point "
+            "there')."),
 ]}
-"""The readings of the study, in the order of the issue that asked for it."""
+"""The readings of the study: (a)-(e) in the order of the issue that asked for it, then (f), which the
+first 8x8 results pointed to."""
 
 PAPER_READING = "a"
 STAGES = ("8x8", "8x8-short", "16x16")
@@ -94,8 +103,9 @@ FINISHED_FILES = ("config.json", "summary.json", "log.csv.gz", "qvalues.csv.gz")
 class StudyPlan:
     """What the study trains: readings, seeds and budgets per stage (the notebook's parameters)."""
 
-    readings_8: tuple[str, ...] = ("a", "c", "d", "e")
-    """Readings trained at full budget on 8x8."""
+    readings_8: tuple[str, ...] = ("f", "a", "c", "d", "e")
+    """Readings trained at full budget on 8x8, in this order ((f) first: it is the newest question, and the
+    runs of (a) and (c) trained before (f) existed are archived under ``results/study/archive/``)."""
     seeds_8: int = 10
     """Seeds per 8x8 reading and algorithm (seeds 0 .. n-1)."""
     episodes_8: int = 3000

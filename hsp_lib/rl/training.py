@@ -366,7 +366,8 @@ class PopulationTrainer:
                "start_dir": int(mb.start[2]), "steps": int(self.env.steps[m]), "reward": round(mb.ret, 6),
                "success": int(success), "epsilon": round(mb.eps_used, 6),
                "mean_loss": round(float(np.mean(mb.losses)), 8) if mb.losses else ""}
-        mb.epsilon = max(cfg.eps_min, mb.epsilon * cfg.eps_decay)
+        if cfg.eps_decay_per == "episode":
+            mb.epsilon = max(cfg.eps_min, mb.epsilon * cfg.eps_decay)
         mb.wall_s = time.perf_counter() - t0
         row["wall_s"] = round(mb.wall_s, 3)
         mb.log.writerow(row)
@@ -409,7 +410,10 @@ class PopulationTrainer:
                 due.append(m)
         if due:
             for m, loss in self.update(due).items():
-                self.members[m].losses.append(loss)
+                mb, cfg = self.members[m], self.members[m].cfg
+                mb.losses.append(loss)
+                if cfg.eps_decay_per == "update":  # the Keras template's replay(): decay after every update
+                    mb.epsilon = max(cfg.eps_min, mb.epsilon * cfg.eps_decay)
         for m in active:
             if term[m] or trunc[m]:
                 self._end_episode(m, bool(term[m]), t0)

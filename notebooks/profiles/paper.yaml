@@ -26,6 +26,6 @@ notebooks:
     expected_minutes: 0.5
     parameters: {}
   08_open_choices:
-    expected_minutes: 1300  # about 22 CPU-hours on this 2-core machine (see the notebook's cost table); resumes when run again
+    expected_minutes: 1500  # about 25 CPU-hours on this 2-core machine (see the notebook's cost table); resumes when run again
     timeout_s: 259200  # its training cells run for hours: three days per cell
     parameters: {}
