@@ -104,6 +104,222 @@ class TriangleCheck:
 RIG_TRIANGLE_CHECK = TriangleCheck()
 
 
+@dataclass(frozen=True)
+class EdgeFit:
+    """The robust heading of a triangle an occluder cuts (issue 14): the rig's triangle (its known
+    shape, :data:`hsp_lib.vision.rig.RIG` ``triangle_uv``, at a free position, rotation and scale) is
+    fitted to the red blob's boundary where plate shows just beyond it, ignoring the boundary that an
+    occluder (a cable, a hand: neither plate nor red) or the frame border made. A blob whose boundary
+    has at least ``cut_min_px`` such pixels, or a triangle in pieces, is measured this way; any other
+    blob keeps the moments and :class:`TriangleCheck`. The fit is refused (reason "refused: ...")
+    when too little of the triangle's outline is seen or the fitted triangle does not explain the
+    plate and red pixels around it. Lengths in px of the crop, fractions of the triangle's outline
+    or area."""
+
+    visible_px: float = 2.5
+    """A boundary pixel is a seen edge when a plate-coloured pixel lies within this distance (an
+    anti-aliased edge leaves about one mixed pixel between them)."""
+    cut_min_px: int = 2
+    """At least this many boundary pixels with no plate near them (or on the frame border): the blob
+    is cut and is measured by the fit."""
+    inlier_px: float = 1.5
+    """Largest distance of a seen edge pixel from the fitted outline that counts as support."""
+    support_min: float = 0.4
+    """Fraction of the fitted outline's length that its inliers must cover."""
+    leg_support_min: float = 0.3
+    """Fraction of each of the two legs (they set the heading) that must be covered."""
+    rms_max_px: float = 0.7
+    """Largest RMS distance of the inliers from the fitted outline."""
+    scale_range: tuple[float, float] = (0.85, 1.15)
+    """The fitted triangle's size / the size the detector's box implies."""
+    red_outside_max: float = 0.025
+    """Blob pixels outside the fitted triangle (grown by 2 px), as a fraction of its area: more
+    means the blob is not this triangle (merged with something red)."""
+    plate_inside_max: float = 0.05
+    """Plate-coloured pixels inside the fitted triangle (shrunk by 2 px), as a fraction of its area:
+    more means the triangle was fitted where the plate shows."""
+    iterations: int = 12
+    """Gauss-Newton steps per start (each re-assigns the edge pixels to the nearest side)."""
+    scale_prior: float = 0.05
+    """Spread of the scale's prior around the box's size (keeps it defined when a side is hidden)."""
+    outline_disagree_deg: float = 1.5
+    """A blob that passes :class:`TriangleCheck` but whose enclosing triangle's axis and redness moments
+    disagree by more than this is measured by the fit (its inside is not evenly red: a highlight, a
+    shadow); on the kit's clean renders they agree within 1 degree (99 %)."""
+    refit_refused: bool = True
+    """A blob refused by :class:`TriangleCheck` is measured by the fit too (an occluder of the plate's
+    colour leaves no hidden edge); the fit's result is returned when it passes the fit's checks."""
+
+
+RIG_EDGE_FIT = EdgeFit()
+
+_TRI = np.array(RIG.triangle_uv, float)
+_TRI_A = _TRI
+_TRI_B = np.roll(_TRI, -1, axis=0)
+_TRI_L = np.linalg.norm(_TRI_B - _TRI_A, axis=1)
+_TRI_E = (_TRI_B - _TRI_A) / _TRI_L[:, None]
+_TRI_N = np.column_stack([_TRI_E[:, 1], -_TRI_E[:, 0]])
+_TRI_N *= np.sign(((_TRI_A - _TRI.mean(axis=0)) * _TRI_N).sum(axis=1))[:, None]       # outward normals
+_TRI_H = (_TRI_N * _TRI_A).sum(axis=1)                                                # side offsets, in R
+_LEGS = [k for k in range(3) if 0 in (k, (k + 1) % 3)]                                # the sides at the apex
+_CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+
+
+def _cut_edge(mask: np.ndarray, plate_seen: np.ndarray, fit: EdgeFit) -> tuple[np.ndarray, np.ndarray]:
+    """(hidden, points): the blob's boundary pixels (x, y) and which have no plate within
+    ``fit.visible_px`` or lie on the crop's border."""
+    m8 = mask.astype(np.uint8)
+    ys, xs = np.nonzero(m8 > cv2.erode(m8, _CROSS))
+    dist = cv2.distanceTransform((~plate_seen).astype(np.uint8), cv2.DIST_L2, 5)
+    h, w = mask.shape
+    hidden = (dist[ys, xs] > fit.visible_px) | (xs <= 1) | (ys <= 1) | (xs >= w - 2) | (ys >= h - 2)
+    return hidden, np.column_stack([xs, ys]).astype(np.float64)
+
+
+def _rot(t: float) -> np.ndarray:
+    return np.array([[np.cos(t), -np.sin(t)], [np.sin(t), np.cos(t)]])
+
+
+def _assign(pts, t, c, rs):
+    """Each point's nearest side of the template at (t, c, rs = R x scale), its signed distance (px) and place along it."""
+    M = _rot(t)
+    q = ((pts - c) @ M) / rs
+    d = q[:, None, :] - _TRI_A[None]
+    lam = np.clip((d * _TRI_E[None]).sum(-1), 0.0, _TRI_L[None])
+    gap = np.linalg.norm(d - lam[..., None] * _TRI_E[None], axis=-1)
+    k = np.argmin(gap, axis=1)
+    nw = _TRI_N @ M.T
+    res = ((pts - c) * nw[k]).sum(axis=1) - rs * _TRI_H[k]
+    return k, res, lam[np.arange(len(pts)), k], nw
+
+
+def _fit_template(pts: np.ndarray, t: float, c: np.ndarray, r: float, fit: EdgeFit):
+    """Gauss-Newton fit of the rig's triangle outline (heading t rad, plate centre c px, scale s) to ``pts``."""
+    c = np.asarray(c, float).copy()
+    s = 1.0
+    for it in range(fit.iterations):
+        k, res, _, nw = _assign(pts, t, c, r * s)
+        a = np.abs(res)
+        cut = 3.0 * fit.inlier_px if it >= 2 else 4.0 * r
+        w = np.where(a <= fit.inlier_px, 1.0, fit.inlier_px / np.maximum(a, 1e-9)) * (a <= cut)
+        if w.sum() < 6:
+            break
+        n = nw[k]
+        dx, dy = pts[:, 0] - c[0], pts[:, 1] - c[1]
+        J = np.column_stack([-n[:, 0], -n[:, 1], -n[:, 1] * dx + n[:, 0] * dy, -r * _TRI_H[k]])
+        JtW = J.T * w
+        A = JtW @ J
+        g = JtW @ res
+        ps = (1.0 / (fit.scale_prior * r)) ** 2                            # prior on s, as a px residual r (s - 1)
+        A[3, 3] += ps * r * r
+        g[3] += ps * r * r * (s - 1.0)
+        try:
+            step = np.linalg.solve(A + 1e-9 * np.eye(4), -g)
+        except np.linalg.LinAlgError:
+            break
+        step[2] = np.clip(step[2], -0.35, 0.35)
+        c += step[:2]
+        t += float(step[2])
+        s = float(np.clip(s + step[3], 0.5, 1.5))
+        if np.abs(step[:2]).max() < 0.01 and abs(step[2]) < 1e-4 and abs(step[3]) < 1e-4:
+            break
+    k, res, lam, _ = _assign(pts, t, c, r * s)
+    return t, c, s, k, res, lam
+
+
+def _edge_fit_heading(frame, crop_box, mask, plate_seen, cut, pc, r_plate, ck: TriangleCheck, fit: EdgeFit,
+                      merged: int, fragments: int, keep_stages: bool, plate_region, u8) -> HeadingResult:
+    """The heading of a cut triangle from its seen edges (:class:`EdgeFit`), with its checks."""
+    x0, y0, x1, y1 = crop_box
+    off = np.array([x0, y0], float)
+    hidden, pts = cut
+    seen = pts[~hidden]
+    if len(seen) < 10:
+        return HeadingResult(None, "robust", REFUSED + "too little of the triangle's outline is seen (an occluder)",
+                             checks={"values": {"fit": 1.0, "seen_px": float(len(seen)), "merged": float(merged)}})
+    # starts: the pieces' principal axis both ways, centred so the template's centroid is theirs
+    ys, xs = np.nonzero(mask)
+    mx, my = xs.mean(), ys.mean()
+    dx, dy = xs - mx, ys - my
+    th = 0.5 * np.arctan2(2 * (dx * dy).mean(), (dx * dx).mean() - (dy * dy).mean())
+    best = None
+    tri_c = _TRI.mean(axis=0)
+    for t0 in (th, th + np.pi):
+        a0 = np.array([np.cos(t0), np.sin(t0)])
+        b0 = np.array([-a0[1], a0[0]])
+        c0 = np.array([mx, my]) - r_plate * (tri_c[0] * a0 + tri_c[1] * b0)
+        t, cc, s, k, res, lam = _fit_template(seen, float(t0), c0, r_plate, fit)
+        cost = float(np.minimum(res ** 2, (2 * fit.inlier_px) ** 2).sum())
+        if best is None or cost < best[0]:
+            best = (cost, t, cc, s, k, res, lam)
+    assert best is not None
+    _, t, cc, s, k, res, lam = best
+    heading = float(np.degrees(t) % 360.0)
+    M = _rot(t)
+    verts = cc + r_plate * s * (_TRI @ M.T)
+    inl = np.abs(res) <= fit.inlier_px
+    rs = r_plate * s
+    cover = np.zeros(3)
+    for j in range(3):
+        sel = inl & (k == j)
+        cover[j] = len(np.unique(np.floor(lam[sel] * rs))) / max(_TRI_L[j] * rs, 1.0)
+    cover = np.minimum(cover, 1.0)
+    support = float((cover * _TRI_L).sum() / _TRI_L.sum())
+    rms = float(np.sqrt(np.mean(res[inl] ** 2))) if inl.any() else float("inf")
+    tri_mask = np.zeros(mask.shape, np.uint8)
+    cv2.fillPoly(tri_mask, [np.round(verts * 16).astype(np.int32)], 1, cv2.LINE_8, shift=4)
+    t_area = RIG.triangle_area_r2 * rs ** 2
+    k5 = np.ones((5, 5), np.uint8)
+    red_out = float((mask & ~cv2.dilate(tri_mask, k5).astype(bool)).sum()) / t_area
+    plate_in = float((plate_seen & cv2.erode(tri_mask, k5).astype(bool)).sum()) / t_area
+    centroid = verts.mean(axis=0)
+    vals = {"fit": 1.0, "merged": float(merged), "seen_px": float(len(seen)), "hidden_px": float(hidden.sum()),
+            "support": support, "leg_support": float(cover[_LEGS].min()), "rms_px": rms, "scale": s,
+            "red_outside": red_out, "plate_inside": plate_in,
+            "centre_offset": float(np.linalg.norm(centroid - pc)) / r_plate,
+            "apex_radius": float(np.linalg.norm(verts[0] - pc)) / r_plate, "fragments": float(fragments)}
+    margins = {"support": (support - fit.support_min) / (1.0 - fit.support_min),
+               "leg_support": (vals["leg_support"] - fit.leg_support_min) / (1.0 - fit.leg_support_min),
+               "rms_px": 1.0 - rms / fit.rms_max_px,
+               "scale": _margin(s, *fit.scale_range),
+               "red_outside": 1.0 - red_out / fit.red_outside_max,
+               "plate_inside": 1.0 - plate_in / fit.plate_inside_max,
+               "centre_offset": 1.0 - vals["centre_offset"] / ck.centre_offset_max,
+               "apex_radius": _margin(vals["apex_radius"], *ck.apex_radius_range),
+               "fragments": 1.0 if not fragments else -1.0}
+    names = {"support": "only {v:.2f} of the triangle's outline seen (an occluder)",
+             "leg_support": "a leg of the triangle mostly hidden ({v:.2f} seen)",
+             "rms_px": "the seen edges fit the rig's triangle badly (rms {v:.1f} px)",
+             "scale": "fitted triangle {v:.2f} x the box's size",
+             "red_outside": "red outside the fitted triangle ({v:.2f} of its area)",
+             "plate_inside": "plate inside the fitted triangle ({v:.2f} of its area)",
+             "centre_offset": "triangle {v:.2f} R off the plate centre",
+             "apex_radius": "apex {v:.2f} R from the plate centre (rig: 0.85)",
+             "fragments": "triangle split ({v:.0f} more pieces)"}
+    failed = [q for q, m in margins.items() if not m >= 0]
+    why = "; ".join(names[q].format(v=vals[q]) for q in failed)
+    conf = 0.0 if failed else float(np.clip(min(margins.values()), 0.0, 1.0))
+    apex = verts[0] + off
+    base_mid = (verts[1] + verts[2]) / 2 + off
+    corners = [tuple(v + off) for v in verts]
+    stages: dict = {}
+    if keep_stages:
+        stages["crop"] = frame[y0:y1, x0:x1].copy()
+        stages["plate"] = (plate_region * 255).astype(np.uint8)
+        stages["redness"] = u8
+        stages["mask"] = (mask * 255).astype(np.uint8)
+        vis = frame[y0:y1, x0:x1].copy()
+        for p, hdn in zip(pts.astype(int), hidden):
+            vis[p[1], p[0]] = (255, 0, 255) if hdn else (0, 255, 255)
+        cv2.polylines(vis, [np.round(verts).astype(np.int32)], True, (0, 255, 0), 1)
+        stages["fitted"] = vis
+    checks = {"values": vals, "margins": margins}
+    if why:
+        return HeadingResult(None, "robust", REFUSED + why, tuple(apex), tuple(base_mid), corners, stages, None,
+                             checks, heading)
+    return HeadingResult(heading, "robust", "", tuple(apex), tuple(base_mid), corners, stages, conf, checks)
+
+
 def _check_box(box, frame) -> tuple[int, int, int, int]:
     try:
         x0, y0, x1, y1 = (float(v) for v in box)
@@ -192,7 +408,7 @@ def robust_heading(frame: np.ndarray, box, *, margin: float = 0.15, region: floa
                    min_area_frac: float = 0.25, plate_tol: float = 0.25, plate_probe: float = 0.375,
                    keep_stages: bool = False, center=None,
                    check: TriangleCheck | None = RIG_TRIANGLE_CHECK, merge_pieces: bool = True,
-                   plate_hull: bool = True) -> HeadingResult:
+                   plate_hull: bool = True, fit: EdgeFit | None = RIG_EDGE_FIT) -> HeadingResult:
     """Heading that tolerates a shifted or wrongly sized box, colour casts and floors of any colour.
 
     The crop is the box grown by ``margin`` of its side; the disc region searched is a circle of
@@ -234,6 +450,7 @@ def robust_heading(frame: np.ndarray, box, *, margin: float = 0.15, region: floa
     # The plate itself: plate-coloured pixels, the largest such blob, its holes (the triangle) filled.
     # Searching inside it keeps a floor of the triangle's colour out, even all around the robot.
     plate_like = ((np.abs(wb - 1.0).max(axis=2) < plate_tol) & disc).astype(np.uint8)
+    plate_seen = plate_like.astype(bool)            # before the closing: where plate truly shows (the edge fit)
     # closing bridges the narrow plate strip between the apex and the rim where noise or JPEG break it
     plate_like = cv2.morphologyEx(plate_like, cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8))
     n, lab, st, _ = cv2.connectedComponentsWithStats(plate_like, connectivity=4)
@@ -273,6 +490,7 @@ def robust_heading(frame: np.ndarray, box, *, margin: float = 0.15, region: floa
         return HeadingResult(None, "robust", "no blob of triangle size near the box centre")
     blob = lab == best
     merged = 0
+    pieces_mask = blob
     if merge_pieces and check is not None:
         # a thin occluder (a cable) splits the triangle: the convex hull of the pieces near the plate
         # centre is the triangle again when the cut left its corners; the shape checks then judge it
@@ -283,10 +501,25 @@ def robust_heading(frame: np.ndarray, box, *, margin: float = 0.15, region: floa
             pts_u = np.column_stack(np.nonzero(np.isin(lab, pieces))[::-1]).astype(np.int32)
             hull = np.zeros(blob.shape, np.uint8)
             cv2.fillConvexPoly(hull, cv2.convexHull(pts_u), 1)
+            pieces_mask = np.isin(lab, pieces)
             blob, merged = hull.astype(bool), len(pieces)
     area = int(blob.sum())
     if area > 3.0 * expected:
         return HeadingResult(None, "robust", f"red blob of {area} px is too large for the robot's triangle")
+    pc_fit = (np.asarray(center, float) - (x0, y0)) if center is not None else c
+
+    def edge_fit() -> HeadingResult:
+        assert check is not None and fit is not None
+        # other red pieces of a split triangle that are not measured with it (merge_pieces False)
+        measured = set(np.unique(lab[pieces_mask]).tolist())
+        frags = sum(1 for i in range(1, n) if i not in measured and st[i, cv2.CC_STAT_AREA] >= check.fragment_frac * expected
+                    and np.hypot(*(cen[i] - pc_fit)) <= check.fragment_radius * side / 2)
+        return _edge_fit_heading(frame, (x0, y0, x1, y1), pieces_mask, plate_seen, cut, pc_fit,
+                                 max(bx1 - bx0, by1 - by0) / 2, check, fit, merged, frags, keep_stages, plate_region, u8)
+    if check is not None and fit is not None:
+        cut = _cut_edge(pieces_mask, plate_seen, fit)
+        if merged or cut[0].sum() >= fit.cut_min_px:
+            return edge_fit()
     # Soft weights on the blob's rim reduce pixel quantisation (anti-aliased, blurred edges).
     grown = cv2.dilate(blob.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
     around = disc & ~grown
@@ -344,6 +577,16 @@ def robust_heading(frame: np.ndarray, box, *, margin: float = 0.15, region: floa
         stages["fitted"] = vis
     if checks:
         checks["values"]["merged"] = float(merged)
+    if not why and check is not None and fit is not None and checks["values"].get("axis_disagree_deg", 0.0) > fit.outline_disagree_deg:
+        # the outline and the redness moments disagree: the inside is not evenly red (a highlight, a
+        # shadow, a plate-coloured occluder); the outline is what the triangle's shape fixes
+        return edge_fit()
+    if why and check is not None and fit is not None and fit.refit_refused:
+        # the blob is not the rig's triangle as a whole: perhaps a cut that left no trace next to it
+        # (an occluder of the plate's colour); its seen edges may still fit the rig's triangle
+        refit = edge_fit()
+        if refit.found:
+            return refit
     if why:
         return HeadingResult(None, "robust", REFUSED + why, tuple(apex + off), tuple(base_mid + off), corners, stages,
                              None, checks, heading)
