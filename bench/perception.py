@@ -3,7 +3,9 @@
     python bench/perception.py [--frames 50] [--weights data/detector/detector.pt] [--stress-frames 100]
 
 The cycle is what the robot link runs per frame: detect robot and target (shrink + CNN + decode),
-the robust heading on the robot's box, the grid plot (equations 2-4) and the corrections. The paper's
+the robust heading on the robot's box, the grid plot (equations 2-4) and the corrections. The robust
+heading is also timed without its edge fit (:class:`hsp_lib.vision.heading.EdgeFit`, which measures a
+cut triangle) and on occluder frames (held-out seeds), where the fit runs, side by side. The paper's
 lower bound for detecting the state of the environment is 1085 ms (Table 11, sum of the minimum
 times); its object detection alone took 820-920 ms, its angle step 40-60 ms. A benchmark, not a test.
 
@@ -70,6 +72,8 @@ def main(argv=None):
     perceive(frames[0], det)                                           # warm-up
     dets = [det.detect(f) for f in frames]
     ok = [(f, d) for f, d in zip(frames, dets) if d.robot is not None and d.target is not None]
+    occ_frames = [stress.render_family("occluder", s).frame for s in stress.held_out_seeds(a.frames)]
+    occ = [(f, d) for f, d in ((f, det.detect(f)) for f in occ_frames) if d.robot is not None]
     rows = [
         ("full cycle (detect + robust heading + grid)", timed(lambda f: perceive(f, det), frames, a.repeats),
          PAPER_TOTAL_MIN_MS),
@@ -81,8 +85,17 @@ def main(argv=None):
         ("robust heading alone (with its shape checks)",
          timed(lambda fd: robust_heading(fd[0], fd[1].robot.box, center=fd[1].robot.center), ok, a.repeats),
          PAPER_ANGLE_MIN_MS),
+        ("robust heading alone, without the edge fit",
+         timed(lambda fd: robust_heading(fd[0], fd[1].robot.box, center=fd[1].robot.center, fit=None), ok, a.repeats),
+         PAPER_ANGLE_MIN_MS),
         ("robust heading alone, no shape checks", timed(lambda fd: robust_heading(fd[0], fd[1].robot.box, check=None),
                                                         ok, a.repeats), PAPER_ANGLE_MIN_MS),
+        ("robust heading, occluder frames", timed(lambda fd: robust_heading(fd[0], fd[1].robot.box,
+                                                                            center=fd[1].robot.center), occ, a.repeats),
+         PAPER_ANGLE_MIN_MS),
+        ("robust heading, occluder frames, no edge fit",
+         timed(lambda fd: robust_heading(fd[0], fd[1].robot.box, center=fd[1].robot.center, fit=None), occ, a.repeats),
+         PAPER_ANGLE_MIN_MS),
         ("paper heading alone", timed(lambda fd: paper_heading(fd[0], fd[1].robot.box), ok, a.repeats),
          PAPER_ANGLE_MIN_MS),
         ("grid plot + corrections", timed(lambda fd: correction(plot_grid(fd[1].robot.box, fd[1].robot.center,

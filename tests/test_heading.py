@@ -1,8 +1,10 @@
+import cv2
 import numpy as np
 import pytest
 
-from hsp_lib.vision import scene
-from hsp_lib.vision.heading import METHODS, angle_error, direction_correction, paper_heading, robust_heading
+from hsp_lib.vision import scene, stress
+from hsp_lib.vision.heading import METHODS, EdgeFit, angle_error, direction_correction, paper_heading, robust_heading
+from hsp_lib.vision.rig import RIG
 from hsp_lib.vision.scene import Pose, render, sample_scene
 
 
@@ -86,3 +88,116 @@ def test_direction_correction_figure22(heading, direction, turn, side, steps):
 def test_direction_correction_rejects_nan():
     with pytest.raises(ValueError, match="heading"):
         direction_correction(float("nan"))
+
+
+# ------------------------------------------------------------------ the edge fit (issue 14: occluders)
+
+R_PX = RIG.robot_radius_cm * RIG.px_per_cm
+
+
+def _triangle(t, hd):
+    """The rig triangle's corners (apex, base, base) in px for a render's truth at heading ``hd``."""
+    a = np.deg2rad(hd)
+    u, v = np.array([np.cos(a), np.sin(a)]), np.array([-np.sin(a), np.cos(a)])
+    uv = np.array(RIG.triangle_uv)
+    return np.array(t.robot_center) + R_PX * (uv[:, :1] * u + uv[:, 1:] * v)
+
+
+def _line(img, p, q, colour, width):
+    """A long straight line (a cable) through p and q."""
+    d = (q - p) / np.linalg.norm(q - p)
+    a, b = p - d * 300, p + d * 300
+    cv2.line(img, tuple(int(x) for x in a), tuple(int(x) for x in b), colour, width, cv2.LINE_AA)
+    return img
+
+
+@pytest.mark.parametrize("hd", [37.0, 200.0, 301.0])
+def test_a_corner_cut_off_by_a_cable_is_measured_from_the_seen_edges(hd):
+    f, t = render(Pose(100, 80, hd), (40, 40))
+    p = _triangle(t, hd)
+    img = _line(f.copy(), p[1] + 0.3 * (p[0] - p[1]), p[1] + 0.45 * (p[2] - p[1]), (30, 30, 30), 6)
+    # the blob's moments alone: refused, and the shape they would give is far off (the shifted centroid)
+    m = robust_heading(img, t.robot_box, center=t.robot_center, fit=None)
+    assert not m.found and "fit" not in m.checks["values"] and angle_error(m.refused_heading, hd) > 5
+    r = robust_heading(img, t.robot_box, center=t.robot_center)
+    v = r.checks["values"]
+    assert r.found and v["fit"] == 1.0 and v["hidden_px"] > 0 and angle_error(r.heading, hd) < 1.0
+    assert 0 < r.confidence <= 1 and len(r.corners) == 3
+    assert angle_error(np.degrees(np.arctan2(*(np.array(r.apex) - t.robot_center)[::-1])), hd) < 3
+
+
+@pytest.mark.parametrize("hd", [37.0, 301.0])
+def test_a_leg_hidden_under_a_cable_is_refused(hd):
+    f, t = render(Pose(100, 80, hd), (40, 40))
+    p = _triangle(t, hd)
+    r = robust_heading(_line(f.copy(), p[0], p[1], (30, 30, 30), 9), t.robot_box, center=t.robot_center)
+    assert not r.found and r.refused and "leg" in r.reason, r.reason
+
+
+@pytest.mark.parametrize("hd", [37.0, 200.0])
+def test_a_red_cable_merged_with_the_triangle_is_refused(hd):
+    f, t = render(Pose(100, 80, hd), (40, 40))
+    p = _triangle(t, hd)
+    c = p.mean(axis=0)
+    img = _line(f.copy(), c, c + p[1] - p[2], (40, 40, 200), 5)       # across the axis, the triangle's colour
+    r = robust_heading(img, t.robot_box, center=t.robot_center)
+    assert not r.found and r.refused and "red outside" in r.reason, r.reason
+
+
+@pytest.mark.parametrize("hd", [200.0, 301.0])
+def test_an_unevenly_red_triangle_is_judged_by_its_outline(hd):
+    # a highlight near a base corner: the redness moments are biased, the outline is not
+    f, t = render(Pose(100, 80, hd), (40, 40))
+    p = _triangle(t, hd)
+    spot = np.zeros(f.shape[:2], np.float32)
+    q = p[1] + 0.25 * (p[0] - p[1]) + 0.15 * (p[2] - p[1])
+    cv2.circle(spot, tuple(int(x) for x in q), int(0.35 * R_PX), 1.0, -1)
+    spot = cv2.GaussianBlur(spot, (0, 0), 4)
+    img = np.clip(f + 160.0 * spot[..., None], 0, 255).astype(np.uint8)
+    m = robust_heading(img, t.robot_box, center=t.robot_center, fit=None)
+    assert m.found and angle_error(m.heading, hd) > 2.5             # the moments alone: a confident, biased answer
+    r = robust_heading(img, t.robot_box, center=t.robot_center)
+    assert r.checks["values"].get("fit") == 1.0
+    assert not r.found or angle_error(r.heading, hd) < 1.5
+    if not r.found:                                  # refused: the fit's checks say why
+        assert r.refused and "plate inside" in r.reason, r.reason
+
+
+@pytest.mark.parametrize("hd", [20.0, 340.0])
+def test_a_triangle_cut_by_the_frame_border_is_measured_from_what_is_in_view(hd):
+    f, t = render(Pose(2.5, 80, hd), (100, 40))                  # the plate's centre 2.5 cm from the left border
+    assert not robust_heading(f, t.robot_box, center=t.robot_center, fit=None).found
+    r = robust_heading(f, t.robot_box, center=t.robot_center)
+    assert r.found and r.checks["values"]["fit"] == 1.0 and r.checks["values"]["hidden_px"] > 0
+    assert angle_error(r.heading, hd) < 1.0
+
+
+def test_a_whole_triangle_keeps_the_moments():
+    rng = np.random.default_rng(21)
+    for _ in range(12):
+        robot, target, cond = sample_scene(rng, "clean")
+        f, t = render(robot, target, cond)
+        r = robust_heading(f, t.robot_box, center=t.robot_center)
+        assert r.found and "fit" not in r.checks["values"], r.checks["values"]
+        assert angle_error(r.heading, t.robot_heading) < 1.0
+
+
+def test_occluder_family_training_seeds_no_wrong_heading_and_more_returned():
+    # stress family frames from training seeds (never the held-out ones), true boxes
+    errs = {}
+    for fit in (None, EdgeFit()):
+        e = []
+        for sd in stress.training_seeds(40):
+            fr = stress.render_family("occluder", sd)
+            r = robust_heading(fr.frame, fr.truth.robot_box, center=fr.truth.robot_center, fit=fit)
+            if r.found:
+                e.append(angle_error(r.heading, fr.truth.robot_heading))
+        errs[fit is not None] = np.array(e)
+    assert len(errs[True]) > len(errs[False]) and errs[True].max() <= 3.0
+
+
+def test_edge_fit_settings_are_checked():
+    with pytest.raises(ValueError, match="support_min"):
+        EdgeFit(support_min=1.5)
+    with pytest.raises(ValueError, match="scale_range"):
+        EdgeFit(scale_range=(1.2, 0.8))

@@ -150,6 +150,21 @@ class EdgeFit:
     """A blob refused by :class:`TriangleCheck` is measured by the fit too (an occluder of the plate's
     colour leaves no hidden edge); the fit's result is returned when it passes the fit's checks."""
 
+    def __post_init__(self):
+        for name in ("support_min", "leg_support_min"):
+            if not 0.0 <= getattr(self, name) < 1.0:
+                raise ValueError(f"EdgeFit.{name} must be in [0, 1), got {getattr(self, name)!r}")
+        for name in ("visible_px", "inlier_px", "rms_max_px", "red_outside_max", "plate_inside_max", "scale_prior",
+                     "outline_disagree_deg"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"EdgeFit.{name} must be positive, got {getattr(self, name)!r}")
+        lo, hi = self.scale_range
+        if not 0 < lo < 1 < hi:
+            raise ValueError(f"EdgeFit.scale_range must be (lo, hi) with 0 < lo < 1 < hi, got {self.scale_range!r}")
+        if self.cut_min_px < 0 or self.iterations < 1:
+            raise ValueError(f"EdgeFit.cut_min_px must be >= 0 and iterations >= 1, got {self.cut_min_px!r}, "
+                             f"{self.iterations!r}")
+
 
 RIG_EDGE_FIT = EdgeFit()
 
