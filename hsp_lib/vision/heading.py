@@ -139,9 +139,13 @@ class EdgeFit:
     """Plate-coloured pixels inside the fitted triangle (shrunk by 2 px), as a fraction of its area:
     more means the triangle was fitted where the plate shows."""
     iterations: int = 12
-    """Gauss-Newton steps per start (each re-assigns the edge pixels to the nearest side)."""
+    """Most Gauss-Newton steps (each re-assigns the edge pixels to the nearest side)."""
+    start_iterations: int = 3
+    """Steps from each of the two starts (the blob's principal axis, both ways) before the one whose
+    outline fits the seen edges better is carried on alone."""
     scale_prior: float = 0.05
-    """Spread of the scale's prior around the box's size (keeps it defined when a side is hidden)."""
+    """Spread of the scale's prior around the box's size (keeps it defined when a side is hidden; a weak
+    prior: it weighs as much as 1 / spread^2 unit residuals)."""
     outline_disagree_deg: float = 1.5
     """A blob that passes :class:`TriangleCheck` but whose enclosing triangle's axis and redness moments
     disagree by more than this is measured by the fit (its inside is not evenly red: a highlight, a
@@ -161,9 +165,9 @@ class EdgeFit:
         lo, hi = self.scale_range
         if not 0 < lo < 1 < hi:
             raise ValueError(f"EdgeFit.scale_range must be (lo, hi) with 0 < lo < 1 < hi, got {self.scale_range!r}")
-        if self.cut_min_px < 0 or self.iterations < 1:
-            raise ValueError(f"EdgeFit.cut_min_px must be >= 0 and iterations >= 1, got {self.cut_min_px!r}, "
-                             f"{self.iterations!r}")
+        if self.cut_min_px < 0 or not 1 <= self.start_iterations <= self.iterations:
+            raise ValueError(f"EdgeFit.cut_min_px must be >= 0 and 1 <= start_iterations <= iterations, got "
+                             f"{self.cut_min_px!r}, {self.start_iterations!r}, {self.iterations!r}")
 
 
 RIG_EDGE_FIT = EdgeFit()
@@ -200,46 +204,46 @@ def _assign(pts, t, c, rs):
     M = _rot(t)
     q = ((pts - c) @ M) / rs
     d = q[:, None, :] - _TRI_A[None]
-    lam = np.clip((d * _TRI_E[None]).sum(-1), 0.0, _TRI_L[None])
-    gap = np.linalg.norm(d - lam[..., None] * _TRI_E[None], axis=-1)
-    k = np.argmin(gap, axis=1)
+    lam = np.clip(d[..., 0] * _TRI_E[:, 0] + d[..., 1] * _TRI_E[:, 1], 0.0, _TRI_L)
+    gx, gy = d[..., 0] - lam * _TRI_E[:, 0], d[..., 1] - lam * _TRI_E[:, 1]
+    k = np.argmin(gx * gx + gy * gy, axis=1)
     nw = _TRI_N @ M.T
     res = ((pts - c) * nw[k]).sum(axis=1) - rs * _TRI_H[k]
     return k, res, lam[np.arange(len(pts)), k], nw
 
 
-def _fit_template(pts: np.ndarray, t: float, c: np.ndarray, r: float, fit: EdgeFit):
-    """Gauss-Newton fit of the rig's triangle outline (heading t rad, plate centre c px, scale s) to ``pts``."""
+def _fit_template(pts: np.ndarray, t: float, c: np.ndarray, s: float, r: float, fit: EdgeFit, it0: int, it1: int):
+    """Gauss-Newton steps ``it0``..``it1`` fitting the rig's triangle outline (heading t rad, plate
+    centre c px, scale s of the box's R) to ``pts``; returns (t, c, s, converged)."""
     c = np.asarray(c, float).copy()
-    s = 1.0
-    for it in range(fit.iterations):
+    for it in range(it0, it1):
         k, res, _, nw = _assign(pts, t, c, r * s)
         a = np.abs(res)
-        cut = 3.0 * fit.inlier_px if it >= 2 else 4.0 * r
+        cut = 3.0 * fit.inlier_px if it >= 2 else 4.0 * r               # Huber, then outliers dropped
         w = np.where(a <= fit.inlier_px, 1.0, fit.inlier_px / np.maximum(a, 1e-9)) * (a <= cut)
         if w.sum() < 6:
-            break
+            return t, c, s, True
         n = nw[k]
         dx, dy = pts[:, 0] - c[0], pts[:, 1] - c[1]
         J = np.column_stack([-n[:, 0], -n[:, 1], -n[:, 1] * dx + n[:, 0] * dy, -r * _TRI_H[k]])
         JtW = J.T * w
         A = JtW @ J
         g = JtW @ res
-        ps = (1.0 / (fit.scale_prior * r)) ** 2                            # prior on s, as a px residual r (s - 1)
-        A[3, 3] += ps * r * r
-        g[3] += ps * r * r * (s - 1.0)
+        ps = 1.0 / fit.scale_prior ** 2                                    # prior on s: about 1 / spread^2 edge pixels' worth
+        A[3, 3] += ps
+        g[3] += ps * (s - 1.0)
+        A[np.diag_indices(4)] += 1e-9
         try:
-            step = np.linalg.solve(A + 1e-9 * np.eye(4), -g)
+            step = np.linalg.solve(A, -g)
         except np.linalg.LinAlgError:
-            break
+            return t, c, s, True
         step[2] = np.clip(step[2], -0.35, 0.35)
         c += step[:2]
         t += float(step[2])
         s = float(np.clip(s + step[3], 0.5, 1.5))
-        if np.abs(step[:2]).max() < 0.01 and abs(step[2]) < 1e-4 and abs(step[3]) < 1e-4:
-            break
-    k, res, lam, _ = _assign(pts, t, c, r * s)
-    return t, c, s, k, res, lam
+        if np.abs(step[:2]).max() < 0.02 and abs(step[2]) < 3e-4 and abs(step[3]) < 3e-4:
+            return t, c, s, True
+    return t, c, s, False
 
 
 def _edge_fit_heading(frame, crop_box, mask, plate_seen, cut, pc, r_plate, ck: TriangleCheck, fit: EdgeFit,
@@ -259,16 +263,20 @@ def _edge_fit_heading(frame, crop_box, mask, plate_seen, cut, pc, r_plate, ck: T
     th = 0.5 * np.arctan2(2 * (dx * dy).mean(), (dx * dx).mean() - (dy * dy).mean())
     best = None
     tri_c = _TRI.mean(axis=0)
-    for t0 in (th, th + np.pi):
+    for t0 in (th, th + np.pi):          # a few steps from each, then the better one to convergence
         a0 = np.array([np.cos(t0), np.sin(t0)])
         b0 = np.array([-a0[1], a0[0]])
         c0 = np.array([mx, my]) - r_plate * (tri_c[0] * a0 + tri_c[1] * b0)
-        t, cc, s, k, res, lam = _fit_template(seen, float(t0), c0, r_plate, fit)
+        t, cc, s, done = _fit_template(seen, float(t0), c0, 1.0, r_plate, fit, 0, fit.start_iterations)
+        res = _assign(seen, t, cc, r_plate * s)[1]
         cost = float(np.minimum(res ** 2, (2 * fit.inlier_px) ** 2).sum())
         if best is None or cost < best[0]:
-            best = (cost, t, cc, s, k, res, lam)
+            best = (cost, t, cc, s, done)
     assert best is not None
-    _, t, cc, s, k, res, lam = best
+    _, t, cc, s, done = best
+    if not done:
+        t, cc, s, _ = _fit_template(seen, t, cc, s, r_plate, fit, fit.start_iterations, fit.iterations)
+    k, res, lam, _ = _assign(seen, t, cc, r_plate * s)
     heading = float(np.degrees(t) % 360.0)
     M = _rot(t)
     verts = cc + r_plate * s * (_TRI @ M.T)
