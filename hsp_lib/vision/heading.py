@@ -22,8 +22,14 @@ Two methods with the same output (:class:`HeadingResult`):
   not look like the rig's triangle on the plate (area, fill, side ratios, apex angle, the fitted
   triangle's axis against the moments, its place on the plate outline, a second piece: a split
   triangle) gives no heading, the reason starting "refused: " (:class:`TriangleCheck`); a returned
-  heading carries a ``confidence`` (the smallest margin the checks left). The paper's method is kept
-  as printed, without checks.
+  heading carries a ``confidence`` (the smallest margin the checks left). A triangle an occluder
+  (a cable, a hand) or the frame border cuts is measured by its outline instead (:class:`EdgeFit`):
+  the rig's triangle, of known shape, fitted to the blob's boundary pixels that have plate just beyond
+  them (the boundary along an occluder is ignored), robust to the missing chunk that shifts the
+  moments; the same fit measures a blob whose inside is unevenly red (a highlight: the moments and
+  the outline disagree) and a blob the shape checks refuse. The fit refuses too little outline seen,
+  a hidden leg, a poor fit, red outside or plate inside the fitted triangle. The paper's method is
+  kept as printed, without checks.
 
 :func:`direction_correction` is Figure 22: the nearest of the four grid directions, which way to
 turn and by how many degrees (and in the robot's 3-degree turning steps, Table 3).
@@ -449,6 +455,9 @@ def robust_heading(frame: np.ndarray, box, *, margin: float = 0.15, region: floa
     ``plate_hull``: the plate is the convex hull of its largest plate-coloured part and the parts of at
     least 2 % of its area (else the largest part with its holes filled, which loses a triangle an
     occluder has cut open and the pieces in the other parts).
+    ``fit`` (with a check; default the rig's :class:`EdgeFit`, None: the moments alone, as before): a
+    cut triangle, one whose moments and outline disagree, or one the shape checks refuse is measured
+    by fitting the rig's triangle to its seen edges (``checks["values"]["fit"]`` is 1 then).
     """
     check_frame(frame, shape=None, content=False)
     _check_box(box, frame)
