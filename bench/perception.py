@@ -17,6 +17,7 @@ the corrections given, the cycle time per family, and the issue's goals per fami
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 import time
 from pathlib import Path
@@ -31,7 +32,7 @@ from hsp_lib.vision import scene, stress  # noqa: E402
 from hsp_lib.vision.detector import DEFAULT_WEIGHTS, load_detector  # noqa: E402
 from hsp_lib.vision.frames import check_frame  # noqa: E402
 from hsp_lib.vision.gridplot import correction, plot_grid  # noqa: E402
-from hsp_lib.vision.heading import paper_heading, robust_heading  # noqa: E402
+from hsp_lib.vision.heading import METHODS, paper_heading, robust_heading  # noqa: E402
 from hsp_lib.vision.perception import perceive  # noqa: E402
 
 PAPER_TOTAL_MIN_MS = 1085.0
@@ -48,6 +49,19 @@ def timed(fn, items, repeats):
             fn(it)
             ts.append((time.perf_counter() - t) * 1000)
     return float(np.median(ts)), float(np.percentile(ts, 95))
+
+
+def perceive_without_fit(frame, det):
+    """The perception cycle with the robust heading as before its edge fit (``fit=None``), for the
+    side-by-side time: the method table is swapped for this call only."""
+    METHODS["robust"] = _NO_FIT
+    try:
+        return perceive(frame, det)
+    finally:
+        METHODS["robust"] = robust_heading
+
+
+_NO_FIT = functools.partial(robust_heading, fit=None)
 
 
 def main(argv=None):
@@ -78,6 +92,8 @@ def main(argv=None):
         ("full cycle (detect + robust heading + grid)", timed(lambda f: perceive(f, det), frames, a.repeats),
          PAPER_TOTAL_MIN_MS),
         ("full cycle without auto gain", timed(lambda f: perceive(f, det, gain=False), frames, a.repeats),
+         PAPER_TOTAL_MIN_MS),
+        ("full cycle, robust heading without edge fit", timed(lambda f: perceive_without_fit(f, det), frames, a.repeats),
          PAPER_TOTAL_MIN_MS),
         ("full cycle with the paper's heading", timed(lambda f: perceive(f, det, "paper"), frames, a.repeats),
          PAPER_TOTAL_MIN_MS),
