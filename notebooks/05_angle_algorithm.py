@@ -30,6 +30,7 @@ sigma_color: float = 50.0         # paper method: bilateral filter colour sigma
 n_detector_headings: int = 72     # headings swept with the shipped detector's own boxes (bucket "all")
 weights: str = "data/detector/detector.pt"  # detector used for the detector-box sweep
 n_stress_frames: int = 100        # held-out frames per stress family (issue 14) in the stress table; 0: no table
+n_edge_fit_frames: int = 200      # occluder-family frames (training seeds) for the edge fit's section; 0: none
 
 # %%
 import matplotlib
@@ -220,6 +221,60 @@ if n_stress_frames > 0:
     rec.figure(fig, "stress_families")
     plt.close(fig)
 
+# %% [markdown]
+# ## A cable or a hand across the triangle: the edge fit (issue 14)
+# A cut that leaves the blob looking like a triangle shifts its centroid and axis by a few degrees
+# (the occluder family's tail). The robust heading measures a cut blob by its outline instead
+# (`hsp_lib.vision.heading.EdgeFit`): the rig's triangle, of known shape, fitted to the blob's
+# boundary pixels that have plate just beyond them (yellow below); the boundary along an occluder
+# or the frame border (magenta) is ignored. Too little outline seen, a hidden leg, red outside or
+# plate inside the fitted triangle are refusals. The frames are occluder-family frames from
+# *training* seeds (the fit's thresholds were chosen on those; the stress table above is on held-out
+# seeds), with the true boxes: the blob's moments alone (`fit=None`, as before) beside the default.
+
+# %%
+import pandas as pd
+
+from hsp_lib.vision.heading import angle_error
+
+edge_rows, shown = [], []
+for sd in stress.training_seeds(n_edge_fit_frames):
+    f = stress.render_family("occluder", sd)
+    t = f.truth
+    for name, kw in (("moments only", {"fit": None}), ("edge fit", {})):
+        r = robust_heading(f.frame, t.robot_box, center=t.robot_center, keep_stages=True, **kw)
+        edge_rows.append({"method": name, "seed": sd, "returned": r.found,
+                          "by_fit": bool(r.checks.get("values", {}).get("fit")),
+                          "error_deg": angle_error(r.heading, t.robot_heading) if r.found else np.nan})
+        if name == "edge fit" and r.found and edge_rows[-1]["by_fit"] and len(shown) < 4:
+            shown.append((sd, r, edge_rows[-2]))
+if edge_rows:
+    edge_df = pd.DataFrame(edge_rows)
+    edge_summary = edge_df.groupby("method", sort=False).agg(
+        frames=("seed", "size"), returned=("returned", "sum"), measured_by_fit=("by_fit", "sum"),
+        mean_deg=("error_deg", "mean"), max_deg=("error_deg", "max"),
+        p99_deg=("error_deg", lambda e: float(np.nanpercentile(e, 99)) if e.notna().any() else np.nan),
+        flips=("error_deg", lambda e: int((e > 90).sum()))).reset_index()
+    rec.table(edge_summary, "edge_fit_occluder_training")
+    print(edge_summary.round(3).to_string(index=False))
+    ef = edge_summary.set_index("method").loc["edge fit"]
+    rec.metric("edge_fit_occluder_returned", int(ef.returned))
+    rec.metric("edge_fit_occluder_p99_deg", float(ef.p99_deg))
+    rec.metric("moments_only_occluder_returned", int(edge_summary.set_index("method").loc["moments only"].returned))
+    assert ef.flips == 0 and not ef.p99_deg > 3.0, ef
+if shown:
+    fig, axes = plt.subplots(1, len(shown), figsize=(3.2 * len(shown), 3.4), squeeze=False)
+    for ax, (sd, r, m) in zip(axes[0], shown):
+        ax.imshow(cv2.cvtColor(r.stages["fitted"], cv2.COLOR_BGR2RGB))
+        before = "refused" if not m["returned"] else f"{m['error_deg']:.1f} deg off"
+        after = angle_error(r.heading, stress.render_family("occluder", sd).truth.robot_heading)
+        ax.set_title(f"seed {sd}: moments {before}\nedge fit {after:.2f} deg off", fontsize=8)
+        ax.axis("off")
+    fig.suptitle("edge fit: seen edge (yellow), hidden edge (magenta), fitted rig triangle (green)", fontsize=9)
+    fig.tight_layout()
+    rec.figure(fig, "edge_fit_occluder")
+    plt.close(fig)
+
 # %%
 for _, r in overall.iterrows():
     m = r["method"]
@@ -245,6 +300,8 @@ rec.save()
 # the triangle's colour or the light changes the contrast, and those failures are flips. The robust
 # heading refuses a triangle unlike the rig's instead of guessing (issue 14): on these frames it may
 # refuse a few (at most 1%; the live loop then measures another frame), and it never returns a flip.
+# A triangle a cable or a hand cuts is measured by its seen outline (the edge fit), or refused when
+# too little of it shows.
 
 # %%
 rob = overall.set_index("method").loc["robust"]

@@ -24,7 +24,7 @@ notebooks:
     parameters: {retrain: true, train_recipe: single, n_train_images: 64, train_steps: 30, evaluate: shipped, n_eval_images: 120, n_latency_frames: 10}
   05_angle_algorithm:
     expected_minutes: 1
-    parameters: {heading_step_deg: 10.0, n_detector_headings: 24, n_stress_frames: 3}
+    parameters: {heading_step_deg: 10.0, n_detector_headings: 24, n_stress_frames: 3, n_edge_fit_frames: 6}
   06_robot_calibration:
     expected_minutes: 1
     parameters: {repeats: 1, sim_time_scale: 50.0, floor_cameras: 1, floor_scenes: 30}
