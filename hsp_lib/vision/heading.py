@@ -115,12 +115,14 @@ class EdgeFit:
     """The robust heading of a triangle an occluder cuts (issue 14): the rig's triangle (its known
     shape, :data:`hsp_lib.vision.rig.RIG` ``triangle_uv``, at a free position, rotation and scale) is
     fitted to the red blob's boundary where plate shows just beyond it, ignoring the boundary that an
-    occluder (a cable, a hand: neither plate nor red) or the frame border made. A blob whose boundary
-    has at least ``cut_min_px`` such pixels, or a triangle in pieces, is measured this way; any other
-    blob keeps the moments and :class:`TriangleCheck`. The fit is refused (reason "refused: ...")
-    when too little of the triangle's outline is seen or the fitted triangle does not explain the
-    plate and red pixels around it. Lengths in px of the crop, fractions of the triangle's outline
-    or area."""
+    occluder (a cable, a hand: neither plate nor red) or the frame border made. Measured this way: a
+    blob whose boundary has at least ``cut_min_px`` such pixels, a triangle in pieces, a blob whose
+    moments and enclosing triangle disagree by more than ``outline_disagree_deg``, and (with
+    ``refit_refused``) a blob :class:`TriangleCheck` refuses; any other blob keeps the moments and
+    :class:`TriangleCheck`. The fit is refused (reason "refused: ...") when too little of the
+    triangle's outline is seen or the fitted triangle does not explain the plate and red pixels
+    around it. Lengths in px of the crop, fractions of the triangle's outline or area. The defaults
+    were chosen on stress-family frames of training seeds only (:func:`hsp_lib.vision.stress.training_seeds`)."""
 
     visible_px: float = 2.5
     """A boundary pixel is a seen edge when a plate-coloured pixel lies within this distance (an
