@@ -201,3 +201,17 @@ def test_edge_fit_settings_are_checked():
         EdgeFit(support_min=1.5)
     with pytest.raises(ValueError, match="scale_range"):
         EdgeFit(scale_range=(1.2, 0.8))
+
+
+@pytest.mark.parametrize("seed", [35, 88])
+def test_a_highlighted_triangle_the_shape_checks_refuse_is_measured_by_its_outline(seed):
+    # highlight-family frames of training seeds: the redness moments and the enclosing triangle
+    # disagree (the check refuses); nothing hides the outline, and the fit measures it
+    f = stress.render_family("highlight", seed)
+    t = f.truth
+    m = robust_heading(f.frame, t.robot_box, center=t.robot_center, fit=None)
+    assert m.refused and "disagree" in m.reason, m.reason
+    assert robust_heading(f.frame, t.robot_box, center=t.robot_center, fit=EdgeFit(refit_refused=False)).refused
+    r = robust_heading(f.frame, t.robot_box, center=t.robot_center)
+    assert r.found and r.checks["values"]["fit"] == 1.0 and r.checks["values"]["hidden_px"] == 0
+    assert angle_error(r.heading, t.robot_heading) < 1.0
