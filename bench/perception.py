@@ -5,7 +5,8 @@
 The cycle is what the robot link runs per frame: detect robot and target (shrink + CNN + decode),
 the robust heading on the robot's box, the grid plot (equations 2-4) and the corrections. The robust
 heading is also timed without its edge fit (:class:`hsp_lib.vision.heading.EdgeFit`, which measures a
-cut triangle) and on occluder frames (held-out seeds), where the fit runs, side by side. The paper's
+cut triangle) and on occluder frames (held-out seeds), where the fit runs, side by side: rows timing
+the same frames are interleaved frame by frame, so a shared machine's changing load reaches them alike. The paper's
 lower bound for detecting the state of the environment is 1085 ms (Table 11, sum of the minimum
 times); its object detection alone took 820-920 ms, its angle step 40-60 ms. A benchmark, not a test.
 
@@ -51,6 +52,25 @@ def timed(fn, items, repeats):
     return float(np.median(ts)), float(np.percentile(ts, 95))
 
 
+def timed_side_by_side(specs, repeats):
+    """[(name, (median, p95) ms, paper ms)] for specs (name, (fn, items), paper ms). The rows that time
+    the same items are interleaved: each item goes through every such row's function in turn (the
+    order rotating), so a load change on a shared machine reaches all of them alike."""
+    ts: dict[str, list] = {name: [] for name, _, _ in specs}
+    groups: dict[int, list] = {}
+    for name, (fn, items), _ in specs:
+        groups.setdefault(id(items), [items, []])[1].append((name, fn))
+    for items, fns in groups.values():
+        for r in range(repeats):
+            for i, it in enumerate(items):
+                k = (r + i) % len(fns)
+                for name, fn in fns[k:] + fns[:k]:
+                    t = time.perf_counter()
+                    fn(it)
+                    ts[name].append((time.perf_counter() - t) * 1000)
+    return [(name, (float(np.median(ts[name])), float(np.percentile(ts[name], 95))), paper) for name, _, paper in specs]
+
+
 def perceive_without_fit(frame, det):
     """The perception cycle with the robust heading as before its edge fit (``fit=None``), for the
     side-by-side time: the method table is swapped for this call only."""
@@ -88,42 +108,46 @@ def main(argv=None):
     ok = [(f, d) for f, d in zip(frames, dets) if d.robot is not None and d.target is not None]
     occ_frames = [stress.render_family("occluder", s).frame for s in stress.held_out_seeds(a.frames)]
     occ = [(f, d) for f, d in ((f, det.detect(f)) for f in occ_frames) if d.robot is not None]
-    rows = [
-        ("full cycle (detect + robust heading + grid)", timed(lambda f: perceive(f, det), frames, a.repeats),
+    specs = [
+        ("full cycle (detect + robust heading + grid)", (lambda f: perceive(f, det), frames),
          PAPER_TOTAL_MIN_MS),
-        ("full cycle without auto gain", timed(lambda f: perceive(f, det, gain=False), frames, a.repeats),
+        ("full cycle without auto gain", (lambda f: perceive(f, det, gain=False), frames),
          PAPER_TOTAL_MIN_MS),
-        ("full cycle, robust heading without edge fit", timed(lambda f: perceive_without_fit(f, det), frames, a.repeats),
+        ("full cycle, robust heading without edge fit", (lambda f: perceive_without_fit(f, det), frames),
          PAPER_TOTAL_MIN_MS),
-        ("full cycle with the paper's heading", timed(lambda f: perceive(f, det, "paper"), frames, a.repeats),
+        ("full cycle with the paper's heading", (lambda f: perceive(f, det, "paper"), frames),
          PAPER_TOTAL_MIN_MS),
-        ("detector alone", timed(det.detect, frames, a.repeats), PAPER_DETECT_MIN_MS),
+        ("detector alone", (det.detect, frames), PAPER_DETECT_MIN_MS),
         ("robust heading alone (with its shape checks)",
-         timed(lambda fd: robust_heading(fd[0], fd[1].robot.box, center=fd[1].robot.center), ok, a.repeats),
+         (lambda fd: robust_heading(fd[0], fd[1].robot.box, center=fd[1].robot.center), ok),
          PAPER_ANGLE_MIN_MS),
         ("robust heading alone, without the edge fit",
-         timed(lambda fd: robust_heading(fd[0], fd[1].robot.box, center=fd[1].robot.center, fit=None), ok, a.repeats),
+         (lambda fd: robust_heading(fd[0], fd[1].robot.box, center=fd[1].robot.center, fit=None), ok),
          PAPER_ANGLE_MIN_MS),
-        ("robust heading alone, no shape checks", timed(lambda fd: robust_heading(fd[0], fd[1].robot.box, check=None),
-                                                        ok, a.repeats), PAPER_ANGLE_MIN_MS),
-        ("robust heading, occluder frames", timed(lambda fd: robust_heading(fd[0], fd[1].robot.box,
-                                                                            center=fd[1].robot.center), occ, a.repeats),
-         PAPER_ANGLE_MIN_MS),
+        ("robust heading alone, no shape checks",
+         (lambda fd: robust_heading(fd[0], fd[1].robot.box, check=None), ok), PAPER_ANGLE_MIN_MS),
+        ("robust heading, occluder frames",
+         (lambda fd: robust_heading(fd[0], fd[1].robot.box, center=fd[1].robot.center), occ), PAPER_ANGLE_MIN_MS),
         ("robust heading, occluder frames, no edge fit",
-         timed(lambda fd: robust_heading(fd[0], fd[1].robot.box, center=fd[1].robot.center, fit=None), occ, a.repeats),
+         (lambda fd: robust_heading(fd[0], fd[1].robot.box, center=fd[1].robot.center, fit=None), occ),
          PAPER_ANGLE_MIN_MS),
-        ("paper heading alone", timed(lambda fd: paper_heading(fd[0], fd[1].robot.box), ok, a.repeats),
+        ("paper heading alone", (lambda fd: paper_heading(fd[0], fd[1].robot.box), ok),
          PAPER_ANGLE_MIN_MS),
-        ("grid plot + corrections", timed(lambda fd: correction(plot_grid(fd[1].robot.box, fd[1].robot.center,
-                                                                          fd[1].target.center), 10.0), ok, a.repeats),
+        ("grid plot + corrections",
+         (lambda fd: correction(plot_grid(fd[1].robot.box, fd[1].robot.center, fd[1].target.center), 10.0), ok),
          PAPER_PARCEL_MIN_MS),
     ]
+    rows = timed_side_by_side(specs, a.repeats)
     print(f"perception on {len(frames)} rendered 800x600 frames x {a.repeats}, torch threads = "
           f"{torch.get_num_threads()}, CPU")
     print(f"{'step':46s} {'median ms':>10s} {'p95 ms':>8s} {'paper min ms':>13s} {'ratio':>8s}")
     for name, (med, p95), paper in rows:
         print(f"{name:46s} {med:10.2f} {p95:8.2f} {paper:13.0f} {paper / med:7.0f}x")
     full = rows[0][1][0]
+    ms = {name: med for name, (med, _), _ in rows}
+    print(f"the edge fit's cost (interleaved): full cycle x{full / ms['full cycle, robust heading without edge fit']:.3f}, "
+          f"heading x{ms['robust heading alone (with its shape checks)'] / ms['robust heading alone, without the edge fit']:.2f}, "
+          f"heading on occluder frames x{ms['robust heading, occluder frames'] / ms['robust heading, occluder frames, no edge fit']:.2f}")
     print(f"goal: full cycle <= 40 ms (ratio >= 25x): {'met' if full <= 40 else 'NOT met'} "
           f"({full:.1f} ms, {PAPER_TOTAL_MIN_MS / full:.0f}x); issue 14's goal <= 20 ms: "
           f"{'met' if full <= 20 else 'NOT met'}")
