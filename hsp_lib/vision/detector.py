@@ -8,7 +8,10 @@ cell, a heatmap per class (robot, target), the sub-cell offset of the object cen
 distances from the centre (left, top, right, bottom; boxes of objects partly past the border are
 clipped, their centres are not). Each class is one object: the highest peak above ``threshold`` is
 the detection; no peak is "not found"; two separate peaks of the same class (two robots) is reported
-as not found with the reason, never as a guess.
+as not found with the reason, never as a guess. The one exception is a weights file's ``dominance``
+(:data:`DOMINANCE`): when every other peak of the class scores below ``dominance`` times the best
+one, the best is the detection (a clear winner, not two comparable candidates; the other peaks stay
+in ``alternatives`` and a note says so); weights without the field keep the strict rule.
 
 Pixel convention: OpenCV's, pixel i has its centre at coordinate i. Heatmap cell k has its centre
 at full-frame coordinate 16 k + 7.5 (``_to_cell``/``_from_cell``).
@@ -95,6 +98,12 @@ class DetectorConfig:
 
 
 DEFAULT_THRESHOLD = DetectorConfig.threshold
+
+DOMINANCE = "dominance"
+"""Field of a weights file's json: per class (``{"robot": 0.6}``), the largest ratio second-best /
+best peak score at which the best peak is still taken as the detection (:func:`_decode`). A class
+not named (or no field: the shipped weights) keeps the strict rule: any second peak is ambiguous.
+Chosen from tuning renders, never from measurement seeds (:func:`hsp_lib.vision.widened.tune_dominance`)."""
 
 
 def _to_cell(v):
@@ -338,11 +347,31 @@ class Detections:
     candidates: dict = field(default_factory=dict)
     alternatives: dict = field(default_factory=dict)
     """Class name -> every separate peak of that class as a :class:`Detection`, best first, when there
-    were two or more (the ambiguous case; the caller may resolve it, e.g. by a known position)."""
+    were two or more (the ambiguous case; the caller may resolve it, e.g. by a known position; or a
+    best peak that dominated the others, :data:`DOMINANCE`, then the first is the detection)."""
 
 
-def _decode(heat, off, box, threshold: float, min_sep_cells: float = 2.5) -> Detections:
-    """Peaks of one image's maps -> Detections (heat is sigmoid'ed, shape (C, h, w))."""
+def check_dominance(dominance, where: str = "dominance") -> dict[str, float]:
+    """``dominance`` ({class: ratio}, or None for none) as a dict, or one ValueError naming ``where``:
+    class names from :data:`CLASSES`, each ratio a number strictly between 0 and 1."""
+    if dominance is None:
+        return {}
+    if not isinstance(dominance, dict):
+        raise ValueError(f"{where}: a dict {{class: ratio}} (e.g. {{\"robot\": 0.6}}), got {type(dominance).__name__}")
+    for k, v in dominance.items():
+        if k not in CLASSES:
+            raise ValueError(f"{where}: unknown class {k!r}, expected one of {CLASSES}")
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < 1:
+            raise ValueError(f"{where}: ratio of {k!r} = {v!r} must be a number between 0 and 1")
+    return {k: float(v) for k, v in dominance.items()}
+
+
+def _decode(heat, off, box, threshold: float, min_sep_cells: float = 2.5,
+            dominance: dict[str, float] | None = None) -> Detections:
+    """Peaks of one image's maps -> Detections (heat is sigmoid'ed, shape (C, h, w)). ``dominance``
+    ({class: ratio}, :data:`DOMINANCE`): a class whose other peaks all score below ratio x the best
+    peak gets the best as its detection instead of "ambiguous"."""
+    dominance = dominance or {}
     pooled = F.max_pool2d(heat[None], 5, 1, 2)[0]
     peaks = (heat == pooled) & (heat >= threshold)
     found: dict[str, Detection | None] = {}
@@ -365,8 +394,14 @@ def _decode(heat, off, box, threshold: float, min_sep_cells: float = 2.5) -> Det
             found[name] = None
             continue
         if len(dets) > 1:
-            found[name] = None
             alts[name] = [_detection(name, d, box) for d in dets]
+            ratio = dominance.get(name)
+            if ratio is not None and dets[1][2] < ratio * dets[0][2]:
+                found[name] = alts[name][0]
+                notes.append(f"{len(dets)} {name} peaks (scores {', '.join(f'{d[2]:.2f}' for d in dets)}); the best "
+                             f"dominates (others below {ratio:g} x its score), taken as the {name}")
+                continue
+            found[name] = None
             notes.append(f"{len(dets)} {name}s found (scores {', '.join(f'{d[2]:.2f}' for d in dets)}); "
                          f"ambiguous, reporting the {name} as not found")
             continue
@@ -384,11 +419,13 @@ def _detection(name: str, peak: tuple, box) -> Detection:
 
 
 class Detector:
-    """A trained :class:`CenterNet` with its threshold; ``detect(frame)`` -> :class:`Detections`."""
+    """A trained :class:`CenterNet` with its threshold and its ``dominance`` rule (:data:`DOMINANCE`;
+    None or {}: any second peak is ambiguous); ``detect(frame)`` -> :class:`Detections`."""
 
-    def __init__(self, model: CenterNet, threshold: float = DEFAULT_THRESHOLD):
+    def __init__(self, model: CenterNet, threshold: float = DEFAULT_THRESHOLD, dominance: dict | None = None):
         self.model = model.eval()
         self.threshold = threshold
+        self.dominance = check_dominance(dominance)
 
     @torch.no_grad()
     def detect(self, frame: np.ndarray, check: bool = True) -> Detections:
@@ -405,7 +442,7 @@ class Detector:
             images = images[None]
         heat, off, box = self.model(_tensor(images))
         heat = torch.sigmoid(heat)
-        return [_decode(heat[i], off[i], box[i], self.threshold) for i in range(len(images))]
+        return [_decode(heat[i], off[i], box[i], self.threshold, dominance=self.dominance) for i in range(len(images))]
 
 
 def save_detector(model: CenterNet, path, extra: dict | None = None) -> Path:
@@ -420,7 +457,8 @@ def save_detector(model: CenterNet, path, extra: dict | None = None) -> Path:
 def check_detector_config(cfg, cfg_path) -> None:
     """A detector config (``detector.json``) that ``load_detector`` can use, or one ValueError naming
     the file and the field: a JSON object, ``arch`` CenterNet, ``width`` an integer 1..256 (channels of
-    the first layer), ``threshold`` (if given) a number strictly between 0 and 1 (a heatmap score)."""
+    the first layer), ``threshold`` (if given) a number strictly between 0 and 1 (a heatmap score),
+    ``dominance`` (if given and not null) {class: ratio} with ratios strictly between 0 and 1 (:data:`DOMINANCE`)."""
     if not isinstance(cfg, dict):
         raise ValueError(f"{cfg_path}: a detector config is a JSON object, got {type(cfg).__name__}")
     if cfg.get("arch") != "CenterNet":
@@ -432,10 +470,12 @@ def check_detector_config(cfg, cfg_path) -> None:
         t = cfg["threshold"]
         if isinstance(t, bool) or not isinstance(t, (int, float)) or not 0 < t < 1:
             raise ValueError(f"{cfg_path}: field 'threshold' = {t!r} must be a number between 0 and 1 (a score)")
+    check_dominance(cfg.get(DOMINANCE), f"{cfg_path}: field {DOMINANCE!r}")
 
 
-def load_detector(path=DEFAULT_WEIGHTS, threshold: float | None = None) -> Detector:
-    """Load ``<path>`` (state_dict) and ``<path>.json`` (config). Clear errors name the file."""
+def load_detector(path=DEFAULT_WEIGHTS, threshold: float | None = None, dominance: dict | None = None) -> Detector:
+    """Load ``<path>`` (state_dict) and ``<path>.json`` (config, with its ``threshold`` and ``dominance``
+    unless given here; ``dominance={}`` forces the strict rule). Clear errors name the file."""
     path = Path(path)
     cfg_path = path.with_suffix(".json")
     try:
@@ -458,7 +498,8 @@ def load_detector(path=DEFAULT_WEIGHTS, threshold: float | None = None) -> Detec
         model.load_state_dict(state)
     except RuntimeError as e:
         raise ValueError(f"{path}: weights do not fit the CenterNet in {cfg_path.name} ({str(e)[:200]})") from None
-    return Detector(model, threshold if threshold is not None else float(cfg.get("threshold", DEFAULT_THRESHOLD)))
+    return Detector(model, threshold if threshold is not None else float(cfg.get("threshold", DEFAULT_THRESHOLD)),
+                    dominance if dominance is not None else cfg.get(DOMINANCE))
 
 
 def fit_detector(config: DetectorConfig = DetectorConfig(), *, out: str | Path | None = None,

@@ -267,3 +267,152 @@ def fit_widened_detector(recipe: WidenedRecipe | Sequence[WidenedRecipe] = WIDEN
         import pandas as pd
         pd.DataFrame(log).to_csv(Path(out).with_suffix(".log.csv"), index=False)
     return Detector(model, phases[-1].threshold), log
+
+
+# ------------------------------------------------------------------------------ the dominance rule
+
+@dataclass(frozen=True)
+class DominanceTuning:
+    """How the detector's ``dominance`` ratio (:data:`hsp_lib.vision.detector.DOMINANCE`) is chosen
+    (:func:`tune_dominance`): on tuning renders that no recipe trains on and no measurement uses,
+    every frame where a class has two or more separate peaks is a case; the ratio is ``margin``
+    times the smallest second/best score ratio among the cases that must stay ambiguous (the best
+    peak is not the object, the object is absent, or two robots are really in view), so that no
+    such tuning case would have been resolved, with room to spare."""
+
+    n_buckets: int = 1500
+    """Bucket renders (``make_dataset(n_buckets, bucket_seed)``, the eval table's proportions)."""
+    bucket_seed: int = 20
+    """Seed of the bucket renders (not a training seed 0-3, not the eval seed 10 000)."""
+    n_stress: int = 40
+    """Frames per non-extreme stress family (:data:`WIDEN_FAMILIES` and ``clean``), through auto gain."""
+    stress_offset: int = 5000
+    """First stress seed (:func:`hsp_lib.vision.stress.training_seeds`; the recipe trains on 0-153 and 1000-1047)."""
+    n_two_robots: int = 200
+    """Frames with two robots in view (the case the strict rule exists for: it must stay ambiguous)."""
+    two_robot_seed: int = 21
+    """Seed of the two-robot frames (``default_rng([WIDEN_CAMERA_TAG, 2, seed])``)."""
+    classes: tuple = ("robot",)
+    """Classes the rule is tuned for. The target is left strict: a look-alike square can score close
+    to the target (the perception cycle resolves two targets by the known target position instead)."""
+    margin: float = 0.8
+    """The ratio chosen is this fraction of the smallest must-stay-ambiguous ratio."""
+
+    def __post_init__(self):
+        from .detector import CLASSES
+        for k in ("n_buckets", "n_stress", "n_two_robots"):
+            if int(getattr(self, k)) < 0:
+                raise ValueError(f"dominance tuning: {k} must be a non-negative integer, got {getattr(self, k)!r}")
+        if not 0 < self.margin <= 1:
+            raise ValueError(f"dominance tuning: margin must lie in (0, 1], got {self.margin!r}")
+        bad = [c for c in self.classes if c not in CLASSES]
+        if bad:
+            raise ValueError(f"dominance tuning: unknown classes {bad}; choose from {CLASSES}")
+        if self.stress_offset + self.n_stress > stress.HELD_OUT_START:
+            raise ValueError(f"dominance tuning: stress seeds must stay below {stress.HELD_OUT_START}")
+
+
+def two_robot_frame(rng: np.random.Generator) -> tuple[np.ndarray, scene.Truth]:
+    """A frame of the "all" bucket with a second robot in view, at least one plate apart from the first."""
+    robot, target, cond = scene.sample_scene(rng, "all", p_robot=1.0, p_target=float(rng.random() < 0.85))
+    assert robot is not None
+    d = scene.ROBOT_DIAMETER_CM
+    for _ in range(100):
+        x, y = rng.uniform(d, scene.VIEW_W_CM - d), rng.uniform(d, scene.VIEW_H_CM - d)
+        far = np.hypot(x - robot.x, y - robot.y) > 1.6 * d
+        if far and (target is None or np.hypot(x - target[0], y - target[1]) > d + scene.TARGET_SIDE_CM):
+            break
+    return scene.render(robot, target, cond, extra_robots=[scene.Pose(float(x), float(y), float(rng.uniform(0, 360)))])
+
+
+def tuning_samples(t: DominanceTuning = DominanceTuning()) -> list[Sample]:
+    """The tuning renders of ``t``: buckets, stress families (as the perception cycle shows them,
+    after auto gain), two-robot frames (bucket ``"two_robots"``)."""
+    out = make_dataset(t.n_buckets, t.bucket_seed, p_robot=0.85, p_target=0.85) if t.n_buckets else []
+    for fam in ("clean",) + WIDEN_FAMILIES:
+        for sd in stress.training_seeds(t.n_stress, t.stress_offset):
+            f = stress.render_family(fam, sd)
+            out.append(Sample(preprocess(auto_gain(f.frame)[0]), truth_objects(f.truth), f"stress:{fam}",
+                              f.truth.robot_heading, f.truth.px_per_cm))
+    for i in range(t.n_two_robots):
+        frame, truth = two_robot_frame(np.random.default_rng([WIDEN_CAMERA_TAG, 2, t.two_robot_seed, i]))
+        out.append(Sample(preprocess(frame), truth_objects(truth), "two_robots", truth.robot_heading, truth.px_per_cm))
+    return out
+
+
+def peak_cases(detector: Detector, samples: Sequence[Sample], batch: int = 32):
+    """Every (sample, class) with two or more separate peaks under the strict rule: one row with the
+    bucket, class, best and second score, their ratio, whether the best peak is the object (IoU >= 0.5)
+    and ``must_stay_ambiguous`` (the best is not the object, or two robots are in view)."""
+    import pandas as pd
+
+    from .detector_eval import iou
+    strict = Detector(detector.model, detector.threshold)
+    rows = []
+    for start in range(0, len(samples), batch):
+        chunk = list(samples[start:start + batch])
+        for k, (s, d) in enumerate(zip(chunk, strict.detect_small(np.stack([x.image for x in chunk])))):
+            for ci, name in enumerate(("robot", "target")):
+                alts = d.alternatives.get(name)
+                if not alts:
+                    continue
+                gt = [o for o in s.objects if o[0] == ci]
+                best_true = bool(gt) and iou(alts[0].box, gt[0][3:]) >= 0.5
+                two = s.bucket == "two_robots" and name == "robot"
+                rows.append({"sample": start + k, "bucket": s.bucket, "cls": name, "present": bool(gt),
+                             "best": alts[0].score, "second": alts[1].score, "ratio": alts[1].score / alts[0].score,
+                             "best_true": best_true, "must_stay_ambiguous": two or not best_true})
+    return pd.DataFrame(rows, columns=["sample", "bucket", "cls", "present", "best", "second", "ratio", "best_true",
+                                       "must_stay_ambiguous"])
+
+
+def tune_dominance(cases, t: DominanceTuning = DominanceTuning()) -> dict[str, float]:
+    """The ``dominance`` ratios ({class: ratio}) from :func:`peak_cases` rows: per class of
+    ``t.classes``, ``t.margin`` x the smallest ratio among its must-stay-ambiguous cases, rounded
+    down to 0.01; a class without such a case (no evidence where the rule would fail) stays strict."""
+    out = {}
+    for name in t.classes:
+        must = cases[(cases.cls == name) & cases.must_stay_ambiguous]
+        if len(must):
+            out[name] = float(np.floor(t.margin * float(must.ratio.min()) * 100) / 100)
+    return out
+
+
+def fit_dominance(detector: Detector, t: DominanceTuning = DominanceTuning(), samples: Sequence[Sample] | None = None,
+                  ) -> tuple[Detector, dict]:
+    """``detector`` with its ``dominance`` ratios tuned on :func:`tuning_samples` (or ``samples``);
+    returns (the detector with the rule, a summary: the ratios, the tuning, counts of the cases,
+    how many the rule resolves and how many it resolves wrongly: zero by construction)."""
+    cases = peak_cases(detector, tuning_samples(t) if samples is None else samples)
+    dom = tune_dominance(cases, t)
+    resolved = cases[[dom.get(c) is not None and r < dom[c] for c, r in zip(cases.cls, cases.ratio)]]
+    summary = {"dominance": dom, "dominance_tuning": asdict(t),
+               "dominance_cases": {c: {"cases": int((cases.cls == c).sum()),
+                                       "must_stay_ambiguous": int(((cases.cls == c) & cases.must_stay_ambiguous).sum()),
+                                       "min_must_ratio": (float(cases[(cases.cls == c) & cases.must_stay_ambiguous].ratio.min())
+                                                          if ((cases.cls == c) & cases.must_stay_ambiguous).any() else None),
+                                       "resolved": int((resolved.cls == c).sum()),
+                                       "resolved_wrong": int(((resolved.cls == c) & resolved.must_stay_ambiguous).sum())}
+                                   for c in ("robot", "target")}}
+    return Detector(detector.model, detector.threshold, dom), summary
+
+
+def save_with_dominance(weights: str | Path, out: str | Path, t: DominanceTuning = DominanceTuning(),
+                        samples: Sequence[Sample] | None = None) -> tuple[Detector, dict]:
+    """Tune the ``dominance`` rule of the weights at ``weights`` (:func:`fit_dominance`) and save them
+    with it to ``out`` (the same state_dict; the json gains ``dominance``, ``dominance_tuning`` and
+    the case counts, and keeps every other field). Never overwrites ``weights``."""
+    import json
+    import shutil
+    src, dst = Path(weights), Path(out)
+    if dst.resolve() == src.resolve():
+        raise ValueError(f"{out}: save_with_dominance does not overwrite the weights it starts from")
+    det, summary = fit_dominance(load_detector(src, dominance={}), t, samples)
+    cfg = json.loads(src.with_suffix(".json").read_text())
+    cfg.update(summary, dominance_of=_repo_relative(src))
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(src, dst)
+    dst.with_suffix(".json").write_text(json.dumps(cfg, indent=2, sort_keys=True) + "\n")
+    if src.with_suffix(".log.csv").exists():
+        shutil.copyfile(src.with_suffix(".log.csv"), dst.with_suffix(".log.csv"))
+    return det, summary
