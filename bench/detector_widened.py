@@ -82,8 +82,9 @@ def main(argv=None):
     # (b) the stress families
     seeds = stress.held_out_seeds(a.stress_frames)
     st = {n: stress.stress_table(stress.stress_rows(d, seeds=seeds)) for n, d in dets.items()}
-    stress_side = side(st, ["family", "extreme"], ["robot_recall", "target_recall", "target_recall_known",
-                                                   "heading_p99_deg", "flips", "refused_headings", "wrong_cell_or_dir"])
+    stress_side = side(st, ["family", "extreme"], ["robot_recall", "robot_precision", "target_recall",
+                                                   "target_recall_known", "heading_p99_deg", "flips", "refused_headings",
+                                                   "wrong_cell_or_dir"])
     show(f"(b) stress families (held-out seeds {seeds.start}..{seeds.stop - 1}, {a.stress_frames} frames each)",
          stress_side)
     goals = {n: stress.goals(t) for n, t in st.items()}
@@ -119,6 +120,10 @@ def main(argv=None):
     better = stress_side[~stress_side.extreme]
     n_up = int((better["robot_recall widened"] > better["robot_recall shipped"]).sum())
     n_down = int((better["robot_recall widened"] < better["robot_recall shipped"]).sum())
+    prec_down = [f"{r.family}: {r['robot_precision shipped']:.3f} -> {r['robot_precision widened']:.3f}"
+                 for _, r in stress_side.iterrows() if r["robot_precision widened"] < r["robot_precision shipped"]]
+    print("stress families: robot precision at least as good in every family: "
+          + ("yes" if not prec_down else "NO: " + "; ".join(prec_down)))
     print(f"stress families (non-extreme): robot recall higher in {n_up}, lower in {n_down} of {len(better)}; "
           f"families meeting every goal: shipped {int(goals['shipped']['all'].sum())}, "
           f"widened {int(goals['widened']['all'].sum())} of {len(g)}")

@@ -171,6 +171,9 @@ def test_fit_detector_takes_a_config_and_saves_it(tmp_path):
     ({"threshold": 7}, "field 'threshold' = 7 must be a number between 0 and 1"),
     ({"threshold": "high"}, "field 'threshold' = 'high' must be a number"),
     ({"threshold": 0}, "field 'threshold' = 0 must be a number between 0 and 1"),
+    ({"dominance": 0.5}, "field 'dominance': a dict"),
+    ({"dominance": {"robt": 0.5}}, "field 'dominance': unknown class 'robt'"),
+    ({"dominance": {"robot": 1.5}}, "field 'dominance': ratio of 'robot' = 1.5 must be a number between 0 and 1"),
 ])
 def test_bad_detector_config_names_the_file_and_the_field(tmp_path, config, problem):
     m = D.CenterNet(8)
@@ -179,3 +182,40 @@ def test_bad_detector_config_names_the_file_and_the_field(tmp_path, config, prob
     p.with_suffix(".json").write_text(json.dumps(cfg | config if isinstance(config, dict) else config))
     with pytest.raises(ValueError, match=f"{p.with_suffix('.json')}: {problem}"):
         D.load_detector(p)
+
+
+def _maps(peaks, h=38, w=50):
+    """Heat (2, h, w) with the given {class index: [(y, x, score)]} peaks; zero offsets, 1-unit boxes."""
+    heat = torch.zeros(2, h, w)
+    for ci, pk in peaks.items():
+        for y, x, sc in pk:
+            heat[ci, y, x] = sc
+    return heat, torch.zeros(2, h, w), torch.ones(4, h, w)
+
+
+def test_dominance_takes_a_clear_best_peak_and_keeps_comparable_peaks_ambiguous():
+    heat, off, box = _maps({0: [(10, 10, 0.9), (30, 40, 0.4)], 1: [(5, 5, 0.8), (20, 30, 0.3)]})
+    strict = D._decode(heat, off, box, 0.35)
+    assert strict.robot is None and strict.target is not None and strict.candidates == {"robot": 2, "target": 1}
+    assert "ambiguous" in strict.notes[0]
+    d = D._decode(heat, off, box, 0.35, dominance={"robot": 0.5})
+    assert d.robot is not None and d.robot.score == pytest.approx(0.9)
+    assert d.robot.center == pytest.approx((D._from_cell(10), D._from_cell(10)))
+    assert len(d.alternatives["robot"]) == 2 and "dominates" in d.notes[0]
+    assert d.target is not None        # one target peak above the threshold: found either way
+    # a second peak at or above ratio x best stays ambiguous (two real robots)
+    heat2, _, _ = _maps({0: [(10, 10, 0.9), (30, 40, 0.45)]})
+    assert D._decode(heat2, off, box, 0.35, dominance={"robot": 0.5}).robot is None
+    # the rule is per class: a class not named stays strict
+    heat3, _, _ = _maps({1: [(10, 10, 0.9), (30, 40, 0.4)]})
+    assert D._decode(heat3, off, box, 0.35, dominance={"robot": 0.5}).target is None
+
+
+def test_dominance_is_read_from_the_weights_file_and_can_be_overridden(tmp_path):
+    p = D.save_detector(D.CenterNet(8), tmp_path / "m.pt", {"threshold": 0.4, "dominance": {"robot": 0.44}})
+    assert D.load_detector(p).dominance == {"robot": 0.44}
+    assert D.load_detector(p, dominance={}).dominance == {}
+    q = D.save_detector(D.CenterNet(8), tmp_path / "n.pt", {"threshold": 0.4})
+    assert D.load_detector(q).dominance == {}          # weights without the field keep the strict rule
+    with pytest.raises(ValueError, match="unknown class"):
+        D.Detector(D.CenterNet(8), dominance={"box": 0.5})

@@ -171,6 +171,25 @@ def test_several_targets_are_resolved_by_the_known_position():
     assert p.target_resolved and p.detections.target is b and p.grid is not None
 
 
+def test_several_robots_are_resolved_by_the_robot_prior_only_when_one_is_near():
+    f, t = _clean()
+    r = Detection("robot", 0.9, t.robot_center, t.robot_box)
+    decoy = Detection("robot", 0.6, (700.0, 500.0), (670, 470, 730, 530))
+
+    class Two:
+        def detect(self, frame, check=True):
+            return Detections(None, Detection("target", 0.9, t.target_center, t.target_box),
+                              ["2 robots found (scores 0.90, 0.60); ambiguous"], {"robot": 2, "target": 1},
+                              {"robot": [r, decoy]})
+    assert perceive(f, Two()).detections.robot is None
+    near = (t.robot_center[0] + 20.0, t.robot_center[1] - 10.0)
+    p = perceive(f, Two(), robot_prior=near)
+    assert p.robot_resolved and p.detections.robot is r and p.ok
+    assert not any("robots found" in n for n in p.notes)
+    far = perceive(f, Two(), robot_prior=(t.robot_center[0] + 200.0, t.robot_center[1]))
+    assert not far.robot_resolved and far.detections.robot is None and not far.ok
+
+
 # ------------------------------------------------------------------------------- the live loop
 
 class FakeLink:

@@ -118,3 +118,81 @@ def test_widened_fit_saves_a_new_file_with_its_recipe(tmp_path, tiny):
     assert D.load_detector(out).threshold == r.threshold and log[-1]["step"] == 2
     with pytest.raises(ValueError, match="does not overwrite"):
         W.fit_widened_detector(r, out, base_weights=out, samples=samples)
+
+
+def test_every_phase_trains_on_its_own_seeds():
+    plans = [W.widened_seed_plan(p) for p in W.WIDENED_PHASES]
+    for i in range(len(plans)):
+        for j in range(i + 1, len(plans)):
+            a, b = plans[i], plans[j]
+            assert a["bucket_seed"] != b["bucket_seed"] and not set(a["stress_seeds"]) & set(b["stress_seeds"])
+            assert not set(a["camera_scene_seqs"]) & set(b["camera_scene_seqs"])
+            assert not set(a["decoy_seqs"]) & set(b["decoy_seqs"])
+
+
+def test_dominance_tuning_uses_none_of_the_training_or_measuring_seeds():
+    t = W.DominanceTuning()
+    plans = [W.widened_seed_plan(p) for p in W.WIDENED_PHASES]
+    tuning = set(stress.training_seeds(t.n_stress, t.stress_offset))
+    assert max(tuning) < stress.HELD_OUT_START
+    for plan in plans:
+        assert not tuning & set(plan["stress_seeds"])
+        assert t.bucket_seed != plan["bucket_seed"]
+    assert t.bucket_seed not in {E.EVAL_SEED} | {p.seed for p in D.PHASES}
+    with pytest.raises(ValueError, match="margin"):
+        W.DominanceTuning(margin=1.5)
+    with pytest.raises(ValueError, match="unknown classes"):
+        W.DominanceTuning(classes=("robt",))
+    with pytest.raises(ValueError, match="below"):
+        W.DominanceTuning(stress_offset=stress.HELD_OUT_START - 5)
+
+
+def test_tune_dominance_stays_below_every_case_that_must_stay_ambiguous():
+    import pandas as pd
+    cases = pd.DataFrame({"cls": ["robot"] * 4 + ["target"],
+                          "ratio": [0.40, 0.45, 0.70, 0.90, 0.3],
+                          "must_stay_ambiguous": [False, False, True, True, False]})
+    t = W.DominanceTuning(margin=0.8, classes=("robot", "target"))
+    dom = W.tune_dominance(cases, t)
+    assert dom == {"robot": 0.56}            # 0.8 x 0.70, rounded down; target: no evidence, stays strict
+    resolved = cases[(cases.cls == "robot") & (cases.ratio < dom["robot"])]
+    assert len(resolved) == 2 and not resolved.must_stay_ambiguous.any()
+
+
+def test_decoy_frames_are_deterministic_and_hold_only_the_robot_and_the_target():
+    rng = lambda i: np.random.default_rng([W.WIDEN_CAMERA_TAG, 3, i])   # noqa: E731
+    for i in range(4):
+        (f1, t1), (f2, _) = W.decoy_frame(rng(i)), W.decoy_frame(rng(i))
+        assert np.array_equal(f1, f2) and len(t1.robot_centers) <= 1
+        assert len(D.truth_objects(t1)) == (t1.robot_center is not None) + (t1.target_center is not None)
+    r = replace(TINY, share_decoy=0.2, share_stress=0.2)
+    n = r.counts()
+    kinds = [s.bucket for s in W.widened_dataset(r)]
+    assert n["decoy"] == 5 and kinds.count("decoy") == 5
+    with pytest.raises(ValueError, match="share_decoy"):
+        W.WidenedRecipe(share_stress=0.5, share_camera=0.3, share_decoy=0.3)
+
+
+def test_two_robot_frames_stay_ambiguous_and_set_the_dominance_ratio(tmp_path):
+    import shutil
+    samples = []
+    for i in range(3):
+        frame, truth = W.two_robot_frame(np.random.default_rng([W.WIDEN_CAMERA_TAG, 2, 99, i]))
+        assert len(truth.robot_centers) == 2
+        samples.append(D.Sample(D.preprocess(frame), D.truth_objects(truth), "two_robots"))
+    src = tmp_path / "w.pt"
+    shutil.copyfile(W.DEFAULT_WEIGHTS.with_name("detector_shipped_v1.pt"), src)
+    shutil.copyfile(W.DEFAULT_WEIGHTS.with_name("detector_shipped_v1.json"), src.with_suffix(".json"))
+    cases = W.peak_cases(D.load_detector(src), samples)
+    assert len(cases) >= 2 and cases.must_stay_ambiguous.all()
+    det, summary = W.save_with_dominance(src, tmp_path / "d.pt", W.DominanceTuning(), samples)
+    expect = np.floor(0.8 * cases.ratio.min() * 100) / 100
+    assert summary["dominance"] == {"robot": pytest.approx(expect)} and det.dominance == summary["dominance"]
+    cfg = json.loads((tmp_path / "d.json").read_text())
+    assert cfg["dominance"] == summary["dominance"] and cfg["arch"] == "CenterNet"
+    assert summary["dominance_cases"]["robot"]["resolved_wrong"] == 0
+    assert D.load_detector(tmp_path / "d.pt").dominance == summary["dominance"]
+    for s in samples:                     # the tuned rule still refuses every two-robot frame it was tuned on
+        assert det.detect_small(s.image)[0].robot is None
+    with pytest.raises(ValueError, match="does not overwrite"):
+        W.save_with_dominance(src, src, W.DominanceTuning(), samples)

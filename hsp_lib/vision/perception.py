@@ -56,6 +56,8 @@ class Perception:
     """The frame detection and heading ran on (brightened when dim: :func:`auto_gain`)."""
     target_resolved: bool = False
     """The target was one of several target-like detections, picked by the known target position."""
+    robot_resolved: bool = False
+    """The robot was one of several robot-like detections, picked by ``robot_prior`` (:func:`perceive`)."""
 
     @property
     def ok(self) -> bool:
@@ -97,6 +99,12 @@ KNOWN_TARGET_TOL_PX = 40.0
 target-like detections is taken as the target; none within it leaves the target not found."""
 
 
+ROBOT_PRIOR_TOL_PX = 60.0
+"""Largest distance (px, about 15 cm: half a 30 cm grid step) from the robot's expected position
+(``robot_prior``: its last accepted position plus the commanded move) at which one of several
+robot-like detections is taken as the robot; none or several within it leave the robot not found."""
+
+
 def resolve_by_position(candidates: list[Detection], known, tol_px: float = KNOWN_TARGET_TOL_PX) -> Detection | None:
     """The candidate nearest ``known`` (px) if it lies within ``tol_px`` and no other does; else None."""
     near = [d for d in candidates if np.hypot(d.center[0] - known[0], d.center[1] - known[1]) <= tol_px]
@@ -105,7 +113,8 @@ def resolve_by_position(candidates: list[Detection], known, tol_px: float = KNOW
 
 def perceive(frame: np.ndarray, detector: Detector, method: str = "robust", grid: GridPlot | None = None,
              timings: dict[str, list] | None = None, floor: FloorModel | None = None, known_target=None,
-             known_target_tol_px: float = KNOWN_TARGET_TOL_PX, gain: bool = True) -> Perception:
+             known_target_tol_px: float = KNOWN_TARGET_TOL_PX, gain: bool = True, robot_prior=None,
+             robot_prior_tol_px: float = ROBOT_PRIOR_TOL_PX) -> Perception:
     """Detect the robot and target, measure the heading with ``method`` ("robust" or "paper"),
     plot the grid and compute the corrections.
 
@@ -115,7 +124,10 @@ def perceive(frame: np.ndarray, detector: Detector, method: str = "robust", grid
     ``floor``: the floor model (module docstring; a given ``grid`` carries its own).
     ``known_target``: the target's position (px) known from earlier frames; it resolves several
     target-like detections (:func:`resolve_by_position`). ``gain``: brighten a dim frame first
-    (:func:`auto_gain`; the note says by how much)."""
+    (:func:`auto_gain`; the note says by how much). ``robot_prior``: where the robot is expected (px;
+    the last accepted position plus the commanded move), an optional hint that resolves several
+    robot-like detections the detector left ambiguous (:func:`resolve_by_position` within
+    ``robot_prior_tol_px``); the detector's own answer is never overridden."""
     if method not in METHODS:
         raise ValueError(f"unknown heading method {method!r}; choose one of {sorted(METHODS)}")
     check_frame(frame)
@@ -139,6 +151,12 @@ def perceive(frame: np.ndarray, detector: Detector, method: str = "robust", grid
             det.target, p.target_resolved = pick, True
             p.notes = [n for n in p.notes if "targets found" not in n]
             p.notes.append(f"target: {len(det.alternatives['target'])} candidates, the one at the known position kept")
+    if det.robot is None and robot_prior is not None and det.alternatives.get("robot"):
+        pick = resolve_by_position(det.alternatives["robot"], robot_prior, robot_prior_tol_px)
+        if pick is not None:
+            det.robot, p.robot_resolved = pick, True
+            p.notes = [n for n in p.notes if "robots found" not in n]
+            p.notes.append(f"robot: {len(det.alternatives['robot'])} candidates, the one at the expected position kept")
     if det.robot is None:
         p.notes.append("robot not found")
     if det.target is None:

@@ -14,6 +14,7 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
 import torch
 
@@ -88,6 +89,12 @@ class WidenedRecipe:
     """First stress training seed (:func:`hsp_lib.vision.stress.training_seeds`)."""
     camera_offset: int = 0
     """First camera-scene index (scene ``i`` is drawn from ``[WIDEN_CAMERA_TAG, i % n_cameras, i]``)."""
+    share_decoy: float = 0.0
+    """Share of ``n_train`` from the decoy family (:func:`decoy_frame`): robot-like things that are not
+    the robot (empty plates with something across them, plates with a non-rig mark, marks of the
+    triangle's colour without a plate) beside the robot, labelled as nothing: hard negatives."""
+    decoy_offset: int = 0
+    """First decoy-frame index (frame ``i`` is drawn from ``[WIDEN_CAMERA_TAG, 3, i]``)."""
     gain_like_perceive: bool = True
     """Stress and camera frames pass through :func:`hsp_lib.vision.perception.auto_gain` first, so
     the detector trains on a dim frame as the perception cycle shows it to the detector."""
@@ -118,12 +125,12 @@ class WidenedRecipe:
         for k in ("n_train", "n_cameras", "steps", "batch"):
             if int(getattr(self, k)) < 1:
                 raise ValueError(f"widened recipe: {k} must be a positive integer, got {getattr(self, k)!r}")
-        for k in ("share_stress", "share_camera", "p_family_camera", "p_all", "p_robot", "p_target"):
+        for k in ("share_stress", "share_camera", "share_decoy", "p_family_camera", "p_all", "p_robot", "p_target"):
             if not 0.0 <= getattr(self, k) <= 1.0:
                 raise ValueError(f"widened recipe: {k} must be a proportion in [0, 1], got {getattr(self, k)!r}")
-        if self.share_stress + self.share_camera > 1.0:
-            raise ValueError(f"widened recipe: share_stress + share_camera must be at most 1, got "
-                             f"{self.share_stress} + {self.share_camera}")
+        if self.share_stress + self.share_camera + self.share_decoy > 1.0:
+            raise ValueError(f"widened recipe: share_stress + share_camera + share_decoy must be at most 1, got "
+                             f"{self.share_stress} + {self.share_camera} + {self.share_decoy}")
         bad = [f for f in self.families if f not in stress.FAMILIES or f in stress.EXTREME]
         if bad:
             raise ValueError(f"widened recipe: families {bad} are unknown or extreme; choose from "
@@ -136,8 +143,9 @@ class WidenedRecipe:
         n_stress = int(round(self.n_train * self.share_stress))
         per_family = n_stress // max(1, len(self.families)) if self.families else 0
         n_camera = int(round(self.n_train * self.share_camera))
-        return {"buckets": self.n_train - per_family * len(self.families) - n_camera, "per_family": per_family,
-                "camera": n_camera}
+        n_decoy = int(round(self.n_train * self.share_decoy))
+        return {"buckets": self.n_train - per_family * len(self.families) - n_camera - n_decoy, "per_family": per_family,
+                "camera": n_camera, "decoy": n_decoy}
 
 
 WIDEN_BASES = ("shipped", "retrain", "scratch", "previous")
@@ -155,7 +163,8 @@ def widened_seed_plan(r: WidenedRecipe = WidenedRecipe()) -> dict:
     return {"bucket_seed": r.bucket_seed, "stress_seeds": stress.training_seeds(n["per_family"], r.stress_offset),
             "camera_seqs": [(WIDEN_CAMERA_TAG, k) for k in range(r.n_cameras)],
             "camera_scene_seqs": [(WIDEN_CAMERA_TAG, i % r.n_cameras, i)
-                                  for i in range(r.camera_offset, r.camera_offset + n["camera"])]}
+                                  for i in range(r.camera_offset, r.camera_offset + n["camera"])],
+            "decoy_seqs": [(WIDEN_CAMERA_TAG, 3, i) for i in range(r.decoy_offset, r.decoy_offset + n["decoy"])]}
 
 
 def _seen(frame: np.ndarray, r: WidenedRecipe) -> np.ndarray:
@@ -190,7 +199,82 @@ def widened_dataset(r: WidenedRecipe = WidenedRecipe()) -> list[Sample]:
         frame, truth = scene.render(robot if show_r else None, target if show_t else None, cond, camera=cam)
         out.append(Sample(preprocess(_seen(frame, r)), truth_objects(truth), f"camera:{bucket}", truth.robot_heading,
                           truth.px_per_cm))
+    for seq in plan["decoy_seqs"]:
+        frame, truth = decoy_frame(np.random.default_rng(list(seq)), p_robot=r.p_robot, p_target=r.p_target)
+        out.append(Sample(preprocess(_seen(frame, r)), truth_objects(truth), "decoy", truth.robot_heading,
+                          truth.px_per_cm))
     return out
+
+
+DECOY_KINDS = ("plate_crossed", "plate_marked", "mark")
+"""The decoy family's robot-like things (:func:`decoy_frame`)."""
+
+
+def decoy_frame(rng: np.random.Generator, p_robot: float = 0.85, p_target: float = 0.85,
+                ) -> tuple[np.ndarray, scene.Truth]:
+    """A hard-negative training frame: a bucket scene ("all", "distractors" or "clean") with 1-3
+    robot-like decoys, none of them the robot: ``plate_crossed`` an empty plate of the robot's size
+    with a cable, tape or a hand-coloured bar across it (an occluded robot without its triangle),
+    ``plate_marked`` an empty plate with a mark that is not the rig's triangle (a rectangle or a disc
+    of any colour), ``mark`` a rectangle, disc or triangle of about the triangle's colour on the bare
+    floor. Half of the decoys lie beside the robot (1.4-3 plate diameters from its centre), the rest
+    anywhere clear of the robot and the target. The truth holds only the real robot and target."""
+    bucket = ("all", "distractors", "clean")[int(rng.integers(3))]
+    robot, target, cond = scene.sample_scene(rng, bucket, p_robot=p_robot, p_target=p_target)
+    cond.scale = 1.0 if bucket == "all" else cond.scale
+    R = scene.ROBOT_DIAMETER_CM / 2 * scene.PX_PER_CM * cond.scale
+    items = [(str(DECOY_KINDS[int(rng.integers(len(DECOY_KINDS)))]), rng.uniform(0, 1, 8),
+              np.clip(np.asarray(cond.plate_bgr) + rng.uniform(-25, 10, 3), 0, 255),
+              np.clip(np.array([40.0, 40, 200]) + rng.uniform(-40, 60, 3), 0, 255), rng.uniform(0, 255, 3))
+             for _ in range(int(rng.integers(1, 4)))]
+
+    def draw(img, truth):
+        placed = [(np.asarray(truth.robot_center, float), 2.3 * R)] if truth.robot_center is not None else []
+        if truth.target_center is not None:
+            placed.append((np.asarray(truth.target_center, float), R + 0.75 * scene.TARGET_SIDE_CM * scene.PX_PER_CM))
+        for kind, u, plate, red, col in items:
+            beside = truth.robot_center is not None and u[0] < 0.5
+            for _t in range(40):
+                if beside:
+                    a, d = 2 * np.pi * u[1], (2.8 + 3.2 * u[2]) * R
+                    p = np.asarray(truth.robot_center, float) + d * np.array([np.cos(a), np.sin(a)])
+                else:
+                    p = np.array([R + u[1] * (scene.IMAGE_W - 2 * R), R + u[2] * (scene.IMAGE_H - 2 * R)])
+                if all(np.hypot(*(p - q)) > m for q, m in placed) and 0 <= p[0] < scene.IMAGE_W and 0 <= p[1] < scene.IMAGE_H:
+                    break
+                u = (u + 0.618) % 1.0
+            else:
+                continue
+            placed.append((p, 2.2 * R))
+            c = (int(p[0]), int(p[1]))
+            rad = R * (0.85 + 0.25 * u[3])
+            ang = 180 * u[4]
+            if kind != "mark":
+                cv2.circle(img, c, int(rad), tuple(float(v) for v in plate), -1, cv2.LINE_AA)
+            if kind == "plate_crossed":
+                d = np.array([np.cos(np.deg2rad(ang)), np.sin(np.deg2rad(ang))])
+                n = np.array([-d[1], d[0]])
+                q = p + n * (u[5] - 0.5) * 1.2 * rad
+                a0, b0 = q - d * rad * (1.0 + 2 * u[6]), q + d * rad * (1.0 + 2 * u[7])
+                width = int(3 + 0.45 * rad * u[6])
+                shade = col if u[7] < 0.4 else (np.array([30.0, 30, 30]) + 40 * u[5] if u[7] < 0.7 else stress.SKIN_BGR)
+                cv2.line(img, (int(a0[0]), int(a0[1])), (int(b0[0]), int(b0[1])), tuple(float(v) for v in shade), width,
+                         cv2.LINE_AA)
+            else:
+                mark = col if kind == "plate_marked" else red
+                size = rad * (0.5 + 0.5 * u[5])
+                shape = int(u[6] * (3 if kind == "mark" else 2))
+                if shape == 0:
+                    rect = ((float(p[0]), float(p[1])), (size, size * (0.3 + 0.7 * u[7])), float(ang))
+                    cv2.fillPoly(img, [cv2.boxPoints(rect).astype(np.int32)], tuple(float(v) for v in mark), cv2.LINE_AA)
+                elif shape == 1:
+                    cv2.circle(img, c, int(size / 2), tuple(float(v) for v in mark), -1, cv2.LINE_AA)
+                else:                                   # a triangle of the triangle's colour, no plate
+                    k = np.deg2rad(ang + np.array([0.0, 140.0, 220.0]))
+                    pts = p + 0.6 * size * np.column_stack([np.cos(k), np.sin(k)]) * np.array([[1.3], [1.0], [1.0]])
+                    cv2.fillPoly(img, [pts.astype(np.int32)], tuple(float(v) for v in mark), cv2.LINE_AA)
+
+    return scene.render(robot, target, cond, overlay=draw)
 
 
 def _repo_relative(path) -> str:
