@@ -1,7 +1,13 @@
-"""The widened detector recipe (issue 14) against the shipped weights, side by side, held-out seeds only.
+"""The default detector (issue 14's widened recipe) against the first shipped weights, side by side, held-out seeds only.
 
-    python bench/detector_widened.py [--widened data/detector/detector_widened.pt] [--eval-images 600]
+    python bench/detector_widened.py [--shipped data/detector/detector_shipped_v1.pt]
+                                     [--widened data/detector/detector.pt] [--eval-images 600]
                                      [--stress-frames 60] [--cameras 3] [--scenes 100] [--skip-floor]
+
+"shipped" is the first shipped weights (``detector_shipped_v1.pt``, strict decoding), "widened" the
+kit's default (``detector.pt``: the widened recipe's weights with their tuned ``dominance`` and
+``rig_match`` decoding); each is decoded as its json says. Every frame goes through
+``Detector.detect``, the whole inference path.
 
 (a) notebook 04's evaluation on held-out renders of the existing buckets (seed
 ``detector_eval.EVAL_SEED`` = 10 000, never a training seed): per class and per bucket, recall,
@@ -32,7 +38,7 @@ from hsp_lib.vision import detector as D  # noqa: E402
 from hsp_lib.vision import detector_eval as E  # noqa: E402
 from hsp_lib.vision import floorcal_eval, stress  # noqa: E402
 
-WIDENED = D.DEFAULT_WEIGHTS.with_name("detector_widened.pt")
+WIDENED = D.DEFAULT_WEIGHTS
 NAMES = ("shipped", "widened")
 
 
@@ -53,7 +59,7 @@ def show(title: str, df: pd.DataFrame) -> None:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--shipped", default=str(D.DEFAULT_WEIGHTS))
+    ap.add_argument("--shipped", default=str(D.SHIPPED_V1_WEIGHTS))
     ap.add_argument("--widened", default=str(WIDENED))
     ap.add_argument("--eval-images", type=int, default=600, help="held-out bucket renders (notebook 04: 600)")
     ap.add_argument("--stress-frames", type=int, default=60, help="held-out frames per stress family")
@@ -66,11 +72,15 @@ def main(argv=None):
     torch.set_num_threads(1)
     dets = {"shipped": D.load_detector(a.shipped), "widened": D.load_detector(a.widened)}
     t0 = time.perf_counter()
-    print(f"shipped: {a.shipped}\nwidened: {a.widened}\ntorch threads = {torch.get_num_threads()}")
+    for n, d in dets.items():
+        print(f"{n}: {a.shipped if n == 'shipped' else a.widened} (dominance {d.dominance or 'none'}, "
+              f"rig_match {d.rig_match})")
+    print(f"torch threads = {torch.get_num_threads()}")
 
     # (a) the existing buckets
-    test = D.make_dataset(a.eval_images, E.EVAL_SEED, p_robot=0.85, p_target=0.85)
-    rows = {n: E.match_rows(d, test) for n, d in dets.items()}
+    test, frames = D.make_dataset(a.eval_images, E.EVAL_SEED, p_robot=0.85, p_target=0.85, keep_frames=True)
+    rows = {n: E.match_rows(d, test, frames=frames) for n, d in dets.items()}
+    del frames
     summ = {n: pd.DataFrame([{"class": k, **v} for k, v in E.summarise(r).items()]) for n, r in rows.items()}
     by_bucket = {n: E.bucket_table(r) for n, r in rows.items()}
     overall = side(summ, ["class"], ["recall", "precision", "ap50", "false_on_absent", "err_cm_mean", "err_cm_p95",

@@ -57,6 +57,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
     det = load_detector(a.weights)
+    print(f"weights {a.weights} (dominance {det.dominance or 'none'}, rig_match {det.rig_match})")
     frames = []
     for i in range(a.frames * 2):
         f = scene.random_frame(50_000 + i, "all", p_robot=1.0, p_target=1.0)[0]
@@ -99,17 +100,17 @@ def main(argv=None):
           f"({full:.1f} ms, {PAPER_TOTAL_MIN_MS / full:.0f}x); issue 14's goal <= 20 ms: "
           f"{'met' if full <= 20 else 'NOT met'}")
     if a.stress_frames > 0:
-        stress_report(det, a.stress_frames)
+        stress_report(det, a.stress_frames, a.weights)
 
 
-def stress_report(det, n: int):
+def stress_report(det, n: int, det_name: str = "") -> None:
     t0 = time.perf_counter()
     rows = stress.stress_rows(det, stress.FAMILIES, stress.held_out_seeds(n))
     table = stress.stress_table(rows)
     goals = stress.goals(table)
     with pd.option_context("display.width", 250, "display.max_columns", 40):
         print(f"\nstress families ({n} held-out frames each, seeds {stress.HELD_OUT_START}..; "
-              f"{time.perf_counter() - t0:.0f} s), shipped detector + robust heading with its shape checks")
+              f"{time.perf_counter() - t0:.0f} s), detector {det_name} + robust heading with its shape checks")
         cols = ["family", "n", "robot_recall", "robot_recall_no_gain", "robot_precision", "target_recall", "target_recall_known",
                 "centre_err_cm_mean", "centre_err_cm_max", "returned", "heading_mean_deg", "heading_p99_deg",
                 "heading_max_deg", "flips", "unchecked_returned", "unchecked_p99_deg", "unchecked_flips", "refused_frames", "refused_headings", "corrections", "wrong_cell",

@@ -8,44 +8,47 @@
 # trains a small CenterNet-style CNN from scratch (`hsp_lib.vision.detector`): the frame shrunk 4x to
 # 200x150, a few strided convolutions, and per cell of a 50x38 map a heatmap per class, the centre's
 # sub-cell offset and the box. One peak per class is the detection, none is "not found", two
-# separate peaks (two robots) are reported as not found.
+# separate peaks (two robots) are reported as not found, unless the best peak clearly dominates (a
+# tuned ratio) or only one of them holds the rig's plate and triangle (the default weights' decoding
+# rules, `dominance` and `rig_match`, tuned on renders no training or measurement uses).
 #
 # **Why not EfficientDet-D0.** D0 has about 3.9 M parameters and needs about 2.5 GFLOPs at its 512 px
 # input; it is built to be fine-tuned from ImageNet weights, which cannot be fetched here. Trained from
 # scratch on this CPU it would need many hours for what a two-class, fixed-camera, top-view problem does
-# not need: the cell below prints this model's size and cost against D0's. The shipped weights
-# (`data/detector/`) were made by `fit_shipped_detector()`, the recipe of this notebook's `paper`
-# profile, so the live run needs no retraining.
+# not need: the cell below prints this model's size and cost against D0's. The default weights
+# (`data/detector/detector.pt`) were made by the `widened` recipe, this notebook's `paper` profile, so
+# the live run needs no retraining.
 #
 # **Real photos.** A folder with the images and one `labels.json` (format in `hsp_lib.vision.detector`'s
 # docstring: per image its file, `"split": "train"` or `"test"`, and each object's class and box in
 # the image's own pixels). Set `real_folder` to fine-tune the detector on the train split (the paper's
 # 117) and evaluate on the test split (the paper's 32), besides the synthetic evaluation.
 #
-# Profiles: `smoke` trains a tiny model only to show the training path runs, and evaluates the shipped
-# weights (`evaluate = "shipped"`); `paper` reruns the recipe that made the shipped weights (two
-# phases of at most 8 minutes each: a full training, then a fine-tune on frames with more distractors
-# and more frames without a robot) and evaluates what it trained. Each phase stops at
-# `train_time_limit_s`, so on a slower machine it runs fewer steps than the shipped weights did.
-#
-# `train_recipe = "widened"` (no profile sets it) trains issue 14's widened recipe instead: a
-# fine-tune of the shipped weights on the buckets plus the stress families of `hsp_lib.vision.stress`
-# (training seeds only, below the stress table's held-out seeds) and frames through random tilted,
-# distorted cameras; `bench/detector_widened.py` compares its weights with the shipped ones.
+# Profiles: `smoke` trains a tiny model only to show the training path runs, and evaluates the default
+# weights (`evaluate = "shipped"`); `paper` reruns the recipe that made the default weights
+# (`train_recipe = "widened"`, issue 14): two fine-tune phases of the first shipped weights
+# (`data/detector/detector_shipped_v1.pt`, `base_weights`) on the buckets plus the stress families of
+# `hsp_lib.vision.stress` (training seeds only, below the stress table's held-out seeds) and frames
+# through random tilted, distorted cameras, then the decoding rules tuned on their own renders
+# (`hsp_lib.vision.widened.DEFAULT_DECODING`). `bench/detector_widened.py` compares the default with the
+# first shipped weights on held-out frames. `train_recipe = "shipped"` reruns the first shipped
+# weights' recipe from scratch (two phases: a full training, then a fine-tune on frames with more
+# distractors and more frames without a robot). Each phase stops at `train_time_limit_s` (0: no limit).
 
 # %% tags=["parameters"]
 results_dir: str = ""            # where figures, tables and metrics go (empty: the git-ignored results/scratch/; relative: from the repo root)
 seed: int = 0                    # seed of the "single" recipe (the shipped recipe fixes its seeds, 0 and 1)
 eval_seed: int = 10_000          # seed of the held-out renders (never used for training)
 retrain: bool = True             # train a detector in this run
-train_recipe: str = "shipped"    # "shipped": the two phases (hsp_lib.vision.detector.PHASES) that made data/detector; "single": one phase as below; "widened": hsp_lib.vision.widened.WIDENED_PHASES (issue 14's stress families and tilted cameras, two fine-tune phases from the shipped weights; made data/detector/detector_widened.pt)
+train_recipe: str = "widened"    # "widened": the default weights' recipe (hsp_lib.vision.widened.WIDENED_PHASES from base_weights, then the decoding rules tuned; made data/detector/detector.pt); "shipped": the first shipped weights' two phases from scratch (hsp_lib.vision.detector.PHASES; made data/detector/detector_shipped_v1.pt); "single": one phase as below
 n_train_images: int = 4000       # "single" recipe: synthetic training frames
 train_steps: int = 2400          # "single" recipe: optimiser steps (batch 16)
 train_time_limit_s: float = 0.0  # each training phase stops early past this many seconds (0: no limit, reproducible)
 evaluate: str = "trained"        # "trained" (this run's model) or "shipped" (data/detector weights)
 n_eval_images: int = 600         # held-out rendered frames (about 15 % without robot, 15 % without target)
 n_latency_frames: int = 20       # frames timed for the detector's latency
-weights: str = "data/detector/detector.pt"  # the shipped weights
+weights: str = "data/detector/detector.pt"  # the default weights (evaluate = "shipped" evaluates them)
+base_weights: str = "data/detector/detector_shipped_v1.pt"  # where the widened recipe starts (the first shipped weights)
 real_folder: str = ""            # optional folder of real photos with labels.json (empty: none)
 real_finetune_steps: int = 300   # fine-tuning steps on the real train split
 
@@ -85,7 +88,10 @@ if retrain:
         trained, run_log = D.fit_shipped_detector(out, time_limit_s=train_time_limit_s or None)
     elif train_recipe == "widened":
         trained, run_log = W.fit_widened_detector([replace(p, time_limit_s=train_time_limit_s or None)
-                                                   for p in W.WIDENED_PHASES], out, base_weights=weights)
+                                                   for p in W.WIDENED_PHASES], out, base_weights=base_weights,
+                                                  tune_decoding=W.DEFAULT_DECODING)
+        rec.metric("dominance", trained.dominance)
+        rec.metric("rig_match", trained.rig_match)
     else:
         trained, run_log = D.fit_detector(D.DetectorConfig(n_train=n_train_images, steps=train_steps, seed=seed,
                                                            time_limit_s=train_time_limit_s or None), out=out)
@@ -98,7 +104,7 @@ model = trained if (retrain and evaluate == "trained") else D.load_detector(weig
 fig, ax = plt.subplots(figsize=(7, 3.5))
 if shipped_log.exists():
     s = pd.read_csv(shipped_log)
-    ax.plot(s.step, s.loss, label="shipped weights' training")
+    ax.plot(s.step, s.loss, label="the evaluated weights' file: its training log")
     if "phase" in s and s.phase.nunique() > 1:
         ax.axvline(s.step[s.phase == 2].min(), color="grey", ls=":", lw=1, label="phase 2: hard-negative fine-tune")
 if run_log:
@@ -132,7 +138,7 @@ rec.metric("d0_compute_ratio", d0_flops / (2 * macs))
 
 # %%
 test, frames = D.make_dataset(n_eval_images, eval_seed, p_robot=0.85, p_target=0.85, keep_frames=True)
-rows = E.match_rows(model, test)
+rows = E.match_rows(model, test, frames=frames)         # the whole inference path (with its decoding rules)
 summary = E.summarise(rows)
 table = pd.DataFrame([{"class": k, **v} for k, v in summary.items()])
 rec.table(table, "detector_eval")
@@ -201,10 +207,10 @@ rec.save()
 # What the reader should see: nothing is ever found on frames without the object and every detection
 # is right (precision 1), the centre is within 1 cm at p95, and both objects are found on (nearly)
 # every frame. The issue's goal is a recall of 100 %; `goal_recall_met` records whether this run met
-# it. With the shipped weights on 600 held-out frames the robot is found on all 515 frames that hold
-# it and the target on 504 of 505: on the one left, a green distractor triangle at the image border
-# gave a second target peak, so the detector reported the target as ambiguous (not found) rather than
-# guess.
+# it. With the default weights on 600 held-out frames the robot is found on all 515 frames that hold
+# it and the target on all 505 (the first shipped weights: 515 and 504 of 505; the widened weights
+# decoded strictly: 513 of 515, two robots lost to a second, robot-like peak, which the decoding rules
+# resolve: `bench/detector_widened.py`).
 
 # %%
 for cls in ("robot", "target"):

@@ -172,6 +172,8 @@ def test_fit_detector_takes_a_config_and_saves_it(tmp_path):
     ({"threshold": "high"}, "field 'threshold' = 'high' must be a number"),
     ({"threshold": 0}, "field 'threshold' = 0 must be a number between 0 and 1"),
     ({"dominance": 0.5}, "field 'dominance': a dict"),
+    ({"rig_match": True}, "field 'rig_match': a dict"),
+    ({"rig_match": {"robot": 1.5}}, "field 'rig_match': ratio of 'robot' = 1.5 must be a number between 0 and 1"),
     ({"dominance": {"robt": 0.5}}, "field 'dominance': unknown class 'robt'"),
     ({"dominance": {"robot": 1.5}}, "field 'dominance': ratio of 'robot' = 1.5 must be a number between 0 and 1"),
 ])
@@ -219,3 +221,31 @@ def test_dominance_is_read_from_the_weights_file_and_can_be_overridden(tmp_path)
     assert D.load_detector(q).dominance == {}          # weights without the field keep the strict rule
     with pytest.raises(ValueError, match="unknown class"):
         D.Detector(D.CenterNet(8), dominance={"box": 0.5})
+
+
+def test_rig_match_keeps_the_best_peak_only_when_it_alone_holds_the_rigs_plate_and_triangle():
+    f, t = scene.render(scene.Pose(60, 60, 30), (150, 100))
+    robot = D.Detection("robot", 0.9, t.robot_center, t.robot_box)
+    cx, cy = 560.0, 420.0                        # bare floor: no plate, no triangle
+    half = (t.robot_box[2] - t.robot_box[0]) / 2
+    floor = D.Detection("robot", 0.5, (cx, cy), (cx - half, cy - half, cx + half, cy + half))
+
+    def amb(alts):
+        return D.Detections(None, None, ["2 robots found (scores ...); ambiguous"], {"robot": len(alts)}, {"robot": alts})
+    d = amb([robot, floor])
+    assert D.resolve_by_rig(f, d, 0.7) and d.robot is robot and "holds the rig's plate" in d.notes[-1]
+    assert not any("robots found" in n for n in d.notes)
+    # a second peak at or above max_ratio x the best stays ambiguous, checks or not
+    assert not D.resolve_by_rig(f, d2 := amb([robot, floor]), 0.5) and d2.robot is None
+    # the matching peak must be the best one
+    weak = D.Detection("robot", 0.4, t.robot_center, t.robot_box)
+    assert not D.resolve_by_rig(f, d3 := amb([floor, weak])) and d3.robot is None
+    # two real robots: both match, still ambiguous
+    f2, t2 = scene.render(scene.Pose(60, 60, 0), (150, 100), extra_robots=[scene.Pose(150, 40, 90)])
+    a, b = (D.Detection("robot", s, c, (c[0] - half, c[1] - half, c[0] + half, c[1] + half))
+            for s, c in zip((0.9, 0.5), t2.robot_centers))
+    assert not D.resolve_by_rig(f2, d4 := amb([a, b])) and d4.robot is None
+    # the weights' json switches it on; the first shipped weights have it off
+    base = D.load_detector(D.SHIPPED_V1_WEIGHTS)
+    assert base.rig_match == {} and base.dominance == {} and base.detect(f2).robot is None
+    assert D.load_detector(D.SHIPPED_V1_WEIGHTS, rig_match={"robot": 1.0}).detect(f2).robot is None

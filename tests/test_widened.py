@@ -175,24 +175,46 @@ def test_decoy_frames_are_deterministic_and_hold_only_the_robot_and_the_target()
 
 def test_two_robot_frames_stay_ambiguous_and_set_the_dominance_ratio(tmp_path):
     import shutil
-    samples = []
-    for i in range(3):
-        frame, truth = W.two_robot_frame(np.random.default_rng([W.WIDEN_CAMERA_TAG, 2, 99, i]))
+    t = W.DominanceTuning(n_buckets=0, n_stress=0, n_two_robots=3, two_robot_seed=99)
+    samples = W.tuning_samples(t)
+    assert [s.bucket for s in samples] == ["two_robots"] * 3
+    for _, _, truth in W.tuning_frames(t):
         assert len(truth.robot_centers) == 2
-        samples.append(D.Sample(D.preprocess(frame), D.truth_objects(truth), "two_robots"))
     src = tmp_path / "w.pt"
-    shutil.copyfile(W.DEFAULT_WEIGHTS.with_name("detector_shipped_v1.pt"), src)
-    shutil.copyfile(W.DEFAULT_WEIGHTS.with_name("detector_shipped_v1.json"), src.with_suffix(".json"))
+    shutil.copyfile(D.SHIPPED_V1_WEIGHTS, src)
+    shutil.copyfile(D.SHIPPED_V1_WEIGHTS.with_suffix(".json"), src.with_suffix(".json"))
     cases = W.peak_cases(D.load_detector(src), samples)
     assert len(cases) >= 2 and cases.must_stay_ambiguous.all()
-    det, summary = W.save_with_dominance(src, tmp_path / "d.pt", W.DominanceTuning(), samples)
+    det, summary = W.save_with_decoding(src, tmp_path / "d.pt", t)
     expect = np.floor(0.8 * cases.ratio.min() * 100) / 100
     assert summary["dominance"] == {"robot": pytest.approx(expect)} and det.dominance == summary["dominance"]
-    cfg = json.loads((tmp_path / "d.json").read_text())
-    assert cfg["dominance"] == summary["dominance"] and cfg["arch"] == "CenterNet"
     assert summary["dominance_cases"]["robot"]["resolved_wrong"] == 0
-    assert D.load_detector(tmp_path / "d.pt").dominance == summary["dominance"]
-    for s in samples:                     # the tuned rule still refuses every two-robot frame it was tuned on
-        assert det.detect_small(s.image)[0].robot is None
+    # the rig-match step: with two robots in view nothing is resolved under the tuned ratio
+    rc = summary["rig_match_cases"]
+    assert rc["two_robot_frames"] >= 2 and rc["two_robot_frames_resolved"] == 0 and rc["wrong"] == 0
+    assert det.rig_match == (summary["rig_match"] or {})
+    cfg = json.loads((tmp_path / "d.json").read_text())
+    assert cfg["dominance"] == summary["dominance"] and cfg["rig_match"] == summary["rig_match"]
+    back = D.load_detector(tmp_path / "d.pt")
+    assert back.dominance == summary["dominance"] and back.rig_match == det.rig_match
+    for _, frame, _ in W.tuning_frames(t):       # the rules still refuse every two-robot frame they were tuned on
+        assert back.detect(frame).robot is None
     with pytest.raises(ValueError, match="does not overwrite"):
-        W.save_with_dominance(src, src, W.DominanceTuning(), samples)
+        W.save_with_decoding(src, src, t)
+
+
+def test_fit_rig_match_stays_below_every_wrongly_resolved_case(monkeypatch):
+    import pandas as pd
+    cases = pd.DataFrame({"frame": range(5), "bucket": ["all", "all", "two_robots", "two_robots", "all"],
+                          "peaks": 2, "ratio": [0.45, 0.6, 0.93, 0.8, 0.7],
+                          "resolved": [True, True, True, False, False], "right": [True, True, False, False, False],
+                          "wrong": [False, False, True, False, False]})
+    monkeypatch.setattr(W, "rig_match_cases", lambda det, t: cases)
+    det = D.Detector(D.CenterNet(4), dominance={"robot": 0.44})
+    out, s = W.fit_rig_match(det, W.DominanceTuning(margin=0.8))
+    assert s["rig_match"] == {"robot": 0.74} and out.rig_match == {"robot": 0.74}     # 0.8 x 0.93, rounded down
+    c = s["rig_match_cases"]
+    assert (c["resolved"], c["right"], c["wrong"], c["two_robot_frames_resolved"]) == (2, 2, 0, 0)
+    # not above the dominance ratio: off
+    out2, s2 = W.fit_rig_match(D.Detector(D.CenterNet(4), dominance={"robot": 0.8}), W.DominanceTuning(margin=0.8))
+    assert s2["rig_match"] is None and out2.rig_match == {}

@@ -11,7 +11,10 @@ the detection; no peak is "not found"; two separate peaks of the same class (two
 as not found with the reason, never as a guess. The one exception is a weights file's ``dominance``
 (:data:`DOMINANCE`): when every other peak of the class scores below ``dominance`` times the best
 one, the best is the detection (a clear winner, not two comparable candidates; the other peaks stay
-in ``alternatives`` and a note says so); weights without the field keep the strict rule.
+in ``alternatives`` and a note says so); weights without the field keep the strict rule. And a
+weights file's ``rig_match`` (:data:`RIG_MATCH`): of several robot peaks still ambiguous, the best
+is the robot if only it holds the rig's plate and triangle and the others are clearly weaker
+(:func:`resolve_by_rig`; two real robots both match, or score alike, and stay ambiguous).
 
 Pixel convention: OpenCV's, pixel i has its centre at coordinate i. Heatmap cell k has its centre
 at full-frame coordinate 16 k + 7.5 (``_to_cell``/``_from_cell``).
@@ -45,6 +48,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from .frames import check_frame
+from .heading import RIG_TRIANGLE_CHECK, robust_heading
 from .rig import RIG
 
 if TYPE_CHECKING:
@@ -57,6 +61,11 @@ CELL = DOWN * STRIDE         # 16 full-frame px per heatmap cell
 IN_W, IN_H = RIG.image_w // DOWN, RIG.image_h // DOWN
 BOX_UNIT = 32.0              # box distances are regressed in units of 32 full-frame px
 DEFAULT_WEIGHTS = Path(__file__).resolve().parents[2] / "data" / "detector" / "detector.pt"
+"""The kit's default weights (issue 14): the widened recipe's (:data:`hsp_lib.vision.widened.WIDENED_PHASES`,
+fine-tuned from :data:`SHIPPED_V1_WEIGHTS`) with the tuned ``dominance`` and ``rig_match`` decoding."""
+SHIPPED_V1_WEIGHTS = DEFAULT_WEIGHTS.with_name("detector_shipped_v1.pt")
+"""The weights shipped before issue 14 (:func:`fit_shipped_detector`, :data:`PHASES`; strict decoding):
+the widened recipe's starting point and ``bench/detector_widened.py``'s reference."""
 
 
 @dataclass(frozen=True)
@@ -102,8 +111,18 @@ DEFAULT_THRESHOLD = DetectorConfig.threshold
 DOMINANCE = "dominance"
 """Field of a weights file's json: per class (``{"robot": 0.6}``), the largest ratio second-best /
 best peak score at which the best peak is still taken as the detection (:func:`_decode`). A class
-not named (or no field: the shipped weights) keeps the strict rule: any second peak is ambiguous.
+not named (or no field: the first shipped weights) keeps the strict rule: any second peak is ambiguous.
 Chosen from tuning renders, never from measurement seeds (:func:`hsp_lib.vision.widened.tune_dominance`)."""
+
+RIG_MATCH = "rig_match"
+"""Field of a weights file's json: per class ``{"robot": ratio}`` (or absent / null: off). When the
+decoding leaves the robot ambiguous, :meth:`Detector.detect` keeps the best robot peak if it is the
+only one whose box holds the rig's plate with the rig's triangle on it and every other peak scores
+below ``ratio`` x its score (:func:`resolve_by_rig`): a second peak nearly as strong as the best is a
+second robot whatever the shape check says of it (a real robot's triangle can be refused: partly
+hidden, at the border), so it stays ambiguous. It needs the full frame, so
+:meth:`Detector.detect_small` (the network and the decoding alone) does not apply it. Chosen from
+tuning renders (:func:`hsp_lib.vision.widened.fit_rig_match`)."""
 
 
 def _to_cell(v):
@@ -351,9 +370,9 @@ class Detections:
     best peak that dominated the others, :data:`DOMINANCE`, then the first is the detection)."""
 
 
-def check_dominance(dominance, where: str = "dominance") -> dict[str, float]:
+def check_dominance(dominance, where: str = "dominance", upto_one: bool = False) -> dict[str, float]:
     """``dominance`` ({class: ratio}, or None for none) as a dict, or one ValueError naming ``where``:
-    class names from :data:`CLASSES`, each ratio a number strictly between 0 and 1."""
+    class names from :data:`CLASSES`, each ratio a number strictly between 0 and 1 (``upto_one``: 1 allowed)."""
     if dominance is None:
         return {}
     if not isinstance(dominance, dict):
@@ -361,7 +380,7 @@ def check_dominance(dominance, where: str = "dominance") -> dict[str, float]:
     for k, v in dominance.items():
         if k not in CLASSES:
             raise ValueError(f"{where}: unknown class {k!r}, expected one of {CLASSES}")
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < 1:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (0 < v <= 1 if upto_one else 0 < v < 1):
             raise ValueError(f"{where}: ratio of {k!r} = {v!r} must be a number between 0 and 1")
     return {k: float(v) for k, v in dominance.items()}
 
@@ -418,25 +437,53 @@ def _detection(name: str, peak: tuple, box) -> Detection:
     return Detection(name, s, (cx, cy), bx)
 
 
-class Detector:
-    """A trained :class:`CenterNet` with its threshold and its ``dominance`` rule (:data:`DOMINANCE`;
-    None or {}: any second peak is ambiguous); ``detect(frame)`` -> :class:`Detections`."""
+def resolve_by_rig(frame: np.ndarray, dets: Detections, max_ratio: float = 1.0) -> bool:
+    """When ``dets`` leaves the robot ambiguous (no robot, two or more robot peaks in
+    ``alternatives``, best first), keep the best peak if its box holds the rig's plate and triangle
+    (the robust heading with the rig's shape checks, :data:`hsp_lib.vision.heading.RIG_TRIANGLE_CHECK`:
+    area, side ratios, apex angle, agreement with the plate, accepts it), no other peak's does, and
+    every other peak scores below ``max_ratio`` x its score (:data:`RIG_MATCH`). ``dets`` is updated
+    in place (the robot, a note); returns whether it resolved."""
+    alts = dets.alternatives.get("robot") or []
+    if dets.robot is not None or len(alts) < 2 or alts[1].score >= max_ratio * alts[0].score:
+        return False
+    ok = [a for a in alts if robust_heading(frame, a.box, center=a.center, check=RIG_TRIANGLE_CHECK).heading is not None]
+    if ok != [alts[0]]:
+        return False
+    dets.robot = alts[0]
+    dets.notes = [n for n in dets.notes if "robots found" not in n]
+    dets.notes.append(f"{len(alts)} robot peaks; only the best, at ({alts[0].center[0]:.0f}, {alts[0].center[1]:.0f}) px, "
+                      "holds the rig's plate and triangle: taken as the robot")
+    return True
 
-    def __init__(self, model: CenterNet, threshold: float = DEFAULT_THRESHOLD, dominance: dict | None = None):
+
+class Detector:
+    """A trained :class:`CenterNet` with its threshold, its ``dominance`` rule (:data:`DOMINANCE`;
+    None or {}: any second peak is ambiguous) and ``rig_match`` (:data:`RIG_MATCH`);
+    ``detect(frame)`` -> :class:`Detections`."""
+
+    def __init__(self, model: CenterNet, threshold: float = DEFAULT_THRESHOLD, dominance: dict | None = None,
+                 rig_match: dict | None = None):
         self.model = model.eval()
         self.threshold = threshold
         self.dominance = check_dominance(dominance)
+        self.rig_match = check_dominance(rig_match, "rig_match", upto_one=True)
 
     @torch.no_grad()
     def detect(self, frame: np.ndarray, check: bool = True) -> Detections:
-        """Find the robot and the target in an 800x600 BGR frame (``check``: refuse bad frames first)."""
+        """Find the robot and the target in an 800x600 BGR frame (``check``: refuse bad frames first;
+        with ``rig_match``, an ambiguous robot is resolved by :func:`resolve_by_rig`)."""
         if check:
             check_frame(frame)
-        return self.detect_small(preprocess(frame))[0]
+        d = self.detect_small(preprocess(frame))[0]
+        if "robot" in self.rig_match:
+            resolve_by_rig(frame, d, self.rig_match["robot"])
+        return d
 
     @torch.no_grad()
     def detect_small(self, images) -> list[Detections]:
-        """Detect on already-shrunk inputs (one 150x200x3 image or a stack of them)."""
+        """Detect on already-shrunk inputs (one 150x200x3 image or a stack of them): the network and
+        the decoding only (``rig_match`` needs the full frame: :meth:`detect`)."""
         images = np.asarray(images)
         if images.ndim == 3:
             images = images[None]
@@ -458,7 +505,8 @@ def check_detector_config(cfg, cfg_path) -> None:
     """A detector config (``detector.json``) that ``load_detector`` can use, or one ValueError naming
     the file and the field: a JSON object, ``arch`` CenterNet, ``width`` an integer 1..256 (channels of
     the first layer), ``threshold`` (if given) a number strictly between 0 and 1 (a heatmap score),
-    ``dominance`` (if given and not null) {class: ratio} with ratios strictly between 0 and 1 (:data:`DOMINANCE`)."""
+    ``dominance`` (if given and not null) {class: ratio} with ratios strictly between 0 and 1 (:data:`DOMINANCE`),
+    ``rig_match`` (if given and not null) {class: ratio} with ratios in (0, 1] (:data:`RIG_MATCH`)."""
     if not isinstance(cfg, dict):
         raise ValueError(f"{cfg_path}: a detector config is a JSON object, got {type(cfg).__name__}")
     if cfg.get("arch") != "CenterNet":
@@ -471,11 +519,14 @@ def check_detector_config(cfg, cfg_path) -> None:
         if isinstance(t, bool) or not isinstance(t, (int, float)) or not 0 < t < 1:
             raise ValueError(f"{cfg_path}: field 'threshold' = {t!r} must be a number between 0 and 1 (a score)")
     check_dominance(cfg.get(DOMINANCE), f"{cfg_path}: field {DOMINANCE!r}")
+    check_dominance(cfg.get(RIG_MATCH), f"{cfg_path}: field {RIG_MATCH!r}", upto_one=True)
 
 
-def load_detector(path=DEFAULT_WEIGHTS, threshold: float | None = None, dominance: dict | None = None) -> Detector:
-    """Load ``<path>`` (state_dict) and ``<path>.json`` (config, with its ``threshold`` and ``dominance``
-    unless given here; ``dominance={}`` forces the strict rule). Clear errors name the file."""
+def load_detector(path=DEFAULT_WEIGHTS, threshold: float | None = None, dominance: dict | None = None,
+                  rig_match: dict | None = None) -> Detector:
+    """Load ``<path>`` (state_dict) and ``<path>.json`` (config, with its ``threshold``, ``dominance``
+    and ``rig_match`` unless given here; ``dominance={}, rig_match={}``: the strict rule). Clear
+    errors name the file."""
     path = Path(path)
     cfg_path = path.with_suffix(".json")
     try:
@@ -499,7 +550,8 @@ def load_detector(path=DEFAULT_WEIGHTS, threshold: float | None = None, dominanc
     except RuntimeError as e:
         raise ValueError(f"{path}: weights do not fit the CenterNet in {cfg_path.name} ({str(e)[:200]})") from None
     return Detector(model, threshold if threshold is not None else float(cfg.get("threshold", DEFAULT_THRESHOLD)),
-                    dominance if dominance is not None else cfg.get(DOMINANCE))
+                    dominance if dominance is not None else cfg.get(DOMINANCE),
+                    rig_match if rig_match is not None else cfg.get(RIG_MATCH))
 
 
 def fit_detector(config: DetectorConfig = DetectorConfig(), *, out: str | Path | None = None,
@@ -521,8 +573,9 @@ def fit_detector(config: DetectorConfig = DetectorConfig(), *, out: str | Path |
     return Detector(model, c.threshold), log
 
 
-# The two phases that made the shipped weights: a full training, then a fine-tune at a lower rate
-# on frames with more "all"-bucket distractors and more frames without the robot (hard negatives).
+# The two phases that made the first shipped weights (SHIPPED_V1_WEIGHTS; the widened recipe starts
+# from them): a full training, then a fine-tune at a lower rate on frames with more "all"-bucket
+# distractors and more frames without the robot (hard negatives).
 PHASES = (DetectorConfig(n_train=4000, steps=2400, seed=0, lr=3e-3, p_all=0.6, p_robot=0.9, p_target=0.9),
           DetectorConfig(n_train=2500, steps=1500, seed=1, lr=1e-3, p_all=0.8, p_robot=0.7, p_target=0.8))
 
@@ -565,8 +618,10 @@ def count_macs(model: nn.Module, shape=(1, 3, IN_H, IN_W)) -> int:
 
 
 TRAIN_RECIPES = ("shipped", "single", "widened")
-"""Notebook 04's ``train_recipe`` values: the shipped two phases (:data:`PHASES`), one phase, the
-widened recipe (:data:`hsp_lib.vision.widened.WIDENED_PHASES`)."""
+"""Notebook 04's ``train_recipe`` values: "shipped", the first shipped weights' two phases from scratch
+(:data:`PHASES`, :data:`SHIPPED_V1_WEIGHTS`); "single", one phase; "widened", the recipe of the
+default weights (:data:`hsp_lib.vision.widened.WIDENED_PHASES` from :data:`SHIPPED_V1_WEIGHTS`, then
+the decoding rules tuned: :func:`hsp_lib.vision.widened.fit_widened_detector`)."""
 
 
 def check_recipe(name) -> str:

@@ -30,12 +30,21 @@ def iou(a, b) -> float:
     return inter / union if union > 0 else 0.0
 
 
-def match_rows(detector: Detector, samples: list[Sample], batch: int = 32) -> pd.DataFrame:
-    """One row per (image, class): truth present?, detection present?, score, IoU, centre error."""
+def match_rows(detector: Detector, samples: list[Sample], batch: int = 32, frames=None) -> pd.DataFrame:
+    """One row per (image, class): truth present?, detection present?, score, IoU, centre error.
+    ``frames``: the samples' full 800x600 frames (``make_dataset(..., keep_frames=True)``, the frames
+    or (frame, truth) pairs): then every frame goes through :meth:`Detector.detect`, the whole
+    inference path (with the weights' ``rig_match`` step); else the shrunk images through
+    :meth:`Detector.detect_small` (the network and decoding alone)."""
+    if frames is not None and len(frames) != len(samples):
+        raise ValueError(f"match_rows: {len(frames)} frames for {len(samples)} samples")
     rows = []
     for start in range(0, len(samples), batch):
         chunk = samples[start:start + batch]
-        dets = detector.detect_small(np.stack([s.image for s in chunk]))
+        if frames is None:
+            dets = detector.detect_small(np.stack([s.image for s in chunk]))
+        else:
+            dets = [detector.detect(f[0] if isinstance(f, tuple) else f, check=False) for f in frames[start:start + batch]]
         for k, (s, d) in enumerate(zip(chunk, dets)):
             ppc = s.px_per_cm
             robot_gt = [o for o in s.objects if o[0] == 0]

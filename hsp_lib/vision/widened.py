@@ -1,8 +1,11 @@
-"""The "widened" detector training recipe (issue 14): the shipped recipe's buckets plus the
-stress-condition families of :mod:`hsp_lib.vision.stress` and frames through random tilted,
-distorted cameras (:func:`hsp_lib.vision.scene.sample_camera`), as fine-tune phases of the shipped
-weights (:data:`WIDENED_PHASES`, :func:`fit_widened_detector`; notebook 04's
-``train_recipe="widened"``; ``bench/detector_widened.py`` compares the weights with the shipped ones).
+"""The "widened" detector training recipe (issue 14), the recipe of the kit's default weights: the
+first shipped recipe's buckets plus the stress-condition families of :mod:`hsp_lib.vision.stress`
+and frames through random tilted, distorted cameras (:func:`hsp_lib.vision.scene.sample_camera`), as
+fine-tune phases of the first shipped weights (:data:`WIDENED_PHASES`, :func:`fit_widened_detector`;
+notebook 04's ``train_recipe="widened"``), then the decoding rules tuned on renders of their own
+(:class:`DominanceTuning`, :data:`DEFAULT_DECODING`: the ``dominance`` ratio and ``rig_match`` of
+:mod:`hsp_lib.vision.detector`). ``bench/detector_widened.py`` compares the default weights with the
+first shipped ones (``detector_shipped_v1.pt``) on held-out frames.
 
 A module of its own: it renders (scene, stress, floorcal_eval) and runs the perception cycle's auto
 gain, which :mod:`hsp_lib.vision.detector` (the inference path, also on the real rig) must not import.
@@ -22,6 +25,7 @@ from . import floorcal_eval, scene, stress
 from .detector import (
     DEFAULT_THRESHOLD,
     DEFAULT_WEIGHTS,
+    SHIPPED_V1_WEIGHTS,
     CenterNet,
     Detector,
     Sample,
@@ -105,8 +109,8 @@ class WidenedRecipe:
     p_target: float = 0.85
     """Bucket frames: probability the target is in view."""
     base: str = "shipped"
-    """Weights the phase starts from: "shipped" (:data:`DEFAULT_WEIGHTS`, the shipped recipe's
-    result), "retrain" (run the shipped recipe's phases first), "scratch" (fresh weights) or
+    """Weights the phase starts from: "shipped" (``base_weights`` of :func:`fit_widened_detector`,
+    default :data:`hsp_lib.vision.detector.SHIPPED_V1_WEIGHTS`, the shipped recipe's result), "retrain" (run the shipped recipe's phases first), "scratch" (fresh weights) or
     "previous" (the previous phase's result, :data:`WIDENED_PHASES`)."""
     steps: int = 1500
     """Optimiser steps of the phase (AdamW, cosine schedule)."""
@@ -206,26 +210,30 @@ def widened_dataset(r: WidenedRecipe = WidenedRecipe()) -> list[Sample]:
     return out
 
 
-DECOY_KINDS = ("plate_crossed", "plate_marked", "mark")
-"""The decoy family's robot-like things (:func:`decoy_frame`)."""
+DECOY_KINDS = ("plate_marked", "mark")
+"""The decoy family's robot-like things (:func:`decoy_frame`). No empty plate with something across
+it: that is what a robot whose triangle a hand covers looks like (the ``occluder`` stress family, a
+robot to find); a first try of phase 3 with such decoys lost occluded robots (held-out occluder
+recall 0.98 -> 0.88)."""
 
 
 def decoy_frame(rng: np.random.Generator, p_robot: float = 0.85, p_target: float = 0.85,
                 ) -> tuple[np.ndarray, scene.Truth]:
     """A hard-negative training frame: a bucket scene ("all", "distractors" or "clean") with 1-3
-    robot-like decoys, none of them the robot: ``plate_crossed`` an empty plate of the robot's size
-    with a cable, tape or a hand-coloured bar across it (an occluded robot without its triangle),
-    ``plate_marked`` an empty plate with a mark that is not the rig's triangle (a rectangle or a disc
-    of any colour), ``mark`` a rectangle, disc or triangle of about the triangle's colour on the bare
-    floor. Half of the decoys lie beside the robot (1.4-3 plate diameters from its centre), the rest
-    anywhere clear of the robot and the target. The truth holds only the real robot and target."""
+    robot-like decoys (:data:`DECOY_KINDS`), none of them the robot: ``plate_marked`` an empty plate
+    of the robot's size with a small mark that is not the rig's triangle (a rectangle or a disc of
+    any colour, 0.35-0.7 of the plate's radius), ``mark`` a rectangle, disc or triangle of a warm colour (the triangle's red,
+    orange, pink, magenta) on the bare floor. 40 % of the decoys lie beside the robot (1.4-3 plate
+    diameters from its centre), 30 % at an image border, partly out of view (what a robot mostly
+    out of frame looks like, without its triangle), the rest anywhere clear of the robot and the
+    target. The truth holds only the real robot and target."""
     bucket = ("all", "distractors", "clean")[int(rng.integers(3))]
     robot, target, cond = scene.sample_scene(rng, bucket, p_robot=p_robot, p_target=p_target)
     cond.scale = 1.0 if bucket == "all" else cond.scale
     R = scene.ROBOT_DIAMETER_CM / 2 * scene.PX_PER_CM * cond.scale
     items = [(str(DECOY_KINDS[int(rng.integers(len(DECOY_KINDS)))]), rng.uniform(0, 1, 8),
               np.clip(np.asarray(cond.plate_bgr) + rng.uniform(-25, 10, 3), 0, 255),
-              np.clip(np.array([40.0, 40, 200]) + rng.uniform(-40, 60, 3), 0, 255), rng.uniform(0, 255, 3))
+              np.array([rng.uniform(0, 200), rng.uniform(0, 180), rng.uniform(150, 255)]), rng.uniform(0, 255, 3))
              for _ in range(int(rng.integers(1, 4)))]
 
     def draw(img, truth):
@@ -233,14 +241,21 @@ def decoy_frame(rng: np.random.Generator, p_robot: float = 0.85, p_target: float
         if truth.target_center is not None:
             placed.append((np.asarray(truth.target_center, float), R + 0.75 * scene.TARGET_SIDE_CM * scene.PX_PER_CM))
         for kind, u, plate, red, col in items:
-            beside = truth.robot_center is not None and u[0] < 0.5
+            where = "beside" if truth.robot_center is not None and u[0] < 0.4 else ("border" if u[0] < 0.7 else "anywhere")
             for _t in range(40):
-                if beside:
+                if where == "beside":
                     a, d = 2 * np.pi * u[1], (2.8 + 3.2 * u[2]) * R
                     p = np.asarray(truth.robot_center, float) + d * np.array([np.cos(a), np.sin(a)])
+                elif where == "border":                 # centre from 0.3 R outside to 0.6 R inside an edge
+                    inset = (-0.3 + 0.9 * u[2]) * R
+                    along = u[1] * np.array([scene.IMAGE_W, scene.IMAGE_H])
+                    edge = int(4 * u[7]) % 4            # left, right, top, bottom
+                    p = np.array([[inset, along[1]], [scene.IMAGE_W - 1 - inset, along[1]],
+                                  [along[0], inset], [along[0], scene.IMAGE_H - 1 - inset]][edge])
                 else:
                     p = np.array([R + u[1] * (scene.IMAGE_W - 2 * R), R + u[2] * (scene.IMAGE_H - 2 * R)])
-                if all(np.hypot(*(p - q)) > m for q, m in placed) and 0 <= p[0] < scene.IMAGE_W and 0 <= p[1] < scene.IMAGE_H:
+                inside = -R < p[0] < scene.IMAGE_W + R and -R < p[1] < scene.IMAGE_H + R
+                if all(np.hypot(*(p - q)) > m for q, m in placed) and inside:
                     break
                 u = (u + 0.618) % 1.0
             else:
@@ -251,28 +266,18 @@ def decoy_frame(rng: np.random.Generator, p_robot: float = 0.85, p_target: float
             ang = 180 * u[4]
             if kind != "mark":
                 cv2.circle(img, c, int(rad), tuple(float(v) for v in plate), -1, cv2.LINE_AA)
-            if kind == "plate_crossed":
-                d = np.array([np.cos(np.deg2rad(ang)), np.sin(np.deg2rad(ang))])
-                n = np.array([-d[1], d[0]])
-                q = p + n * (u[5] - 0.5) * 1.2 * rad
-                a0, b0 = q - d * rad * (1.0 + 2 * u[6]), q + d * rad * (1.0 + 2 * u[7])
-                width = int(3 + 0.45 * rad * u[6])
-                shade = col if u[7] < 0.4 else (np.array([30.0, 30, 30]) + 40 * u[5] if u[7] < 0.7 else stress.SKIN_BGR)
-                cv2.line(img, (int(a0[0]), int(a0[1])), (int(b0[0]), int(b0[1])), tuple(float(v) for v in shade), width,
-                         cv2.LINE_AA)
-            else:
-                mark = col if kind == "plate_marked" else red
-                size = rad * (0.5 + 0.5 * u[5])
-                shape = int(u[6] * (3 if kind == "mark" else 2))
-                if shape == 0:
-                    rect = ((float(p[0]), float(p[1])), (size, size * (0.3 + 0.7 * u[7])), float(ang))
-                    cv2.fillPoly(img, [cv2.boxPoints(rect).astype(np.int32)], tuple(float(v) for v in mark), cv2.LINE_AA)
-                elif shape == 1:
-                    cv2.circle(img, c, int(size / 2), tuple(float(v) for v in mark), -1, cv2.LINE_AA)
-                else:                                   # a triangle of the triangle's colour, no plate
-                    k = np.deg2rad(ang + np.array([0.0, 140.0, 220.0]))
-                    pts = p + 0.6 * size * np.column_stack([np.cos(k), np.sin(k)]) * np.array([[1.3], [1.0], [1.0]])
-                    cv2.fillPoly(img, [pts.astype(np.int32)], tuple(float(v) for v in mark), cv2.LINE_AA)
+            mark = col if kind == "plate_marked" else red
+            size = rad * ((0.35 + 0.35 * u[5]) if kind == "plate_marked" else (0.5 + 0.5 * u[5]))
+            shape = int(u[6] * (3 if kind == "mark" else 2))
+            if shape == 0:
+                rect = ((float(p[0]), float(p[1])), (size, size * (0.3 + 0.7 * u[7])), float(ang))
+                cv2.fillPoly(img, [cv2.boxPoints(rect).astype(np.int32)], tuple(float(v) for v in mark), cv2.LINE_AA)
+            elif shape == 1:
+                cv2.circle(img, c, int(size / 2), tuple(float(v) for v in mark), -1, cv2.LINE_AA)
+            else:                                   # a triangle of the triangle's colour, no plate
+                k = np.deg2rad(ang + np.array([0.0, 140.0, 220.0]))
+                pts = p + 0.6 * size * np.column_stack([np.cos(k), np.sin(k)]) * np.array([[1.3], [1.0], [1.0]])
+                cv2.fillPoly(img, [pts.astype(np.int32)], tuple(float(v) for v in mark), cv2.LINE_AA)
 
     return scene.render(robot, target, cond, overlay=draw)
 
@@ -296,22 +301,29 @@ that the shipped weights found (recall 0.994 against 1.0, one false robot detect
 After phase 2 the false detection is gone but 2 of 515 robots are still lost, both to a second
 robot-like peak (an empty white plate under a coloured rectangle, a red-orange rectangle on a pale
 floor: what an occluded robot looks like), which the detector reports as ambiguous
-(``bench/detector_widened.py``).
+(``bench/detector_widened.py``). The default weights (``data/detector/detector.pt``) are these two
+phases' weights with the decoding rules tuned (:data:`DEFAULT_DECODING`): the rig-match step resolves
+both. A third phase of decoy hard negatives (``share_decoy``, :func:`decoy_frame`) was tried and is
+not part of the recipe: it fixed one of the two on its own but lost occluded robots (held-out
+occluder recall 0.98 -> 0.88 with empty plates crossed by a cable or a hand as decoys, 0.93 without).
 The phases draw disjoint training seeds (bucket seeds 2 and 3, stress seeds 0-153 and 1000-1047,
 camera scenes 0-659 and 10 000-10 159)."""
 
 
 def fit_widened_detector(recipe: WidenedRecipe | Sequence[WidenedRecipe] = WIDENED_PHASES,
                          out: str | Path | None = None, progress=None,
-                         base_weights: str | Path = DEFAULT_WEIGHTS, samples: list[Sample] | None = None,
-                         resume: tuple[int, str | Path] | None = None):
+                         base_weights: str | Path = SHIPPED_V1_WEIGHTS, samples: list[Sample] | None = None,
+                         resume: tuple[int, str | Path] | None = None, tune_decoding: DominanceTuning | None = None):
     """Train the widened recipe (one :class:`WidenedRecipe` or phases of them, default
     :data:`WIDENED_PHASES`): the first phase from its ``base`` (``base_weights`` for "shipped"),
     each "previous" phase from the one before, on :func:`widened_dataset` (or ``samples``, for every
     phase); saved to ``out`` (never the file it starts from) with the phases and the steps run in its
     json and the loss log as ``<out>.log.csv``. ``resume`` = (k, weights): skip phases before ``k``
-    and start phase ``k`` from ``weights`` (a saved result of phases 0..k-1). Returns (Detector, log
-    rows; steps counted on across phases, ``phase`` 1, 2, ...)."""
+    and start phase ``k`` from ``weights`` (a saved result of phases 0..k-1). ``tune_decoding``: tune
+    the decoding's rules on the trained weights with these tuning renders, the dominance ratio
+    (:func:`fit_dominance`) and then whether ``rig_match`` is safe (:func:`fit_rig_match`), both saved
+    in the json, as the kit's default weights were made (:data:`DEFAULT_DECODING`); None: the strict
+    rule. Returns (Detector, log rows; steps and seconds counted on across phases, ``phase`` 1, 2, ...)."""
     phases = (recipe,) if isinstance(recipe, WidenedRecipe) else tuple(recipe)
     torch.set_num_threads(1)
     if out is not None and Path(out).resolve() in {Path(base_weights).resolve()} | (
@@ -338,8 +350,15 @@ def fit_widened_detector(recipe: WidenedRecipe | Sequence[WidenedRecipe] = WIDEN
         lg = train(model, data, steps=r.steps, batch=r.batch, lr=r.lr, seed=r.seed, time_limit_s=r.time_limit_s,
                    progress=progress)
         base = log[-1]["step"] if log else 0
-        log += [dict(row, step=row["step"] + base, phase=k + 1) for row in lg]
+        sec = log[-1]["seconds"] if log else 0.0
+        log += [dict(row, step=row["step"] + base, seconds=row["seconds"] + sec, phase=k + 1) for row in lg]
     assert model is not None
+    det = Detector(model, phases[-1].threshold)
+    dom_summary: dict = {}
+    if tune_decoding is not None:
+        det, dom_summary = fit_dominance(det, tune_decoding)
+        det, rig_summary = fit_rig_match(det, tune_decoding)
+        dom_summary.update(rig_summary)
     if out is not None:
         steps_run = [max(row["step"] for row in log if row["phase"] == i + 1) - (
             max([row["step"] for row in log if row["phase"] == i] or [0])) for i in range(first, len(phases))]
@@ -347,10 +366,11 @@ def fit_widened_detector(recipe: WidenedRecipe | Sequence[WidenedRecipe] = WIDEN
                                    "widened_phases": [asdict(p) for p in phases],
                                    "base_weights": _repo_relative(base_weights) if phases[0].base == "shipped" else phases[0].base,
                                    "resumed": None if resume is None else [first, _repo_relative(resume[1])],
-                                   "steps_run": steps_run, "train_seconds": round(time.perf_counter() - t0, 1)})
+                                   "steps_run": steps_run, "train_seconds": round(time.perf_counter() - t0, 1),
+                                   **dom_summary})
         import pandas as pd
         pd.DataFrame(log).to_csv(Path(out).with_suffix(".log.csv"), index=False)
-    return Detector(model, phases[-1].threshold), log
+    return det, log
 
 
 # ------------------------------------------------------------------------------ the dominance rule
@@ -409,19 +429,77 @@ def two_robot_frame(rng: np.random.Generator) -> tuple[np.ndarray, scene.Truth]:
     return scene.render(robot, target, cond, extra_robots=[scene.Pose(float(x), float(y), float(rng.uniform(0, 360)))])
 
 
-def tuning_samples(t: DominanceTuning = DominanceTuning()) -> list[Sample]:
-    """The tuning renders of ``t``: buckets, stress families (as the perception cycle shows them,
-    after auto gain), two-robot frames (bucket ``"two_robots"``)."""
-    out = make_dataset(t.n_buckets, t.bucket_seed, p_robot=0.85, p_target=0.85) if t.n_buckets else []
+def tuning_frames(t: DominanceTuning = DominanceTuning()):
+    """The tuning renders of ``t`` one at a time, as (bucket, frame, truth): buckets
+    (``make_dataset``'s draws), stress families (as the perception cycle shows them, after auto
+    gain), two-robot frames (bucket ``"two_robots"``)."""
+    rng = np.random.default_rng(t.bucket_seed)
+    buckets = scene.BUCKETS
+    for i in range(t.n_buckets):                    # make_dataset(n_buckets, bucket_seed, p_robot=0.85, p_target=0.85)
+        bucket = "all" if rng.random() < 0.5 else buckets[i % len(buckets)]
+        robot, target, cond = scene.sample_scene(rng, bucket, p_robot=0.85, p_target=0.85)
+        frame, truth = scene.render(robot, target, cond)
+        yield bucket, frame, truth
     for fam in ("clean",) + WIDEN_FAMILIES:
         for sd in stress.training_seeds(t.n_stress, t.stress_offset):
             f = stress.render_family(fam, sd)
-            out.append(Sample(preprocess(auto_gain(f.frame)[0]), truth_objects(f.truth), f"stress:{fam}",
-                              f.truth.robot_heading, f.truth.px_per_cm))
+            yield f"stress:{fam}", auto_gain(f.frame)[0], f.truth
     for i in range(t.n_two_robots):
         frame, truth = two_robot_frame(np.random.default_rng([WIDEN_CAMERA_TAG, 2, t.two_robot_seed, i]))
-        out.append(Sample(preprocess(frame), truth_objects(truth), "two_robots", truth.robot_heading, truth.px_per_cm))
-    return out
+        yield "two_robots", frame, truth
+
+
+def tuning_samples(t: DominanceTuning = DominanceTuning()) -> list[Sample]:
+    """:func:`tuning_frames` as detector samples (the shrunk images and their objects)."""
+    return [Sample(preprocess(frame), truth_objects(truth), bucket, truth.robot_heading, truth.px_per_cm)
+            for bucket, frame, truth in tuning_frames(t)]
+
+
+def rig_match_cases(detector: Detector, t: DominanceTuning = DominanceTuning()):
+    """Every tuning frame (:func:`tuning_frames`) whose robot ``detector``'s decoding (its dominance
+    rule, no rig match) leaves ambiguous, with what :func:`hsp_lib.vision.detector.resolve_by_rig`
+    (no ratio limit) makes of it: one row with the bucket, the number of peaks, the second/best
+    score ``ratio``, ``resolved``, ``right`` (the robot kept is the true one, IoU >= 0.5) and
+    ``wrong`` (resolved to a peak that is not the robot, or resolved at all with two robots in view)."""
+    import pandas as pd
+
+    from .detector import resolve_by_rig
+    from .detector_eval import iou
+    plain = Detector(detector.model, detector.threshold, detector.dominance)
+    rows = []
+    for k, (bucket, frame, truth) in enumerate(tuning_frames(t)):
+        d = plain.detect(frame, check=False)
+        alts = d.alternatives.get("robot") or []
+        if d.robot is not None or len(alts) < 2:
+            continue
+        ratio = alts[1].score / alts[0].score
+        ok = resolve_by_rig(frame, d)
+        right = ok and d.robot is not None and bucket != "two_robots" and truth.robot_box is not None and \
+            iou(d.robot.box, truth.robot_box) >= 0.5
+        rows.append({"frame": k, "bucket": bucket, "peaks": len(alts), "ratio": ratio, "resolved": ok,
+                     "right": bool(right), "wrong": bool(ok and not right)})
+    return pd.DataFrame(rows, columns=["frame", "bucket", "peaks", "ratio", "resolved", "right", "wrong"])
+
+
+def fit_rig_match(detector: Detector, t: DominanceTuning = DominanceTuning()) -> tuple[Detector, dict]:
+    """``detector`` with its ``rig_match`` ratio (:data:`hsp_lib.vision.detector.RIG_MATCH`) tuned on
+    :func:`rig_match_cases`: ``t.margin`` x the smallest ratio among the cases the rig check would
+    resolve wrongly (rounded down to 0.01; 1.0 when there is none), so that no tuning case is resolved
+    wrongly; off when that is not above the dominance ratio (it would add nothing). Returns
+    (detector, {"rig_match": {...} or None, "rig_match_cases": counts})."""
+    c = rig_match_cases(detector, t)
+    bad = c[c.wrong]
+    ratio = float(np.floor(t.margin * float(bad.ratio.min()) * 100 + 1e-9) / 100) if len(bad) else 1.0
+    on = ratio > detector.dominance.get("robot", 0.0)
+    use = c.resolved & (c.ratio < ratio) if on else c.resolved & False
+    summary = {"ambiguous": int(len(c)), "would_resolve": int(c.resolved.sum()),
+               "would_resolve_wrong": int(c.wrong.sum()), "min_wrong_ratio": float(bad.ratio.min()) if len(bad) else None,
+               "resolved": int(use.sum()), "right": int((use & c.right).sum()), "wrong": int((use & c.wrong).sum()),
+               "two_robot_frames": int((c.bucket == "two_robots").sum()),
+               "two_robot_frames_resolved": int((use & (c.bucket == "two_robots")).sum())}
+    rig = {"robot": ratio} if on else None
+    return Detector(detector.model, detector.threshold, detector.dominance, rig_match=rig), {
+        "rig_match": rig, "rig_match_cases": summary}
 
 
 def peak_cases(detector: Detector, samples: Sequence[Sample], batch: int = 32):
@@ -458,7 +536,7 @@ def tune_dominance(cases, t: DominanceTuning = DominanceTuning()) -> dict[str, f
     for name in t.classes:
         must = cases[(cases.cls == name) & cases.must_stay_ambiguous]
         if len(must):
-            out[name] = float(np.floor(t.margin * float(must.ratio.min()) * 100) / 100)
+            out[name] = float(np.floor(t.margin * float(must.ratio.min()) * 100 + 1e-9) / 100)
     return out
 
 
@@ -481,22 +559,30 @@ def fit_dominance(detector: Detector, t: DominanceTuning = DominanceTuning(), sa
     return Detector(detector.model, detector.threshold, dom), summary
 
 
-def save_with_dominance(weights: str | Path, out: str | Path, t: DominanceTuning = DominanceTuning(),
-                        samples: Sequence[Sample] | None = None) -> tuple[Detector, dict]:
-    """Tune the ``dominance`` rule of the weights at ``weights`` (:func:`fit_dominance`) and save them
-    with it to ``out`` (the same state_dict; the json gains ``dominance``, ``dominance_tuning`` and
-    the case counts, and keeps every other field). Never overwrites ``weights``."""
+def save_with_decoding(weights: str | Path, out: str | Path, t: DominanceTuning = DominanceTuning(),
+                       samples: Sequence[Sample] | None = None) -> tuple[Detector, dict]:
+    """Tune the decoding rules of the weights at ``weights`` on the tuning renders of ``t``: the
+    ``dominance`` ratio (:func:`fit_dominance`, on ``samples`` if given) and ``rig_match``
+    (:func:`fit_rig_match`); save them with it to ``out`` (the same state_dict; the json gains the
+    rules and their tuning counts and keeps every other field). Never overwrites ``weights``."""
     import json
     import shutil
     src, dst = Path(weights), Path(out)
     if dst.resolve() == src.resolve():
-        raise ValueError(f"{out}: save_with_dominance does not overwrite the weights it starts from")
-    det, summary = fit_dominance(load_detector(src, dominance={}), t, samples)
+        raise ValueError(f"{out}: save_with_decoding does not overwrite the weights it starts from")
+    det, summary = fit_dominance(load_detector(src, dominance={}, rig_match={}), t, samples)
+    det, rig = fit_rig_match(det, t)
+    summary.update(rig)
     cfg = json.loads(src.with_suffix(".json").read_text())
-    cfg.update(summary, dominance_of=_repo_relative(src))
+    cfg.update(summary, decoding_of=_repo_relative(src))
     dst.parent.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(src, dst)
     dst.with_suffix(".json").write_text(json.dumps(cfg, indent=2, sort_keys=True) + "\n")
     if src.with_suffix(".log.csv").exists():
         shutil.copyfile(src.with_suffix(".log.csv"), dst.with_suffix(".log.csv"))
     return det, summary
+
+
+DEFAULT_DECODING = DominanceTuning()
+"""The tuning of the default weights' decoding rules (``fit_widened_detector(tune_decoding=...)``,
+notebook 04's widened recipe)."""

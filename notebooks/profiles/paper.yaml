@@ -14,8 +14,8 @@ notebooks:
     parameters:
       skip_runs: ["16x16/hsp-gated"]
   04_detector_training:
-    expected_minutes: 20
-    parameters: {retrain: true, train_recipe: shipped, evaluate: trained, n_eval_images: 600, n_latency_frames: 20}
+    expected_minutes: 45  # the widened recipe: two fine-tune phases, the decoding rules' tuning renders, the evaluation
+    parameters: {retrain: true, train_recipe: widened, evaluate: trained, n_eval_images: 600, n_latency_frames: 20}
   05_angle_algorithm:
     expected_minutes: 5
     parameters: {heading_step_deg: 1.0, n_detector_headings: 360}
