@@ -186,6 +186,9 @@ def test_two_robot_frames_stay_ambiguous_and_set_the_dominance_ratio(tmp_path):
     cases = W.peak_cases(D.load_detector(src), samples)
     assert len(cases) >= 2 and cases.must_stay_ambiguous.all()
     det, summary = W.save_with_decoding(src, tmp_path / "d.pt", t)
+    # the one-pass tuning gives what the two passes give
+    d1, s1 = W.fit_rig_match(*W.fit_dominance(D.load_detector(src), t)[:1], t)
+    assert s1["rig_match"] == summary["rig_match"] and s1["rig_match_cases"] == summary["rig_match_cases"]
     expect = np.floor(0.8 * cases.ratio.min() * 100) / 100
     assert summary["dominance"] == {"robot": pytest.approx(expect)} and det.dominance == summary["dominance"]
     assert summary["dominance_cases"]["robot"]["resolved_wrong"] == 0
@@ -209,7 +212,7 @@ def test_fit_rig_match_stays_below_every_wrongly_resolved_case(monkeypatch):
                           "peaks": 2, "ratio": [0.45, 0.6, 0.93, 0.8, 0.7],
                           "resolved": [True, True, True, False, False], "right": [True, True, False, False, False],
                           "wrong": [False, False, True, False, False]})
-    monkeypatch.setattr(W, "rig_match_cases", lambda det, t: cases)
+    monkeypatch.setattr(W, "rig_match_cases", lambda det, t, frames=None: cases)
     det = D.Detector(D.CenterNet(4), dominance={"robot": 0.44})
     out, s = W.fit_rig_match(det, W.DominanceTuning(margin=0.8))
     assert s["rig_match"] == {"robot": 0.74} and out.rig_match == {"robot": 0.74}     # 0.8 x 0.93, rounded down

@@ -320,8 +320,8 @@ def fit_widened_detector(recipe: WidenedRecipe | Sequence[WidenedRecipe] = WIDEN
     phase); saved to ``out`` (never the file it starts from) with the phases and the steps run in its
     json and the loss log as ``<out>.log.csv``. ``resume`` = (k, weights): skip phases before ``k``
     and start phase ``k`` from ``weights`` (a saved result of phases 0..k-1). ``tune_decoding``: tune
-    the decoding's rules on the trained weights with these tuning renders, the dominance ratio
-    (:func:`fit_dominance`) and then whether ``rig_match`` is safe (:func:`fit_rig_match`), both saved
+    the decoding's rules on the trained weights with these tuning renders (:func:`fit_decoding`: the
+    dominance ratio, then the ``rig_match`` ratio), both saved
     in the json, as the kit's default weights were made (:data:`DEFAULT_DECODING`); None: the strict
     rule. Returns (Detector, log rows; steps and seconds counted on across phases, ``phase`` 1, 2, ...)."""
     phases = (recipe,) if isinstance(recipe, WidenedRecipe) else tuple(recipe)
@@ -356,9 +356,7 @@ def fit_widened_detector(recipe: WidenedRecipe | Sequence[WidenedRecipe] = WIDEN
     det = Detector(model, phases[-1].threshold)
     dom_summary: dict = {}
     if tune_decoding is not None:
-        det, dom_summary = fit_dominance(det, tune_decoding)
-        det, rig_summary = fit_rig_match(det, tune_decoding)
-        dom_summary.update(rig_summary)
+        det, dom_summary = fit_decoding(det, tune_decoding)
     if out is not None:
         steps_run = [max(row["step"] for row in log if row["phase"] == i + 1) - (
             max([row["step"] for row in log if row["phase"] == i] or [0])) for i in range(first, len(phases))]
@@ -455,19 +453,22 @@ def tuning_samples(t: DominanceTuning = DominanceTuning()) -> list[Sample]:
             for bucket, frame, truth in tuning_frames(t)]
 
 
-def rig_match_cases(detector: Detector, t: DominanceTuning = DominanceTuning()):
+def rig_match_cases(detector: Detector, t: DominanceTuning = DominanceTuning(), frames=None):
     """Every tuning frame (:func:`tuning_frames`) whose robot ``detector``'s decoding (its dominance
     rule, no rig match) leaves ambiguous, with what :func:`hsp_lib.vision.detector.resolve_by_rig`
     (no ratio limit) makes of it: one row with the bucket, the number of peaks, the second/best
     score ``ratio``, ``resolved``, ``right`` (the robot kept is the true one, IoU >= 0.5) and
-    ``wrong`` (resolved to a peak that is not the robot, or resolved at all with two robots in view)."""
+    ``wrong`` (resolved to a peak that is not the robot, or resolved at all with two robots in view).
+    ``frames``: (index, bucket, frame, truth) of the tuning frames to look at instead of all of them
+    (:func:`fit_decoding` passes those with two or more robot peaks, the only ones that can be ambiguous)."""
     import pandas as pd
 
     from .detector import resolve_by_rig
     from .detector_eval import iou
     plain = Detector(detector.model, detector.threshold, detector.dominance)
     rows = []
-    for k, (bucket, frame, truth) in enumerate(tuning_frames(t)):
+    items = ((k, *f) for k, f in enumerate(tuning_frames(t))) if frames is None else frames
+    for k, bucket, frame, truth in items:
         d = plain.detect(frame, check=False)
         alts = d.alternatives.get("robot") or []
         if d.robot is not None or len(alts) < 2:
@@ -481,13 +482,13 @@ def rig_match_cases(detector: Detector, t: DominanceTuning = DominanceTuning()):
     return pd.DataFrame(rows, columns=["frame", "bucket", "peaks", "ratio", "resolved", "right", "wrong"])
 
 
-def fit_rig_match(detector: Detector, t: DominanceTuning = DominanceTuning()) -> tuple[Detector, dict]:
+def fit_rig_match(detector: Detector, t: DominanceTuning = DominanceTuning(), frames=None) -> tuple[Detector, dict]:
     """``detector`` with its ``rig_match`` ratio (:data:`hsp_lib.vision.detector.RIG_MATCH`) tuned on
     :func:`rig_match_cases`: ``t.margin`` x the smallest ratio among the cases the rig check would
     resolve wrongly (rounded down to 0.01; 1.0 when there is none), so that no tuning case is resolved
     wrongly; off when that is not above the dominance ratio (it would add nothing). Returns
     (detector, {"rig_match": {...} or None, "rig_match_cases": counts})."""
-    c = rig_match_cases(detector, t)
+    c = rig_match_cases(detector, t, frames)
     bad = c[c.wrong]
     ratio = float(np.floor(t.margin * float(bad.ratio.min()) * 100 + 1e-9) / 100) if len(bad) else 1.0
     on = ratio > detector.dominance.get("robot", 0.0)
@@ -559,6 +560,24 @@ def fit_dominance(detector: Detector, t: DominanceTuning = DominanceTuning(), sa
     return Detector(detector.model, detector.threshold, dom), summary
 
 
+def fit_decoding(detector: Detector, t: DominanceTuning = DominanceTuning()) -> tuple[Detector, dict]:
+    """Both decoding rules of ``detector`` tuned on one pass over :func:`tuning_frames`: the
+    ``dominance`` ratio (:func:`fit_dominance`), then the ``rig_match`` ratio (:func:`fit_rig_match`,
+    on the frames where the strict decoding finds two or more robot peaks, the only ones it can
+    touch). Returns (the detector with both rules, their summary for the weights' json)."""
+    strict = Detector(detector.model, detector.threshold)
+    samples, multi = [], []
+    for k, (bucket, frame, truth) in enumerate(tuning_frames(t)):
+        s = Sample(preprocess(frame), truth_objects(truth), bucket, truth.robot_heading, truth.px_per_cm)
+        samples.append(s)
+        if len(strict.detect_small(s.image)[0].alternatives.get("robot") or []) >= 2:
+            multi.append((k, bucket, frame, truth))
+    det, summary = fit_dominance(strict, t, samples)
+    det, rig = fit_rig_match(det, t, multi)
+    summary.update(rig)
+    return det, summary
+
+
 def save_with_decoding(weights: str | Path, out: str | Path, t: DominanceTuning = DominanceTuning(),
                        samples: Sequence[Sample] | None = None) -> tuple[Detector, dict]:
     """Tune the decoding rules of the weights at ``weights`` on the tuning renders of ``t``: the
@@ -570,9 +589,12 @@ def save_with_decoding(weights: str | Path, out: str | Path, t: DominanceTuning 
     src, dst = Path(weights), Path(out)
     if dst.resolve() == src.resolve():
         raise ValueError(f"{out}: save_with_decoding does not overwrite the weights it starts from")
-    det, summary = fit_dominance(load_detector(src, dominance={}, rig_match={}), t, samples)
-    det, rig = fit_rig_match(det, t)
-    summary.update(rig)
+    if samples is None:
+        det, summary = fit_decoding(load_detector(src, dominance={}, rig_match={}), t)
+    else:
+        det, summary = fit_dominance(load_detector(src, dominance={}, rig_match={}), t, samples)
+        det, rig = fit_rig_match(det, t)
+        summary.update(rig)
     cfg = json.loads(src.with_suffix(".json").read_text())
     cfg.update(summary, decoding_of=_repo_relative(src))
     dst.parent.mkdir(parents=True, exist_ok=True)
