@@ -47,7 +47,7 @@ train_time_limit_s: float = 0.0  # each training phase stops early past this man
 evaluate: str = "trained"        # "trained" (this run's model) or "shipped" (data/detector weights)
 n_eval_images: int = 600         # held-out rendered frames (about 15 % without robot, 15 % without target)
 n_latency_frames: int = 20       # frames timed for the detector's latency
-weights: str = "data/detector/detector.pt"  # the default weights (evaluate = "shipped" evaluates them)
+weights: str = "data/detector/detector.pt"  # the default weights (what evaluate "shipped" evaluates)
 base_weights: str = "data/detector/detector_shipped_v1.pt"  # where the widened recipe starts (the first shipped weights)
 real_folder: str = ""            # optional folder of real photos with labels.json (empty: none)
 real_finetune_steps: int = 300   # fine-tuning steps on the real train split

@@ -118,6 +118,13 @@ def test_widened_fit_saves_a_new_file_with_its_recipe(tmp_path, tiny):
     assert D.load_detector(out).threshold == r.threshold and log[-1]["step"] == 2
     with pytest.raises(ValueError, match="does not overwrite"):
         W.fit_widened_detector(r, out, base_weights=out, samples=samples)
+    # with tune_decoding (notebook 04's widened recipe) the json carries the tuned decoding rules
+    t = W.DominanceTuning(n_buckets=4, n_stress=0, n_two_robots=2, two_robot_seed=98)
+    det2, _ = W.fit_widened_detector(r, tmp_path / "tuned.pt", samples=samples, tune_decoding=t)
+    cfg2 = json.loads((tmp_path / "tuned.json").read_text())
+    assert {"dominance", "rig_match", "dominance_cases", "rig_match_cases", "dominance_tuning"} <= set(cfg2)
+    back = D.load_detector(tmp_path / "tuned.pt")
+    assert back.dominance == det2.dominance and back.rig_match == det2.rig_match
 
 
 def test_every_phase_trains_on_its_own_seeds():

@@ -548,7 +548,7 @@ def fit_dominance(detector: Detector, t: DominanceTuning = DominanceTuning(), sa
     how many the rule resolves and how many it resolves wrongly: zero by construction)."""
     cases = peak_cases(detector, tuning_samples(t) if samples is None else samples)
     dom = tune_dominance(cases, t)
-    resolved = cases[[dom.get(c) is not None and r < dom[c] for c, r in zip(cases.cls, cases.ratio)]]
+    resolved = cases[np.array([dom.get(c) is not None and r < dom[c] for c, r in zip(cases.cls, cases.ratio)], dtype=bool)]
     summary = {"dominance": dom, "dominance_tuning": asdict(t),
                "dominance_cases": {c: {"cases": int((cases.cls == c).sum()),
                                        "must_stay_ambiguous": int(((cases.cls == c) & cases.must_stay_ambiguous).sum()),
