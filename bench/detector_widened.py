@@ -1,7 +1,13 @@
-"""The widened detector recipe (issue 14) against the shipped weights, side by side, held-out seeds only.
+"""The default detector (issue 14's widened recipe) against the first shipped weights, side by side, held-out seeds only.
 
-    python bench/detector_widened.py [--widened data/detector/detector_widened.pt] [--eval-images 600]
+    python bench/detector_widened.py [--shipped data/detector/detector_shipped_v1.pt]
+                                     [--widened data/detector/detector.pt] [--eval-images 600]
                                      [--stress-frames 60] [--cameras 3] [--scenes 100] [--skip-floor]
+
+"shipped" is the first shipped weights (``detector_shipped_v1.pt``, strict decoding), "widened" the
+kit's default (``detector.pt``: the widened recipe's weights with their tuned ``dominance`` and
+``rig_match`` decoding); each is decoded as its json says. Every frame goes through
+``Detector.detect``, the whole inference path.
 
 (a) notebook 04's evaluation on held-out renders of the existing buckets (seed
 ``detector_eval.EVAL_SEED`` = 10 000, never a training seed): per class and per bucket, recall,
@@ -32,7 +38,7 @@ from hsp_lib.vision import detector as D  # noqa: E402
 from hsp_lib.vision import detector_eval as E  # noqa: E402
 from hsp_lib.vision import floorcal_eval, stress  # noqa: E402
 
-WIDENED = D.DEFAULT_WEIGHTS.with_name("detector_widened.pt")
+WIDENED = D.DEFAULT_WEIGHTS
 NAMES = ("shipped", "widened")
 
 
@@ -53,7 +59,7 @@ def show(title: str, df: pd.DataFrame) -> None:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--shipped", default=str(D.DEFAULT_WEIGHTS))
+    ap.add_argument("--shipped", default=str(D.SHIPPED_V1_WEIGHTS))
     ap.add_argument("--widened", default=str(WIDENED))
     ap.add_argument("--eval-images", type=int, default=600, help="held-out bucket renders (notebook 04: 600)")
     ap.add_argument("--stress-frames", type=int, default=60, help="held-out frames per stress family")
@@ -66,11 +72,15 @@ def main(argv=None):
     torch.set_num_threads(1)
     dets = {"shipped": D.load_detector(a.shipped), "widened": D.load_detector(a.widened)}
     t0 = time.perf_counter()
-    print(f"shipped: {a.shipped}\nwidened: {a.widened}\ntorch threads = {torch.get_num_threads()}")
+    for n, d in dets.items():
+        print(f"{n}: {a.shipped if n == 'shipped' else a.widened} (dominance {d.dominance or 'none'}, "
+              f"rig_match {d.rig_match})")
+    print(f"torch threads = {torch.get_num_threads()}")
 
     # (a) the existing buckets
-    test = D.make_dataset(a.eval_images, E.EVAL_SEED, p_robot=0.85, p_target=0.85)
-    rows = {n: E.match_rows(d, test) for n, d in dets.items()}
+    test, frames = D.make_dataset(a.eval_images, E.EVAL_SEED, p_robot=0.85, p_target=0.85, keep_frames=True)
+    rows = {n: E.match_rows(d, test, frames=frames) for n, d in dets.items()}
+    del frames
     summ = {n: pd.DataFrame([{"class": k, **v} for k, v in E.summarise(r).items()]) for n, r in rows.items()}
     by_bucket = {n: E.bucket_table(r) for n, r in rows.items()}
     overall = side(summ, ["class"], ["recall", "precision", "ap50", "false_on_absent", "err_cm_mean", "err_cm_p95",
@@ -82,8 +92,9 @@ def main(argv=None):
     # (b) the stress families
     seeds = stress.held_out_seeds(a.stress_frames)
     st = {n: stress.stress_table(stress.stress_rows(d, seeds=seeds)) for n, d in dets.items()}
-    stress_side = side(st, ["family", "extreme"], ["robot_recall", "target_recall", "target_recall_known",
-                                                   "heading_p99_deg", "flips", "refused_headings", "wrong_cell_or_dir"])
+    stress_side = side(st, ["family", "extreme"], ["robot_recall", "robot_precision", "target_recall",
+                                                   "target_recall_known", "heading_p99_deg", "flips", "refused_headings",
+                                                   "wrong_cell_or_dir"])
     show(f"(b) stress families (held-out seeds {seeds.start}..{seeds.stop - 1}, {a.stress_frames} frames each)",
          stress_side)
     goals = {n: stress.goals(t) for n, t in st.items()}
@@ -119,6 +130,10 @@ def main(argv=None):
     better = stress_side[~stress_side.extreme]
     n_up = int((better["robot_recall widened"] > better["robot_recall shipped"]).sum())
     n_down = int((better["robot_recall widened"] < better["robot_recall shipped"]).sum())
+    prec_down = [f"{r.family}: {r['robot_precision shipped']:.3f} -> {r['robot_precision widened']:.3f}"
+                 for _, r in stress_side.iterrows() if r["robot_precision widened"] < r["robot_precision shipped"]]
+    print("stress families: robot precision at least as good in every family: "
+          + ("yes" if not prec_down else "NO: " + "; ".join(prec_down)))
     print(f"stress families (non-extreme): robot recall higher in {n_up}, lower in {n_down} of {len(better)}; "
           f"families meeting every goal: shipped {int(goals['shipped']['all'].sum())}, "
           f"widened {int(goals['widened']['all'].sum())} of {len(g)}")

@@ -118,3 +118,113 @@ def test_widened_fit_saves_a_new_file_with_its_recipe(tmp_path, tiny):
     assert D.load_detector(out).threshold == r.threshold and log[-1]["step"] == 2
     with pytest.raises(ValueError, match="does not overwrite"):
         W.fit_widened_detector(r, out, base_weights=out, samples=samples)
+    # with tune_decoding (notebook 04's widened recipe) the json carries the tuned decoding rules
+    t = W.DominanceTuning(n_buckets=4, n_stress=0, n_two_robots=2, two_robot_seed=98)
+    det2, _ = W.fit_widened_detector(r, tmp_path / "tuned.pt", samples=samples, tune_decoding=t)
+    cfg2 = json.loads((tmp_path / "tuned.json").read_text())
+    assert {"dominance", "rig_match", "dominance_cases", "rig_match_cases", "dominance_tuning"} <= set(cfg2)
+    back = D.load_detector(tmp_path / "tuned.pt")
+    assert back.dominance == det2.dominance and back.rig_match == det2.rig_match
+
+
+def test_every_phase_trains_on_its_own_seeds():
+    plans = [W.widened_seed_plan(p) for p in W.WIDENED_PHASES]
+    for i in range(len(plans)):
+        for j in range(i + 1, len(plans)):
+            a, b = plans[i], plans[j]
+            assert a["bucket_seed"] != b["bucket_seed"] and not set(a["stress_seeds"]) & set(b["stress_seeds"])
+            assert not set(a["camera_scene_seqs"]) & set(b["camera_scene_seqs"])
+            assert not set(a["decoy_seqs"]) & set(b["decoy_seqs"])
+
+
+def test_dominance_tuning_uses_none_of_the_training_or_measuring_seeds():
+    t = W.DominanceTuning()
+    plans = [W.widened_seed_plan(p) for p in W.WIDENED_PHASES]
+    tuning = set(stress.training_seeds(t.n_stress, t.stress_offset))
+    assert max(tuning) < stress.HELD_OUT_START
+    for plan in plans:
+        assert not tuning & set(plan["stress_seeds"])
+        assert t.bucket_seed != plan["bucket_seed"]
+    assert t.bucket_seed not in {E.EVAL_SEED} | {p.seed for p in D.PHASES}
+    with pytest.raises(ValueError, match="margin"):
+        W.DominanceTuning(margin=1.5)
+    with pytest.raises(ValueError, match="unknown classes"):
+        W.DominanceTuning(classes=("robt",))
+    with pytest.raises(ValueError, match="below"):
+        W.DominanceTuning(stress_offset=stress.HELD_OUT_START - 5)
+
+
+def test_tune_dominance_stays_below_every_case_that_must_stay_ambiguous():
+    import pandas as pd
+    cases = pd.DataFrame({"cls": ["robot"] * 4 + ["target"],
+                          "ratio": [0.40, 0.45, 0.70, 0.90, 0.3],
+                          "must_stay_ambiguous": [False, False, True, True, False]})
+    t = W.DominanceTuning(margin=0.8, classes=("robot", "target"))
+    dom = W.tune_dominance(cases, t)
+    assert dom == {"robot": 0.56}            # 0.8 x 0.70, rounded down; target: no evidence, stays strict
+    resolved = cases[(cases.cls == "robot") & (cases.ratio < dom["robot"])]
+    assert len(resolved) == 2 and not resolved.must_stay_ambiguous.any()
+
+
+def test_decoy_frames_are_deterministic_and_hold_only_the_robot_and_the_target():
+    rng = lambda i: np.random.default_rng([W.WIDEN_CAMERA_TAG, 3, i])   # noqa: E731
+    for i in range(4):
+        (f1, t1), (f2, _) = W.decoy_frame(rng(i)), W.decoy_frame(rng(i))
+        assert np.array_equal(f1, f2) and len(t1.robot_centers) <= 1
+        assert len(D.truth_objects(t1)) == (t1.robot_center is not None) + (t1.target_center is not None)
+    r = replace(TINY, share_decoy=0.2, share_stress=0.2)
+    n = r.counts()
+    kinds = [s.bucket for s in W.widened_dataset(r)]
+    assert n["decoy"] == 5 and kinds.count("decoy") == 5
+    with pytest.raises(ValueError, match="share_decoy"):
+        W.WidenedRecipe(share_stress=0.5, share_camera=0.3, share_decoy=0.3)
+
+
+def test_two_robot_frames_stay_ambiguous_and_set_the_dominance_ratio(tmp_path):
+    import shutil
+    t = W.DominanceTuning(n_buckets=0, n_stress=0, n_two_robots=3, two_robot_seed=99)
+    samples = W.tuning_samples(t)
+    assert [s.bucket for s in samples] == ["two_robots"] * 3
+    for _, _, truth in W.tuning_frames(t):
+        assert len(truth.robot_centers) == 2
+    src = tmp_path / "w.pt"
+    shutil.copyfile(D.SHIPPED_V1_WEIGHTS, src)
+    shutil.copyfile(D.SHIPPED_V1_WEIGHTS.with_suffix(".json"), src.with_suffix(".json"))
+    cases = W.peak_cases(D.load_detector(src), samples)
+    assert len(cases) >= 2 and cases.must_stay_ambiguous.all()
+    det, summary = W.save_with_decoding(src, tmp_path / "d.pt", t)
+    # the one-pass tuning gives what the two passes give
+    d1, s1 = W.fit_rig_match(*W.fit_dominance(D.load_detector(src), t)[:1], t)
+    assert s1["rig_match"] == summary["rig_match"] and s1["rig_match_cases"] == summary["rig_match_cases"]
+    expect = np.floor(0.8 * cases.ratio.min() * 100) / 100
+    assert summary["dominance"] == {"robot": pytest.approx(expect)} and det.dominance == summary["dominance"]
+    assert summary["dominance_cases"]["robot"]["resolved_wrong"] == 0
+    # the rig-match step: with two robots in view nothing is resolved under the tuned ratio
+    rc = summary["rig_match_cases"]
+    assert rc["two_robot_frames"] >= 2 and rc["two_robot_frames_resolved"] == 0 and rc["wrong"] == 0
+    assert det.rig_match == (summary["rig_match"] or {})
+    cfg = json.loads((tmp_path / "d.json").read_text())
+    assert cfg["dominance"] == summary["dominance"] and cfg["rig_match"] == summary["rig_match"]
+    back = D.load_detector(tmp_path / "d.pt")
+    assert back.dominance == summary["dominance"] and back.rig_match == det.rig_match
+    for _, frame, _ in W.tuning_frames(t):       # the rules still refuse every two-robot frame they were tuned on
+        assert back.detect(frame).robot is None
+    with pytest.raises(ValueError, match="does not overwrite"):
+        W.save_with_decoding(src, src, t)
+
+
+def test_fit_rig_match_stays_below_every_wrongly_resolved_case(monkeypatch):
+    import pandas as pd
+    cases = pd.DataFrame({"frame": range(5), "bucket": ["all", "all", "two_robots", "two_robots", "all"],
+                          "peaks": 2, "ratio": [0.45, 0.6, 0.93, 0.8, 0.7],
+                          "resolved": [True, True, True, False, False], "right": [True, True, False, False, False],
+                          "wrong": [False, False, True, False, False]})
+    monkeypatch.setattr(W, "rig_match_cases", lambda det, t, frames=None: cases)
+    det = D.Detector(D.CenterNet(4), dominance={"robot": 0.44})
+    out, s = W.fit_rig_match(det, W.DominanceTuning(margin=0.8))
+    assert s["rig_match"] == {"robot": 0.74} and out.rig_match == {"robot": 0.74}     # 0.8 x 0.93, rounded down
+    c = s["rig_match_cases"]
+    assert (c["resolved"], c["right"], c["wrong"], c["two_robot_frames_resolved"]) == (2, 2, 0, 0)
+    # not above the dominance ratio: off
+    out2, s2 = W.fit_rig_match(D.Detector(D.CenterNet(4), dominance={"robot": 0.8}), W.DominanceTuning(margin=0.8))
+    assert s2["rig_match"] is None and out2.rig_match == {}
