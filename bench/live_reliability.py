@@ -103,15 +103,17 @@ def main(argv=None):
                     help="harsher camera conditions: none, all (run i shows LIVE_FAMILIES[i %% n]) or one family")
     ap.add_argument("--stress-p", type=float, default=1.0,
                     help="probability that a frame shows the run's stress family (1.0: every frame)")
+    ap.add_argument("--detector", default=None,
+                    help="detector weights (e.g. data/detector/detector_widened.pt; default: the shipped weights)")
     ap.add_argument("--out", default=None, help="folder for per-run logs (default: a temporary folder)")
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
     out = Path(a.out or tempfile.mkdtemp(prefix="hsp-reliability-"))
-    det = load_detector()
+    det = load_detector() if a.detector is None else load_detector(a.detector)
     rng = np.random.default_rng(a.seed)
     tally = dict(runs=0, reached=0, failed=0, executed_twice=0, executed_not_sent=0, blind_moves=0, tracked_moves=0,
                  not_stopped=0, plans_repaired=0, moves=0, retries=0, duplicate_acks=0, frames_bad=0, deviations=0,
-                 refusals=0, unconfirmed=0, reached_truly=0, reached_elsewhere=0)
+                 refusals=0, unconfirmed=0, reached_truly=0, reached_elsewhere=0, remeasured=0, frames_per_pose_max=0)
     by_family: dict[str, list[int]] = {}
     t0 = time.perf_counter()
     cams, floors = [None], [None]
@@ -161,6 +163,9 @@ def main(argv=None):
             tally["frames_bad"] += summary["frames_bad"]
             tally["deviations"] += summary["deviations"]
             tally["plans_repaired"] += sum(1 for e in run.events if e["ev"] == "plan" and e["repaired"])
+            tally["remeasured"] += sum(1 for e in run.events if e["ev"] == "remeasuring")
+            tally["frames_per_pose_max"] = max([tally["frames_per_pose_max"]] + [e.get("frames", 1) for e in run.events
+                                                                                 if e["ev"] == "pose"])
         if (i + 1) % 10 == 0:
             print(f"  {i + 1}/{a.runs} runs, {tally['reached']} reached, {time.perf_counter() - t0:.0f} s", flush=True)
     vanish = dict(runs=0, link_lost=0, log_saved=0, last_pose_saved=0)
@@ -185,7 +190,8 @@ def main(argv=None):
             vanish["log_saved"] += 1
             vanish["last_pose_saved"] += int(json.loads(p.read_text())["summary"]["last_pose"] is not None)
     wall = time.perf_counter() - t0
-    print(json.dumps({"calibration": a.calibration, "camera_model": a.camera, "faults": FAULTS, "camera": CAMERA,
+    print(json.dumps({"calibration": a.calibration, "camera_model": a.camera, "detector": a.detector or "shipped",
+                      "faults": FAULTS, "camera": CAMERA,
                       "stress": a.stress, "stress_p": a.stress_p,
                       "runs_reached_by_family": by_family, "random_runs": tally,
                       "port_vanishing": vanish, "wall_s": round(wall, 1), "logs": str(out)}, indent=1))

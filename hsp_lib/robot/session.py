@@ -60,6 +60,11 @@ class SessionConfig:
     pwm: int = 255                     # Figure 15
     standby_ms: int = 250              # Figure 15
     perception_retries: int = 12       # frames tried before the pose counts as unknown
+    remeasure_frames: int = 150
+    """Frames tried in all, when the robot was seen in at least one of the first
+    ``perception_retries`` frames but no pose could be accepted (a hand or a cable across it, drawn
+    anew in every frame, leaves a frame with the whole triangle now and then): re-measuring, never
+    guessing. A camera that shows no robot at all still gives up after ``perception_retries``."""
     settle_cm: float = 0.6             # two frames within this (and settle_deg) = the robot has stopped
     settle_deg: float = 1.5
     max_settle_frames: int = 12
@@ -156,7 +161,15 @@ class Session:
         pending: Observation | None = None           # a heading waiting for a second frame to agree
         seen: tuple | None = None                    # a robot found near the prediction, heading refused
         c = self.cfg
-        for _attempt in range(n_frames):
+        robot_seen = False                           # the detector found the robot in some frame
+        tried = 0
+        for attempt in range(max(n_frames, c.remeasure_frames)):
+            if attempt == n_frames:
+                if not robot_seen:
+                    break
+                self.event("remeasuring", after_frames=n_frames, up_to=c.remeasure_frames,
+                           why="robot seen, no pose accepted yet")
+            tried = attempt + 1
             try:
                 frame = self.camera.read()
                 check_frame(frame)
@@ -171,6 +184,7 @@ class Session:
                 reasons.append("robot not found")
                 self.event("robot_not_found", notes=det.notes[:2])
                 continue
+            robot_seen = True
             if p.heading is None or p.heading.heading is None:
                 refused = p.heading is not None and p.heading.refused
                 if self.predicted is not None and math.dist(det.robot.center, self.predicted[0]) <= \
@@ -194,12 +208,12 @@ class Session:
                     self.event("heading_unconfirmed", heading=round(obs.heading, 2),
                                expected=None if expect is None else round(expect, 2))
                     continue
-            return self._accept(obs, grid)
+            return self._accept(obs, grid, frames=tried)
         tracked = self._track(grid, seen)
         if tracked is not None:
             return tracked
         self.pose_fresh = False
-        raise PoseUnknown(f"no usable robot pose in {n_frames} frames "
+        raise PoseUnknown(f"no usable robot pose in {tried} frames "
                           f"({'; '.join(sorted(set(reasons)))}); not moving blind")
 
     def _agree(self, a: Observation, b: Observation, grid: GridPlot | None) -> bool:
@@ -207,7 +221,7 @@ class Session:
         moved = floor_distance_cm(grid.floor if grid is not None else self.floor, a.center, b.center, ppc)
         return angle_error(a.heading, b.heading) <= self.cfg.confirm_agree_deg and moved <= self.cfg.confirm_agree_cm
 
-    def _accept(self, obs: Observation, grid: GridPlot | None) -> Observation:
+    def _accept(self, obs: Observation, grid: GridPlot | None, frames: int = 1) -> Observation:
         p = obs.perception
         assert p is not None
         self.last, self.pose_fresh, self._tracked_moves, self._on_tracked = obs, True, 0, False
@@ -220,7 +234,7 @@ class Session:
         self.trajectory.append(rec)
         self.event("pose", x_px=round(obs.center[0], 1), y_px=round(obs.center[1], 1), heading=round(obs.heading, 2),
                    confidence=None if p.confidence is None else round(p.confidence, 3),
-                   cell=list(p.grid.robot_cell) if grid is not None and p.grid is not None else None)
+                   cell=list(p.grid.robot_cell) if grid is not None and p.grid is not None else None, frames=frames)
         return obs
 
     def _track(self, grid: GridPlot | None, seen: tuple | None = None) -> Observation | None:
@@ -284,8 +298,12 @@ class Session:
             (x, y), hd = self.predicted
             th = math.radians(hd)
             fwd, rgt = shift_cm
-            x += (fwd * math.cos(th) - rgt * math.sin(th)) * self._ppc
-            y += (fwd * math.sin(th) + rgt * math.cos(th)) * self._ppc
+            dx, dy = fwd * math.cos(th) - rgt * math.sin(th), fwd * math.sin(th) + rgt * math.cos(th)   # cm
+            if isinstance(self.floor, FloorCalibration):      # the heading is a floor heading: move on the floor
+                f = self.floor.to_floor([(x, y)])[0] + np.array([dx, dy])
+                x, y = (float(v) for v in self.floor.to_pixel([f])[0])
+            else:
+                x, y = x + dx * self._ppc, y + dy * self._ppc
             self.predicted = ((x, y), (hd + turn_deg) % 360.0)
         t = time.perf_counter()
         r = self.link.move(moves, linear=linear, rotation=rotation, standby_ms=self.cfg.standby_ms, pwm=self.cfg.pwm)
