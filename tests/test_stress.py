@@ -208,6 +208,8 @@ class Script:
 
 
 def _session(headings, center=(400.0, 300.0), **cfg):
+    """A session on scripted frames; ``remeasure_frames`` 0 unless given (the scripts are short)."""
+    cfg.setdefault("remeasure_frames", 0)
     cam = Script(headings, center)
     import hsp_lib.robot.session as S
 
@@ -221,6 +223,8 @@ def _session(headings, center=(400.0, 300.0), **cfg):
         h = cam.headings.pop(0)
         r = 8 * RIG.px_per_cm
         c = cam.center
+        if h == "gone":                                        # the robot not in this frame at all
+            return Perception(Detections(None, None))
         d = Detections(Detection("robot", 0.9, c, (c[0] - r, c[1] - r, c[0] + r, c[1] + r)), None)
         hr = HeadingResult(h, "robust", "" if h is not None else "refused: triangle split (1 more pieces)",
                            confidence=0.9 if h is not None else None)
@@ -239,6 +243,33 @@ def test_live_loop_remeasures_on_refusal_and_never_moves_on_an_unaccepted_headin
     with pytest.raises(PoseUnknown):                          # no new pose yet: the next move is refused
         ses.move(["forward"], linear=10)
     assert check_log(ses.events)["blind_moves"] == 0 and check_log(ses.events)["refusals"] == 2
+
+
+def test_a_robot_seen_but_refused_is_remeasured_with_more_frames_a_missing_one_is_not(monkeypatch):
+    # 20 refused frames (a hand across the robot), then two agreeing ones: found within remeasure_frames
+    ses, S, fp = _session([None] * 20 + [90.0, 90.2], perception_retries=3, remeasure_frames=30)
+    monkeypatch.setattr(S, "perceive", fp)
+    obs = ses.observe()
+    assert obs.heading == pytest.approx(90.2) and not obs.tracked
+    assert [e["ev"] for e in ses.events].count("remeasuring") == 1
+    assert ses.events[-1]["ev"] == "pose" and ses.events[-1]["frames"] == 22
+    # the same script with the old limit: no pose, no move
+    ses2, S2, fp2 = _session([None] * 20 + [90.0, 90.2], perception_retries=3, remeasure_frames=0)
+    monkeypatch.setattr(S2, "perceive", fp2)
+    with pytest.raises(PoseUnknown, match="in 3 frames"):
+        ses2.observe()
+    # refused for longer than remeasure_frames: still PoseUnknown, after exactly that many frames
+    ses3, S3, fp3 = _session([None] * 40, perception_retries=3, remeasure_frames=30)
+    monkeypatch.setattr(S3, "perceive", fp3)
+    with pytest.raises(PoseUnknown, match="in 30 frames"):
+        ses3.observe()
+    assert len(ses3.camera.headings) == 10
+    # a camera that never shows the robot gives up after perception_retries (nothing to wait for)
+    ses4, S4, fp4 = _session(["gone"] * 40, perception_retries=3, remeasure_frames=30)
+    monkeypatch.setattr(S4, "perceive", fp4)
+    with pytest.raises(PoseUnknown, match="in 3 frames"):
+        ses4.observe()
+    assert "remeasuring" not in [e["ev"] for e in ses4.events]
 
 
 def test_a_heading_contradicting_the_commanded_turn_needs_two_agreeing_frames(monkeypatch):
