@@ -6,6 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
+from hsp_lib.robot.camera import CameraError
 from hsp_lib.robot.live import check_log
 from hsp_lib.robot.session import PoseUnknown, Session, SessionConfig
 from hsp_lib.vision import stress
@@ -201,6 +202,9 @@ class Script:
 
     def read(self):
         self.k += 1
+        if self.headings and self.headings[0] == "dropped":       # the camera gave no frame
+            self.headings.pop(0)
+            raise CameraError("scripted camera: frame dropped")
         return self.frame
 
     def close(self):
@@ -264,12 +268,16 @@ def test_a_robot_seen_but_refused_is_remeasured_with_more_frames_a_missing_one_i
     with pytest.raises(PoseUnknown, match="in 30 frames"):
         ses3.observe()
     assert len(ses3.camera.headings) == 10
-    # a camera that never shows the robot gives up after perception_retries (nothing to wait for)
-    ses4, S4, fp4 = _session(["gone"] * 40, perception_retries=3, remeasure_frames=30)
+    # the robot wholly hidden for a while (a hand over all of it) is re-measured too
+    ses4, S4, fp4 = _session(["gone"] * 10 + [90.0, 90.1], perception_retries=3, remeasure_frames=30)
     monkeypatch.setattr(S4, "perceive", fp4)
+    assert ses4.observe().heading == pytest.approx(90.1)
+    # a camera that gives no usable frame gives up after perception_retries (nothing to wait for)
+    ses5, S5, fp5 = _session(["dropped"] * 40, perception_retries=3, remeasure_frames=30)
+    monkeypatch.setattr(S5, "perceive", fp5)
     with pytest.raises(PoseUnknown, match="in 3 frames"):
-        ses4.observe()
-    assert "remeasuring" not in [e["ev"] for e in ses4.events]
+        ses5.observe()
+    assert "remeasuring" not in [e["ev"] for e in ses5.events] and len(ses5.camera.headings) == 37
 
 
 def test_a_heading_contradicting_the_commanded_turn_needs_two_agreeing_frames(monkeypatch):

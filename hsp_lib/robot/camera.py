@@ -55,6 +55,14 @@ class OpenCVCamera:
         self.cap.release()
 
 
+def hidden_camera_model(seed: int = 0, tilt_max_deg: float = 8.0) -> scene.CameraModel:
+    """The hidden real-rig camera ``SimCamera(seed=seed, hidden_camera=True, tilt_max_deg=...)``
+    sees through (:func:`hsp_lib.vision.scene.sample_camera`): what notebook 06 calibrates from the
+    board with its ``floor_camera_seed`` and what notebook 07's simulated camera is by default."""
+    from ..vision import scene  # the renderer: only the simulated camera needs it
+    return scene.sample_camera(np.random.default_rng([seed, 23]), tilt_max_deg=tilt_max_deg)
+
+
 class SimCamera:
     """Renders what the top-view camera would see of the simulated robot.
 
@@ -86,7 +94,7 @@ class SimCamera:
         self.counts = {"frames": 0, "dropped": 0, "black": 0}
         self.last_truth: scene.Truth | None = None
         if hidden_camera and camera_model is None:
-            camera_model = scene.sample_camera(np.random.default_rng([seed, 23]), tilt_max_deg=tilt_max_deg)
+            camera_model = hidden_camera_model(seed, tilt_max_deg)
         self.camera_model = camera_model
         self.board: tuple | None = None      # (Board, BoardPose) shown instead of the robot, or None
         self.stress, self.seed, self.stress_p = stress, int(seed), float(stress_p)

@@ -61,10 +61,11 @@ class SessionConfig:
     standby_ms: int = 250              # Figure 15
     perception_retries: int = 12       # frames tried before the pose counts as unknown
     remeasure_frames: int = 150
-    """Frames tried in all, when the robot was seen in at least one of the first
-    ``perception_retries`` frames but no pose could be accepted (a hand or a cable across it, drawn
-    anew in every frame, leaves a frame with the whole triangle now and then): re-measuring, never
-    guessing. A camera that shows no robot at all still gives up after ``perception_retries``."""
+    """Frames tried in all when the camera gave at least one usable image in the first
+    ``perception_retries`` frames but no pose could be accepted (a hand or a cable across the
+    robot, in another place in every frame, leaves a frame with the whole triangle now and then):
+    re-measuring, never guessing. A camera giving no usable image (gone, black) still gives up
+    after ``perception_retries``."""
     settle_cm: float = 0.6             # two frames within this (and settle_deg) = the robot has stopped
     settle_deg: float = 1.5
     max_settle_frames: int = 12
@@ -161,14 +162,14 @@ class Session:
         pending: Observation | None = None           # a heading waiting for a second frame to agree
         seen: tuple | None = None                    # a robot found near the prediction, heading refused
         c = self.cfg
-        robot_seen = False                           # the detector found the robot in some frame
+        usable = False                               # the camera gave a usable image
         tried = 0
         for attempt in range(max(n_frames, c.remeasure_frames)):
             if attempt == n_frames:
-                if not robot_seen:
+                if not usable:
                     break
                 self.event("remeasuring", after_frames=n_frames, up_to=c.remeasure_frames,
-                           why="robot seen, no pose accepted yet")
+                           why="frames usable, no pose accepted yet")
             tried = attempt + 1
             try:
                 frame = self.camera.read()
@@ -177,6 +178,7 @@ class Session:
                 reasons.append(str(e).split(":")[0][:60])
                 self.event("frame_bad", reason=str(e)[:120])
                 continue
+            usable = True
             p = perceive(frame, self.detector, c.heading_method, grid=grid, timings=self.timings,
                          floor=self.floor, known_target=self.known_target)
             det = p.detections
@@ -184,7 +186,6 @@ class Session:
                 reasons.append("robot not found")
                 self.event("robot_not_found", notes=det.notes[:2])
                 continue
-            robot_seen = True
             if p.heading is None or p.heading.heading is None:
                 refused = p.heading is not None and p.heading.refused
                 if self.predicted is not None and math.dist(det.robot.center, self.predicted[0]) <= \
