@@ -49,8 +49,8 @@ floor_tilt_max_deg: float = 8.0       # hidden tilt is drawn up to this, degrees
 floor_cameras: int = 2                # hidden cameras in the measurement (seeds floor_camera_seed, +1, ...)
 floor_scenes: int = 150               # held-out scenes per hidden camera in the measurement
 floor_moves: bool = True              # also run the calibration moves through the hidden camera, scale mode and calibrated
-save_floor: bool = False              # put the floor section in calibration_file (only for the camera notebook 07 uses:
-                                      # its simulated camera is the perfect one, so off by default)
+save_floor: bool = True               # put the floor section in calibration_file: notebook 07's live run measures
+                                      # through it (its simulated camera is this hidden camera, floor_camera_seed)
 
 # %%
 import matplotlib
@@ -188,7 +188,9 @@ if run_floor:
     for pose in poses:
         sim_cam.show_board(BOARD, pose)
         board_frames.append(sim_cam.read())
-    floor_cal, info = floorcal_eval.calibrate_views(board_frames, poses, BOARD, source="notebook 06, simulated camera")
+    floor_cal, info = floorcal_eval.calibrate_views(
+        board_frames, poses, BOARD, source=f"notebook 06, simulated hidden camera (floor_camera_seed {floor_camera_seed}, "
+                                           f"tilt up to {floor_tilt_max_deg} deg)")
     hidden = sim_cam.camera_model
     recov = floorcal_eval.recovery(hidden, floor_cal)
     rec.table(recov.round(4), "table_floor_calibration_recovery")
@@ -299,9 +301,10 @@ if run_floor and floor_moves:
     assert abs(rows[1]["error_counts_per_cm_pct"]) < 2 and abs(rows[1]["error_counts_per_deg_pct"]) < 2
 
 # %% [markdown]
-# The calibration file keeps the floor section only with `save_floor` (then every pixel notebook 07's
-# live run turns into a floor position goes through it; its simulated camera must then be the same
-# hidden camera).
+# With `save_floor` (the default) the calibration file keeps the floor section: every pixel notebook
+# 07's live run turns into a floor position, a heading or a cell goes through it. Notebook 07's
+# simulated camera is then the same hidden camera (its `floor_camera_seed` and `floor_tilt_max_deg`
+# are this notebook's), as on a real rig the live run uses the camera that was calibrated.
 
 # %%
 if run_floor and save_floor:

@@ -16,6 +16,20 @@
 # same code drives a real robot (the CLI `python -m hsp_lib.robot.live --port ... --camera ...` does the same
 # outside Jupyter).
 #
+# **The camera is a real rig's, and the cells come from the floor.** The simulated camera is by
+# default a *hidden* real-rig camera (`sim_camera_model = "hidden"`): a few degrees off vertical, hung
+# at the wrong height, with a wide-angle lens's barrel distortion, all drawn from `floor_camera_seed`
+# and never read by the kit. Notebook 06 calibrated that very camera from the printed board and wrote
+# the floor section of the calibration file; the run measures through it (`grid_step = "floor"`): the
+# robot's and the target's centres become floor cm, the heading is measured on the floor, the plots
+# are 30 cm squares laid out on the floor from the target, and every correction and move is in floor
+# cm. The paper's own mode stays as `grid_step = "box"`: equation (2) takes the 30 cm step from the
+# robot's detector box (30/16 of its side) and maps the whole image with that one px/cm scale. That is
+# exact only for a perfect camera straight above the floor; through a tilted, distorted lens the scale
+# differs across the image, so cells far from the target come out wrong. The comparison below
+# measures both modes on held-out frames of this camera, and the run is checked against the
+# simulator's true positions.
+#
 # Choices where the paper is silent (parameters below): the tolerances that end a correction, the
 # "has it stopped" test (the robot's own status plus two agreeing frames, in place of the paper's
 # background difference), the heading method (`robust`; the paper's Figure 21 algorithm is
@@ -38,6 +52,13 @@ camera: str = ""                      # camera of a real rig (index, file or URL
 robot_id: int = 1                     # robot id in the radio frames
 model_dir: str = "results/runs/16x16/hsp-dqn/seed0"  # the trained HSP-DQN (notebook 02)
 calibration_file: str = "calibration/calibration.json"  # under results_dir, written by notebook 06
+sim_camera_model: str = "hidden"      # simulated camera: hidden (a real rig's: tilt, height error, distortion from
+                                      # floor_camera_seed, calibrated by notebook 06) or perfect (the kit's ideal renders)
+floor_camera_seed: int = 0            # the hidden camera's seed: notebook 06's (the camera it calibrated)
+floor_tilt_max_deg: float = 8.0       # the hidden camera's tilt bound, degrees off vertical: notebook 06's
+grid_step: str = "floor"              # floor (cells, corrections and moves in floor cm through the calibration file's
+                                      # floor section) or box (the paper's equation 2: the step from the robot's box)
+n_compare_scenes: int = 100           # held-out frames of this camera on which the box and floor modes are compared
 sim_seed: int = 0                     # simulated robot's seed: use the one notebook 06 calibrated
 sim_pose: list[float] = [45.0, 40.0, 200.0]  # simulated robot's start (x cm, y cm, heading degrees)
 target_cm: list[float] = [150.0, 100.0]  # simulated target marker (x cm, y cm)
@@ -68,8 +89,11 @@ from hsp_lib.kit.record import Recorder
 from hsp_lib.robot import liveplot
 from hsp_lib.robot import report as paper_report
 from hsp_lib.robot.calibration import Calibration
+from hsp_lib.robot.camera import hidden_camera_model
 from hsp_lib.robot.live import TABLE11_STAGES, LiveConfig, check_log, run_live
 from hsp_lib.robot.simrobot import SimParams
+from hsp_lib.vision import floorcal_eval
+from hsp_lib.vision.detector import load_detector
 
 if bool(port) != bool(camera):
     raise ValueError("give both port and camera for a real robot, or neither for the simulator")
@@ -82,11 +106,32 @@ if not (rec.root / calibration_file).exists():
     raise FileNotFoundError(f"{rec.root / calibration_file}: no calibration there; run notebook 06 first with the same "
                             "results_dir (notebook 07 reads the calibration 06 writes)")
 calibration = Calibration.load(rec.root / calibration_file)
+if grid_step == "floor" and calibration.floor is None:
+    raise ValueError(f"{rec.root / calibration_file}: no floor section, so grid_step = 'floor' has nothing to measure "
+                     "through; run notebook 06 with save_floor = True (the board calibration) or set grid_step = 'box'")
+floor = calibration.floor if grid_step == "floor" else None
+live_calibration = Calibration(calibration.counts_per_cm, calibration.counts_per_deg, calibration.source, floor)
+cam_model = hidden_camera_model(floor_camera_seed, floor_tilt_max_deg) if simulated and sim_camera_model == "hidden" else None
+if simulated and floor is not None:
+    # the floor section must be this camera's: a board lying at a fresh place reprojects within a px
+    reproj = floorcal_eval.check_reprojection(floor, cam_model)
+    rec.metric("floor_reprojection_px", reproj)
+    if not reproj < 1.0:
+        raise ValueError(f"{rec.root / calibration_file}: its floor section is not this simulated camera's (a board at a "
+                         f"fresh place reprojects {reproj:.1f} px off); run notebook 06 with the same floor_camera_seed "
+                         f"and floor_tilt_max_deg, or sim_camera_model = 'perfect' with a calibration of that camera")
 cfg = LiveConfig(heading_method=heading_method, turn_tolerance_deg=turn_tolerance_deg,
                  position_tolerance_cm=position_tolerance_cm, planner=planner)
 sim = SimParams(robot_id=robot_id, seed=sim_seed, x=sim_pose[0], y=sim_pose[1], heading=sim_pose[2],
                 time_scale=sim_time_scale, p_loss=p_loss, p_corrupt=p_corrupt, p_ack_loss=p_ack_loss)
-print(calibration)
+print(live_calibration if floor is None else f"{live_calibration.counts_per_cm:.3f} counts/cm, "
+      f"{live_calibration.counts_per_deg:.3f} counts/deg; floor calibration: {floor.source}")
+if cam_model is not None:
+    print(f"hidden camera (never read by the kit): tilt {cam_model.tilt_deg:.2f} deg, height {cam_model.height_cm:.1f} cm, "
+          f"k1 {cam_model.dist[0]:.3f}" + ("" if floor is None else
+                                           f"; recovered by notebook 06: tilt {floor.camera_pose()['tilt_deg']:.2f} deg"))
+rec.metric("sim_camera_model", sim_camera_model if simulated else "real")
+rec.metric("grid_step", grid_step)
 
 
 def rgb(img):
@@ -94,14 +139,49 @@ def rgb(img):
 
 
 # %% [markdown]
+# ## Why floor cm: the paper's box step and the floor calibration on this camera
+# Held-out frames (the detector never trained on them) seen through the run's camera, each perceived
+# in both modes: the paper's box step (equation 2, one px/cm scale) and the floor calibration. A cell
+# is counted when the true centre lies at least 1 cm inside its plot and on the grid, a direction
+# when the true heading is at least 3 degrees inside its quarter; the centre error is the robot's
+# position relative to the target on the floor.
+
+# %%
+compare = None
+if simulated and n_compare_scenes > 0:
+    det = load_detector()
+    scenes = floorcal_eval.render_scenes(cam_model, n_compare_scenes, seed=17_000 + 1000 * floor_camera_seed)
+    modes = {"box step (paper, equation 2)": None}
+    if calibration.floor is not None:
+        modes["floor calibration (default)"] = calibration.floor
+    res = floorcal_eval.evaluate(det, scenes, modes)
+    compare = pd.DataFrame([{"mode": k, **floorcal_eval.summarise(v)} for k, v in res.items()])
+    cols = ["mode", "scenes", "found_pct", "centre_err_mean_cm", "centre_err_p99_cm", "wrong_cell_pct",
+            "wrong_cell_all_pct", "wrong_direction_pct", "correction_err_p99_cm"]
+    rec.table(compare[cols].round(3), "table_box_vs_floor")
+    print(compare[cols].round(2).to_string(index=False))
+    by = compare.set_index("mode")
+    box_row = by.loc["box step (paper, equation 2)"]
+    rec.metric("box_wrong_cell_pct", box_row.wrong_cell_pct)
+    rec.metric("box_centre_err_mean_cm", box_row.centre_err_mean_cm)
+    if calibration.floor is not None:
+        floor_row = by.loc["floor calibration (default)"]
+        rec.metric("floor_wrong_cell_pct", floor_row.wrong_cell_pct)
+        rec.metric("floor_centre_err_mean_cm", floor_row.centre_err_mean_cm)
+        if cam_model is not None:        # through a real rig's camera the floor calibration is what gets cells right
+            assert floor_row.centre_err_mean_cm < box_row.centre_err_mean_cm
+            assert floor_row.wrong_cell_pct <= min(1.0, box_row.wrong_cell_pct)
+
+# %% [markdown]
 # ## The run
 
 # %%
 tape = liveplot.FrameTape()  # keeps every camera frame the run reads, for the animation below
-summary, run, report = run_live(port or None, camera or None, model_dir=model_dir, calibration=calibration,
+summary, run, report = run_live(port or None, camera or None, model_dir=model_dir, calibration=live_calibration,
                                 out_dir=rec.root / "live", sim=sim, target_cm=tuple(target_cm), config=cfg,
                                 robot_id=robot_id, link_kw=dict(reply_timeout_s=reply_timeout_s),
-                                sim_camera=dict(p_drop=p_drop_frame, p_black=p_black_frame, seed=sim_seed),
+                                sim_camera=dict(p_drop=p_drop_frame, p_black=p_black_frame, seed=sim_seed,
+                                                camera_model=cam_model),
                                 on_start=tape.attach)
 rec.path("live/live_log.json")
 if simulated:
@@ -163,14 +243,28 @@ display(Image(filename=str(gif)))
 # %% [markdown]
 # ## The trajectory
 # Red: the robot's centre as the camera measured it at every pose; on the simulator, cyan: its true
-# centre at the same moments. Axes in cm at the camera's scale (measured from the robot's known
-# 16 cm diameter when the grid was plotted); orange: the 30 cm plots, green: the target's plot.
+# centre at the same moments; orange: the 30 cm plots, green: the target's plot. With the floor
+# calibration the axes are floor cm: the last frame is resampled onto the floor as a camera straight
+# above would see it, and the measured centres are taken to the floor through the calibration (the
+# plots are then true 30 cm squares). In the paper's box mode the axes are the image at its one
+# px/cm scale (measured from the robot's known 16 cm diameter when the grid was plotted).
 
 # %%
 fig = liveplot.trajectory_figure(run)
-fig.axes[0].set_title(f"{summary['actions']} actions, {summary['corrections']} corrections: {summary['outcome']} "
-                      f"({fig.axes[0].get_title()})")
+fig.axes[0].set_title(f"{summary['actions']} actions, {summary['corrections']} corrections: {summary['outcome']}\n"
+                      f"{fig.axes[0].get_title()}", fontsize=10)
 rec.figure(fig, "fig_live_trajectory")
+if simulated and run.trajectory:
+    meas_px = np.array([(p["x_px"], p["y_px"]) for p in run.trajectory], float)
+    meas_cm = floor.to_floor(meas_px) if floor is not None else meas_px / run.grid.px_per_cm
+    true_cm = np.array([(p["true_x_cm"], p["true_y_cm"]) for p in run.trajectory], float)
+    pose_err = np.hypot(*(meas_cm - true_cm).T)
+    rec.metric("pose_floor_err_mean_cm", float(pose_err.mean()))
+    rec.metric("pose_floor_err_max_cm", float(pose_err.max()))
+    print(f"measured centres on the floor against the simulator's true ones: mean {pose_err.mean():.2f} cm, "
+          f"max {pose_err.max():.2f} cm over {len(pose_err)} poses")
+    if floor is not None:       # the camera's positions are floor positions: within a couple of cm of the truth
+        assert pose_err.mean() < 2.0 and pose_err.max() < 5.0
 
 # %% [markdown]
 # ## Table 11: the time of each stage

@@ -124,7 +124,8 @@ def test_06_calibration_numbers(smoke_results):
     assert abs(m["floor_error_tilt_deg"]) < 0.5 and abs(m["floor_error_height_cm"]) < 3.0 and abs(m["floor_error_k1"]) < 0.02
     assert m["floor_calibrated_centre_err_mean_cm"] < m["floor_uncalibrated_centre_err_mean_cm"]
     assert m["floor_calibrated_wrong_cell_pct"] <= m["floor_uncalibrated_wrong_cell_pct"]
-    assert "floor" not in cal and m["floor_saved"] is False    # off by default: notebook 07's camera is the perfect one
+    # saved by default: notebook 07's simulated camera is this hidden camera and measures through it
+    assert m["floor_saved"] is True and cal["floor"]["rms_px"] == pytest.approx(m["floor_rms_px"])
 
 
 @pytest.mark.notebook
@@ -132,6 +133,11 @@ def test_07_live_run_numbers(smoke_results):
     m = metrics(smoke_results, "07_live_run")
     assert m["outcome"] == "reached" and m["blind_moves"] == 0 and m["stopped_at_exit"]
     assert m["final_distance_to_target_cm"] < 15.0
+    # by default through notebook 06's hidden camera, cells and corrections in floor cm
+    assert m["sim_camera_model"] == "hidden" and m["grid_step"] == "floor" and m["floor_reprojection_px"] < 1.0
+    assert m["pose_floor_err_mean_cm"] < 2.0
+    assert m["floor_centre_err_mean_cm"] < m["box_centre_err_mean_cm"] and m["floor_wrong_cell_pct"] <= m["box_wrong_cell_pct"]
+    assert (smoke_results / "tables" / "table_box_vs_floor.csv").exists()
     cov = m["planner_coverage"]
     assert cov["repair_reaches"] == cov["situations"] > 0 and cov["greedy_valid"] <= cov["situations"]
     assert m["moves_sent"] == m["moves_executed"] == m["actions"] + m["corrections"]

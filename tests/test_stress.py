@@ -370,3 +370,28 @@ def test_stress_rows_on_clean_frames_with_the_shipped_detector():
     t = stress.stress_table(rows).iloc[0]
     assert t.robot_recall == 1.0 and t.target_recall == 1.0 and t.flips == 0 and t.heading_max_deg < 3
     assert t.corrections == 3 and t.centre_err_cm_max < 2
+
+
+def test_the_prediction_moves_on_the_floor_when_the_camera_is_calibrated():
+    """A tracked pose is predicted from the commanded move in floor cm through the calibration (the
+    heading is a floor heading); the one image scale would put it px away under a tilted lens."""
+    from hsp_lib.vision.floorcal import FloorCalibration, floor_homography
+    cam = scene_camera()
+    grid_cm = np.random.default_rng(0).uniform([0, 0], [210, 157], (60, 2))
+    cal = FloorCalibration(cam.matrix, cam.dist, floor_homography(cam.floor_to_px(grid_cm), grid_cm, cam.matrix, cam.dist))
+    start = (30.0, 130.0)
+    for floor in (cal, None):
+        ses = Session(FakeLink(), Script([]), object(), SessionConfig(), floor=floor)
+        ses.predicted, ses.pose_fresh = (tuple(cam.floor_to_px([start])[0]), 0.0), True
+        ses.move(["forward"], linear=10, shift_cm=(150.0, 0.0))     # 150 cm along floor +x
+        got = np.array(ses.predicted[0])
+        want = cam.floor_to_px([(start[0] + 150.0, start[1])])[0]
+        if floor is cal:
+            assert got == pytest.approx(want, abs=0.3)
+        else:
+            assert np.hypot(*(got - want)) > 3.0
+
+
+def scene_camera():
+    from hsp_lib.vision import scene
+    return scene.sample_camera(np.random.default_rng([5, 23]), tilt_min_deg=6.0, tilt_max_deg=8.0)

@@ -151,6 +151,9 @@ RULES: dict[str, tuple] = {
     "heading_method": _one_of("robust", "paper"), "planner": _one_of("greedy", "repair"),
     "turn_tolerance_deg": _num_in(0, 180), "position_tolerance_cm": _num_in(0, None),
     "reply_timeout_s": _num_in(0, 60, lo_open=True),
+    # the floor-plane calibration's hidden camera (notebook 06 calibrates it, notebook 07 drives through it)
+    "floor_camera_seed": _NONNEG, "floor_tilt_max_deg": _num_in(0, 30), "sim_camera_model": _one_of("hidden", "perfect"),
+    "grid_step": _one_of("floor", "box"), "n_compare_scenes": _NONNEG,
     # notebook 08, the open-choice study (reading keys as in hsp_lib.rl.study.READINGS)
     "readings_8": (lambda v: len(v) > 0 and all(x in READING_KEYS for x in v), f"a non-empty list, each one of {list(READING_KEYS)}"),
     "readings_16": _each(_one_of(*READING_KEYS)),
