@@ -89,8 +89,7 @@ from hsp_lib.kit.record import Recorder
 from hsp_lib.robot import liveplot
 from hsp_lib.robot import report as paper_report
 from hsp_lib.robot.calibration import Calibration
-from hsp_lib.robot.camera import hidden_camera_model
-from hsp_lib.robot.live import TABLE11_STAGES, LiveConfig, check_log, run_live
+from hsp_lib.robot.live import FLOOR_MATCH_PX, TABLE11_STAGES, LiveConfig, check_log, live_floor, run_live
 from hsp_lib.robot.simrobot import SimParams
 from hsp_lib.vision import floorcal_eval
 from hsp_lib.vision.detector import load_detector
@@ -106,20 +105,13 @@ if not (rec.root / calibration_file).exists():
     raise FileNotFoundError(f"{rec.root / calibration_file}: no calibration there; run notebook 06 first with the same "
                             "results_dir (notebook 07 reads the calibration 06 writes)")
 calibration = Calibration.load(rec.root / calibration_file)
-if grid_step == "floor" and calibration.floor is None:
-    raise ValueError(f"{rec.root / calibration_file}: no floor section, so grid_step = 'floor' has nothing to measure "
-                     "through; run notebook 06 with save_floor = True (the board calibration) or set grid_step = 'box'")
-floor = calibration.floor if grid_step == "floor" else None
-live_calibration = Calibration(calibration.counts_per_cm, calibration.counts_per_deg, calibration.source, floor)
-cam_model = hidden_camera_model(floor_camera_seed, floor_tilt_max_deg) if simulated and sim_camera_model == "hidden" else None
-if simulated and floor is not None:
-    # the floor section must be this camera's: a board lying at a fresh place reprojects within a px
-    reproj = floorcal_eval.check_reprojection(floor, cam_model)
+# the run's calibration (the floor section, or none for the box step) and the simulated camera; on the
+# simulator the floor section must be this camera's (a board at a fresh place reprojects within a px)
+live_calibration, cam_model, reproj = live_floor(calibration, grid_step, sim_camera_model if simulated else None,
+                                                 floor_camera_seed, floor_tilt_max_deg, where=str(rec.root / calibration_file))
+floor = live_calibration.floor
+if reproj is not None:
     rec.metric("floor_reprojection_px", reproj)
-    if not reproj < 1.0:
-        raise ValueError(f"{rec.root / calibration_file}: its floor section is not this simulated camera's (a board at a "
-                         f"fresh place reprojects {reproj:.1f} px off); run notebook 06 with the same floor_camera_seed "
-                         f"and floor_tilt_max_deg, or sim_camera_model = 'perfect' with a calibration of that camera")
 cfg = LiveConfig(heading_method=heading_method, turn_tolerance_deg=turn_tolerance_deg,
                  position_tolerance_cm=position_tolerance_cm, planner=planner)
 sim = SimParams(robot_id=robot_id, seed=sim_seed, x=sim_pose[0], y=sim_pose[1], heading=sim_pose[2],
@@ -152,7 +144,8 @@ if simulated and n_compare_scenes > 0:
     det = load_detector()
     scenes = floorcal_eval.render_scenes(cam_model, n_compare_scenes, seed=17_000 + 1000 * floor_camera_seed)
     modes = {"box step (paper, equation 2)": None}
-    if calibration.floor is not None:
+    matches = calibration.floor is not None and floorcal_eval.check_reprojection(calibration.floor, cam_model) < FLOOR_MATCH_PX
+    if matches:                          # the file's floor section is this camera's
         modes["floor calibration (default)"] = calibration.floor
     res = floorcal_eval.evaluate(det, scenes, modes)
     compare = pd.DataFrame([{"mode": k, **floorcal_eval.summarise(v)} for k, v in res.items()])
@@ -164,7 +157,7 @@ if simulated and n_compare_scenes > 0:
     box_row = by.loc["box step (paper, equation 2)"]
     rec.metric("box_wrong_cell_pct", box_row.wrong_cell_pct)
     rec.metric("box_centre_err_mean_cm", box_row.centre_err_mean_cm)
-    if calibration.floor is not None:
+    if matches:
         floor_row = by.loc["floor calibration (default)"]
         rec.metric("floor_wrong_cell_pct", floor_row.wrong_cell_pct)
         rec.metric("floor_centre_err_mean_cm", floor_row.centre_err_mean_cm)

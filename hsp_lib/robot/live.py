@@ -330,6 +330,49 @@ def check_log(events: list[dict]) -> dict:
             "exit_logged": bool(exits), "stop_acknowledged": bool(exits and exits[-1]["stop_acknowledged"])}
 
 
+# ----------------------------------------------------------------------------- which floor the run measures on
+GRID_STEPS = ("floor", "box")
+"""How pixels become floor cm and cells: ``floor`` through the calibration file's floor section (the
+default), ``box`` the paper's equation 2 (the step from the robot's detector box, one px/cm scale)."""
+SIM_CAMERAS = ("hidden", "perfect")
+"""The simulated camera: ``hidden`` a real rig's (notebook 06's hidden camera, calibrated from the
+board), ``perfect`` the kit's ideal renders (straight above, no lens distortion)."""
+FLOOR_MATCH_PX = 1.0
+"""A floor section is the simulated camera's when a board lying at a fresh place reprojects within this."""
+
+
+def live_floor(calibration: Calibration, grid_step: str = "floor", sim_camera: str | None = None,
+               floor_camera_seed: int = 0, floor_tilt_max_deg: float = 8.0, where: str = "calibration file"):
+    """The calibration the run measures with and the simulated camera's model: ``grid_step`` (one of
+    :data:`GRID_STEPS`; ``floor`` needs the file's floor section), ``sim_camera`` (one of
+    :data:`SIM_CAMERAS`, None for a real camera; ``hidden`` is
+    :func:`hsp_lib.robot.camera.hidden_camera_model` of ``floor_camera_seed``). On the simulator a
+    floor section must be that camera's: a board at a fresh place reprojects within
+    :data:`FLOOR_MATCH_PX` (else ValueError naming ``where``). Returns (calibration, camera model or
+    None, reprojection px or None)."""
+    from ..vision import floorcal_eval
+    from .camera import hidden_camera_model
+
+    if grid_step not in GRID_STEPS:
+        raise ValueError(f"grid step must be one of {list(GRID_STEPS)}, got {grid_step!r}")
+    if sim_camera is not None and sim_camera not in SIM_CAMERAS:
+        raise ValueError(f"simulated camera must be one of {list(SIM_CAMERAS)}, got {sim_camera!r}")
+    if grid_step == "floor" and calibration.floor is None:
+        raise ValueError(f"{where}: no floor section, so grid step 'floor' has nothing to measure through; calibrate "
+                         "the camera from the board (notebook 06, save_floor) or use grid step 'box' (the paper's)")
+    floor = calibration.floor if grid_step == "floor" else None
+    cal = Calibration(calibration.counts_per_cm, calibration.counts_per_deg, calibration.source, floor)
+    model = hidden_camera_model(floor_camera_seed, floor_tilt_max_deg) if sim_camera == "hidden" else None
+    reproj = None
+    if sim_camera is not None and floor is not None:
+        reproj = floorcal_eval.check_reprojection(floor, model)
+        if not reproj < FLOOR_MATCH_PX:
+            raise ValueError(f"{where}: its floor section is not this simulated camera's ({sim_camera}, floor camera seed "
+                             f"{floor_camera_seed}): a board at a fresh place reprojects {reproj:.1f} px off; calibrate "
+                             "the same camera (notebook 06's floor_camera_seed and floor_tilt_max_deg) or use grid step 'box'")
+    return cal, model, reproj
+
+
 # ----------------------------------------------------------------------------- one call: hardware or simulator
 DEFAULT_MODEL = Path(__file__).resolve().parents[2] / "results" / "runs" / run_name(16, "hsp-dqn", 0)
 
@@ -405,11 +448,39 @@ def main(argv=None) -> int:
     ap.add_argument("--sim-target", type=float, nargs=2, default=(150.0, 100.0), metavar=("X_CM", "Y_CM"),
                     help="simulated camera: where the target lies")
     ap.add_argument("--sim-time-scale", type=float, default=1.0, help="simulated seconds per wall second")
+    ap.add_argument("--grid-step", choices=("auto",) + GRID_STEPS, default="auto",
+                    help="floor: cells and corrections in floor cm through the calibration's floor section; box: the "
+                         "paper's equation 2 (step from the robot's box, one px/cm scale); auto: floor when the "
+                         "calibration file has a floor section, else box")
+    ap.add_argument("--sim-camera", choices=("auto",) + SIM_CAMERAS, default="auto",
+                    help="simulated camera: hidden (notebook 06's hidden real-rig camera, --floor-camera-seed), perfect "
+                         "(the ideal renders); auto: hidden when the calibration has a floor section, else perfect")
+    ap.add_argument("--floor-camera-seed", type=int, default=0, help="simulated hidden camera: notebook 06's floor_camera_seed")
+    ap.add_argument("--floor-tilt-max-deg", type=float, default=8.0,
+                    help="simulated hidden camera: notebook 06's floor_tilt_max_deg")
     ap.add_argument("--animation", default="live_run.gif", help="GIF of the run under --out ('' for none)")
     a = ap.parse_args(argv)
     from .liveplot import FrameTape, write_animation
     tape = FrameTape()
     cal = Calibration.table3("unit") if a.calibration == "table3" else a.calibration
+    sim_camera = None
+    try:
+        loaded = cal if isinstance(cal, Calibration) else Calibration.load(cal)
+    except (OSError, ValueError):
+        loaded = None                    # run_live names the file's problem (and writes the log)
+    if loaded is not None:
+        step = a.grid_step if a.grid_step != "auto" else ("floor" if loaded.floor is not None else "box")
+        kind = None if a.camera else (a.sim_camera if a.sim_camera != "auto" else
+                                      ("hidden" if loaded.floor is not None else "perfect"))
+        try:
+            cal, model, _ = live_floor(loaded, step, kind, a.floor_camera_seed, a.floor_tilt_max_deg, where=str(a.calibration))
+        except ValueError as e:
+            write_log(a.out, summary=summarise(None, "failed", f"ValueError: {e}", wall_s=0.0),
+                      events=[{"t": 0.0, "ev": "setup_failed", "error": f"ValueError: {e}"}], trajectory=[],
+                      timings_ms={}, config=None, calibration=loaded.as_dict())
+            print(f"live run failed: {e} (log in {Path(a.out) / 'live_log.json'})", file=sys.stderr)
+            return EXIT_FAILED
+        sim_camera = None if a.camera else {"camera_model": model}
     sim = SimParams(robot_id=a.robot_id, seed=a.sim_seed, x=a.sim_pose[0], y=a.sim_pose[1], heading=a.sim_pose[2],
                     time_scale=a.sim_time_scale)
     log = Path(a.out) / "live_log.json"
@@ -423,7 +494,7 @@ def main(argv=None) -> int:
     previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         summary, _run, _report = run_live(a.port, a.camera, model_dir=a.model, calibration=cal, out_dir=a.out, sim=sim,
-                                          target_cm=tuple(a.sim_target), robot_id=a.robot_id,
+                                          target_cm=tuple(a.sim_target), robot_id=a.robot_id, sim_camera=sim_camera,
                                           on_start=tape.attach)
     except KeyboardInterrupt:
         print(f"live run interrupted (Ctrl-C): robot told to stop; log and last known pose in {log}", file=sys.stderr)
