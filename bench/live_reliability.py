@@ -1,6 +1,7 @@
 """Reliability of the live run on the simulated robot under faults (issue 5's acceptance run).
 
-    python bench/live_reliability.py [--runs 100] [--calibration table3|hidden] [--vanish 5]
+    python bench/live_reliability.py [--runs 100] [--calibration table3|hidden] [--vanish 5] [--stress all]
+                                     [--camera hidden] [--detector data/detector/detector_widened.pt]
 
 Each run draws a robot pose anywhere in the arena (any heading) and a target anywhere, starts a fresh
 simulated robot (its own hidden calibration constants, slip and noise) behind a pty, and drives it
@@ -25,6 +26,10 @@ in that share of the frames only (a hand or a cable that comes and goes). The ta
 counts ``tracked_moves`` (moves made on a flagged tracked pose), refused and unconfirmed headings;
 ``blind_moves`` counts moves made without a heading accepted (or a pose tracked) since the previous
 move. ``--stress`` and ``--camera hidden`` combine (the family seen through the hidden camera).
+``remeasured`` counts the observations that needed more than ``perception_retries`` frames (the
+session re-measures up to ``remeasure_frames`` while the camera gives usable frames: a hand or a
+cable in another place in every frame), ``frames_per_pose_max`` the most frames one accepted pose
+took. ``--detector PATH`` runs with other weights (e.g. ``data/detector/detector_widened.pt``).
 """
 from __future__ import annotations
 
