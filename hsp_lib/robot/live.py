@@ -23,7 +23,10 @@ vanishing), a failure while setting up (model, calibration, port, camera), Ctrl-
 
 Calibration (counts per cm and per degree, and the camera's floor calibration when the file has
 one: then every pixel becomes a floor position through it) comes from notebook 06's file; see
-:class:`Calibration`.
+:class:`Calibration`. :func:`live_floor` picks what the run measures on (``grid_step``: ``floor``,
+through the floor section, or ``box``, the paper's equation 2 with one px/cm scale) and the
+simulated camera (notebook 06's hidden real-rig camera or the perfect one), refusing a floor
+section that is not the simulated camera's.
 The command line is :func:`main` (``python -m hsp_lib.robot.live --help``).
 """
 from __future__ import annotations

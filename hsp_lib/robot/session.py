@@ -10,11 +10,15 @@ the command line all open their hardware here, so they cannot drift apart:
 - What the loop knows (issue 14): a heading is *accepted* only when perception returned it (its
   shape checks passed) and it agrees with the last accepted heading plus the turns commanded since
   (``heading_contradiction_deg``), or, failing that (and for the first heading of a session), when
-  two fresh frames agree on it (``confirm_agree_deg``). A refusal means another frame. The target
+  two fresh frames agree on it (``confirm_agree_deg``). A refusal means another frame: after
+  ``perception_retries`` frames without an accepted pose the session keeps re-measuring, up to
+  ``remeasure_frames`` in all, as long as the camera gives usable frames (a hand or a cable across
+  the robot comes and goes); a camera giving none stops the run after ``perception_retries``. The target
   does not move: several target-like detections are resolved by ``known_target`` (the first
   accepted target position). A robot near the frame edge that cannot be measured is *tracked* from
   its last accepted pose and the commanded moves (``track_*``), logged as ``pose_tracked``, never
-  as a measured ``pose``.
+  as a measured ``pose``. With a floor calibration the prediction moves in floor cm (the heading is
+  a floor heading) and is drawn back into the image through it.
 - :class:`Session` is what a run asks of the robot: :meth:`Session.observe` (a fresh pose through
   :func:`hsp_lib.vision.perception.perceive`, retried, never a guess), :meth:`Session.move` (only with
   a pose measured since the previous move), :meth:`Session.settle` (robot idle and two frames agreeing),
