@@ -59,5 +59,16 @@ def live_section(table11: pd.DataFrame, metrics: Mapping[str, Any]) -> str:
              f"outcome **{metrics['outcome']}** after {int(metrics['actions'])} actions, {int(metrics['blind_moves'])} moves "
              f"made without a fresh accepted pose, stop acknowledged: {bool(metrics['stop_acknowledged'])}"
              + (f", true final distance to the target centre {metrics['final_distance_to_target_cm']:.1f} cm"
-                if "final_distance_to_target_cm" in metrics else "") + ".", "", markdown_table(table11, floatfmt=".2f")]
+                if "final_distance_to_target_cm" in metrics else "") + "."]
+    if "grid_step" in metrics:
+        cam = {"hidden": "a hidden real-rig camera (tilt, height error, lens distortion; notebook 06 calibrated it from "
+                         "the board)", "perfect": "the perfect simulated camera", "real": "the real camera"}
+        lines.append(f"- Kit's camera: {cam.get(metrics.get('sim_camera_model', ''), metrics.get('sim_camera_model'))}; "
+                     + ("cells, corrections and moves in floor cm through the floor calibration" if metrics["grid_step"] == "floor"
+                        else "the paper's box step (equation 2, one px/cm scale)") + ".")
+    if "box_wrong_cell_pct" in metrics and "floor_wrong_cell_pct" in metrics:
+        lines.append(f"- On held-out frames of that camera, wrong cells: paper's box step {metrics['box_wrong_cell_pct']:.1f} %, "
+                     f"floor calibration {metrics['floor_wrong_cell_pct']:.1f} %; mean centre error "
+                     f"{metrics['box_centre_err_mean_cm']:.2f} cm vs {metrics['floor_centre_err_mean_cm']:.2f} cm.")
+    lines += ["", markdown_table(table11, floatfmt=".2f")]
     return "\n".join(lines) + "\n"
