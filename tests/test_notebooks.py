@@ -138,6 +138,7 @@ def test_07_live_run_numbers(smoke_results):
     assert m["pose_floor_err_mean_cm"] < 2.0
     assert m["floor_centre_err_mean_cm"] < m["box_centre_err_mean_cm"] and m["floor_wrong_cell_pct"] <= m["box_wrong_cell_pct"]
     assert (smoke_results / "tables" / "table_box_vs_floor.csv").exists()
+    assert "wrong cells: paper's box step" in (smoke_results / "07_live_run" / "paper_vs_kit.md").read_text()
     cov = m["planner_coverage"]
     assert cov["repair_reaches"] == cov["situations"] > 0 and cov["greedy_valid"] <= cov["situations"]
     assert m["moves_sent"] == m["moves_executed"] == m["actions"] + m["corrections"]
