@@ -118,7 +118,8 @@ def main(argv=None):
     rng = np.random.default_rng(a.seed)
     tally = dict(runs=0, reached=0, failed=0, executed_twice=0, executed_not_sent=0, blind_moves=0, tracked_moves=0,
                  not_stopped=0, plans_repaired=0, moves=0, retries=0, duplicate_acks=0, frames_bad=0, deviations=0,
-                 refusals=0, unconfirmed=0, reached_truly=0, reached_elsewhere=0, remeasured=0, frames_per_pose_max=0)
+                 refusals=0, unconfirmed=0, reached_truly=0, reached_elsewhere=0, remeasured=0, frames_per_pose_max=0,
+                 perception_errors=0)
     by_family: dict[str, list[int]] = {}
     t0 = time.perf_counter()
     cams, floors = [None], [None]
@@ -159,7 +160,7 @@ def main(argv=None):
             tally["executed_twice"] += len(executed) - len(set(executed))
             tally["executed_not_sent"] += len(set(executed) - set(sent)) + max(0, len(executed) - len(sent))
             tally["blind_moves"] += log["blind_moves"]
-            for k in ("tracked_moves", "refusals", "unconfirmed"):
+            for k in ("tracked_moves", "refusals", "unconfirmed", "perception_errors"):
                 tally[k] += log[k]
             tally["not_stopped"] += int(rep["moving"] or rep["last_command"] != "S")
             tally["moves"] += len(sent)

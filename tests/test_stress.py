@@ -395,3 +395,32 @@ def test_the_prediction_moves_on_the_floor_when_the_camera_is_calibrated():
 def scene_camera():
     from hsp_lib.vision import scene
     return scene.sample_camera(np.random.default_rng([5, 23]), tilt_min_deg=6.0, tilt_max_deg=8.0)
+
+
+def test_a_frame_whose_perception_raises_gives_no_answer_and_is_logged(monkeypatch):
+    ses, S, fp = _session([90.0, 90.2, 90.1])
+    calls = []
+
+    def flaky(*a, **k):
+        calls.append(1)
+        if len(calls) == 1:
+            raise AttributeError("'NoneType' object has no attribute 'reshape'")
+        return fp(*a, **k)
+    monkeypatch.setattr(S, "perceive", flaky)
+    assert ses.observe().heading == pytest.approx(90.2)
+    errs = [e for e in ses.events if e["ev"] == "perception_error"]
+    assert len(errs) == 1 and errs[0]["error"].startswith("AttributeError")
+    assert check_log(ses.events)["perception_errors"] == 1
+
+
+def test_plate_box_is_the_rigs_plate_on_the_floor():
+    from hsp_lib.vision.floorcal import FloorCalibration, floor_homography
+    from hsp_lib.vision.perception import plate_box
+    cam = scene_camera()
+    grid_cm = np.random.default_rng(0).uniform([0, 0], [210, 157], (60, 2))
+    cal = FloorCalibration(cam.matrix, cam.dist, floor_homography(cam.floor_to_px(grid_cm), grid_cm, cam.matrix, cam.dist))
+    for xy in ((10.0, 120.0), (105.0, 80.0), (200.0, 20.0)):
+        x0, y0, x1, y1 = plate_box(cal, tuple(cam.floor_to_px([xy])[0]))
+        ends = cal.to_floor([(x0, (y0 + y1) / 2), (x1, (y0 + y1) / 2), ((x0 + x1) / 2, y0), ((x0 + x1) / 2, y1)])
+        assert np.hypot(*(ends[1] - ends[0])) == pytest.approx(RIG.robot_diameter_cm, abs=0.5)
+        assert np.hypot(*(ends[3] - ends[2])) == pytest.approx(RIG.robot_diameter_cm, abs=0.5)

@@ -313,7 +313,8 @@ def check_log(events: list[dict]) -> dict:
     """Properties of a run's event log: ``blind_moves``, moves sent without a heading accepted (a
     measured ``pose``) since the previous move, and apart from them ``tracked_moves``, those made on a
     flagged tracked pose (``pose_tracked``: the last accepted pose plus the commanded moves);
-    refusals and unconfirmed headings; whether the last link action was a stop attempt."""
+    refusals, unconfirmed headings and frames whose perception raised (``perception_errors``: no
+    answer from that frame); whether the last link action was a stop attempt."""
     blind, tracked, fresh = 0, 0, ""
     for e in events:
         if e["ev"] == "pose":
@@ -330,6 +331,7 @@ def check_log(events: list[dict]) -> dict:
     return {"blind_moves": blind, "tracked_moves": tracked,
             "refusals": sum(1 for e in events if e["ev"] == "heading_refused"),
             "unconfirmed": sum(1 for e in events if e["ev"] == "heading_unconfirmed"),
+            "perception_errors": sum(1 for e in events if e["ev"] == "perception_error"),
             "exit_logged": bool(exits), "stop_acknowledged": bool(exits and exits[-1]["stop_acknowledged"])}
 
 

@@ -183,8 +183,13 @@ class Session:
                 self.event("frame_bad", reason=str(e)[:120])
                 continue
             usable = True
-            p = perceive(frame, self.detector, c.heading_method, grid=grid, timings=self.timings,
-                         floor=self.floor, known_target=self.known_target)
+            try:
+                p = perceive(frame, self.detector, c.heading_method, grid=grid, timings=self.timings,
+                             floor=self.floor, known_target=self.known_target)
+            except Exception as e:          # a perception failure on one frame: no answer from it, logged
+                reasons.append("perception error")
+                self.event("perception_error", error=f"{type(e).__name__}: {e}"[:160])
+                continue
             det = p.detections
             if det.robot is None:
                 reasons.append("robot not found")

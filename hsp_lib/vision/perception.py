@@ -34,6 +34,7 @@ from .floorcal import FloorCalibration, FloorModel, heading_on_floor
 from .frames import check_frame
 from .gridplot import Correction, GridPlot, correction, locate, plot_grid
 from .heading import METHODS, HeadingResult
+from .rig import RIG
 
 # Table 11's names of the perception stages (the live run adds its own; notebook 07 joins on them)
 DETECTION = "object detection"
@@ -103,9 +104,19 @@ def resolve_by_position(candidates: list[Detection], known, tol_px: float = KNOW
     return near[0] if len(near) == 1 else None
 
 
+def plate_box(floor: FloorCalibration, center_px) -> tuple[float, float, float, float]:
+    """The image box (x0, y0, x1, y1 px) of the rig's plate (its known diameter on the floor) around
+    the detected centre ``center_px``: the plate's size from the calibration, not from the detector's
+    box (which a lens's edge or bloom make too big or too small)."""
+    c = floor.to_floor([center_px])[0]
+    r = RIG.robot_radius_cm
+    e = floor.to_pixel([(c[0] - r, c[1]), (c[0] + r, c[1]), (c[0], c[1] - r), (c[0], c[1] + r)])
+    return float(e[0, 0]), float(e[2, 1]), float(e[1, 0]), float(e[3, 1])
+
+
 def perceive(frame: np.ndarray, detector: Detector, method: str = "robust", grid: GridPlot | None = None,
              timings: dict[str, list] | None = None, floor: FloorModel | None = None, known_target=None,
-             known_target_tol_px: float = KNOWN_TARGET_TOL_PX, gain: bool = True) -> Perception:
+             known_target_tol_px: float = KNOWN_TARGET_TOL_PX, gain: bool = True, floor_plate: bool = True) -> Perception:
     """Detect the robot and target, measure the heading with ``method`` ("robust" or "paper"),
     plot the grid and compute the corrections.
 
@@ -115,7 +126,11 @@ def perceive(frame: np.ndarray, detector: Detector, method: str = "robust", grid
     ``floor``: the floor model (module docstring; a given ``grid`` carries its own).
     ``known_target``: the target's position (px) known from earlier frames; it resolves several
     target-like detections (:func:`resolve_by_position`). ``gain``: brighten a dim frame first
-    (:func:`auto_gain`; the note says by how much)."""
+    (:func:`auto_gain`; the note says by how much). ``floor_plate`` (calibrated only): the heading
+    takes the plate's size from the floor (:func:`plate_box`: the rig's 16 cm plate around the
+    detected centre), so its triangle checks compare with the true plate; False: from the detector's
+    box (near a wide-angle lens's edge that box is up to about 20 % too big, and every heading
+    there is refused as a fragment)."""
     if method not in METHODS:
         raise ValueError(f"unknown heading method {method!r}; choose one of {sorted(METHODS)}")
     check_frame(frame)
@@ -157,7 +172,8 @@ def perceive(frame: np.ndarray, detector: Detector, method: str = "robust", grid
     t = time.perf_counter()
     kw = {"center": det.robot.center} if method == "robust" else {}
     if calibrated:                    # measured on the floor around the robot (floorcal.heading_on_floor)
-        p.heading = heading_on_floor(frame, det.robot.box, floor, METHODS[method], **kw)  # type: ignore[arg-type]
+        box = plate_box(floor, det.robot.center) if floor_plate else det.robot.box     # type: ignore[arg-type]
+        p.heading = heading_on_floor(frame, box, floor, METHODS[method], **kw)  # type: ignore[arg-type]
     elif method == "robust":
         p.heading = METHODS[method](frame, det.robot.box, center=det.robot.center)
     else:
