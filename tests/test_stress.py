@@ -424,3 +424,37 @@ def test_plate_box_is_the_rigs_plate_on_the_floor():
         ends = cal.to_floor([(x0, (y0 + y1) / 2), (x1, (y0 + y1) / 2), ((x0 + x1) / 2, y0), ((x0 + x1) / 2, y1)])
         assert np.hypot(*(ends[1] - ends[0])) == pytest.approx(RIG.robot_diameter_cm, abs=0.5)
         assert np.hypot(*(ends[3] - ends[2])) == pytest.approx(RIG.robot_diameter_cm, abs=0.5)
+
+
+def test_the_target_is_confirmed_by_any_two_agreeing_frames_not_reset_by_a_lookalike():
+    from types import SimpleNamespace
+
+    from hsp_lib.robot.live import LiveConfig, LiveRun
+
+    class FakeSession:
+        def __init__(self, targets):
+            self.targets, self.events, self.known_target = list(targets), [], None
+
+        def sync(self):
+            pass
+
+        def observe(self, retries=None):
+            t = self.targets.pop(0)
+            grid = SimpleNamespace(step_px=114.0, shape=(7, 5), target_cell=(3, 2), robot_cell=(1, 1))
+            return SimpleNamespace(perception=SimpleNamespace(grid=grid), target=t, frame=None)
+
+        def event(self, ev, **kw):
+            self.events.append({"ev": ev, **kw})
+
+    def start(targets, retries=12):
+        run = LiveRun.__new__(LiveRun)
+        run.session, run.cfg, run.grid = FakeSession(targets), LiveConfig(perception_retries=retries), None
+        run.start()
+        return run
+    # the target, a look-alike, the target again: confirmed (the look-alike in between does not reset it)
+    run = start([(400.0, 300.0), (150.0, 420.0), (402.0, 299.0)])
+    assert run.session.known_target == (402.0, 299.0) and run.target_center == (402.0, 299.0)
+    assert [e["ev"] for e in run.session.events].count("target_unconfirmed") == 2
+    # no two frames agree: no grid, no move
+    with pytest.raises(PoseUnknown, match="target not found"):
+        start([(400.0, 300.0), (150.0, 420.0), (600.0, 100.0)], retries=3)

@@ -144,18 +144,19 @@ class LiveRun:
     def start(self):
         """Stage 1: the first frame with the target, the grid fixed from it. The target becomes the
         known one (it does not move during a run) only when two frames agree on where it is (within
-        ``perception.KNOWN_TARGET_TOL_PX``), or the operator gave it (``known_target_px``)."""
+        ``perception.KNOWN_TARGET_TOL_PX``; any two of the frames so far: a look-alike green object
+        seen in between does not reset the count), or the operator gave it (``known_target_px``)."""
         self.session.sync()
         given = self.cfg.known_target_px is not None
         if given:
             self.session.known_target = tuple(float(v) for v in self.cfg.known_target_px)
-        obs, prev = None, None
+        obs, seen = None, []
         for _ in range(self.cfg.perception_retries):
             obs = self.session.observe(retries=self.cfg.start_retries)
             if obs.perception is not None and obs.perception.grid is not None and obs.target is not None:
-                if given or (prev is not None and math.dist(prev, obs.target) <= perception.KNOWN_TARGET_TOL_PX):
+                if given or any(math.dist(t, obs.target) <= perception.KNOWN_TARGET_TOL_PX for t in seen):
                     break
-                prev = obs.target
+                seen.append(obs.target)
                 self.session.event("target_unconfirmed", x_px=round(obs.target[0], 1), y_px=round(obs.target[1], 1))
             else:
                 self.session.event("target_not_found")
