@@ -1,6 +1,7 @@
 """Reliability of the live run on the simulated robot under faults (issue 5's acceptance run).
 
-    python bench/live_reliability.py [--runs 100] [--calibration table3|hidden] [--vanish 5]
+    python bench/live_reliability.py [--runs 100] [--calibration table3|hidden] [--vanish 5] [--stress all]
+                                     [--camera hidden] [--detector data/detector/detector_widened.pt]
 
 Each run draws a robot pose anywhere in the arena (any heading) and a target anywhere, starts a fresh
 simulated robot (its own hidden calibration constants, slip and noise) behind a pty, and drives it
@@ -25,6 +26,10 @@ in that share of the frames only (a hand or a cable that comes and goes). The ta
 counts ``tracked_moves`` (moves made on a flagged tracked pose), refused and unconfirmed headings;
 ``blind_moves`` counts moves made without a heading accepted (or a pose tracked) since the previous
 move. ``--stress`` and ``--camera hidden`` combine (the family seen through the hidden camera).
+``remeasured`` counts the observations that needed more than ``perception_retries`` frames (the
+session re-measures up to ``remeasure_frames`` while the camera gives usable frames: a hand or a
+cable in another place in every frame), ``frames_per_pose_max`` the most frames one accepted pose
+took. ``--detector PATH`` runs with other weights (e.g. ``data/detector/detector_widened.pt``).
 """
 from __future__ import annotations
 
@@ -103,15 +108,18 @@ def main(argv=None):
                     help="harsher camera conditions: none, all (run i shows LIVE_FAMILIES[i %% n]) or one family")
     ap.add_argument("--stress-p", type=float, default=1.0,
                     help="probability that a frame shows the run's stress family (1.0: every frame)")
+    ap.add_argument("--detector", default=None,
+                    help="detector weights (e.g. data/detector/detector_widened.pt; default: the shipped weights)")
     ap.add_argument("--out", default=None, help="folder for per-run logs (default: a temporary folder)")
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
     out = Path(a.out or tempfile.mkdtemp(prefix="hsp-reliability-"))
-    det = load_detector()
+    det = load_detector() if a.detector is None else load_detector(a.detector)
     rng = np.random.default_rng(a.seed)
     tally = dict(runs=0, reached=0, failed=0, executed_twice=0, executed_not_sent=0, blind_moves=0, tracked_moves=0,
                  not_stopped=0, plans_repaired=0, moves=0, retries=0, duplicate_acks=0, frames_bad=0, deviations=0,
-                 refusals=0, unconfirmed=0, reached_truly=0, reached_elsewhere=0)
+                 refusals=0, unconfirmed=0, reached_truly=0, reached_elsewhere=0, remeasured=0, frames_per_pose_max=0,
+                 perception_errors=0)
     by_family: dict[str, list[int]] = {}
     t0 = time.perf_counter()
     cams, floors = [None], [None]
@@ -152,7 +160,7 @@ def main(argv=None):
             tally["executed_twice"] += len(executed) - len(set(executed))
             tally["executed_not_sent"] += len(set(executed) - set(sent)) + max(0, len(executed) - len(sent))
             tally["blind_moves"] += log["blind_moves"]
-            for k in ("tracked_moves", "refusals", "unconfirmed"):
+            for k in ("tracked_moves", "refusals", "unconfirmed", "perception_errors"):
                 tally[k] += log[k]
             tally["not_stopped"] += int(rep["moving"] or rep["last_command"] != "S")
             tally["moves"] += len(sent)
@@ -161,6 +169,9 @@ def main(argv=None):
             tally["frames_bad"] += summary["frames_bad"]
             tally["deviations"] += summary["deviations"]
             tally["plans_repaired"] += sum(1 for e in run.events if e["ev"] == "plan" and e["repaired"])
+            tally["remeasured"] += sum(1 for e in run.events if e["ev"] == "remeasuring")
+            tally["frames_per_pose_max"] = max([tally["frames_per_pose_max"]] + [e.get("frames", 1) for e in run.events
+                                                                                 if e["ev"] == "pose"])
         if (i + 1) % 10 == 0:
             print(f"  {i + 1}/{a.runs} runs, {tally['reached']} reached, {time.perf_counter() - t0:.0f} s", flush=True)
     vanish = dict(runs=0, link_lost=0, log_saved=0, last_pose_saved=0)
@@ -185,7 +196,8 @@ def main(argv=None):
             vanish["log_saved"] += 1
             vanish["last_pose_saved"] += int(json.loads(p.read_text())["summary"]["last_pose"] is not None)
     wall = time.perf_counter() - t0
-    print(json.dumps({"calibration": a.calibration, "camera_model": a.camera, "faults": FAULTS, "camera": CAMERA,
+    print(json.dumps({"calibration": a.calibration, "camera_model": a.camera, "detector": a.detector or "shipped",
+                      "faults": FAULTS, "camera": CAMERA,
                       "stress": a.stress, "stress_p": a.stress_p,
                       "runs_reached_by_family": by_family, "random_runs": tally,
                       "port_vanishing": vanish, "wall_s": round(wall, 1), "logs": str(out)}, indent=1))

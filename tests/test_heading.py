@@ -215,3 +215,15 @@ def test_a_highlighted_triangle_the_shape_checks_refuse_is_measured_by_its_outli
     r = robust_heading(f.frame, t.robot_box, center=t.robot_center)
     assert r.found and r.checks["values"]["fit"] == 1.0 and r.checks["values"]["hidden_px"] == 0
     assert angle_error(r.heading, t.robot_heading) < 1.0
+
+
+def test_no_enclosing_triangle_from_opencv_is_judged_without_it_not_a_crash(monkeypatch):
+    """cv2.minEnclosingTriangle returns no triangle for some degenerate blobs (seen on a bright live
+    frame, where it crashed the heading): the blob is then judged without it. Its fill check fails,
+    so the moments' heading is not returned as is; the edge fit measures the outline instead."""
+    f, t = render(Pose(100, 80, 40), None)
+    assert "fit" not in robust_heading(f, t.robot_box, center=t.robot_center).checks["values"]
+    monkeypatch.setattr(cv2, "minEnclosingTriangle", lambda pts: (0.0, None))
+    r = robust_heading(f, t.robot_box, center=t.robot_center)
+    assert r.checks["values"].get("fit") == 1.0          # the shape checks failed: the edge fit decided
+    assert r.found and angle_error(r.heading, 40) < 1.0

@@ -6,6 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
+from hsp_lib.robot.camera import CameraError
 from hsp_lib.robot.live import check_log
 from hsp_lib.robot.session import PoseUnknown, Session, SessionConfig
 from hsp_lib.vision import stress
@@ -220,6 +221,9 @@ class Script:
 
     def read(self):
         self.k += 1
+        if self.headings and self.headings[0] == "dropped":       # the camera gave no frame
+            self.headings.pop(0)
+            raise CameraError("scripted camera: frame dropped")
         return self.frame
 
     def close(self):
@@ -227,6 +231,8 @@ class Script:
 
 
 def _session(headings, center=(400.0, 300.0), **cfg):
+    """A session on scripted frames; ``remeasure_frames`` 0 unless given (the scripts are short)."""
+    cfg.setdefault("remeasure_frames", 0)
     cam = Script(headings, center)
     import hsp_lib.robot.session as S
 
@@ -240,6 +246,8 @@ def _session(headings, center=(400.0, 300.0), **cfg):
         h = cam.headings.pop(0)
         r = 8 * RIG.px_per_cm
         c = cam.center
+        if h == "gone":                                        # the robot not in this frame at all
+            return Perception(Detections(None, None))
         d = Detections(Detection("robot", 0.9, c, (c[0] - r, c[1] - r, c[0] + r, c[1] + r)), None)
         hr = HeadingResult(h, "robust", "" if h is not None else "refused: triangle split (1 more pieces)",
                            confidence=0.9 if h is not None else None)
@@ -258,6 +266,37 @@ def test_live_loop_remeasures_on_refusal_and_never_moves_on_an_unaccepted_headin
     with pytest.raises(PoseUnknown):                          # no new pose yet: the next move is refused
         ses.move(["forward"], linear=10)
     assert check_log(ses.events)["blind_moves"] == 0 and check_log(ses.events)["refusals"] == 2
+
+
+def test_a_robot_seen_but_refused_is_remeasured_with_more_frames_a_missing_one_is_not(monkeypatch):
+    # 20 refused frames (a hand across the robot), then two agreeing ones: found within remeasure_frames
+    ses, S, fp = _session([None] * 20 + [90.0, 90.2], perception_retries=3, remeasure_frames=30)
+    monkeypatch.setattr(S, "perceive", fp)
+    obs = ses.observe()
+    assert obs.heading == pytest.approx(90.2) and not obs.tracked
+    assert [e["ev"] for e in ses.events].count("remeasuring") == 1
+    assert ses.events[-1]["ev"] == "pose" and ses.events[-1]["frames"] == 22
+    # the same script with the old limit: no pose, no move
+    ses2, S2, fp2 = _session([None] * 20 + [90.0, 90.2], perception_retries=3, remeasure_frames=0)
+    monkeypatch.setattr(S2, "perceive", fp2)
+    with pytest.raises(PoseUnknown, match="in 3 frames"):
+        ses2.observe()
+    # refused for longer than remeasure_frames: still PoseUnknown, after exactly that many frames
+    ses3, S3, fp3 = _session([None] * 40, perception_retries=3, remeasure_frames=30)
+    monkeypatch.setattr(S3, "perceive", fp3)
+    with pytest.raises(PoseUnknown, match="in 30 frames"):
+        ses3.observe()
+    assert len(ses3.camera.headings) == 10
+    # the robot wholly hidden for a while (a hand over all of it) is re-measured too
+    ses4, S4, fp4 = _session(["gone"] * 10 + [90.0, 90.1], perception_retries=3, remeasure_frames=30)
+    monkeypatch.setattr(S4, "perceive", fp4)
+    assert ses4.observe().heading == pytest.approx(90.1)
+    # a camera that gives no usable frame gives up after perception_retries (nothing to wait for)
+    ses5, S5, fp5 = _session(["dropped"] * 40, perception_retries=3, remeasure_frames=30)
+    monkeypatch.setattr(S5, "perceive", fp5)
+    with pytest.raises(PoseUnknown, match="in 3 frames"):
+        ses5.observe()
+    assert "remeasuring" not in [e["ev"] for e in ses5.events] and len(ses5.camera.headings) == 37
 
 
 def test_a_heading_contradicting_the_commanded_turn_needs_two_agreeing_frames(monkeypatch):
@@ -350,3 +389,91 @@ def test_stress_rows_on_clean_frames_with_the_shipped_detector():
     t = stress.stress_table(rows).iloc[0]
     assert t.robot_recall == 1.0 and t.target_recall == 1.0 and t.flips == 0 and t.heading_max_deg < 3
     assert t.corrections == 3 and t.centre_err_cm_max < 2
+
+
+def test_the_prediction_moves_on_the_floor_when_the_camera_is_calibrated():
+    """A tracked pose is predicted from the commanded move in floor cm through the calibration (the
+    heading is a floor heading); the one image scale would put it px away under a tilted lens."""
+    from hsp_lib.vision.floorcal import FloorCalibration, floor_homography
+    cam = scene_camera()
+    grid_cm = np.random.default_rng(0).uniform([0, 0], [210, 157], (60, 2))
+    cal = FloorCalibration(cam.matrix, cam.dist, floor_homography(cam.floor_to_px(grid_cm), grid_cm, cam.matrix, cam.dist))
+    start = (30.0, 130.0)
+    for floor in (cal, None):
+        ses = Session(FakeLink(), Script([]), object(), SessionConfig(), floor=floor)
+        ses.predicted, ses.pose_fresh = (tuple(cam.floor_to_px([start])[0]), 0.0), True
+        ses.move(["forward"], linear=10, shift_cm=(150.0, 0.0))     # 150 cm along floor +x
+        got = np.array(ses.predicted[0])
+        want = cam.floor_to_px([(start[0] + 150.0, start[1])])[0]
+        if floor is cal:
+            assert got == pytest.approx(want, abs=0.3)
+        else:
+            assert np.hypot(*(got - want)) > 3.0
+
+
+def scene_camera():
+    from hsp_lib.vision import scene
+    return scene.sample_camera(np.random.default_rng([5, 23]), tilt_min_deg=6.0, tilt_max_deg=8.0)
+
+
+def test_a_frame_whose_perception_raises_gives_no_answer_and_is_logged(monkeypatch):
+    ses, S, fp = _session([90.0, 90.2, 90.1])
+    calls = []
+
+    def flaky(*a, **k):
+        calls.append(1)
+        if len(calls) == 1:
+            raise AttributeError("'NoneType' object has no attribute 'reshape'")
+        return fp(*a, **k)
+    monkeypatch.setattr(S, "perceive", flaky)
+    assert ses.observe().heading == pytest.approx(90.2)
+    errs = [e for e in ses.events if e["ev"] == "perception_error"]
+    assert len(errs) == 1 and errs[0]["error"].startswith("AttributeError")
+    assert check_log(ses.events)["perception_errors"] == 1
+
+
+def test_plate_box_is_the_rigs_plate_on_the_floor():
+    from hsp_lib.vision.floorcal import FloorCalibration, floor_homography
+    from hsp_lib.vision.perception import plate_box
+    cam = scene_camera()
+    grid_cm = np.random.default_rng(0).uniform([0, 0], [210, 157], (60, 2))
+    cal = FloorCalibration(cam.matrix, cam.dist, floor_homography(cam.floor_to_px(grid_cm), grid_cm, cam.matrix, cam.dist))
+    for xy in ((10.0, 120.0), (105.0, 80.0), (200.0, 20.0)):
+        x0, y0, x1, y1 = plate_box(cal, tuple(cam.floor_to_px([xy])[0]))
+        ends = cal.to_floor([(x0, (y0 + y1) / 2), (x1, (y0 + y1) / 2), ((x0 + x1) / 2, y0), ((x0 + x1) / 2, y1)])
+        assert np.hypot(*(ends[1] - ends[0])) == pytest.approx(RIG.robot_diameter_cm, abs=0.5)
+        assert np.hypot(*(ends[3] - ends[2])) == pytest.approx(RIG.robot_diameter_cm, abs=0.5)
+
+
+def test_the_target_is_confirmed_by_any_two_agreeing_frames_not_reset_by_a_lookalike():
+    from types import SimpleNamespace
+
+    from hsp_lib.robot.live import LiveConfig, LiveRun
+
+    class FakeSession:
+        def __init__(self, targets):
+            self.targets, self.events, self.known_target = list(targets), [], None
+
+        def sync(self):
+            pass
+
+        def observe(self, retries=None):
+            t = self.targets.pop(0)
+            grid = SimpleNamespace(step_px=114.0, shape=(7, 5), target_cell=(3, 2), robot_cell=(1, 1))
+            return SimpleNamespace(perception=SimpleNamespace(grid=grid), target=t, frame=None)
+
+        def event(self, ev, **kw):
+            self.events.append({"ev": ev, **kw})
+
+    def start(targets, retries=12):
+        run = LiveRun.__new__(LiveRun)
+        run.session, run.cfg, run.grid = FakeSession(targets), LiveConfig(perception_retries=retries), None
+        run.start()
+        return run
+    # the target, a look-alike, the target again: confirmed (the look-alike in between does not reset it)
+    run = start([(400.0, 300.0), (150.0, 420.0), (402.0, 299.0)])
+    assert run.session.known_target == (402.0, 299.0) and run.target_center == (402.0, 299.0)
+    assert [e["ev"] for e in run.session.events].count("target_unconfirmed") == 2
+    # no two frames agree: no grid, no move
+    with pytest.raises(PoseUnknown, match="target not found"):
+        start([(400.0, 300.0), (150.0, 420.0), (600.0, 100.0)], retries=3)

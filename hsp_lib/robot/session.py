@@ -10,11 +10,15 @@ the command line all open their hardware here, so they cannot drift apart:
 - What the loop knows (issue 14): a heading is *accepted* only when perception returned it (its
   shape checks passed) and it agrees with the last accepted heading plus the turns commanded since
   (``heading_contradiction_deg``), or, failing that (and for the first heading of a session), when
-  two fresh frames agree on it (``confirm_agree_deg``). A refusal means another frame. The target
+  two fresh frames agree on it (``confirm_agree_deg``). A refusal means another frame: after
+  ``perception_retries`` frames without an accepted pose the session keeps re-measuring, up to
+  ``remeasure_frames`` in all, as long as the camera gives usable frames (a hand or a cable across
+  the robot comes and goes); a camera giving none stops the run after ``perception_retries``. The target
   does not move: several target-like detections are resolved by ``known_target`` (the first
   accepted target position). A robot near the frame edge that cannot be measured is *tracked* from
   its last accepted pose and the commanded moves (``track_*``), logged as ``pose_tracked``, never
-  as a measured ``pose``.
+  as a measured ``pose``. With a floor calibration the prediction moves in floor cm (the heading is
+  a floor heading) and is drawn back into the image through it.
 - :class:`Session` is what a run asks of the robot: :meth:`Session.observe` (a fresh pose through
   :func:`hsp_lib.vision.perception.perceive`, retried, never a guess), :meth:`Session.move` (only with
   a pose measured since the previous move), :meth:`Session.settle` (robot idle and two frames agreeing),
@@ -60,6 +64,12 @@ class SessionConfig:
     pwm: int = 255                     # Figure 15
     standby_ms: int = 250              # Figure 15
     perception_retries: int = 12       # frames tried before the pose counts as unknown
+    remeasure_frames: int = 150
+    """Frames tried in all when the camera gave at least one usable image in the first
+    ``perception_retries`` frames but no pose could be accepted (a hand or a cable across the
+    robot, in another place in every frame, leaves a frame with the whole triangle now and then):
+    re-measuring, never guessing. A camera giving no usable image (gone, black) still gives up
+    after ``perception_retries``."""
     settle_cm: float = 0.6             # two frames within this (and settle_deg) = the robot has stopped
     settle_deg: float = 1.5
     max_settle_frames: int = 12
@@ -156,7 +166,15 @@ class Session:
         pending: Observation | None = None           # a heading waiting for a second frame to agree
         seen: tuple | None = None                    # a robot found near the prediction, heading refused
         c = self.cfg
-        for _attempt in range(n_frames):
+        usable = False                               # the camera gave a usable image
+        tried = 0
+        for attempt in range(max(n_frames, c.remeasure_frames)):
+            if attempt == n_frames:
+                if not usable:
+                    break
+                self.event("remeasuring", after_frames=n_frames, up_to=c.remeasure_frames,
+                           why="frames usable, no pose accepted yet")
+            tried = attempt + 1
             try:
                 frame = self.camera.read()
                 check_frame(frame)
@@ -164,8 +182,14 @@ class Session:
                 reasons.append(str(e).split(":")[0][:60])
                 self.event("frame_bad", reason=str(e)[:120])
                 continue
-            p = perceive(frame, self.detector, c.heading_method, grid=grid, timings=self.timings,
-                         floor=self.floor, known_target=self.known_target)
+            usable = True
+            try:
+                p = perceive(frame, self.detector, c.heading_method, grid=grid, timings=self.timings,
+                             floor=self.floor, known_target=self.known_target)
+            except Exception as e:          # a perception failure on one frame: no answer from it, logged
+                reasons.append("perception error")
+                self.event("perception_error", error=f"{type(e).__name__}: {e}"[:160])
+                continue
             det = p.detections
             if det.robot is None:
                 reasons.append("robot not found")
@@ -194,12 +218,12 @@ class Session:
                     self.event("heading_unconfirmed", heading=round(obs.heading, 2),
                                expected=None if expect is None else round(expect, 2))
                     continue
-            return self._accept(obs, grid)
+            return self._accept(obs, grid, frames=tried)
         tracked = self._track(grid, seen)
         if tracked is not None:
             return tracked
         self.pose_fresh = False
-        raise PoseUnknown(f"no usable robot pose in {n_frames} frames "
+        raise PoseUnknown(f"no usable robot pose in {tried} frames "
                           f"({'; '.join(sorted(set(reasons)))}); not moving blind")
 
     def _agree(self, a: Observation, b: Observation, grid: GridPlot | None) -> bool:
@@ -207,7 +231,7 @@ class Session:
         moved = floor_distance_cm(grid.floor if grid is not None else self.floor, a.center, b.center, ppc)
         return angle_error(a.heading, b.heading) <= self.cfg.confirm_agree_deg and moved <= self.cfg.confirm_agree_cm
 
-    def _accept(self, obs: Observation, grid: GridPlot | None) -> Observation:
+    def _accept(self, obs: Observation, grid: GridPlot | None, frames: int = 1) -> Observation:
         p = obs.perception
         assert p is not None
         self.last, self.pose_fresh, self._tracked_moves, self._on_tracked = obs, True, 0, False
@@ -220,7 +244,7 @@ class Session:
         self.trajectory.append(rec)
         self.event("pose", x_px=round(obs.center[0], 1), y_px=round(obs.center[1], 1), heading=round(obs.heading, 2),
                    confidence=None if p.confidence is None else round(p.confidence, 3),
-                   cell=list(p.grid.robot_cell) if grid is not None and p.grid is not None else None)
+                   cell=list(p.grid.robot_cell) if grid is not None and p.grid is not None else None, frames=frames)
         return obs
 
     def _track(self, grid: GridPlot | None, seen: tuple | None = None) -> Observation | None:
@@ -284,8 +308,12 @@ class Session:
             (x, y), hd = self.predicted
             th = math.radians(hd)
             fwd, rgt = shift_cm
-            x += (fwd * math.cos(th) - rgt * math.sin(th)) * self._ppc
-            y += (fwd * math.sin(th) + rgt * math.cos(th)) * self._ppc
+            dx, dy = fwd * math.cos(th) - rgt * math.sin(th), fwd * math.sin(th) + rgt * math.cos(th)   # cm
+            if isinstance(self.floor, FloorCalibration):      # the heading is a floor heading: move on the floor
+                f = self.floor.to_floor([(x, y)])[0] + np.array([dx, dy])
+                x, y = (float(v) for v in self.floor.to_pixel([f])[0])
+            else:
+                x, y = x + dx * self._ppc, y + dy * self._ppc
             self.predicted = ((x, y), (hd + turn_deg) % 360.0)
         t = time.perf_counter()
         r = self.link.move(moves, linear=linear, rotation=rotation, standby_ms=self.cfg.standby_ms, pwm=self.cfg.pwm)

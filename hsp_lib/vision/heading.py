@@ -582,7 +582,10 @@ def robust_heading(frame: np.ndarray, box, *, margin: float = 0.15, region: floa
     pts = np.column_stack(np.nonzero(blob)[::-1]).astype(np.float32).reshape(-1, 1, 2)
     try:
         tri_area, tri = cv2.minEnclosingTriangle(pts)
-        corners = [tuple(p + off) for p in tri.reshape(-1, 2)]
+        if tri is None:         # OpenCV finds no triangle for some degenerate blobs: checked as "no triangle"
+            tri_area = 0.0
+        else:
+            corners = [tuple(p + off) for p in tri.reshape(-1, 2)]
     except cv2.error:
         pass
     confidence: float | None = None
