@@ -178,7 +178,13 @@ rec.metric("corrected_distance_remeasured_cm", p2.grid.distance_px / p2.grid.px_
 rec.metric("corrected_turn_remeasured_deg", abs(p2.correction.turn.turn_deg))
 print(f"after the corrections: {true_dist:.2f} cm from the true plot centre, "
       f"{p2.grid.distance_px / p2.grid.px_per_cm:.2f} cm as measured again")
-assert true_dist < 1.0 and abs(p2.correction.turn.turn_deg) < 3.0
+# Equation 2 takes the grid step from the robot's box, so the box's size error scales every plot's
+# distance from the target: the residual is bounded by that error times the plot's distance, plus
+# half a centimetre of centre error (calibrated runs take the step from the floor instead: notebook 07).
+step_err = abs(p.grid.step_px - step_truth) / step_truth
+plot_from_target_cm = float(np.hypot(*(30 * np.round(off / 30))))
+assert true_dist < 0.5 + step_err * plot_from_target_cm and true_dist < 2.0, (true_dist, step_err)
+assert abs(p2.correction.turn.turn_deg) < 3.0
 
 # %% [markdown]
 # ## The stress table (issue 14): conditions a real room has and the kit's randomisation lacks
