@@ -183,6 +183,7 @@ print(f"after the corrections: {true_dist:.2f} cm from the true plot centre, "
 # half a centimetre of centre error (calibrated runs take the step from the floor instead: notebook 07).
 step_err = abs(p.grid.step_px - step_truth) / step_truth
 plot_from_target_cm = float(np.hypot(*(30 * np.round(off / 30))))
+rec.metric("plot_from_target_cm", plot_from_target_cm)
 assert true_dist < 0.5 + step_err * plot_from_target_cm and true_dist < 2.0, (true_dist, step_err)
 assert abs(p2.correction.turn.turn_deg) < 3.0
 
