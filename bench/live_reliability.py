@@ -109,7 +109,7 @@ def main(argv=None):
     ap.add_argument("--stress-p", type=float, default=1.0,
                     help="probability that a frame shows the run's stress family (1.0: every frame)")
     ap.add_argument("--detector", default=None,
-                    help="detector weights (e.g. data/detector/detector_widened.pt; default: the shipped weights)")
+                    help="detector weights (e.g. data/detector/detector_shipped_v1.pt; default: data/detector/detector.pt)")
     ap.add_argument("--out", default=None, help="folder for per-run logs (default: a temporary folder)")
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
@@ -196,7 +196,7 @@ def main(argv=None):
             vanish["log_saved"] += 1
             vanish["last_pose_saved"] += int(json.loads(p.read_text())["summary"]["last_pose"] is not None)
     wall = time.perf_counter() - t0
-    print(json.dumps({"calibration": a.calibration, "camera_model": a.camera, "detector": a.detector or "shipped",
+    print(json.dumps({"calibration": a.calibration, "camera_model": a.camera, "detector": a.detector or "default (data/detector/detector.pt)",
                       "faults": FAULTS, "camera": CAMERA,
                       "stress": a.stress, "stress_p": a.stress_p,
                       "runs_reached_by_family": by_family, "random_runs": tally,

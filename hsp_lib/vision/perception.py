@@ -160,18 +160,16 @@ def perceive(frame: np.ndarray, detector: Detector, method: str = "robust", grid
     p = Perception(det, notes=list(det.notes), frame_used=frame)
     if applied != 1.0:
         p.notes.append(f"dim frame brightened x{applied:.2f} before detection")
-    if det.target is None and known_target is not None and det.alternatives.get("target"):
-        pick = resolve_by_position(det.alternatives["target"], known_target, known_target_tol_px)
-        if pick is not None:
-            det.target, p.target_resolved = pick, True
-            p.notes = [n for n in p.notes if "targets found" not in n]
-            p.notes.append(f"target: {len(det.alternatives['target'])} candidates, the one at the known position kept")
-    if det.robot is None and robot_prior is not None and det.alternatives.get("robot"):
-        pick = resolve_by_position(det.alternatives["robot"], robot_prior, robot_prior_tol_px)
-        if pick is not None:
-            det.robot, p.robot_resolved = pick, True
-            p.notes = [n for n in p.notes if "robots found" not in n]
-            p.notes.append(f"robot: {len(det.alternatives['robot'])} candidates, the one at the expected position kept")
+    for kind, where, tol, at in (("target", known_target, known_target_tol_px, "known"),
+                                 ("robot", robot_prior, robot_prior_tol_px, "expected")):
+        cands = det.alternatives.get(kind)
+        if getattr(det, kind) is None and where is not None and cands:
+            pick = resolve_by_position(cands, where, tol)
+            if pick is not None:                  # several look-alikes: the one where it must be is kept
+                setattr(det, kind, pick)
+                setattr(p, f"{kind}_resolved", True)
+                p.notes = [n for n in p.notes if f"{kind}s found" not in n]
+                p.notes.append(f"{kind}: {len(cands)} candidates, the one at the {at} position kept")
     if det.robot is None:
         p.notes.append("robot not found")
     if det.target is None:
