@@ -2,8 +2,9 @@
 # # 02 · Training DQN and HSP-DQN (paper Section 3, Tables 1, 2, 5-8, Figures 6-9)
 #
 # Both algorithms share one network (Table 5: 512-256-64-3, ReLU, RMSprop lr 0.00025, rho 0.95,
-# eps 0.01, MSE) and Table 6's hyperparameters (memory 2000, minibatch 64, epsilon 1.0 x 0.9995 per
-# episode down to 0.001, 50 steps, 8000 episodes on 16x16 and 3000 on 8x8). They differ only in where
+# eps 0.01, MSE) and Table 6's hyperparameters (memory 2000, minibatch 64, epsilon 1.0 x 0.9995 down to
+# 0.001, 50 steps, 8000 episodes on 16x16 and 3000 on 8x8; when epsilon decays is open: see below).
+# They differ only in where
 # each episode starts:
 #
 # * **DQN**: uniformly among all start states (780 on 16x16, 140 on 8x8);
@@ -19,7 +20,7 @@
 # a named field of `DQNConfig` (the table below is generated from its docstrings) and a parameter of
 # this notebook; the `paper` profile uses the values shown. The reasoning:
 #
-# * Table 6 (memory 2000, epsilon decayed per episode, MSE, RMSprop) matches the widely copied Keras DQN
+# * Table 6 (memory 2000, epsilon decay 0.9995, MSE, RMSprop) matches the widely copied Keras DQN
 #   template: gamma 0.95, no target network, a timeout treated as terminal. The paper profile takes these.
 # * Table 8 gives 331,681 steps in 8.3 hours on an RTX 2070: about 90 ms per environment step, far more
 #   than one minibatch update costs; it fits the template's 64 separate `fit` calls per step (one per
@@ -34,6 +35,14 @@
 #   target network every 500 updates, and 23.6% and 10.0% for the `mean` variants, which learn far more
 #   slowly than the paper's Table 1 shows.
 # * One update per environment step once the memory holds a minibatch.
+# * When epsilon decays (`eps_decay_per`). Tables 1 and 2 print epsilon as decayed once per episode
+#   (1 > e > 0.779 over episodes 1-500, that is 0.9995^500), but their step counts need an agent that is
+#   nearly greedy early: 8x8 DQN takes 4,127 steps over episodes 501-1000 at 99.8% success, while
+#   per-episode decay leaves epsilon at 0.6-0.78 there. The Keras template multiplies epsilon by 0.9995
+#   inside `replay()`, after every update. The paper profile decays it **per update**: notebook 08's study
+#   trains both (readings (f) and (a), 10 seeds of each algorithm on 8x8) and measures (f) far closer to
+#   the paper's training curves (its distance table, in `results/paper_vs_kit.md`). Until that study the
+#   profile decayed per episode; the study keeps that reading, (a), as its baseline on both sizes.
 #
 # Speed: the observation of the empty room is a constant grid except for the agent's cell, so the
 # kit computes the first layer from the agent's cell alone (`hsp_lib.rl.popnet`); it is the same
@@ -54,7 +63,7 @@ gamma: float = 0.95  # discount factor (open in the paper)
 target_update: int = 0  # updates between target-network syncs; 0 means no target network (open)
 bootstrap_timeout: bool = False  # bootstrap the last transition of a timed-out episode (open)
 learning_starts: int = 64  # transitions in memory before updates begin (open)
-eps_decay_per: str = "episode"  # when epsilon decays: "episode" (Tables 1-2 print it so) or "update" (the Keras template's replay()) (open)
+eps_decay_per: str = "update"  # when epsilon decays: "update" (the Keras template's replay(); the study's closest reading) or "episode" (as Tables 1-2 print it) (open)
 loss_reduction: str = "sum"  # sum, mean, keras_batched or keras_per_sample (the literal Keras template) (open)
 gate_threshold: float = 0.9  # hsp-gated: rolling success rate that opens the next level
 gate_window: int = 100  # hsp-gated: episodes in the rolling window

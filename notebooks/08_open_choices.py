@@ -21,7 +21,7 @@
 # **Stages.** 8x8 first: every cheap reading x {DQN, HSP-DQN} x `seeds_8` seeds, 3000 episodes. The
 # literal Keras reading (b) costs about 25x as much, so it runs on a short budget (`literal_episodes`)
 # beside its batched counterpart (c) on the same budget. 16x16 then trains the readings the 8x8 stages
-# cannot rule out (always the paper profile's (a)) x {DQN, HSP-DQN, HSP-gated} x `seeds_16` seeds, 8000
+# cannot rule out (always the baseline (a), the kit's paper profile before this study) x {DQN, HSP-DQN, HSP-gated} x `seeds_16` seeds, 8000
 # episodes, and `seeds_16_max` seeds for a cell whose interval is wider than +-`ci_halfwidth_16` points.
 #
 # **Statistics.** Intervals are 95% percentile bootstrap intervals over seeds (`hsp_lib.kit.stats`,
@@ -47,16 +47,16 @@ literal_partner: str = "c"  # the reading trained beside it on the same budget
 literal_seeds: int = 5  # seeds of the short-budget stage
 literal_episodes: int = 1000  # episodes of the short-budget stage
 readings_16: list[str] = []  # 16x16 readings; empty: chosen from the 8x8 results (the ones they cannot rule out)
-min_readings_16: int = 2  # at least this many 16x16 readings (always including the paper profile's "a")
+min_readings_16: int = 2  # at least this many 16x16 readings (always including the baseline "a")
 seeds_16: int = 5  # seeds per 16x16 cell at first
 seeds_16_max: int = 10  # seeds of a 16x16 cell whose interval is wider than +-ci_halfwidth_16 after seeds_16
 ci_halfwidth_16: float = 10.0  # points of greedy success
 episodes_16: int = 8000  # 16x16 training episodes (paper: 8000)
 stages: list[str] = ["8x8", "8x8-short", "16x16"]  # stages to train and analyse, in order
 train: bool = True  # train the open runs (false: analyse the finished runs only, and say how many are open)
-workers: int = 1  # CPUs of the local Ray (two processes on this 2-core machine run at about half speed each)
+workers: int = 1  # CPUs of the local Ray (one population per CPU at a time)
 ray_address: str = ""  # a Ray cluster (host:port) to train on instead of the local machine
-population: int = 10  # runs trained together in one Ray task
+population: int = 1  # runs trained together in one Ray task (more costs the longest member's tail: bench/population_tail.py)
 checkpoint_every: int = 250  # episodes between resumable checkpoints
 n_boot: int = 10000  # bootstrap resamples for every interval
 
@@ -128,7 +128,7 @@ if not df.empty:
 # ### Distance to the paper's Table 1, and the 16x16 readings
 # A reading is ruled out when its distance to the paper's 8x8 curves exceeds the closest reading's with
 # the difference's 95% interval above zero (the short stage compares (b) with its partner on the same
-# blocks). The 16x16 stage trains the rest, the paper profile's always.
+# blocks). The 16x16 stage trains the rest, and always the baseline (a).
 
 # %%
 distances = study.distance_table(df, n_boot=n_boot) if not df.empty else pd.DataFrame()
@@ -190,7 +190,7 @@ if not per_run.empty:
     rec.metric("open_runs_without_cost_estimate", unknown)
     print("study so far plus the open runs of cells with a finished run, one worker of this machine: "
           f"{total_h:.1f} h; " + ", ".join(f"{n} workers: {total_h / n:.1f} h" for n in (2, 8, 32)) +
-          " (a worker: one core of this machine; two processes on its 2 cores run at about half speed each)"
+          " (a worker: one core of this machine)"
           + (f"; not included: {unknown} open runs of cells with no finished run yet" if unknown else ""))
 
 # %% [markdown]

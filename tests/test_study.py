@@ -45,7 +45,7 @@ def test_stage_runs_follow_the_plan():
 
 @pytest.mark.parametrize("kw, match", [
     ({"readings_8": ("a", "z")}, "unknown reading 'z'"),
-    ({"readings_8": ("c", "d")}, "must include the paper profile"),
+    ({"readings_8": ("c", "d")}, "must include the baseline reading"),
     ({"seeds_8": 0}, "seeds_8 must be a positive integer"),
     ({"seeds_16": 6, "seeds_16_max": 5}, "seeds_16_max"),
     ({"base": {"size": 16}}, "'size' is not a DQNConfig field a plan may fix"),

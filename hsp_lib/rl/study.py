@@ -11,8 +11,8 @@ every reading x algorithm x seed through the Ray sweep (:mod:`hsp_lib.rl.sweep`)
               others) and its batched counterpart on the same budget: ``literal_episodes`` episodes
               and ``literal_seeds`` seeds each (a run over the first 1000 episodes is the exact prefix of
               a 3000-episode run: epsilon decays per episode and every random stream is the run's own);
-``16x16``     the readings the 8x8 stages cannot rule out (:func:`choose_readings_16`, always the paper
-              profile's) x {DQN, HSP-DQN, HSP-gated} x ``seeds_16`` seeds, 8000 episodes; a cell whose
+``16x16``     the readings the 8x8 stages cannot rule out (:func:`choose_readings_16`, always the baseline
+              (a)) x {DQN, HSP-DQN, HSP-gated} x ``seeds_16`` seeds, 8000 episodes; a cell whose
               95% interval is wider than +-``ci_halfwidth_16`` points gets ``seeds_16_max`` seeds.
 
 Run folders: ``<root>/<stage>/<reading>/<size>x<size>/<algorithm>/seed<k>/`` as the trainer writes them.
@@ -58,9 +58,10 @@ class Reading:
 
 
 READINGS: dict[str, Reading] = {r.key: r for r in [
-    Reading("a", "paper profile: summed loss, no target network, gamma 0.95",
+    Reading("a", "Keras template, epsilon decayed per episode (summed loss, no target network, gamma 0.95)",
             {"loss_reduction": "sum", "target_update": 0, "gamma": 0.95},
-            "The kit's paper profile. The paper's Table 6 (memory 2000, per-episode epsilon decay 0.9995, "
+            "The kit's paper profile until the study (the issue's baseline, always trained on 16x16). The "
+            "paper's Table 6 (memory 2000, per-episode epsilon decay 0.9995, "
             "epsilon floor 0.001) matches the widely copied Keras DQN template, which has gamma 0.95, no target "
             "network and a timeout treated as terminal; the summed squared error is the simplest batched form."),
     Reading("b", "literal Keras template: 64 single-sample fits per step",
@@ -81,7 +82,7 @@ READINGS: dict[str, Reading] = {r.key: r for r in [
             {"loss_reduction": "mean", "target_update": 500, "gamma": 0.95},
             "Textbook DQN (Mnih et al. 2015): a target network stabilises bootstrapping. The paper says 'DQN' "
             "and cites the standard algorithm, so a reader may assume its target network; the period is open."),
-    Reading("f", "paper profile with epsilon decayed after every update",
+    Reading("f", "Keras template, epsilon decayed per update (otherwise as (a); the paper profile since the study)",
             {"loss_reduction": "sum", "target_update": 0, "gamma": 0.95, "eps_decay_per": "update"},
             "Reading (a) with one change: the Keras template multiplies epsilon by 0.9995 inside replay(), "
             "after every update, not after every episode. Tables 1 and 2 print epsilon per episode, but their "
@@ -93,7 +94,9 @@ READINGS: dict[str, Reading] = {r.key: r for r in [
 """The readings of the study: (a)-(e) in the order of the issue that asked for it, then (f), which the
 first 8x8 results pointed to."""
 
-PAPER_READING = "a"
+BASELINE_READING = "a"
+"""The issue's baseline reading, always trained on 16x16: the kit's paper profile before the study. (The
+paper profile now uses (f), the reading closest to the paper's 8x8 curves; notebook 02 says why.)"""
 STAGES = ("8x8", "8x8-short", "16x16")
 ALGORITHMS = {"8x8": ("dqn", "hsp-dqn"), "8x8-short": ("dqn", "hsp-dqn"), "16x16": ("dqn", "hsp-dqn", "hsp-gated")}
 FINISHED_FILES = ("config.json", "summary.json", "log.csv.gz", "qvalues.csv.gz")
@@ -127,7 +130,7 @@ class StudyPlan:
     ci_halfwidth_16: float = 10.0
     """Half-width (points of greedy success) above which a 16x16 cell gets more seeds."""
     min_readings_16: int = 2
-    """At least this many readings on 16x16 (the paper profile's always among them)."""
+    """At least this many readings on 16x16 (the baseline (a) always among them)."""
     readings_16: tuple[str, ...] | None = None
     """Fix the 16x16 readings instead of choosing them from the 8x8 results (None: choose)."""
     base: dict[str, Any] = field(default_factory=lambda: {"checkpoint_every": 250})
@@ -139,8 +142,8 @@ class StudyPlan:
         for name, key in named:
             if key not in READINGS:
                 raise ValueError(f"study plan: {name}: unknown reading {key!r} (readings: {', '.join(READINGS)})")
-        if PAPER_READING not in self.readings_8:
-            raise ValueError(f"study plan: readings_8 must include the paper profile's reading {PAPER_READING!r}")
+        if BASELINE_READING not in self.readings_8:
+            raise ValueError(f"study plan: readings_8 must include the baseline reading {BASELINE_READING!r}")
         for name in ("seeds_8", "episodes_8", "literal_seeds", "literal_episodes", "seeds_16", "seeds_16_max",
                      "episodes_16", "min_readings_16"):
             v = getattr(self, name)
@@ -242,12 +245,14 @@ def split_runs(runs: Mapping[str, DQNConfig], root: str | Path) -> tuple[list[st
 
 
 def train(runs: Mapping[str, DQNConfig], root: str | Path, workers: int | None = 1, address: str | None = None,
-          population: int | None = 10, progress: bool = True, max_runs: int | None = None) -> list[str]:
+          population: int | None = 1, progress: bool = True, max_runs: int | None = None) -> list[str]:
     """Train the open runs (reading by reading, through the sweep), skipping finished ones; the runs trained.
 
     ``workers``: CPUs of the local Ray (None: all), or the cap on a cluster at ``address``. ``population``:
-    runs trained together in one task (one population; more runs per task means less overhead per run,
-    fewer means runs finish, and can be committed, sooner). ``max_runs``: train at most this many open runs
+    runs trained together in one task (default 1: on a CPU a population saves processes, not compute, and
+    its finished members keep costing until its last one ends; the study's runs differ in length by more
+    than 2x, so one run per task is cheapest: ``bench/population_tail.py``). ``max_runs``: train at most
+    this many open runs
     (in order) and return, for a study that is spread over sessions.
     """
     from . import sweep
@@ -426,7 +431,7 @@ def choose_readings_16(distances: pd.DataFrame, plan: StudyPlan, n_boot: int = s
 
     A reading is *ruled out* when its distance to the paper's 8x8 curves is larger than the closest
     reading's with the difference's 95% bootstrap interval above 0 (compared within a stage: the short
-    stage compares the literal reading with its partner on the same blocks). The paper profile's reading
+    stage compares the literal reading with its partner on the same blocks). The baseline reading (a)
     is always kept; if fewer than ``plan.min_readings_16`` remain, the closest ruled-out ones are added
     back. The literal Keras reading is never trained on 16x16 (it would cost about 25x): if it is not ruled
     out, its batched partner stands in for it, and the table says so.
@@ -458,9 +463,9 @@ def choose_readings_16(distances: pd.DataFrame, plan: StudyPlan, n_boot: int = s
         if not lit.ruled_out and plan.literal_partner not in keep:
             keep.append(plan.literal_partner)
             notes[plan.literal_partner] = f"stands in for {plan.literal_reading} (not ruled out on the short budget)"
-    if PAPER_READING not in keep:
-        keep.insert(0, PAPER_READING)
-        notes[PAPER_READING] = "the paper profile: always kept"
+    if BASELINE_READING not in keep:
+        keep.insert(0, BASELINE_READING)
+        notes[BASELINE_READING] = "the baseline (the kit's paper profile before the study): always kept"
     for r in full.reading:
         if len(keep) >= plan.min_readings_16:
             break
@@ -640,7 +645,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--root", default="results/study/runs", help="study run folders (default: %(default)s)")
     ap.add_argument("--workers", type=int, default=1, help="CPUs of the local Ray, or the cap on a cluster (default: %(default)s)")
     ap.add_argument("--address", default=None, help="a Ray cluster (host:port); default: a local Ray")
-    ap.add_argument("--population", type=int, default=10, help="runs per task (default: %(default)s)")
+    ap.add_argument("--population", type=int, default=1,
+                    help="runs per task (default: %(default)s; larger populations pay for their longest member's tail)")
     ap.add_argument("--max-runs", type=int, default=None, help="train at most this many open runs, then stop")
     ap.add_argument("--readings-16", nargs="+", default=None, help="16x16 readings (default: chosen from the 8x8 results)")
     for name in ("seeds_8", "literal_seeds", "literal_episodes", "seeds_16", "episodes_8", "episodes_16"):

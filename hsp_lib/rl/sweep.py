@@ -32,7 +32,10 @@ The unit of work. One Ray task trains one *population*: runs of the same grid si
 :func:`~hsp_lib.rl.training.train_population` in one worker process. A task asks Ray for
 ``cpus_per_task`` CPUs; by default the runs of each size are split into as many populations as the
 sweep has task slots (its CPUs / ``cpus_per_task``), so every slot holds one; ``population`` fixes
-the number of runs per task instead.
+the number of runs per task instead. On a CPU a population saves processes, not compute, and a
+finished member keeps its share of every step until the population's last member ends: for runs of
+very different lengths ``population=1`` is cheapest (``bench/population_tail.py``: 4.5x the cost per
+step in a 16x16 population of 4's tail).
 
 Where results go: a shared results folder. Workers write each run's folder under ``root`` themselves
 (the driver writes nothing but the sweep's table), so a run's checkpoint survives its worker, its

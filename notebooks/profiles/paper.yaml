@@ -28,4 +28,4 @@ notebooks:
   08_open_choices:
     expected_minutes: 1500  # about 25 CPU-hours on this 2-core machine (see the notebook's cost table); resumes when run again
     timeout_s: 259200  # its training cells run for hours: three days per cell
-    parameters: {}
+    parameters: {workers: 2}  # two runs at a time, one per core (one run per task: the notebook's default population 1)
