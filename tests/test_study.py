@@ -145,6 +145,17 @@ def synthetic(offsets: dict[str, float], success: dict[tuple[str, str], list[flo
     return pd.DataFrame(rows)
 
 
+def test_a_reading_with_one_algorithm_finished_gets_no_distance():
+    """While the study runs, a reading may have finished DQN runs and no HSP-DQN run yet: its distance
+    would cover one algorithm only, so it is left out (and the 16x16 choice still works)."""
+    df = synthetic({"a": 2.0, "f": 1.0}, {})
+    partial = df[~((df.reading == "a") & (df.algorithm == "hsp-dqn"))]
+    dist = study.distance_table(partial, n_boot=200)
+    assert list(dist.reading) == ["f"]
+    keep, table = study.choose_readings_16(dist, study.StudyPlan(), n_boot=200, per_seed=partial)
+    assert list(table.reading) == ["f"] and "a" in keep and "f" in keep
+
+
 def test_distance_ordering_and_the_16x16_choice():
     df = synthetic({"a": 2.0, "c": 2.5, "d": 30.0, "e": 45.0},
                    {("a", "hsp-dqn"): [90.0 + s for s in range(10)], ("a", "dqn"): [60.0 + s for s in range(10)],
@@ -212,6 +223,10 @@ def test_the_verdict_is_computed_from_the_tables():
     assert "no distance to the paper computed" in lines[1]  # no 16x16 blocks in the distance table
     empty = study.verdict(study.distance_table(df.iloc[:0], n_boot=100), order.iloc[:0], [])
     assert any("not yet tested" in line for line in empty)
+    assert "Across the 2 readings with finished 16x16 cells (a, d)" in lines[-1]
+    one = study.verdict(dist, order[order.reading == "a"], ["a", "d"])  # (d)'s 16x16 runs still open
+    assert one[-1] == ("Only one 16x16 reading has finished cells so far, (a): robustness across readings is not yet "
+                       "known; not yet tested (no finished 16x16 cells): (d).")
 
 
 def test_blocks_and_cost_tables():

@@ -376,7 +376,11 @@ def paper_algorithms(size: int) -> list[str]:
 def distance_table(df: pd.DataFrame, n_boot: int = stats.N_BOOT) -> pd.DataFrame:
     """Per stage and reading: mean absolute difference (points) between the kit's per-block training
     success and the paper's (Tables 1, 2), over the blocks the stage trains and both of the paper's
-    algorithms, with its 95% stratified bootstrap interval over seeds (algorithms as strata)."""
+    algorithms, with its 95% stratified bootstrap interval over seeds (algorithms as strata).
+
+    A reading gets a row only when both of the paper's algorithms have finished runs (a distance over
+    one algorithm is not comparable with one over both); while a study is under way, a reading whose
+    runs of one algorithm are still open is left out until they finish."""
     rows = []
     for (stage, reading), g in df.groupby(["stage", "reading"], sort=False):
         size, episodes = int(g["size"].iloc[0]), int(g["episodes"].iloc[0])
@@ -388,7 +392,7 @@ def distance_table(df: pd.DataFrame, n_boot: int = stats.N_BOOT) -> pd.DataFrame
                 continue
             curves[algo] = a[list(ref.index)].reset_index(drop=True)
             refs[algo] = ref
-        if not curves:
+        if set(curves) != set(paper_algorithms(size)):
             continue
         cd = stats.curve_distance(curves, refs, n_boot=n_boot)
         row = {"stage": stage, "reading": reading, "size": size, "episodes": episodes,
@@ -551,10 +555,18 @@ def verdict(distances: pd.DataFrame, ordering: pd.DataFrame, readings_16: Sequen
         r = od[od.reading == best16].iloc[0]
         word = {"yes": "holds", "no": "does not hold (reversed)", "undecided": "is not decided"}[r.ordering_holds]
         lines.append(f"Under the reading that reproduces the paper's 16x16 curves best, ({best16}), the paper's claim {word}.")
+    tested = [str(r) for r in od.reading]
+    untested = [r for r in readings_16 if r not in tested]
+    pending = f"; not yet tested (no finished 16x16 cells): {', '.join(f'({r})' for r in untested)}" if untested else ""
+    if len(tested) == 1:
+        lines.append(f"Only one 16x16 reading has finished cells so far, ({tested[0]}): robustness across readings is "
+                     f"not yet known{pending}.")
+        return lines
     verdicts = set(od.ordering_holds)
     robust = ("the same under every 16x16 reading tested" if len(verdicts) == 1
               else "not the same across readings: " + ", ".join(f"({r.reading}) {r.ordering_holds}" for r in od.itertuples()))
-    lines.append(f"Across the {len(od)} readings run on 16x16 ({', '.join(readings_16)}), the conclusion is {robust}.")
+    lines.append(f"Across the {len(tested)} readings with finished 16x16 cells ({', '.join(tested)}), the conclusion is "
+                 f"{robust}{pending}.")
     return lines
 
 
