@@ -225,6 +225,8 @@ def test_the_verdict_is_computed_from_the_tables():
     assert any("not yet tested" in line for line in empty)
     assert "Across the 2 readings with finished 16x16 cells (a, d)" in lines[-1]
     one = study.verdict(dist, order[order.reading == "a"], ["a", "d"])  # (d)'s 16x16 runs still open
+    assert "(so far the only reading with finished runs of both algorithms)" in study.verdict(
+        dist[dist.reading == "a"], order, ["a"])[0]
     assert one[-1] == ("Only one 16x16 reading has finished cells so far, (a): robustness across readings is not yet "
                        "known; not yet tested (no finished 16x16 cells): (d).")
 

@@ -540,7 +540,8 @@ def verdict(distances: pd.DataFrame, ordering: pd.DataFrame, readings_16: Sequen
                      f"({best}) {READINGS[best].name}: mean absolute difference {row.distance_pts:.1f} points "
                      f"[{row.ci_lo:.1f}, {row.ci_hi:.1f}] over {sum(row.seeds.values())} runs"
                      + ("; the others: " + ", ".join(f"({r.reading}) {r.distance_pts:.1f} [{r.ci_lo:.1f}, {r.ci_hi:.1f}]"
-                                                     for r in others.itertuples()) if len(others) else "") + ".")
+                                                     for r in others.itertuples()) if len(others)
+                        else " (so far the only reading with finished runs of both algorithms)") + ".")
     od = ordering[ordering.stage == "16x16"] if not ordering.empty else ordering
     if od.empty:
         lines.append("16x16: the paper's ordering (HSP-DQN above DQN, Table 9) is not yet tested: no finished 16x16 cells.")
