@@ -110,10 +110,18 @@ rec.figure(fig, "fig29b_path_length")
 
 # %%
 comparisons = {}
+
+
+def ratio_str(x: float | None) -> str:
+    return "undefined (no start solved)" if x is None else f"{x:.3f}"
+
+
 if "dqn" in algorithms and "hsp-dqn" in algorithms:
     for size in sizes:
         comps = [ev.path_comparison(results[run_name(size, "dqn", s)], results[run_name(size, "hsp-dqn", s)]) for s in seeds]
-        comparisons[grid_name(size)] = {k: float(np.mean([c[k] for c in comps])) for k in comps[0]}
+        # mean over seeds; a ratio over the optimum is undefined (nan) for a policy that solves no start:
+        # averaged over the seeds where it is defined, null in the metrics where it is defined for none
+        comparisons[grid_name(size)] = {k: ev.mean_defined([c[k] for c in comps]) for k in comps[0]}
     comp_table = pd.DataFrame([{"grid": g, **c} for g, c in comparisons.items()]).rename(
         columns={"b_shorter_pct": "hsp_shorter_pct", "a_shorter_pct": "dqn_shorter_pct",
                  "a_over_optimal": "dqn_over_optimal", "b_over_optimal": "hsp_over_optimal"})
@@ -199,7 +207,7 @@ if 16 in sizes:
     if "16x16" in comparisons:
         lines += ["", f"HSP-DQN path shorter than DQN's: paper {paper['hsp_shorter_than_dqn_pct']}%, kit {comparisons['16x16']['b_shorter_pct']:.1f}% "
                   f"(equal {comparisons['16x16']['equal_pct']:.1f}%). Kit path length over the BFS optimum on solved starts: "
-                  f"DQN {comparisons['16x16']['a_over_optimal']:.3f}, HSP-DQN {comparisons['16x16']['b_over_optimal']:.3f}."]
+                  f"DQN {ratio_str(comparisons['16x16']['a_over_optimal'])}, HSP-DQN {ratio_str(comparisons['16x16']['b_over_optimal'])}."]
 if zone_result:
     lines += ["", "## Goal anywhere (Section 5.4)", "",
               f"Zone mapping with `{zone_result['model']}`: arrived in {zone_result['arrived']} of {zone_result['conditions']} conditions "

@@ -37,6 +37,9 @@ def test_tables():
     c = ev.path_comparison(a, b)
     assert c["b_shorter_pct"] == pytest.approx(66.67) and c["equal_pct"] == pytest.approx(33.33)
     assert c["b_over_optimal"] == pytest.approx(21 / 20)
+    none = a.assign(success=False)  # a policy that solves no start: its ratio over the optimum is undefined
+    assert np.isnan(ev.path_comparison(none, b)["a_over_optimal"])
+    assert ev.mean_defined([float("nan"), 1.2, 1.4]) == pytest.approx(1.3) and ev.mean_defined([float("nan")]) is None
     assert ev.paper_blocks(3000) == [(1, 500), (501, 1000), (1001, 2000), (2001, 3000)]
     assert ev.paper_blocks(8000)[-1] == (7001, 8000) and len(ev.paper_blocks(8000)) == 9
     assert ev.bootstrap_ci([3.0]) == (3.0, 3.0, 3.0)

@@ -96,6 +96,13 @@ def path_comparison(a: pd.DataFrame, b: pd.DataFrame) -> dict[str, float]:
     }
 
 
+def mean_defined(values: list[float]) -> float | None:
+    """The mean of the finite values (e.g. a ratio over seeds, undefined for a seed whose policy solves
+    no start); None when none is finite, so that a metric records 'undefined' instead of nan."""
+    finite = [float(v) for v in values if np.isfinite(v)]
+    return float(np.mean(finite)) if finite else None
+
+
 def over_optimal(df: pd.DataFrame) -> float:
     """Mean path length over the BFS optimum, on the starts the policy solves (nan if none)."""
     ok = df["success"]
