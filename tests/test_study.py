@@ -260,3 +260,10 @@ def test_the_runner_knows_the_reading_keys():
     with pytest.raises(ValueError, match="'readings_8' = \\['a', 'z'\\] must be"):
         checks.check_values("08_open_choices", {"readings_8": ["a", "z"]})
     checks.check_values("02_training", {"loss_reduction": "keras_per_sample"})  # every reading is accepted
+
+
+def test_status_of_a_stage_with_no_finished_run(tmp_path):
+    runs = study.stage_runs(study.StudyPlan(readings_8=("a", "f"), seeds_8=3), "8x8")
+    table = study.status_table(runs, tmp_path)
+    assert set(zip(table.reading, table.algorithm)) == {(r, a) for r in "af" for a in ("dqn", "hsp-dqn")}
+    assert (table.open == 3).all()

@@ -662,6 +662,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="runs per task (default: %(default)s; larger populations pay for their longest member's tail)")
     ap.add_argument("--max-runs", type=int, default=None, help="train at most this many open runs, then stop")
     ap.add_argument("--readings-16", nargs="+", default=None, help="16x16 readings (default: chosen from the 8x8 results)")
+    ap.add_argument("--status", action="store_true",
+                    help="print the stage's finished and open runs per reading and algorithm, with the projected compute, and exit")
     for name in ("seeds_8", "literal_seeds", "literal_episodes", "seeds_16", "episodes_8", "episodes_16"):
         ap.add_argument("--" + name.replace("_", "-"), type=int, default=None)
     args = ap.parse_args(argv)
@@ -680,6 +682,9 @@ def main(argv: list[str] | None = None) -> int:
         runs = stage_runs(plan, args.stage, readings, seeds)
         finished, todo = split_runs(runs, args.root)
         print(f"stage {args.stage}: {len(runs)} runs, {len(finished)} finished, {len(todo)} to train", flush=True)
+        if args.status:
+            print(status_table(runs, args.root).to_string(index=False))
+            return 0
         trained = train(runs, args.root, args.workers, args.address, args.population, max_runs=args.max_runs)
         print(f"trained {len(trained)} runs", flush=True)
     except (StudyError, ValueError, ConnectionError) as exc:
@@ -688,13 +693,22 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-if __name__ == "__main__":
-    sys.exit(main())
-
 
 __all__ = ["READINGS", "Reading", "StudyPlan", "StudyError", "StaleRunError", "stage_runs", "train", "collect",
            "learning_curves", "cell_table", "distance_table", "ordering_table", "choose_readings_16",
            "seeds_needed_16", "verdict", "plot_learning_curves", "plot_forest"]
+
+
+def status_table(runs: Mapping[str, DQNConfig], root: str | Path) -> pd.DataFrame:
+    """Per stage, reading and algorithm of ``runs``: finished and open runs, and the compute of each
+    (:func:`cost_table`: one worker's hours, the open ones projected from the finished ones' mean)."""
+    finished, todo = split_runs(runs, root)
+    df = collect({n: runs[n] for n in finished}, root)
+    open_runs = {n: runs[n] for n in todo}
+    if df.empty:
+        return pd.DataFrame([{"stage": n.split("/")[0], "reading": n.split("/")[1], "algorithm": c.algorithm}
+                             for n, c in open_runs.items()]).value_counts().rename("open").reset_index()
+    return cost_table(df, open_runs).round(2)
 
 
 def blocks_vs_paper(df: pd.DataFrame, stage: str, n_boot: int = stats.N_BOOT) -> pd.DataFrame:
@@ -737,3 +751,7 @@ def cost_table(df: pd.DataFrame, open_runs: Mapping[str, DQNConfig] | None = Non
                      "cpu_min_per_run": per / 60, "cpu_h_finished": float(g.cpu_s.sum()) / 3600,
                      "cpu_h_open_projected": n_open * per / 3600 if n_open else 0.0})
     return pd.DataFrame(rows)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
