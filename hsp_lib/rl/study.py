@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import textwrap
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -584,7 +585,8 @@ def plot_learning_curves(curves: pd.DataFrame, stage: str, ax_grid=None, band: t
     size = 16 if stage == "16x16" else 8
     colours = {"dqn": "tab:blue", "hsp-dqn": "tab:orange", "hsp-gated": "tab:green"}
     if ax_grid is None:
-        fig, axes = plt.subplots(1, len(readings), figsize=(3.6 * len(readings), 3.2), sharey=True, squeeze=False)
+        fig, axes = plt.subplots(1, len(readings), figsize=(max(6.0, 3.8 * len(readings)), 3.6), sharey=True,
+                                 squeeze=False)
         axes = axes[0]
     else:
         fig, axes = ax_grid[0].figure, ax_grid
@@ -601,11 +603,11 @@ def plot_learning_curves(curves: pd.DataFrame, stage: str, ax_grid=None, band: t
                 ref = paper_curve(size, str(algo), int(g.episode.max()))
                 ends = [int(b.split("-")[1]) for b in ref.index]
                 ax.plot(ends, ref.to_numpy(), "o", color=c, mec="k", ms=5, label=f"paper {algo} (block success)")
-        ax.set_title(f"({reading}) {READINGS[reading].name}", fontsize=8, wrap=True)
+        ax.set_title(textwrap.fill(f"({reading}) {READINGS[reading].name}", 48), fontsize=7)
         ax.set_xlabel("episode")
         ax.set_ylim(-2, 102)
         ax.grid(alpha=0.3)
-    axes[0].set_ylabel("training success, 100-episode window (%)")
+    axes[0].set_ylabel("training success (%),\n100-episode window")
     axes[0].legend(fontsize=6, loc="lower right")
     fig.suptitle(f"{stage}: training success per reading (band: interquartile range over seeds)", fontsize=10)
     fig.tight_layout()
