@@ -30,12 +30,12 @@ the checkpoint it resumed from).
 
 The unit of work. One Ray task trains one *population*: runs of the same grid size trained by
 :func:`~hsp_lib.rl.training.train_population` in one worker process. A task asks Ray for
-``cpus_per_task`` CPUs; by default the runs of each size are split into as many populations as the
-sweep has task slots (its CPUs / ``cpus_per_task``), so every slot holds one; ``population`` fixes
-the number of runs per task instead. On a CPU a population saves processes, not compute, and a
-finished member keeps its share of every step until the population's last member ends: for runs of
-very different lengths ``population=1`` is cheapest (``bench/population_tail.py``: 4.5x the cost per
-step in a 16x16 population of 4's tail).
+``cpus_per_task`` CPUs. By default a CPU sweep trains one run per task: on a CPU a population saves
+processes, not compute, and a finished member keeps its share of every step until the population's
+last member ends (``bench/population_tail.py``: 4.5x the cost per step in the tail of a 16x16
+population of 4). On a GPU, where a population's members share the device's batched arithmetic, the
+runs of each size are by default split into as many populations as the sweep has task slots (its CPUs
+/ ``cpus_per_task``), so every slot holds one. ``population`` fixes the number of runs per task.
 
 Where results go: a shared results folder. Workers write each run's folder under ``root`` themselves
 (the driver writes nothing but the sweep's table), so a run's checkpoint survives its worker, its
@@ -471,7 +471,7 @@ def run(configs_or_grid: Any, root: str | Path, address: str | None = None, cpus
             task = ray.remote(_train_task).options(
                 num_cpus=cpus_per_task, num_gpus=gpus_per_task, max_retries=max_retries,
                 retry_exceptions=[OSError], name="hsp-sweep-population")
-            queue = populations(todo, slots, population)
+            queue = populations(todo, slots, 1 if population is None and device == "cpu" else population)
             try:
                 trained, failures = _drive(ray, task, queue, runs, dirs, done, str(root.resolve()), marker, device,
                                            lock_timeout_s, slots, progress, poll_s)
@@ -621,7 +621,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--address", default=None, help="Ray cluster address (default: RAY_ADDRESS, else a local Ray)")
     ap.add_argument("--cpus", type=int, default=None, help="CPUs for the sweep (local Ray: its size; cluster: a cap)")
     ap.add_argument("--cpus-per-task", type=float, default=1, help="CPUs each population task asks for")
-    ap.add_argument("--population", type=int, default=None, help="runs per task (default: one population per task slot)")
+    ap.add_argument("--population", type=int, default=None,
+                    help="runs per task (default: 1 on a CPU; on a GPU one population per task slot)")
     ap.add_argument("--max-retries", type=int, default=3, help="Ray reruns of a task whose worker died")
     ap.add_argument("--connect-timeout", type=float, default=10.0, help="seconds to wait for the cluster's head")
     ap.add_argument("--dry-run", action="store_true", help="print the runs and their state, train nothing")
