@@ -221,29 +221,33 @@ if not ordering.empty:
 # ## Why a policy that succeeds while exploring fails greedily
 # The HSP-DQN run with the lowest greedy success on the largest grid trained: how each start's greedy
 # episode ends (reached, loop: a state repeats, so the episode cycles for ever; timeout), by start.
+# The same for the worst DQN run: under per-update epsilon decay, a DQN run that has not found the goal
+# by the time epsilon reaches its floor explores no more.
 
 # %%
-worst = None
-for stage in ("16x16", "8x8"):
-    for reading in [r for r in study.READINGS if r in set(df.reading)] if not df.empty else []:
-        cand = study.worst_run(df, stage, reading, "hsp-dqn")
-        if cand is not None and (worst is None or cand.success_pct < worst.success_pct):
-            worst = cand
-    if worst is not None:
-        break
-if worst is not None:
+for algo, tag in (("hsp-dqn", "hsp"), ("dqn", "dqn")):
+    worst = None
+    for stage in ("16x16", "8x8"):
+        for reading in [r for r in study.READINGS if r in set(df.reading)] if not df.empty else []:
+            cand = study.worst_run(df, stage, reading, algo)
+            if cand is not None and (worst is None or cand.success_pct < worst.success_pct):
+                worst = cand
+        if worst is not None:
+            break
+    if worst is None:
+        continue
     q = read_qvalues(root / worst.run / "qvalues.csv.gz", int(worst["size"]))
     rollouts = ev.greedy_rollouts(q, int(worst["size"]))
     overview = ev.failure_overview(rollouts)
-    rec.metric("worst_hsp_run", {"run": worst.run, "greedy_success_pct": float(worst.success_pct),
-                                 "train_success_last1000_pct": float(worst.train_success_last1000_pct), **overview})
-    show(ev.failure_summary(rollouts, "level"), "study_worst_hsp_failures_by_level")
+    rec.metric(f"worst_{tag}_run", {"run": worst.run, "greedy_success_pct": float(worst.success_pct),
+                                    "train_success_last1000_pct": float(worst.train_success_last1000_pct), **overview})
+    show(ev.failure_summary(rollouts, "level"), f"study_worst_{tag}_failures_by_level")
     fig = ev.plot_greedy_failures(rollouts, int(worst["size"]))
     fig.suptitle(f"{worst.run}: greedy success {worst.success_pct:.1f}%, training success in the last 1000 "
                  f"episodes {worst.train_success_last1000_pct:.1f}%", fontsize=9)
-    rec.figure(fig, "study_worst_hsp_failures")
+    rec.figure(fig, f"study_worst_{tag}_failures")
     plt.show()
-    print(json.dumps(overview, indent=1))
+    print(worst.run, json.dumps(overview, indent=1))
 
 # %% [markdown]
 # ## The verdict
