@@ -325,13 +325,15 @@ def test_08_open_choices_numbers(smoke_results):
     worst = m["worst_hsp_run"]
     assert worst["run"].startswith("16x16/a/16x16/hsp-dqn/")
     assert sum(worst[k] for k in ("reached", "loop", "timeout")) == 780
+    assert m["worst_dqn_run"]["run"].startswith("16x16/a/16x16/dqn/")
     import pandas as pd
     runs = pd.read_csv(smoke_results / "tables" / "study_runs.csv")
     assert len(runs) == 22 and runs.succeeded.between(0, runs.starts).all()
     assert set(runs.reading) == {"a", "b", "c", "d"}
     section = (smoke_results / "08_open_choices" / "paper_vs_kit.md").read_text()
     assert "All 22 planned runs finished." in section
-    for fig in ("study_curves_8x8", "study_curves_16x16", "study_forest_hsp_minus_dqn", "study_worst_hsp_failures"):
+    for fig in ("study_curves_8x8", "study_curves_16x16", "study_forest_hsp_minus_dqn", "study_worst_hsp_failures",
+                "study_worst_dqn_failures"):
         assert (smoke_results / "figures" / f"{fig}.png").exists()
 
 
