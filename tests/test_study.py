@@ -267,3 +267,11 @@ def test_status_of_a_stage_with_no_finished_run(tmp_path):
     table = study.status_table(runs, tmp_path)
     assert set(zip(table.reading, table.algorithm)) == {(r, a) for r in "af" for a in ("dqn", "hsp-dqn")}
     assert (table.open == 3).all()
+
+
+def test_cell_tables_print_per_seed_values_rounded():
+    from hsp_lib.kit.record import markdown_table
+    t = study.cell_table(synthetic({"a": 2.0}, {("a", "dqn"): [0.0, 93.4615384, 99.7435897]}, seeds=3),
+                         ["success_pct"], n_boot=100)
+    row = markdown_table(t, floatfmt=".2f").splitlines()[2]
+    assert row.endswith("| 0, 93.46, 99.74 |")

@@ -181,6 +181,8 @@ def markdown_table(df, index: bool = False, floatfmt: str = ".4g") -> str:
                 return str(int(v))  # a count stored as float (a column that once held a NaN) stays a count
             text = format(v, floatfmt)
             return f"{v:.1f}" if "e" in text and 1e-3 < abs(v) < 1e12 else text
+        if isinstance(v, (tuple, list)):  # e.g. a cell's per-seed values
+            return ", ".join(fmt(float(x)) if isinstance(x, (int, float)) and not isinstance(x, bool) else fmt(x) for x in v)
         return str(v)
 
     cols = [str(c) for c in frame.columns]
