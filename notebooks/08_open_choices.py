@@ -128,7 +128,10 @@ if not df.empty:
 # ### Distance to the paper's Table 1, and the 16x16 readings
 # A reading is ruled out when its distance to the paper's 8x8 curves exceeds the closest reading's with
 # the difference's 95% interval above zero (the short stage compares (b) with its partner on the same
-# blocks). The 16x16 stage trains the rest, and always the baseline (a).
+# blocks). The 16x16 stage trains the rest, and always the baseline (a). `floor_pts` is how far two kit
+# runs of the same reading lie apart on average: the paper's tables are one run each, so even a perfect
+# reproduction would sit about `floor_pts` from them, and a `distance_pts` well above it is a real
+# difference in the curves, not seed noise.
 
 # %%
 distances = study.distance_table(df, n_boot=n_boot) if not df.empty else pd.DataFrame()

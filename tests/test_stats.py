@@ -115,6 +115,27 @@ def test_curve_distance_by_hand():
     assert both.distance.estimate == pytest.approx((5.0 + 2.5) / 2) and both.distance.n == 3
 
 
+def test_seed_to_seed_distance_by_hand():
+    a = np.array([[0.0, 10.0], [10.0, 10.0], [0.0, 30.0]])  # pairs: (0,1) 5, (0,2) 10, (1,2) 15 -> mean 10
+    assert st.seed_to_seed_distance(a) == pytest.approx(10.0)
+    assert st.seed_to_seed_distance(pd.DataFrame(a, columns=["1-500", "501-1000"])) == pytest.approx(10.0)
+    same = np.tile([50.0, 60.0], (4, 1))
+    assert st.seed_to_seed_distance({"dqn": a, "hsp": same}) == pytest.approx(5.0)  # mean over groups
+    assert np.isnan(st.seed_to_seed_distance({"dqn": a, "hsp": a[:1]}))  # one seed: no pair
+    # A reference drawn from the curves' own distribution lies, on average, at this distance from them.
+    rng = np.random.default_rng(1)
+    runs = rng.normal(50.0, 8.0, size=(4000, 3))
+    far = np.mean([st.curve_distance(runs[10 * i:10 * i + 10], runs[3000 + i], n_boot=1).distance.estimate
+                   for i in range(300)])
+    floor = st.seed_to_seed_distance(runs[:400])
+    assert floor == pytest.approx(2 * 8.0 / np.sqrt(np.pi), rel=0.03)  # E|X - Y| for two N(50, 8) draws
+    assert far == pytest.approx(floor, rel=0.05)
+    with pytest.raises(ValueError, match="group 'x'.*NaN"):
+        st.seed_to_seed_distance({"x": np.array([[1.0, np.nan], [1.0, 2.0]])})
+    with pytest.raises(ValueError, match="seeds, blocks"):
+        st.seed_to_seed_distance(np.ones(3))
+
+
 @pytest.mark.parametrize("call, match", [
     (lambda: st.bootstrap_interval([]), "empty group"),
     (lambda: st.bootstrap_interval([1.0, np.nan]), "not finite"),

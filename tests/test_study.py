@@ -175,6 +175,24 @@ def test_distance_ordering_and_the_16x16_choice():
     assert order.loc["c", "ordering_holds"] == "undecided"  # same success for both algorithms
 
 
+def test_the_distance_beside_its_seed_to_seed_floor():
+    """Runs scattered around the paper's curve (noise 1 point a block) lie about 2/sqrt(pi) = 1.13 points
+    apart; a reading that is the paper's curve plus that noise is as close as the scatter allows, one
+    shifted by 5 points is not."""
+    df = synthetic({"a": 5.0, "f": 0.0}, {})
+    dist = study.distance_table(df, n_boot=500).set_index("reading")
+    assert dist.floor_pts.to_numpy() == pytest.approx([2 / np.sqrt(np.pi)] * 2, rel=0.25)
+    assert dist.loc["f", "distance_pts"] < dist.loc["f", "floor_pts"] < dist.loc["a", "distance_pts"]
+    close = study.verdict(dist.reset_index(), pd.DataFrame(), [])[0]
+    assert "(f)" in close and "as close as the spread between runs allows" in close
+    far = study.verdict(dist.drop(index="f").reset_index(), pd.DataFrame(), [])[0]
+    ratio = dist.loc["a", "distance_pts"] / dist.loc["a", "floor_pts"]
+    assert f"the paper's curves lie {ratio:.1f}x that far, more than the spread between runs explains" in far
+    one_seed = study.distance_table(df[df.seed == 0], n_boot=100)
+    assert one_seed.floor_pts.isna().all()  # one run a cell: no pair, no floor
+    assert "two kit runs" not in study.verdict(one_seed, pd.DataFrame(), [])[0]
+
+
 def test_the_paper_reading_is_always_kept_and_the_minimum_is_met():
     df = synthetic({"a": 40.0, "c": 1.0, "d": 60.0, "e": 70.0}, {})
     dist = study.distance_table(df, n_boot=500)

@@ -382,3 +382,30 @@ def curve_distance(curves: pd.DataFrame | np.ndarray | Mapping[Hashable, pd.Data
         per_block[k] = pd.Series((c - r).mean(axis=0), index=idx, name="mean_diff_pts")
     interval = stratified_bootstrap(per_seed, "mean", n_boot, seed, level)
     return CurveDistance(interval, per_seed, per_block)
+
+
+def seed_to_seed_distance(curves: pd.DataFrame | np.ndarray | Mapping[Hashable, pd.DataFrame | np.ndarray]) -> float:
+    """How far two runs of the same kind lie apart: the floor of :func:`curve_distance`.
+
+    For the seeds of one group with block values ``c_{s,b}``, the mean over all pairs ``s != t`` of
+    ``(1/B) sum_b |c_{s,b} - c_{t,b}|`` (percentage points); with several groups, the mean over groups (as
+    :func:`curve_distance` averages them). When the reference is itself one run drawn from the same
+    distribution as the curves, the expected :func:`curve_distance` equals this number, so a distance
+    near it is as close as a single reference run allows. NaN when a group has fewer than two seeds
+    (no pair); columns are taken in the order given (align frames by block first).
+    """
+    groups = curves if isinstance(curves, Mapping) else {"all": curves}
+    if not groups:
+        raise ValueError("seed_to_seed_distance: no groups")
+    means = []
+    for k, c in groups.items():
+        a = np.asarray(c.to_numpy(float) if isinstance(c, pd.DataFrame) else c, float)
+        if a.ndim != 2 or a.size == 0:
+            raise ValueError(f"group {k!r}: curves must be a non-empty (seeds, blocks) array, got shape {a.shape}")
+        if not np.isfinite(a).all():
+            raise ValueError(f"group {k!r}: curves contain NaN or inf (a block without episodes?)")
+        if len(a) < 2:
+            return float("nan")
+        d = np.abs(a[:, None, :] - a[None, :, :]).mean(axis=2)  # (seeds, seeds), zero diagonal
+        means.append(d[~np.eye(len(a), dtype=bool)].mean())
+    return float(np.mean(means))

@@ -381,7 +381,12 @@ def distance_table(df: pd.DataFrame, n_boot: int = stats.N_BOOT) -> pd.DataFrame
 
     A reading gets a row only when both of the paper's algorithms have finished runs (a distance over
     one algorithm is not comparable with one over both); while a study is under way, a reading whose
-    runs of one algorithm are still open is left out until they finish."""
+    runs of one algorithm are still open is left out until they finish.
+
+    ``floor_pts``: how far two kit runs of the reading lie apart (:func:`~hsp_lib.kit.stats.seed_to_seed_distance`,
+    the same blocks and algorithms). The paper's tables are one run each; were that run one more draw of
+    the reading, its expected distance would be the floor, so ``distance_pts`` near ``floor_pts`` is as close
+    as one reference run allows, and well above it means the reading's curves differ from the paper's."""
     rows = []
     for (stage, reading), g in df.groupby(["stage", "reading"], sort=False):
         size, episodes = int(g["size"].iloc[0]), int(g["episodes"].iloc[0])
@@ -399,12 +404,13 @@ def distance_table(df: pd.DataFrame, n_boot: int = stats.N_BOOT) -> pd.DataFrame
         row = {"stage": stage, "reading": reading, "size": size, "episodes": episodes,
                "blocks": ", ".join(b.removeprefix("block ") for b in next(iter(refs.values())).index),
                "distance_pts": cd.distance.estimate, "ci_lo": cd.distance.lo, "ci_hi": cd.distance.hi,
+               "floor_pts": stats.seed_to_seed_distance(curves),
                "seeds": {k: len(v) for k, v in cd.per_seed.items()}}
         for group, per in cd.per_seed.items():
             row[f"distance_{group}"] = float(np.mean(per))
         rows.append(row)
     return pd.DataFrame(rows, columns=None if rows else ["stage", "reading", "size", "episodes", "blocks",
-                                                          "distance_pts", "ci_lo", "ci_hi", "seeds"])
+                                                          "distance_pts", "ci_lo", "ci_hi", "floor_pts", "seeds"])
 
 
 def ordering_table(df: pd.DataFrame, better: str = "hsp-dqn", baseline: str = "dqn",
@@ -526,6 +532,18 @@ def closest_reading(distances: pd.DataFrame, stage: str) -> str | None:
     return None if d.empty else str(d.sort_values("distance_pts").reading.iloc[0])
 
 
+def _floor_words(row: Any) -> str:
+    """The closest reading's distance beside its seed-to-seed floor, in words ('' without a floor)."""
+    floor = float(row.floor_pts) if "floor_pts" in row else float("nan")
+    if not np.isfinite(floor) or floor <= 0:
+        return ""
+    where = ("as close as the spread between runs allows" if floor >= row.ci_lo
+             else f"the paper's curves lie {row.distance_pts / floor:.1f}x that far, more than the spread between "
+                  f"runs explains")
+    return (f"; two kit runs of this reading lie {floor:.1f} points apart on average (what the distance would be "
+            f"if the paper's run were one more run of it): {where}")
+
+
 def verdict(distances: pd.DataFrame, ordering: pd.DataFrame, readings_16: Sequence[str]) -> list[str]:
     """The study's conclusions as sentences, each computed from the tables (nothing typed in)."""
     lines = []
@@ -540,6 +558,7 @@ def verdict(distances: pd.DataFrame, ordering: pd.DataFrame, readings_16: Sequen
         lines.append(f"{stage}: the reading closest to the paper's training curves (Table {1 if size == 8 else 2}) is "
                      f"({best}) {READINGS[best].name}: mean absolute difference {row.distance_pts:.1f} points "
                      f"[{row.ci_lo:.1f}, {row.ci_hi:.1f}] over {sum(row.seeds.values())} runs"
+                     + _floor_words(row)
                      + ("; the others: " + ", ".join(f"({r.reading}) {r.distance_pts:.1f} [{r.ci_lo:.1f}, {r.ci_hi:.1f}]"
                                                      for r in others.itertuples()) if len(others)
                         else " (so far the only reading with finished runs of both algorithms)") + ".")
