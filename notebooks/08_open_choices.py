@@ -20,7 +20,7 @@
 #
 # **Stages.** 8x8 first: every cheap reading x {DQN, HSP-DQN} x `seeds_8` seeds, 3000 episodes. The
 # literal Keras reading (b) costs about 25x as much, so it runs on a short budget (`literal_episodes`)
-# beside its batched counterpart (c) on the same budget. 16x16 then trains the readings the 8x8 stages
+# beside its batched counterpart (g) on the same budget. 16x16 then trains the readings the 8x8 stages
 # cannot rule out (always the baseline (a), the kit's paper profile before this study) x {DQN, HSP-DQN, HSP-gated} x `seeds_16` seeds, 8000
 # episodes, and `seeds_16_max` seeds for a cell whose interval is wider than +-`ci_halfwidth_16` points.
 #
@@ -39,11 +39,11 @@
 # %% tags=["parameters"]
 results_dir: str = ""  # where figures, tables and metrics go (empty: the git-ignored results/scratch/; relative: from the repo root)
 study_root: str = ""  # the study's run folders (empty: <results_dir>/study/runs)
-readings_8: list[str] = ["f", "a", "c", "d", "e"]  # readings trained at full budget on 8x8, in this order (keys of hsp_lib.rl.study.READINGS)
+readings_8: list[str] = ["f", "a", "c", "g", "h", "d", "e"]  # readings trained at full budget on 8x8, in this order (keys of hsp_lib.rl.study.READINGS)
 seeds_8: int = 10  # seeds per 8x8 reading and algorithm
 episodes_8: int = 3000  # 8x8 training episodes (paper: 3000)
 literal_reading: str = "b"  # the literal Keras reading, trained on the short budget only ("" leaves the short stage out)
-literal_partner: str = "c"  # the reading trained beside it on the same budget
+literal_partner: str = "g"  # the reading trained beside it on the same budget (its batched counterpart)
 literal_seeds: int = 5  # seeds of the short-budget stage
 literal_episodes: int = 1000  # episodes of the short-budget stage
 readings_16: list[str] = []  # 16x16 readings; empty: chosen from the 8x8 results (the ones they cannot rule out)

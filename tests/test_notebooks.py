@@ -329,7 +329,7 @@ def test_08_open_choices_numbers(smoke_results):
     import pandas as pd
     runs = pd.read_csv(smoke_results / "tables" / "study_runs.csv")
     assert len(runs) == 22 and runs.succeeded.between(0, runs.starts).all()
-    assert set(runs.reading) == {"a", "b", "c", "d"}
+    assert set(runs.reading) == {"a", "b", "g", "d"}  # the short stage: (b) beside its batched partner (g)
     section = (smoke_results / "08_open_choices" / "paper_vs_kit.md").read_text()
     assert "All 22 planned runs finished." in section
     for fig in ("study_curves_8x8", "study_curves_16x16", "study_forest_hsp_minus_dqn", "study_worst_hsp_failures",

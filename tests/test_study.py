@@ -1,4 +1,5 @@
 """The open-choice study (hsp_lib.rl.study): plan, run bookkeeping, statistics, the 16x16 choice, the verdict."""
+import dataclasses
 import json
 
 import numpy as np
@@ -26,15 +27,20 @@ def test_readings_are_valid_configs_and_the_paper_profile_is_a():
 def test_stage_runs_follow_the_plan():
     plan = study.StudyPlan()
     eight = study.stage_runs(plan, "8x8")
-    assert len(eight) == 5 * 2 * 10
+    assert len(eight) == 7 * 2 * 10
     assert {c.n_episodes for c in eight.values()} == {3000}
-    assert list(dict.fromkeys(n.split("/")[1] for n in eight)) == ["f", "a", "c", "d", "e"]  # (f) first
-    assert eight["8x8/f/8x8/hsp-dqn/seed3"].eps_decay_per == "update"
-    assert {c.eps_decay_per for n, c in eight.items() if n.split("/")[1] != "f"} == {"episode"}
+    assert list(dict.fromkeys(n.split("/")[1] for n in eight)) == ["f", "a", "c", "g", "h", "d", "e"]
+    per_update = {n.split("/")[1] for n, c in eight.items() if c.eps_decay_per == "update"}
+    assert per_update == {"f", "g", "h"}  # the others decay epsilon per episode
+    assert {n.split("/")[1]: c.loss_reduction for n, c in eight.items()} == {
+        "f": "sum", "a": "sum", "c": "keras_batched", "g": "keras_batched", "h": "mean", "d": "mean", "e": "mean"}
     short = study.stage_runs(plan, "8x8-short")
-    assert len(short) == 2 * 2 * 5 and {n.split("/")[1] for n in short} == {"b", "c"}
+    assert len(short) == 2 * 2 * 5 and {n.split("/")[1] for n in short} == {"b", "g"}
     assert {c.n_episodes for c in short.values()} == {1000}
-    assert short["8x8-short/b/8x8/dqn/seed4"].loss_reduction == "keras_per_sample"
+    b, g = short["8x8-short/b/8x8/dqn/seed4"], short["8x8-short/g/8x8/dqn/seed4"]
+    assert b.loss_reduction == "keras_per_sample" and g.loss_reduction == "keras_batched"
+    assert b.eps_decay_per == g.eps_decay_per == "update"  # the literal template and its batched partner agree
+    assert dataclasses.replace(b, loss_reduction="keras_batched") == g  # ... in everything but the update
     with pytest.raises(study.StudyError, match="no readings"):
         study.stage_runs(plan, "16x16")
     sixteen = study.stage_runs(plan, "16x16", ["a", "d"], seeds={("d", "hsp-dqn"): 10})
@@ -204,14 +210,14 @@ def test_the_paper_reading_is_always_kept_and_the_minimum_is_met():
 
 def test_a_literal_reading_not_ruled_out_brings_its_partner():
     full = synthetic({"a": 1.0, "d": 30.0, "e": 40.0}, {})
-    short = synthetic({"b": 5.0, "c": 5.5}, {})
+    short = synthetic({"b": 5.0, "g": 5.5}, {})
     short = short.assign(stage="8x8-short", episodes=1000)
     df = pd.concat([full, short], ignore_index=True)
     dist = study.distance_table(df, n_boot=500)
     assert set(dist[dist.stage == "8x8-short"].blocks) == {"1-500, 501-1000"}
     keep, table = study.choose_readings_16(dist, study.StudyPlan(readings_8=("a", "d", "e")), n_boot=500, per_seed=df)
-    assert keep == ["a", "c"]
-    assert "stands in for b" in table[(table.reading == "c")].note.iloc[0]
+    assert keep == ["a", "g"]
+    assert "stands in for b" in table[(table.reading == "g")].note.iloc[0]
 
 
 def test_more_seeds_only_for_wide_16x16_cells():

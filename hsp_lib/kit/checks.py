@@ -115,7 +115,7 @@ def _each(rule, n=None):
             f"a list of {n if n is not None else 'any number of'} values, each {what}")
 
 
-READING_KEYS = ("a", "b", "c", "d", "e", "f")  # tests check these are hsp_lib.rl.study.READINGS' keys
+READING_KEYS = ("a", "b", "c", "d", "e", "f", "g", "h")  # tests check these are hsp_lib.rl.study.READINGS' keys
 TRAIN_RECIPES = ("shipped", "single", "widened")  # tests check these are hsp_lib.vision.detector.TRAIN_RECIPES
 _RUN = re.compile(r"^(8x8|16x16)/(dqn|hsp-dqn|hsp-gated)$")
 _POS = _int_in(1)

@@ -10,7 +10,7 @@ every reading x algorithm x seed through the Ray sweep (:mod:`hsp_lib.rl.sweep`)
 ``8x8-short`` the literal Keras reading (64 single-sample fits per step, about 25x the cost of the
               others) and its batched counterpart on the same budget: ``literal_episodes`` episodes
               and ``literal_seeds`` seeds each (a run over the first 1000 episodes is the exact prefix of
-              a 3000-episode run: epsilon decays per episode and every random stream is the run's own);
+              a 3000-episode run: epsilon decays per episode or update and every random stream is the run's own);
 ``16x16``     the readings the 8x8 stages cannot rule out (:func:`choose_readings_16`, always the baseline
               (a)) x {DQN, HSP-DQN, HSP-gated} x ``seeds_16`` seeds, 8000 episodes; a cell whose
               95% interval is wider than +-``ci_halfwidth_16`` points gets ``seeds_16_max`` seeds.
@@ -65,12 +65,13 @@ READINGS: dict[str, Reading] = {r.key: r for r in [
             "paper's Table 6 (memory 2000, per-episode epsilon decay 0.9995, "
             "epsilon floor 0.001) matches the widely copied Keras DQN template, which has gamma 0.95, no target "
             "network and a timeout treated as terminal; the summed squared error is the simplest batched form."),
-    Reading("b", "literal Keras template: 64 single-sample fits per step",
-            {"loss_reduction": "keras_per_sample", "target_update": 0, "gamma": 0.95},
+    Reading("b", "literal Keras template: 64 single-sample fits per step, epsilon decayed per update",
+            {"loss_reduction": "keras_per_sample", "target_update": 0, "gamma": 0.95, "eps_decay_per": "update"},
             "The template calls model.fit on each of the 64 sampled transitions in turn (Keras mse over the 3 "
-            "outputs, each target from the network as it is at that moment). The paper's Table 8 (331,681 steps "
+            "outputs, each target from the network as it is at that moment), then multiplies epsilon by 0.9995 "
+            "at the end of that replay() call, once per update (as in (f)). The paper's Table 8 (331,681 steps "
             "in 8.3 h on an RTX 2070, about 90 ms a step) fits 64 fit calls a step, not one batched update."),
-    Reading("c", "batched Keras mse: one update on the sum of the per-sample mse losses",
+    Reading("c", "batched Keras mse: one update on the sum of the per-sample mse losses, epsilon decayed per episode",
             {"loss_reduction": "keras_batched", "target_update": 0, "gamma": 0.95},
             "The cheap batched counterpart of (b): the same per-sample losses (squared error / 3) summed into one "
             "update. Equal to (b) only to first order (bench/train_throughput.py measures the gap); also what a "
@@ -91,9 +92,24 @@ READINGS: dict[str, Reading] = {r.key: r for r in [
             "99.8% success, while under (a) epsilon is still 0.6-0.78 there (the kit's (a) takes about 13,600). "
             "Added by the study after the 8x8 results of (a) and (c) (the issue's 'if the 8x8 results point "
             "there')."),
+    Reading("g", "batched Keras template: the per-sample mse losses summed into one update, epsilon decayed per update",
+            {"loss_reduction": "keras_batched", "target_update": 0, "gamma": 0.95, "eps_decay_per": "update"},
+            "The cheap batched counterpart of the literal template (b), with the template's per-update epsilon "
+            "decay: (c)'s loss with (f)'s decay. Its updates are a third of (f)'s (Keras mse divides by the 3 "
+            "outputs). Added by the study after the 8x8 results of (f): (f) learns faster than the paper in "
+            "episodes 1-500 (DQN 92% against 77.4%) and the per-episode readings slower, so a smaller update "
+            "with per-update decay is the next candidate."),
+    Reading("h", "batch-mean loss, no target network, epsilon decayed per update",
+            {"loss_reduction": "mean", "target_update": 0, "gamma": 0.95, "eps_decay_per": "update"},
+            "(d)'s batch-mean loss with (f)'s per-update epsilon decay: the modern library default for the loss "
+            "with the template's decay. Its updates are 64x smaller than (f)'s; added with (g) for the same "
+            "reason, so that (f), (g) and (h) span update sizes 1, 1/3 and 1/64 under the same decay."),
 ]}
 """The readings of the study: (a)-(e) in the order of the issue that asked for it, then (f), which the
-first 8x8 results pointed to."""
+first 8x8 results pointed to, and (g), (h), which (f)'s 8x8 results pointed to. (b) is the literal
+template in both its update and its epsilon decay; its batched partner on the short budget is (g).
+A target network with per-update decay ((e) with (f)'s decay) is left out to bound the cost: (e) against
+(d) measures what a target network changes; were (h) the closest reading at 8x8, it would be the next to add."""
 
 BASELINE_READING = "a"
 """The issue's baseline reading, always trained on 16x16: the kit's paper profile before the study. (The
@@ -107,17 +123,18 @@ FINISHED_FILES = ("config.json", "summary.json", "log.csv.gz", "qvalues.csv.gz")
 class StudyPlan:
     """What the study trains: readings, seeds and budgets per stage (the notebook's parameters)."""
 
-    readings_8: tuple[str, ...] = ("f", "a", "c", "d", "e")
-    """Readings trained at full budget on 8x8, in this order ((f) first: it is the newest question, and the
-    runs of (a) and (c) trained before (f) existed are archived under ``results/study/archive/``)."""
+    readings_8: tuple[str, ...] = ("f", "a", "c", "g", "h", "d", "e")
+    """Readings trained at full budget on 8x8, in this order (the per-update readings (f), (g), (h) before
+    (d) and (e): they are the live question; the runs of (a) and (c) trained before (f) existed are archived
+    under ``results/study/archive/``)."""
     seeds_8: int = 10
     """Seeds per 8x8 reading and algorithm (seeds 0 .. n-1)."""
     episodes_8: int = 3000
     """8x8 training episodes (the paper's)."""
     literal_reading: str = "b"
     """The expensive literal Keras reading, trained on the short budget only ('' to leave it out)."""
-    literal_partner: str = "c"
-    """The reading trained beside it on the same short budget (its cheap counterpart)."""
+    literal_partner: str = "g"
+    """The reading trained beside it on the same short budget (its cheap batched counterpart, same decay)."""
     literal_seeds: int = 5
     """Seeds of the short-budget stage."""
     literal_episodes: int = 1000
