@@ -270,8 +270,7 @@ def train(runs: Mapping[str, DQNConfig], root: str | Path, workers: int | None =
     runs trained together in one task (default 1: on a CPU a population saves processes, not compute, and
     its finished members keep costing until its last one ends; the study's runs differ in length by more
     than 2x, so one run per task is cheapest: ``bench/population_tail.py``). ``max_runs``: train at most
-    this many open runs
-    (in order) and return, for a study that is spread over sessions.
+    this many open runs (in order) and return, for a study that is spread over sessions.
     """
     from . import sweep
 
