@@ -160,6 +160,13 @@ if "16x16" in stages:
         if train:
             study.train(runs16, root, workers, ray_address or None, population)
     runs.update(runs16)
+    # Finished 16x16 runs of readings not chosen today (trained while the 8x8 results pointed to them) are
+    # still evidence: analysed beside the chosen ones, never trained further here.
+    extra16 = study.finished_runs(plan, "16x16", [r for r in study.READINGS if r not in chosen16], root)
+    if extra16:
+        print("also analysed, finished 16x16 runs of readings not chosen:", sorted({n.split("/")[1] for n in extra16}))
+    rec.metric("readings_16_analysed", sorted({n.split("/")[1] for n in (*runs16, *extra16)}))
+    runs.update(extra16)
     df = study.collect(runs, root)
     finished, open_runs = study.split_runs(runs, root)
     print(f"all stages: {len(finished)} of {len(runs)} runs finished, {len(open_runs)} open")

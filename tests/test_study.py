@@ -90,6 +90,19 @@ def test_a_finished_run_commits_what_its_evaluation_needs(tiny_study):
     assert (df.succeeded <= df.starts).all() and (df.starts == 140).all()
 
 
+def test_finished_runs_of_readings_no_longer_chosen(tmp_path):
+    plan = study.StudyPlan(seeds_16=1, seeds_16_max=2, episodes_16=2, base={"checkpoint_every": 1})
+    runs = study.stage_runs(plan, "16x16", ["d"], seeds={("d", "dqn"): 2})
+    for name in ("16x16/d/16x16/dqn/seed1", "16x16/d/16x16/hsp-dqn/seed0"):
+        Trainer(runs[name], tmp_path / name).train(progress=False, resume=False)
+    open_cfg = study.stage_runs(plan, "16x16", ["e"])["16x16/e/16x16/dqn/seed0"]
+    Trainer(open_cfg, tmp_path / "16x16/e/16x16/dqn/seed0").train(progress=False, resume=False, stop_after=1)
+    got = study.finished_runs(plan, "16x16", ["d", "e"], tmp_path)
+    assert sorted(got) == ["16x16/d/16x16/dqn/seed1", "16x16/d/16x16/hsp-dqn/seed0"]  # seed 1: up to seeds_16_max
+    assert got["16x16/d/16x16/dqn/seed1"] == runs["16x16/d/16x16/dqn/seed1"]
+    assert study.finished_runs(plan, "16x16", [], tmp_path) == {}
+
+
 def test_qvalues_round_trip_and_bad_files(tmp_path):
     q = np.random.default_rng(0).normal(size=(140, 3)).astype(np.float32)
     write_qvalues(tmp_path / "q.csv.gz", q, 8)

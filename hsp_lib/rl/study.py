@@ -262,6 +262,17 @@ def split_runs(runs: Mapping[str, DQNConfig], root: str | Path) -> tuple[list[st
     return finished, todo
 
 
+def finished_runs(plan: StudyPlan, stage: str, readings: Sequence[str], root: str | Path) -> dict[str, DQNConfig]:
+    """The finished runs of ``readings`` in ``stage`` (up to the most seeds the plan ever gives a cell), and
+    nothing else: for readings the plan no longer trains there (a 16x16 reading that later 8x8 results
+    rule out), whose finished runs are still evidence and are analysed, never silently dropped."""
+    n = max(plan.seeds_16_max, plan.seeds_16) if stage == "16x16" else None
+    seeds = {(r, a): n for r in readings for a in ALGORITHMS[stage]} if n else None
+    runs = stage_runs(plan, stage, list(readings), seeds=seeds) if readings else {}
+    done, _ = split_runs(runs, root)
+    return {name: runs[name] for name in done}
+
+
 def train(runs: Mapping[str, DQNConfig], root: str | Path, workers: int | None = 1, address: str | None = None,
           population: int | None = 1, progress: bool = True, max_runs: int | None = None) -> list[str]:
     """Train the open runs (reading by reading, through the sweep), skipping finished ones; the runs trained.
