@@ -48,6 +48,7 @@ literal_seeds: int = 5  # seeds of the short-budget stage
 literal_episodes: int = 1000  # episodes of the short-budget stage
 readings_16: list[str] = []  # 16x16 readings; empty: chosen from the 8x8 results (the ones they cannot rule out)
 min_readings_16: int = 2  # at least this many 16x16 readings (always including the baseline "a")
+rule_out_margin_floors: float = 1.0  # a reading is ruled out only if farther from the paper than the closest by more than this many of the closest's seed-to-seed floors
 seeds_16: int = 5  # seeds per 16x16 cell at first
 seeds_16_max: int = 10  # seeds of a 16x16 cell whose interval is wider than +-ci_halfwidth_16 after seeds_16
 ci_halfwidth_16: float = 10.0  # points of greedy success
@@ -79,6 +80,7 @@ plan = study.StudyPlan(readings_8=tuple(readings_8), seeds_8=seeds_8, episodes_8
                        literal_reading=literal_reading, literal_partner=literal_partner, literal_seeds=literal_seeds,
                        literal_episodes=literal_episodes, seeds_16=seeds_16, seeds_16_max=seeds_16_max,
                        episodes_16=episodes_16, ci_halfwidth_16=ci_halfwidth_16, min_readings_16=min_readings_16,
+                       rule_out_margin_floors=rule_out_margin_floors,
                        readings_16=tuple(readings_16) or None, base={"checkpoint_every": checkpoint_every})
 rec.metric("plan", plan.as_dict())
 rec.metric("training_code_fingerprint", code_fingerprint())
@@ -126,12 +128,14 @@ if not df.empty:
 
 # %% [markdown]
 # ### Distance to the paper's Table 1, and the 16x16 readings
-# A reading is ruled out when its distance to the paper's 8x8 curves exceeds the closest reading's with
-# the difference's 95% interval above zero (the short stage compares (b) with its partner on the same
-# blocks). The 16x16 stage trains the rest, and always the baseline (a). `floor_pts` is how far two kit
-# runs of the same reading lie apart on average: the paper's tables are one run each, so even a perfect
-# reproduction would sit about `floor_pts` from them, and a `distance_pts` well above it is a real
-# difference in the curves, not seed noise.
+# `floor_pts` is how far two kit runs of the same reading lie apart on average: the paper's tables are
+# one run each, so even a perfect reproduction would sit about `floor_pts` from them, and a
+# `distance_pts` well above it is a real difference in the curves, not seed noise. A reading is ruled
+# out when its distance exceeds the closest reading's by more than a margin (`margin_pts`:
+# `rule_out_margin_floors` times the closest reading's floor), with the difference's 95% interval above
+# the margin: a smaller difference is within what one run of the paper can tell apart (the short stage
+# compares (b) with its partner on the same blocks). The 16x16 stage trains the rest, closest first,
+# and always the baseline (a).
 
 # %%
 distances = study.distance_table(df, n_boot=n_boot) if not df.empty else pd.DataFrame()

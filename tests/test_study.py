@@ -216,9 +216,25 @@ def test_the_paper_reading_is_always_kept_and_the_minimum_is_met():
     df = synthetic({"a": 40.0, "c": 1.0, "d": 60.0, "e": 70.0}, {})
     dist = study.distance_table(df, n_boot=500)
     keep, table = study.choose_readings_16(dist, study.StudyPlan(min_readings_16=3), n_boot=500, per_seed=df)
-    assert keep == ["a", "c", "d"]  # c closest, a always, d added back (the closest ruled-out one)
+    assert keep == ["c", "a", "d"]  # c closest, a always, d added back (the closest ruled-out one): training order
     assert "always kept" in table.set_index("reading").loc["a", "note"]
     assert "added back" in table.set_index("reading").loc["d", "note"]
+
+
+def test_a_difference_within_the_seed_to_seed_floor_rules_nothing_out():
+    """(g) is 0.2 points farther from the paper than (f), a difference tight enough to lie above 0 but
+    smaller than the 0.34-point gap between two runs of (f): kept by default, ruled out with no margin."""
+    df = synthetic({"f": 2.0, "g": 2.2, "a": 5.0}, {}, noise=0.3)
+    dist = study.distance_table(df, n_boot=500)
+    keep, table = study.choose_readings_16(dist, study.StudyPlan(), n_boot=500, per_seed=df)
+    t = table.set_index("reading")
+    assert t.loc["g", "ci_lo"] > 0 and t.loc["g", "ci_lo"] < t.loc["g", "margin_pts"]
+    assert t.loc["g", "margin_pts"] == pytest.approx(dist.set_index("reading").loc["f", "floor_pts"])
+    assert keep == ["f", "g", "a"] and t.loc["a", "ruled_out"]  # (a) 3 points off: out, and kept as the baseline
+    strict, _ = study.choose_readings_16(dist, study.StudyPlan(rule_out_margin_floors=0.0), n_boot=500, per_seed=df)
+    assert strict == ["f", "a"]
+    with pytest.raises(ValueError, match="rule_out_margin_floors must be a finite number >= 0"):
+        study.StudyPlan(rule_out_margin_floors=-1.0)
 
 
 def test_a_literal_reading_not_ruled_out_brings_its_partner():

@@ -162,7 +162,7 @@ RULES: dict[str, tuple] = {
     "stages": (lambda v: len(v) > 0 and all(x in ("8x8", "8x8-short", "16x16") for x in v),
                "a non-empty list, each one of ['8x8', '8x8-short', '16x16']"),
     "seeds_8": _POS, "literal_seeds": _POS, "literal_episodes": _POS, "seeds_16": _POS, "seeds_16_max": _POS,
-    "min_readings_16": _int_in(1, len(READING_KEYS)), "ci_halfwidth_16": _num_in(0, 100, lo_open=True),
+    "min_readings_16": _int_in(1, len(READING_KEYS)), "rule_out_margin_floors": _num_in(0, 100), "ci_halfwidth_16": _num_in(0, 100, lo_open=True),
     "population": _POS, "n_boot": _int_in(100, 1_000_000),
 }
 

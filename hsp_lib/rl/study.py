@@ -149,6 +149,11 @@ class StudyPlan:
     """Half-width (points of greedy success) above which a 16x16 cell gets more seeds."""
     min_readings_16: int = 2
     """At least this many readings on 16x16 (the baseline (a) always among them)."""
+    rule_out_margin_floors: float = 1.0
+    """How much farther from the paper than the closest reading a reading must be to be ruled out, in units
+    of the closest reading's seed-to-seed floor (``floor_pts`` of :func:`distance_table`): the paper's
+    tables are one run, so a difference smaller than the gap between two runs says nothing about the
+    reading (0: any difference whose interval lies above 0 rules out)."""
     readings_16: tuple[str, ...] | None = None
     """Fix the 16x16 readings instead of choosing them from the 8x8 results (None: choose)."""
     base: dict[str, Any] = field(default_factory=lambda: {"checkpoint_every": 250})
@@ -167,6 +172,9 @@ class StudyPlan:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"study plan: {name} must be a positive integer, got {v!r}")
+        if isinstance(self.rule_out_margin_floors, bool) or not isinstance(self.rule_out_margin_floors, (int, float)) \
+                or not 0 <= self.rule_out_margin_floors < float("inf"):
+            raise ValueError(f"study plan: rule_out_margin_floors must be a finite number >= 0, got {self.rule_out_margin_floors!r}")
         if self.seeds_16_max < self.seeds_16:
             raise ValueError(f"study plan: seeds_16_max ({self.seeds_16_max}) is below seeds_16 ({self.seeds_16})")
         bad = [k for k in self.base if k not in DQNConfig.__dataclass_fields__ or k in ("size", "algorithm", "seed",
@@ -467,12 +475,16 @@ def choose_readings_16(distances: pd.DataFrame, plan: StudyPlan, n_boot: int = s
                        per_seed: pd.DataFrame | None = None) -> tuple[list[str], pd.DataFrame]:
     """The readings the 8x8 stages cannot rule out, and the table of the decision.
 
-    A reading is *ruled out* when its distance to the paper's 8x8 curves is larger than the closest
-    reading's with the difference's 95% bootstrap interval above 0 (compared within a stage: the short
-    stage compares the literal reading with its partner on the same blocks). The baseline reading (a)
-    is always kept; if fewer than ``plan.min_readings_16`` remain, the closest ruled-out ones are added
-    back. The literal Keras reading is never trained on 16x16 (it would cost about 25x): if it is not ruled
-    out, its batched partner stands in for it, and the table says so.
+    A reading is *ruled out* when its distance to the paper's 8x8 curves exceeds the closest reading's by
+    more than a margin, with the difference's 95% bootstrap interval above the margin (compared within a
+    stage: the short stage compares the literal reading with its partner on the same blocks). The margin
+    is ``plan.rule_out_margin_floors`` times the closest reading's seed-to-seed floor (``floor_pts``): two
+    readings whose distances differ by less than two runs of one reading differ are not told apart by a
+    one-run table. The baseline reading (a) is always kept; if fewer than ``plan.min_readings_16`` remain,
+    the closest ruled-out ones are added back. The literal Keras reading is never trained on 16x16 (it
+    would cost about 25x): if it is not ruled out, its batched partner stands in for it, and the table
+    says so. The readings come back closest first, then those kept for another reason (the partner, the
+    baseline, the added-back ones): the order the 16x16 stage trains them in.
     ``per_seed``: the runs frame (:func:`collect`), for the per-seed distances.
     """
     if per_seed is None:
@@ -484,11 +496,13 @@ def choose_readings_16(distances: pd.DataFrame, plan: StudyPlan, n_boot: int = s
             continue
         seeds = {r: _seed_distances(per_seed[(per_seed.stage == stage) & (per_seed.reading == r)]) for r in dist.reading}
         best = dist.sort_values("distance_pts").reading.iloc[0]
+        floor = float(dist[dist.reading == best].floor_pts.iloc[0]) if "floor_pts" in dist else float("nan")
+        margin = plan.rule_out_margin_floors * floor if np.isfinite(floor) else 0.0  # no floor (one seed): no margin
         for r in dist.reading:
             d = stats.difference(seeds[r], seeds[best], n_boot=n_boot)
             rows.append({"stage": stage, "reading": r, "distance_pts": float(dist[dist.reading == r].distance_pts.iloc[0]),
                          "closest": best, "minus_closest_pts": d.estimate, "ci_lo": d.lo, "ci_hi": d.hi,
-                         "ruled_out": bool(r != best and d.lo > 0)})
+                         "margin_pts": margin, "ruled_out": bool(r != best and d.lo > margin)})
     table = pd.DataFrame(rows)
     if table.empty:
         raise StudyError("no 8x8 results to choose the 16x16 readings from")
@@ -502,7 +516,7 @@ def choose_readings_16(distances: pd.DataFrame, plan: StudyPlan, n_boot: int = s
             keep.append(plan.literal_partner)
             notes[plan.literal_partner] = f"stands in for {plan.literal_reading} (not ruled out on the short budget)"
     if BASELINE_READING not in keep:
-        keep.insert(0, BASELINE_READING)
+        keep.append(BASELINE_READING)
         notes[BASELINE_READING] = "the baseline (the kit's paper profile before the study): always kept"
     for r in full.reading:
         if len(keep) >= plan.min_readings_16:
@@ -510,7 +524,6 @@ def choose_readings_16(distances: pd.DataFrame, plan: StudyPlan, n_boot: int = s
         if r not in keep:
             keep.append(r)
             notes[r] = f"added back to reach {plan.min_readings_16} readings (the closest ruled-out one)"
-    keep = [r for r in READINGS if r in keep]
     table["on_16x16"] = [r in keep and s == "8x8" or (s == "8x8-short" and r in keep) for s, r in zip(table.stage, table.reading)]
     table["note"] = [notes.get(r, "") for r in table.reading]
     return keep, table
