@@ -643,12 +643,17 @@ def plot_learning_curves(curves: pd.DataFrame, stage: str, ax_grid=None, band: t
         raise StudyError(f"no finished runs of stage {stage} to plot")
     size = 16 if stage == "16x16" else 8
     colours = {"dqn": "tab:blue", "hsp-dqn": "tab:orange", "hsp-gated": "tab:green"}
-    if ax_grid is None:
-        fig, axes = plt.subplots(1, len(readings), figsize=(max(6.0, 3.8 * len(readings)), 3.6), sharey=True,
-                                 squeeze=False)
-        axes = axes[0]
+    if ax_grid is None:  # at most 4 panels a row
+        ncol = min(4, len(readings))
+        nrow = -(-len(readings) // ncol)
+        fig, grid = plt.subplots(nrow, ncol, figsize=(max(6.0, 3.8 * ncol), 3.6 * nrow), sharey=True, squeeze=False)
+        axes = list(grid.ravel())
+        for ax in axes[len(readings):]:
+            ax.set_visible(False)
+        first_col = [row[0] for row in grid]
     else:
         fig, axes = ax_grid[0].figure, ax_grid
+        first_col = [axes[0]]
     paper_algos = paper_algorithms(size)
     for ax, reading in zip(axes, readings):
         r = sub[sub.reading == reading]
@@ -666,7 +671,8 @@ def plot_learning_curves(curves: pd.DataFrame, stage: str, ax_grid=None, band: t
         ax.set_xlabel("episode")
         ax.set_ylim(-2, 102)
         ax.grid(alpha=0.3)
-    axes[0].set_ylabel("training success (%),\n100-episode window")
+    for ax in first_col:
+        ax.set_ylabel("training success (%),\n100-episode window")
     axes[0].legend(fontsize=6, loc="lower right")
     fig.suptitle(f"{stage}: training success per reading (band: interquartile range over seeds)", fontsize=10)
     fig.tight_layout()
