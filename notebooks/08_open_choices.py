@@ -220,6 +220,15 @@ for stage in [s for s in stages if s in set(curves.stage)]:
     plt.show()
 
 # %% [markdown]
+# The median hides how a 16x16 cell is spread: every run's curve, one line a seed, with its greedy success.
+
+# %%
+if "16x16" in set(curves.stage):
+    fig = study.plot_seed_curves(curves, "16x16", df)
+    rec.figure(fig, "study_seed_curves_16x16")
+    plt.show()
+
+# %% [markdown]
 # ## Does the paper's ordering hold? HSP-DQN minus DQN, per reading and size
 
 # %%

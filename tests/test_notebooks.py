@@ -332,8 +332,8 @@ def test_08_open_choices_numbers(smoke_results):
     assert set(runs.reading) == {"a", "b", "g", "d"}  # the short stage: (b) beside its batched partner (g)
     section = (smoke_results / "08_open_choices" / "paper_vs_kit.md").read_text()
     assert "All 22 planned runs finished." in section
-    for fig in ("study_curves_8x8", "study_curves_16x16", "study_forest_hsp_minus_dqn", "study_worst_hsp_failures",
-                "study_worst_dqn_failures"):
+    for fig in ("study_curves_8x8", "study_curves_16x16", "study_seed_curves_16x16", "study_forest_hsp_minus_dqn",
+                "study_worst_hsp_failures", "study_worst_dqn_failures"):
         assert (smoke_results / "figures" / f"{fig}.png").exists()
 
 

@@ -284,6 +284,25 @@ def test_the_verdict_is_computed_from_the_tables():
                        "known; not yet tested (no finished 16x16 cells): (d).")
 
 
+def test_the_seed_curves_draw_one_line_a_run_with_its_greedy_success():
+    import matplotlib
+    matplotlib.use("Agg")
+    rows = [{"stage": "16x16", "reading": r, "algorithm": a, "seed": s, "episode": e, "success": float(s * 10)}
+            for r in ("a", "f") for a in ("dqn", "hsp-dqn") for s in range(3 if a == "dqn" else 2)
+            for e in (10, 500, 1000)]
+    curves = pd.DataFrame(rows)
+    df = pd.DataFrame([{"stage": "16x16", "reading": "f", "algorithm": "dqn", "seed": s, "success_pct": 90.0 + s}
+                       for s in range(3)])
+    fig = study.plot_seed_curves(curves, "16x16", df)
+    axes = fig.axes
+    assert len(axes) == 4 and [ax.get_title() for ax in axes] == [
+        "(a) dqn: 3 seeds", "(a) hsp-dqn: 2 seeds",  # no rows of (a) in the runs frame: no greedy values
+        "(f) dqn: 3 seeds\ngreedy success (%): 90, 91, 92", "(f) hsp-dqn: 2 seeds"]
+    assert len(axes[2].lines) == 3 + 1  # three runs and the paper's points
+    with pytest.raises(study.StudyError, match="no finished runs of stage 8x8"):
+        study.plot_seed_curves(curves, "8x8")
+
+
 def test_blocks_and_cost_tables():
     df = synthetic({"a": 2.0}, {}, seeds=3).assign(wall_s=600.0, population=10, train_steps=60000)
     blocks = study.blocks_vs_paper(df, "8x8", n_boot=200)

@@ -679,6 +679,50 @@ def plot_learning_curves(curves: pd.DataFrame, stage: str, ax_grid=None, band: t
     return fig
 
 
+def plot_seed_curves(curves: pd.DataFrame, stage: str, df: pd.DataFrame | None = None):
+    """Every seed's 100-episode training success, one thin line each: a panel per reading (rows) and
+    algorithm (columns), with the paper's block values as points. Where the median and its band hide a
+    bimodal cell (runs that find the goal early and runs that never do), this shows it. ``df`` (the runs
+    frame of :func:`collect`) adds each panel's greedy successes (sorted) to its title."""
+    import matplotlib.pyplot as plt
+
+    sub = curves[curves.stage == stage]
+    readings = [r for r in READINGS if r in set(sub.reading)]
+    if not readings:
+        raise StudyError(f"no finished runs of stage {stage} to plot")
+    algos = [a for a in ALGORITHMS[stage] if a in set(sub.algorithm)]
+    size = 16 if stage == "16x16" else 8
+    colours = {"dqn": "tab:blue", "hsp-dqn": "tab:orange", "hsp-gated": "tab:green"}
+    fig, grid = plt.subplots(len(readings), len(algos), figsize=(4.2 * len(algos), 3.2 * len(readings)),
+                             sharex=True, sharey=True, squeeze=False)
+    greedy = {} if df is None or df.empty else {(r.stage, r.reading, r.algorithm, int(r.seed)): float(r.success_pct)
+                                                for r in df.itertuples()}
+    for i, reading in enumerate(readings):
+        for j, algo in enumerate(algos):
+            ax = grid[i][j]
+            g = sub[(sub.reading == reading) & (sub.algorithm == algo)]
+            for _, s in g.groupby("seed"):
+                ax.plot(s.episode, s.success, color=colours.get(algo, "grey"), lw=0.8, alpha=0.7)
+            values = sorted(greedy[k] for k in greedy if k[:3] == (stage, reading, algo))
+            if algo in paper_algorithms(size) and not g.empty:
+                ref = paper_curve(size, algo, int(g.episode.max()))
+                ax.plot([int(b.split("-")[1]) for b in ref.index], ref.to_numpy(), "o", color=colours.get(algo, "grey"),
+                        mec="k", ms=5, label="paper (block success)")
+                ax.legend(fontsize=6, loc="lower right")
+            ax.set_title(f"({reading}) {algo}: {g.seed.nunique()} seeds"
+                         + ("\ngreedy success (%): " + ", ".join(f"{v:.0f}" for v in values) if values else ""), fontsize=8)
+            ax.set_ylim(-2, 102)
+            ax.grid(alpha=0.3)
+            if i == len(readings) - 1:
+                ax.set_xlabel("episode")
+            if j == 0:
+                ax.set_ylabel("training success (%),\n100-episode window")
+    fig.suptitle(f"{stage}: every run's training success, a line per seed (titles: the runs' greedy success "
+                 "from all starts)", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
 def plot_forest(ordering: pd.DataFrame, ax=None):
     """HSP-DQN minus DQN greedy success per stage and reading, with 95% intervals; 0 marked."""
     import matplotlib.pyplot as plt
