@@ -313,6 +313,10 @@ def test_blocks_and_cost_tables():
     assert cost.loc["dqn", "cpu_min_per_run"] == pytest.approx(1.0)  # 600 s over a population of 10
     assert cost.loc["dqn", "cpu_h_open_projected"] == pytest.approx(1 / 60)
     assert cost.loc["hsp-dqn", "open"] == 0
+    opened = {**open_runs, "8x8/c/8x8/dqn/seed0": study.make_config("c", 8, "dqn", 0, 3000)}
+    assert study.status_totals(study.cost_table(df, opened)) == (
+        "total: 6 runs finished (0.1 CPU-h), 2 open: 1 projected at 0.0 CPU-h from finished runs of their cell, "
+        "1 without an estimate (no finished run of their cell yet)")
 
 
 def test_a_run_resumed_under_other_code_is_recorded_as_mixed_and_refused(tmp_path, monkeypatch):
@@ -339,6 +343,8 @@ def test_status_of_a_stage_with_no_finished_run(tmp_path):
     table = study.status_table(runs, tmp_path)
     assert set(zip(table.reading, table.algorithm)) == {(r, a) for r in "af" for a in ("dqn", "hsp-dqn")}
     assert (table.open == 3).all()
+    assert study.status_totals(table) == (
+        "total: 0 runs finished (0.0 CPU-h), 12 open: 12 without an estimate (no finished run of their cell yet)")
 
 
 def test_cell_tables_print_per_seed_values_rounded():

@@ -794,7 +794,9 @@ def main(argv: list[str] | None = None) -> int:
         finished, todo = split_runs(runs, args.root)
         print(f"stage {args.stage}: {len(runs)} runs, {len(finished)} finished, {len(todo)} to train", flush=True)
         if args.status:
-            print(status_table(runs, args.root).to_string(index=False))
+            table = status_table(runs, args.root)
+            print(table.to_string(index=False))
+            print(status_totals(table))
             return 0
         trained = train(runs, args.root, args.workers, args.address, args.population, max_runs=args.max_runs)
         print(f"trained {len(trained)} runs", flush=True)
@@ -820,6 +822,26 @@ def status_table(runs: Mapping[str, DQNConfig], root: str | Path) -> pd.DataFram
         return pd.DataFrame([{"stage": n.split("/")[0], "reading": n.split("/")[1], "algorithm": c.algorithm}
                              for n, c in open_runs.items()]).value_counts().rename("open").reset_index()
     return cost_table(df, open_runs).round(2)
+
+
+def status_totals(table: pd.DataFrame) -> str:
+    """One line under :func:`status_table`: finished runs and their compute, open runs with the compute
+    projected from finished runs of the same cell, and how many open runs have no such estimate yet."""
+    finished = int(table["finished"].sum()) if "finished" in table else 0
+    done_h = float(table["cpu_h_finished"].sum()) if "cpu_h_finished" in table else 0.0
+    opened = int(table["open"].sum())
+    if "cpu_min_per_run" in table:
+        known = table["cpu_min_per_run"].notna()
+        n_known, n_unknown = int(table.loc[known, "open"].sum()), int(table.loc[~known, "open"].sum())
+        open_h = float(table.loc[known, "cpu_h_open_projected"].sum())
+    else:
+        n_known, n_unknown, open_h = 0, opened, 0.0
+    line = f"total: {finished} runs finished ({done_h:.1f} CPU-h), {opened} open"
+    if n_known:
+        line += f": {n_known} projected at {open_h:.1f} CPU-h from finished runs of their cell"
+    if n_unknown:
+        line += f"{',' if n_known else ':'} {n_unknown} without an estimate (no finished run of their cell yet)"
+    return line
 
 
 def blocks_vs_paper(df: pd.DataFrame, stage: str, n_boot: int = stats.N_BOOT) -> pd.DataFrame:
