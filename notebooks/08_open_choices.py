@@ -153,6 +153,7 @@ rec.metric("readings_16", chosen16)
 # ## 16x16: train (or resume) the chosen readings
 
 # %%
+greedy16 = None  # the 16x16 greedy success beside Table 9, once a 16x16 run has finished
 if "16x16" in stages:
     runs16 = study.stage_runs(plan, "16x16", chosen16)
     if train:
@@ -178,7 +179,8 @@ if "16x16" in stages:
     sixteen = df[df.stage == "16x16"] if not df.empty else df
     if not sixteen.empty:
         cells16 = study.cell_table(sixteen, n_boot=n_boot)
-        show(cells16[cells16.value == "success_pct"].drop(columns="value"), "study_16x16_greedy_success")
+        greedy16 = study.greedy_vs_paper(cells16)  # beside Table 9: paper_pct, and whether it lies in the interval
+        show(greedy16, "study_16x16_greedy_success")
         show(cells16[cells16.value != "success_pct"], "study_16x16_cells")
         show(study.blocks_vs_paper(sixteen, "16x16", n_boot=n_boot), "study_16x16_blocks_vs_paper")
         distances = study.distance_table(df, n_boot=n_boot)
@@ -278,7 +280,7 @@ for algo, tag in (("hsp-dqn", "hsp"), ("dqn", "dqn")):
 # folds into `results/paper_vs_kit.md`.
 
 # %%
-lines = study.verdict(distances, ordering, chosen16) if not df.empty else ["No finished runs yet."]
+lines = study.verdict(distances, ordering, chosen16, greedy16) if not df.empty else ["No finished runs yet."]
 n_open = len(open_runs)
 status = (f"All {len(runs)} planned runs finished." if not n_open else
           f"**Partial: {len(runs) - n_open} of {len(runs)} planned runs finished; {n_open} still to train** "
@@ -287,6 +289,9 @@ section = ["## The open-choice study (notebook 08)", "", status, ""] + [f"- {lin
 if not distances.empty:
     section += ["", "Distance of each reading's per-block training success from the paper's (points, 95% interval over seeds):", "",
                 markdown_table(distances.drop(columns="seeds"), floatfmt=".2f")]
+if greedy16 is not None:
+    section += ["", "Greedy success from all starts, 16x16 (%, 95% interval over seeds), beside the paper's Table 9:", "",
+                markdown_table(greedy16, floatfmt=".2f")]
 if not ordering.empty:
     section += ["", "HSP-DQN minus DQN, greedy success from all starts (points):", "",
                 markdown_table(ordering, floatfmt=".2f")]

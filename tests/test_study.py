@@ -277,6 +277,16 @@ def test_the_verdict_is_computed_from_the_tables():
     empty = study.verdict(study.distance_table(df.iloc[:0], n_boot=100), order.iloc[:0], [])
     assert any("not yet tested" in line for line in empty)
     assert "Across the 2 readings with finished 16x16 cells (a, d)" in lines[-1]
+    greedy = study.greedy_vs_paper(study.cell_table(pd.concat([df, sixteen]), ["success_pct"], n_boot=200))
+    eight = greedy[greedy.stage == "8x8"]
+    assert eight.paper_pct.isna().all() and (eight.paper_in_ci == "").all()  # the paper gives no 8x8 greedy table
+    g16 = greedy[greedy.stage == "16x16"].set_index(["reading", "algorithm"])
+    assert g16.loc[("a", "dqn"), "paper_pct"] == 56.67 and g16.loc[("a", "hsp-dqn"), "paper_pct"] == 97.95
+    assert g16.loc[("a", "hsp-dqn"), "paper_in_ci"] == "no"  # every seed at 20%
+    with_greedy = study.verdict(dist, order, ["a", "d"], greedy)
+    line = next(x for x in with_greedy if x.startswith("16x16, reading (a), greedy success"))
+    assert "HSP-DQN 20.0% [20.0, 20.0] over 10 seeds against the paper's 97.95% (outside the interval)" in line
+    assert len(with_greedy) == len(lines) + 2  # one line per 16x16 reading, nothing else changes
     one = study.verdict(dist, order[order.reading == "a"], ["a", "d"])  # (d)'s 16x16 runs still open
     assert "(so far the only reading with finished runs of both algorithms)" in study.verdict(
         dist[dist.reading == "a"], order, ["a"])[0]

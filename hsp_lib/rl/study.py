@@ -409,6 +409,32 @@ def paper_algorithms(size: int) -> list[str]:
     return sorted(json.loads(ev.PAPER_RESULTS.read_text())[key])
 
 
+ALGORITHM_NAMES = {"dqn": "DQN", "hsp-dqn": "HSP-DQN", "hsp-gated": "HSP-gated"}  # as the verdict's sentences write them
+
+
+def paper_greedy(size: int, algorithm: str) -> float:
+    """The paper's greedy success from all start states (Table 9, 16x16 only), in percent; nan where the
+    paper gives none (8x8, the success-gated variant)."""
+    table = json.loads(ev.PAPER_RESULTS.read_text())["table9_16x16"] if size == 16 else {}
+    return float(table[algorithm]["success_rate_pct"]) if algorithm in table else float("nan")
+
+
+def greedy_vs_paper(cells: pd.DataFrame) -> pd.DataFrame:
+    """The greedy-success rows of a :func:`cell_table` (``value == "success_pct"``, or a table without that
+    column) with the paper's value beside each (``paper_pct``, Table 9) and ``paper_in_ci``: whether the
+    paper's number lies inside the kit's 95% interval over seeds (empty where the paper gives none).
+
+    A complement to :func:`distance_table`: the distance compares training curves, and a reading whose
+    agent never learns can sit closer to a slowly learning paper curve than one that learns too fast;
+    the greedy success the paper reports for that agent then tells them apart."""
+    t = cells[cells.value == "success_pct"].drop(columns="value") if "value" in cells else cells.copy()
+    sizes = t.stage.map(lambda s: int(str(s).split("x")[0]))
+    paper = [paper_greedy(n, str(a)) for n, a in zip(sizes, t.algorithm)]
+    t = t.assign(paper_pct=paper)
+    inside = (t.paper_pct >= t.ci_lo) & (t.paper_pct <= t.ci_hi)
+    return t.assign(paper_in_ci=inside.map({True: "yes", False: "no"}).where(t.paper_pct.notna(), ""))
+
+
 def distance_table(df: pd.DataFrame, n_boot: int = stats.N_BOOT) -> pd.DataFrame:
     """Per stage and reading: mean absolute difference (points) between the kit's per-block training
     success and the paper's (Tables 1, 2), over the blocks the stage trains and both of the paper's
@@ -584,8 +610,11 @@ def _floor_words(row: Any) -> str:
             f"if the paper's run were one more run of it): {where}")
 
 
-def verdict(distances: pd.DataFrame, ordering: pd.DataFrame, readings_16: Sequence[str]) -> list[str]:
-    """The study's conclusions as sentences, each computed from the tables (nothing typed in)."""
+def verdict(distances: pd.DataFrame, ordering: pd.DataFrame, readings_16: Sequence[str],
+            greedy: pd.DataFrame | None = None) -> list[str]:
+    """The study's conclusions as sentences, each computed from the tables (nothing typed in); with
+    ``greedy`` (:func:`greedy_vs_paper` of the 16x16 cells) also each 16x16 reading's greedy success beside
+    the paper's Table 9."""
     lines = []
     for stage, size in (("8x8", 8), ("16x16", 16)):
         best = closest_reading(distances, stage) if not distances.empty else None
@@ -606,6 +635,12 @@ def verdict(distances: pd.DataFrame, ordering: pd.DataFrame, readings_16: Sequen
     if od.empty:
         lines.append("16x16: the paper's ordering (HSP-DQN above DQN, Table 9) is not yet tested: no finished 16x16 cells.")
         return lines
+    g16 = greedy[(greedy.stage == "16x16") & greedy.paper_pct.notna()] if greedy is not None else None
+    for reading, g in (g16.groupby("reading", sort=False) if g16 is not None else ()):
+        parts = [f"{ALGORITHM_NAMES.get(str(r.algorithm), r.algorithm)} {r.mean:.1f}% [{r.ci_lo:.1f}, {r.ci_hi:.1f}] over {int(r.n)} seeds against "
+                 f"the paper's {r.paper_pct:.2f}% ({'inside' if r.paper_in_ci == 'yes' else 'outside'} the interval)"
+                 for r in g.itertuples()]
+        lines.append(f"16x16, reading ({reading}), greedy success from all starts beside Table 9: " + "; ".join(parts) + ".")
     for r in od.itertuples():
         word = {"yes": "holds", "no": "is reversed", "undecided": "is not decided"}[r.ordering_holds]
         lines.append(f"16x16, reading ({r.reading}): HSP-DQN minus DQN greedy success {r.difference_pts:+.1f} points "

@@ -26,6 +26,6 @@ notebooks:
     expected_minutes: 0.5
     parameters: {}
   08_open_choices:
-    expected_minutes: 1500  # about 25 CPU-hours on this 2-core machine (see the notebook's cost table); resumes when run again
+    expected_minutes: 1400  # about 45 CPU-hours on this 2-core machine, two runs at a time (the notebook's cost table); resumes when run again
     timeout_s: 259200  # its training cells run for hours: three days per cell
     parameters: {workers: 2}  # two runs at a time, one per core (one run per task: the notebook's default population 1)
