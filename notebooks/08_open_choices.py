@@ -280,7 +280,10 @@ for algo, tag in (("hsp-dqn", "hsp"), ("dqn", "dqn")):
 # folds into `results/paper_vs_kit.md`.
 
 # %%
-lines = study.verdict(distances, ordering, chosen16, greedy16) if not df.empty else ["No finished runs yet."]
+# The short stage's question: does the batched partner stand in for the literal Keras template?
+literal = study.literal_comparison(df, distances, plan, n_boot=n_boot) if not df.empty else None
+rec.metric("literal_vs_partner", literal)
+lines = study.verdict(distances, ordering, chosen16, greedy16, literal) if not df.empty else ["No finished runs yet."]
 n_open = len(open_runs)
 status = (f"All {len(runs)} planned runs finished." if not n_open else
           f"**Partial: {len(runs) - n_open} of {len(runs)} planned runs finished; {n_open} still to train** "

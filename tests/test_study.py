@@ -294,6 +294,33 @@ def test_the_verdict_is_computed_from_the_tables():
                        "known; not yet tested (no finished 16x16 cells): (d).")
 
 
+def short_stage(offsets: dict[str, float], seeds: int = 5) -> pd.DataFrame:
+    """The short stage's runs: :func:`synthetic` cut to its first 1000 episodes (two of Table 1's blocks)."""
+    df = synthetic(offsets, {}, seeds=seeds, noise=0.5).assign(stage="8x8-short", episodes=1000)
+    df["run"] = ["8x8-short/" + r.split("/", 1)[1] for r in df.run]
+    return df.drop(columns=[c for c in study.block_columns(df) if c not in ("block 1-500", "block 501-1000")])
+
+
+@pytest.mark.parametrize("offsets, outcome", [({"b": 1.0, "g": 1.0}, "within margin"),
+                                              ({"b": 8.0, "g": 1.0}, "ruled out"),
+                                              ({"b": 1.0, "g": 8.0}, "partner further")])
+def test_the_literal_template_against_its_partner_on_the_short_budget(offsets, outcome):
+    df = short_stage(offsets)
+    dist = study.distance_table(df, n_boot=300)
+    c = study.literal_comparison(df, dist, study.StudyPlan(), n_boot=300)
+    assert c is not None and (c["literal"], c["partner"], c["episodes"]) == ("b", "g", 1000)
+    assert (c["n_literal"], c["n_partner"]) == (10, 10) and c["outcome"] == outcome
+    assert c["ci_lo"] <= c["difference_pts"] <= c["ci_hi"]
+    assert c["difference_pts"] == pytest.approx(c["distance_literal"] - c["distance_partner"])
+    lines = study.verdict(dist, pd.DataFrame(), [], literal=c)
+    line = next(x for x in lines if x.startswith("8x8, first 1000 episodes: the literal Keras template (b)"))
+    assert f"against a margin of {c['margin_pts']:.1f}" in line
+    assert ("stands in for (b)" in line) == (outcome == "within margin")
+    # until the partner (or the literal) has finished runs of both algorithms there is nothing to compare
+    half = df[~((df.reading == "g") & (df.algorithm == "hsp-dqn"))]
+    assert study.literal_comparison(half, study.distance_table(half, n_boot=100), study.StudyPlan(), n_boot=100) is None
+
+
 def test_the_seed_curves_draw_one_line_a_run_with_its_greedy_success():
     import matplotlib
     matplotlib.use("Agg")

@@ -592,7 +592,48 @@ def worst_run(df: pd.DataFrame, stage: str, reading: str, algorithm: str) -> pd.
     return None if g.empty else g.sort_values(["success_pct", "seed"]).iloc[0]
 
 
+def literal_comparison(df: pd.DataFrame, distances: pd.DataFrame, plan: StudyPlan,
+                       n_boot: int = stats.N_BOOT) -> dict[str, Any] | None:
+    """The short stage's question: does the batched partner stand in for the literal Keras template?
+
+    On the short budget, both readings' distances to the paper's Table 1 blocks, the literal minus the
+    partner with its 95% interval over seeds (stratified by algorithm), and the margin of the 16x16
+    choice rule (``plan.rule_out_margin_floors`` times the closer reading's floor). ``outcome``:
+    ``"ruled out"`` when the literal is further than the partner by more than the margin, ``"partner
+    further"`` when the partner is further by more than the margin (a poor stand-in), ``"within margin"``
+    otherwise. None until both readings have finished runs of both algorithms."""
+    lit, par = plan.literal_reading, plan.literal_partner
+    dist = distances[distances.stage == "8x8-short"] if not distances.empty else distances
+    if not lit or dist.empty or {lit, par} - set(dist.reading):
+        return None
+    sub = df[df.stage == "8x8-short"]
+    d = stats.difference(_seed_distances(sub[sub.reading == lit]), _seed_distances(sub[sub.reading == par]),
+                         n_boot=n_boot)
+    rows = dist.set_index("reading")
+    closer = lit if rows.loc[lit, "distance_pts"] <= rows.loc[par, "distance_pts"] else par
+    floor = float(rows.loc[closer, "floor_pts"])
+    margin = plan.rule_out_margin_floors * floor if np.isfinite(floor) else 0.0
+    outcome = "ruled out" if d.lo > margin else "partner further" if d.hi < -margin else "within margin"
+    return {"literal": lit, "partner": par, "episodes": int(sub.episodes.iloc[0]),
+            "n_literal": int((sub.reading == lit).sum()), "n_partner": int((sub.reading == par).sum()),
+            "distance_literal": float(rows.loc[lit, "distance_pts"]), "distance_partner": float(rows.loc[par, "distance_pts"]),
+            "difference_pts": d.estimate, "ci_lo": d.lo, "ci_hi": d.hi, "margin_pts": margin, "outcome": outcome}
+
+
 # ----------------------------------------------------------------------------- the verdict
+def _literal_words(c: Mapping[str, Any]) -> str:
+    lit, par = c["literal"], c["partner"]
+    conclusion = {"ruled out": f"({lit}) is further from the paper than ({par}) by more than the margin: ruled out",
+                  "partner further": f"({par}) is further from the paper than ({lit}) by more than the margin: a poor "
+                                     f"stand-in for it",
+                  "within margin": f"the difference is within what one run of the paper can tell apart, so ({par}) "
+                                   f"stands in for ({lit}) on 16x16"}[c["outcome"]]
+    return (f"8x8, first {c['episodes']} episodes: the literal Keras template ({lit}) lies {c['distance_literal']:.1f} "
+            f"points from the paper's blocks over {c['n_literal']} runs, its batched partner ({par}) "
+            f"{c['distance_partner']:.1f} over {c['n_partner']}; ({lit}) minus ({par}) {c['difference_pts']:+.1f} points "
+            f"[{c['ci_lo']:+.1f}, {c['ci_hi']:+.1f}] against a margin of {c['margin_pts']:.1f}: {conclusion}.")
+
+
 def closest_reading(distances: pd.DataFrame, stage: str) -> str | None:
     d = distances[distances.stage == stage]
     return None if d.empty else str(d.sort_values("distance_pts").reading.iloc[0])
@@ -611,10 +652,10 @@ def _floor_words(row: Any) -> str:
 
 
 def verdict(distances: pd.DataFrame, ordering: pd.DataFrame, readings_16: Sequence[str],
-            greedy: pd.DataFrame | None = None) -> list[str]:
+            greedy: pd.DataFrame | None = None, literal: Mapping[str, Any] | None = None) -> list[str]:
     """The study's conclusions as sentences, each computed from the tables (nothing typed in); with
     ``greedy`` (:func:`greedy_vs_paper` of the 16x16 cells) also each 16x16 reading's greedy success beside
-    the paper's Table 9."""
+    the paper's Table 9, and with ``literal`` (:func:`literal_comparison`) the short stage's answer."""
     lines = []
     for stage, size in (("8x8", 8), ("16x16", 16)):
         best = closest_reading(distances, stage) if not distances.empty else None
@@ -631,6 +672,8 @@ def verdict(distances: pd.DataFrame, ordering: pd.DataFrame, readings_16: Sequen
                      + ("; the others: " + ", ".join(f"({r.reading}) {r.distance_pts:.1f} [{r.ci_lo:.1f}, {r.ci_hi:.1f}]"
                                                      for r in others.itertuples()) if len(others)
                         else " (so far the only reading with finished runs of both algorithms)") + ".")
+    if literal is not None:
+        lines.insert(1, _literal_words(literal))  # after the 8x8 line, before the 16x16 ones
     od = ordering[ordering.stage == "16x16"] if not ordering.empty else ordering
     if od.empty:
         lines.append("16x16: the paper's ordering (HSP-DQN above DQN, Table 9) is not yet tested: no finished 16x16 cells.")
