@@ -294,6 +294,27 @@ def test_the_verdict_is_computed_from_the_tables():
                        "known; not yet tested (no finished 16x16 cells): (d).")
 
 
+def test_over_both_sizes_the_closest_reading_is_named_with_the_claim_under_it():
+    rows = [("8x8", "g", 2.8, 2.7, 2.9), ("8x8", "f", 3.0, 2.9, 3.2), ("8x8", "a", 12.8, 12.5, 13.1),
+            ("16x16", "g", 16.4, 13.8, 18.7), ("16x16", "f", 24.5, 21.0, 27.9)]
+    dist = pd.DataFrame([{"stage": st, "reading": r, "distance_pts": d, "ci_lo": lo, "ci_hi": hi, "floor_pts": 0.3,
+                          "seeds": {"dqn": 5, "hsp-dqn": 5}} for st, r, d, lo, hi in rows])
+    both = study.overall_distance(dist)
+    assert list(both.reading) == ["g", "f"]  # (a) has no 16x16 distance yet: left out
+    assert both.distance_pts.tolist() == pytest.approx([(2.8 + 16.4) / 2, (3.0 + 24.5) / 2])
+    assert both.ci_lo.iloc[0] == pytest.approx((2.7 + 13.8) / 2) and both.ci_hi.iloc[0] == pytest.approx((2.9 + 18.7) / 2)
+    order = pd.DataFrame([{"stage": "16x16", "reading": r, "comparison": "hsp-dqn - dqn", "n_better": 5, "n_baseline": 5,
+                           "mean_better": 97.0, "mean_baseline": 30.0, "difference_pts": 67.0, "ci_lo": lo, "ci_hi": 90.0,
+                           "p_improvement": 0.9, "p_lo": 0.8, "p_hi": 1.0, "ordering_holds": h}
+                          for r, lo, h in (("g", 30.0, "yes"), ("f", -1.0, "undecided"))])
+    line = next(x for x in study.verdict(dist, order, ["g", "f", "a"]) if x.startswith("Over both sizes"))
+    assert line == ("Over both sizes (the mean of its 8x8 and 16x16 distances), the reading closest to the paper's "
+                    "curves is (g): 9.6 points [8.2, 10.8, conservative]; the others: (f) 13.8. Under it the paper's "
+                    "claim holds.")
+    assert study.overall_distance(dist[dist.stage == "8x8"]).empty  # no 16x16 distances: no line
+    assert not any(x.startswith("Over both sizes") for x in study.verdict(dist[dist.stage == "8x8"], order, ["g"]))
+
+
 def short_stage(offsets: dict[str, float], seeds: int = 5) -> pd.DataFrame:
     """The short stage's runs: :func:`synthetic` cut to its first 1000 episodes (two of Table 1's blocks)."""
     df = synthetic(offsets, {}, seeds=seeds, noise=0.5).assign(stage="8x8-short", episodes=1000)

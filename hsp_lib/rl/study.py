@@ -634,6 +634,24 @@ def _literal_words(c: Mapping[str, Any]) -> str:
             f"[{c['ci_lo']:+.1f}, {c['ci_hi']:+.1f}] against a margin of {c['margin_pts']:.1f}: {conclusion}.")
 
 
+def overall_distance(distances: pd.DataFrame) -> pd.DataFrame:
+    """Per reading with distances on both sizes: the mean of its 8x8 and 16x16 distances to the paper
+    (Tables 1 and 2 weigh the same), closest first. The interval averages the two intervals' ends: the
+    interval of the mean if the two were fully correlated, so it is wider than needed for two
+    independently seeded stages (conservative)."""
+    if distances.empty:
+        return pd.DataFrame(columns=["reading", "distance_8x8", "distance_16x16", "distance_pts", "ci_lo", "ci_hi"])
+    d8 = distances[distances.stage == "8x8"].set_index("reading")
+    d16 = distances[distances.stage == "16x16"].set_index("reading")
+    rows = [{"reading": r, "distance_8x8": float(d8.loc[r, "distance_pts"]), "distance_16x16": float(d16.loc[r, "distance_pts"]),
+             "distance_pts": (float(d8.loc[r, "distance_pts"]) + float(d16.loc[r, "distance_pts"])) / 2,
+             "ci_lo": (float(d8.loc[r, "ci_lo"]) + float(d16.loc[r, "ci_lo"])) / 2,
+             "ci_hi": (float(d8.loc[r, "ci_hi"]) + float(d16.loc[r, "ci_hi"])) / 2}
+            for r in d16.index if r in d8.index]
+    out = pd.DataFrame(rows, columns=["reading", "distance_8x8", "distance_16x16", "distance_pts", "ci_lo", "ci_hi"])
+    return out.sort_values("distance_pts", kind="stable").reset_index(drop=True)
+
+
 def closest_reading(distances: pd.DataFrame, stage: str) -> str | None:
     d = distances[distances.stage == stage]
     return None if d.empty else str(d.sort_values("distance_pts").reading.iloc[0])
@@ -694,6 +712,18 @@ def verdict(distances: pd.DataFrame, ordering: pd.DataFrame, readings_16: Sequen
         r = od[od.reading == best16].iloc[0]
         word = {"yes": "holds", "no": "does not hold (reversed)", "undecided": "is not decided"}[r.ordering_holds]
         lines.append(f"Under the reading that reproduces the paper's 16x16 curves best, ({best16}), the paper's claim {word}.")
+    both = overall_distance(distances)
+    if len(both):
+        top = both.iloc[0]
+        rest = "; the others: " + ", ".join(f"({r.reading}) {r.distance_pts:.1f}" for r in both.iloc[1:].itertuples()) \
+            if len(both) > 1 else " (so far the only reading with distances on both sizes)"
+        in_od = od[od.reading == top.reading]
+        claim = (" Under it the paper's claim " + {"yes": "holds", "no": "does not hold (reversed)",
+                                                   "undecided": "is not decided"}[in_od.ordering_holds.iloc[0]] + "."
+                 if len(in_od) else "")
+        lines.append(f"Over both sizes (the mean of its 8x8 and 16x16 distances), the reading closest to the paper's "
+                     f"curves is ({top.reading}): {top.distance_pts:.1f} points [{top.ci_lo:.1f}, {top.ci_hi:.1f}, "
+                     f"conservative]{rest}.{claim}")
     tested = [str(r) for r in od.reading]
     untested = [r for r in readings_16 if r not in tested]
     pending = f"; not yet tested (no finished 16x16 cells): {', '.join(f'({r})' for r in untested)}" if untested else ""
