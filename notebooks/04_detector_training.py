@@ -142,7 +142,8 @@ rows = E.match_rows(model, test, frames=frames)         # the whole inference pa
 summary = E.summarise(rows)
 table = pd.DataFrame([{"class": k, **v} for k, v in summary.items()])
 rec.table(table, "detector_eval")
-rec.table(E.bucket_table(rows), "detector_eval_by_bucket")
+buckets = E.bucket_table(rows)
+rec.table(buckets, "detector_eval_by_bucket")
 print(table.T.to_string())
 for cls, v in summary.items():
     for key in ("recall", "precision", "ap50", "false_on_absent", "err_px_mean", "err_px_p95", "err_px_max",
@@ -200,7 +201,7 @@ if real_folder:
         rec.metric(f"real_{cls}_recall", v["recall"])
 
 # The paper beside the kit: this notebook's section of results/paper_vs_kit.md (the runner joins them).
-rec.path("04_detector_training/paper_vs_kit.md").write_text(paper_report.detector_section(rec.metrics))
+rec.path("04_detector_training/paper_vs_kit.md").write_text(paper_report.detector_section(rec.metrics, buckets))
 rec.save()
 
 # %% [markdown]

@@ -389,3 +389,26 @@ def test_report_sections_name_a_missing_metric():
         vision_report.detector_section({})
     with pytest.raises(KeyError, match="'outcome'"):
         robot_report.live_section(__import__("pandas").DataFrame(), {})
+
+
+def test_detector_section_names_the_weakest_bucket():
+    import pandas as pd
+
+    from hsp_lib.vision import report as vision_report
+
+    b = pd.DataFrame([
+        {"bucket": "all", "class": "robot", "n": 30, "recall": 0.9, "err_cm_p95": 0.3},
+        {"bucket": "cast", "class": "robot", "n": 10, "recall": 0.7, "err_cm_p95": 0.2},
+        {"bucket": "blur", "class": "robot", "n": 20, "recall": 1.0, "err_cm_p95": 0.5},
+        {"bucket": "cast", "class": "target", "n": 12, "recall": 1.0, "err_cm_p95": 0.1},
+        {"bucket": "blur", "class": "target", "n": 14, "recall": 1.0, "err_cm_p95": 0.4},
+        {"bucket": "jpeg", "class": "target", "n": 0, "recall": float("nan"), "err_cm_p95": float("nan")},
+    ])
+    line = vision_report.bucket_summary(b)
+    assert line.startswith("- Per randomisation bucket (3: blur, cast, jpeg;")  # the 'all' row is not a bucket
+    assert "robot: lowest recall 0.700 (cast, 10 frames with it), largest p95 centre error 0.50 cm (blur)" in line
+    assert "target: recall 1.000 in every bucket (12-14 frames with it each)" in line
+    with pytest.raises(KeyError, match="err_cm_p95"):
+        vision_report.bucket_summary(b.drop(columns="err_cm_p95"))
+    with pytest.raises(ValueError, match="no bucket besides 'all'"):
+        vision_report.bucket_summary(b[b.bucket == "all"])
