@@ -14,7 +14,7 @@ notebooks:
     parameters:
       skip_runs: ["16x16/hsp-gated"]
   04_detector_training:
-    expected_minutes: 45  # the widened recipe: two fine-tune phases, the decoding rules' tuning renders, the evaluation
+    expected_minutes: 26  # the widened recipe (26 minutes end to end on 2 cores, 2026-12-14): two fine-tune phases, the decoding rules' tuning renders, the evaluation
     parameters: {retrain: true, train_recipe: widened, evaluate: trained, n_eval_images: 600, n_latency_frames: 20}
   05_angle_algorithm:
     expected_minutes: 5
