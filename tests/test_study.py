@@ -287,6 +287,12 @@ def test_the_verdict_is_computed_from_the_tables():
     line = next(x for x in with_greedy if x.startswith("16x16, reading (a), greedy success"))
     assert "HSP-DQN 20.0% [20.0, 20.0] over 10 seeds against the paper's 97.95% (outside the interval)" in line
     assert len(with_greedy) == len(lines) + 2  # one line per 16x16 reading, nothing else changes
+    first = pd.concat([df, sixteen[(sixteen.reading != "a") | (sixteen.seed == 0)]])  # (a) on 16x16: one seed so far
+    g1 = study.greedy_vs_paper(study.cell_table(first, ["success_pct"], n_boot=200))
+    g1 = g1[g1.stage == "16x16"].set_index(["reading", "algorithm"])
+    assert g1.loc[("a", "dqn"), "paper_in_ci"] == "one seed" and g1.loc[("d", "dqn"), "paper_in_ci"] in ("yes", "no")
+    line1 = next(x for x in study.verdict(dist, order, ["a", "d"], g1.reset_index()) if x.startswith("16x16, reading (a), greedy"))
+    assert "HSP-DQN 20.0% from one seed so far (no interval yet) against the paper's 97.95%" in line1
     one = study.verdict(dist, order[order.reading == "a"], ["a", "d"])  # (d)'s 16x16 runs still open
     assert "(so far the only reading with finished runs of both algorithms)" in study.verdict(
         dist[dist.reading == "a"], order, ["a"])[0]

@@ -422,7 +422,8 @@ def paper_greedy(size: int, algorithm: str) -> float:
 def greedy_vs_paper(cells: pd.DataFrame) -> pd.DataFrame:
     """The greedy-success rows of a :func:`cell_table` (``value == "success_pct"``, or a table without that
     column) with the paper's value beside each (``paper_pct``, Table 9) and ``paper_in_ci``: whether the
-    paper's number lies inside the kit's 95% interval over seeds (empty where the paper gives none).
+    paper's number lies inside the kit's 95% interval over seeds (empty where the paper gives none;
+    ``one seed`` while a cell has a single finished seed: no interval to lie inside yet).
 
     A complement to :func:`distance_table`: the distance compares training curves, and a reading whose
     agent never learns can sit closer to a slowly learning paper curve than one that learns too fast;
@@ -432,7 +433,8 @@ def greedy_vs_paper(cells: pd.DataFrame) -> pd.DataFrame:
     paper = [paper_greedy(n, str(a)) for n, a in zip(sizes, t.algorithm)]
     t = t.assign(paper_pct=paper)
     inside = (t.paper_pct >= t.ci_lo) & (t.paper_pct <= t.ci_hi)
-    return t.assign(paper_in_ci=inside.map({True: "yes", False: "no"}).where(t.paper_pct.notna(), ""))
+    words = inside.map({True: "yes", False: "no"}).where(t.n >= 2, "one seed")
+    return t.assign(paper_in_ci=words.where(t.paper_pct.notna(), ""))
 
 
 def distance_table(df: pd.DataFrame, n_boot: int = stats.N_BOOT) -> pd.DataFrame:
@@ -698,7 +700,9 @@ def verdict(distances: pd.DataFrame, ordering: pd.DataFrame, readings_16: Sequen
         return lines
     g16 = greedy[(greedy.stage == "16x16") & greedy.paper_pct.notna()] if greedy is not None else None
     for reading, g in (g16.groupby("reading", sort=False) if g16 is not None else ()):
-        parts = [f"{ALGORITHM_NAMES.get(str(r.algorithm), r.algorithm)} {r.mean:.1f}% [{r.ci_lo:.1f}, {r.ci_hi:.1f}] over {int(r.n)} seeds against "
+        parts = [f"{ALGORITHM_NAMES.get(str(r.algorithm), r.algorithm)} {r.mean:.1f}% from one seed so far (no interval "
+                 f"yet) against the paper's {r.paper_pct:.2f}%" if int(r.n) < 2 else
+                 f"{ALGORITHM_NAMES.get(str(r.algorithm), r.algorithm)} {r.mean:.1f}% [{r.ci_lo:.1f}, {r.ci_hi:.1f}] over {int(r.n)} seeds against "
                  f"the paper's {r.paper_pct:.2f}% ({'inside' if r.paper_in_ci == 'yes' else 'outside'} the interval)"
                  for r in g.itertuples()]
         lines.append(f"16x16, reading ({reading}), greedy success from all starts beside Table 9: " + "; ".join(parts) + ".")
