@@ -25,15 +25,21 @@
 # * Table 8 gives 331,681 steps in 8.3 hours on an RTX 2070: about 90 ms per environment step, far more
 #   than one minibatch update costs; it fits the template's 64 separate `fit` calls per step (one per
 #   sampled transition). That literal reading is `loss_reduction = "keras_per_sample"` (tested against a
-#   reference loop; 20-30x the cost of a batched update). The paper profile uses `sum`, one batched update
-#   of the summed squared errors, on the argument that with RMSprop's epsilon of 0.01 an update is nearly
-#   linear in the gradient; `bench/train_throughput.py` measures that argument only partly holds (one
-#   environment step's weight change differs by 40-65% between `keras_batched`, which is `sum` / 3, and
-#   the literal reading), so issue 16's study runs the literal reading beside it. `bench/open_choices.py` measures the four combinations
-#   of `loss_reduction` and `target_update` on 8x8 DQN (greedy success from all 140 starts after 500
-#   episodes); when this profile was chosen it gave 99.3% for `sum` without a target network, 48.6% with a
-#   target network every 500 updates, and 23.6% and 10.0% for the `mean` variants, which learn far more
-#   slowly than the paper's Table 1 shows.
+#   reference loop; 20-30x the cost of a batched update). Its cheap batched counterpart is `keras_batched`:
+#   the same per-sample Keras mse losses (squared error over the 3 outputs / 3) summed into one update, a
+#   third of `sum`'s. With RMSprop's epsilon of 0.01 the scale of an update is not normalised away:
+#   `bench/train_throughput.py` measures one environment step's weight change differing by 40-65% between
+#   `keras_batched` and the literal reading, and notebook 08's study trains both: on 8x8 over the first
+#   1000 episodes, (b) literal and (g) batched lie 5.2 and 5.6 points from the paper's blocks, within what
+#   one run can tell apart. **The paper profile uses `keras_batched`** (the study's reading (g)) by a rule
+#   fixed before the 16x16 results: the profile takes the reading the study's verdict names closest to the
+#   paper's training curves over both sizes. That is (g): 2.8 points on 8x8 and 20.3 on 16x16 (mean 11.5),
+#   against 13.1 for `sum` with per-update decay, (f), the profile's loss until then. The baseline (a)
+#   cannot overtake it: its 16x16 DQN curves alone lie 41.1 points from Table 2, so its 16x16 distance is
+#   at least 20.6 and its mean over both sizes at least 16.7 whatever its HSP-DQN runs give
+#   (`results/paper_vs_kit.md` has the numbers). `bench/open_choices.py` measures four combinations of
+#   `loss_reduction` and `target_update` on 8x8 DQN (greedy success from all 140 starts after 500 episodes):
+#   the `mean` variants, with or without a target network, learn far more slowly than Table 1 shows.
 # * One update per environment step once the memory holds a minibatch.
 # * When epsilon decays (`eps_decay_per`). Tables 1 and 2 print epsilon as decayed once per episode
 #   (1 > e > 0.779 over episodes 1-500, that is 0.9995^500), but their step counts need an agent that is
@@ -64,7 +70,7 @@ target_update: int = 0  # updates between target-network syncs; 0 means no targe
 bootstrap_timeout: bool = False  # bootstrap the last transition of a timed-out episode (open)
 learning_starts: int = 64  # transitions in memory before updates begin (open)
 eps_decay_per: str = "update"  # when epsilon decays: "update" (the Keras template's replay(); the study's closest reading) or "episode" (as Tables 1-2 print it) (open)
-loss_reduction: str = "sum"  # sum, mean, keras_batched or keras_per_sample (the literal Keras template) (open)
+loss_reduction: str = "sum"  # sum, mean, keras_batched (the paper profile: the study's closest reading) or keras_per_sample (the literal Keras template) (open)
 gate_threshold: float = 0.9  # hsp-gated: rolling success rate that opens the next level
 gate_window: int = 100  # hsp-gated: episodes in the rolling window
 workers: int = 2  # CPUs the sweep asks Ray for (local Ray: its size; on a cluster: the most used at once)

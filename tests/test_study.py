@@ -402,6 +402,15 @@ def test_the_runner_knows_the_reading_keys():
     checks.check_values("02_training", {"loss_reduction": "keras_per_sample"})  # every reading is accepted
 
 
+def test_the_paper_profile_trains_the_reading_it_names():
+    from hsp_lib.kit import notebooks
+
+    ((_, _, effective, _),) = notebooks.plan(["02_training"], "paper", [])
+    fields = dict(study.READINGS[study.PROFILE_READING].fields)
+    assert {k: effective[k] for k in fields} == fields
+    assert [k for k, r in study.READINGS.items() if "paper profile since the study" in r.name] == [study.PROFILE_READING]
+
+
 def test_status_of_a_stage_with_no_finished_run(tmp_path):
     runs = study.stage_runs(study.StudyPlan(readings_8=("a", "f"), seeds_8=3), "8x8")
     table = study.status_table(runs, tmp_path)

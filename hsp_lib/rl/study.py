@@ -84,7 +84,7 @@ READINGS: dict[str, Reading] = {r.key: r for r in [
             {"loss_reduction": "mean", "target_update": 500, "gamma": 0.95},
             "Textbook DQN (Mnih et al. 2015): a target network stabilises bootstrapping. The paper says 'DQN' "
             "and cites the standard algorithm, so a reader may assume its target network; the period is open."),
-    Reading("f", "Keras template, epsilon decayed per update (otherwise as (a); the paper profile since the study)",
+    Reading("f", "Keras template, epsilon decayed per update (otherwise as (a); the paper profile after the 8x8 stage)",
             {"loss_reduction": "sum", "target_update": 0, "gamma": 0.95, "eps_decay_per": "update"},
             "Reading (a) with one change: the Keras template multiplies epsilon by 0.9995 inside replay(), "
             "after every update, not after every episode. Tables 1 and 2 print epsilon per episode, but their "
@@ -92,7 +92,7 @@ READINGS: dict[str, Reading] = {r.key: r for r in [
             "99.8% success, while under (a) epsilon is still 0.6-0.78 there (the kit's (a) takes about 13,600). "
             "Added by the study after the 8x8 results of (a) and (c) (the issue's 'if the 8x8 results point "
             "there')."),
-    Reading("g", "batched Keras template: the per-sample mse losses summed into one update, epsilon decayed per update",
+    Reading("g", "batched Keras template: the per-sample mse losses summed into one update, epsilon decayed per update (the paper profile since the study)",
             {"loss_reduction": "keras_batched", "target_update": 0, "gamma": 0.95, "eps_decay_per": "update"},
             "The cheap batched counterpart of the literal template (b), with the template's per-update epsilon "
             "decay: (c)'s loss with (f)'s decay. Its updates are a third of (f)'s (Keras mse divides by the 3 "
@@ -113,7 +113,12 @@ A target network with per-update decay ((e) with (f)'s decay) is left out to bou
 
 BASELINE_READING = "a"
 """The issue's baseline reading, always trained on 16x16: the kit's paper profile before the study. (The
-paper profile now uses (f), the reading closest to the paper's 8x8 curves; notebook 02 says why.)"""
+paper profile now uses (g), the reading the study's verdict names closest to the paper's curves over both
+sizes; notebook 02 says why.)"""
+PROFILE_READING = "g"
+"""The reading the ``paper`` profile's notebook 02 trains (a test holds the profile to it): by a rule fixed
+before the 16x16 results, the reading the study's verdict names closest to the paper's curves over both
+sizes. Notebook 02 gives the numbers."""
 STAGES = ("8x8", "8x8-short", "16x16")
 ALGORITHMS = {"8x8": ("dqn", "hsp-dqn"), "8x8-short": ("dqn", "hsp-dqn"), "16x16": ("dqn", "hsp-dqn", "hsp-gated")}
 FINISHED_FILES = ("config.json", "summary.json", "log.csv.gz", "qvalues.csv.gz")

@@ -6,9 +6,10 @@ notebooks:
     expected_minutes: 0.5
     parameters: {}
   02_training:
-    expected_minutes: 45
+    expected_minutes: 40  # its longest run, 16x16 DQN under (g), took 42 minutes in the study beside other runs
     parameters:
-      skip_runs: ["16x16/hsp-gated"]  # about 40 more minutes on 2 cores; run it with -p skip_runs "[]"
+      skip_runs: ["16x16/hsp-gated"]  # about 15 more minutes on 2 cores; run it with -p skip_runs "[]"
+      loss_reduction: keras_batched  # reading (g), the one notebook 08's verdict names closest to the paper's curves over both sizes (notebook 02 says why)
   03_evaluation:
     expected_minutes: 1
     parameters:
@@ -26,6 +27,6 @@ notebooks:
     expected_minutes: 0.5
     parameters: {}
   08_open_choices:
-    expected_minutes: 1400  # about 45 CPU-hours on this 2-core machine, two runs at a time (the notebook's cost table); resumes when run again
+    expected_minutes: 1400  # about 40 CPU-hours on this 2-core machine, two runs at a time (the notebook's cost table has the measured total); resumes when run again
     timeout_s: 259200  # its training cells run for hours: three days per cell
     parameters: {workers: 2}  # two runs at a time, one per core (one run per task: the notebook's default population 1)
