@@ -1,6 +1,7 @@
 """The robot link, the simulated robot behind a pty, the cameras, calibration and the live run."""
 import json
 import os
+import signal
 import socket
 import threading
 import time
@@ -129,6 +130,17 @@ def test_port_vanishing_gives_link_lost(sim):
         for _ in range(5):
             link.status()
     link.close()
+
+
+def test_stop_survives_a_robot_already_reaped_by_another_thread(sim, monkeypatch):
+    """stop() after kill() in another thread (a timer ending the robot mid-run): while that thread is
+    inside proc.wait(), poll() answers None although the child is gone and its pid reaped. stop()
+    must still stop cleanly, not raise ProcessLookupError from signalling a pid that no longer exists."""
+    os.kill(sim.pid, signal.SIGKILL)
+    os.waitpid(sim.pid, 0)                                  # reaped, but Popen has not seen it
+    monkeypatch.setattr(sim.proc, "poll", lambda: None)     # what poll() says while another thread waits
+    assert sim.stop() is None                               # killed: no report written
+    assert sim.proc.returncode is not None
 
 
 def test_socket_url_talks_to_the_same_robot():

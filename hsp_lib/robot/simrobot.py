@@ -395,20 +395,24 @@ class SimRobotProcess:
     def reset(self):
         """Reset the robot (SIGUSR1): as a watchdog or power cycle would, it forgets its sequence and
         boots into a new session."""
-        os.kill(self.pid, signal.SIGUSR1)
+        self.proc.send_signal(signal.SIGUSR1)
 
+    # Signals go through Popen, never os.kill(self.pid): another thread may be inside proc.wait()
+    # (a test's timer that kills the robot mid-run), and then poll() cannot see that the child is
+    # gone while its pid is already reaped. Popen.send_signal re-polls under its lock and ignores a
+    # child that has vanished, so stop() after kill() in another thread is safe.
     def kill(self):
         """End it abruptly (the port vanishes): the mid-run failure the tests inject."""
-        os.kill(self.pid, signal.SIGKILL)
+        self.proc.kill()
         self.proc.wait(5)
 
     def stop(self, timeout_s: float = 10) -> dict | None:
         if self.alive():
-            os.kill(self.pid, signal.SIGTERM)
+            self.proc.terminate()
             try:
                 self.proc.wait(timeout_s)
             except subprocess.TimeoutExpired:
-                os.kill(self.pid, signal.SIGKILL)
+                self.proc.kill()
                 self.proc.wait(5)
         self._out.close()
         self._err.close()
