@@ -79,7 +79,6 @@ checkpoint_every: int = 500  # episodes between resumable checkpoints
 resume: bool = True  # continue runs from their checkpoints if present
 
 # %%
-import gzip
 import shutil
 import time
 from pathlib import Path
@@ -155,11 +154,11 @@ summaries = swept.summaries
 train_wall = time.perf_counter() - t0
 for f in ("sweep.csv", "sweep.md"):
     rec.path(f"runs/{f}")
-logs = {name: pd.read_csv(runs_root / name / "log.csv") for name in configs}
-for name in configs:  # compressed copy of each log for the repository
-    with open(runs_root / name / "log.csv", "rb") as src, gzip.GzipFile(rec.path(f"runs/{name}/log.csv.gz"), "wb", mtime=0) as dst:
-        shutil.copyfileobj(src, dst)
-    for f in ("config.json", "model.pt", "summary.json"):
+# A finished run's log is read from `log.csv.gz`, which the trainer writes when the run ends and git keeps;
+# the plain `log.csv` is git-ignored, so a fresh clone has only the compressed one.
+logs = {name: pd.read_csv(runs_root / name / "log.csv.gz") for name in configs}
+for name in configs:
+    for f in ("config.json", "log.csv.gz", "model.pt", "summary.json"):
         rec.path(f"runs/{name}/{f}")
 print(f"trained {len(configs)} runs in {train_wall / 60:.1f} min wall")
 

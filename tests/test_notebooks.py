@@ -5,6 +5,7 @@ the tests then assert on the numbers each notebook recorded and on the manifest.
 """
 import json
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -153,6 +154,25 @@ def test_07_live_run_numbers(smoke_results):
     from PIL import Image
     with Image.open(smoke_results / "figures" / "live_run.gif") as gif:
         assert gif.n_frames == m["animation_frames"] > 0
+
+
+@pytest.mark.notebook
+def test_02_reruns_on_a_fresh_clone_of_its_runs(smoke_results, tmp_path):
+    """A fresh clone has the committed run files only: what .gitignore leaves out of results/runs/
+    (the plain log.csv, checkpoints) is absent. Notebook 02 run again must skip the finished runs and
+    rebuild its figures and numbers from what git keeps, not fail on a missing git-ignored file."""
+    shutil.copytree(smoke_results / "runs", tmp_path / "runs")
+    files = sorted(str(p.relative_to(tmp_path)) for p in (tmp_path / "runs").rglob("*") if p.is_file())
+    ignored = subprocess.run(["git", "check-ignore", "--no-index", "--stdin"], cwd=REPO, text=True,
+                             input="".join(f"results/{f}\n" for f in files), capture_output=True).stdout.split()
+    for f in ignored:
+        (tmp_path / f.removeprefix("results/")).unlink()
+    assert any(f.endswith("/log.csv") for f in ignored)      # the case the test is about did arise
+    proc = subprocess.run([sys.executable, "-m", "hsp_lib.kit.notebooks", "run", "02", "--profile", "smoke",
+                           "--results", str(tmp_path)], cwd=REPO, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    again, first = metrics(tmp_path, "02_training"), metrics(smoke_results, "02_training")
+    assert again["runs"] == first["runs"] and again["blocks"] == first["blocks"]
 
 
 @pytest.mark.notebook
