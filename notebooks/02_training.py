@@ -92,7 +92,8 @@ from hsp_lib.kit.record import Recorder
 from hsp_lib.rl import curriculum, sweep
 from hsp_lib.rl import evaluation as ev
 from hsp_lib.rl.agent import DQNConfig, fields_doc
-from hsp_lib.rl.runs import algos_for, block_summary, run_name
+from hsp_lib.rl.rundir import run_name
+from hsp_lib.rl.runs import algos_for, block_summary
 
 rec = Recorder("02_training", results_dir)
 runs_root = Path(rec.root) / "runs"

@@ -36,7 +36,8 @@ from hsp_lib.kit.record import Recorder, markdown_table
 from hsp_lib.rl import evaluation as ev
 from hsp_lib.rl import gridworld as gw
 from hsp_lib.rl import zones
-from hsp_lib.rl.runs import algos_for, grid_name, run_name, success_summary
+from hsp_lib.rl.rundir import grid_name, run_name
+from hsp_lib.rl.runs import algos_for, success_summary
 from hsp_lib.rl.training import load_model
 
 rec = Recorder("03_evaluation", results_dir)

@@ -33,8 +33,8 @@
 # **Cost and resuming.** The runs go through the Ray sweep (`hsp_lib.rl.sweep`): `workers` CPUs of a
 # local Ray, or the cluster at `ray_address`. Every finished run is skipped and every open one resumes
 # from its checkpoint, so the notebook can be stopped and run again; `python -m hsp_lib.rl.study <stage>`
-# trains one stage the same way outside the notebook. A finished run is used only when it was trained by
-# today's training code (its fingerprint, `hsp_lib.rl.training.code_fingerprint`).
+# trains one stage the same way outside the notebook. A finished run is used only when it was trained under
+# today's training semantics (`hsp_lib.rl.rundir.TRAINING_SEMANTICS`, guarded by the golden training logs).
 
 # %% tags=["parameters"]
 results_dir: str = ""  # where figures, tables and metrics go (empty: the git-ignored results/scratch/; relative: from the repo root)
@@ -72,7 +72,8 @@ from IPython.display import Markdown, display
 from hsp_lib.kit.record import Recorder, markdown_table
 from hsp_lib.rl import evaluation as ev
 from hsp_lib.rl import study
-from hsp_lib.rl.training import code_fingerprint, read_qvalues
+from hsp_lib.rl.rundir import TRAINING_SEMANTICS
+from hsp_lib.rl.training import read_qvalues
 
 rec = Recorder("08_open_choices", results_dir)
 root = Path(study_root) if study_root else rec.root / "study" / "runs"
@@ -83,7 +84,7 @@ plan = study.StudyPlan(readings_8=tuple(readings_8), seeds_8=seeds_8, episodes_8
                        rule_out_margin_floors=rule_out_margin_floors,
                        readings_16=tuple(readings_16) or None, base={"checkpoint_every": checkpoint_every})
 rec.metric("plan", plan.as_dict())
-rec.metric("training_code_fingerprint", code_fingerprint())
+rec.metric("training_semantics", TRAINING_SEMANTICS)
 
 # %% [markdown]
 # ## The readings

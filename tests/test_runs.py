@@ -3,7 +3,8 @@ import pandas as pd
 import pytest
 
 from hsp_lib.rl import evaluation as ev
-from hsp_lib.rl.runs import algos_for, block_summary, grid_name, run_name, success_summary
+from hsp_lib.rl.rundir import grid_name, run_name
+from hsp_lib.rl.runs import algos_for, block_summary, success_summary
 
 
 def test_run_names():

@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 
 from hsp_lib.rl import evaluation as ev
-from hsp_lib.rl import study, training
+from hsp_lib.rl import rundir, study, training
 from hsp_lib.rl.agent import DQNConfig
 from hsp_lib.rl.training import Trainer, read_qvalues, write_qvalues
 
@@ -82,7 +82,9 @@ def test_a_finished_run_commits_what_its_evaluation_needs(tiny_study):
     q = read_qvalues(d / "qvalues.csv.gz", 8)
     assert np.array_equal(q, training.q_table(net, 8))  # nine digits: float32 read back exactly
     pd.testing.assert_frame_equal(ev.evaluate_table(q.argmax(1), 8), ev.evaluate(net, 8))
-    assert json.loads((d / "summary.json").read_text())["code"] == training.code_fingerprint()
+    summary = json.loads((d / "summary.json").read_text())
+    assert summary["semantics"] == rundir.TRAINING_SEMANTICS
+    assert summary["machine"]["cpu"] and summary["machine"]["threads"] == 1 and summary["trained_by"]["commit"]
     finished, todo = study.split_runs(runs, root)
     assert sorted(finished) == sorted(runs) and todo == []
     df = study.collect(runs, root)
@@ -116,32 +118,24 @@ def test_qvalues_round_trip_and_bad_files(tmp_path):
         read_qvalues(tmp_path / "none.csv.gz", 8)
 
 
-def test_runs_of_other_training_code_or_config_are_refused(tiny_study, tmp_path):
+def test_runs_of_other_training_semantics_or_config_are_refused(tiny_study, tmp_path):
+    import shutil
+
     root, runs = tiny_study
     name = "8x8/a/8x8/dqn/seed0"
     cfg = runs[name]
     assert study.run_state(root / name, cfg) == "finished"
-    with pytest.raises(study.StaleRunError, match="trained by other training code"):
-        study.run_state(root / name, cfg, fingerprint="0" * 16)
+    stale = tmp_path / "stale"
+    shutil.copytree(root / name, stale)
+    summary = json.loads((stale / "summary.json").read_text())
+    (stale / "summary.json").write_text(json.dumps({**summary, "semantics": "hsp-train-0"}))
+    assert study.run_state(stale, cfg) == "stale"
+    with pytest.raises(study.StaleRunError, match="other training semantics"):
+        study.split_runs({"stale": cfg}, tmp_path)
     other = DQNConfig.from_dict({**cfg.to_dict(), "gamma": 0.9})
-    with pytest.raises(study.StudyError, match="different config"):
+    with pytest.raises(rundir.RunFolderError, match="different config"):
         study.run_state(root / name, other)
     assert study.run_state(tmp_path / "nothing", cfg) == "open"
-
-
-def test_the_fingerprint_covers_the_training_code(tmp_path, monkeypatch):
-    for rel in training.TRAINING_CODE:
-        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
-        (tmp_path / rel).write_text("x = 1\n")
-    monkeypatch.setattr(training, "_REPO", tmp_path)
-    before = training.code_fingerprint()
-    (tmp_path / "hsp_lib/rl/popnet.py").write_text("x = 2\n")
-    assert training.code_fingerprint() != before
-    (tmp_path / "hsp_lib/rl/popnet.py").write_text("x = 1\n")
-    assert training.code_fingerprint() == before
-    (tmp_path / "hsp_lib/vision").mkdir(parents=True)
-    (tmp_path / "hsp_lib/vision/heading.py").write_text("y = 3\n")  # not training code
-    assert training.code_fingerprint() == before
 
 
 # ----------------------------------------------------------------------------- statistics on synthetic runs
@@ -383,14 +377,14 @@ def test_blocks_and_cost_tables():
         "1 without an estimate (no finished run of their cell yet)")
 
 
-def test_a_run_resumed_under_other_code_is_recorded_as_mixed_and_refused(tmp_path, monkeypatch):
+def test_a_run_resumed_under_other_semantics_is_recorded_as_mixed_and_refused(tmp_path, monkeypatch):
     cfg = study.make_config("a", 8, "dqn", 0, 6, {"checkpoint_every": 3})
     Trainer(cfg, tmp_path).train(progress=False, resume=False, stop_after=3)
-    monkeypatch.setattr(training, "code_fingerprint", lambda: "f" * 16)  # the code changed between the two parts
+    monkeypatch.setattr(rundir, "TRAINING_SEMANTICS", "hsp-train-99")  # the semantics changed between the two parts
     summary = Trainer(cfg, tmp_path).train(progress=False)
-    assert summary["episodes"] == 6 and summary["code"] == "mixed"
+    assert summary["episodes"] == 6 and summary["semantics"] == "mixed"
     with pytest.raises(study.StaleRunError, match="'mixed'"):
-        study.run_state(tmp_path, cfg, fingerprint="f" * 16)
+        rundir.is_finished(tmp_path, cfg)
 
 
 def test_the_runner_knows_the_reading_keys():

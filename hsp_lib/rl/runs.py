@@ -1,7 +1,7 @@
-"""Training runs by name, and their results aggregated over seeds (notebooks 02 and 03, the live run).
+"""Training runs' results aggregated over seeds (notebooks 02 and 03).
 
-A run is named ``<size>x<size>/<algorithm>/seed<k>`` (:func:`run_name`): its folder under
-``results/runs/`` and its key in the notebooks' dicts and metrics. With several seeds, every number
+A run is named ``<size>x<size>/<algorithm>/seed<k>`` (:func:`hsp_lib.rl.rundir.run_name`): its folder
+under ``results/runs/`` and its key in the notebooks' dicts and metrics. With several seeds, every number
 the tables print is the mean over seeds with a 95% bootstrap interval
 (:func:`hsp_lib.rl.evaluation.mean_ci_str`); :func:`block_summary` and :func:`success_summary` build
 those rows for Tables 1-2 and Table 9.
@@ -14,18 +14,7 @@ import numpy as np
 import pandas as pd
 
 from . import evaluation as ev
-
-
-def grid_name(size: int) -> str:
-    """``16`` -> ``"16x16"``."""
-    return f"{int(size)}x{int(size)}"
-
-
-def run_name(size: int, algorithm: str, seed: int | None = None) -> str:
-    """``run_name(16, "hsp-dqn", 0)`` -> ``"16x16/hsp-dqn/seed0"``; without a seed, the group
-    ``"16x16/hsp-dqn"`` the seeds share."""
-    group = f"{grid_name(size)}/{algorithm}"
-    return group if seed is None else f"{group}/seed{int(seed)}"
+from .rundir import run_name
 
 
 def algos_for(size: int, algorithms: Iterable[str], skip_runs: Iterable[str] = ()) -> list[str]:

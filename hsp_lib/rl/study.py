@@ -19,9 +19,8 @@ Run folders: ``<root>/<stage>/<reading>/<size>x<size>/<algorithm>/seed<k>/`` as 
 What a finished run commits is small: ``config.json``, ``summary.json``, ``log.csv.gz`` and
 ``qvalues.csv.gz`` (the Q-values of every start state, which is all a greedy evaluation needs); the
 weights and checkpoints stay on the machine that trained them (git-ignored). A run counts as finished
-only when its ``summary.json`` names the :func:`~hsp_lib.rl.training.code_fingerprint` of today's
-training code: a run trained by other code is refused with a clear error (:class:`StaleRunError`), never
-silently mixed in. Everything resumes: finished runs are skipped, unfinished ones continue from their
+only when :mod:`~hsp_lib.rl.rundir` says so (today's training semantics): a run trained under other
+semantics is refused with a clear error (:class:`~hsp_lib.rl.rundir.StaleRunError`), never silently mixed in. Everything resumes: finished runs are skipped, unfinished ones continue from their
 checkpoints (the sweep's resume), so the study can be stopped and started again at any time.
 """
 from __future__ import annotations
@@ -41,7 +40,8 @@ import pandas as pd
 from ..kit import stats
 from . import evaluation as ev
 from .agent import DQNConfig
-from .training import code_fingerprint, read_qvalues
+from .rundir import FINISHED_FILES, StaleRunError, config_run_name, run_state, split_runs
+from .training import read_qvalues
 
 
 @dataclass(frozen=True)
@@ -121,7 +121,6 @@ before the 16x16 results, the reading the study's verdict names closest to the p
 sizes. Notebook 02 gives the numbers."""
 STAGES = ("8x8", "8x8-short", "16x16")
 ALGORITHMS = {"8x8": ("dqn", "hsp-dqn"), "8x8-short": ("dqn", "hsp-dqn"), "16x16": ("dqn", "hsp-dqn", "hsp-gated")}
-FINISHED_FILES = ("config.json", "summary.json", "log.csv.gz", "qvalues.csv.gz")
 
 
 @dataclass
@@ -195,14 +194,10 @@ class StudyError(RuntimeError):
     """A study folder that cannot be used as it is."""
 
 
-class StaleRunError(StudyError):
-    """A finished run trained by other training code than today's."""
-
-
 # ----------------------------------------------------------------------------- the runs
 def run_name(stage: str, reading: str, cfg: DQNConfig) -> str:
-    """``8x8/a/8x8/dqn/seed3``: stage, reading, then the sweep's own ``size/algorithm/seed`` naming."""
-    return f"{stage}/{reading}/{cfg.size}x{cfg.size}/{cfg.algorithm}/seed{cfg.seed}"
+    """``8x8/a/8x8/dqn/seed3``: stage, reading, then the run folder's own ``size/algorithm/seed`` naming."""
+    return config_run_name(cfg, prefix=f"{stage}/{reading}")
 
 
 def make_config(reading: str, size: int, algorithm: str, seed: int, episodes: int,
@@ -241,38 +236,6 @@ def stage_runs(plan: StudyPlan, stage: str, readings: Sequence[str] | None = Non
                 cfg = make_config(key, size, algo, seed, eps, plan.base)
                 runs[run_name(stage, key, cfg)] = cfg
     return runs
-
-
-def run_state(run_dir: Path, cfg: DQNConfig, fingerprint: str | None = None) -> str:
-    """``finished`` (every committed file there, this config, today's code), ``open`` (not finished)."""
-    if not all((run_dir / f).exists() for f in FINISHED_FILES):
-        return "open"
-    try:
-        summary = json.loads((run_dir / "summary.json").read_text())
-        saved = DQNConfig.from_dict(json.loads((run_dir / "config.json").read_text()), source=str(run_dir / "config.json"))
-    except (OSError, ValueError, TypeError) as exc:
-        raise StudyError(f"{run_dir}: unreadable summary.json or config.json ({exc}); delete the folder to retrain it") from None
-    if saved != cfg:
-        diff = {k: (v, getattr(cfg, k)) for k, v in saved.to_dict().items() if cfg.to_dict()[k] != v}
-        raise StudyError(f"{run_dir}: trained with a different config {diff} (folder, plan); delete it or use another root")
-    if summary.get("episodes") != cfg.n_episodes:
-        return "open"
-    code = fingerprint or code_fingerprint()
-    if summary.get("code") != code:
-        raise StaleRunError(f"{run_dir}: trained by other training code (fingerprint {summary.get('code')!r}, today's "
-                            f"{code!r}); results of different code are never mixed: delete the study's run folders "
-                            "(or use another root) to retrain them")
-    return "finished"
-
-
-def split_runs(runs: Mapping[str, DQNConfig], root: str | Path) -> tuple[list[str], list[str]]:
-    """``(finished, open)`` run names (a stale or foreign run folder is an error)."""
-    code = code_fingerprint()
-    finished: list[str] = []
-    todo: list[str] = []
-    for name, cfg in runs.items():
-        (finished if run_state(Path(root) / name, cfg, code) == "finished" else todo).append(name)
-    return finished, todo
 
 
 def finished_runs(plan: StudyPlan, stage: str, readings: Sequence[str], root: str | Path) -> dict[str, DQNConfig]:
@@ -321,10 +284,6 @@ def mean_ratio(rollout: pd.DataFrame) -> float:
     """Mean over the solved starts of steps / optimal steps (nan if none solved)."""
     ok = rollout["success"]
     return float((rollout.loc[ok, "steps"] / rollout.loc[ok, "optimal"]).mean()) if ok.any() else float("nan")
-
-
-def block_label(a: int, b: int) -> str:
-    return f"{a}-{b}"
 
 
 def collect(runs: Mapping[str, DQNConfig], root: str | Path) -> pd.DataFrame:
@@ -924,7 +883,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 
-__all__ = ["READINGS", "Reading", "StudyPlan", "StudyError", "StaleRunError", "stage_runs", "train", "collect",
+__all__ = ["READINGS", "Reading", "StudyPlan", "StudyError", "StaleRunError", "FINISHED_FILES", "run_state",
+           "split_runs", "stage_runs", "train", "collect",
            "learning_curves", "cell_table", "distance_table", "ordering_table", "choose_readings_16",
            "seeds_needed_16", "verdict", "plot_learning_curves", "plot_forest"]
 

@@ -23,7 +23,7 @@ The grid. A mapping of :class:`~hsp_lib.rl.agent.DQNConfig` fields (YAML or JSON
     hidden: [512, 256, 64]               # (``hidden`` is one value; a list of lists is an axis)
 
 Each run is named ``<size>x<size>/<algorithm>/[<field>=<value>,.../]seed<k>`` (the fields of the
-other axes with more than one value) and trains in ``<root>/<name>/`` as
+other axes with more than one value; :func:`hsp_lib.rl.rundir.config_run_name`) and trains in ``<root>/<name>/`` as
 :class:`~hsp_lib.rl.training.Trainer` writes it (config.json, log.csv, checkpoint.pt, model.pt,
 summary.json), plus ``sweep_attempts.jsonl`` (one line per task attempt that trained it: node, pid,
 the checkpoint it resumed from).
@@ -46,8 +46,9 @@ and otherwise fails with an error naming the folder and the node, instead of tra
 that nobody reads. (The alternative, results returned to the driver, would lose every checkpoint of
 an unfinished run with its node or its driver, and with it the resume.)
 
-Resume. Finished runs (``model.pt`` and a ``summary.json`` of all ``n_episodes``) are skipped, with
-their config checked against the grid's; unfinished ones resume from their checkpoint. A run folder
+Resume. Finished runs (:func:`hsp_lib.rl.rundir.run_state`: the committed files, the grid's config,
+today's training semantics) are skipped; a run of other semantics is refused (``StaleRunError``); unfinished
+ones resume from their checkpoint. A run folder
 is locked (``flock``) while a task trains it, so a task retried while its predecessor is still being
 torn down, or two sweeps on one folder, never train one run twice at once.
 """
@@ -76,6 +77,7 @@ import pandas as pd
 
 from ..kit.record import markdown_table
 from .agent import DQNConfig
+from .rundir import config_run_name, format_value, is_finished
 from .training import population_key
 
 FIELDS = [f.name for f in dataclasses.fields(DQNConfig)]
@@ -101,12 +103,6 @@ def _is_axis(name: str, value: Any) -> bool:
     if name == "hidden":
         return isinstance(value, list | tuple) and len(value) > 0 and all(isinstance(v, list | tuple) for v in value)
     return isinstance(value, list | tuple)
-
-
-def _fmt(value: Any) -> str:
-    if isinstance(value, list | tuple):
-        return "-".join(str(v) for v in value)
-    return str(value)
 
 
 def expand(grid: Mapping[str, Any], source: str = "grid") -> dict[str, DQNConfig]:
@@ -140,14 +136,8 @@ def expand(grid: Mapping[str, Any], source: str = "grid") -> dict[str, DQNConfig
             cfg = DQNConfig.from_dict(d, source=source)
         except (TypeError, ValueError) as exc:
             raise ValueError(f"{source}: run {point}: {exc}") from None
-        configs[run_name(cfg, named)] = cfg
+        configs[config_run_name(cfg, named)] = cfg
     return configs
-
-
-def run_name(cfg: DQNConfig, named: Iterable[str] = ()) -> str:
-    """``16x16/dqn/seed0``, or ``16x16/dqn/gamma=0.9,target_update=500/seed0`` with other axes named."""
-    extra = ",".join(f"{k}={_fmt(getattr(cfg, k))}" for k in named)
-    return f"{cfg.size}x{cfg.size}/{cfg.algorithm}/" + (f"{extra}/" if extra else "") + f"seed{cfg.seed}"
 
 
 def varying_fields(configs: Iterable[DQNConfig]) -> list[str]:
@@ -169,7 +159,7 @@ def as_runs(configs_or_grid: Any, source: str = "grid") -> dict[str, DQNConfig]:
         named = [k for k in varying_fields(configs_or_grid) if k not in ("size", "algorithm", "seed")]
         runs = {}
         for c in configs_or_grid:
-            name = run_name(c, named)
+            name = config_run_name(c, named)
             if name in runs:
                 raise ValueError(f"{source}: two runs would share the folder {name!r} (identical configs?)")
             runs[name] = c
@@ -202,24 +192,7 @@ def load_grid(path: str | Path) -> dict[str, Any]:
     return data
 
 
-# ----------------------------------------------------------------------------- run folders
-def is_finished(run_dir: Path, cfg: DQNConfig) -> bool:
-    """``model.pt`` and a ``summary.json`` of all episodes, made with this config (else a clear error)."""
-    summary, model, saved = run_dir / "summary.json", run_dir / "model.pt", run_dir / "config.json"
-    if not (summary.exists() and model.exists()):
-        return False
-    try:
-        done = json.loads(summary.read_text()).get("episodes") == cfg.n_episodes
-        old = DQNConfig.from_dict(json.loads(saved.read_text()), source=str(saved))
-    except (OSError, ValueError, TypeError):
-        return False  # half-written: the task resumes it from its checkpoint
-    if old != cfg:
-        diff = {k: (v, getattr(cfg, k)) for k, v in old.to_dict().items() if cfg.to_dict()[k] != v}
-        raise ValueError(f"{run_dir}: finished run was trained with a different config {diff} (folder, grid); "
-                         "delete the folder or use another root")
-    return done
-
-
+# ----------------------------------------------------------------------------- run folders (named, checked and judged by .rundir)
 @contextlib.contextmanager
 def _locked(dirs: list[Path], timeout_s: float):
     """Hold an exclusive ``flock`` on every run folder (sorted order: no deadlock between tasks)."""
@@ -559,7 +532,7 @@ def results_table(runs: Mapping[str, DQNConfig], dirs: Mapping[str, Path], summa
         s = summaries[name]
         ratio = over_optimal(ev)
         row = {"run": name, "size": cfg.size, "algorithm": cfg.algorithm}
-        row.update({k: _fmt(getattr(cfg, k)) if k == "hidden" else getattr(cfg, k) for k in vary})
+        row.update({k: format_value(getattr(cfg, k)) if k == "hidden" else getattr(cfg, k) for k in vary})
         row.update({
             "seed": cfg.seed, "episodes": int(s["episodes"]),
             "success_pct": round(100 * float(ev.success.mean()), 2),

@@ -6,15 +6,16 @@ row per episode: episode, level, start, steps, reward, success, epsilon, mean lo
 states, epsilon, curriculum) and, when finished, ``model.pt`` (the Q-network's ``state_dict``),
 ``qvalues.csv.gz`` (its Q-values of every start state: all a greedy evaluation needs, small enough to
 commit for a study of hundreds of runs), ``log.csv.gz`` (the log, compressed) and ``summary.json``
-(counts, wall time and the :func:`code_fingerprint` of the code that trained it).
+(counts, wall time, the training semantics key, the machine and the commit that trained it). The run
+folder's name, state and config check belong to :mod:`hsp_lib.rl.rundir`.
 A run killed mid-way resumes from its last checkpoint and produces the same log as an uninterrupted
-one (apart from the wall-time column). Same seed on CPU gives bit-identical logs.
+one (apart from the wall-time column). The same seed on the same CPU gives bit-identical logs; on another
+CPU the same semantics (see :mod:`hsp_lib.rl.rundir`).
 """
 from __future__ import annotations
 
 import csv
 import gzip
-import hashlib
 import json
 import os
 import time
@@ -25,7 +26,9 @@ from typing import Any
 import numpy as np
 import torch
 
+from ..kit.machine import code_commit, machine_record, torch_settings
 from . import gridworld as gw
+from . import rundir
 from .agent import DQNConfig, QNetwork
 from .checks import check_state_dict
 from .curriculum import StartSampler, make_sampler
@@ -36,22 +39,6 @@ LOG_FIELDS = ["episode", "level", "start_x", "start_y", "start_dir", "steps", "r
               "epsilon", "mean_loss", "wall_s"]
 CHECKPOINT_FORMAT = "hsp-kit-checkpoint-v2"  # v2: one member of a population (v1: the single-run trainer)
 OLD_CHECKPOINT_FORMATS = ("hsp-kit-checkpoint-v1",)
-_REPO = Path(__file__).resolve().parents[2]
-TRAINING_CODE = ("hsp_lib/rl/agent.py", "hsp_lib/rl/checks.py", "hsp_lib/rl/curriculum.py", "hsp_lib/rl/fastgrid.py",
-                 "hsp_lib/rl/gridworld.py", "hsp_lib/rl/popnet.py", "hsp_lib/rl/training.py", "environment.txt")
-"""The files whose content decides what a run trains to (the modules training imports and the pinned
-environment). A study resumes a finished run only when its fingerprint equals today's."""
-
-
-def code_fingerprint() -> str:
-    """sha256 (first 16 hex digits) over :data:`TRAINING_CODE`, names and bytes, in order."""
-    h = hashlib.sha256()
-    for rel in TRAINING_CODE:
-        path = _REPO / rel
-        h.update(rel.encode() + b"\0" + (path.read_bytes() if path.exists() else b"<missing>") + b"\0")
-    return h.hexdigest()[:16]
-
-
 def q_table(net: QNetwork, size: int) -> np.ndarray:
     """Q(s, a) of every start state (:func:`gridworld.start_states` order), float32, shape (N, 3)."""
     with torch.no_grad():
@@ -115,7 +102,8 @@ class Member:
     updates: int = 0
     env_steps: int = 0
     wall_s: float = 0.0
-    code: str = ""  # fingerprint of the code that trained it ("mixed" after resuming another code's checkpoint)
+    semantics: str = ""  # training semantics it was trained under ("mixed" after resuming a checkpoint of other semantics)
+    machines: list[dict] = field(default_factory=list)  # every machine that trained part of it
     # the episode under way
     running: bool = False
     start: np.ndarray = field(default_factory=lambda: np.zeros(3, np.int64))
@@ -136,21 +124,6 @@ def population_key(cfg: DQNConfig) -> tuple:
     """Runs with the same key can train in one population. The literal Keras reading gets populations of its
     own: its 64 sequential single-sample steps per environment step would otherwise hold the others back."""
     return tuple(getattr(cfg, f) for f in SHARED_FIELDS) + (cfg.loss_reduction == "keras_per_sample",)
-
-
-def _keep_freed_memory() -> None:
-    """Ask glibc to keep freed blocks instead of returning them to the OS: every update allocates
-    temporaries of a few MB (gradients, ``sqrt(v)``), which otherwise come back as fresh pages to fault
-    in each time (measured: the backward pass about 2x faster on this VM). No effect off glibc."""
-    import ctypes
-    import ctypes.util
-
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        libc.mallopt(-3, 1 << 30)  # M_MMAP_THRESHOLD: blocks below 1 GiB come from the heap
-        libc.mallopt(-1, 1 << 30)  # M_TRIM_THRESHOLD: keep up to 1 GiB of freed heap
-    except (OSError, AttributeError):
-        pass
 
 
 class PopulationTrainer:
@@ -186,11 +159,8 @@ class PopulationTrainer:
         if device != "cpu" and not (device.startswith("cuda") and torch.cuda.is_available()):
             raise ValueError(f"PopulationTrainer: device {device!r} is not available (use 'cpu'"
                              f"{', or cuda' if torch.cuda.is_available() else '; no CUDA device here'})")
-        _keep_freed_memory()
-        torch.set_num_threads(1)  # measured faster than 2 threads for this MLP on 2 cores
-        torch.set_flush_denormal(True)  # RMSprop averages of never-used weights decay into slow denormals
         self.device = torch.device(device)
-        self.code = code_fingerprint()  # the code this process loaded (read once, when training starts)
+        self.semantics = rundir.TRAINING_SEMANTICS
         self.n = len(configs)
         c0 = configs[0]
         self.size, self.max_b = c0.size, max(c.batch_size for c in configs)
@@ -421,8 +391,18 @@ class PopulationTrainer:
     # ------------------------------------------------------------------ the run
     def train(self, resume: bool = True, progress: bool = True, position: int = 0,
               stop_after: int | None = None) -> list[dict[str, Any]]:
-        """Train every member to its ``n_episodes`` (or ``stop_after`` more episodes, for tests of resuming)."""
+        """Train every member to its ``n_episodes`` (or ``stop_after`` more episodes, for tests of resuming).
+
+        torch runs on one thread (measured faster than two for this MLP) with denormals flushed to zero
+        (RMSprop averages of never-used weights decay into slow denormals) while it trains; both settings
+        are restored afterwards."""
+        with torch_settings(threads=1, flush_denormal=True):
+            return self._train(resume, progress, position, stop_after)
+
+    def _train(self, resume: bool, progress: bool, position: int, stop_after: int | None) -> list[dict[str, Any]]:
         from tqdm.auto import tqdm
+
+        here = machine_record()
 
         for m, mb in enumerate(self.members):
             (mb.out / "config.json").write_text(mb.cfg.to_json() + "\n")
@@ -431,8 +411,11 @@ class PopulationTrainer:
                 self.load_checkpoint(m, ckpt)
                 _truncate_log(log_path, mb.episode)
             else:
+                mb.semantics, mb.machines = self.semantics, []
                 with open(log_path, "w", newline="") as fh:
                     csv.DictWriter(fh, LOG_FIELDS).writeheader()
+            if here not in mb.machines:
+                mb.machines.append(here)
             mb.last = mb.cfg.n_episodes if stop_after is None else min(mb.cfg.n_episodes, mb.episode + stop_after)
             mb.log_fh = open(log_path, "a", newline="")
             mb.log = csv.DictWriter(mb.log_fh, LOG_FIELDS)
@@ -457,6 +440,7 @@ class PopulationTrainer:
             for mb in self.members:
                 mb.log_fh.close()
         summaries = []
+        commit = code_commit()
         for m, mb in enumerate(self.members):
             if mb.episode == mb.cfg.n_episodes:
                 state = self.net.member_state(m)
@@ -467,8 +451,9 @@ class PopulationTrainer:
                 _gzip_copy(mb.out / "log.csv", mb.out / "log.csv.gz")
             summary = {"episodes": mb.episode, "env_steps": mb.env_steps, "updates": mb.updates,
                        "wall_s": round(mb.wall_s, 2), "final_epsilon": mb.epsilon, "population": self.n,
-                       "code": mb.code or self.code}
-            (mb.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+                       "semantics": mb.semantics or self.semantics, "trained_by": commit,
+                       "machine": here, "machines": mb.machines}
+            rundir.write_json(mb.out / "summary.json", summary)
             summaries.append(summary)
         return summaries
 
@@ -480,7 +465,8 @@ class PopulationTrainer:
             "format": CHECKPOINT_FORMAT,
             "config": mb.cfg.to_dict(),
             "episode": mb.episode, "updates": mb.updates, "env_steps": mb.env_steps,
-            "epsilon": mb.epsilon, "wall_s": mb.wall_s, "code": mb.code or self.code,
+            "epsilon": mb.epsilon, "wall_s": mb.wall_s, "semantics": mb.semantics or self.semantics,
+            "machines": mb.machines,
             "model": self.net.member_state(m),
             "target": self.net.member_state(m, "target") if self.net.tA is not None else self.net.member_state(m),
             "optimizer": self.net.optimizer_state(m),
@@ -503,11 +489,7 @@ class PopulationTrainer:
                              "continue bit-exactly under the population trainer: delete it to retrain the run")
         if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
             raise ValueError(f"{path}: not an hsp-kit training checkpoint")
-        saved = DQNConfig.from_dict(state["config"], source=str(path))
-        if saved != mb.cfg:
-            diff = {k: (v, getattr(mb.cfg, k)) for k, v in saved.to_dict().items() if mb.cfg.to_dict()[k] != v}
-            raise ValueError(f"{path}: checkpoint was made with a different config {diff} (checkpoint, now); "
-                             "delete it or use another folder")
+        rundir.check_config(DQNConfig.from_dict(state["config"], source=str(path)), mb.cfg, path, "checkpoint")
         self.net.set_member(m, state["model"])
         if self.net.tA is not None:
             self.net.set_member(m, state["target"], which="target")
@@ -522,8 +504,9 @@ class PopulationTrainer:
         mb.sampler.load_state_dict(state["sampler"])
         mb.episode, mb.updates, mb.env_steps = int(state["episode"]), int(state["updates"]), int(state["env_steps"])
         mb.epsilon, mb.wall_s = float(state["epsilon"]), float(state["wall_s"])
-        # A run resumed under other training code is recorded as such (a study refuses it; nothing is hidden).
-        mb.code = self.code if state.get("code") == self.code else "mixed"
+        # A run resumed under other training semantics is recorded as such (never counted as finished).
+        mb.semantics = self.semantics if rundir.semantics_of(state) == self.semantics else "mixed"
+        mb.machines = [m for m in state.get("machines", []) if isinstance(m, dict)]
 
 
 class Trainer(PopulationTrainer):

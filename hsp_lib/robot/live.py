@@ -41,7 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..rl.runs import run_name
+from ..rl.rundir import run_name
 from ..vision import perception
 from ..vision.gridplot import GridPlot, correction, locate
 from ..vision.rig import RIG
