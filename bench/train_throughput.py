@@ -38,9 +38,13 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import torch  # noqa: E402
 
 torch.set_num_threads(1)
+torch.set_flush_denormal(True)  # as PopulationTrainer.train() does (this bench calls tick() directly)
 
+from hsp_lib.kit.machine import keep_freed_memory  # noqa: E402
 from hsp_lib.rl.agent import DQNConfig  # noqa: E402
 from hsp_lib.rl.training import PopulationTrainer  # noqa: E402
+
+keep_freed_memory()
 
 FLOPS_PER_UPDATE_16 = 4 * 2 * 64 * (512 * 256 + 256 * 64 + 64 * 3) + 2 * 512 * 588 + 4 * 64 * 2 * 3 * 512 + 512 * 588 + 6 * 449_539
 DENSE_FLOPS_PER_UPDATE_16 = 4 * 64 * 897_408 + 6 * 449_539

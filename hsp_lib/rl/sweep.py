@@ -233,8 +233,10 @@ def _checkpoint_episode(run_dir: Path) -> int | None:
 def _train_task(names: list[str], cfg_dicts: list[dict], root: str, marker: str, device: str,
                 lock_timeout_s: float) -> list[dict]:
     """One Ray task: train a population of same-size runs in this worker (skipping finished ones)."""
+    from ..kit.machine import keep_freed_memory
     from .training import train_population
 
+    keep_freed_memory()  # this worker process is the sweep's own: a process-wide allocator setting is safe here
     node = socket.gethostname()
     if not (Path(root) / MARKER.format(marker)).exists():
         raise SweepError(f"results folder {root} is not the driver's on node {node}: on a cluster the sweep "
