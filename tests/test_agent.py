@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from hsp_lib.rl import gridworld as gw
-from hsp_lib.rl.agent import DQNConfig, QNetwork, ReplayMemory, fields_doc, states_to_obs
+from hsp_lib.rl.agent import DQNConfig, QNetwork, fields_doc, states_to_obs
 
 
 def test_parameter_count_table5():
@@ -72,13 +72,3 @@ def test_config_rejects_bad_values(field, value, match):
 def test_config_rejects_unknown_field():
     with pytest.raises(ValueError, match=r"my.json: unknown DQNConfig field\(s\) \['gama'\]"):
         DQNConfig.from_dict({"gama": 0.9}, source="my.json")
-
-
-def test_replay_memory_ring():
-    m = ReplayMemory(3)
-    for i in range(5):
-        m.push([i, 1, 0], i % 3, float(i), [i, 2, 0], i == 4)
-    assert len(m) == 3
-    assert sorted(m.r.tolist()) == [2.0, 3.0, 4.0]
-    s, a, r, s2, d = m.sample(np.random.default_rng(0), 8)
-    assert s.shape == (8, 3) and set(r.tolist()) <= {2.0, 3.0, 4.0}

@@ -108,7 +108,7 @@ def test_move_and_stop_carry_the_session():
     pk = P.MovePacket(2070, 900, 250, 255, 1, ("forward", "turn_left"))
     f = P.decode(P.move_frame(1, 5, 0xBEEF, pk))
     assert (f.session, f.move()) == (0xBEEF, pk) and f.payload == "BEEF20700900250255112"
-    assert P.decode(P.stop_frame(1, 6, 0x0042)).session == 0x42
+    assert P.decode(P.Frame(1, 6, "S", P.stop_payload(0x0042)).encode()).session == 0x42
     st = P.Status("I", True, 5, 1, 2, 3, 4, 0xCAFE)
     assert P.Status.decode(st.encode()) == st and len(st.encode()) == P.STATUS_LEN == 38
     with pytest.raises(P.ProtocolError, match="no session"):

@@ -49,14 +49,6 @@ def test_families_draw_what_they_name():
     assert sum(1 for i in range(1, n) if st[i, cv2.CC_STAT_AREA] > 1000) >= 1 + look.info["lookalikes"] - 1
 
 
-def test_training_samples_come_from_training_seeds_only():
-    samples = stress.training_samples(["dark", "lookalike"], 2)
-    assert len(samples) == 4 and samples[0].image.shape == (150, 200, 3) and samples[0].bucket == "stress:dark"
-    assert [o[0] for o in samples[0].objects] == [0, 1]          # robot and target labelled
-    with pytest.raises(ValueError, match="below"):
-        stress.training_samples(["dark"], 2, offset=stress.HELD_OUT_START - 1)
-
-
 def test_measuring_refuses_training_seeds():
     with pytest.raises(ValueError, match="held-out"):
         stress.stress_rows(None, ["clean"], seeds=[3])

@@ -190,10 +190,3 @@ def markdown_table(df, index: bool = False, floatfmt: str = ".4g") -> str:
     for row in frame.itertuples(index=False):
         lines.append("| " + " | ".join(fmt(v) for v in row) + " |")
     return "\n".join(lines)
-
-
-def load_metrics(results_dir: str | Path, notebook: str) -> dict[str, Any]:
-    p = Path(results_dir) / notebook / METRICS_FILE
-    if not p.exists():
-        raise FileNotFoundError(f"{p}: notebook {notebook!r} recorded no metrics (did it call rec.save()?)")
-    return json.loads(p.read_text())

@@ -1,4 +1,4 @@
-"""The DQN agent of the paper: hyperparameters, Q-network, replay memory.
+"""The DQN agent of the paper: hyperparameters and the Q-network (the replay memory is in ``training``).
 
 The network is Table 5's MLP (input 108/588, 512-256-64-3, ReLU, linear output; 449,539 parameters on
 16x16), trained with RMSprop (lr 0.00025, rho 0.95, eps 0.01) on the mean squared error. Table 6 gives
@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -249,54 +248,3 @@ def states_to_obs(size: int, states: np.ndarray) -> np.ndarray:
     g = BatchedGrid(size, len(states))
     g.x, g.y, g.d = states[:, 0], states[:, 1], states[:, 2]
     return g.observe()
-
-
-# ----------------------------------------------------------------------------- replay memory
-class ReplayMemory:
-    """A ring buffer of transitions ``(state, action, reward, next_state, done)`` held as tensors.
-
-    States are stored as ``(x, y, dir)``; in this environment the observation is a function of the
-    state (tests prove it), so this holds exactly the information of the observations at 1/200 the size.
-    """
-
-    def __init__(self, capacity: int):
-        self.capacity = capacity
-        self.s = torch.zeros((capacity, 3), dtype=torch.long)
-        self.a = torch.zeros(capacity, dtype=torch.long)
-        self.r = torch.zeros(capacity, dtype=torch.float32)
-        self.s2 = torch.zeros((capacity, 3), dtype=torch.long)
-        self.done = torch.zeros(capacity, dtype=torch.float32)
-        self.pos = 0
-        self.full = False
-
-    def __len__(self) -> int:
-        return self.capacity if self.full else self.pos
-
-    def push(self, s, a, r, s2, done) -> None:
-        i = self.pos
-        self.s[i] = torch.as_tensor(s)
-        self.a[i] = int(a)
-        self.r[i] = float(r)
-        self.s2[i] = torch.as_tensor(s2)
-        self.done[i] = float(done)
-        self.pos = (i + 1) % self.capacity
-        self.full = self.full or self.pos == 0
-
-    def sample(self, rng: np.random.Generator, batch: int):
-        idx = torch.from_numpy(rng.integers(0, len(self), batch))
-        return self.s[idx], self.a[idx], self.r[idx], self.s2[idx], self.done[idx]
-
-    def state_dict(self) -> dict[str, Any]:
-        return {"s": self.s, "a": self.a, "r": self.r, "s2": self.s2, "done": self.done,
-                "pos": self.pos, "full": self.full}
-
-    def load_state_dict(self, d: dict[str, Any]) -> None:
-        if d["s"].shape != self.s.shape:
-            raise ValueError(f"replay memory of capacity {d['s'].shape[0]} does not fit capacity {self.capacity}")
-        self.s, self.a, self.r, self.s2, self.done = d["s"], d["a"], d["r"], d["s2"], d["done"]
-        self.pos, self.full = int(d["pos"]), bool(d["full"])
-
-
-def epsilon_after(n_episodes: int, cfg: DQNConfig) -> float:
-    """Plain DQN's epsilon after ``n_episodes`` episodes of decay (``eps_decay_per="episode"``)."""
-    return max(cfg.eps_min, cfg.eps_start * math.pow(cfg.eps_decay, n_episodes))

@@ -285,7 +285,3 @@ def stop_payload(session: int) -> str:
 
 def move_frame(robot_id: int, seq: int, session: int, packet: MovePacket) -> bytes:
     return Frame(robot_id, seq, "M", move_payload(session, packet)).encode()
-
-
-def stop_frame(robot_id: int, seq: int, session: int) -> bytes:
-    return Frame(robot_id, seq, "S", stop_payload(session)).encode()

@@ -397,19 +397,6 @@ def sample_family(name: str, seed: int) -> tuple[np.ndarray, scene.Truth]:
     return f.frame, f.truth
 
 
-def training_samples(families: Sequence[str] = FAMILIES, n_per_family: int = 100, offset: int = 0) -> list:
-    """Detector training samples (:class:`hsp_lib.vision.detector.Sample`) of each family, from
-    :func:`training_seeds` only (never a held-out seed): ``fit_detector(extra_samples=...)`` mixes them in."""
-    from .detector import Sample, preprocess, truth_objects
-    out = []
-    for fam in families:
-        for sd in training_seeds(n_per_family, offset):
-            f = render_family(fam, sd)
-            out.append(Sample(preprocess(f.frame), truth_objects(f.truth), f"stress:{fam}", f.truth.robot_heading,
-                              f.truth.px_per_cm))
-    return out
-
-
 # ------------------------------------------------------------------------------------------- measuring
 
 def _true_correction(truth: scene.Truth):
