@@ -2,10 +2,16 @@
 
 - ``gridworld``  the MiniGrid-Empty environments as the paper uses them, start states, regions, BFS optimum
 - ``fastgrid``   a batched numpy twin of the grid world (proven equal to minigrid by tests)
-- ``agent``      Table 5's Q-network (with an exact fast path), ``DQNConfig``, replay memory
+- ``agent``      Table 5's Q-network (with an exact fast path) and ``DQNConfig``
+- ``popnet``     the Q-network for a population of N agents at once: stacked weights, hand-written passes, RMSprop
+- ``checks``     checks of a run folder's ``config.json`` fields and ``model.pt`` state_dict before use
 - ``curriculum`` Table 7 / Figure 6 start-region schedules and the start-state samplers
-- ``training``   the DQN / HSP-DQN training loop, resumable checkpoints
-- ``evaluation`` greedy evaluation from every start state, the paper's tables
+- ``training``   the DQN / HSP-DQN training loop (one run or a population), replay memory, resumable checkpoints
+- ``rundir``     one owner of a run folder: its name, state (open, finished, stale), config check, the training semantics key
+- ``golden``     golden training logs that guard the training semantics
+- ``evaluation`` greedy evaluation from every start state, the paper's tables, greedy failure analysis
 - ``runs``       run names, which runs a profile trains, results aggregated over seeds
+- ``sweep``      sweeps of many training runs on Ray, local or on a cluster (``python -m hsp_lib.rl.sweep``)
+- ``study``      the open-choice study of notebook 08: readings of the paper's open training choices
 - ``zones``      goal anywhere: the zone mapping of Section 5.4 and its exhaustive check
 """

@@ -9,4 +9,5 @@
 - ``planner``     the path planner as pure functions of Q-values and the grid (greedy, loop repair, coverage)
 - ``live``        the closed-loop live run of Section 5 and its CLI (``python -m hsp_lib.robot.live``)
 - ``liveplot``    the live run's figures (20, 23, 26-28, trajectory)
+- ``report``      the robot notebooks' sections of ``results/paper_vs_kit.md`` (calibration: 06, live run: 07)
 """

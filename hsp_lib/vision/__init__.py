@@ -5,6 +5,7 @@
                  an optional tilted, distorted camera model and the printed calibration board
 - ``frames``     checks that a camera frame is usable; bad input raises ValueError naming the problem
 - ``detector``   the CNN that finds robot and target: model, training, inference, checkpoints, real photos
+- ``widened``    the widened detector training recipe of the default weights and its tuned decoding rules
 - ``detector_eval`` recall, precision, AP@0.5, centre error, latency and Figure 19 drawing
 - ``heading``    the robot's heading: the paper's Figure 21 algorithm, a robust variant, Figure 22 turn logic
 - ``heading_eval`` sweeps of the heading methods over headings, randomisations and box jitter
@@ -12,4 +13,6 @@
 - ``floorcal_eval`` the calibration on the simulated camera: recovery, cells/corrections with and without it
 - ``gridplot``   equations 2-4: plot step and centres, nearest plot, corrections, Figures 20/23
 - ``perception`` one perception cycle: detect, heading, grid plot (or a fixed one), corrections
+- ``stress``     stress-condition families (shadow, highlight, occluder, out of frame, dark, ...) and their table
+- ``report``     the perception notebooks' sections of ``results/paper_vs_kit.md`` (detector: 04, heading: 05)
 """
