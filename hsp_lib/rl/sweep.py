@@ -10,7 +10,7 @@ engine of RL research (RLlib and Tune run on it); the same code runs on the loca
 Ray started inside the process, nothing to set up) and on a cluster (``ray start`` on each machine,
 then ``--address``). Ray does the scheduling, resource accounting and retries (a task whose worker
 process or machine dies is run again, ``max_retries`` / ``retry_exceptions``); this module only says
-what to train. It replaces the kit's former home-made process pool (``training.train_many``).
+what to train.
 
 The grid. A mapping of :class:`~hsp_lib.rl.agent.DQNConfig` fields (YAML or JSON file, or a dict):
 

@@ -75,7 +75,7 @@ class Calibration:
             raise ValueError(f"calibration floor must be a FloorCalibration or None, got {type(self.floor).__name__}")
 
     def as_dict(self) -> dict:
-        """The JSON form (``floor`` left out when there is none, so old readers see the old file)."""
+        """The JSON form (``floor`` left out when there is none: the file then holds the counts and source only)."""
         d = {"counts_per_cm": self.counts_per_cm, "counts_per_deg": self.counts_per_deg, "source": self.source}
         if self.floor is not None:
             d["floor"] = self.floor.as_dict()

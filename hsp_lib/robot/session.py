@@ -7,7 +7,7 @@ the command line all open their hardware here, so they cannot drift apart:
   opens the port first (its error names it), then the camera (a device, a file, a stream, or the
   simulated camera rendering the simulator's true pose), and on *every* exit tries a stop, closes
   the port and the camera and ends the simulator.
-- What the loop knows (issue 14): a heading is *accepted* only when perception returned it (its
+- What the loop knows: a heading is *accepted* only when perception returned it (its
   shape checks passed) and it agrees with the last accepted heading plus the turns commanded since
   (``heading_contradiction_deg``), or, failing that (and for the first heading of a session), when
   two fresh frames agree on it (``confirm_agree_deg``). A refusal means another frame: after

@@ -61,10 +61,10 @@ CELL = DOWN * STRIDE         # 16 full-frame px per heatmap cell
 IN_W, IN_H = RIG.image_w // DOWN, RIG.image_h // DOWN
 BOX_UNIT = 32.0              # box distances are regressed in units of 32 full-frame px
 DEFAULT_WEIGHTS = Path(__file__).resolve().parents[2] / "data" / "detector" / "detector.pt"
-"""The kit's default weights (issue 14): the widened recipe's (:data:`hsp_lib.vision.widened.WIDENED_PHASES`,
+"""The kit's default weights: the widened recipe's (:data:`hsp_lib.vision.widened.WIDENED_PHASES`,
 fine-tuned from :data:`SHIPPED_V1_WEIGHTS`) with the tuned ``dominance`` and ``rig_match`` decoding."""
 SHIPPED_V1_WEIGHTS = DEFAULT_WEIGHTS.with_name("detector_shipped_v1.pt")
-"""The weights shipped before issue 14 (:func:`fit_shipped_detector`, :data:`PHASES`; strict decoding):
+"""The first shipped weights (:func:`fit_shipped_detector`, :data:`PHASES`; strict decoding):
 the widened recipe's starting point and ``bench/detector_widened.py``'s reference."""
 
 

@@ -15,9 +15,9 @@ puts cells and corrections several cm off near the frame's edges. This module ca
 
 Two floor models share one interface (:class:`FloorModel`):
 
-- :class:`ScaleFloor`: the old single px/cm scale, kept as an explicit mode (``floor = None`` in
-  :func:`hsp_lib.vision.perception.perceive` means this mode with the scale from the robot's box,
-  exactly as before). Floor cm are measured from the image's top-left corner.
+- :class:`ScaleFloor`: a single px/cm scale, an explicit mode (``floor = None`` in
+  :func:`hsp_lib.vision.perception.perceive` means this mode with the scale from the robot's box).
+  Floor cm are measured from the image's top-left corner.
 - :class:`FloorCalibration`: undistort, then the homography. Floor cm are those of the points the
   homography was fitted to (the board's placement, or the floor marks).
 
@@ -221,7 +221,7 @@ def _heading_via(model: FloorModel, center_px, heading_deg: float, length_px: fl
 
 @dataclass(frozen=True)
 class ScaleFloor:
-    """The old mode: one isotropic px/cm scale, floor cm from the image's top-left corner, floor
+    """The scale mode: one isotropic px/cm scale, floor cm from the image's top-left corner, floor
     headings equal to image headings. Exact only for a perfect camera straight above the floor."""
 
     px_per_cm: float

@@ -221,7 +221,7 @@ def compare(detector: Detector, camera_seeds=(0, 1, 2), n_per_camera: int = 100,
 
 
 def goal_met(table: pd.DataFrame, limit_pct: float = 1.0) -> bool:
-    """Issue 14's goal: wrong cell and wrong direction at most ``limit_pct`` % after calibration."""
+    """The calibration's goal: wrong cell and wrong direction at most ``limit_pct`` % after calibration."""
     row = table[table.camera == ROWS["calibrated"]].iloc[0]
     return bool(row.wrong_cell_pct <= limit_pct and row.wrong_direction_pct <= limit_pct
                 and math.isfinite(row.wrong_cell_pct))

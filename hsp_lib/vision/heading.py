@@ -18,7 +18,7 @@ Two methods with the same output (:class:`HeadingResult`):
   (median colour of the disc), finds the plate (plate-coloured pixels, holes filled), scores redness
   inside it, thresholds it with Otsu, keeps the blob nearest the disc centre, takes its orientation from second moments (the triangle's symmetry axis is its long
   principal axis) and its sense from the third moment (the tail points to the apex). A triangle
-  fitted to the blob gives the corners. It refuses rather than guesses (issue 14): a blob that does
+  fitted to the blob gives the corners. It refuses rather than guesses: a blob that does
   not look like the rig's triangle on the plate (area, fill, side ratios, apex angle, the fitted
   triangle's axis against the moments, its place on the plate outline, a second piece: a split
   triangle) gives no heading, the reason starting "refused: " (:class:`TriangleCheck`); a returned
@@ -112,7 +112,7 @@ RIG_TRIANGLE_CHECK = TriangleCheck()
 
 @dataclass(frozen=True)
 class EdgeFit:
-    """The robust heading of a triangle an occluder cuts (issue 14): the rig's triangle (its known
+    """The robust heading of a triangle an occluder cuts: the rig's triangle (its known
     shape, :data:`hsp_lib.vision.rig.RIG` ``triangle_uv``, at a free position, rotation and scale) is
     fitted to the red blob's boundary where plate shows just beyond it, ignoring the boundary that an
     occluder (a cable, a hand: neither plate nor red) or the frame border made. Measured this way: a
@@ -448,7 +448,7 @@ def robust_heading(frame: np.ndarray, box, *, margin: float = 0.15, region: floa
     ``plate_probe`` x box side of the box centre); blobs smaller than ``min_area_frac`` of the
     expected triangle area are ignored.
 
-    ``check`` (default: the rig's :class:`TriangleCheck`; None: no check, the old behaviour) refuses
+    ``check`` (default: the rig's :class:`TriangleCheck`; None: no shape check, nothing refused) refuses
     a heading whose blob does not look like the rig's triangle on the plate: the result then has no
     heading and ``reason`` starts with "refused: ". ``center``: the plate centre in px (the
     detector's centre; default the box centre), which the triangle must agree with. ``merge_pieces``

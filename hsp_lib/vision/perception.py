@@ -14,7 +14,7 @@ on the floor (:func:`hsp_lib.vision.floorcal.heading_on_floor`: the robot's surr
 as a perfect camera would see them, so ``heading.heading`` is the floor heading) and plots the grid
 on the floor.
 
-Refuse rather than guess (issue 14): the robust heading is refused (no heading, the reason in
+Refuse rather than guess: the robust heading is refused (no heading, the reason in
 ``notes`` and :attr:`Perception.refusal`) when its red blob does not look like the rig's triangle on
 the plate (:class:`hsp_lib.vision.heading.TriangleCheck`); a returned heading carries its
 ``confidence``. Two target-like detections are resolved by a ``known_target`` position when the

@@ -1,4 +1,4 @@
-"""Stress-condition families: conditions a real room has and the kit's randomisation lacks (issue 14).
+"""Stress-condition families: conditions a real room has and the kit's randomisation lacks.
 
 Each family is a named, seeded generator of (frame, truth) pairs built on the renderer
 (:func:`hsp_lib.vision.scene.render` and its ``floor`` / ``overlay`` / ``exposure`` hooks):
@@ -50,7 +50,7 @@ EXTREME = ("out_of_frame_extreme", "dark_extreme")
 COMBINABLE = ("shadow", "highlight", "occluder", "rim_parts", "dark", "bright", "wood", "lookalike")
 """Families ``combined`` draws from (out of frame is left out: it moves the robot)."""
 STRESS_TAG = 14_014
-"""First word of every family's seed sequence (issue 14), so no other recipe's stream coincides."""
+"""First word of every family's seed sequence, so no other recipe's stream coincides."""
 HELD_OUT_START = 1_000_000
 """Seeds at or above this are for measurement only; training uses :func:`training_seeds`."""
 
@@ -456,7 +456,7 @@ def stress_rows(detector, families: Sequence[str] = FAMILIES, seeds: Iterable[in
                     if key == "target":
                         row["target_detected"] = True
                     row[f"{key}_tp"] = iou(dd.box, t.target_box) >= 0.5
-            if d.robot is not None and method == "robust":   # the same box without the shape checks (before issue 14)
+            if d.robot is not None and method == "robust":   # the same box without the shape checks
                 u = robust_heading(p.frame_used if p.frame_used is not None else f.frame, d.robot.box, check=None)
                 if u.heading is not None:
                     row["heading_err_unchecked"] = angle_error(u.heading, t.robot_heading)
@@ -489,8 +489,8 @@ def stress_table(rows: pd.DataFrame) -> pd.DataFrame:
     target position), robot centre error (cm, the rig's single px/cm scale), heading error
     mean/p99/max and flips (> 90 degrees) among the returned headings, refusal rate (frames refused,
     headings refused), and wrong cell or direction among the corrections returned
-    (``unchecked_*``: the robust heading without its shape checks on the same boxes, as before
-    issue 14; ``robot_recall_no_gain``: the detector on the frame as it came, without auto gain; ``wrong_cell_rig_scale``: the wrong cells had the grid's step come from the rig's px/cm instead
+    (``unchecked_*``: the robust heading without its shape checks on the same boxes;
+    ``robot_recall_no_gain``: the detector on the frame as it came, without auto gain; ``wrong_cell_rig_scale``: the wrong cells had the grid's step come from the rig's px/cm instead
     of the robot's box, equation 2: how many of them the box's size causes)."""
     out = []
     for fam, d in rows.groupby("family", sort=False):
@@ -527,7 +527,7 @@ def stress_table(rows: pd.DataFrame) -> pd.DataFrame:
 
 
 def goals(table: pd.DataFrame, recall: float = 0.98, p99_deg: float = 3.0) -> pd.DataFrame:
-    """Issue 14's goals per family, checked on a :func:`stress_table`: zero flips among the returned
+    """The stress goals per family, checked on a :func:`stress_table`: zero flips among the returned
     headings, p99 of the returned headings at most ``p99_deg``, robot and target (known position)
     recall at least ``recall`` except in the extreme families."""
     g = pd.DataFrame({"family": table.family,

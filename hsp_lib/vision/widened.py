@@ -1,4 +1,4 @@
-"""The "widened" detector training recipe (issue 14), the recipe of the kit's default weights: the
+"""The "widened" detector training recipe, the recipe of the kit's default weights: the
 first shipped recipe's buckets plus the stress-condition families of :mod:`hsp_lib.vision.stress`
 and frames through random tilted, distorted cameras (:func:`hsp_lib.vision.scene.sample_camera`), as
 fine-tune phases of the first shipped weights (:data:`WIDENED_PHASES`, :func:`fit_widened_detector`;
@@ -303,8 +303,8 @@ robot-like peak (an empty white plate under a coloured rectangle, a red-orange r
 floor: what an occluded robot looks like), which the detector reports as ambiguous
 (``bench/detector_widened.py``). The default weights (``data/detector/detector.pt``) are these two
 phases' weights with the decoding rules tuned (:data:`DEFAULT_DECODING`): the rig-match step resolves
-both. A third phase of decoy hard negatives (``share_decoy``, :func:`decoy_frame`) was tried and is
-not part of the recipe: it fixed one of the two on its own but lost occluded robots (held-out
+both. A third phase of decoy hard negatives (``share_decoy``, :func:`decoy_frame`) is not part of
+the recipe: it resolves one of the two on its own but loses occluded robots (held-out
 occluder recall 0.98 -> 0.88 with empty plates crossed by a cable or a hand as decoys, 0.93 without).
 The phases draw disjoint training seeds (bucket seeds 2 and 3, stress seeds 0-153 and 1000-1047,
 camera scenes 0-659 and 10 000-10 159)."""
