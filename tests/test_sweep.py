@@ -224,3 +224,28 @@ def test_open_port_that_is_not_a_ray_head_fails_within_the_timeout(tmp_path, mon
         monkeypatch.setenv("RAY_ADDRESS", address)  # the environment variable is read the same way
         with pytest.raises(ConnectionError, match=f"Ray cluster at '{address}'"):
             sweep.run({"size": [8], "n_episodes": 2}, tmp_path, connect_timeout_s=2)
+
+
+def test_probe_accepts_a_running_ray_head(ray_local):
+    t0 = time.monotonic()
+    sweep.probe(ray_local, timeout_s=5)  # the session's local Ray: its GCS answers the HTTP/2 handshake
+    assert time.monotonic() - t0 < 5
+
+
+def test_probe_names_a_server_of_another_protocol():
+    with socket.socket() as srv:  # answers like an HTTP/1.1 server, then closes
+        srv.bind(("127.0.0.1", 0))
+        srv.listen()
+        address = f"127.0.0.1:{srv.getsockname()[1]}"
+
+        def answer():
+            conn, _ = srv.accept()
+            with conn:
+                conn.recv(64)
+                conn.sendall(b"HTTP/1.1 400 Bad Request\r\n\r\n")
+
+        t = threading.Thread(target=answer, daemon=True)
+        t.start()
+        with pytest.raises(ConnectionError, match=f"Ray cluster at '{address}': port .* is not a Ray head .*it sent b'HTTP/1.1"):
+            sweep.probe(address, timeout_s=5)
+        t.join(5)

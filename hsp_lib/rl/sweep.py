@@ -65,7 +65,6 @@ import math
 import os
 import socket
 import sys
-import threading
 import time
 import uuid
 from collections.abc import Iterable, Mapping
@@ -317,15 +316,25 @@ def _split_address(address: str) -> tuple[str, int]:
 def probe(address: str, timeout_s: float = 10.0) -> None:
     """Fail within about ``timeout_s`` with one clear error if no Ray head answers at ``address``.
 
-    (``ray.init(address=...)`` itself retries an unreachable head for minutes, or aborts the process.)
+    A plain socket check, because Ray offers no public call that fits: ``ray.init(address=...)`` has no
+    connect timeout (it retries an unreachable head for minutes, or aborts the process), and
+    ``ray.util.state`` and ``ray.job_submission`` talk to the dashboard's HTTP port (another port, only
+    with ``ray[default]`` on this machine and a dashboard on the head) after finding it through Ray's
+    internal GCS client. So the check connects to the head's GCS port over TCP and, the GCS being a
+    gRPC server, sends the HTTP/2 connection preface, which an HTTP/2 server must answer with a
+    SETTINGS frame first (RFC 9113, section 3.4). That tells a Ray head from a wrong host, a closed port,
+    a silent port and a server of another protocol (not from another gRPC server); a refused
+    authentication token or a version mismatch is then reported by ``ray.init`` itself. With TLS
+    (``RAY_USE_TLS``) and for a Ray Client address (``ray://``) the TCP connect is the whole check.
     """
     if address == "auto":
         return  # Ray reads the local cluster's address file and fails at once if there is none
     host, port = _split_address(address)
     where = f"Ray cluster at {address!r}"
     hint = "start one with `ray start --head` (see the README), or leave the address out for a local Ray"
+    deadline = time.monotonic() + timeout_s
     try:
-        socket.create_connection((host, port), timeout=timeout_s).close()
+        sock = socket.create_connection((host, port), timeout=timeout_s)
     except socket.gaierror:
         raise ConnectionError(f"{where}: cannot resolve host {host!r}; {hint}") from None
     except ConnectionRefusedError:
@@ -334,35 +343,28 @@ def probe(address: str, timeout_s: float = 10.0) -> None:
         raise ConnectionError(f"{where}: no answer within {timeout_s:g} s (host down or port filtered); {hint}") from None
     except OSError as exc:
         raise ConnectionError(f"{where}: unreachable ({exc.strerror or exc}); {hint}") from None
-    if address.startswith("ray://"):
-        return  # a Ray Client server: the TCP check is what we can do without connecting
-    try:
-        # internal, pinned ray version: a bounded check of the head. ray's _raylet.pyi stub lists only the
-        # id classes and ObjectRef, not GcsClient (defined in _raylet.so), hence the targeted ignore.
-        from ray._raylet import GcsClient  # type: ignore[attr-defined]
-    except ImportError:
-        return
-    outcome: dict[str, Any] = {}
-
-    def check():
+    with sock:
+        if address.startswith("ray://") or os.environ.get("RAY_USE_TLS", "0").lower() in ("1", "true"):
+            return
+        preface = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + bytes([0, 0, 0, 4, 0, 0, 0, 0, 0])  # + empty SETTINGS
+        head = b""
         try:
-            GcsClient(address=f"{host}:{port}")
-            outcome["ok"] = True
-        except Exception as exc:  # RpcError, AuthenticationError...
-            outcome["error"] = exc
-
-    t = threading.Thread(target=check, daemon=True)  # the client blocks in C++ (GIL released)
-    t.start()
-    t.join(timeout_s)
-    if "ok" in outcome:
-        return
-    if "error" in outcome:
-        err = outcome["error"]
-        if "auth" in type(err).__name__.lower() or "token" in str(err).lower():
-            raise ConnectionError(f"{where}: the head refused this client's authentication token ({err}); set "
-                                  "RAY_AUTH_MODE=token and the cluster's token (RAY_AUTH_TOKEN or ~/.ray/auth_token)") from None
-        raise ConnectionError(f"{where}: port {port} answers but is not a Ray head ({type(err).__name__}: {err})") from None
-    raise ConnectionError(f"{where}: port {port} is open but no Ray head answered within {timeout_s:g} s") from None
+            sock.sendall(preface)
+            while len(head) < 9:  # the first frame's header: length (3), type (1), flags (1), stream (4)
+                sock.settimeout(max(0.01, deadline - time.monotonic()))
+                chunk = sock.recv(9 - len(head))
+                if not chunk:
+                    break
+                head += chunk
+        except TimeoutError:
+            raise ConnectionError(f"{where}: port {port} is open but no Ray head answered within {timeout_s:g} s") from None
+        except OSError as exc:
+            raise ConnectionError(f"{where}: port {port} answers but is not a Ray head "
+                                  f"({exc.strerror or exc} during the HTTP/2 handshake)") from None
+    if len(head) < 9 or head[3] != 4 or head[4] & 1 or any(head[5:9]):
+        got = f"it sent {head!r}" if head else "it closed the connection"
+        raise ConnectionError(f"{where}: port {port} answers but is not a Ray head (no HTTP/2 SETTINGS frame: "
+                              f"{got})")
 
 
 @contextlib.contextmanager
