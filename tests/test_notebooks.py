@@ -233,7 +233,7 @@ def test_refuses_unknown_parameter_and_wrong_type(tmp_path):
     p = run_cli("run", "01", "--profile", "smoke", "--results", str(tmp_path), "-p", "n_episodez", "5")
     assert p.returncode == 2 and "-p n_episodez: unknown parameter name" in p.stderr
     p = run_cli("run", "01", "--profile", "smoke", "--results", str(tmp_path), "-p", "seed", "1.5")
-    assert p.returncode == 2 and "parameter 'seed' must be int" in p.stderr
+    assert p.returncode == 2 and "command line: -p seed (for 01_environment_analysis): must be int" in p.stderr
     p = run_cli("run", "01", "--profile", "nope", "--results", str(tmp_path))
     assert p.returncode == 2 and "unknown profile 'nope'" in p.stderr
     p = run_cli("run", "01", "--profile", "smoke", "--results", str(tmp_path), "-p", "results_dir", "x")
@@ -300,28 +300,64 @@ def test_bad_profile_names_the_file_and_the_problem(tmp_path, monkeypatch, conte
 
 
 @pytest.mark.parametrize("where,nb,name,value,problem", [
-    ("profile", "01_environment_analysis", "tile_size", "-3", "'tile_size' = -3 must be an integer 1..256"),
-    ("profile", "01_environment_analysis", "tile_size", "0x10", "'tile_size' must be int, got '0x10' \\(str\\)"),
-    ("cli", "01_environment_analysis", "tile_size", "0x10", "'tile_size' must be int, got '0x10' \\(str\\)"),
-    ("cli", "01_environment_analysis", "seed", "010", "'seed' must be int, got '010' \\(str\\)"),
-    ("cli", "02_training", "algorithms", "[dqn, a2c]", "'algorithms' = \\['dqn', 'a2c'\\] must be a non-empty list, each one of"),
-    ("cli", "02_training", "skip_runs", "[16x16/ppo]", "'skip_runs' = \\['16x16/ppo'\\] must be a list of 'SIZExSIZE/algorithm'"),
-    ("cli", "02_training", "sizes", "[12]", "'sizes' = \\[12\\] must be a non-empty list of grid sizes"),
-    ("cli", "02_training", "resume", "yes", "'resume' must be bool, got 'yes' \\(str\\)"),
-    ("cli", "06_robot_calibration", "sim_time_scale", ".inf", "'sim_time_scale' must be float, got '.inf' \\(str\\)"),
-    ("cli", "06_robot_calibration", "sim_time_scale", "0", "'sim_time_scale' = 0.0 must be a finite number in \\(0, 1000\\]"),
-    ("cli", "06_robot_calibration", "p_loss", "1.5", "'p_loss' = 1.5 must be a finite number in \\[0, 1\\)"),
-    ("cli", "07_live_run", "planner", "astar", "'planner' = 'astar' must be one of \\['greedy', 'repair'\\]"),
-    ("cli", "07_live_run", "sim_pose", "[1, 2]", "'sim_pose' = \\[1.0, 2.0\\] must be 3 finite numbers"),
+    ("profile", "01_environment_analysis", "tile_size", "-3", "must be an integer 1..256, got -3"),
+    ("profile", "01_environment_analysis", "tile_size", "0x10", "must be int, got '0x10' \\(str\\)"),
+    ("cli", "01_environment_analysis", "tile_size", "0x10", "must be int, got '0x10' \\(str\\)"),
+    ("cli", "01_environment_analysis", "seed", "010", "must be int, got '010' \\(str\\)"),
+    ("cli", "02_training", "algorithms", "[dqn, a2c]", "must be a non-empty list, each one of .*, got \\['dqn', 'a2c'\\]"),
+    ("cli", "02_training", "skip_runs", "[16x16/ppo]", "must be a list of 'SIZExSIZE/algorithm'.*, got \\['16x16/ppo'\\]"),
+    ("cli", "02_training", "sizes", "[12]", "must be a non-empty list of grid sizes.*, got \\[12\\]"),
+    ("cli", "02_training", "resume", "yes", "must be bool, got 'yes' \\(str\\)"),
+    ("cli", "06_robot_calibration", "sim_time_scale", ".inf", "must be float, got '.inf' \\(str\\)"),
+    ("cli", "06_robot_calibration", "sim_time_scale", "0", "must be a finite number in \\(0, 1000\\], got 0.0"),
+    ("cli", "06_robot_calibration", "p_loss", "1.5", "must be a finite number in \\[0, 1\\), got 1.5"),
+    ("cli", "07_live_run", "planner", "astar", "must be one of \\['greedy', 'repair'\\], got 'astar'"),
+    ("cli", "07_live_run", "sim_pose", "[1, 2]", "must be 3 finite numbers .*, got \\[1.0, 2.0\\]"),
 ])
 def test_bad_parameter_values_are_refused_up_front(tmp_path, monkeypatch, where, nb, name, value, problem):
     """Decimal numbers only (0x10 and 010 are not integers, .inf is not a float), true/false only, and
-    every value within its range or choices, refused before any notebook runs."""
+    every value within its range or choices, refused before any notebook runs, naming where the value
+    came from: the profile file and the field, or the command line."""
     (tmp_path / "t.yaml").write_text(f"notebooks: {{{nb}: {{parameters: {{{name}: {value}}}}}}}\n"
                                      if where == "profile" else "notebooks: {}\n")
     monkeypatch.setattr(runner, "PROFILE_DIR", tmp_path)
-    with pytest.raises(runner.RunnerError, match=f"{nb}: parameter {problem}"):
+    source = (re.escape(f"{tmp_path / 't.yaml'}: notebooks.{nb}.parameters.{name}") if where == "profile"
+              else re.escape(f"command line: -p {name} (for {nb})"))
+    with pytest.raises(runner.RunnerError, match=f"^{source}: {problem}"):
         runner.plan([nb], "t", [(name, value)] if where == "cli" else [])
+
+
+def test_bad_profile_value_names_the_profile_file_and_the_field(tmp_path, monkeypatch):
+    """A wrong value in a profile names the file and the field in it; the same value given with -p names
+    the command line; a -p value replaces the profile's, so a good one there fixes the bad one."""
+    profile = tmp_path / "lab.yaml"
+    profile.write_text("notebooks:\n  01_environment_analysis:\n    parameters:\n      tile_size: big\n")
+    monkeypatch.setattr(runner, "PROFILE_DIR", tmp_path)
+    with pytest.raises(runner.RunnerError) as e:
+        runner.plan(["01_environment_analysis"], "lab", [])
+    assert str(e.value) == (f"{profile}: notebooks.01_environment_analysis.parameters.tile_size: "
+                            "must be int, got 'big' (str)")
+    profile.write_text("notebooks:\n  01_environment_analysis:\n    parameters:\n      tile_size: 300\n")
+    with pytest.raises(runner.RunnerError, match=re.escape(f"{profile}: notebooks.01_environment_analysis."
+                                                           "parameters.tile_size: must be an integer 1..256, got 300")):
+        runner.plan(["01_environment_analysis"], "lab", [])
+    with pytest.raises(runner.RunnerError) as e:
+        runner.plan(["01_environment_analysis"], "lab", [("tile_size", "big")])
+    assert str(e.value) == "command line: -p tile_size (for 01_environment_analysis): must be int, got 'big' (str)"
+    assert runner.plan(["01_environment_analysis"], "lab", [("tile_size", "16")])[0][1]["tile_size"] == 16
+    (tmp_path / "lab.yaml").write_text("notebooks: {01_environment_analysis: {parameters: {tile_sise: 16}}}\n")
+    with pytest.raises(runner.RunnerError, match=re.escape(f"{profile}: notebooks.01_environment_analysis."
+                                                           "parameters.tile_sise: unknown parameter")):
+        runner.plan(["01_environment_analysis"], "lab", [])
+
+
+def test_shipped_profile_errors_name_the_file_relative_to_the_repository(monkeypatch):
+    prof = runner.load_profile("smoke")
+    prof["notebooks"]["01_environment_analysis"]["parameters"]["tile_size"] = 0
+    monkeypatch.setattr(runner, "load_profile", lambda name: prof)
+    with pytest.raises(runner.RunnerError, match="^notebooks/profiles/smoke.yaml: notebooks.01_environment_analysis."
+                                                 "parameters.tile_size: must be an integer 1..256, got 0$"):
+        runner.plan(["01_environment_analysis"], "smoke", [])
 
 
 def test_good_values_pass_the_checks():

@@ -25,6 +25,15 @@ from typing import Any
 
 import yaml
 
+REPO = Path(__file__).resolve().parents[2]
+
+
+def shown_path(path: Path) -> str:
+    """``path`` as an error shows it: relative to the repository when it lies inside it."""
+    path = Path(path)
+    resolved = path.resolve()
+    return str(resolved.relative_to(REPO)) if resolved.is_relative_to(REPO) else str(path)
+
 
 class StrictLoader(yaml.SafeLoader):
     """SafeLoader with YAML 1.2 core-schema scalars (decimal ints, decimal/scientific floats, true/false)."""
@@ -50,43 +59,44 @@ def strict_yaml(text: str) -> Any:
 
 def read_profile(path: Path, error=ValueError) -> dict:
     """The profile at ``path``, checked (raises ``error`` naming the file and the field)."""
+    name = shown_path(path)
     try:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError as e:
-        raise error(f"{path.name}: not a text file ({e.reason} at byte {e.start})") from None
+        raise error(f"{name}: not a text file ({e.reason} at byte {e.start})") from None
     try:
         data = strict_yaml(text)
     except yaml.YAMLError as e:
-        raise error(f"{path.name}: not valid YAML ({str(e).splitlines()[0]})") from None
+        raise error(f"{name}: not valid YAML ({str(e).splitlines()[0]})") from None
     if data is None:
         return {}
     if not isinstance(data, dict):
-        raise error(f"{path.name}: a profile is a mapping (results_dir, timeout_s, notebooks), got a "
+        raise error(f"{name}: a profile is a mapping (results_dir, timeout_s, notebooks), got a "
                     f"{type(data).__name__}")
     if "results_dir" in data and not isinstance(data["results_dir"], str):
-        raise error(f"{path.name}: results_dir must be a string (a folder), got {data['results_dir']!r}")
+        raise error(f"{name}: results_dir must be a string (a folder), got {data['results_dir']!r}")
     t = data.get("timeout_s")
     if "timeout_s" in data and (isinstance(t, bool) or not isinstance(t, int) or t <= 0):
-        raise error(f"{path.name}: timeout_s must be a positive integer (seconds per cell), got {t!r}")
+        raise error(f"{name}: timeout_s must be a positive integer (seconds per cell), got {t!r}")
     nbs = data.get("notebooks")
     if nbs is not None and not isinstance(nbs, dict):
-        raise error(f"{path.name}: notebooks must be a mapping of notebook name to its settings, got a "
+        raise error(f"{name}: notebooks must be a mapping of notebook name to its settings, got a "
                     f"{type(nbs).__name__}")
     for nb, entry in (nbs or {}).items():
         if entry is None:
             continue
         if not isinstance(entry, dict):
-            raise error(f"{path.name}: notebook {nb}: must be a mapping (parameters, expected_minutes), "
+            raise error(f"{name}: notebook {nb}: must be a mapping (parameters, expected_minutes), "
                         f"got {entry!r}")
         if "parameters" in entry and not isinstance(entry["parameters"] or {}, dict):
-            raise error(f"{path.name}: notebook {nb}: parameters must be a mapping of name to value, got a "
+            raise error(f"{name}: notebook {nb}: parameters must be a mapping of name to value, got a "
                         f"{type(entry['parameters']).__name__}")
         t = entry.get("timeout_s", 1)
         if isinstance(t, bool) or not isinstance(t, int) or t <= 0:
-            raise error(f"{path.name}: notebook {nb}: timeout_s must be a positive integer (seconds per cell), got {t!r}")
+            raise error(f"{name}: notebook {nb}: timeout_s must be a positive integer (seconds per cell), got {t!r}")
         m = entry.get("expected_minutes", 0)
         if isinstance(m, bool) or not isinstance(m, (int, float)) or not math.isfinite(m) or m < 0:
-            raise error(f"{path.name}: notebook {nb}: expected_minutes must be a number >= 0, got {m!r}")
+            raise error(f"{name}: notebook {nb}: expected_minutes must be a number >= 0, got {m!r}")
     return data
 
 
@@ -167,10 +177,13 @@ RULES: dict[str, tuple] = {
 }
 
 
-def check_values(nb: str, values: dict, error=ValueError) -> None:
+def check_values(nb: str, values: dict, error=ValueError, where: dict[str, str] | None = None) -> None:
     """Every value of ``values`` (already of its declared type) within its rule in :data:`RULES`;
-    raises ``error`` naming the notebook, the parameter, the value and what it must be. Parameters
-    without a rule (paths, free text) are only type-checked."""
+    raises ``error`` naming where the value came from, the value and what it must be. ``where`` maps a
+    parameter to its source and field (``"notebooks/profiles/paper.yaml: notebooks.<nb>.parameters.<name>"``,
+    ``"command line: -p <name> (for <nb>)"``); without an entry the notebook and the parameter are named.
+    Parameters without a rule (paths, free text) are only type-checked."""
+    where = where or {}
     for k, v in values.items():
         if k in RULES and isinstance(v, (int, float, str, list)):
             ok, what = RULES[k]
@@ -179,4 +192,4 @@ def check_values(nb: str, values: dict, error=ValueError) -> None:
             except TypeError:
                 good = False
             if not good:
-                raise error(f"{nb}: parameter {k!r} = {v!r} must be {what}")
+                raise error(f"{where.get(k) or f'{nb}: parameter {k!r}'}: must be {what}, got {v!r}")

@@ -220,12 +220,14 @@ def parameters(name: str) -> dict[str, Param]:
     return out
 
 
-def _check_type(nb: str, p: Param, value: Any) -> Any:
-    """Return ``value`` coerced to ``p.type`` or raise naming the parameter."""
+def _check_type(nb: str, p: Param, value: Any, where: str | None = None) -> Any:
+    """Return ``value`` coerced to ``p.type`` or raise naming where it came from (``where``: the file or
+    the command line, and the field; default the notebook and the parameter)."""
     t = p.type.replace(" ", "")
 
     def bad():
-        return RunnerError(f"{nb}: parameter {p.name!r} must be {p.type}, got {value!r} ({type(value).__name__})")
+        return RunnerError(f"{where or f'{nb}: parameter {p.name!r}'}: must be {p.type}, got {value!r} "
+                           f"({type(value).__name__})")
 
     def scalar(kind, v):
         if kind == "int":
@@ -262,21 +264,26 @@ def _parse_cli(value: str, p: Param) -> Any:
         return value
 
 
+def profile_path(profile: str) -> Path:
+    return PROFILE_DIR / f"{profile}.yaml"
+
+
 def load_profile(profile: str) -> dict:
-    path = PROFILE_DIR / f"{profile}.yaml"
+    path = profile_path(profile)
     if not path.exists():
         choices = ", ".join(sorted(p.stem for p in PROFILE_DIR.glob("*.yaml")))
         raise RunnerError(f"unknown profile {profile!r}: choose from {choices}")
     data = checks.read_profile(path, RunnerError)     # YAML, its shape and types (hsp_lib.kit.checks)
     unknown = set(data) - {"results_dir", "timeout_s", "notebooks"}
+    name = checks.shown_path(path)
     if unknown:
-        raise RunnerError(f"{path.name}: unknown key(s) {sorted(unknown)}")
+        raise RunnerError(f"{name}: unknown key(s) {sorted(unknown)}")
     for nb, entry in (data.get("notebooks") or {}).items():
         if nb not in notebook_names():
-            raise RunnerError(f"{path.name}: unknown notebook {nb!r}")
+            raise RunnerError(f"{name}: unknown notebook {nb!r}")
         extra = set(entry or {}) - {"parameters", "expected_minutes", "timeout_s"}
         if extra:
-            raise RunnerError(f"{path.name}: notebook {nb}: unknown key(s) {sorted(extra)}")
+            raise RunnerError(f"{name}: notebook {nb}: unknown key(s) {sorted(extra)}")
     return data
 
 
@@ -284,28 +291,32 @@ def plan(names: list[str], profile: str, overrides: list[tuple[str, str]]) -> li
     """Validate everything up front.
 
     Returns per notebook ``(name, parameters to pass, effective parameters, expected minutes)``, the
-    effective ones being the notebook's defaults overlaid with the profile's and ``-p`` values.
+    effective ones being the notebook's defaults overlaid with the profile's and ``-p`` values. A bad
+    value is refused naming its source: the profile file and the field, or the command line.
     """
     prof = load_profile(profile)
+    source = checks.shown_path(profile_path(profile))
     entries = prof.get("notebooks") or {}
     jobs = []
     used = set()
     for nb in names:
         declared = parameters(nb)
         entry = entries.get(nb) or {}
-        params = {}
+        params, where = {}, {}
         for k, v in (entry.get("parameters") or {}).items():
+            where[k] = f"{source}: notebooks.{nb}.parameters.{k}"
             if k in RESERVED:
-                raise RunnerError(f"{profile}.yaml: {nb}: {k!r} is set by the runner (use --results)")
+                raise RunnerError(f"{where[k]}: set by the runner (use --results)")
             if k not in declared:
-                raise RunnerError(f"{profile}.yaml: {nb}: unknown parameter {k!r}; it declares {sorted(declared)}")
-            params[k] = _check_type(nb, declared[k], v)
+                raise RunnerError(f"{where[k]}: unknown parameter; {nb} declares {sorted(declared)}")
+            params[k] = _check_type(nb, declared[k], v, where[k])
         for k, raw in overrides:
             if k in declared and k not in RESERVED:
-                params[k] = _check_type(nb, declared[k], _parse_cli(raw, declared[k]))
+                where[k] = f"command line: -p {k} (for {nb})"
+                params[k] = _check_type(nb, declared[k], _parse_cli(raw, declared[k]), where[k])
                 used.add(k)
         effective = {k: p.default for k, p in declared.items() if k not in RESERVED} | params
-        checks.check_values(nb, params, RunnerError)         # ranges and choices, before anything runs
+        checks.check_values(nb, params, RunnerError, where)  # ranges and choices, before anything runs
         jobs.append((nb, params, effective, float(entry.get("expected_minutes", 0))))
     for k, _ in overrides:
         if k in RESERVED:
