@@ -265,6 +265,7 @@ class HSPEmptyEnv(EmptyEnv):
         self.grid = Grid(width, height)
         self.grid.wall_rect(0, 0, width, height)
         self.put_obj(Goal(), width - 2, height - 2)
+        assert self._episode_start is not None, "reset() sets the episode's start before minigrid calls _gen_grid"
         x, y, d = self._episode_start
         self.agent_pos = (x, y)
         self.agent_dir = d

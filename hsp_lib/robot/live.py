@@ -147,10 +147,12 @@ class LiveRun:
         ``perception.KNOWN_TARGET_TOL_PX``; any two of the frames so far: a look-alike green object
         seen in between does not reset the count), or the operator gave it (``known_target_px``)."""
         self.session.sync()
-        given = self.cfg.known_target_px is not None
-        if given:
-            self.session.known_target = tuple(float(v) for v in self.cfg.known_target_px)
-        obs, seen = None, []
+        known = self.cfg.known_target_px
+        given = known is not None
+        if known is not None:
+            self.session.known_target = tuple(float(v) for v in known)
+        obs: Observation | None = None
+        seen: list[tuple] = []
         for _ in range(self.cfg.perception_retries):
             obs = self.session.observe(retries=self.cfg.start_retries)
             if obs.perception is not None and obs.perception.grid is not None and obs.target is not None:

@@ -111,7 +111,7 @@ def _centre(truth: scene.Truth) -> np.ndarray:
     return np.asarray(truth.robot_center, float)
 
 
-def _blurred_mask(draw: Callable[[np.ndarray], None], sigma: float) -> np.ndarray:
+def _blurred_mask(draw: Callable[[np.ndarray], object], sigma: float) -> np.ndarray:
     m = np.zeros((scene.IMAGE_H, scene.IMAGE_W), np.float32)
     draw(m)
     return np.asarray(cv2.GaussianBlur(m, (0, 0), sigma), np.float32) if sigma > 0 else m
@@ -148,8 +148,9 @@ def _highlight(s: StressScene, rng: np.random.Generator) -> None:
         for a, r, size, asp, rot, amp, sigma in spots:
             p = c + r * R_PX * np.array([np.cos(a), np.sin(a)])
             axes = (max(1, int(size * R_PX)), max(1, int(size * R_PX * asp)))
-            m = _blurred_mask(lambda m, p=p, axes=axes, rot=rot: cv2.ellipse(
-                m, (int(p[0]), int(p[1])), axes, rot, 0, 360, 1.0, -1, cv2.LINE_AA), sigma)
+            def ellipse(m: np.ndarray, p=p, axes=axes, rot=rot) -> object:
+                return cv2.ellipse(m, (int(p[0]), int(p[1])), axes, rot, 0, 360, 1.0, -1, cv2.LINE_AA)
+            m = _blurred_mask(ellipse, sigma)
             img += (amp * m)[..., None]
     s.overlays.append(draw)
 
