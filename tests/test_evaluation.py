@@ -42,9 +42,7 @@ def test_tables():
     assert ev.mean_defined([float("nan"), 1.2, 1.4]) == pytest.approx(1.3) and ev.mean_defined([float("nan")]) is None
     assert ev.paper_blocks(3000) == [(1, 500), (501, 1000), (1001, 2000), (2001, 3000)]
     assert ev.paper_blocks(8000)[-1] == (7001, 8000) and len(ev.paper_blocks(8000)) == 9
-    assert ev.bootstrap_ci([3.0]) == (3.0, 3.0, 3.0)
-    m, lo, hi = ev.bootstrap_ci([1.0, 2.0, 3.0, 4.0])
-    assert lo < m < hi and m == 2.5
+    assert ev.mean_ci_str([3]) == "3" and ev.mean_ci_str([2.5]) == "2.50"
 
 
 def test_block_table():

@@ -162,3 +162,15 @@ def test_seed_to_seed_distance_by_hand():
 def test_bad_input_is_one_clear_error(call, match):
     with pytest.raises(ValueError, match=match):
         call()
+
+
+def test_mean_ci_str_is_the_kits_one_bootstrap():
+    from hsp_lib.rl import evaluation as ev
+
+    values = [1.1, 2.0, 3.0, 4.3]
+    ci = st.bootstrap_interval(values)
+    assert st.mean_ci_str(values) == f"{ci.estimate:.2f} [{ci.lo:.2f}, {ci.hi:.2f}]" and ci.lo < 2.6 < ci.hi
+    assert st.mean_ci_str([3, 5]).startswith("4 [") and st.mean_ci_str([7]) == "7"
+    assert ev.mean_ci_str is st.mean_ci_str  # notebooks 02-03 and 08 print intervals from one function
+    with pytest.raises(ValueError, match="empty group"):
+        st.mean_ci_str([])

@@ -283,6 +283,22 @@ def summarize(values: ArrayLike, n_boot: int = N_BOOT, seed: int = 0, level: flo
     )
 
 
+def mean_ci_str(values: ArrayLike, n_boot: int = N_BOOT, seed: int = 0, level: float = 0.95) -> str:
+    """``mean`` (one value) or ``mean [lo, hi]`` (:func:`bootstrap_interval` of the mean over seeds); counts
+    (integer inputs) print as integers where they are. The tables of notebooks 02 and 03 use it."""
+    v = check_values(values)
+    counts = all(float(x).is_integer() for x in v)
+
+    def f(x: float) -> str:
+        if counts:
+            return f"{x:.0f}" if float(x).is_integer() else f"{x:.1f}"
+        return f"{x:.2f}"
+    if len(v) == 1:
+        return f(float(v[0]))
+    ci = bootstrap_interval(v, "mean", n_boot=n_boot, seed=seed, level=level)
+    return f"{f(ci.estimate)} [{f(ci.lo)}, {f(ci.hi)}]"
+
+
 def groups(df: pd.DataFrame, value: str, by: str | Sequence[str], seed_col: str | None = "seed",
            ) -> dict[Hashable, np.ndarray]:
     """``{cell key: per-seed values}`` from a long frame (one row per run); a seed twice in a cell is an error."""

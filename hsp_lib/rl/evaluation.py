@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 import torch
 
+from ..kit.stats import mean_ci_str as mean_ci_str  # "mean [95% CI]" in the tables: the kit's one bootstrap
 from . import gridworld as gw
 from .agent import QNetwork
 from .curriculum import PAPER_SCHEDULES
@@ -135,29 +136,6 @@ def block_table(log: pd.DataFrame, blocks: list[tuple[int, int]] | None = None) 
             "success_rate_pct": round(100 * float(part.success.mean()), 2),
         })
     return pd.DataFrame(rows)
-
-
-def bootstrap_ci(values, n_boot: int = 2000, seed: int = 0, alpha: float = 0.05) -> tuple[float, float, float]:
-    """Mean and a percentile bootstrap (1 - alpha) interval over seeds; (v, v, v) for one value."""
-    v = np.asarray(values, float)
-    if len(v) == 1:
-        return float(v[0]), float(v[0]), float(v[0])
-    rng = np.random.default_rng(seed)
-    means = rng.choice(v, size=(n_boot, len(v)), replace=True).mean(1)
-    lo, hi = np.quantile(means, [alpha / 2, 1 - alpha / 2])
-    return float(v.mean()), float(lo), float(hi)
-
-
-def mean_ci_str(values) -> str:
-    """``mean`` (one value) or ``mean [lo, hi]``; counts (integer inputs) print as integers where they are."""
-    m, lo, hi = bootstrap_ci(values)
-    counts = all(float(v).is_integer() for v in np.asarray(values, float))
-
-    def f(x):
-        if counts:
-            return f"{x:.0f}" if float(x).is_integer() else f"{x:.1f}"
-        return f"{x:.2f}"
-    return f(m) if len(values) == 1 else f"{f(m)} [{f(lo)}, {f(hi)}]"
 
 
 def paper_block_curve(size: int, algorithm: str, paper: dict | str | Path = PAPER_RESULTS) -> pd.Series:
