@@ -420,10 +420,43 @@ def test_check_results_names_what_is_stale(tmp_path, monkeypatch):
         "03_c": {**good, "git_dirty": True, "files": [{"path": "f.txt", "sha256": "0" * 64}]},
     }}))
     rows = {nb: (ok, why) for nb, ok, why in runner.check_results(tmp_path)}
-    assert rows["01_a"][0] and "matches HEAD" in rows["01_a"][1]
+    assert rows["01_a"][0] and "matches today's code" in rows["01_a"][1]
     assert not rows["02_b"][0] and "hsp_lib" in rows["02_b"][1] and "changed since" in rows["02_b"][1]
     assert not rows["03_c"][0] and "uncommitted code changes" in rows["03_c"][1] and "differ or are missing" in rows["03_c"][1]
     assert rows["04_d"] == (False, "never run by the runner into this folder")
+
+
+def test_check_results_compares_code_without_docstrings_and_says_what_it_promises(tmp_path, monkeypatch):
+    from hsp_lib.kit import machine
+
+    monkeypatch.setattr(runner, "notebook_names", lambda: ["01_environment_analysis", "02_training"])
+    (tmp_path / "f.txt").write_text("bytes\n")
+    code = runner.code_record("01_environment_analysis", ["hsp_lib.rl.agent", "hsp_lib.rl.gridworld"])
+    good = {"status": "ok", "git_commit": "abc1234", "git_dirty": False, "profile": "paper",
+            "machine": machine.machine_record(), "code": code,
+            "files": [{"path": "f.txt", "sha256": sha256_of(tmp_path / "f.txt")}]}
+    changed = {**code, "modules": {**code["modules"], "hsp_lib.rl.agent": "0" * 16}}
+    (tmp_path / "manifest.json").write_text(json.dumps({"notebooks": {
+        "01_environment_analysis": good, "02_training": {**good, "code": changed, "machine": {"cpu": "Other CPU"}}}}))
+    rows = {nb: (ok, why) for nb, ok, why in runner.check_results(tmp_path)}
+    assert rows["01_environment_analysis"][0] and "same bits expected here" in rows["01_environment_analysis"][1]
+    assert not rows["02_training"][0] and "code of hsp_lib.rl.agent changed" in rows["02_training"][1]
+    # on another CPU a matching entry promises the semantics, not the bits
+    (tmp_path / "manifest.json").write_text(json.dumps({"notebooks": {"01_environment_analysis": {
+        **good, "machine": {"cpu": "Other CPU", "isa": "AVX2"}}}}))
+    ok, why = {nb: (ok, why) for nb, ok, why in runner.check_results(tmp_path)}["01_environment_analysis"]
+    assert ok and "bits reproduce on Other CPU (AVX2)" in why and "same code and semantics" in why
+
+
+def test_source_hash_ignores_docstrings_comments_and_layout_but_not_code(tmp_path):
+    from hsp_lib.kit.machine import source_hash
+
+    a, b, c = tmp_path / "a.py", tmp_path / "b.py", tmp_path / "c.py"
+    a.write_text('"""Module."""\ndef f(x):\n    """Doc."""\n    return x * 2  # twice\n')
+    b.write_text('"""Another docstring."""\n\n\ndef f(x):\n    # a comment\n    return x*2\n')
+    c.write_text('"""Module."""\ndef f(x):\n    """Doc."""\n    return x * 3\n')
+    assert source_hash(a) == source_hash(b) != source_hash(c)
+    assert source_hash(tmp_path / "none.py") == "missing"
 
 
 @pytest.mark.notebook

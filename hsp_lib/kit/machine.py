@@ -3,7 +3,9 @@ numeric packages) and the code commit. Recorded in every run's ``summary.json`` 
 manifest entry, because bits reproduce only on the same CPU with the same kernels."""
 from __future__ import annotations
 
+import ast
 import contextlib
+import hashlib
 import os
 import platform
 import subprocess
@@ -109,3 +111,44 @@ def torch_settings(threads: int | None = 1, flush_denormal: bool | None = True) 
     finally:
         torch.set_num_threads(old_threads)
         torch.set_flush_denormal(old_flush)
+
+
+def _strip_docstrings(tree: ast.AST) -> ast.AST:
+    """Drop every statement that is a bare string (docstrings of modules, classes, functions, attributes)."""
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if isinstance(body, list):
+            kept = [s for s in body if not (isinstance(s, ast.Expr) and isinstance(s.value, ast.Constant)
+                                            and isinstance(s.value.value, str))]
+            node.body = kept or [ast.Pass()]  # type: ignore[attr-defined]
+    return tree
+
+
+def source_hash(path: str | Path) -> str:
+    """sha256 (16 hex digits) of a Python file's syntax tree without docstrings and comments: the same for
+    two files that differ only in those (or in layout), different when any code differs. A notebook's
+    ``.py`` twin hashes its code cells (its markdown cells are comments). "missing" for no file, and the
+    bytes' hash for a file that does not parse."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        return "missing"
+    try:
+        tree = _strip_docstrings(ast.parse(text))
+        data = ast.dump(tree, annotate_fields=False, include_attributes=False).encode()
+    except SyntaxError:
+        data = text.encode()
+    return hashlib.sha256(data).hexdigest()[:16]
+
+
+def module_hashes(modules: list[str]) -> dict[str, str]:
+    """``module -> source_hash`` for the given ``hsp_lib`` modules (as files of this repository)."""
+    out = {}
+    for name in sorted(set(modules)):
+        rel = Path(*name.split("."))
+        path = REPO / (str(rel) + ".py")
+        if not path.exists():
+            path = REPO / rel / "__init__.py"
+        out[name] = source_hash(path)
+    return out

@@ -354,17 +354,10 @@ def versions() -> dict[str, str]:
 
 
 def machine() -> dict[str, Any]:
-    import os
+    """The machine a notebook ran on (:func:`hsp_lib.kit.machine.machine_record`)."""
+    from .machine import machine_record
 
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {"cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform()}
+    return machine_record()
 
 
 def update_manifest(results: Path, nb: str, record: dict) -> None:
@@ -382,9 +375,8 @@ def update_manifest(results: Path, nb: str, record: dict) -> None:
         os.replace(tmp, path)
 
 
-CODE_PATHS = ("hsp_lib", "notebooks", "environment.txt")
-"""What decides a notebook's results: a manifest entry matches today's code when these are the same at its
-commit as at HEAD (and the run was not made from a working tree with changes under them)."""
+CODE_PATHS = ("hsp_lib", "notebooks")
+"""Where a notebook's code lives: a run from a working tree with uncommitted changes here is marked dirty."""
 
 
 def code_dirty() -> bool:
@@ -393,13 +385,58 @@ def code_dirty() -> bool:
     return bool(_git("status", "--porcelain", "--untracked-files=normal", "--", *CODE_PATHS))
 
 
+def code_record(nb: str, modules: list[str]) -> dict[str, Any]:
+    """What decides a notebook's results besides its parameters and the machine: the code of its ``.py``
+    and of every ``hsp_lib`` module its kernel had imported, each as a hash of its syntax tree without
+    docstrings and comments (:func:`hsp_lib.kit.machine.source_hash`), and the training semantics."""
+    from ..rl.rundir import TRAINING_SEMANTICS
+    from .machine import module_hashes, source_hash
+
+    return {"notebook": source_hash(NOTEBOOK_DIR / f"{nb}.py"), "modules": module_hashes(modules),
+            "training_semantics": TRAINING_SEMANTICS}
+
+
+def _same_code(nb: str, e: dict) -> list[str]:
+    """What changed in the code of a manifest entry since it ran (empty: nothing)."""
+    code = e.get("code")
+    if not isinstance(code, dict):  # an entry of a runner that recorded only the commit
+        commit = str(e.get("git_commit", ""))
+        changed = [p for p in (*CODE_PATHS, "environment.txt") if _git("rev-parse", f"{commit}:{p}") != _git("rev-parse", f"HEAD:{p}")]
+        return [f"commit {commit[:7]}: {', '.join(changed)} changed since (an entry without module hashes)"] if changed else []
+    today = code_record(nb, list(code.get("modules", {})))
+    out = []
+    if code.get("notebook") != today["notebook"]:
+        out.append(f"notebooks/{nb}.py changed")
+    mods = [m for m, h in code.get("modules", {}).items() if today["modules"].get(m) != h]
+    if mods:
+        out.append(f"code of {', '.join(mods[:4])}{' ...' if len(mods) > 4 else ''} changed")
+    if code.get("training_semantics") != today["training_semantics"]:
+        out.append(f"training semantics {code.get('training_semantics')} -> {today['training_semantics']}")
+    return out
+
+
+def _bits_promise(e: dict) -> str:
+    """What a matching entry promises here: the same bits on its CPU, the same semantics everywhere."""
+    from .machine import machine_record
+
+    then, now = e.get("machine") or {}, machine_record()
+    keys = ("cpu", "isa", "packages")
+    where = f"{then.get('cpu', 'an unrecorded CPU')} ({then.get('isa', 'ISA not recorded')})"
+    if all(then.get(k) == now.get(k) for k in keys):
+        return f"same bits expected here (same CPU, ISA and numeric packages: {where})"
+    return f"bits reproduce on {where}; here the same code and semantics, so the same results up to rounding"
+
+
 def check_results(results: Path = COMMITTED_RESULTS) -> list[tuple[str, bool, str]]:
     """Per notebook: ``(name, ok, why)``, whether its committed results still match the current code:
-    its manifest entry is ``ok``, not made from a changed working tree, made at a commit whose
-    :data:`CODE_PATHS` equal HEAD's, and every file it recorded has the bytes it recorded."""
+    its manifest entry is ``ok``, not made from a changed working tree, with today's paper-profile
+    parameters, the same code (its ``.py`` and every library module it imported, compared without
+    docstrings and comments) and training semantics, and every file it recorded has the bytes it
+    recorded. ``why`` says what it promises: the same bits on the CPU it ran on, the same semantics
+    everywhere."""
     path = results / "manifest.json"
     entries = json.loads(path.read_text()).get("notebooks", {}) if path.exists() else {}
-    head = {p: _git("rev-parse", f"HEAD:{p}") for p in CODE_PATHS}
+    committed = results.resolve() == COMMITTED_RESULTS.resolve()
     out = []
     for nb in notebook_names():
         e = entries.get(nb)
@@ -409,18 +446,27 @@ def check_results(results: Path = COMMITTED_RESULTS) -> list[tuple[str, bool, st
         commit, problems = str(e.get("git_commit", "")), []
         if e.get("status") != "ok":
             problems.append(f"status {e.get('status')!r}")
-        if e.get("profile") != "paper" and results.resolve() == COMMITTED_RESULTS.resolve():
+        if e.get("profile") != "paper" and committed:
             problems.append(f"profile {e.get('profile')!r}, not paper")
         if e.get("git_dirty"):
             problems.append("made from a working tree with uncommitted code changes")
-        changed = [p for p in CODE_PATHS if _git("rev-parse", f"{commit}:{p}") != head[p]]
-        if changed:
-            problems.append(f"commit {commit[:7]}: {', '.join(changed)} changed since")
+        if e.get("profile") == "paper" and not e.get("overridden") and "parameters" in e:
+            try:
+                today = plan([nb], "paper", [])[0][2]
+            except RunnerError as exc:
+                today = {"?": str(exc)}
+            ran = {k: v for k, v in (e.get("parameters") or {}).items() if k != "results_dir"}
+            diff = sorted(k for k in set(today) | set(ran) if today.get(k) != ran.get(k))
+            if diff:
+                problems.append(f"paper-profile parameters changed since: {', '.join(diff[:4])}")
+        problems += _same_code(nb, e)
         bad = [f["path"] for f in e.get("files", []) if not (results / f["path"]).exists()
                or sha256_of(results / f["path"]) != f["sha256"]]
         if bad:
             problems.append(f"{len(bad)} recorded file(s) differ or are missing, e.g. {bad[0]}")
-        out.append((nb, not problems, "; ".join(problems) or f"matches HEAD (commit {commit[:7]}, {e.get('wall_s')} s)"))
+        ok = not problems
+        why = "; ".join(problems) if problems else f"matches today's code (commit {commit[:7]}, {e.get('wall_s')} s): {_bits_promise(e)}"
+        out.append((nb, ok, why))
     return out
 
 
@@ -504,11 +550,12 @@ def run(names: list[str], profile: str, overrides: list[tuple[str, str]], result
             except Exception as exc:  # kernel died, timeout, ...
                 error = f"{type(exc).__name__}: {exc}"
             wall = time.perf_counter() - t0
-            files = []
+            files, modules = [], []
             metrics_path = out_dir / METRICS_FILE
             if metrics_path.exists():
                 recorded = json.loads(metrics_path.read_text())
                 files = recorded.get("files", [])
+                modules = recorded.get("modules", [])
                 files.append({"path": str(metrics_path.relative_to(results)), "sha256": sha256_of(metrics_path)})
             if executed.exists():
                 files.append({"path": str(executed.relative_to(results)), "sha256": sha256_of(executed)})
@@ -526,6 +573,7 @@ def run(names: list[str], profile: str, overrides: list[tuple[str, str]], result
                 "wall_s": round(wall, 2),
                 "versions": versions(),
                 "machine": machine(),
+                "code": code_record(nb, modules),
                 "files": files,
             })
             if error:

@@ -31,6 +31,7 @@ import hashlib
 import json
 import math
 import os
+import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -163,6 +164,8 @@ class Recorder:
                 for f in self.files
                 if f.exists()
             ],
+            # the library modules this kernel imported: the runner hashes their code into the manifest
+            "modules": sorted(m for m in sys.modules if m == "hsp_lib" or m.startswith("hsp_lib.")),
         }
         p.write_text(json.dumps(payload, indent=2, sort_keys=True) + "\n")
         print(f"{self.notebook}: {len(self.metrics)} metrics and {len(payload['files'])} files recorded in {p}")
