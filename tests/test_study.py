@@ -397,11 +397,15 @@ def test_the_runner_knows_the_reading_keys():
 
 
 def test_the_paper_profile_trains_the_reading_it_names():
+    """study.PROFILE_READING is the one place that names the paper profile's reading: notebook 02's defaults
+    are that reading, and the paper profile overrides none of its fields."""
     from hsp_lib.kit import notebooks
 
-    ((_, _, effective, _),) = notebooks.plan(["02_training"], "paper", [])
+    ((_, params, effective, _),) = notebooks.plan(["02_training"], "paper", [])
     fields = dict(study.READINGS[study.PROFILE_READING].fields)
     assert {k: effective[k] for k in fields} == fields
+    declared = notebooks.parameters("02_training")
+    assert {k: declared[k].default for k in fields} == fields and not set(params) & set(fields)
     assert [k for k, r in study.READINGS.items() if "paper profile since the study" in r.name] == [study.PROFILE_READING]
 
 

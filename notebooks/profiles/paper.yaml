@@ -9,7 +9,6 @@ notebooks:
     expected_minutes: 40  # its longest run, 16x16 DQN under (g), took 42 minutes in the study beside other runs
     parameters:
       skip_runs: ["16x16/hsp-gated"]  # about 15 more minutes on 2 cores; run it with -p skip_runs "[]"
-      loss_reduction: keras_batched  # reading (g), the one notebook 08's verdict names closest to the paper's curves over both sizes (notebook 02 says why)
   03_evaluation:
     expected_minutes: 1
     parameters:
