@@ -383,7 +383,7 @@ def test_a_run_resumed_under_other_semantics_is_recorded_as_mixed_and_refused(tm
     monkeypatch.setattr(rundir, "TRAINING_SEMANTICS", "hsp-train-99")  # the semantics changed between the two parts
     summary = Trainer(cfg, tmp_path).train(progress=False)
     assert summary["episodes"] == 6 and summary["semantics"] == "mixed"
-    with pytest.raises(study.StaleRunError, match="'mixed'"):
+    with pytest.raises(study.StaleRunError, match=r"\(mixed; today's 'hsp-train-99'\)"):
         rundir.is_finished(tmp_path, cfg)
 
 
@@ -391,7 +391,7 @@ def test_the_runner_knows_the_reading_keys():
     from hsp_lib.kit import checks
 
     assert checks.READING_KEYS == tuple(study.READINGS)
-    with pytest.raises(ValueError, match="'readings_8' = \\['a', 'z'\\] must be"):
+    with pytest.raises(ValueError, match=r"parameter 'readings_8': must be a non-empty list, each one of .*got \['a', 'z'\]"):
         checks.check_values("08_open_choices", {"readings_8": ["a", "z"]})
     checks.check_values("02_training", {"loss_reduction": "keras_per_sample"})  # every reading is accepted
 
