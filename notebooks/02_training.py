@@ -89,6 +89,7 @@ import pandas as pd
 
 from hsp_lib.kit.notebooks import machine
 from hsp_lib.kit.record import Recorder
+from hsp_lib.kit.style import ALGORITHM_COLORS
 from hsp_lib.rl import curriculum, sweep
 from hsp_lib.rl import evaluation as ev
 from hsp_lib.rl.agent import DQNConfig, fields_doc
@@ -167,7 +168,7 @@ print(f"trained {len(configs)} runs in {train_wall / 60:.1f} min wall")
 # ## Figures 7 and 9: reward per episode
 
 # %%
-colors = {"dqn": "tab:red", "hsp-dqn": "tab:blue", "hsp-gated": "tab:green"}
+colors = ALGORITHM_COLORS  # one colour per algorithm in every figure (hsp_lib.kit.style)
 for size in sizes:
     fig, axes = plt.subplots(len(runs_of[size]), 1, figsize=(11, 2.6 * len(runs_of[size])), sharex=True, squeeze=False)
     for ax, algo in zip(axes[:, 0], runs_of[size]):

@@ -9,4 +9,5 @@
 - ``stats``     statistics over seeds: summaries, (stratified) bootstrap intervals, differences,
                 probability of improvement, curve distances
 - ``jsonio``    JSON files the kit writes and reads back, with one clear error naming a missing or broken file
+- ``style``     one colour and one printed name per algorithm, the same in every figure
 """

@@ -5,6 +5,7 @@ import textwrap
 
 import pandas as pd
 
+from ...kit.style import ALGORITHM_COLORS
 from .analysis import paper_algorithms, paper_curve
 from .plan import ALGORITHMS, READINGS, StudyError
 
@@ -20,7 +21,7 @@ def plot_learning_curves(curves: pd.DataFrame, stage: str, ax_grid=None, band: t
     if not readings:
         raise StudyError(f"no finished runs of stage {stage} to plot")
     size = 16 if stage == "16x16" else 8
-    colours = {"dqn": "tab:blue", "hsp-dqn": "tab:orange", "hsp-gated": "tab:green"}
+    colours = ALGORITHM_COLORS
     if ax_grid is None:  # at most 4 panels a row
         ncol = min(4, len(readings))
         nrow = -(-len(readings) // ncol)
@@ -70,7 +71,7 @@ def plot_seed_curves(curves: pd.DataFrame, stage: str, df: pd.DataFrame | None =
         raise StudyError(f"no finished runs of stage {stage} to plot")
     algos = [a for a in ALGORITHMS[stage] if a in set(sub.algorithm)]
     size = 16 if stage == "16x16" else 8
-    colours = {"dqn": "tab:blue", "hsp-dqn": "tab:orange", "hsp-gated": "tab:green"}
+    colours = ALGORITHM_COLORS
     fig, grid = plt.subplots(len(readings), len(algos), figsize=(4.2 * len(algos), 3.2 * len(readings)),
                              sharex=True, sharey=True, squeeze=False)
     greedy = {} if df is None or df.empty else {(r.stage, r.reading, r.algorithm, int(r.seed)): float(r.success_pct)

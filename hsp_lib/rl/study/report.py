@@ -7,11 +7,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ...kit.style import ALGORITHM_NAMES
 from .analysis import closest_reading, overall_distance
 from .plan import READINGS
-
-ALGORITHM_NAMES = {"dqn": "DQN", "hsp-dqn": "HSP-DQN", "hsp-gated": "HSP-gated"}  # as the verdict's sentences write them
-
 
 
 # ----------------------------------------------------------------------------- the verdict
