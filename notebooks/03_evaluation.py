@@ -23,18 +23,18 @@ skip_runs: list[str] = []  # size/algorithm pairs notebook 02 left out, e.g. "16
 zone_goals: int = 196  # goal cells used in the goal-anywhere check (196: all of 16x16)
 
 # %%
-import json
 import time
-from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 from IPython.display import display
 
-from hsp_lib.kit.record import Recorder, markdown_table
+from hsp_lib.kit.record import Recorder
+from hsp_lib.kit.style import ALGORITHM_COLORS
 from hsp_lib.rl import evaluation as ev
 from hsp_lib.rl import gridworld as gw
+from hsp_lib.rl import report as rl_report
 from hsp_lib.rl import zones
 from hsp_lib.rl.rundir import grid_name, run_name
 from hsp_lib.rl.runs import algos_for, success_summary
@@ -42,7 +42,6 @@ from hsp_lib.rl.training import load_model
 
 rec = Recorder("03_evaluation", results_dir)
 runs_root = rec.root / "runs"
-paper = json.loads(Path("data/paper_results.json").read_text())
 runs_of = {size: algos_for(size, algorithms, skip_runs) for size in (8, 16)}
 
 # %% [markdown]
@@ -99,7 +98,7 @@ fig, ax = plt.subplots(figsize=(12, 4))
 order = np.argsort(results[run_name(size, algos[0], seed)]["optimal"].to_numpy(), kind="stable")
 for algo in algos:
     df = results[run_name(size, algo, seed)]
-    ax.plot(df["steps"].to_numpy()[order], lw=0.8, label=algo)
+    ax.plot(df["steps"].to_numpy()[order], lw=0.8, color=ALGORITHM_COLORS.get(algo), label=algo)
 ax.plot(results[run_name(size, algos[0], seed)]["optimal"].to_numpy()[order], "k", lw=1.5, label="BFS optimum")
 ax.set_xlabel("start state (sorted by optimal length)"); ax.set_ylabel("path length (50 = failed)")
 ax.set_title("Figure 29(b): path length per start state"); ax.legend()
@@ -111,12 +110,6 @@ rec.figure(fig, "fig29b_path_length")
 
 # %%
 comparisons = {}
-
-
-def ratio_str(x: float | None) -> str:
-    return "undefined (no start solved)" if x is None else f"{x:.3f}"
-
-
 if "dqn" in algorithms and "hsp-dqn" in algorithms:
     for size in sizes:
         comps = [ev.path_comparison(results[run_name(size, "dqn", s)], results[run_name(size, "hsp-dqn", s)]) for s in seeds]
@@ -160,84 +153,8 @@ if zone_name:
 # the runner joins it with the other notebooks' sections into `results/paper_vs_kit.md`.
 
 # %%
-def kit_blocks(size, algo):
-    logs = [pd.read_csv(runs_root / run_name(size, algo, s) / "log.csv.gz") for s in seeds]
-    tabs = [ev.block_table(l, ev.paper_blocks(int(l.episode.max()))) for l in logs]
-    return tabs, logs
-
-lines = ["## Training and greedy evaluation, paper profile (notebooks 02 and 03)", "",
-         f"Seeds: {seeds}. With more than one seed, kit values are means with a 95% bootstrap interval. "
-         "Notebook 08's study gives the multi-seed answer under each reading of the open choices.", ""]
-for size, tname in ((8, "table1_8x8"), (16, "table2_16x16")):
-    if size not in sizes:
-        continue
-    lines += [f"## Table {1 if size == 8 else 2}: training per episode block, {size}x{size}", ""]
-    for algo in ("dqn", "hsp-dqn"):
-        if algo not in algorithms:
-            continue
-        tabs, logs = kit_blocks(size, algo)
-        p = paper[tname][algo]
-        n = min(len(p["blocks"]), len(tabs[0]))
-        rows = pd.DataFrame({
-            "episodes": tabs[0].episodes[:n],
-            "paper steps": p["total_steps"][:n],
-            "kit steps": [ev.mean_ci_str([t.total_steps.iloc[i] for t in tabs]) for i in range(n)],
-            "paper success %": p["success_rate_pct"][:n],
-            "kit success %": [ev.mean_ci_str([t.success_rate_pct.iloc[i] for t in tabs]) for i in range(n)],
-        })
-        total = [int(l.steps.sum()) for l in logs]
-        lines += [f"**{algo}**: total steps paper {p['total']}, kit {ev.mean_ci_str(total)}; "
-                  f"average steps per episode paper {p['avg_steps']}, kit {ev.mean_ci_str([t / len(l) for t, l in zip(total, logs)])}", "",
-                  markdown_table(rows), ""]
-if 16 in sizes:
-    lines += ["## Table 8: training cost, 16x16", "", "| algorithm | paper steps | paper hours | kit steps | kit minutes |", "|---|---|---|---|---|"]
-    for algo in ("dqn", "hsp-dqn"):
-        if algo in algorithms:
-            sums = [json.loads((runs_root / run_name(16, algo, s) / "summary.json").read_text()) for s in seeds]
-            p = paper["table8_16x16"][algo]
-            lines.append(f"| {algo} | {p['total_steps']} | {p['training_hours']} | {ev.mean_ci_str([s['env_steps'] for s in sums])} | "
-                         f"{ev.mean_ci_str([s['wall_s'] / 60 for s in sums])} |")
-    lines += ["", f"Paper machine: {paper['table8_16x16']['machine']}. Kit machine: see `results/tables/table8_training_time.md`.", ""]
-    lines += ["## Table 9: greedy success from all 780 starts, 16x16", "", "| algorithm | paper succeeded | paper % | kit succeeded | kit % |", "|---|---|---|---|---|"]
-    for algo in ("dqn", "hsp-dqn"):
-        if algo in algorithms:
-            per = [results[run_name(16, algo, s)] for s in seeds]
-            p = paper["table9_16x16"][algo]
-            lines.append(f"| {algo} | {p['succeeded']} | {p['success_rate_pct']} | {ev.mean_ci_str([q.success.sum() for q in per])} | "
-                         f"{ev.mean_ci_str([100 * q.success.mean() for q in per])} |")
-    if "16x16" in comparisons:
-        lines += ["", f"HSP-DQN path shorter than DQN's: paper {paper['hsp_shorter_than_dqn_pct']}%, kit {comparisons['16x16']['b_shorter_pct']:.1f}% "
-                  f"(equal {comparisons['16x16']['equal_pct']:.1f}%). Kit path length over the BFS optimum on solved starts: "
-                  f"DQN {ratio_str(comparisons['16x16']['a_over_optimal'])}, HSP-DQN {ratio_str(comparisons['16x16']['b_over_optimal'])}."]
-if zone_result:
-    lines += ["", "## Goal anywhere (Section 5.4)", "",
-              f"Zone mapping with `{zone_result['model']}`: arrived in {zone_result['arrived']} of {zone_result['conditions']} conditions "
-              f"({zone_result['goals']} goal cells x 780 robot states); the BFS-optimal policy through the same mapping: "
-              f"{zone_result['bfs_policy_arrived']} of {zone_result['conditions']}. Paper: all 152,880 claimed."]
-if zone_result is not None or 16 in sizes:
-    # The paper's own inconsistency, from its own numbers: Section 5.4 claims every one of the 196 x 780
-    # conditions succeeds, but its Table 9 lists starts from which HSP-DQN fails with the goal in the corner.
-    failed = paper["table9_16x16"]["hsp-dqn"]["failed"]
-    n_goals, n_states = 14 * 14, len(gw.start_states(16))
-    lines += ["", "## The paper against itself: Section 5.4 and Table 9", "",
-              f"Section 5.4 claims success in all {n_goals * n_states:,} conditions ({n_goals} goal cells x {n_states} robot "
-              f"states). Its Table 9 lists {failed} of the {n_states} starts from which HSP-DQN fails with the goal in the "
-              f"corner, and the corner goal is one of the {n_goals}, so at least {failed} of the {n_goals * n_states:,} "
-              "conditions fail by the paper's own numbers."]
-if 16 in sizes and {"dqn", "hsp-dqn"} <= set(runs_of[16]):
-    # The single-profile comparison, computed from the numbers above; notebook 08 gives the multi-seed verdict.
-    rate = {a: float(np.mean([100 * results[run_name(16, a, s)].success.mean() for s in seeds])) for a in ("dqn", "hsp-dqn")}
-    steps = {a: float(np.mean([json.loads((runs_root / run_name(16, a, s) / "summary.json").read_text())["env_steps"] for s in seeds]))
-             for a in ("dqn", "hsp-dqn")}
-    lines += ["", f"## Table 9's ordering under the paper profile ({len(seeds)} seed{'s' if len(seeds) > 1 else ''})", "",
-              f"- Greedy success on 16x16: paper HSP-DQN {paper['table9_16x16']['hsp-dqn']['success_rate_pct']}%, DQN "
-              f"{paper['table9_16x16']['dqn']['success_rate_pct']}%; kit HSP-DQN {rate['hsp-dqn']:.2f}%, DQN "
-              f"{rate['dqn']:.2f}%: HSP-DQN {'above' if rate['hsp-dqn'] > rate['dqn'] else 'not above'} DQN.",
-              f"- Training steps: paper HSP-DQN {paper['table8_16x16']['hsp-dqn']['total_steps']:,}, DQN "
-              f"{paper['table8_16x16']['dqn']['total_steps']:,}; kit HSP-DQN {steps['hsp-dqn']:,.0f}, DQN "
-              f"{steps['dqn']:,.0f}: HSP-DQN {'fewer' if steps['hsp-dqn'] < steps['dqn'] else 'not fewer'}.",
-              "- Too few seeds for a verdict: see the open-choice study (notebook 08) below."]
-report = "\n".join(lines) + "\n"
+report = rl_report.evaluation_section(runs_root, results, sizes=sizes, algorithms=algorithms, seeds=seeds,
+                                      runs_of=runs_of, comparisons=comparisons, zone_result=zone_result)
 rec.path("03_evaluation/paper_vs_kit.md").write_text(report)
 print(report)
 

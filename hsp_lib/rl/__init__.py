@@ -10,6 +10,7 @@
 - ``rundir``     one owner of a run folder: its name, state (open, finished, stale), config check, the training semantics key
 - ``golden``     golden training logs that guard the training semantics
 - ``evaluation`` greedy evaluation from every start state, the paper's tables, greedy failure analysis
+- ``report``     notebook 03's section of ``results/paper_vs_kit.md`` (Tables 1, 2, 8, 9, Section 5.4)
 - ``runs``       run names, which runs a profile trains, results aggregated over seeds
 - ``sweep``      sweeps of many training runs on Ray, local or on a cluster (``python -m hsp_lib.rl.sweep``)
 - ``study``      the open-choice study of notebook 08: readings of the paper's open training choices
