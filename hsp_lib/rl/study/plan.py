@@ -83,9 +83,13 @@ BASELINE_READING = "a"
 paper profile now uses (g), the reading the study's verdict names closest to the paper's curves over both
 sizes; notebook 02 says why.)"""
 PROFILE_READING = "g"
-"""The reading the ``paper`` profile's notebook 02 trains (a test holds the profile to it): by a rule fixed
-before the 16x16 results, the reading the study's verdict names closest to the paper's curves over both
-sizes. Notebook 02 gives the numbers."""
+"""The one place naming the reading of the ``paper`` profile: notebook 02's parameter defaults are this
+reading's fields and the profile overrides none of them (``tests/test_study.py`` holds both to it).
+:class:`~hsp_lib.rl.agent.DQNConfig`'s own defaults stay the paper's printed values with reading (a)'s
+open choices: changing them would change what every config built from defaults trains to. (g) is the
+reading the study's verdict names closest to the paper's curves over both sizes, by a rule committed
+after the first 16x16 seeds of (g) were in: a choice made after seeing results. Notebook 02 gives the
+numbers."""
 STAGES = ("8x8", "8x8-short", "16x16")
 ALGORITHMS = {"8x8": ("dqn", "hsp-dqn"), "8x8-short": ("dqn", "hsp-dqn"), "16x16": ("dqn", "hsp-dqn", "hsp-gated")}
 
