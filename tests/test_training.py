@@ -174,3 +174,24 @@ def test_bad_weights_name_the_file_and_the_tensor(trained8, tmp_path, kind):
             "nan": "holds 55296 NaN or infinite value", "inf": "holds 108 NaN or infinite value"}[kind]
     with pytest.raises(ValueError, match=f"{bad / 'model.pt'}: .*{want}"):
         load_model(bad)
+
+
+def test_training_leaves_the_callers_torch_settings_as_they_were(tmp_path):
+    """A Lab kernel that trains keeps its own thread count and denormal handling (training sets its own)."""
+    from hsp_lib.kit.machine import flush_denormal_enabled
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    torch.set_flush_denormal(False)
+    try:
+        tr = Trainer(DQNConfig(algorithm="dqn", **SHORT), tmp_path)
+        assert torch.get_num_threads() == 2 and not flush_denormal_enabled()  # constructing changes nothing
+        summary = tr.train(progress=False)
+        assert summary["machine"]["threads"] == 1  # it trained on one thread...
+        assert torch.get_num_threads() == 2 and not flush_denormal_enabled()  # ...and restored the caller's
+        torch.set_flush_denormal(True)
+        Trainer(DQNConfig(algorithm="dqn", **SHORT), tmp_path / "b").train(progress=False)
+        assert flush_denormal_enabled()
+    finally:
+        torch.set_num_threads(before)
+        torch.set_flush_denormal(False)

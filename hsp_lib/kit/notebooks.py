@@ -342,15 +342,10 @@ def _git(*args) -> str:
 
 
 def versions() -> dict[str, str]:
-    from importlib.metadata import PackageNotFoundError, version
+    from .machine import package_versions
 
-    out = {"python": platform.python_version()}
-    for pkg in ("torch", "numpy", "minigrid", "gymnasium", "papermill", "opencv-python-headless", "pandas", "pyserial"):
-        try:
-            out[pkg] = version(pkg)
-        except PackageNotFoundError:
-            out[pkg] = "not installed"
-    return out
+    return {"python": platform.python_version(), **package_versions(
+        ("torch", "numpy", "minigrid", "gymnasium", "papermill", "opencv-python-headless", "pandas", "pyserial"))}
 
 
 def machine() -> dict[str, Any]:

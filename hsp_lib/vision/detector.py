@@ -47,6 +47,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from ..kit.machine import torch_settings
 from .frames import check_frame
 from .heading import RIG_TRIANGLE_CHECK, robust_heading
 from .rig import RIG
@@ -554,13 +555,13 @@ def load_detector(path=DEFAULT_WEIGHTS, threshold: float | None = None, dominanc
                     rig_match if rig_match is not None else cfg.get(RIG_MATCH))
 
 
+@torch_settings(threads=1, flush_denormal=None)  # one thread while it trains, the caller's setting after
 def fit_detector(config: DetectorConfig = DetectorConfig(), *, out: str | Path | None = None,
                  extra_samples: Sequence[Sample] = (), progress=None, init: Detector | None = None):
     """Render ``config.n_train`` frames, train a detector (fresh, or continuing ``init``), optionally
     save it to ``out`` (with the loss log as ``<out>.log.csv``). ``extra_samples`` (for example real
     photos from :func:`load_folder`) are mixed in. Returns (Detector, log rows)."""
     c = config
-    torch.set_num_threads(1)
     samples = make_dataset(c.n_train, c.seed, p_all=c.p_all, p_robot=c.p_robot, p_target=c.p_target) + list(extra_samples)
     torch.manual_seed(c.seed)
     model = init.model if init is not None else CenterNet(c.width)

@@ -21,6 +21,7 @@ import cv2
 import numpy as np
 import torch
 
+from ..kit.machine import torch_settings
 from . import floorcal_eval, scene, stress
 from .detector import (
     DEFAULT_THRESHOLD,
@@ -310,6 +311,7 @@ The phases draw disjoint training seeds (bucket seeds 2 and 3, stress seeds 0-15
 camera scenes 0-659 and 10 000-10 159)."""
 
 
+@torch_settings(threads=1, flush_denormal=None)  # one thread while it trains, the caller's setting after
 def fit_widened_detector(recipe: WidenedRecipe | Sequence[WidenedRecipe] = WIDENED_PHASES,
                          out: str | Path | None = None, progress=None,
                          base_weights: str | Path = SHIPPED_V1_WEIGHTS, samples: list[Sample] | None = None,
@@ -325,7 +327,6 @@ def fit_widened_detector(recipe: WidenedRecipe | Sequence[WidenedRecipe] = WIDEN
     in the json, as the kit's default weights were made (:data:`DEFAULT_DECODING`); None: the strict
     rule. Returns (Detector, log rows; steps and seconds counted on across phases, ``phase`` 1, 2, ...)."""
     phases = (recipe,) if isinstance(recipe, WidenedRecipe) else tuple(recipe)
-    torch.set_num_threads(1)
     if out is not None and Path(out).resolve() in {Path(base_weights).resolve()} | (
             {Path(resume[1]).resolve()} if resume else set()):
         raise ValueError(f"{out}: the widened recipe does not overwrite the weights it starts from")

@@ -16,7 +16,7 @@ class Reading:
     """One reading of the paper's open training choices."""
 
     key: str
-    """Short label used in run folders and tables (``a`` .. ``e``, as in the study's issue)."""
+    """Short label used in run folders and tables (``a`` .. ``h``)."""
     name: str
     """What the reading is, in a few words."""
     fields: Mapping[str, Any]
@@ -28,7 +28,7 @@ class Reading:
 READINGS: dict[str, Reading] = {r.key: r for r in [
     Reading("a", "Keras template, epsilon decayed per episode (summed loss, no target network, gamma 0.95)",
             {"loss_reduction": "sum", "target_update": 0, "gamma": 0.95},
-            "The kit's paper profile until the study (the issue's baseline, always trained on 16x16). The "
+            "The kit's paper profile until the study (the study's baseline, always trained on 16x16). The "
             "paper's Table 6 (memory 2000, per-episode epsilon decay 0.9995, "
             "epsilon floor 0.001) matches the widely copied Keras DQN template, which has gamma 0.95, no target "
             "network and a timeout treated as terminal; the summed squared error is the simplest batched form."),
@@ -57,7 +57,7 @@ READINGS: dict[str, Reading] = {r.key: r for r in [
             "after every update, not after every episode. Tables 1 and 2 print epsilon per episode, but their "
             "step counts need a near-greedy agent early: 8x8 DQN takes 4127 steps over episodes 500-1000 at "
             "99.8% success, while under (a) epsilon is still 0.6-0.78 there (the kit's (a) takes about 13,600). "
-            "Added by the study after the 8x8 results of (a) and (c) (the issue's 'if the 8x8 results point "
+            "Added by the study after the 8x8 results of (a) and (c) (its plan allowed a further reading 'if the 8x8 results point "
             "there')."),
     Reading("g", "batched Keras template: the per-sample mse losses summed into one update, epsilon decayed per update (the paper profile since the study)",
             {"loss_reduction": "keras_batched", "target_update": 0, "gamma": 0.95, "eps_decay_per": "update"},
@@ -72,14 +72,14 @@ READINGS: dict[str, Reading] = {r.key: r for r in [
             "with the template's decay. Its updates are 64x smaller than (f)'s; added with (g) for the same "
             "reason, so that (f), (g) and (h) span update sizes 1, 1/3 and 1/64 under the same decay."),
 ]}
-"""The readings of the study: (a)-(e) in the order of the issue that asked for it, then (f), which the
+"""The readings of the study: (a)-(e) as the study was first planned, then (f), which the
 first 8x8 results pointed to, and (g), (h), which (f)'s 8x8 results pointed to. (b) is the literal
 template in both its update and its epsilon decay; its batched partner on the short budget is (g).
 A target network with per-update decay ((e) with (f)'s decay) is left out to bound the cost: (e) against
 (d) measures what a target network changes; were (h) the closest reading at 8x8, it would be the next to add."""
 
 BASELINE_READING = "a"
-"""The issue's baseline reading, always trained on 16x16: the kit's paper profile before the study. (The
+"""The study's baseline reading, always trained on 16x16: the kit's paper profile before the study. (The
 paper profile now uses (g), the reading the study's verdict names closest to the paper's curves over both
 sizes; notebook 02 says why.)"""
 PROFILE_READING = "g"
