@@ -8,7 +8,7 @@ LAB_ROOT ?= $(CURDIR)
 # Where torch's CPU wheel comes from: this machine's wheel folder when it has one, else PyTorch's CPU index.
 TORCH_CPU ?= $(if $(wildcard /opt/wheels/torch-*),--find-links /opt/wheels,--extra-index-url https://download.pytorch.org/whl/cpu)
 
-.PHONY: install reproduce smoke test lint lock lab sync bench check-results
+.PHONY: install reproduce smoke test test-fast lint lock lab sync bench check-results
 
 $(VENV)/.installed: environment.txt pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -27,6 +27,10 @@ smoke: install  ## the quick look: every notebook with small parameters, into re
 
 test: install  ## the test suite (runs every notebook in the smoke profile)
 	$(PY) -m pytest
+
+# The markers are declared in pyproject.toml (--strict-markers); the browser test (tests/test_browser.py) is marked notebook and slow.
+test-fast: install  ## the inner loop: every test not marked slow, notebook or firmware (so no browser test either); under 3 minutes
+	$(PY) -m pytest -m "not slow and not notebook and not firmware" -q
 
 lint: install  ## ruff on the whole tree and mypy on hsp_lib/ (both configured in pyproject.toml)
 	$(PY) -m ruff check .

@@ -23,6 +23,7 @@ def test_shipped_weights_are_small():
     assert cfg["arch"] == "CenterNet" and cfg["classes"] == ["robot", "target"]
 
 
+@pytest.mark.slow
 def test_detects_on_fresh_renders(det):
     samples = D.make_dataset(60, seed=777_000, p_robot=0.8, p_target=0.8)
     s = E.summarise(E.match_rows(det, samples))
@@ -32,6 +33,7 @@ def test_detects_on_fresh_renders(det):
         assert s[cls]["err_cm_p95"] <= 1.0
 
 
+@pytest.mark.slow
 def test_empty_frame_has_no_detection(det):
     for seed in range(3):
         f, t = scene.render(None, None, scene.sample_conditions(np.random.default_rng(seed), "all"))
@@ -133,6 +135,7 @@ def test_real_photo_folder_round_trip(tmp_path):
         D.load_folder(tmp_path / "nowhere")
 
 
+@pytest.mark.slow
 def test_training_reduces_the_loss():
     torch.set_num_threads(1)
     samples = D.make_dataset(24, seed=3)

@@ -16,7 +16,7 @@ def bfs_table(size):
     return np.argmin(np.where(goal, 0, pad[nxt]), axis=1)
 
 
-@pytest.mark.parametrize("size", [8, 16])
+@pytest.mark.parametrize("size", [8, pytest.param(16, marks=pytest.mark.slow)])
 def test_fast_evaluation_equals_minigrid(size):
     torch.manual_seed(7)
     net = QNetwork(size)

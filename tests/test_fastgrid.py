@@ -7,7 +7,7 @@ from hsp_lib.rl import gridworld as gw
 from hsp_lib.rl.fastgrid import BatchedGrid, rollout
 
 
-@pytest.mark.parametrize("size", [8, 16])
+@pytest.mark.parametrize("size", [8, pytest.param(16, marks=pytest.mark.slow)])
 def test_twin_equals_minigrid_on_every_start_and_random_actions(size):
     starts = gw.start_states(size)
     n = len(starts)

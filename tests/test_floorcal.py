@@ -104,6 +104,7 @@ def test_calibration_recovers_a_known_synthetic_camera():
     assert pose["height_cm"] == pytest.approx(cam.height_cm, rel=0.005)
 
 
+@pytest.mark.slow
 def test_calibration_from_rendered_board_views():
     """The whole path on rendered frames: the board found in every view, the camera recovered."""
     cam = hidden_camera()

@@ -173,6 +173,7 @@ def test_sync_rewrites_an_untouched_ipynb_from_an_edited_py(nbcopy):
 
 
 # ----------------------------------------------------------------------------- runner messages
+@pytest.mark.slow
 def test_unknown_parameter_lists_the_valid_names_and_points_to_list():
     p = subprocess.run([sys.executable, "-m", "hsp_lib.kit.notebooks", "run", "01", "--profile", "smoke",
                         "-p", "no_such_param", "1"], cwd=REPO, capture_output=True, text=True)

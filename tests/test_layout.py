@@ -10,6 +10,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 PKG = Path(__file__).resolve().parents[1] / "hsp_lib"
 MAY_IMPORT = {
     "kit": set(),
@@ -114,6 +116,7 @@ def test_no_import_cycles():
     assert not cycles, "import cycles:\n" + "\n".join(" -> ".join(c) for c in cycles)
 
 
+@pytest.mark.slow
 def test_the_real_hardware_path_does_not_import_the_simulator():
     """The live loop, the calibration and the session read the rig's constants from vision.rig, not
     from the renderer (scene) or the simulated robot (simrobot); those load only for a simulated run."""

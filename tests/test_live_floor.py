@@ -19,6 +19,7 @@ def test_hidden_camera_model_is_the_sim_cameras(tmp_path):
         hidden_camera_model(3, 6.0)
 
 
+@pytest.mark.slow
 def test_floor_step_uses_the_floor_section_checked_against_the_simulated_camera():
     cam = hidden_camera_model(0)
     cal = Calibration(60.0, 10.0, "test", exact_floor(cam))

@@ -229,6 +229,7 @@ def run_cli(*args):
     return subprocess.run([sys.executable, "-m", "hsp_lib.kit.notebooks", *args], cwd=REPO, capture_output=True, text=True)
 
 
+@pytest.mark.slow
 def test_refuses_unknown_parameter_and_wrong_type(tmp_path):
     p = run_cli("run", "01", "--profile", "smoke", "--results", str(tmp_path), "-p", "n_episodez", "5")
     assert p.returncode == 2 and "-p n_episodez: unknown parameter name" in p.stderr

@@ -111,6 +111,7 @@ def population_runs(tmp_path_factory):
 
 
 @pytest.mark.parametrize("i", range(len(MIXED)))
+@pytest.mark.slow
 def test_member_alone_equals_member_in_a_population_of_8(population_runs, tmp_path, i):
     """Each member's log and final weights: bit-identical trained alone and among 7 others with other configs."""
     Trainer(MIXED[i], tmp_path).train(progress=False)
@@ -119,10 +120,12 @@ def test_member_alone_equals_member_in_a_population_of_8(population_runs, tmp_pa
     assert len(log_of(tmp_path)) == MIXED[i].n_episodes
 
 
+@pytest.mark.slow
 def test_members_with_different_seeds_differ(population_runs):
     assert not log_of(population_runs / "m0").equals(log_of(population_runs / "m5"))
 
 
+@pytest.mark.slow
 def test_killed_population_resumes_to_the_same_result(population_runs, tmp_path):
     cfgs, dirs = MIXED[:3] + MIXED[6:7], [tmp_path / f"m{i}" for i in (0, 1, 2, 6)]
     PopulationTrainer(cfgs, dirs).train(progress=False, stop_after=13)  # "killed" after 13 episodes
@@ -136,6 +139,7 @@ def test_killed_population_resumes_to_the_same_result(population_runs, tmp_path)
         assert weights_equal(d, population_runs / f"m{i}")
 
 
+@pytest.mark.slow
 def test_same_population_twice_is_bit_identical(population_runs, tmp_path):
     train_population(MIXED[:2], [tmp_path / "a", tmp_path / "b"], progress=False)
     assert weights_equal(tmp_path / "a", population_runs / "m0") and weights_equal(tmp_path / "b", population_runs / "m1")

@@ -104,6 +104,7 @@ def test_pty_open_is_exclusive(sim):
             RobotLink(sim.port)
 
 
+@pytest.mark.slow
 def test_retries_never_move_the_robot_twice():
     params = SimParams(time_scale=100, seed=2, p_loss=0.2, p_corrupt=0.05, p_ack_loss=0.4)
     with SimRobotProcess(params) as s:
@@ -223,6 +224,7 @@ def test_fit_through_origin_recovers_a_slope():
 
 
 # ----------------------------------------------------------------------------- calibration and live run on the simulator
+@pytest.mark.slow
 def test_calibration_recovers_the_hidden_constants_within_2_percent():
     params = SimParams(time_scale=40, seed=5, p_loss=0.1, p_ack_loss=0.1)
     cal, df, info, rep = run_calibration(sim=params, link_kw=FAST, moves=calib_moves(repeats=1))
@@ -232,6 +234,7 @@ def test_calibration_recovers_the_hidden_constants_within_2_percent():
     assert len(df) == len(calib_moves(repeats=1)) and rep["last_command"] == "S"
 
 
+@pytest.mark.slow
 def test_live_run_reaches_the_target_through_faults(tmp_path):
     params = SimParams(time_scale=40, seed=4, x=35, y=130, heading=123, p_loss=0.2, p_corrupt=0.05, p_ack_loss=0.25)
     cal = Calibration(*params.hidden(), "hidden")
@@ -280,6 +283,7 @@ def run_cli(*args):
     return subprocess.run([sys.executable, "-m", "hsp_lib.robot.live", *args], capture_output=True, text=True, timeout=300)
 
 
+@pytest.mark.slow
 def test_cli_defaults_to_the_simulator(tmp_path):
     p = run_cli("--calibration", "table3", "--sim-time-scale", "50", "--out", str(tmp_path))
     assert p.returncode == 0, p.stderr[-2000:]
@@ -295,6 +299,7 @@ def test_cli_defaults_to_the_simulator(tmp_path):
         assert gif.n_frames >= len(log["trajectory"]) and gif.size == (400, 300)
 
 
+@pytest.mark.slow
 def test_cli_names_a_missing_port(tmp_path):
     p = run_cli("--port", "/dev/ttyNOSUCH", "--camera", "0", "--calibration", "table3", "--out", str(tmp_path))
     assert p.returncode == 2 and "/dev/ttyNOSUCH" in p.stderr and "Traceback" not in p.stderr
@@ -359,6 +364,7 @@ def test_sim_ends_when_its_host_is_killed():
     assert not alive()
 
 
+@pytest.mark.slow
 def test_cli_help_shows_every_default():
     p = run_cli("--help")
     assert p.returncode == 0
@@ -374,6 +380,7 @@ def test_cli_default_output_folder_is_git_ignored():
     assert p.returncode == 0
 
 
+@pytest.mark.slow
 def test_cli_setup_failure_writes_the_log_over_a_stale_one(tmp_path):
     (tmp_path / "live_log.json").write_text(json.dumps({"summary": {"outcome": "reached"}}))
     p = run_cli("--model", str(tmp_path / "no_model"), "--calibration", "table3", "--out", str(tmp_path))
@@ -384,6 +391,7 @@ def test_cli_setup_failure_writes_the_log_over_a_stale_one(tmp_path):
 
 
 @pytest.mark.parametrize("sig, status, word", [("SIGTERM", 143, "SIGTERM"), ("SIGINT", 130, "Ctrl-C")])
+@pytest.mark.slow
 def test_cli_signal_stops_the_robot_and_writes_the_log(tmp_path, sig, status, word):
     import signal
     import subprocess

@@ -70,6 +70,7 @@ def test_grid_names_axes_and_per_size_values():
     assert all(len(p) == 1 for p in sweep.populations(runs, slots=2, population=1))
 
 
+@pytest.mark.slow
 def test_sweep_on_ray_equals_direct_training(ray_local, reference, tmp_path):
     result = sweep.run(GRID, tmp_path, progress=False)
     assert sorted(result.trained) == sorted(result.runs) and len(result.runs) == 4
@@ -83,6 +84,7 @@ def test_sweep_on_ray_equals_direct_training(ray_local, reference, tmp_path):
     assert "| 8x8/dqn/seed0 | 8 | dqn | 0 | 16 |" in md  # integers printed as integers
 
 
+@pytest.mark.slow
 def test_killed_worker_is_retried_and_its_run_resumes(ray_local, reference, tmp_path):
     target = tmp_path / "8x8/hsp-dqn/seed1"
     out: dict = {}
@@ -109,6 +111,7 @@ def test_killed_worker_is_retried_and_its_run_resumes(ray_local, reference, tmp_
     assert sorted(table.run) == sorted(result.runs) and len(table) == 4
 
 
+@pytest.mark.slow
 def test_interrupted_driver_restarts_without_retraining_finished_runs(ray_local, reference, tmp_path):
     order = list(sweep.expand(GRID))
     env = dict(os.environ, PYTHONPATH=str(REPO), RAY_AUTH_MODE="token")
@@ -146,6 +149,7 @@ def test_interrupted_driver_restarts_without_retraining_finished_runs(ray_local,
     assert again.trained == []
 
 
+@pytest.mark.slow
 def test_a_failing_run_is_reported_and_the_others_finish(ray_local, tmp_path):
     grid = dict(GRID, algorithm=["dqn"], n_episodes=4)
     bad = tmp_path / "8x8/dqn/seed1"
@@ -164,6 +168,7 @@ def test_task_refuses_a_results_folder_it_does_not_share(tmp_path):
     assert not (tmp_path / "8x8").exists()
 
 
+@pytest.mark.slow
 def test_finished_run_with_another_config_is_refused(reference, tmp_path):
     shutil.copytree(reference / "8x8/dqn/seed0", tmp_path / "8x8/dqn/seed0")
     with pytest.raises(ValueError, match=r"8x8/dqn/seed0: finished run was trained with a different config \{'gamma'"):
@@ -204,6 +209,7 @@ def _free_port():
         return s.getsockname()[1]
 
 
+@pytest.mark.slow
 def test_unreachable_address_fails_quickly_naming_it(tmp_path):
     address = f"127.0.0.1:{_free_port()}"
     proc = subprocess.run([sys.executable, "-m", "hsp_lib.rl.sweep", "--root", str(tmp_path), "--size", "8",
@@ -214,6 +220,7 @@ def test_unreachable_address_fails_quickly_naming_it(tmp_path):
     assert "connection refused" in proc.stderr
 
 
+@pytest.mark.slow
 def test_open_port_that_is_not_a_ray_head_fails_within_the_timeout(tmp_path, monkeypatch):
     with socket.socket() as srv:  # listens (TCP connects succeed) but never answers Ray's protocol
         srv.bind(("127.0.0.1", 0))

@@ -17,6 +17,7 @@ def log_without_time(path):
 
 
 @pytest.mark.parametrize("algorithm", ["dqn", "hsp-dqn"])
+@pytest.mark.slow
 def test_same_seed_gives_bit_identical_logs(tmp_path, algorithm):
     cfg = DQNConfig(algorithm=algorithm, seed=3, **SHORT)
     Trainer(cfg, tmp_path / "a").train(progress=False)
@@ -31,6 +32,7 @@ def test_same_seed_gives_bit_identical_logs(tmp_path, algorithm):
     assert not log_without_time(tmp_path / "c" / "log.csv").equals(log_without_time(tmp_path / "a" / "log.csv"))
 
 
+@pytest.mark.slow
 def test_killed_run_resumes_to_the_same_result(tmp_path):
     cfg = DQNConfig(algorithm="hsp-gated", gate_window=5, gate_threshold=0.2, seed=1, **SHORT)
     Trainer(cfg, tmp_path / "full").train(progress=False)
@@ -111,6 +113,7 @@ def test_config_file_errors(trained8, tmp_path):
         load_model(tmp_path / "nowhere")
 
 
+@pytest.mark.slow
 def test_epsilon_schedule_in_log(tmp_path):
     cfg = DQNConfig(algorithm="hsp-dqn", size=8, n_episodes=505, checkpoint_every=505, memory=200,
                     learning_starts=10 ** 9)  # no updates: this test is about epsilon and levels only
@@ -122,6 +125,7 @@ def test_epsilon_schedule_in_log(tmp_path):
     assert log.level.iloc[499] == 1 and log.level.iloc[500] == 2
 
 
+@pytest.mark.slow
 def test_epsilon_decays_per_update_when_asked(tmp_path):
     """``eps_decay_per="update"`` (reading (f)): epsilon is multiplied once per gradient update, so each
     episode starts at 0.9995 ** (updates so far); no update, no decay (unlike the per-episode schedule)."""

@@ -26,6 +26,7 @@ def tiny():
     return W.widened_dataset(TINY)
 
 
+@pytest.mark.slow
 def test_tiny_widened_dataset_is_deterministic_from_its_recipe(tiny):
     a, b = tiny, W.widened_dataset(TINY)
     n = TINY.counts()
