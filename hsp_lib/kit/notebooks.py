@@ -383,12 +383,12 @@ def code_dirty() -> bool:
 def code_record(nb: str, modules: list[str]) -> dict[str, Any]:
     """What decides a notebook's results besides its parameters and the machine: the code of its ``.py``
     and of every ``hsp_lib`` module its kernel had imported, each as a hash of its syntax tree without
-    docstrings and comments (:func:`hsp_lib.kit.machine.source_hash`), and the training semantics."""
-    from ..rl.rundir import TRAINING_SEMANTICS
+    docstrings and comments (:func:`hsp_lib.kit.machine.source_hash`). The training semantics key is a
+    constant in ``hsp_lib.rl.rundir``, so a notebook that trains or reads runs sees a change of it as a
+    change of that module's code."""
     from .machine import module_hashes, source_hash
 
-    return {"notebook": source_hash(NOTEBOOK_DIR / f"{nb}.py"), "modules": module_hashes(modules),
-            "training_semantics": TRAINING_SEMANTICS}
+    return {"notebook": source_hash(NOTEBOOK_DIR / f"{nb}.py"), "modules": module_hashes(modules)}
 
 
 def _same_code(nb: str, e: dict) -> list[str]:
@@ -405,8 +405,6 @@ def _same_code(nb: str, e: dict) -> list[str]:
     mods = [m for m, h in code.get("modules", {}).items() if today["modules"].get(m) != h]
     if mods:
         out.append(f"code of {', '.join(mods[:4])}{' ...' if len(mods) > 4 else ''} changed")
-    if code.get("training_semantics") != today["training_semantics"]:
-        out.append(f"training semantics {code.get('training_semantics')} -> {today['training_semantics']}")
     return out
 
 
@@ -426,8 +424,8 @@ def check_results(results: Path = COMMITTED_RESULTS) -> list[tuple[str, bool, st
     """Per notebook: ``(name, ok, why)``, whether its committed results still match the current code:
     its manifest entry is ``ok``, not made from a changed working tree, with today's paper-profile
     parameters, the same code (its ``.py`` and every library module it imported, compared without
-    docstrings and comments) and training semantics, and every file it recorded has the bytes it
-    recorded. ``why`` says what it promises: the same bits on the CPU it ran on, the same semantics
+    docstrings and comments; the training semantics key is part of that code), and every file it
+    recorded has the bytes it recorded. ``why`` says what it promises: the same bits on the CPU it ran on, the same semantics
     everywhere."""
     path = results / "manifest.json"
     entries = json.loads(path.read_text()).get("notebooks", {}) if path.exists() else {}
