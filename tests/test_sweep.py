@@ -171,7 +171,7 @@ def test_task_refuses_a_results_folder_it_does_not_share(tmp_path):
 @pytest.mark.slow
 def test_finished_run_with_another_config_is_refused(reference, tmp_path):
     shutil.copytree(reference / "8x8/dqn/seed0", tmp_path / "8x8/dqn/seed0")
-    with pytest.raises(ValueError, match=r"8x8/dqn/seed0: finished run was trained with a different config \{'gamma'"):
+    with pytest.raises(ValueError, match=r"8x8/dqn/seed0: made with a different config \{'gamma': \(0.95, 0.5\)\} \(folder, now\)"):
         sweep.run(dict(GRID, gamma=0.5), tmp_path, progress=False)
 
 
