@@ -8,6 +8,7 @@ import pytest
 
 from hsp_lib.kit.machine import machine_record
 from hsp_lib.rl import golden, rundir, training
+from hsp_lib.rl.agent import DQNConfig
 from hsp_lib.rl.study import READINGS
 
 META = golden.golden_meta()
@@ -19,8 +20,8 @@ def test_the_golden_logs_are_todays_semantics_and_cover_every_reading_and_algori
     assert META["semantics"] == rundir.TRAINING_SEMANTICS
     assert set(META["cases"]) == set(golden.case_names())
     assert {n.split("-", 1)[0] for n in META["cases"]} == set(READINGS)
-    for name, cfg in META["cases"].items():  # the committed configs are what the cases train today
-        assert golden.case_config(name).to_dict() == cfg, name
+    for name, cfg in META["cases"].items():  # the committed configs (new defaulted fields filled in) train today
+        assert golden.case_config(name) == DQNConfig.from_dict(cfg), name
     for name in golden.case_names():
         rows = golden.read_golden(name)
         assert len(rows) == META["cases"][name]["n_episodes"]

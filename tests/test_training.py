@@ -199,3 +199,32 @@ def test_training_leaves_the_callers_torch_settings_as_they_were(tmp_path):
     finally:
         torch.set_num_threads(before)
         torch.set_flush_denormal(False)
+
+
+@pytest.mark.parametrize("algorithm,resets,raised", [("dqn", "schedule", True), ("dqn", "levels", False),
+                                                     ("hsp-dqn", "levels", True), ("hsp-dqn", "none", False)])
+def test_epsilon_resets_follow_eps_resets_not_the_starts(tmp_path, monkeypatch, algorithm, resets, raised):
+    """The factorial's two new cells: DQN with HSP's resets, HSP-DQN without them (a short schedule here)."""
+    from hsp_lib.rl import curriculum
+    from hsp_lib.rl.curriculum import Level
+
+    monkeypatch.setitem(curriculum.PAPER_SCHEDULES, 8, (Level(1, 3), Level(4, 5), Level(7, 6)))
+    cfg = DQNConfig(size=8, algorithm=algorithm, n_episodes=8, eps_start=0.5, eps_resets=resets, checkpoint_every=8)
+    Trainer(cfg, tmp_path).train(progress=False)
+    log = pd.read_csv(tmp_path / "log.csv")
+    at = log.set_index("episode").epsilon
+    assert (at[[2, 3]] <= 0.5).all()
+    assert (at[[4, 7]] >= 0.8).all() if raised else (at <= 0.5).all()
+    if algorithm == "hsp-dqn":  # the curriculum opens its levels either way
+        assert log.level.tolist() == [1, 1, 1, 2, 2, 2, 3, 3]
+
+
+def test_epsilon_reset_rule():
+    from hsp_lib.rl.training import epsilon_reset_due
+
+    assert [e for e in range(1, 3001) if epsilon_reset_due(DQNConfig(size=8, eps_resets="schedule"), e, False)] == [501, 1001]
+    assert [e for e in range(1, 8001) if epsilon_reset_due(DQNConfig(size=16, eps_resets="schedule"), e, False)] == [
+        501, 1001, 2001, 3001, 4001, 5001]
+    assert epsilon_reset_due(DQNConfig(eps_resets="levels"), 7, True) and not epsilon_reset_due(DQNConfig(eps_resets="none"), 501, True)
+    with pytest.raises(ValueError, match="eps_resets"):
+        DQNConfig(eps_resets="sometimes")

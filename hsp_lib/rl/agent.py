@@ -29,6 +29,8 @@ LOSS_READINGS = ("sum", "mean", "keras_batched", "keras_per_sample")
 """The values of :attr:`DQNConfig.loss_reduction`."""
 EPS_DECAY_PER = ("episode", "update")
 """The values of :attr:`DQNConfig.eps_decay_per`."""
+EPS_RESETS = ("levels", "schedule", "none")
+"""The values of :attr:`DQNConfig.eps_resets`."""
 
 
 @dataclass
@@ -70,6 +72,12 @@ class DQNConfig:
     """Epsilon floor (Table 6)."""
     eps_level: float = 0.8
     """HSP-DQN: epsilon is raised to this when a new level opens (Section 3; Table 2 shows 0.800)."""
+    eps_resets: str = "levels"
+    """When epsilon is raised to ``eps_level``: ``"levels"`` when the start curriculum opens a level (the
+    paper's HSP-DQN; DQN's uniform starts open none, so DQN never resets), ``"schedule"`` at the episodes
+    where the paper's HSP schedule (Table 7) opens a level, whatever the starts (DQN with HSP's bursts of
+    re-exploration), or ``"none"`` (HSP's curriculum without them). Beyond the paper: the last two separate
+    the start curriculum from its epsilon resets."""
     gamma: float = 0.95
     """*open* Discount factor. The paper prints none; 0.95 is the value of the Keras DQN template whose
     memory of 2000 and epsilon schedule (1.0, x 0.9995, floor 0.001) the paper's Table 6 matches."""
@@ -133,6 +141,7 @@ class DQNConfig:
             need(0 < getattr(self, name) <= 1, name, "must be in (0, 1]")
         for name in ("eps_start", "eps_min", "eps_level", "gate_threshold"):
             need(0 <= getattr(self, name) <= 1, name, "must be in [0, 1]")
+        need(self.eps_resets in EPS_RESETS, "eps_resets", f"must be one of {', '.join(map(repr, EPS_RESETS))}")
         need(self.eps_decay_per in EPS_DECAY_PER, "eps_decay_per", f"must be one of {', '.join(map(repr, EPS_DECAY_PER))}")
         need(self.loss_reduction in LOSS_READINGS, "loss_reduction", f"must be one of {', '.join(map(repr, LOSS_READINGS))}")
         need(self.batch_size <= self.memory, "batch_size", f"must not exceed memory ({self.memory})")

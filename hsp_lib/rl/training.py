@@ -31,7 +31,7 @@ from . import gridworld as gw
 from . import rundir
 from .agent import DQNConfig, QNetwork
 from .checks import check_state_dict
-from .curriculum import StartSampler, make_sampler
+from .curriculum import PAPER_SCHEDULES, StartSampler, make_sampler
 from .fastgrid import BatchedGrid
 from .popnet import PopulationNet
 
@@ -319,8 +319,8 @@ class PopulationTrainer:
     def _begin_episode(self, m: int) -> None:
         mb, cfg = self.members[m], self.members[m].cfg
         start, level, opened = mb.sampler.start(mb.episode + 1, mb.rng)
-        if opened:
-            mb.epsilon = max(mb.epsilon, cfg.eps_level)  # re-explore the newly opened ring
+        if epsilon_reset_due(cfg, mb.episode + 1, opened):
+            mb.epsilon = max(mb.epsilon, cfg.eps_level)  # re-explore (the newly opened ring, for HSP)
         mb.running, mb.start, mb.level, mb.eps_used = True, start, level, mb.epsilon
         mb.ret, mb.losses = 0.0, []
         env = self.env
@@ -527,6 +527,17 @@ class Trainer(PopulationTrainer):
     def train(self, resume: bool = True, progress: bool = True, position: int = 0,  # type: ignore[override]
               stop_after: int | None = None) -> dict[str, Any]:
         return super().train(resume, progress, position, stop_after)[0]
+
+
+def epsilon_reset_due(cfg: DQNConfig, episode: int, opened: bool) -> bool:
+    """Whether epsilon is raised to ``cfg.eps_level`` at the start of ``episode`` (1-based): when the
+    curriculum opened a level (``eps_resets="levels"``), at the paper schedule's level openings
+    (``"schedule"``), or never (``"none"``)."""
+    if cfg.eps_resets == "levels":
+        return opened
+    if cfg.eps_resets == "schedule":
+        return episode in {lv.start_episode for lv in PAPER_SCHEDULES[cfg.size][1:]}
+    return False
 
 
 LOSS_SCALE = {

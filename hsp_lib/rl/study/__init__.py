@@ -69,6 +69,7 @@ from .cli import main, plan_from_args
 from .plan import (
     ALGORITHMS,
     BASELINE_READING,
+    FACTORIAL_STAGE,
     PROFILE_READING,
     READINGS,
     STAGES,
@@ -88,7 +89,7 @@ __all__ = ["READINGS", "Reading", "StudyPlan", "StudyError", "StaleRunError", "F
            "split_runs", "stage_runs", "train", "collect",
            "learning_curves", "cell_table", "distance_table", "ordering_table", "choose_readings_16",
            "seeds_needed_16", "verdict", "plot_learning_curves", "plot_forest",
-           "ALGORITHMS", "ALGORITHM_NAMES", "BASELINE_READING", "PROFILE_READING", "STAGES", "CELL", "CELL_VALUES",
+           "ALGORITHMS", "ALGORITHM_NAMES", "BASELINE_READING", "PROFILE_READING", "STAGES", "FACTORIAL_STAGE", "CELL", "CELL_VALUES",
            "make_config", "run_name", "finished_runs", "mean_ratio", "block_columns", "blocks_vs_paper",
            "closest_reading", "cost_table", "greedy_vs_paper", "literal_comparison", "overall_distance",
            "paper_algorithms", "paper_curve", "paper_greedy", "status_table", "status_totals", "worst_run",

@@ -7,13 +7,13 @@ from typing import Any
 
 from ..rundir import split_runs
 from .analysis import choose_readings_16, collect, distance_table, seeds_needed_16, status_table, status_totals
-from .plan import STAGES, StudyError, StudyPlan, stage_runs, train
+from .plan import FACTORIAL_STAGE, STAGES, StudyError, StudyPlan, stage_runs, train
 
 
 # ----------------------------------------------------------------------------- command line
 def plan_from_args(args: argparse.Namespace) -> StudyPlan:
     kw: dict[str, Any] = {}
-    for name in ("seeds_8", "literal_seeds", "literal_episodes", "seeds_16", "episodes_8", "episodes_16"):
+    for name in ("seeds_8", "literal_seeds", "literal_episodes", "seeds_16", "episodes_8", "episodes_16", "factorial_seeds"):
         v = getattr(args, name)
         if v is not None:
             kw[name] = v
@@ -25,7 +25,7 @@ def plan_from_args(args: argparse.Namespace) -> StudyPlan:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m hsp_lib.rl.study",
                                  description="Train (or resume) one stage of the open-choice study; notebook 08 analyses it.")
-    ap.add_argument("stage", choices=STAGES)
+    ap.add_argument("stage", choices=(*STAGES, FACTORIAL_STAGE))
     ap.add_argument("--root", default="results/study/runs", help="study run folders (default: %(default)s)")
     ap.add_argument("--workers", type=int, default=1, help="CPUs of the local Ray, or the cap on a cluster (default: %(default)s)")
     ap.add_argument("--address", default=None, help="a Ray cluster (host:port); default: a local Ray")
@@ -35,7 +35,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--readings-16", nargs="+", default=None, help="16x16 readings (default: chosen from the 8x8 results)")
     ap.add_argument("--status", action="store_true",
                     help="print the stage's finished and open runs per reading and algorithm, with the projected compute, and exit")
-    for name in ("seeds_8", "literal_seeds", "literal_episodes", "seeds_16", "episodes_8", "episodes_16"):
+    for name in ("seeds_8", "literal_seeds", "literal_episodes", "seeds_16", "episodes_8", "episodes_16", "factorial_seeds"):
         ap.add_argument("--" + name.replace("_", "-"), type=int, default=None)
     args = ap.parse_args(argv)
     try:

@@ -91,7 +91,14 @@ reading the study's verdict names closest to the paper's curves over both sizes,
 after the first 16x16 seeds of (g) were in: a choice made after seeing results. Notebook 02 gives the
 numbers."""
 STAGES = ("8x8", "8x8-short", "16x16")
-ALGORITHMS = {"8x8": ("dqn", "hsp-dqn"), "8x8-short": ("dqn", "hsp-dqn"), "16x16": ("dqn", "hsp-dqn", "hsp-gated")}
+ALGORITHMS = {"8x8": ("dqn", "hsp-dqn"), "8x8-short": ("dqn", "hsp-dqn"), "16x16": ("dqn", "hsp-dqn", "hsp-gated"),
+              "16x16-factorial": ("dqn", "hsp-dqn")}
+FACTORIAL_STAGE = "16x16-factorial"
+"""The mechanism's 2x2 factorial on 16x16 under the profile's reading: {uniform starts, HSP curriculum} x
+{epsilon reset to ``eps_level`` at HSP's level changes, no reset}. Its two corner cells are the 16x16
+stage's DQN and HSP-DQN; this stage trains the two others, DQN with the paper schedule's resets
+(``eps_resets="schedule"``) and HSP-DQN without resets (``eps_resets="none"``)."""
+FACTORIAL_RESETS = {"dqn": "schedule", "hsp-dqn": "none"}
 
 
 @dataclass
@@ -129,6 +136,8 @@ class StudyPlan:
     of the closest reading's seed-to-seed floor (``floor_pts`` of :func:`distance_table`): the paper's
     tables are one run, so a difference smaller than the gap between two runs says nothing about the
     reading (0: any difference whose interval lies above 0 rules out)."""
+    factorial_seeds: int = 10
+    """Seeds of each new cell of the factorial stage (:data:`FACTORIAL_STAGE`)."""
     readings_16: tuple[str, ...] | None = None
     """Fix the 16x16 readings instead of choosing them from the 8x8 results (None: choose)."""
     base: dict[str, Any] = field(default_factory=lambda: {"checkpoint_every": 250})
@@ -142,7 +151,7 @@ class StudyPlan:
                 raise ValueError(f"study plan: {name}: unknown reading {key!r} (readings: {', '.join(READINGS)})")
         if BASELINE_READING not in self.readings_8:
             raise ValueError(f"study plan: readings_8 must include the baseline reading {BASELINE_READING!r}")
-        for name in ("seeds_8", "episodes_8", "literal_seeds", "literal_episodes", "seeds_16", "seeds_16_max",
+        for name in ("seeds_8", "episodes_8", "literal_seeds", "literal_episodes", "seeds_16", "seeds_16_max", "factorial_seeds",
                      "episodes_16", "min_readings_16"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -192,6 +201,13 @@ def stage_runs(plan: StudyPlan, stage: str, readings: Sequence[str] | None = Non
     elif stage == "8x8-short":
         size, eps, n = 8, plan.literal_episodes, plan.literal_seeds
         keys = [k for k in (plan.literal_reading, plan.literal_partner) if k]
+    elif stage == FACTORIAL_STAGE:
+        cells: dict[str, DQNConfig] = {}
+        for algo, resets in FACTORIAL_RESETS.items():
+            for seed in range((seeds or {}).get((PROFILE_READING, algo), plan.factorial_seeds)):
+                cfg = make_config(PROFILE_READING, 16, algo, seed, plan.episodes_16, {**plan.base, "eps_resets": resets})
+                cells[config_run_name(cfg, ["eps_resets"], prefix=f"{stage}/{PROFILE_READING}")] = cfg
+        return cells
     elif stage == "16x16":
         size, eps, n = 16, plan.episodes_16, plan.seeds_16
         chosen = readings if readings is not None else plan.readings_16
