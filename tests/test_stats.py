@@ -174,3 +174,70 @@ def test_mean_ci_str_is_the_kits_one_bootstrap():
     assert ev.mean_ci_str is st.mean_ci_str  # notebooks 02-03 and 08 print intervals from one function
     with pytest.raises(ValueError, match="empty group"):
         st.mean_ci_str([])
+
+
+# ----------------------------------------------------------------------------- small-n tests and intervals
+def test_permutation_test_by_hand():
+    r = st.permutation_test([1, 2, 3], [4, 5, 6])
+    assert r.exact and r.n_splits == 20 and r.difference == pytest.approx(-3.0)
+    assert r.p_value == pytest.approx(2 / 20)  # only the observed split and its mirror are as extreme
+    same = st.permutation_test([1, 2, 3], [1, 2, 3])
+    assert same.p_value == pytest.approx(1.0) and same.difference == 0
+    # 2 against 2: splits of {0, 0, 1, 1}: |d| = 1 for 2 of 6 splits
+    assert st.permutation_test([0, 0], [1, 1]).p_value == pytest.approx(2 / 6)
+
+
+def test_permutation_test_monte_carlo_says_so_and_is_seeded():
+    rng = np.random.default_rng(1)
+    x, y = rng.normal(1, 1, 15), rng.normal(0, 1, 15)
+    mc = st.permutation_test(x, y, max_exact=1000, n_resamples=20_000)
+    assert not mc.exact and "Monte Carlo" in mc.method and 0 < mc.p_value <= 1
+    assert st.permutation_test(x, y, max_exact=1000, n_resamples=20_000) == mc
+    small = st.permutation_test(x[:6], y[:6])
+    mc_small = st.permutation_test(x[:6], y[:6], max_exact=10, n_resamples=20_000)
+    assert small.exact and abs(small.p_value - mc_small.p_value) < 0.02
+
+
+def test_permutation_test_agrees_with_scipy():
+    sps = pytest.importorskip("scipy.stats")
+    rng = np.random.default_rng(2)
+    x, y = rng.normal(0.8, 1, 7), rng.normal(0, 1, 7)
+    ref = sps.permutation_test((x, y), lambda a, b: np.mean(a) - np.mean(b), permutation_type="independent",
+                               alternative="two-sided", n_resamples=np.inf)
+    assert st.permutation_test(x, y).p_value == pytest.approx(ref.pvalue, abs=1e-9)
+
+
+@pytest.mark.parametrize("k, n, lo, hi", [
+    (5, 5, 0.025 ** (1 / 5), 1.0),  # 0.478: the failure rate's upper bound is 52.2%
+    (0, 5, 0.0, 1 - 0.025 ** (1 / 5)),
+    (1, 10, 0.002529, 0.445016),
+    (5, 10, 0.187086, 0.812914),
+])
+def test_clopper_pearson_known_values(k, n, lo, hi):
+    ci = st.clopper_pearson(k, n)
+    assert ci.estimate == pytest.approx(k / n) and ci.n == n
+    assert (ci.lo, ci.hi) == pytest.approx((lo, hi), abs=1e-5)
+    assert st.clopper_pearson_bisect(k, n) == pytest.approx((lo, hi), abs=1e-5)
+    assert round(st.clopper_pearson(5, 5).lo, 3) == 0.478
+
+
+def test_clopper_pearson_bisection_agrees_with_scipy():
+    sps = pytest.importorskip("scipy.stats")
+    for k, n in [(3, 7), (0, 20), (19, 20), (400, 780)]:
+        lo = 0.0 if k == 0 else sps.beta.ppf(0.025, k, n - k + 1)
+        hi = 1.0 if k == n else sps.beta.ppf(0.975, k + 1, n - k)
+        assert st.clopper_pearson_bisect(k, n) == pytest.approx((lo, hi), abs=1e-7)
+
+
+def test_clopper_pearson_refuses_bad_counts():
+    for k, n in [(6, 5), (-1, 5), (0, 0)]:
+        with pytest.raises(ValueError):
+            st.clopper_pearson(k, n)
+
+
+def test_quantile_and_nearest():
+    v = [10.0, 20.0, 20.0, 40.0]
+    assert st.quantile_of(20.0, v) == pytest.approx((1 + 1) / 4)  # one below, two tied count half
+    assert st.quantile_of(5.0, v) == 0 and st.quantile_of(50.0, v) == 1
+    assert st.nearest_within(33.0, v, 5.0) == (40.0, 7.0, False)
+    assert st.nearest_within(23.0, v, 5.0) == (20.0, 3.0, True)

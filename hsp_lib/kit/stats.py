@@ -425,3 +425,144 @@ def seed_to_seed_distance(curves: pd.DataFrame | np.ndarray | Mapping[Hashable, 
         d = np.abs(a[:, None, :] - a[None, :, :]).mean(axis=2)  # (seeds, seeds), zero diagonal
         means.append(d[~np.eye(len(a), dtype=bool)].mean())
     return float(np.mean(means))
+
+
+# ----------------------------------------------------------------------------- small-n tests and intervals
+MAX_EXACT_SPLITS = 200_000
+N_PERMUTATIONS = 100_000
+
+
+@dataclass(frozen=True)
+class PermutationResult:
+    """A two-sided permutation test of ``mean(x) - mean(y)`` (two independently seeded groups)."""
+
+    difference: float  # mean(x) - mean(y), observed
+    p_value: float
+    exact: bool  # True: every split of the pooled values enumerated; False: seeded Monte Carlo
+    n_splits: int  # splits enumerated, or random permutations drawn
+    n_x: int
+    n_y: int
+    method: str  # in words, for a table
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def permutation_test(x: ArrayLike, y: ArrayLike, max_exact: int = MAX_EXACT_SPLITS,
+                     n_resamples: int = N_PERMUTATIONS, seed: int = 0) -> PermutationResult:
+    """Two-sided permutation test of the difference in means of two independent groups of per-seed values.
+
+    Under the null hypothesis (both groups drawn from one distribution) every split of the ``n + m`` pooled
+    values into groups of ``n`` and ``m`` is equally likely. ``p`` is the share of splits whose
+    ``|mean(X') - mean(Y')|`` is at least the observed ``|mean(x) - mean(y)|`` (up to 1e-9 of rounding).
+    When ``C(n + m, n) <= max_exact`` every split is enumerated (``exact=True``; 10 against 10 seeds is
+    184,756 splits); otherwise ``n_resamples`` random permutations drawn with
+    ``numpy.random.default_rng(seed)`` and ``p = (hits + 1) / (n_resamples + 1)`` (the observed split
+    counted once, so ``p > 0``; ``exact=False`` and ``method`` says so)."""
+    from itertools import combinations
+    from math import comb
+
+    xv, yv = check_values(x, "x").astype(float), check_values(y, "y").astype(float)
+    pooled = np.concatenate([xv, yv])
+    n, m = len(xv), len(yv)
+    total = float(pooled.sum())
+    obs = float(xv.mean() - yv.mean())
+    tol = 1e-9 * max(1.0, float(np.abs(pooled).max()))
+    splits = comb(n + m, n)
+    if splits <= max_exact:
+        idx = np.fromiter((i for c in combinations(range(n + m), n) for i in c), dtype=np.int64,
+                          count=splits * n).reshape(splits, n)
+        sx = pooled[idx].sum(axis=1)
+        d = sx / n - (total - sx) / m
+        p = float(np.mean(np.abs(d) >= abs(obs) - tol))
+        return PermutationResult(obs, p, True, int(splits), n, m, f"exact: all {splits} splits")
+    rng = np.random.default_rng(seed)
+    hits = 0
+    for start in range(0, n_resamples, 10_000):
+        b = min(10_000, n_resamples - start)
+        perm = np.argsort(rng.random((b, n + m)), axis=1)[:, :n]
+        sx = pooled[perm].sum(axis=1)
+        d = sx / n - (total - sx) / m
+        hits += int(np.sum(np.abs(d) >= abs(obs) - tol))
+    p = (hits + 1) / (n_resamples + 1)
+    return PermutationResult(obs, float(p), False, int(n_resamples), n, m,
+                             f"Monte Carlo: {n_resamples} seeded permutations of {splits} splits")
+
+
+def _binom_cdf(k: int, n: int, p: float) -> float:
+    """P(X <= k) for X ~ Binomial(n, p), summed in log space (no overflow for large n)."""
+    from math import exp, lgamma, log
+
+    if k < 0:
+        return 0.0
+    if k >= n:
+        return 1.0
+    if p <= 0:
+        return 1.0
+    if p >= 1:
+        return 0.0
+    lp, lq = log(p), log(1 - p)
+    base = lgamma(n + 1)
+    return float(min(1.0, sum(exp(base - lgamma(i + 1) - lgamma(n - i + 1) + i * lp + (n - i) * lq)
+                              for i in range(k + 1))))
+
+
+def _bisect(f: Callable[[float], float], target: float, increasing: bool) -> float:
+    lo, hi = 0.0, 1.0
+    for _ in range(100):
+        mid = (lo + hi) / 2
+        if (f(mid) < target) == increasing:
+            lo = mid
+        else:
+            hi = mid
+    return (lo + hi) / 2
+
+
+def clopper_pearson_bisect(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
+    """:func:`clopper_pearson`'s bounds by bisection on the binomial CDF (no scipy needed)."""
+    alpha = 1 - level
+    lo = 0.0 if k == 0 else _bisect(lambda p: 1 - _binom_cdf(k - 1, n, p), alpha / 2, increasing=True)
+    hi = 1.0 if k == n else _bisect(lambda p: _binom_cdf(k, n, p), alpha / 2, increasing=False)
+    return lo, hi
+
+
+def clopper_pearson(k: int, n: int, level: float = 0.95) -> Interval:
+    """Exact (Clopper-Pearson) interval of a binomial proportion: ``k`` successes in ``n`` trials.
+
+    ``lo`` solves ``P(X >= k | p) = alpha/2`` (0 when ``k = 0``), ``hi`` solves ``P(X <= k | p) = alpha/2``
+    (1 when ``k = n``), ``alpha = 1 - level``; equivalently the ``alpha/2`` quantile of Beta(k, n-k+1) and
+    the ``1 - alpha/2`` quantile of Beta(k+1, n-k). scipy's beta quantiles when scipy is installed, else a
+    bisection on the binomial CDF (:func:`clopper_pearson_bisect`). E.g. 5 of 5: ``lo = 0.025^(1/5) = 0.478``,
+    so the failure rate's upper bound is 52.2%. ``estimate = k / n``, ``n`` the trials."""
+    for name, v in (("k", k), ("n", n)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+            raise ValueError(f"{name}={v!r} must be an integer")
+    if n < 1 or not 0 <= k <= n:
+        raise ValueError(f"need 0 <= k <= n and n >= 1, got k={k}, n={n}")
+    if not 0 < level < 1:
+        raise ValueError(f"level={level!r} must lie strictly between 0 and 1 (e.g. 0.95)")
+    k, n = int(k), int(n)
+    try:
+        from scipy.stats import beta
+    except ImportError:
+        lo, hi = clopper_pearson_bisect(k, n, level)
+    else:
+        alpha = 1 - level
+        lo = 0.0 if k == 0 else float(beta.ppf(alpha / 2, k, n - k + 1))
+        hi = 1.0 if k == n else float(beta.ppf(1 - alpha / 2, k + 1, n - k))
+    return Interval(k / n, float(lo), float(hi), float(level), n)
+
+
+def quantile_of(value: float, values: ArrayLike) -> float:
+    """The share of ``values`` at or below ``value``, ties counted half (mid-rank):
+    ``(#{v < value} + #{v == value} / 2) / n``; 0 below every value, 1 above every value."""
+    v = check_values(values).astype(float)
+    return float((np.sum(v < value) + 0.5 * np.sum(v == value)) / len(v))
+
+
+def nearest_within(value: float, values: ArrayLike, tol: float) -> tuple[float, float, bool]:
+    """The value of ``values`` nearest to ``value``, its absolute distance, and whether that is ``<= tol``."""
+    v = check_values(values).astype(float)
+    i = int(np.argmin(np.abs(v - value)))
+    dist = float(abs(v[i] - value))
+    return float(v[i]), dist, bool(dist <= tol)
