@@ -424,3 +424,105 @@ def test_cell_tables_print_per_seed_values_rounded():
                          ["success_pct"], n_boot=100)
     row = markdown_table(t, floatfmt=".2f").splitlines()[2]
     assert row.endswith("| 0, 93.46, 99.74 |")
+
+
+# ----------------------------------------------------------------------------- the reviewer's questions
+def synthetic16(success: dict[tuple[str, str], list[float]]) -> pd.DataFrame:
+    """16x16 runs with the given greedy success per (reading, algorithm) and seed, block success the paper's
+    plus a per-seed offset (DQN's seeds spread 10 points apart, HSP-DQN's 1)."""
+    rows = []
+    for (reading, algo), values in success.items():
+        ref = study.paper_curve(16, algo) if algo in study.paper_algorithms(16) else study.paper_curve(16, "dqn")
+        for s, v in enumerate(values):
+            row = {"run": f"16x16/{reading}/16x16/{algo}/seed{s}", "stage": "16x16", "reading": reading, "size": 16,
+                   "algorithm": algo, "seed": s, "episodes": 8000, "success_pct": v}
+            for b, p in ref.items():
+                row[b] = float(p + (10.0 if algo == "dqn" else 1.0) * s)
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def test_hsp_minus_dqn_tests_exact_permutation_and_iqm():
+    df = pd.concat([synthetic16({("a", "dqn"): [1.0, 2.0, 3.0], ("a", "hsp-dqn"): [4.0, 5.0, 6.0]}),
+                    synthetic({"a": 0.0}, {("a", "dqn"): [50.0] * 4, ("a", "hsp-dqn"): [60.0] * 4}, seeds=4)])
+    t = study.hsp_minus_dqn_tests(df, n_boot=200)
+    assert list(t.stage) == ["16x16", "8x8"]  # the larger grid first
+    r = t.iloc[0]
+    assert (r.n_better, r.n_baseline, r.exact) == (3, 3, True)
+    assert r.difference_pts == pytest.approx(3.0) and r.p_permutation == pytest.approx(0.1)
+    assert r.iqm_better == pytest.approx(5.0) and r.iqm_better_lo <= 5.0 <= r.iqm_better_hi
+    assert t.iloc[1].p_permutation == pytest.approx(2 / 70)  # 4 against 4, all DQN below all HSP-DQN
+    assert study.hsp_minus_dqn_tests(df, sizes=(32,)).empty
+
+
+def test_solved_share_with_its_exact_interval():
+    df = synthetic16({("a", "hsp-dqn"): [95.0, 99.0, 90.0, 92.0, 97.0], ("a", "dqn"): [10.0, 95.0, 50.0, 20.0, 30.0]})
+    t = study.solved_share(df).set_index("algorithm")
+    assert (t.loc["hsp-dqn", "solved"], t.loc["hsp-dqn", "n"]) == (5, 5)  # 90 counts as solved
+    assert t.loc["hsp-dqn", "cp_lo_pct"] == pytest.approx(100 * 0.025 ** 0.2, abs=1e-4)  # 47.8: 5 of 5 is not proof
+    assert t.loc["dqn", "share_pct"] == pytest.approx(20.0) and t.loc["dqn", "cp_hi_pct"] < 100
+
+
+def test_the_paper_run_among_the_seeds_not_in_the_mean_interval():
+    paper = study.paper_greedy(16, "hsp-dqn")  # 97.95
+    df = synthetic16({("a", "hsp-dqn"): [20.0, 25.0, 30.0, 35.0, 96.0], ("a", "dqn"): [56.0, 57.0, 58.0, 55.0, 60.0],
+                      ("a", "hsp-gated"): [50.0] * 5})
+    t = study.paper_run_placement(df, n_boot=500).set_index("algorithm")
+    assert set(t.index) == {"dqn", "hsp-dqn"}  # Table 9 gives no gated variant
+    h = t.loc["hsp-dqn"]
+    assert h.paper_pct == paper and h.paper_quantile == 1.0 and h.nearest_seed_pct == 96.0
+    assert h.nearest_dist_pts == pytest.approx(paper - 96.0) and bool(h.seed_within_5_pts)
+    assert h.paper_in_ci == "no"  # the old flag: outside the mean's interval, yet one seed is within 2 points
+    assert t.loc["dqn", "paper_quantile"] == pytest.approx(0.4)  # 56.67 above 55 and 56, below the rest
+
+
+def test_floors_per_algorithm_beside_the_pooled_one():
+    df = synthetic16({("a", "dqn"): [0.0] * 3, ("a", "hsp-dqn"): [0.0] * 3})
+    t = study.distance_floors_by_algorithm(df).set_index("algorithm")
+    # seeds 0, 1, 2 offset by 10 s (DQN) or s (HSP-DQN) points on every block: pairs differ by 10, 20, 10 / 1, 2, 1
+    assert t.loc["dqn", "floor_pts"] == pytest.approx(40 / 3) and t.loc["hsp-dqn", "floor_pts"] == pytest.approx(4 / 3)
+    assert t.loc["dqn", "pooled_floor_pts"] == pytest.approx((40 / 3 + 4 / 3) / 2)
+    pooled = study.distance_table(df, n_boot=100).floor_pts.iloc[0]
+    assert pooled == pytest.approx(t.loc["dqn", "pooled_floor_pts"])
+    assert t.loc["hsp-dqn", "ratio"] == pytest.approx(1.0 / (4 / 3))  # mean |offset| 1 over the floor
+
+
+def test_the_papers_epsilon_per_block():
+    dqn, hsp = study.paper_epsilon(16, "dqn"), study.paper_epsilon(16, "hsp-dqn")
+    assert len(dqn) == len(hsp) == 9 and dqn.block.iloc[1] == "501-1000" and dqn["first"].iloc[1] == 501
+    assert dqn.paper_eps_end.iloc[-1] == 0.018 and hsp.paper_eps_end.iloc[-1] == 0.178  # the text's final values
+    assert study.paper_epsilon(8, "hsp-dqn").paper_eps_start.tolist() == [1, 0.8, 0.8, 0.485]
+
+
+def test_epsilon_evidence_reads_the_logs_at_the_paper_blocks(tiny_study, monkeypatch):
+    root, runs = tiny_study
+    fake = pd.DataFrame({"block": ["1-3", "4-6", "7-9"], "first": [1, 4, 7], "last": [3, 6, 9],
+                         "paper_eps_start": [1.0, 0.5, 0.2], "paper_eps_end": [0.6, 0.3, 0.1]})
+    monkeypatch.setattr(study.analysis, "paper_epsilon", lambda size, algo: fake)
+    t = study.epsilon_evidence(runs, root, sizes=(8,))
+    assert set(t.algorithm) == {"dqn", "hsp-dqn"}
+    d = t[t.algorithm == "dqn"].set_index("block")
+    assert list(d.index) == ["1-3", "4-6", "final"]  # the runs train 6 episodes: block 7-9 is not reached
+    log = pd.read_csv(root / "8x8/a/8x8/dqn/seed0/log.csv.gz").set_index("episode").epsilon
+    assert d.loc["4-6", "kit_eps_start"] == pytest.approx(log.loc[4]) and d.loc["1-3", "kit_eps_end"] == pytest.approx(log.loc[3])
+    final = json.loads((root / "8x8/a/8x8/dqn/seed0/summary.json").read_text())["final_epsilon"]
+    assert d.loc["final", "kit_eps_end"] == pytest.approx(final) and d.loc["final", "paper_eps_end"] == 0.3
+
+
+def test_provenance_of_every_reading_and_rule():
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[1]
+    t = study.provenance_table(repo)
+    if t.empty:
+        pytest.skip(t.attrs["note"])
+    readings = t[t.kind == "reading"]
+    assert set(readings.item) == {f"reading ({k})" for k in study.READINGS}
+    assert readings.commit.str.fullmatch(r"[0-9a-f]{10}").all()
+    assert set(t[t.kind == "rule"].item) == set(study.PROVENANCE_RULES)
+    assert {"runs_8x8", "runs_16x16", "results_at_commit"} <= set(t.columns)
+
+
+def test_provenance_without_git_is_an_empty_frame_with_a_note(tmp_path):
+    t = study.provenance_table(tmp_path)
+    assert t.empty and "no git history" in t.attrs["note"]
