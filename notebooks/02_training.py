@@ -32,12 +32,14 @@
 #   `keras_batched` and the literal reading, and notebook 08's study trains both: on 8x8 over the first
 #   1000 episodes, (b) literal and (g) batched lie 5.2 and 5.6 points from the paper's blocks, within what
 #   one run can tell apart. **The paper profile uses `keras_batched`** (the study's reading (g)) by a rule
-#   fixed before the 16x16 results: the profile takes the reading the study's verdict names closest to the
-#   paper's training curves over both sizes. That is (g): 2.8 points on 8x8 and 20.3 on 16x16 (mean 11.5),
+#   (`PROFILE_READING`): the profile takes the reading the study's verdict names closest to the paper's
+#   training curves over both sizes. That is (g): 2.8 points on 8x8 and 20.3 on 16x16 (mean 11.5),
 #   against 13.1 for `sum` with per-update decay, (f), the profile's loss until then. The baseline (a)
 #   cannot overtake it: its 16x16 DQN curves alone lie 41.1 points from Table 2, so its 16x16 distance is
 #   at least 20.6 and its mean over both sizes at least 16.7 whatever its HSP-DQN runs give
-#   (`results/paper_vs_kit.md` has the numbers). `bench/open_choices.py` measures four combinations of
+#   (`results/paper_vs_kit.md` has the numbers). When that rule and each reading entered the code, and
+#   which study runs (16x16 ones included) were already committed then, is notebook 08's provenance table
+#   (`study_provenance`, read from git). `bench/open_choices.py` measures four combinations of
 #   `loss_reduction` and `target_update` on 8x8 DQN (greedy success from all 140 starts after 500 episodes):
 #   the `mean` variants, with or without a target network, learn far more slowly than Table 1 shows.
 # * One update per environment step once the memory holds a minibatch.

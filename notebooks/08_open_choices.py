@@ -244,6 +244,31 @@ if not ordering.empty:
     plt.show()
 
 # %% [markdown]
+# ## Small-n evidence for the claim, the paper's run among the seeds, the floors, epsilon, provenance
+# Tests that fit a handful of seeds: the exact permutation p-value of HSP-DQN minus DQN (every split of
+# the seeds enumerated where feasible) beside the bootstrap interval, the IQMs, and the share of seeds
+# that solve the grid (greedy success >= 90%) with its exact Clopper-Pearson interval. The paper's
+# Table 9 is one run: where it falls among the seeds (its quantile, the nearest seed) says more than
+# whether it lies inside the interval of the mean. The seed-to-seed floor per algorithm (the distance
+# table pools both), the paper's printed epsilon per block (Tables 1, 2) beside the logs', and when each
+# reading and decision rule entered the code, with the study results already committed then (git).
+
+# %%
+claim_tests = study.hsp_minus_dqn_tests(df, n_boot=n_boot) if not df.empty else pd.DataFrame()
+shares = study.solved_share(df) if not df.empty else pd.DataFrame()
+placement = study.paper_run_placement(df, n_boot=n_boot) if not df.empty else pd.DataFrame()
+floors = study.distance_floors_by_algorithm(df) if not df.empty else pd.DataFrame()
+epsilon = study.epsilon_evidence(runs, root)
+provenance = study.provenance_table()
+for table, name in ((claim_tests, "study_hsp_minus_dqn_tests"), (shares, "study_solved_share"),
+                    (placement, "study_paper_run_placement"), (floors, "study_floors_by_algorithm")):
+    if not table.empty:
+        show(table, name)
+show(epsilon, "study_epsilon_evidence", floatfmt=".3f")
+show(provenance, "study_provenance")
+rec.metric("provenance_note", provenance.attrs.get("note", ""))
+
+# %% [markdown]
 # ## Why a policy that succeeds while exploring fails greedily
 # The HSP-DQN run with the lowest greedy success on the largest grid trained: how each start's greedy
 # episode ends (reached, loop: a state repeats, so the episode cycles for ever; timeout), by start.
@@ -299,6 +324,26 @@ if greedy16 is not None:
 if not ordering.empty:
     section += ["", "HSP-DQN minus DQN, greedy success from all starts (points):", "",
                 markdown_table(ordering, floatfmt=".2f")]
+claims = study.claim_table(claim_tests, shares) if not claim_tests.empty else pd.DataFrame()
+if not claims.empty:
+    section += ["", "The paper's claim per 16x16 reading: HSP-DQN minus DQN greedy success (points, 95% bootstrap "
+                "interval), the exact permutation p-value, and the seeds that solve the grid (k/n, Clopper-Pearson 95%):", "",
+                markdown_table(claims, floatfmt=".2f")]
+if not placement.empty:
+    section += ["", "The paper's single Table 9 run among the 16x16 seeds (quantile, nearest seed), beside the "
+                "old test (the paper inside the 95% interval of the mean):", "", markdown_table(placement, floatfmt=".2f")]
+if not floors.empty:
+    section += ["", "Distance to the paper's blocks per algorithm beside that algorithm's own seed-to-seed floor "
+                "(points; `pooled_floor_pts` is the floor the distance table uses):", "", markdown_table(floors, floatfmt=".2f")]
+eps16 = epsilon[epsilon.stage == "16x16"]
+if not eps16.empty:
+    section += ["", "Epsilon per block, 16x16: the paper's Table 2 beside the kit's logs (mean and range over "
+                "seeds at each block's first and last episode; `final`: summary.json's final epsilon; "
+                "every size in `study_epsilon_evidence.md`):", "", markdown_table(eps16, floatfmt=".3f")]
+section += ["", "Provenance of the readings and decision rules (git: the commit that added each, and the finished "
+            "study runs committed then):", ""] + [f"- {line}" for line in study.provenance_words(provenance)]
+if not provenance.empty:
+    section += ["", markdown_table(provenance.drop(columns=["search", "results_at_commit"]))]
 rec.path("08_open_choices/paper_vs_kit.md").write_text("\n".join(section) + "\n")
 rec.metric("verdict", lines)
 display(Markdown("\n".join(section)))

@@ -526,3 +526,15 @@ def test_provenance_of_every_reading_and_rule():
 def test_provenance_without_git_is_an_empty_frame_with_a_note(tmp_path):
     t = study.provenance_table(tmp_path)
     assert t.empty and "no git history" in t.attrs["note"]
+
+
+def test_the_claim_table_and_provenance_sentences():
+    df = synthetic16({("a", "dqn"): [1.0, 2.0, 3.0], ("a", "hsp-dqn"): [94.0, 95.0, 60.0]})
+    t = study.claim_table(study.hsp_minus_dqn_tests(df, n_boot=200), study.solved_share(df))
+    assert len(t) == 1 and t.reading.iloc[0] == "a" and "exact" in t.p_permutation.iloc[0]
+    assert t.filter(like="solved").iloc[0].tolist()[0].startswith("2/3")
+    prov = pd.DataFrame([{"item": "rule x", "kind": "rule", "commit": "abc", "date": "2026-01-01T00:00:00",
+                          "runs_8x8": 4, "runs_16x16": 0}, {"item": "rule y", "kind": "rule", "commit": "def",
+                          "date": "2026-01-02T00:00:00", "runs_8x8": 4, "runs_16x16": 3}])
+    words = study.provenance_words(prov)
+    assert "before any 16x16 run" in words[0] and "after 3 16x16 runs" in words[1]

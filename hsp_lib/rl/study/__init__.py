@@ -48,6 +48,7 @@ from .analysis import (
     blocks_vs_paper,
     cell_table,
     choose_readings_16,
+    claim_table,
     closest_reading,
     collect,
     cost_table,
@@ -91,7 +92,7 @@ from .plan import (
     train,
 )
 from .plots import plot_forest, plot_learning_curves, plot_seed_curves
-from .report import ALGORITHM_NAMES, verdict
+from .report import ALGORITHM_NAMES, provenance_words, verdict
 
 __all__ = ["READINGS", "Reading", "StudyPlan", "StudyError", "StaleRunError", "FINISHED_FILES", "run_state",
            "split_runs", "stage_runs", "train", "collect",
@@ -103,4 +104,4 @@ __all__ = ["READINGS", "Reading", "StudyPlan", "StudyError", "StaleRunError", "F
            "paper_algorithms", "paper_curve", "paper_greedy", "status_table", "status_totals", "worst_run",
            "plot_seed_curves", "main", "plan_from_args", "hsp_minus_dqn_tests", "solved_share",
            "paper_run_placement", "distance_floors_by_algorithm", "paper_epsilon", "epsilon_evidence",
-           "provenance_table", "PROVENANCE_RULES"]
+           "provenance_table", "PROVENANCE_RULES", "claim_table", "provenance_words"]

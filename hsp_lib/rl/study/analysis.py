@@ -618,7 +618,7 @@ def _git(repo: Path, *args: str) -> str:
     return subprocess.run(["git", "-C", str(repo), *args], check=True, capture_output=True, text=True).stdout
 
 
-def provenance_table(repo: str | Path = ".", readings: Iterable[str] | None = None,
+def provenance_table(repo: str | Path | None = None, readings: Iterable[str] | None = None,
                      rules: Mapping[str, str] | None = None) -> pd.DataFrame:
     """When each reading and each decision rule entered the code, and which study results were committed then.
 
@@ -629,10 +629,10 @@ def provenance_table(repo: str | Path = ".", readings: Iterable[str] | None = No
     (``results/study/runs/<stage>/<reading>/<size>/.../summary.json``) in that commit's tree, counted per
     stage (``runs_<stage>``) and listed per stage/reading. A rule added while ``runs_16x16`` is 0 was
     written before any 16x16 result was committed; one added later was not. Without git or history (a
-    tarball) the frame is empty and ``attrs["note"]`` says why."""
+    tarball) the frame is empty and ``attrs["note"]`` says why. ``repo``: the kit's checkout by default."""
     from .plan import READINGS
 
-    repo = Path(repo)
+    repo = Path(repo) if repo is not None else Path(__file__).resolve().parents[3]
     items = [(f"reading ({k})", "reading", f'Reading("{k}"') for k in (readings or READINGS)]
     items += [(name, "rule", s) for name, s in (rules or PROVENANCE_RULES).items()]
     try:
@@ -669,3 +669,31 @@ def provenance_table(repo: str | Path = ".", readings: Iterable[str] | None = No
     out = pd.DataFrame(rows)
     out.attrs["note"] = "first commit of this branch's history whose Python files add the search string (git log -S)"
     return out
+
+
+def claim_table(tests: pd.DataFrame, shares: pd.DataFrame, better: str = "hsp-dqn", baseline: str = "dqn",
+                stage: str = "16x16") -> pd.DataFrame:
+    """The paper's claim, one row per reading of ``stage``: "<better> succeeds from more starts than
+    <baseline>" with the mean difference of greedy success (points) and its 95% bootstrap interval, the
+    permutation p-value, and each algorithm's solved share (seeds at or above the threshold, k/n with the
+    Clopper-Pearson interval), from :func:`hsp_minus_dqn_tests` and :func:`solved_share`."""
+    from ...kit.style import ALGORITHM_NAMES
+
+    def share(reading: str, algo: str) -> str:
+        r = shares[(shares.stage == stage) & (shares.reading == reading) & (shares.algorithm == algo)]
+        if r.empty:
+            return ""
+        x = r.iloc[0]
+        return f"{int(x.solved)}/{int(x.n)} [{x.cp_lo_pct:.0f}%, {x.cp_hi_pct:.0f}%]"
+
+    nb, na = ALGORITHM_NAMES.get(better, better), ALGORITHM_NAMES.get(baseline, baseline)
+    thr = f"{float(shares.threshold_pct.iloc[0]):g}" if len(shares) else "?"
+    rows = []
+    for r in tests[tests.stage == stage].itertuples():
+        rows.append({"claim": f"{nb} succeeds from more starts than {na} on {stage}", "reading": r.reading,
+                     "n": f"{r.n_better} / {r.n_baseline}", "difference_pts": r.difference_pts,
+                     "ci": f"[{r.ci_lo:+.1f}, {r.ci_hi:+.1f}]",
+                     "p_permutation": f"{r.p_permutation:.4f} ({'exact' if r.exact else 'Monte Carlo'})",
+                     f"{nb} solved (>= {thr}%)": share(str(r.reading), better),
+                     f"{na} solved (>= {thr}%)": share(str(r.reading), baseline)})
+    return pd.DataFrame(rows)

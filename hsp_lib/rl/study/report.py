@@ -109,3 +109,22 @@ def verdict(distances: pd.DataFrame, ordering: pd.DataFrame, readings_16: Sequen
                  f"{robust}{pending}.")
     return lines
 
+
+
+def provenance_words(provenance: pd.DataFrame) -> list[str]:
+    """Each decision rule of a :func:`~hsp_lib.rl.study.analysis.provenance_table` in one sentence: the
+    commit that added it and the study runs already committed then (nothing typed in: all from git)."""
+    if provenance.empty:
+        return [str(provenance.attrs.get("note", "no provenance (no git history)"))]
+    lines = []
+    for _, r in provenance[provenance.kind == "rule"].iterrows():
+        if not r["commit"]:
+            lines.append(f"{r['item']}: not found in the history of the Python files.")
+            continue
+        counts = {str(c).removeprefix("runs_"): int(r[c]) for c in provenance.columns if str(c).startswith("runs_")}
+        runs = ", ".join(f"{n} {stage}" for stage, n in counts.items())
+        when = ("before any 16x16 run was committed" if counts.get("16x16", 0) == 0
+                else f"after {counts['16x16']} 16x16 runs were committed")
+        lines.append(f"{r['item']} entered the code in {r['commit']} ({str(r['date'])[:10]}), {when} (finished study "
+                     f"runs in that commit: {runs}).")
+    return lines
