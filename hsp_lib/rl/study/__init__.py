@@ -43,15 +43,20 @@ from ..rundir import FINISHED_FILES, StaleRunError, run_state, split_runs
 from .analysis import (
     CELL,
     CELL_VALUES,
+    PROVENANCE_RULES,
     block_columns,
     blocks_vs_paper,
     cell_table,
     choose_readings_16,
+    claim_table,
     closest_reading,
     collect,
     cost_table,
+    distance_floors_by_algorithm,
     distance_table,
+    epsilon_evidence,
     greedy_vs_paper,
+    hsp_minus_dqn_tests,
     learning_curves,
     literal_comparison,
     mean_ratio,
@@ -59,8 +64,12 @@ from .analysis import (
     overall_distance,
     paper_algorithms,
     paper_curve,
+    paper_epsilon,
     paper_greedy,
+    paper_run_placement,
+    provenance_table,
     seeds_needed_16,
+    solved_share,
     status_table,
     status_totals,
     worst_run,
@@ -69,6 +78,7 @@ from .cli import main, plan_from_args
 from .plan import (
     ALGORITHMS,
     BASELINE_READING,
+    FACTORIAL_STAGE,
     PROFILE_READING,
     READINGS,
     STAGES,
@@ -82,14 +92,16 @@ from .plan import (
     train,
 )
 from .plots import plot_forest, plot_learning_curves, plot_seed_curves
-from .report import ALGORITHM_NAMES, verdict
+from .report import ALGORITHM_NAMES, provenance_words, verdict
 
 __all__ = ["READINGS", "Reading", "StudyPlan", "StudyError", "StaleRunError", "FINISHED_FILES", "run_state",
            "split_runs", "stage_runs", "train", "collect",
            "learning_curves", "cell_table", "distance_table", "ordering_table", "choose_readings_16",
            "seeds_needed_16", "verdict", "plot_learning_curves", "plot_forest",
-           "ALGORITHMS", "ALGORITHM_NAMES", "BASELINE_READING", "PROFILE_READING", "STAGES", "CELL", "CELL_VALUES",
+           "ALGORITHMS", "ALGORITHM_NAMES", "BASELINE_READING", "PROFILE_READING", "STAGES", "FACTORIAL_STAGE", "CELL", "CELL_VALUES",
            "make_config", "run_name", "finished_runs", "mean_ratio", "block_columns", "blocks_vs_paper",
            "closest_reading", "cost_table", "greedy_vs_paper", "literal_comparison", "overall_distance",
            "paper_algorithms", "paper_curve", "paper_greedy", "status_table", "status_totals", "worst_run",
-           "plot_seed_curves", "main", "plan_from_args"]
+           "plot_seed_curves", "main", "plan_from_args", "hsp_minus_dqn_tests", "solved_share",
+           "paper_run_placement", "distance_floors_by_algorithm", "paper_epsilon", "epsilon_evidence",
+           "provenance_table", "PROVENANCE_RULES", "claim_table", "provenance_words"]
