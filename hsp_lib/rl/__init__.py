@@ -11,8 +11,10 @@
 - ``golden``     golden training logs that guard the training semantics
 - ``evaluation`` greedy evaluation from every start state, the paper's tables, greedy failure analysis
 - ``report``     notebook 03's section of ``results/paper_vs_kit.md`` (Tables 1, 2, 8, 9, Section 5.4)
-- ``runs``       run names, which runs a profile trains, results aggregated over seeds
+- ``runs``       which runs a profile trains, results aggregated over seeds
 - ``sweep``      sweeps of many training runs on Ray, local or on a cluster (``python -m hsp_lib.rl.sweep``)
+- ``raysession`` the sweep's Ray connection: a local Ray of its own, or a cluster probed before it is joined
+- ``recheck``    the skeptical reader's check: retrain committed runs, same bits or where they fall among their cell's seeds
 - ``study``      the open-choice study of notebook 08: readings of the paper's open training choices
 - ``zones``      goal anywhere: the zone mapping of Section 5.4 and its exhaustive check
 """
