@@ -201,8 +201,9 @@ def test_training_leaves_the_callers_torch_settings_as_they_were(tmp_path):
         torch.set_flush_denormal(False)
 
 
-@pytest.mark.parametrize("algorithm,resets,raised", [("dqn", "schedule", True), ("dqn", "levels", False),
-                                                     ("hsp-dqn", "levels", True), ("hsp-dqn", "none", False)])
+@pytest.mark.parametrize("algorithm,resets,raised", [
+    ("dqn", "schedule", True), pytest.param("dqn", "levels", False, marks=pytest.mark.slow),
+    pytest.param("hsp-dqn", "levels", True, marks=pytest.mark.slow), ("hsp-dqn", "none", False)])
 def test_epsilon_resets_follow_eps_resets_not_the_starts(tmp_path, monkeypatch, algorithm, resets, raised):
     """The factorial's two new cells: DQN with HSP's resets, HSP-DQN without them (a short schedule here)."""
     from hsp_lib.rl import curriculum
