@@ -233,6 +233,7 @@ def test_open_port_that_is_not_a_ray_head_fails_within_the_timeout(tmp_path, mon
             sweep.run({"size": [8], "n_episodes": 2}, tmp_path, connect_timeout_s=2)
 
 
+@pytest.mark.slow
 def test_probe_accepts_a_running_ray_head(ray_local):
     t0 = time.monotonic()
     sweep.probe(ray_local, timeout_s=5)  # the session's local Ray: its GCS answers the HTTP/2 handshake

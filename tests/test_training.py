@@ -188,13 +188,14 @@ def test_training_leaves_the_callers_torch_settings_as_they_were(tmp_path):
     torch.set_num_threads(2)
     torch.set_flush_denormal(False)
     try:
-        tr = Trainer(DQNConfig(algorithm="dqn", **SHORT), tmp_path)
+        tiny = DQNConfig(size=8, algorithm="dqn", n_episodes=3, checkpoint_every=3)
+        tr = Trainer(tiny, tmp_path)
         assert torch.get_num_threads() == 2 and not flush_denormal_enabled()  # constructing changes nothing
         summary = tr.train(progress=False)
         assert summary["machine"]["threads"] == 1  # it trained on one thread...
         assert torch.get_num_threads() == 2 and not flush_denormal_enabled()  # ...and restored the caller's
         torch.set_flush_denormal(True)
-        Trainer(DQNConfig(algorithm="dqn", **SHORT), tmp_path / "b").train(progress=False)
+        Trainer(tiny, tmp_path / "b").train(progress=False)
         assert flush_denormal_enabled()
     finally:
         torch.set_num_threads(before)
