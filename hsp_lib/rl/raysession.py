@@ -112,7 +112,8 @@ def ray_session(address: str | None = None, cpus: int | None = None, connect_tim
             raise ConnectionError(f"Ray cluster at {address!r}: the head answers but refused this client: {exc}{token}") from None
     else:
         os.environ.pop("RAY_ADDRESS", None)  # an empty RAY_ADDRESS would make ray.init look for a cluster
-        ray.init(num_cpus=cpus or os.cpu_count(), include_dashboard=False, object_store_memory=150 * 2 ** 20,
+        # "local": a new Ray of this process's own, whatever cluster file another Ray left behind
+        ray.init(address="local", num_cpus=cpus or os.cpu_count(), include_dashboard=False, object_store_memory=150 * 2 ** 20,
                  logging_level=logging.WARNING)
     try:
         yield ray
