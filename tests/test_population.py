@@ -93,11 +93,11 @@ def test_rmsprop_step_equals_torch_rmsprop():
 
 MIXED = [
     DQNConfig(algorithm="dqn", seed=1, **SHORT),
-    DQNConfig(algorithm="hsp-dqn", seed=2, gamma=0.99, **SHORT),
+    DQNConfig(algorithm="hsp-dqn", seed=2, gamma=0.99, init="keras", **SHORT),
     DQNConfig(algorithm="hsp-gated", seed=3, loss_reduction="mean", target_update=50, **SHORT),
     DQNConfig(algorithm="dqn", seed=4, loss_reduction="keras_batched", eps_decay=0.99, **{**SHORT, "learning_starts": 100}),
     DQNConfig(algorithm="hsp-dqn", seed=5, loss_reduction="keras_per_sample", **{**SHORT, "n_episodes": 8}),
-    DQNConfig(algorithm="dqn", seed=6, train_every=2, bootstrap_timeout=True, batch_size=32, **SHORT),
+    DQNConfig(algorithm="dqn", seed=6, train_every=2, bootstrap_timeout=True, batch_size=32, update_on_last_step=False, **SHORT),
     DQNConfig(algorithm="dqn", seed=1, **{**SHORT, "n_episodes": 20}),
     DQNConfig(algorithm="hsp-dqn", seed=8, **{**SHORT, "memory": 500}),
 ]
@@ -148,6 +148,8 @@ def test_same_population_twice_is_bit_identical(population_runs, tmp_path):
 def test_population_input_errors(tmp_path):
     with pytest.raises(ValueError, match=r"share lr \(the fused optimiser step\)"):
         PopulationTrainer([DQNConfig(size=8), DQNConfig(size=8, lr=0.1)], [tmp_path / "a", tmp_path / "b"])
+    with pytest.raises(ValueError, match=r"share rms_eps_in_sqrt"):
+        PopulationTrainer([DQNConfig(size=8), DQNConfig(size=8, rms_eps_in_sqrt=True)], [tmp_path / "a", tmp_path / "b"])
     with pytest.raises(ValueError, match="share size"):
         PopulationTrainer([DQNConfig(size=8), DQNConfig(size=16)], [tmp_path / "a", tmp_path / "b"])
     with pytest.raises(ValueError, match="2 configs but 1 folders"):

@@ -372,9 +372,27 @@ def test_blocks_and_cost_tables():
     assert cost.loc["dqn", "cpu_h_open_projected"] == pytest.approx(1 / 60)
     assert cost.loc["hsp-dqn", "open"] == 0
     opened = {**open_runs, "8x8/c/8x8/dqn/seed0": study.make_config("c", 8, "dqn", 0, 3000)}
-    assert study.status_totals(study.cost_table(df, opened)) == (
-        "total: 6 runs finished (0.1 CPU-h), 2 open: 1 projected at 0.0 CPU-h from finished runs of their cell, "
-        "1 without an estimate (no finished run of their cell yet)")
+    first, workers = study.status_totals(study.cost_table(df, opened)).splitlines()
+    assert first == ("total: 6 runs finished (0.1 CPU-h), 2 open: 1 projected at 0.0 CPU-h, "
+                     "1 without an estimate (no finished run of their cell or its reference)")
+    assert workers.endswith("1: 0.0 h, 2: 0.0 h, 4: 0.0 h, 8: 0.0 h, 16: 0.0 h")
+
+
+def test_open_variant_cells_are_estimated_from_their_reference_and_projected_per_worker_count():
+    """A variant cell with no finished run takes its per-run cost from the reference cell (same size, reading,
+    algorithm); N workers need at least the CPU-hours over N and at least the longest run."""
+    ref = synthetic({"g": 2.0}, {}, seeds=4).assign(stage="16x16", size=16, variant="", wall_s=3600.0, population=1,
+                                                    train_steps=300000)
+    plan = study.StudyPlan(factorial_seeds=6)
+    runs = study.stage_runs(plan, study.FACTORIAL_STAGE)
+    assert len(runs) == 12 and all(study.variant_of(n) in ("eps_resets=schedule", "eps_resets=none") for n in runs)
+    table = study.cost_table(ref.iloc[:0], runs, ref).set_index("algorithm")
+    assert table.loc["dqn", "variant"] == "eps_resets=schedule" and table.loc["dqn", "open"] == 6
+    assert table.loc["dqn", "cpu_min_per_run"] == pytest.approx(60.0)
+    assert table.loc["dqn", "estimated_from"] == "4 runs of 16x16/g/dqn"
+    first, workers = study.status_totals(table.reset_index()).splitlines()
+    assert first == "total: 0 runs finished (0.0 CPU-h), 12 open: 12 projected at 12.0 CPU-h"
+    assert workers.endswith("1: 12.0 h, 2: 6.0 h, 4: 3.0 h, 8: 1.5 h, 16: 1.0 h")  # 16 workers: the longest run, 1 h
 
 
 def test_a_run_resumed_under_other_semantics_is_recorded_as_mixed_and_refused(tmp_path, monkeypatch):
@@ -415,7 +433,7 @@ def test_status_of_a_stage_with_no_finished_run(tmp_path):
     assert set(zip(table.reading, table.algorithm)) == {(r, a) for r in "af" for a in ("dqn", "hsp-dqn")}
     assert (table.open == 3).all()
     assert study.status_totals(table) == (
-        "total: 0 runs finished (0.0 CPU-h), 12 open: 12 without an estimate (no finished run of their cell yet)")
+        "total: 0 runs finished (0.0 CPU-h), 12 open: 12 without an estimate (no finished run of their cell or its reference)")
 
 
 def test_cell_tables_print_per_seed_values_rounded():

@@ -230,3 +230,57 @@ def test_epsilon_reset_rule():
     assert epsilon_reset_due(DQNConfig(eps_resets="levels"), 7, True) and not epsilon_reset_due(DQNConfig(eps_resets="none"), 501, True)
     with pytest.raises(ValueError, match="eps_resets"):
         DQNConfig(eps_resets="sometimes")
+
+
+def test_keras_init_is_glorot_uniform_with_zero_biases_and_the_default_is_torchs():
+    from hsp_lib.rl.agent import QNetwork
+    from hsp_lib.rl.popnet import initial_state
+
+    torch.manual_seed(3)
+    assert all(torch.equal(a, b) for a, b in zip(QNetwork(8).state_dict().values(), initial_state(8, (512, 256, 64), 3).values()))
+    keras = initial_state(8, (512, 256, 64), 3, "keras")
+    assert keras.keys() == initial_state(8, (512, 256, 64), 3).keys()
+    for name, t in keras.items():
+        if name.endswith("bias"):
+            assert not t.any(), name
+        else:
+            fan_out, fan_in = t.shape
+            limit = (6 / (fan_in + fan_out)) ** 0.5
+            assert t.abs().max() <= limit and t.abs().max() > 0.95 * limit, name  # uniform on the full range
+            assert abs(float(t.std()) - limit / 3 ** 0.5) < 0.05 * limit, name
+    assert torch.equal(keras["net.0.weight"], initial_state(8, (512, 256, 64), 3, "keras")["net.0.weight"])  # seeded
+    with pytest.raises(ValueError, match="'init'"):
+        DQNConfig(init="glorot")
+
+
+def test_rmsprop_epsilon_inside_the_square_root():
+    """One step of the population's RMSprop against the two formulas written out: torch's
+    ``g / (sqrt(v) + eps)`` by default, Keras 3's ``g / sqrt(v + eps)`` with ``eps_in_sqrt``."""
+    from hsp_lib.rl.popnet import PopulationNet
+
+    for inside in (False, True):
+        net = PopulationNet(8, (8,), 1)
+        net.init_member(0, 0)
+        before = [t.clone() for t in net.W + net.b]
+        grads = ([torch.zeros_like(a) for a in net.A], [torch.full_like(w, 0.3) for w in net.W],
+                 [torch.full_like(b, -0.2) for b in net.b])
+        net.rmsprop(grads, lr=0.1, rho=0.95, eps=0.01, eps_in_sqrt=inside)
+        for p0, p1, g in zip(before, net.W + net.b, grads[1] + grads[2]):
+            v = 0.05 * g * g
+            step = g / ((v + 0.01).sqrt() if inside else v.sqrt() + 0.01)
+            assert torch.allclose(p1, p0 - 0.1 * step, rtol=0, atol=1e-6)
+    assert abs(0.3 / ((0.05 * 0.09 + 0.01) ** 0.5) - 0.3 / ((0.05 * 0.09) ** 0.5 + 0.01)) > 1  # the readings differ
+
+
+@pytest.mark.parametrize("last", [True, False])
+def test_no_update_on_the_step_that_ends_an_episode(tmp_path, last):
+    """``update_on_last_step=False`` (the Keras template's ``if done: break`` before ``replay()``): an episode
+    of n steps makes n - 1 updates once learning has started, and per-update epsilon decays with them."""
+    cfg = DQNConfig(algorithm="dqn", size=8, n_episodes=6, checkpoint_every=6, memory=200, batch_size=16,
+                    learning_starts=16, hidden=(16,), eps_decay_per="update", update_on_last_step=last)
+    summary = Trainer(cfg, tmp_path).train(progress=False)
+    log = pd.read_csv(tmp_path / "log.csv")
+    ends = set(log.steps.cumsum())  # global step index of each episode's last step
+    due = [k for k in range(1, int(log.steps.sum()) + 1) if k >= 16 and (last or k not in ends)]
+    assert summary["updates"] == len(due)
+    assert summary["final_epsilon"] == pytest.approx(0.9995 ** len(due), rel=1e-9)

@@ -31,6 +31,8 @@ EPS_DECAY_PER = ("episode", "update")
 """The values of :attr:`DQNConfig.eps_decay_per`."""
 EPS_RESETS = ("levels", "schedule", "none")
 """The values of :attr:`DQNConfig.eps_resets`."""
+INITS = ("torch", "keras")
+"""The values of :attr:`DQNConfig.init`."""
 
 
 @dataclass
@@ -54,6 +56,11 @@ class DQNConfig:
     """RMSprop decay rho (torch's ``alpha``; Table 5)."""
     rms_eps: float = 0.01
     """RMSprop epsilon (Table 5)."""
+    rms_eps_in_sqrt: bool = False
+    """*open* Where RMSprop adds its epsilon: ``False`` outside the square root, ``w -= lr g / (sqrt(v) + eps)``
+    (torch, standalone Keras 2 and tf.keras' optimizer before 2.11); ``True`` inside it,
+    ``w -= lr g / sqrt(v + eps)`` (tf.keras 2.11+ and Keras 3). With the paper's eps 0.01 the second caps the
+    step at ``lr g / 0.1`` where the first allows ``lr g / 0.01``: ten times smaller steps wherever ``v`` is small."""
     memory: int = 2000
     """Replay memory capacity in transitions (Table 6)."""
     batch_size: int = 64
@@ -110,6 +117,16 @@ class DQNConfig:
     """hsp-gated: rolling success rate on the current region that opens the next level."""
     gate_window: int = 100
     """hsp-gated: episodes in the rolling success window (and the minimum stay on a level)."""
+    init: str = "torch"
+    """*open* The network's initial weights: ``"torch"`` (``nn.Linear``'s default: weights uniform in
+    +-1/sqrt(fan_in) through Kaiming's formula, biases likewise) or ``"keras"`` (the Keras template's
+    ``Dense`` default: Glorot-uniform weights, +-sqrt(6 / (fan_in + fan_out)), and zero biases). Both are
+    drawn from the run's torch seed."""
+    update_on_last_step: bool = True
+    """*open* Whether the step that ends an episode (goal or timeout) is followed by a gradient update, as
+    every other step is (``True``), or not (``False``: the Keras template's loop breaks on ``done`` before
+    calling ``replay()``, so an episode of n steps makes n - 1 updates, and, under per-update decay, n - 1
+    epsilon decays). The transition is stored either way."""
     seed: int = 0
     """Seed of everything random in the run: network init, starts, exploration, minibatches."""
     checkpoint_every: int = 500
@@ -141,6 +158,7 @@ class DQNConfig:
             need(0 < getattr(self, name) <= 1, name, "must be in (0, 1]")
         for name in ("eps_start", "eps_min", "eps_level", "gate_threshold"):
             need(0 <= getattr(self, name) <= 1, name, "must be in [0, 1]")
+        need(self.init in INITS, "init", f"must be one of {', '.join(map(repr, INITS))}")
         need(self.eps_resets in EPS_RESETS, "eps_resets", f"must be one of {', '.join(map(repr, EPS_RESETS))}")
         need(self.eps_decay_per in EPS_DECAY_PER, "eps_decay_per", f"must be one of {', '.join(map(repr, EPS_DECAY_PER))}")
         need(self.loss_reduction in LOSS_READINGS, "loss_reduction", f"must be one of {', '.join(map(repr, LOSS_READINGS))}")

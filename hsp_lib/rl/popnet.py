@@ -16,7 +16,7 @@ The optimiser is RMSprop exactly as ``torch.optim.RMSprop`` computes it, op for 
 centred; ``lr``, ``rho`` and ``eps`` shared by the population)::
 
     v <- rho * v + (1 - rho) * g**2
-    w <- w - lr * g / (sqrt(v) + eps)
+    w <- w - lr * g / (sqrt(v) + eps)        (or sqrt(v + eps), DQNConfig.rms_eps_in_sqrt)
 
 A member that must not learn at a step (its update is not due, or it has finished) is put back exactly
 as it was after the fused step.
@@ -39,6 +39,22 @@ def room_base(size: int) -> torch.Tensor:
     base[:] = EMPTY
     base[n - 1, n - 1] = GOAL
     return torch.from_numpy(base.reshape(-1))
+
+
+def initial_state(size: int, hidden: tuple[int, ...], seed: int, init: str = "torch") -> dict[str, torch.Tensor]:
+    """A Q-network's initial ``state_dict`` from ``seed``: ``torch.manual_seed(seed); QNetwork(size, hidden)``
+    (``init="torch"``), then for ``"keras"`` Glorot-uniform weights and zero biases drawn after it, layer by
+    layer (the Keras ``Dense`` default)."""
+    torch.manual_seed(seed)
+    net = QNetwork(size, hidden)
+    if init == "keras":
+        for layer in net.net:
+            if isinstance(layer, torch.nn.Linear):
+                torch.nn.init.xavier_uniform_(layer.weight)
+                torch.nn.init.zeros_(layer.bias)
+    elif init != "torch":
+        raise ValueError(f"init {init!r}: must be 'torch' or 'keras'")
+    return net.state_dict()
 
 
 class PopulationNet:
@@ -127,10 +143,9 @@ class PopulationNet:
             w[m].copy_(sq[2 + 2 * i])
             b[m].copy_(sq[3 + 2 * i])
 
-    def init_member(self, m: int, seed: int) -> None:
-        """Member m's initial weights: exactly ``torch.manual_seed(seed); QNetwork(size, hidden)``."""
-        torch.manual_seed(seed)
-        self.set_member(m, QNetwork(self.size, self.hidden).state_dict())
+    def init_member(self, m: int, seed: int, init: str = "torch") -> None:
+        """Member m's initial weights: exactly ``initial_state(size, hidden, seed, init)``."""
+        self.set_member(m, initial_state(self.size, self.hidden, seed, init))
 
     def enable_targets(self) -> None:
         self.tA = [a.clone() for a in self.A]
@@ -235,8 +250,10 @@ class PopulationNet:
                 gA.append((where, rows))
         return gA, gW, gb
 
-    def rmsprop(self, grads, lr: float, rho: float, eps: float, frozen: list[int] | None = None) -> None:
-        """One RMSprop step of every member, exactly ``torch.optim.RMSprop``'s (``foreach=False``) ops; the
+    def rmsprop(self, grads, lr: float, rho: float, eps: float, frozen: list[int] | None = None,
+                eps_in_sqrt: bool = False) -> None:
+        """One RMSprop step of every member, exactly ``torch.optim.RMSprop``'s (``foreach=False``) ops (with
+        ``eps_in_sqrt`` the denominator is ``sqrt(v + eps)``, Keras 3's, instead of ``sqrt(v) + eps``); the
         members in ``frozen`` are left bit-for-bit as they were (their rows are saved and put back)."""
         gA, gW, gb = grads
         keep = None
@@ -246,14 +263,14 @@ class PopulationNet:
         dense = [(p, v, g) for p, v, g in zip(self.A, self.vA, gA) if not isinstance(g, tuple)]
         for p, v, g in dense + list(zip(self.W + self.b, self.vW + self.vb, gW + gb)):
             v.mul_(rho).addcmul_(g, g, value=1 - rho)
-            p.addcdiv_(g, v.sqrt().add_(eps), value=-lr)
+            p.addcdiv_(g, v.add(eps).sqrt_() if eps_in_sqrt else v.sqrt().add_(eps), value=-lr)
         for p, v, g in zip(self.A, self.vA, gA):
             if isinstance(g, tuple):  # zero gradient outside the given rows: there v decays, p stays
                 where, grad = g
                 v.mul_(rho)
                 rows = torch.arange(p.shape[0], device=self.device).unsqueeze(1)
                 vc = v[rows, where].addcmul_(grad, grad, value=1 - rho)
-                pc = p[rows, where].addcdiv_(grad, vc.sqrt().add_(eps), value=-lr)
+                pc = p[rows, where].addcdiv_(grad, vc.add(eps).sqrt_() if eps_in_sqrt else vc.sqrt().add_(eps), value=-lr)
                 v[rows, where] = vc
                 p[rows, where] = pc
         if keep is not None:

@@ -116,7 +116,7 @@ class Member:
     log_fh: Any = None
 
 
-SHARED_FIELDS = ("size", "hidden", "lr", "rms_rho", "rms_eps")
+SHARED_FIELDS = ("size", "hidden", "lr", "rms_rho", "rms_eps", "rms_eps_in_sqrt")
 """DQNConfig fields every member of one population shares (tensor shapes, the fused optimiser step)."""
 
 
@@ -148,7 +148,7 @@ class PopulationTrainer:
             raise ValueError("PopulationTrainer: no configs (a population needs at least one member)")
         if len(configs) != len(out_dirs):
             raise ValueError(f"PopulationTrainer: {len(configs)} configs but {len(out_dirs)} folders")
-        for name, why in zip(SHARED_FIELDS, ["tensor shapes"] * 2 + ["the fused optimiser step"] * 3):
+        for name, why in zip(SHARED_FIELDS, ["tensor shapes"] * 2 + ["the fused optimiser step"] * 4):
             values = sorted({getattr(c, name) for c in configs})
             if len(values) > 1:
                 raise ValueError(f"PopulationTrainer: members must share {name} ({why}), got {values}; "
@@ -169,7 +169,7 @@ class PopulationTrainer:
         for m, (cfg, out) in enumerate(zip(configs, outs)):
             out.mkdir(parents=True, exist_ok=True)
             rng = seed_everything(cfg.seed)
-            self.net.init_member(m, cfg.seed)
+            self.net.init_member(m, cfg.seed, cfg.init)
             self.members.append(Member(cfg, out, rng, make_sampler(cfg.size, cfg.algorithm, cfg.gate_threshold, cfg.gate_window),
                                        cfg.eps_start))
         self.periods = [c.target_update for c in configs]
@@ -178,7 +178,7 @@ class PopulationTrainer:
         self.no_target = torch.tensor([p == 0 for p in self.periods], device=self.device)
         dev = self.device
         f32 = torch.float32
-        self.lr, self.rho, self.eps = c0.lr, c0.rms_rho, c0.rms_eps
+        self.lr, self.rho, self.eps, self.eps_in_sqrt = c0.lr, c0.rms_rho, c0.rms_eps, c0.rms_eps_in_sqrt
         self.gamma = torch.tensor([c.gamma for c in configs], dtype=f32, device=dev)
         # dL/dq = scale * (q - y): 'sum' 2, 'mean' 2/B, Keras mse over the 3 outputs 2/3 (one sample or summed)
         self.scale = torch.tensor([LOSS_SCALE[c.loss_reduction](c.batch_size) for c in configs], dtype=f32, device=dev)
@@ -283,7 +283,7 @@ class PopulationTrainer:
         q = q_all.gather(2, a.unsqueeze(2)).squeeze(2)
         err = (q - y) * mask
         gq = torch.zeros_like(q_all).scatter_(2, a.unsqueeze(2), (self.scale.unsqueeze(1) * err).unsqueeze(2))
-        self.net.rmsprop(self.net.backward(gq, cache), self.lr, self.rho, self.eps, frozen)
+        self.net.rmsprop(self.net.backward(gq, cache), self.lr, self.rho, self.eps, frozen, self.eps_in_sqrt)
         sq = (err * err).sum(1)
         out = {}
         for m in due:
@@ -311,7 +311,7 @@ class PopulationTrainer:
             q = q_all.gather(2, aj.unsqueeze(2)).squeeze(2)
             err = (q - y) * mj
             gq = torch.zeros_like(q_all).scatter_(2, aj.unsqueeze(2), ((2.0 / 3.0) * err).unsqueeze(2))
-            net.rmsprop(net.backward(gq, cache), self.lr, self.rho, self.eps, frozen)
+            net.rmsprop(net.backward(gq, cache), self.lr, self.rho, self.eps, frozen, self.eps_in_sqrt)
             total += (err * err).squeeze(1) / 3
         return {k: float(total[k]) / int(mask[k].sum()) for k in due}
 
@@ -376,7 +376,9 @@ class PopulationTrainer:
             mb, cfg = self.members[m], self.members[m].cfg
             mb.env_steps += 1
             mb.ret += float(r[m])
-            if self.mem_len(m) >= max(cfg.learning_starts, cfg.batch_size) and mb.env_steps % cfg.train_every == 0:
+            last = bool(term[m]) or bool(trunc[m])  # the template's loop breaks on done before replay()
+            if (self.mem_len(m) >= max(cfg.learning_starts, cfg.batch_size) and mb.env_steps % cfg.train_every == 0
+                    and (cfg.update_on_last_step or not last)):
                 due.append(m)
         if due:
             for m, loss in self.update(due).items():

@@ -30,6 +30,8 @@ The package's modules:
 - ``analysis``  the runs frame (:func:`collect`), learning curves, cell tables, distances to the paper,
                 the 16x16 choice rule (:func:`choose_readings_16`), comparisons with the paper's tables,
                 compute and status tables
+- ``variants``  the variant stages (the factorial, the 8x8 template screen, the 16x16 choices): each
+                variant's cell against its reference cell (:func:`factorial_effects`, :func:`template_screen`)
 - ``report``    the verdict: the study's conclusions as sentences (:func:`verdict`)
 - ``plots``     the figures (learning curves, every seed's curve, the forest plot)
 - ``cli``       ``python -m hsp_lib.rl.study <stage>`` (:func:`main`)
@@ -44,6 +46,7 @@ from .analysis import (
     CELL,
     CELL_VALUES,
     PROVENANCE_RULES,
+    WORKER_COUNTS,
     block_columns,
     blocks_vs_paper,
     cell_table,
@@ -67,7 +70,9 @@ from .analysis import (
     paper_epsilon,
     paper_greedy,
     paper_run_placement,
+    plain,
     provenance_table,
+    run_costs,
     seeds_needed_16,
     solved_share,
     status_table,
@@ -77,22 +82,41 @@ from .analysis import (
 from .cli import main, plan_from_args
 from .plan import (
     ALGORITHMS,
+    ALWAYS_CARRIED,
     BASELINE_READING,
+    CHOICES_STAGE,
     FACTORIAL_STAGE,
     PROFILE_READING,
     READINGS,
+    SCREEN_STAGE,
     STAGES,
+    TEMPLATE_VARIANTS,
+    VARIANT_STAGES,
+    VARIANTS,
     Reading,
     StudyError,
     StudyPlan,
+    Variant,
     finished_runs,
     make_config,
     run_name,
     stage_runs,
     train,
+    variant_cells,
+    variant_of,
+    variant_runs,
 )
 from .plots import plot_forest, plot_learning_curves, plot_seed_curves
 from .report import ALGORITHM_NAMES, provenance_words, verdict
+from .variants import (
+    FACTORIAL_CELLS,
+    factorial_cells,
+    factorial_effects,
+    screen_reference_runs,
+    template_screen,
+    train_mean,
+    variant_comparisons,
+)
 
 __all__ = ["READINGS", "Reading", "StudyPlan", "StudyError", "StaleRunError", "FINISHED_FILES", "run_state",
            "split_runs", "stage_runs", "train", "collect",
@@ -104,4 +128,7 @@ __all__ = ["READINGS", "Reading", "StudyPlan", "StudyError", "StaleRunError", "F
            "paper_algorithms", "paper_curve", "paper_greedy", "status_table", "status_totals", "worst_run",
            "plot_seed_curves", "main", "plan_from_args", "hsp_minus_dqn_tests", "solved_share",
            "paper_run_placement", "distance_floors_by_algorithm", "paper_epsilon", "epsilon_evidence",
-           "provenance_table", "PROVENANCE_RULES", "claim_table", "provenance_words"]
+           "provenance_table", "PROVENANCE_RULES", "claim_table", "provenance_words", "plain", "run_costs",
+           "WORKER_COUNTS", "ALWAYS_CARRIED", "CHOICES_STAGE", "SCREEN_STAGE", "TEMPLATE_VARIANTS", "VARIANT_STAGES",
+           "VARIANTS", "Variant", "variant_cells", "variant_of", "variant_runs", "FACTORIAL_CELLS", "factorial_cells",
+           "factorial_effects", "screen_reference_runs", "template_screen", "train_mean", "variant_comparisons"]

@@ -17,10 +17,16 @@ from .. import evaluation as ev
 from ..agent import DQNConfig
 from ..rundir import split_runs
 from ..training import read_qvalues
-from .plan import BASELINE_READING, StudyError, StudyPlan
+from .plan import BASELINE_READING, StudyError, StudyPlan, variant_of
 
 
 # ----------------------------------------------------------------------------- results of the runs
+def plain(df: pd.DataFrame) -> pd.DataFrame:
+    """The runs of readings unchanged (no variant): what the reading-level tables compare; variants are
+    compared with their reference cells by :mod:`~hsp_lib.rl.study.variants`."""
+    return df[df["variant"] == ""] if "variant" in df.columns else df
+
+
 def mean_ratio(rollout: pd.DataFrame) -> float:
     """Mean over the solved starts of steps / optimal steps (nan if none solved)."""
     ok = rollout["success"]
@@ -42,7 +48,8 @@ def collect(runs: Mapping[str, DQNConfig], root: str | Path) -> pd.DataFrame:
         log = pd.read_csv(d / "log.csv.gz")
         ratio = ev.over_optimal(roll)
         row: dict[str, Any] = {
-            "run": name, "stage": stage, "reading": reading, "size": cfg.size, "algorithm": cfg.algorithm,
+            "run": name, "stage": stage, "reading": reading, "variant": variant_of(name), "size": cfg.size,
+            "algorithm": cfg.algorithm,
             "seed": cfg.seed, "episodes": int(summary["episodes"]),
             "success_pct": 100 * float(roll.success.mean()), "succeeded": int(roll.success.sum()),
             "starts": len(roll),
@@ -84,6 +91,7 @@ CELL_VALUES = ("success_pct", "ratio_total", "ratio_mean", "train_steps", "wall_
 def cell_table(df: pd.DataFrame, values: Iterable[str] = CELL_VALUES, n_boot: int = stats.N_BOOT) -> pd.DataFrame:
     """Per cell (stage, reading, algorithm) and value: n seeds, mean with its 95% bootstrap interval over
     seeds, median, min, max and the per-seed values."""
+    df = plain(df)
     parts = []
     for value in values:
         sub = df.dropna(subset=[value])
@@ -153,6 +161,7 @@ def distance_table(df: pd.DataFrame, n_boot: int = stats.N_BOOT) -> pd.DataFrame
     the same blocks and algorithms). The paper's tables are one run each; were that run one more draw of
     the reading, its expected distance would be the floor, so ``distance_pts`` near ``floor_pts`` is as close
     as one reference run allows, and well above it means the reading's curves differ from the paper's."""
+    df = plain(df)
     rows = []
     for (stage, reading), g in df.groupby(["stage", "reading"], sort=False):
         size, episodes = int(g["size"].iloc[0]), int(g["episodes"].iloc[0])
@@ -185,6 +194,7 @@ def ordering_table(df: pd.DataFrame, better: str = "hsp-dqn", baseline: str = "d
     interval, the probability of improvement (share of seed pairs where ``better`` beats ``baseline``)
     with its interval, and whether the paper's ordering (Table 9: HSP-DQN above DQN) holds: ``yes`` when
     the difference's interval lies above 0, ``no`` when it lies below, ``undecided`` otherwise."""
+    df = plain(df)
     rows = []
     for (stage, reading), g in df.groupby(["stage", "reading"], sort=False):
         x = g[g.algorithm == better].success_pct.to_numpy()
@@ -349,41 +359,63 @@ def closest_reading(distances: pd.DataFrame, stage: str) -> str | None:
 
 
 
-def status_table(runs: Mapping[str, DQNConfig], root: str | Path) -> pd.DataFrame:
-    """Per stage, reading and algorithm of ``runs``: finished and open runs, and the compute of each
-    (:func:`cost_table`: one worker's hours, the open ones projected from the finished ones' mean)."""
-    finished, todo = split_runs(runs, root)
-    df = collect({n: runs[n] for n in finished}, root)
-    open_runs = {n: runs[n] for n in todo}
-    if df.empty:
-        return pd.DataFrame([{"stage": n.split("/")[0], "reading": n.split("/")[1], "algorithm": c.algorithm}
-                             for n, c in open_runs.items()]).value_counts().rename("open").reset_index()
-    return cost_table(df, open_runs).round(2)
+def run_costs(runs: Mapping[str, DQNConfig], root: str | Path) -> pd.DataFrame:
+    """One row per finished run of ``runs`` from its ``summary.json`` alone (cheap: no evaluation): stage,
+    reading, variant, algorithm, size, training steps, wall seconds and population."""
+    finished, _ = split_runs(runs, root)
+    rows = []
+    for name in finished:
+        summary = json.loads((Path(root) / name / "summary.json").read_text())
+        stage, reading = name.split("/")[:2]
+        rows.append({"run": name, "stage": stage, "reading": reading, "variant": variant_of(name),
+                     "algorithm": runs[name].algorithm, "size": runs[name].size, "train_steps": int(summary["env_steps"]),
+                     "wall_s": float(summary["wall_s"]), "population": int(summary.get("population", 1))})
+    return pd.DataFrame(rows, columns=["run", "stage", "reading", "variant", "algorithm", "size", "train_steps", "wall_s",
+                                       "population"])
 
 
-def status_totals(table: pd.DataFrame) -> str:
-    """One line under :func:`status_table`: finished runs and their compute, open runs with the compute
-    projected from finished runs of the same cell, and how many open runs have no such estimate yet."""
+def status_table(runs: Mapping[str, DQNConfig], root: str | Path,
+                 reference: Mapping[str, DQNConfig] | None = None) -> pd.DataFrame:
+    """Per stage, reading, variant and algorithm of ``runs``: finished and open runs, and the compute of
+    each (:func:`cost_table`: one worker's hours, the open ones projected from finished runs of the cell, or
+    where none has finished from the finished runs of ``reference`` of the same size, reading and algorithm)."""
+    _, todo = split_runs(runs, root)
+    df = run_costs(runs, root)
+    ref = run_costs(reference, root) if reference else None
+    return cost_table(df, {n: runs[n] for n in todo}, ref).round(2)
+
+
+WORKER_COUNTS = (1, 2, 4, 8, 16)
+"""The worker counts :func:`status_totals` projects the open runs' wall time for."""
+
+
+def status_totals(table: pd.DataFrame, workers: Iterable[int] = WORKER_COUNTS) -> str:
+    """Lines under :func:`status_table`: finished runs and their compute, open runs with their projected
+    compute (and how many have no estimate yet), then the open runs' wall time on N workers: at least the
+    projected CPU-hours over N and at least the longest single run (one run never spreads over workers)."""
     finished = int(table["finished"].sum()) if "finished" in table else 0
     done_h = float(table["cpu_h_finished"].sum()) if "cpu_h_finished" in table else 0.0
-    opened = int(table["open"].sum())
-    if "cpu_min_per_run" in table:
-        known = table["cpu_min_per_run"].notna()
-        n_known, n_unknown = int(table.loc[known, "open"].sum()), int(table.loc[~known, "open"].sum())
-        open_h = float(table.loc[known, "cpu_h_open_projected"].sum())
-    else:
-        n_known, n_unknown, open_h = 0, opened, 0.0
+    opened = int(table["open"].sum()) if "open" in table else 0
+    known = table["cpu_min_per_run"].notna() if "cpu_min_per_run" in table else pd.Series(False, index=table.index)
+    n_known, n_unknown = int(table.loc[known, "open"].sum()), int(table.loc[~known, "open"].sum())
+    open_h = float(table.loc[known, "cpu_h_open_projected"].sum()) if n_known else 0.0
     line = f"total: {finished} runs finished ({done_h:.1f} CPU-h), {opened} open"
     if n_known:
-        line += f": {n_known} projected at {open_h:.1f} CPU-h from finished runs of their cell"
+        line += f": {n_known} projected at {open_h:.1f} CPU-h"
     if n_unknown:
-        line += f"{',' if n_known else ':'} {n_unknown} without an estimate (no finished run of their cell yet)"
+        line += f"{',' if n_known else ':'} {n_unknown} without an estimate (no finished run of their cell or its reference)"
+    if n_known:
+        longest = float(table.loc[known & (table["open"] > 0), "cpu_min_per_run"].max()) / 60
+        walls = ", ".join(f"{n}: {max(open_h / n, longest):.1f} h" for n in workers)
+        line += (f"\nopen runs' wall time on N workers (one run per worker, each as fast as one worker alone; "
+                 f"two trainings on two cores run at about half speed each): {walls}")
     return line
 
 
 def blocks_vs_paper(df: pd.DataFrame, stage: str, n_boot: int = stats.N_BOOT) -> pd.DataFrame:
     """Per reading, algorithm and episode block of a stage: the kit's training success (mean over seeds
     with its 95% bootstrap interval, and the seeds' range) beside the paper's (Tables 1, 2)."""
+    df = plain(df)
     sub = df[df.stage == stage]
     rows = []
     for (reading, algo), g in sub.groupby(["reading", "algorithm"], sort=False):
@@ -401,27 +433,45 @@ def blocks_vs_paper(df: pd.DataFrame, stage: str, n_boot: int = stats.N_BOOT) ->
     return pd.DataFrame(rows)
 
 
-def cost_table(df: pd.DataFrame, open_runs: Mapping[str, DQNConfig] | None = None) -> pd.DataFrame:
-    """Per stage and reading: finished runs, their training steps and compute (seconds of one worker per
-    run: a population's wall time over its size), and the projected compute of the open ones (the
-    finished runs' mean per run of the same stage, reading and algorithm; nan where none finished)."""
-    d = df.assign(cpu_s=df.wall_s / df.population.clip(lower=1))
+def cost_table(df: pd.DataFrame, open_runs: Mapping[str, DQNConfig] | None = None,
+               reference: pd.DataFrame | None = None) -> pd.DataFrame:
+    """Per stage, reading, variant and algorithm: finished runs, their training steps and compute (seconds of
+    one worker per run: a population's wall time over its size), and the projected compute of the open
+    ones: the finished runs' mean per run of the same cell, or where none has finished the mean of
+    ``reference``'s runs of the same size, reading and algorithm (``estimated_from`` says which; nan where
+    neither has one)."""
+    def cpu(frame: pd.DataFrame) -> pd.DataFrame:
+        frame = frame if "variant" in frame.columns else frame.assign(variant="")
+        return frame.assign(cpu_s=frame.wall_s / frame.population.clip(lower=1))
+
+    d = cpu(df)
+    ref = cpu(reference) if reference is not None and len(reference) else None
     rows = []
-    opened: dict[tuple[str, str, str], int] = {}
+    opened: dict[tuple[str, str, str, str], int] = {}
+    sizes: dict[tuple[str, str, str, str], int] = {}
     for name, cfg in (open_runs or {}).items():
         stage, reading = name.split("/")[:2]
-        opened[(stage, reading, cfg.algorithm)] = opened.get((stage, reading, cfg.algorithm), 0) + 1
-    keys = sorted({(s, r, a) for s, r, a in zip(d.stage, d.reading, d.algorithm)} | set(opened))
-    for stage, reading, algo in keys:
-        g = d[(d.stage == stage) & (d.reading == reading) & (d.algorithm == algo)]
+        key = (stage, reading, variant_of(name), cfg.algorithm)
+        opened[key] = opened.get(key, 0) + 1
+        sizes[key] = cfg.size
+    keys = sorted({(s, r, v, a) for s, r, v, a in zip(d.stage, d.reading, d.variant, d.algorithm)} | set(opened))
+    for stage, reading, variant, algo in keys:
+        g = d[(d.stage == stage) & (d.reading == reading) & (d.variant == variant) & (d.algorithm == algo)]
+        source = "this cell" if len(g) else ""
         per = float(g.cpu_s.mean()) if len(g) else float("nan")
-        n_open = opened.get((stage, reading, algo), 0)
-        rows.append({"stage": stage, "reading": reading, "algorithm": algo, "finished": len(g), "open": n_open,
+        if not len(g) and ref is not None:
+            size = sizes.get((stage, reading, variant, algo))
+            r = ref[(ref["size"] == size) & (ref.reading == reading) & (ref.algorithm == algo) & (ref.variant == "")]
+            if len(r):
+                per, source = float(r.cpu_s.mean()), f"{len(r)} runs of {r.stage.iloc[0]}/{reading}/{algo}"
+        n_open = opened.get((stage, reading, variant, algo), 0)
+        rows.append({"stage": stage, "reading": reading, "variant": variant or "-", "algorithm": algo,
+                     "finished": len(g), "open": n_open,
                      "mean_train_steps": float(g.train_steps.mean()) if len(g) else float("nan"),
                      "cpu_min_per_run": per / 60, "cpu_h_finished": float(g.cpu_s.sum()) / 3600,
-                     "cpu_h_open_projected": n_open * per / 3600 if n_open else 0.0})
-    return pd.DataFrame(rows)
-
+                     "cpu_h_open_projected": n_open * per / 3600 if n_open else 0.0, "estimated_from": source})
+    return pd.DataFrame(rows, columns=["stage", "reading", "variant", "algorithm", "finished", "open", "mean_train_steps",
+                                       "cpu_min_per_run", "cpu_h_finished", "cpu_h_open_projected", "estimated_from"])
 
 
 # ----------------------------------------------------------------------------- the reviewer's questions
@@ -436,6 +486,7 @@ def hsp_minus_dqn_tests(df: pd.DataFrame, better: str = "hsp-dqn", baseline: str
     the two-sided permutation p-value of the difference in means (:func:`~hsp_lib.kit.stats.permutation_test`:
     exact over every split of the seeds where that is feasible, ``exact`` says which), and each group's
     mean and IQM with the IQM's bootstrap interval. Larger grids first."""
+    df = plain(df)
     rows = []
     order = {s: i for i, s in enumerate(sizes)}
     for (stage, reading), g in df.groupby(["stage", "reading"], sort=False):
@@ -469,6 +520,7 @@ def solved_share(df: pd.DataFrame, threshold: float = 90.0, level: float = 0.95)
     """Per cell (stage, reading, algorithm): the seeds whose greedy policy succeeds from at least
     ``threshold`` percent of the starts, ``k`` of ``n``, as a share with its exact (Clopper-Pearson)
     interval, in percent. With few seeds the interval is wide: 5 of 5 still allows a 52% failure rate."""
+    df = plain(df)
     rows = []
     for (stage, reading, algo), g in df.groupby(CELL, sort=False):
         v = g.success_pct.to_numpy(float)
@@ -488,6 +540,7 @@ def paper_run_placement(df: pd.DataFrame, tol: float = 5.0, n_boot: int = stats.
     95% interval and :func:`greedy_vs_paper`'s ``paper_in_ci`` flag. The paper's number is one run, so the
     question is whether it is a plausible draw from the seeds, not whether it lies near their mean: a
     spread cell can hold the paper's run among its seeds with the paper far outside the mean's interval."""
+    df = plain(df)
     sub = df[(df["size"] == 16) & df.algorithm.isin(paper_algorithms(16))]
     cols = ["stage", "reading", "algorithm", "n", "paper_pct", "paper_quantile", "nearest_seed_pct", "nearest_dist_pts",
             f"seed_within_{tol:g}_pts", "mean", "ci_lo", "ci_hi", "min", "max", "paper_in_ci"]
@@ -527,6 +580,7 @@ def distance_floors_by_algorithm(df: pd.DataFrame) -> pd.DataFrame:
     (:func:`~hsp_lib.kit.stats.seed_to_seed_distance` of its seeds alone) and the pooled floor
     :func:`distance_table` reports (the mean of the algorithms' floors). ``ratio``: distance over the
     algorithm's own floor (near 1: as close as one paper run allows; well above: a real difference)."""
+    df = plain(df)
     rows = []
     for (stage, reading), g in df.groupby(["stage", "reading"], sort=False):
         curves, refs = _paper_curves(g)

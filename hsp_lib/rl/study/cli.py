@@ -7,7 +7,19 @@ from typing import Any
 
 from ..rundir import split_runs
 from .analysis import choose_readings_16, collect, distance_table, seeds_needed_16, status_table, status_totals
-from .plan import FACTORIAL_STAGE, STAGES, StudyError, StudyPlan, stage_runs, train
+from .plan import (
+    CHOICES_STAGE,
+    PROFILE_READING,
+    SCREEN_STAGE,
+    STAGES,
+    VARIANT_STAGES,
+    StudyError,
+    StudyPlan,
+    stage_runs,
+    train,
+    variant_runs,
+)
+from .variants import screen_reference_runs, template_screen
 
 
 # ----------------------------------------------------------------------------- command line
@@ -25,7 +37,7 @@ def plan_from_args(args: argparse.Namespace) -> StudyPlan:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m hsp_lib.rl.study",
                                  description="Train (or resume) one stage of the open-choice study; notebook 08 analyses it.")
-    ap.add_argument("stage", choices=(*STAGES, FACTORIAL_STAGE))
+    ap.add_argument("stage", choices=(*STAGES, *VARIANT_STAGES))
     ap.add_argument("--root", default="results/study/runs", help="study run folders (default: %(default)s)")
     ap.add_argument("--workers", type=int, default=1, help="CPUs of the local Ray, or the cap on a cluster (default: %(default)s)")
     ap.add_argument("--address", default=None, help="a Ray cluster (host:port); default: a local Ray")
@@ -50,11 +62,28 @@ def main(argv: list[str] | None = None) -> int:
                 readings, _ = choose_readings_16(distance_table(df), plan, per_seed=df)
             sixteen = stage_runs(plan, "16x16", readings)
             seeds = seeds_needed_16(collect(sixteen, args.root), plan)
-        runs = stage_runs(plan, args.stage, readings, seeds)
+            for algo, n in dict(plan.profile_seeds_16).items():  # the verdict's cells
+                if PROFILE_READING in readings:
+                    seeds[(PROFILE_READING, algo)] = max(n, seeds.get((PROFILE_READING, algo), 0))
+        if args.stage == CHOICES_STAGE:
+            screen = variant_runs(plan, SCREEN_STAGE)
+            table = template_screen(collect({**screen, **screen_reference_runs(plan)}, args.root), plan)
+            screened = bool(len(table)) and bool(table.screened.all())
+            carried = list(table.loc[table.carried, "variant"].unique()) if screened else []
+            if not screened:
+                print(f"16x16 choices: the 8x8 screen ({SCREEN_STAGE}) is not finished; training the cells that do not "
+                      "depend on it (the epsilon floor and the initialisation)", flush=True)
+            runs = variant_runs(plan, CHOICES_STAGE, carried)
+        else:
+            runs = stage_runs(plan, args.stage, readings, seeds)
         finished, todo = split_runs(runs, args.root)
         print(f"stage {args.stage}: {len(runs)} runs, {len(finished)} finished, {len(todo)} to train", flush=True)
         if args.status:
-            table = status_table(runs, args.root)
+            reference = None
+            if args.stage in VARIANT_STAGES:  # open cells without a finished run: estimated from their reference cell
+                reference = screen_reference_runs(plan) if args.stage == SCREEN_STAGE else \
+                    {k: v for k, v in stage_runs(plan, "16x16", [PROFILE_READING]).items()}
+            table = status_table(runs, args.root, reference)
             print(table.to_string(index=False))
             print(status_totals(table))
             return 0

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from ..agent import DQNConfig
-from ..rundir import config_run_name, split_runs
+from ..rundir import config_run_name, format_value, split_runs
 
 
 @dataclass(frozen=True)
@@ -91,14 +91,66 @@ reading the study's verdict names closest to the paper's curves over both sizes,
 after the first 16x16 seeds of (g) were in: a choice made after seeing results. Notebook 02 gives the
 numbers."""
 STAGES = ("8x8", "8x8-short", "16x16")
-ALGORITHMS = {"8x8": ("dqn", "hsp-dqn"), "8x8-short": ("dqn", "hsp-dqn"), "16x16": ("dqn", "hsp-dqn", "hsp-gated"),
-              "16x16-factorial": ("dqn", "hsp-dqn")}
+ALGORITHMS = {"8x8": ("dqn", "hsp-dqn"), "8x8-short": ("dqn", "hsp-dqn"), "16x16": ("dqn", "hsp-dqn", "hsp-gated")}
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One change to the profile's reading, trained beside its reference cell (the same reading unchanged)."""
+
+    fields: Mapping[str, Any]
+    """The :class:`DQNConfig` values it changes (run folders spell them out: ``init=keras``)."""
+    name: str
+    """What the variant is, in a few words."""
+    argument: str
+    """Why it is trained: the question it answers."""
+
+    @property
+    def key(self) -> str:
+        """The variant's part of a run folder's name, ``field=value[,field=value]``."""
+        return ",".join(f"{k}={format_value(v)}" for k, v in self.fields.items())
+
+
+VARIANTS: dict[str, Variant] = {v.key: v for v in [
+    Variant({"eps_resets": "schedule"}, "DQN with HSP's epsilon resets",
+            "Uniform starts, epsilon raised to 0.8 at the episodes where the paper's HSP schedule opens a level "
+            "(501, 1001, 2001, ...): the factorial cell that gives DQN HSP-DQN's bursts of re-exploration."),
+    Variant({"eps_resets": "none"}, "HSP-DQN without epsilon resets",
+            "HSP's start curriculum with epsilon left to decay: the factorial cell that keeps the curriculum and "
+            "drops the re-exploration."),
+    Variant({"eps_min": 0.01}, "epsilon floor 0.01 (the Keras template's)",
+            "The paper prints a floor of 0.001; the Keras DQN template it follows has 0.01. Under per-update decay "
+            "DQN sits at the floor from about episode 300, so the floor sets how much it explores afterwards."),
+    Variant({"init": "keras"}, "Keras initialisation (Glorot-uniform weights, zero biases)",
+            "The template's Dense layers start from Glorot-uniform weights and zero biases, not torch's default; "
+            "the starting Q-values decide the greedy policy of a DQN that has stopped exploring."),
+    Variant({"rms_eps_in_sqrt": True}, "RMSprop epsilon inside the square root (tf.keras 2.11+ and Keras 3)",
+            "With eps 0.01 inside the square root the largest step is ten times smaller than with torch's placement."),
+    Variant({"update_on_last_step": False}, "no update on the step that ends an episode (the template's loop)",
+            "The template breaks out of its loop on done before replay(): one update (and one epsilon decay) "
+            "fewer per episode, and never one right after the goal's reward entered the memory."),
+]}
+"""The changes to the profile's reading that the variant stages train (:data:`VARIANT_STAGES`)."""
+TEMPLATE_VARIANTS = ("init=keras", "rms_eps_in_sqrt=True", "update_on_last_step=False")
+"""The Keras template's choices that the kit's update makes otherwise, screened on 8x8 first."""
+ALWAYS_CARRIED = ("init=keras",)
+"""Template variants trained on 16x16 whatever the 8x8 screen says."""
 FACTORIAL_STAGE = "16x16-factorial"
 """The mechanism's 2x2 factorial on 16x16 under the profile's reading: {uniform starts, HSP curriculum} x
 {epsilon reset to ``eps_level`` at HSP's level changes, no reset}. Its two corner cells are the 16x16
 stage's DQN and HSP-DQN; this stage trains the two others, DQN with the paper schedule's resets
 (``eps_resets="schedule"``) and HSP-DQN without resets (``eps_resets="none"``)."""
 FACTORIAL_RESETS = {"dqn": "schedule", "hsp-dqn": "none"}
+SCREEN_STAGE = "8x8-template"
+"""The template choices (:data:`TEMPLATE_VARIANTS`) x {DQN, HSP-DQN} on 8x8, the paper's 3000 episodes; the
+reference cells are the 8x8 stage's runs of the profile's reading."""
+CHOICES_STAGE = "16x16-choices"
+"""On 16x16, beside the 16x16 stage's cells of the profile's reading: the epsilon floor 0.01 and every
+template variant the 8x8 screen cannot rule out (:func:`~hsp_lib.rl.study.analysis.template_screen`),
+always the initialisation."""
+VARIANT_STAGES = (FACTORIAL_STAGE, SCREEN_STAGE, CHOICES_STAGE)
+"""Stages of variants of the profile's reading, each cell compared with its reference cell."""
+ALGORITHMS.update({stage: ("dqn", "hsp-dqn") for stage in VARIANT_STAGES})
 
 
 @dataclass
@@ -138,6 +190,19 @@ class StudyPlan:
     reading (0: any difference whose interval lies above 0 rules out)."""
     factorial_seeds: int = 10
     """Seeds of each new cell of the factorial stage (:data:`FACTORIAL_STAGE`)."""
+    profile_seeds_16: Mapping[str, int] = field(default_factory=lambda: {"dqn": 20, "hsp-dqn": 10})
+    """Seeds of the 16x16 cells of the profile's reading (at least; more if their interval asks for it):
+    the cells the verdict rests on."""
+    screen_seeds: int = 10
+    """Seeds of each cell of the 8x8 template screen (:data:`SCREEN_STAGE`)."""
+    screen_margin: float = 5.0
+    """The 8x8 screen rules a template variant out when, for DQN and HSP-DQN, the 95% intervals of its
+    difference from the reference cell in greedy success and in mean training success over the paper's
+    blocks both lie within +-this many points."""
+    choices_seeds: Mapping[str, int] = field(default_factory=lambda: {"dqn": 10, "hsp-dqn": 5})
+    """Seeds of each 16x16 cell of a carried template variant (:data:`CHOICES_STAGE`)."""
+    floor_seeds: int = 10
+    """Seeds of each 16x16 cell of the epsilon floor 0.01 (DQN and HSP-DQN)."""
     readings_16: tuple[str, ...] | None = None
     """Fix the 16x16 readings instead of choosing them from the 8x8 results (None: choose)."""
     base: dict[str, Any] = field(default_factory=lambda: {"checkpoint_every": 250})
@@ -152,13 +217,19 @@ class StudyPlan:
         if BASELINE_READING not in self.readings_8:
             raise ValueError(f"study plan: readings_8 must include the baseline reading {BASELINE_READING!r}")
         for name in ("seeds_8", "episodes_8", "literal_seeds", "literal_episodes", "seeds_16", "seeds_16_max", "factorial_seeds",
-                     "episodes_16", "min_readings_16"):
+                     "episodes_16", "min_readings_16", "screen_seeds", "floor_seeds"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"study plan: {name} must be a positive integer, got {v!r}")
         if isinstance(self.rule_out_margin_floors, bool) or not isinstance(self.rule_out_margin_floors, (int, float)) \
                 or not 0 <= self.rule_out_margin_floors < float("inf"):
             raise ValueError(f"study plan: rule_out_margin_floors must be a finite number >= 0, got {self.rule_out_margin_floors!r}")
+        for name in ("profile_seeds_16", "choices_seeds"):
+            for algo, v in dict(getattr(self, name)).items():
+                if algo not in ("dqn", "hsp-dqn", "hsp-gated") or isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                    raise ValueError(f"study plan: {name}: {algo!r}: {v!r} (expected an algorithm and a positive integer)")
+        if isinstance(self.screen_margin, bool) or not isinstance(self.screen_margin, (int, float)) or not 0 < self.screen_margin < 100:
+            raise ValueError(f"study plan: screen_margin must be a number of points in (0, 100), got {self.screen_margin!r}")
         if self.seeds_16_max < self.seeds_16:
             raise ValueError(f"study plan: seeds_16_max ({self.seeds_16_max}) is below seeds_16 ({self.seeds_16})")
         bad = [k for k in self.base if k not in DQNConfig.__dataclass_fields__ or k in ("size", "algorithm", "seed",
@@ -201,13 +272,8 @@ def stage_runs(plan: StudyPlan, stage: str, readings: Sequence[str] | None = Non
     elif stage == "8x8-short":
         size, eps, n = 8, plan.literal_episodes, plan.literal_seeds
         keys = [k for k in (plan.literal_reading, plan.literal_partner) if k]
-    elif stage == FACTORIAL_STAGE:
-        cells: dict[str, DQNConfig] = {}
-        for algo, resets in FACTORIAL_RESETS.items():
-            for seed in range((seeds or {}).get((PROFILE_READING, algo), plan.factorial_seeds)):
-                cfg = make_config(PROFILE_READING, 16, algo, seed, plan.episodes_16, {**plan.base, "eps_resets": resets})
-                cells[config_run_name(cfg, ["eps_resets"], prefix=f"{stage}/{PROFILE_READING}")] = cfg
-        return cells
+    elif stage in VARIANT_STAGES:
+        return variant_runs(plan, stage)
     elif stage == "16x16":
         size, eps, n = 16, plan.episodes_16, plan.seeds_16
         chosen = readings if readings is not None else plan.readings_16
@@ -215,7 +281,7 @@ def stage_runs(plan: StudyPlan, stage: str, readings: Sequence[str] | None = Non
             raise StudyError("16x16 stage: no readings given (choose them with choose_readings_16 from the 8x8 results)")
         keys = list(chosen)
     else:
-        raise ValueError(f"unknown stage {stage!r} (stages: {', '.join(STAGES)})")
+        raise ValueError(f"unknown stage {stage!r} (stages: {', '.join((*STAGES, *VARIANT_STAGES))})")
     runs: dict[str, DQNConfig] = {}
     for key in keys:
         for algo in ALGORITHMS[stage]:
@@ -225,12 +291,49 @@ def stage_runs(plan: StudyPlan, stage: str, readings: Sequence[str] | None = Non
     return runs
 
 
+def variant_of(name: str) -> str:
+    """The variant part of a study run's name (``""`` for a run of a reading unchanged):
+    ``16x16-factorial/g/16x16/dqn/eps_resets=schedule/seed0`` -> ``eps_resets=schedule``."""
+    parts = name.split("/")
+    return parts[4] if len(parts) == 6 else ""
+
+
+def variant_cells(plan: StudyPlan, stage: str, carried: Sequence[str] = ()) -> list[tuple[str, str, int]]:
+    """The cells of a variant stage as ``(algorithm, variant key, seeds)``; ``carried`` (the 16x16 choices
+    stage): the template variants the 8x8 screen did not rule out (:data:`ALWAYS_CARRIED` are added)."""
+    if stage == FACTORIAL_STAGE:
+        return [(algo, f"eps_resets={resets}", plan.factorial_seeds) for algo, resets in FACTORIAL_RESETS.items()]
+    if stage == SCREEN_STAGE:
+        return [(algo, v, plan.screen_seeds) for v in TEMPLATE_VARIANTS for algo in ALGORITHMS[stage]]
+    if stage == CHOICES_STAGE:
+        unknown = [v for v in carried if v not in TEMPLATE_VARIANTS]
+        if unknown:
+            raise StudyError(f"16x16 choices: {unknown[0]!r} is not a template variant ({', '.join(TEMPLATE_VARIANTS)})")
+        keys = [v for v in TEMPLATE_VARIANTS if v in carried or v in ALWAYS_CARRIED]
+        cells = [(algo, "eps_min=0.01", plan.floor_seeds) for algo in ALGORITHMS[stage]]
+        return cells + [(algo, v, dict(plan.choices_seeds)[algo]) for v in keys for algo in ALGORITHMS[stage]]
+    raise ValueError(f"{stage!r} is not a variant stage ({', '.join(VARIANT_STAGES)})")
+
+
+def variant_runs(plan: StudyPlan, stage: str, carried: Sequence[str] = ()) -> dict[str, DQNConfig]:
+    """The runs of a variant stage: ``<stage>/<profile reading>/<size>/<algorithm>/<variant>/seed<k>``."""
+    size, episodes = (8, plan.episodes_8) if stage == SCREEN_STAGE else (16, plan.episodes_16)
+    runs: dict[str, DQNConfig] = {}
+    for algo, key, n in variant_cells(plan, stage, carried):
+        fields = VARIANTS[key].fields
+        for seed in range(n):
+            cfg = make_config(PROFILE_READING, size, algo, seed, episodes, {**plan.base, **fields})
+            runs[config_run_name(cfg, list(fields), prefix=f"{stage}/{PROFILE_READING}")] = cfg
+    return runs
+
+
 def finished_runs(plan: StudyPlan, stage: str, readings: Sequence[str], root: str | Path) -> dict[str, DQNConfig]:
     """The finished runs of ``readings`` in ``stage`` (up to the most seeds the plan ever gives a cell), and
     nothing else: for readings the plan no longer trains there (a 16x16 reading that later 8x8 results
     rule out), whose finished runs are still evidence and are analysed, never silently dropped."""
     n = max(plan.seeds_16_max, plan.seeds_16) if stage == "16x16" else None
-    seeds = {(r, a): n for r in readings for a in ALGORITHMS[stage]} if n else None
+    seeds = {(r, a): max(n, dict(plan.profile_seeds_16).get(a, 0) if r == PROFILE_READING else 0)
+             for r in readings for a in ALGORITHMS[stage]} if n else None
     runs = stage_runs(plan, stage, list(readings), seeds=seeds) if readings else {}
     done, _ = split_runs(runs, root)
     return {name: runs[name] for name in done}

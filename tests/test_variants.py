@@ -1,0 +1,106 @@
+"""The variant stages: their runs and names, the factorial's effects, the 8x8 screen's rule, the comparisons
+of a variant with its reference cell."""
+import numpy as np
+import pandas as pd
+import pytest
+
+from hsp_lib.rl import study
+from hsp_lib.rl.agent import DQNConfig
+
+
+def frame(cells):
+    """Runs frame rows: ``{(stage, algorithm, variant): [greedy success per seed]}``, reading g."""
+    rows = []
+    for (stage, algo, variant), values in cells.items():
+        for s, v in enumerate(values):
+            rows.append({"stage": stage, "reading": "g", "variant": variant, "algorithm": algo, "seed": s,
+                         "size": 8 if stage.startswith("8x8") else 16, "success_pct": float(v),
+                         "block <1-500>": float(v) / 2, "block <501-1000>": float(v)})
+    return pd.DataFrame(rows)
+
+
+def test_the_factorial_runs_keep_their_names_and_configs():
+    """The committed checkpoints of the factorial resume only if names and configs stay what they were."""
+    runs = study.stage_runs(study.StudyPlan(), study.FACTORIAL_STAGE)
+    assert len(runs) == 20
+    cfg = runs["16x16-factorial/g/16x16/dqn/eps_resets=schedule/seed0"]
+    assert cfg == study.make_config("g", 16, "dqn", 0, 8000, {"checkpoint_every": 250, "eps_resets": "schedule"})
+    assert runs["16x16-factorial/g/16x16/hsp-dqn/eps_resets=none/seed9"].eps_resets == "none"
+
+
+def test_the_screen_and_choices_stages():
+    plan = study.StudyPlan()
+    screen = study.stage_runs(plan, study.SCREEN_STAGE)
+    assert len(screen) == 3 * 2 * 10
+    cfg = screen["8x8-template/g/8x8/hsp-dqn/rms_eps_in_sqrt=True/seed3"]
+    assert cfg.size == 8 and cfg.n_episodes == 3000 and cfg.rms_eps_in_sqrt and cfg.loss_reduction == "keras_batched"
+    assert screen["8x8-template/g/8x8/dqn/update_on_last_step=False/seed0"].update_on_last_step is False
+    assert DQNConfig().init == "torch" and DQNConfig().update_on_last_step and not DQNConfig().rms_eps_in_sqrt
+    choices = study.variant_runs(plan, study.CHOICES_STAGE)  # before the screen: the floor and the initialisation
+    cells = {(c.algorithm, study.variant_of(n)) for n, c in choices.items()}
+    assert cells == {(a, v) for a in ("dqn", "hsp-dqn") for v in ("eps_min=0.01", "init=keras")}
+    assert sum(1 for n in choices if "/dqn/init=keras/" in n) == 10 and sum(1 for n in choices if "/hsp-dqn/init=keras/" in n) == 5
+    assert choices["16x16-choices/g/16x16/dqn/eps_min=0.01/seed9"].eps_min == 0.01
+    carried = study.variant_runs(plan, study.CHOICES_STAGE, ["update_on_last_step=False"])
+    assert len(carried) == len(choices) + 15
+    with pytest.raises(study.StudyError, match="'eps_min=0.01' is not a template variant"):
+        study.variant_runs(plan, study.CHOICES_STAGE, ["eps_min=0.01"])
+    assert study.variant_of("8x8/g/8x8/dqn/seed0") == "" and study.variant_of("8x8-template/g/8x8/dqn/init=keras/seed0") == "init=keras"
+
+
+def test_the_profile_readings_16x16_cells_get_their_seeds():
+    plan = study.StudyPlan()
+    assert dict(plan.profile_seeds_16) == {"dqn": 20, "hsp-dqn": 10}
+    with pytest.raises(ValueError, match="profile_seeds_16"):
+        study.StudyPlan(profile_seeds_16={"dqn": 0})
+
+
+def test_factorial_effects_are_the_contrasts_of_the_four_cell_means():
+    un, ur, hn, hr = [0, 10, 20, 30], [20, 30, 40, 50], [50, 60, 70, 80], [90, 95, 100, 85]
+    df = frame({("16x16", "dqn", ""): un, (study.FACTORIAL_STAGE, "dqn", "eps_resets=schedule"): ur,
+                ("16x16", "hsp-dqn", ""): hr, (study.FACTORIAL_STAGE, "hsp-dqn", "eps_resets=none"): hn})
+    m = {k: float(np.mean(v)) for k, v in dict(un=un, ur=ur, hn=hn, hr=hr).items()}
+    eff = study.factorial_effects(df, n_boot=2000).set_index("effect")
+    est = eff.estimate_pts
+    whole = est.filter(like="paper's comparison").iloc[0]
+    alone, on_top = est.filter(like="curriculum alone").iloc[0], est.filter(like="resets on top").iloc[0]
+    assert whole == pytest.approx(m["hr"] - m["un"]) and alone + on_top == pytest.approx(whole)
+    assert est.filter(like="main effect of the curriculum").iloc[0] == pytest.approx((m["hr"] + m["hn"] - m["ur"] - m["un"]) / 2)
+    assert est.filter(like="main effect of the resets").iloc[0] == pytest.approx((m["hr"] + m["ur"] - m["hn"] - m["un"]) / 2)
+    assert est.filter(like="interaction").iloc[0] == pytest.approx((m["hr"] - m["ur"]) - (m["hn"] - m["un"]))
+    assert (eff.ci_lo <= eff.estimate_pts).all() and (eff.estimate_pts <= eff.ci_hi).all() and eff.complete.all()
+    assert eff.p_permutation.iloc[0] == "0.0286 (exact)"  # 4 against 4 seeds, fully separated: 2 of 70 splits
+    cells = study.factorial_cells(df, n_boot=200)
+    assert cells.per_seed.tolist() == ["0 10 20 30", "20 30 40 50", "90 95 100 85", "50 60 70 80"]
+    assert cells.solved.iloc[2] == "3/4 [19%, 99%]"
+    partial = study.factorial_effects(df[df.stage == "16x16"], n_boot=200)
+    assert not partial.complete.any() and partial.estimate_pts.iloc[0] == pytest.approx(m["hr"] - m["un"])
+    assert partial.estimate_pts.iloc[1:].isna().all()
+
+
+def test_the_screen_rules_out_a_variant_only_inside_the_margin_for_both_algorithms_and_measures():
+    plan = study.StudyPlan(screen_seeds=4)
+    ref = {("8x8", a, ""): [98, 99, 100, 99] for a in ("dqn", "hsp-dqn")}
+    same = {(study.SCREEN_STAGE, a, "rms_eps_in_sqrt=True"): [99, 98, 100, 99] for a in ("dqn", "hsp-dqn")}
+    worse = {(study.SCREEN_STAGE, "dqn", "update_on_last_step=False"): [60, 70, 99, 80],
+             (study.SCREEN_STAGE, "hsp-dqn", "update_on_last_step=False"): [99, 98, 100, 99]}
+    half = {(study.SCREEN_STAGE, "dqn", "init=keras"): [99, 98, 100, 99]}
+    t = study.template_screen(frame({**ref, **same, **worse, **half}), plan, n_boot=2000)
+    carried = t.groupby("variant").carried.first()
+    assert not carried["rms_eps_in_sqrt=True"] and carried["update_on_last_step=False"] and carried["init=keras"]
+    assert t[t.variant == "rms_eps_in_sqrt=True"].screened.all() and not t[t.variant == "init=keras"].screened.all()
+    row = t[(t.variant == "update_on_last_step=False") & (t.algorithm == "dqn") & (t.measure == "success_pct")].iloc[0]
+    assert row.difference_pts == pytest.approx(np.mean([60, 70, 99, 80]) - 99) and not row.within_margin
+
+
+def test_variant_comparisons_and_the_reading_tables_leave_variants_out():
+    df = frame({("16x16", "dqn", ""): [0, 50, 100], ("16x16", "hsp-dqn", ""): [90, 95, 100],
+                (study.CHOICES_STAGE, "dqn", "eps_min=0.01"): [80, 90, 100],
+                (study.CHOICES_STAGE, "hsp-dqn", "eps_min=0.01"): [95, 96, 97]})
+    t = study.variant_comparisons(df, study.CHOICES_STAGE, "16x16").set_index("comparison")
+    assert t.loc["dqn: variant - reference", "difference_pts"] == pytest.approx(40.0)
+    assert t.loc["hsp-dqn - dqn under the variant", "difference_pts"] == pytest.approx(6.0)
+    assert t.loc["dqn: variant - reference", "per_seed_reference"] == "0 50 100"
+    assert len(study.plain(df)) == 6
+    tests = study.hsp_minus_dqn_tests(df.assign(success_pct=df.success_pct), sizes=(16,), n_boot=200)
+    assert list(tests.stage) == ["16x16"]  # the choices stage's variants are not a reading's comparison
