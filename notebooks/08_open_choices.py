@@ -54,6 +54,10 @@ seeds_16_max: int = 10  # seeds of a 16x16 cell whose interval is wider than +-c
 ci_halfwidth_16: float = 10.0  # points of greedy success
 episodes_16: int = 8000  # 16x16 training episodes (paper: 8000)
 stages: list[str] = ["8x8", "8x8-short", "16x16"]  # stages to train and analyse, in order
+variant_stages: list[str] = ["16x16-factorial", "8x8-template", "16x16-choices"]  # variants of the profile's reading (trained after the stages, analysed against their reference cells)
+factorial_seeds: int = 10  # seeds of each new cell of the 2x2 factorial
+screen_seeds: int = 10  # seeds of each cell of the 8x8 template screen
+screen_margin: float = 5.0  # points: the screen rules a template variant out when every interval of its difference from the reference lies within +-this
 train: bool = True  # train the open runs (false: analyse the finished runs only, and say how many are open)
 workers: int = 1  # CPUs of the local Ray (one task, of `population` runs, per CPU at a time)
 ray_address: str = ""  # a Ray cluster (host:port) to train on instead of the local machine
@@ -81,7 +85,8 @@ plan = study.StudyPlan(readings_8=tuple(readings_8), seeds_8=seeds_8, episodes_8
                        literal_reading=literal_reading, literal_partner=literal_partner, literal_seeds=literal_seeds,
                        literal_episodes=literal_episodes, seeds_16=seeds_16, seeds_16_max=seeds_16_max,
                        episodes_16=episodes_16, ci_halfwidth_16=ci_halfwidth_16, min_readings_16=min_readings_16,
-                       rule_out_margin_floors=rule_out_margin_floors,
+                       rule_out_margin_floors=rule_out_margin_floors, factorial_seeds=factorial_seeds,
+                       screen_seeds=screen_seeds, screen_margin=screen_margin,
                        readings_16=tuple(readings_16) or None, base={"checkpoint_every": checkpoint_every})
 rec.metric("plan", plan.as_dict())
 rec.metric("training_semantics", TRAINING_SEMANTICS)
@@ -189,26 +194,62 @@ if "16x16" in stages:
             show(distances.drop(columns="seeds"), "study_distance_to_paper")
 
 # %% [markdown]
+# ## The mechanism and the template's choices: variants of the profile's reading
+# Each variant changes one field of the profile's reading and is compared with its reference cell (the same
+# reading unchanged, same algorithm). **The 2x2 factorial** separates HSP-DQN's two differences from DQN:
+# its start curriculum and its epsilon resets to 0.8 at each level change. DQN with the paper schedule's
+# resets and HSP-DQN without resets are the two new cells. **The 8x8 screen** trains the Keras template's
+# own choices (Glorot initialisation, RMSprop's epsilon inside the square root, no update on an episode's
+# last step). Its rule, `screen_margin`, was committed before any screen run. A variant is ruled out when
+# every interval of its difference from the reference lies within the margin. The initialisation goes to
+# 16x16 whatever the screen says. **The 16x16 choices** hold the epsilon floor 0.01 (the template's) and
+# the carried variants.
+
+# %%
+screen = study.template_screen(pd.DataFrame(), plan)
+effects, choices = pd.DataFrame(), pd.DataFrame()
+vruns: dict = {}
+for stage in variant_stages:
+    if stage == study.CHOICES_STAGE:  # its cells depend on the finished screen
+        sdf = study.collect({**study.variant_runs(plan, study.SCREEN_STAGE), **study.screen_reference_runs(plan)}, root)
+        screen = study.template_screen(sdf, plan, n_boot=n_boot)
+        done = bool(len(screen)) and bool(screen.screened.all())
+        stage_runs = study.variant_runs(plan, stage, sorted(set(screen.loc[screen.carried, "variant"])) if done else [])
+    else:
+        stage_runs = study.stage_runs(plan, stage)
+    vruns.update(stage_runs)
+    if train:
+        study.train(stage_runs, root, workers, ray_address or None, population)
+runs.update(vruns)
+vdf = study.collect({**vruns, **{n: c for n, c in runs.items() if n.split("/")[0] in ("8x8", "16x16")}}, root)
+finished, open_runs = study.split_runs(runs, root)
+rec.metric("runs_variants", {"planned": len(vruns), "finished": sum(n in finished for n in vruns)})
+if not vdf.empty:
+    show(study.factorial_cells(vdf, n_boot=n_boot), "study_factorial_cells")
+    effects = show(study.factorial_effects(vdf, n_boot=n_boot), "study_factorial_effects")
+    screen = study.template_screen(vdf, plan, n_boot=n_boot)
+    show(screen, "study_template_screen")
+    choices = study.variant_comparisons(vdf, study.CHOICES_STAGE, "16x16", n_boot=n_boot)
+    if not choices.empty:
+        show(choices, "study_16x16_choices")
+df = pd.concat([df, vdf[vdf.stage.isin(variant_stages)]], ignore_index=True) if not vdf.empty else df
+
+# %% [markdown]
 # ## Every run, one row each
 # The distribution is the result: the per-seed values behind every mean above.
 
 # %%
-per_run = df.drop(columns=[c for c in df.columns if c.startswith("block ")]) if not df.empty else df
+per_run = df.drop(columns=[c for c in df.columns if c.startswith(("block ", "steps "))]) if not df.empty else df
 if not per_run.empty:
     show(per_run.sort_values(["stage", "reading", "algorithm", "seed"]), "study_runs")
-    cost = study.cost_table(df, {n: runs[n] for n in open_runs})
+    cost = study.cost_table(df, {n: runs[n] for n in open_runs}, df)  # open cells without a finished run: their reference's cost
     show(cost, "study_cost")
     rec.metric("cpu_hours", {"finished": float(cost.cpu_h_finished.sum()),
                              "open_projected": float(cost.cpu_h_open_projected.sum())})
+    rec.metric("open_runs_without_cost_estimate", int(cost.loc[cost.cpu_min_per_run.isna(), "open"].sum()))
     # On N machines: the runs are independent Ray tasks (one population each), so the compute divides by
     # the task slots, plus Ray's start (about 12 s here, once per sweep; bench/sweep_scaling.py).
-    total_h = float(cost.cpu_h_finished.sum() + cost.cpu_h_open_projected.sum())
-    unknown = int(cost.loc[cost.cpu_h_open_projected.isna(), "open"].sum())  # open runs of cells with no finished run
-    rec.metric("open_runs_without_cost_estimate", unknown)
-    print("study so far plus the open runs of cells with a finished run, one worker of this machine: "
-          f"{total_h:.1f} h; " + ", ".join(f"{n} workers: {total_h / n:.1f} h" for n in (2, 8, 32)) +
-          " (a worker: one core of this machine)"
-          + (f"; not included: {unknown} open runs of cells with no finished run yet" if unknown else ""))
+    print(study.status_totals(cost))
 
 # %% [markdown]
 # ## Learning curves per reading
@@ -258,10 +299,12 @@ claim_tests = study.hsp_minus_dqn_tests(df, n_boot=n_boot) if not df.empty else 
 shares = study.solved_share(df) if not df.empty else pd.DataFrame()
 placement = study.paper_run_placement(df, n_boot=n_boot) if not df.empty else pd.DataFrame()
 floors = study.distance_floors_by_algorithm(df) if not df.empty else pd.DataFrame()
-epsilon = study.epsilon_evidence(runs, root)
+epsilon = study.epsilon_evidence({n: c for n, c in runs.items() if not study.variant_of(n)}, root)
+step_distances = study.step_distance_table(df, n_boot=n_boot) if not df.empty else pd.DataFrame()
 provenance = study.provenance_table()
 for table, name in ((claim_tests, "study_hsp_minus_dqn_tests"), (shares, "study_solved_share"),
-                    (placement, "study_paper_run_placement"), (floors, "study_floors_by_algorithm")):
+                    (placement, "study_paper_run_placement"), (floors, "study_floors_by_algorithm"),
+                    (step_distances, "study_step_distance_to_paper")):
     if not table.empty:
         show(table, name)
 show(epsilon, "study_epsilon_evidence", floatfmt=".3f")
@@ -311,10 +354,37 @@ literal = study.literal_comparison(df, distances, plan, n_boot=n_boot) if not df
 rec.metric("literal_vs_partner", literal)
 lines = study.verdict(distances, ordering, chosen16, greedy16, literal) if not df.empty else ["No finished runs yet."]
 n_open = len(open_runs)
+progress = {}
+for name in runs:
+    f, p = progress.get(name.split("/")[0], (0, 0))
+    progress[name.split("/")[0]] = (f + (name in finished), p + 1)
+head = study.headline(claim_tests, epsilon, step_distances, effects, screen, choices, provenance, progress,
+                      study.PROFILE_READING)
+rec.path("08_open_choices/verdict.md").write_text("\n".join(f"- {line}" for line in head) + "\n")
+rec.metric("headline", head)
 status = (f"All {len(runs)} planned runs finished." if not n_open else
           f"**Partial: {len(runs) - n_open} of {len(runs)} planned runs finished; {n_open} still to train** "
           "(run this notebook again, or `python -m hsp_lib.rl.study <stage>`, to resume).")
-section = ["## The open-choice study (notebook 08)", "", status, ""] + [f"- {line}" for line in lines]
+section = ["## The open-choice study (notebook 08)", "", status, "", "The verdict in one minute (also at the top of "
+           "`results/paper_vs_kit.md`):", ""] + [f"- {line}" for line in head] + [
+           "", "The readings compared here: " + "; ".join(f"({k}) {r.name}" for k, r in study.READINGS.items()) + ".",
+           "", "Earlier conclusions, by the study's first rules (closest reading to the paper's curves):", ""] + [
+           f"- {line}" for line in lines]
+if not effects.empty:
+    section += ["", "The mechanism, 2x2 factorial under the profile's reading: greedy success per cell (%), then the "
+                "effects (points, 95% bootstrap intervals; permutation p-values for the simple effects):", "",
+                markdown_table(study.factorial_cells(vdf, n_boot=n_boot), floatfmt=".1f"), "",
+                markdown_table(effects, floatfmt=".1f")]
+if len(screen):
+    section += ["", f"The 8x8 screen of the template's choices (variant minus reference, points; margin +-{plan.screen_margin:g}):",
+                "", markdown_table(screen, floatfmt=".2f")]
+if not choices.empty:
+    section += ["", "16x16 under the epsilon floor 0.01 and the carried template choices:", "",
+                markdown_table(choices, floatfmt=".2f")]
+if not step_distances.empty:
+    section += ["", "Distance of the kit's step counts per block from the paper's (mean |kit - paper| / paper, %, "
+                "95% interval over seeds; `floor_pct`: two kit runs of the reading apart):", "",
+                markdown_table(step_distances, floatfmt=".1f")]
 if not distances.empty:
     section += ["", "Distance of each reading's per-block training success from the paper's (points, 95% interval over seeds):", "",
                 markdown_table(distances.drop(columns="seeds"), floatfmt=".2f")]
@@ -343,7 +413,7 @@ if not eps16.empty:
 section += ["", "Provenance of the readings and decision rules (git: the commit that added each, and the finished "
             "study runs committed then):", ""] + [f"- {line}" for line in study.provenance_words(provenance)]
 if not provenance.empty:
-    section += ["", markdown_table(provenance.drop(columns=["search", "results_at_commit"]))]
+    section += ["", markdown_table(provenance.drop(columns=["search", "results_at_commit", "subject"]))]
 rec.path("08_open_choices/paper_vs_kit.md").write_text("\n".join(section) + "\n")
 rec.metric("verdict", lines)
 display(Markdown("\n".join(section)))

@@ -406,6 +406,10 @@ def test_the_report_joins_the_sections_in_notebook_order(tmp_path, monkeypatch):
     assert text.index("774 of 780") < text.index("verdict")
     assert "commit abcdef0 (dirty), profile paper, status ok" in text
     assert "08_open_choices: commit unknown" in text  # a section without a manifest entry says so
+    assert "The verdict in one minute" not in text
+    (tmp_path / "08_open_choices" / "verdict.md").write_text("- **Status: partial.**\n")
+    text = runner.write_report(tmp_path).read_text()
+    assert text.index("## The verdict in one minute") < text.index("**Status: partial.**") < text.index("774 of 780")
 
 
 def test_check_results_names_what_is_stale(tmp_path, monkeypatch):

@@ -197,7 +197,7 @@ def test_the_distance_beside_its_seed_to_seed_floor():
     assert dist.floor_pts.to_numpy() == pytest.approx([2 / np.sqrt(np.pi)] * 2, rel=0.25)
     assert dist.loc["f", "distance_pts"] < dist.loc["f", "floor_pts"] < dist.loc["a", "distance_pts"]
     close = study.verdict(dist.reset_index(), pd.DataFrame(), [])[0]
-    assert "(f)" in close and "as close as the spread between runs allows" in close
+    assert "(f)" in close and "within that pooled floor, which mixes both algorithms' runs" in close
     far = study.verdict(dist.drop(index="f").reset_index(), pd.DataFrame(), [])[0]
     ratio = dist.loc["a", "distance_pts"] / dist.loc["a", "floor_pts"]
     assert f"the paper's curves lie {ratio:.1f}x that far, more than the spread between runs explains" in far
@@ -250,8 +250,9 @@ def test_more_seeds_only_for_wide_16x16_cells():
              for s, v in enumerate([24.5, 92.9, 60.0, 85.0, 30.0])]
     rows += [{"stage": "16x16", "reading": "a", "algorithm": "hsp-gated", "seed": s, "success_pct": 90.0} for s in range(3)]
     need = study.seeds_needed_16(pd.DataFrame(rows), plan, n_boot=500)
-    assert need == {("a", "dqn"): 5, ("a", "hsp-dqn"): 10, ("a", "hsp-gated"): 5}
-    assert study.seeds_needed_16(pd.DataFrame(), plan) == {}  # nothing finished yet (what collect returns then)
+    profile = {("g", "dqn"): 20, ("g", "hsp-dqn"): 10}  # the profile reading's cells: at least plan.profile_seeds_16
+    assert need == {("a", "dqn"): 5, ("a", "hsp-dqn"): 10, ("a", "hsp-gated"): 5, **profile}
+    assert study.seeds_needed_16(pd.DataFrame(), plan) == profile  # nothing finished yet (what collect returns then)
     assert study.stage_runs(plan, "16x16", ["a"], seeds={}) == study.stage_runs(plan, "16x16", ["a"])
 
 
@@ -266,7 +267,7 @@ def test_the_verdict_is_computed_from_the_tables():
     a = dist.set_index("reading").loc["a"]
     assert f"({'a'}) {study.READINGS['a'].name}: mean absolute difference {a.distance_pts:.1f} points" in text
     assert "16x16, reading (a): HSP-DQN minus DQN greedy success -30.0 points" in text
-    assert "the paper's ordering is reversed" in text
+    assert "by the bootstrap interval alone the paper's ordering is reversed" in text
     assert "no distance to the paper computed" in lines[1]  # no 16x16 blocks in the distance table
     empty = study.verdict(study.distance_table(df.iloc[:0], n_boot=100), order.iloc[:0], [])
     assert any("not yet tested" in line for line in empty)
@@ -279,7 +280,7 @@ def test_the_verdict_is_computed_from_the_tables():
     assert g16.loc[("a", "hsp-dqn"), "paper_in_ci"] == "no"  # every seed at 20%
     with_greedy = study.verdict(dist, order, ["a", "d"], greedy)
     line = next(x for x in with_greedy if x.startswith("16x16, reading (a), greedy success"))
-    assert "HSP-DQN 20.0% [20.0, 20.0] over 10 seeds against the paper's 97.95% (outside the interval)" in line
+    assert "HSP-DQN 20.0% [20.0, 20.0] over 10 seeds against the paper's single run's 97.95% (where" in line
     assert len(with_greedy) == len(lines) + 2  # one line per 16x16 reading, nothing else changes
     first = pd.concat([df, sixteen[(sixteen.reading != "a") | (sixteen.seed == 0)]])  # (a) on 16x16: one seed so far
     g1 = study.greedy_vs_paper(study.cell_table(first, ["success_pct"], n_boot=200))
@@ -516,7 +517,7 @@ def test_epsilon_evidence_reads_the_logs_at_the_paper_blocks(tiny_study, monkeyp
     root, runs = tiny_study
     fake = pd.DataFrame({"block": ["1-3", "4-6", "7-9"], "first": [1, 4, 7], "last": [3, 6, 9],
                          "paper_eps_start": [1.0, 0.5, 0.2], "paper_eps_end": [0.6, 0.3, 0.1]})
-    monkeypatch.setattr(study.analysis, "paper_epsilon", lambda size, algo: fake)
+    monkeypatch.setattr(study.evidence, "paper_epsilon", lambda size, algo: fake)
     t = study.epsilon_evidence(runs, root, sizes=(8,))
     assert set(t.algorithm) == {"dqn", "hsp-dqn"}
     d = t[t.algorithm == "dqn"].set_index("block")

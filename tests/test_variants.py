@@ -104,3 +104,39 @@ def test_variant_comparisons_and_the_reading_tables_leave_variants_out():
     assert len(study.plain(df)) == 6
     tests = study.hsp_minus_dqn_tests(df.assign(success_pct=df.success_pct), sizes=(16,), n_boot=200)
     assert list(tests.stage) == ["16x16"]  # the choices stage's variants are not a reading's comparison
+
+
+def test_the_step_distance_is_the_mean_relative_difference_from_the_papers_step_counts():
+    rows = []
+    for algo in ("dqn", "hsp-dqn"):
+        paper = study.paper_steps(8, algo)
+        for s, f in enumerate((1.1, 1.3)):  # the seeds take 10% and 30% more steps than the paper in every block
+            rows.append({"stage": "8x8", "reading": "g", "variant": "", "algorithm": algo, "seed": s, "size": 8,
+                         "episodes": 3000, **{c: f * v for c, v in paper.items()}})
+    t = study.step_distance_table(pd.DataFrame(rows), n_boot=500).iloc[0]
+    assert t.step_distance_pct == pytest.approx(20.0) and t.floor_pct == pytest.approx(20.0)
+    assert t.kit_over_paper_dqn == pytest.approx(1.2) and t.ci_lo <= 20.0 <= t.ci_hi
+    assert list(study.paper_steps(8, "dqn").index) == ["steps 1-500", "steps 501-1000", "steps 1001-2000", "steps 2001-3000"]
+
+
+def test_the_headline_decides_each_claim_by_the_permutation_test_and_defines_readings_once():
+    from hsp_lib.rl.study.report import decide, epsilon_match, headline
+
+    assert decide(5.0, 0.01) == "holds" and decide(-5.0, 0.01) == "reversed" and decide(50.0, 0.06) == "not decided"
+    tests = pd.DataFrame([{"stage": "16x16", "reading": "g", "difference_pts": 54.4, "ci_lo": 29.5, "ci_hi": 78.8,
+                           "p_permutation": 0.016, "n_better": 5, "n_baseline": 10},
+                          {"stage": "16x16", "reading": "f", "difference_pts": 30.1, "ci_lo": 2.1, "ci_hi": 59.4,
+                           "p_permutation": 0.155, "n_better": 5, "n_baseline": 10}])
+    eps = pd.DataFrame([{"stage": "16x16", "reading": r, "algorithm": "dqn", "block": "1-500", "paper_eps_start": 1.0,
+                         "kit_eps_start": 1.0, "paper_eps_end": 0.779, "kit_eps_end": end} for r, end in (("a", 0.7788), ("g", 0.001))])
+    assert epsilon_match(eps).set_index("reading").matches.to_dict() == {"a": True, "g": False}
+    effects = study.factorial_effects(pd.DataFrame(columns=["stage", "reading", "variant", "algorithm", "seed", "success_pct"]))
+    lines = headline(tests, eps, pd.DataFrame(), effects, pd.DataFrame(), pd.DataFrame(), pd.DataFrame(),
+                     {"16x16": (65, 75), study.FACTORIAL_STAGE: (0, 20)}, "g")
+    text = "\n".join(lines)
+    assert lines[0].startswith("**Status: partial.**") and "16x16-factorial 0/20 runs finished" in lines[0]
+    assert "+54.4 points [+29.5, +78.8], p = 0.016 (5 HSP-DQN, 10 DQN seeds): **holds**" in text
+    assert "p = 0.155 (5 HSP-DQN, 10 DQN seeds): **not decided**" in text
+    assert text.count("(g) [") == 1 and text.count("(a) [") == 1  # each reading defined where first used
+    assert "is what (a) [" in text and "(g) is up to 0.778 off" in text
+    assert "**The mechanism**" in text and "not answered yet" in text

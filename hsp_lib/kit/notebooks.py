@@ -466,6 +466,9 @@ def check_results(results: Path = COMMITTED_RESULTS) -> list[tuple[str, bool, st
 REPORT = "paper_vs_kit.md"
 """Each notebook that compares with the paper writes ``<results>/<notebook>/paper_vs_kit.md`` (its section);
 the runner joins the sections, in notebook order, into ``<results>/paper_vs_kit.md`` after every notebook."""
+HEADLINE = "verdict.md"
+"""A notebook that answers the paper's question also writes ``<results>/<notebook>/verdict.md``: the answer in
+a few lines, which opens ``<results>/paper_vs_kit.md`` before every section."""
 
 
 def write_report(results: Path) -> Path | None:
@@ -480,6 +483,12 @@ def write_report(results: Path) -> Path | None:
     lines = ["# The paper beside the kit", "",
              "Joined by the notebook runner from the sections the notebooks write (`<results>/<notebook>/paper_vs_kit.md`); "
              "each number is computed by the notebook named above its section, from the runs its manifest entry records.", ""]
+    for nb in notebook_names():
+        head = results / nb / HEADLINE
+        if head.exists():
+            commit = str(entries.get(nb, {}).get("git_commit", "unknown"))[:7]
+            lines += ["## The verdict in one minute", "", f"*From `notebooks/{nb}` (commit {commit}); its section below "
+                      "has every table behind it.*", "", head.read_text().rstrip(), ""]
     for nb, path in sections:
         e = entries.get(nb, {})
         commit = str(e.get("git_commit", "unknown"))[:7]

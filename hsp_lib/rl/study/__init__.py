@@ -32,6 +32,8 @@ The package's modules:
                 compute and status tables
 - ``variants``  the variant stages (the factorial, the 8x8 template screen, the 16x16 choices): each
                 variant's cell against its reference cell (:func:`factorial_effects`, :func:`template_screen`)
+- ``evidence``  the reviewer's questions: small-n tests, solved shares, the paper's run among the seeds,
+                per-algorithm floors, the epsilon evidence, the provenance table, the claim table
 - ``report``    the verdict: the study's conclusions as sentences (:func:`verdict`)
 - ``plots``     the figures (learning curves, every seed's curve, the forest plot)
 - ``cli``       ``python -m hsp_lib.rl.study <stage>`` (:func:`main`)
@@ -45,21 +47,16 @@ from ..rundir import FINISHED_FILES, StaleRunError, run_state, split_runs
 from .analysis import (
     CELL,
     CELL_VALUES,
-    PROVENANCE_RULES,
     WORKER_COUNTS,
     block_columns,
     blocks_vs_paper,
     cell_table,
     choose_readings_16,
-    claim_table,
     closest_reading,
     collect,
     cost_table,
-    distance_floors_by_algorithm,
     distance_table,
-    epsilon_evidence,
     greedy_vs_paper,
-    hsp_minus_dqn_tests,
     learning_curves,
     literal_comparison,
     mean_ratio,
@@ -67,19 +64,28 @@ from .analysis import (
     overall_distance,
     paper_algorithms,
     paper_curve,
-    paper_epsilon,
     paper_greedy,
-    paper_run_placement,
     plain,
-    provenance_table,
     run_costs,
     seeds_needed_16,
-    solved_share,
     status_table,
     status_totals,
     worst_run,
 )
 from .cli import main, plan_from_args
+from .evidence import (
+    PROVENANCE_RULES,
+    claim_table,
+    distance_floors_by_algorithm,
+    epsilon_evidence,
+    hsp_minus_dqn_tests,
+    paper_epsilon,
+    paper_run_placement,
+    paper_steps,
+    provenance_table,
+    solved_share,
+    step_distance_table,
+)
 from .plan import (
     ALGORITHMS,
     ALWAYS_CARRIED,
@@ -107,7 +113,7 @@ from .plan import (
     variant_runs,
 )
 from .plots import plot_forest, plot_learning_curves, plot_seed_curves
-from .report import ALGORITHM_NAMES, provenance_words, verdict
+from .report import ALGORITHM_NAMES, decide, epsilon_match, headline, provenance_words, verdict
 from .variants import (
     FACTORIAL_CELLS,
     factorial_cells,
@@ -131,4 +137,4 @@ __all__ = ["READINGS", "Reading", "StudyPlan", "StudyError", "StaleRunError", "F
            "provenance_table", "PROVENANCE_RULES", "claim_table", "provenance_words", "plain", "run_costs",
            "WORKER_COUNTS", "ALWAYS_CARRIED", "CHOICES_STAGE", "SCREEN_STAGE", "TEMPLATE_VARIANTS", "VARIANT_STAGES",
            "VARIANTS", "Variant", "variant_cells", "variant_of", "variant_runs", "FACTORIAL_CELLS", "factorial_cells",
-           "factorial_effects", "screen_reference_runs", "template_screen", "train_mean", "variant_comparisons"]
+           "factorial_effects", "screen_reference_runs", "template_screen", "train_mean", "variant_comparisons", "paper_steps", "step_distance_table", "decide", "epsilon_match", "headline"]

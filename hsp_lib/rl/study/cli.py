@@ -62,9 +62,6 @@ def main(argv: list[str] | None = None) -> int:
                 readings, _ = choose_readings_16(distance_table(df), plan, per_seed=df)
             sixteen = stage_runs(plan, "16x16", readings)
             seeds = seeds_needed_16(collect(sixteen, args.root), plan)
-            for algo, n in dict(plan.profile_seeds_16).items():  # the verdict's cells
-                if PROFILE_READING in readings:
-                    seeds[(PROFILE_READING, algo)] = max(n, seeds.get((PROFILE_READING, algo), 0))
         if args.stage == CHOICES_STAGE:
             screen = variant_runs(plan, SCREEN_STAGE)
             table = template_screen(collect({**screen, **screen_reference_runs(plan)}, args.root), plan)

@@ -9,6 +9,7 @@ import pandas as pd
 
 from ...kit.style import ALGORITHM_NAMES
 from .analysis import closest_reading, overall_distance
+from .evidence import PROVENANCE_STAGES
 from .plan import READINGS
 
 
@@ -31,11 +32,24 @@ def _floor_words(row: Any) -> str:
     floor = float(row.floor_pts) if "floor_pts" in row else float("nan")
     if not np.isfinite(floor) or floor <= 0:
         return ""
-    where = ("as close as the spread between runs allows" if floor >= row.ci_lo
+    where = ("within that pooled floor, which mixes both algorithms' runs (each algorithm's own floor, in the "
+             "floors table, can be far smaller)" if floor >= row.ci_lo
              else f"the paper's curves lie {row.distance_pts / floor:.1f}x that far, more than the spread between "
                   f"runs explains")
     return (f"; two kit runs of this reading lie {floor:.1f} points apart on average (what the distance would be "
             f"if the paper's run were one more run of it): {where}")
+
+
+def _closest_words(distances: pd.DataFrame, stage: str, best: str) -> str:
+    """Whether the closest reading's interval overlaps the runner-up's ('' if there is no runner-up)."""
+    d = distances[distances.stage == stage].sort_values("distance_pts")
+    if len(d) < 2:
+        return ""
+    a, b = d.iloc[0], d.iloc[1]
+    if float(a.ci_hi) >= float(b.ci_lo):
+        return (f" (closest by the point estimate only: its interval [{a.ci_lo:.1f}, {a.ci_hi:.1f}] overlaps "
+                f"({b.reading})'s [{b.ci_lo:.1f}, {b.ci_hi:.1f}], so the distance does not single it out)")
+    return ""
 
 
 def verdict(distances: pd.DataFrame, ordering: pd.DataFrame, readings_16: Sequence[str],
@@ -70,19 +84,23 @@ def verdict(distances: pd.DataFrame, ordering: pd.DataFrame, readings_16: Sequen
         parts = [f"{ALGORITHM_NAMES.get(str(r.algorithm), r.algorithm)} {r.mean:.1f}% from one seed so far (no interval "
                  f"yet) against the paper's {r.paper_pct:.2f}%" if int(r.n) < 2 else
                  f"{ALGORITHM_NAMES.get(str(r.algorithm), r.algorithm)} {r.mean:.1f}% [{r.ci_lo:.1f}, {r.ci_hi:.1f}] over {int(r.n)} seeds against "
-                 f"the paper's {r.paper_pct:.2f}% ({'inside' if r.paper_in_ci == 'yes' else 'outside'} the interval)"
+                 f"the paper's single run's {r.paper_pct:.2f}% (where that run falls among the seeds: the placement table)"
                  for r in g.itertuples()]
         lines.append(f"16x16, reading ({reading}), greedy success from all starts beside Table 9: " + "; ".join(parts) + ".")
     for r in od.itertuples():
         word = {"yes": "holds", "no": "is reversed", "undecided": "is not decided"}[r.ordering_holds]
+        poi = (f"probability of improvement {r.p_improvement:.2f} (every resample gives it: no interval)"
+               if r.p_lo == r.p_hi else f"probability of improvement {r.p_improvement:.2f} [{r.p_lo:.2f}, {r.p_hi:.2f}]")
         lines.append(f"16x16, reading ({r.reading}): HSP-DQN minus DQN greedy success {r.difference_pts:+.1f} points "
-                     f"[{r.ci_lo:+.1f}, {r.ci_hi:+.1f}] ({r.n_better} and {r.n_baseline} seeds), probability of "
-                     f"improvement {r.p_improvement:.2f} [{r.p_lo:.2f}, {r.p_hi:.2f}]: the paper's ordering {word}.")
+                     f"[{r.ci_lo:+.1f}, {r.ci_hi:+.1f}] ({r.n_better} and {r.n_baseline} seeds), {poi}: by the bootstrap "
+                     f"interval alone the paper's ordering {word} (the exact permutation test in the verdict above "
+                     "decides the claim).")
     best16 = closest_reading(distances, "16x16")
     if best16 is not None and best16 in set(od.reading):
         r = od[od.reading == best16].iloc[0]
         word = {"yes": "holds", "no": "does not hold (reversed)", "undecided": "is not decided"}[r.ordering_holds]
-        lines.append(f"Under the reading that reproduces the paper's 16x16 curves best, ({best16}), the paper's claim {word}.")
+        lines.append(f"Under the reading that reproduces the paper's 16x16 curves best, ({best16}), the paper's claim {word}"
+                     f"{_closest_words(distances, '16x16', best16)}.")
     both = overall_distance(distances)
     if len(both):
         top = both.iloc[0]
@@ -123,8 +141,133 @@ def provenance_words(provenance: pd.DataFrame) -> list[str]:
             continue
         counts = {str(c).removeprefix("runs_"): int(r[c]) for c in provenance.columns if str(c).startswith("runs_")}
         runs = ", ".join(f"{n} {stage}" for stage, n in counts.items())
-        when = ("before any 16x16 run was committed" if counts.get("16x16", 0) == 0
-                else f"after {counts['16x16']} 16x16 runs were committed")
+        stage = PROVENANCE_STAGES.get(str(r["item"]), "16x16")
+        when = (f"before any {stage} run was committed" if counts.get(stage, 0) == 0
+                else f"after {counts[stage]} {stage} runs were committed")
         lines.append(f"{r['item']} entered the code in {r['commit']} ({str(r['date'])[:10]}), {when} (finished study "
                      f"runs in that commit: {runs}).")
+    return lines
+
+
+# ----------------------------------------------------------------------------- the verdict in one minute
+ALPHA = 0.05
+"""Level of the two-sided permutation tests that decide a claim row."""
+EPS_MATCH = 0.0015
+"""A reading's epsilon matches the paper's printed value when they differ by at most this (the tables print
+three decimals)."""
+
+
+def decide(difference: float, p: float, alpha: float = ALPHA) -> str:
+    """``holds`` / ``reversed`` when the two-sided permutation test rejects equal means at ``alpha`` (by the
+    sign of the difference), else ``not decided``."""
+    if not np.isfinite(p) or p >= alpha:
+        return "not decided"
+    return "holds" if difference > 0 else "reversed"
+
+
+def _reading(key: str, named: set[str]) -> str:
+    """``(g)`` the first time with its definition, then ``(g)``."""
+    if key in named or key not in READINGS:
+        return f"({key})"
+    named.add(key)
+    return f"({key}) [{READINGS[key].name}]"
+
+
+def epsilon_match(epsilon: pd.DataFrame, stage: str = "16x16") -> pd.DataFrame:
+    """Per reading of ``stage``: the largest difference between the kit's epsilon and the paper's printed one
+    at the first and last episode of every block (Tables 1, 2; both algorithms), and whether it is within
+    :data:`EPS_MATCH`."""
+    e = epsilon[(epsilon.stage == stage) & (epsilon.block != "final")] if len(epsilon) else epsilon
+    rows = []
+    for reading, g in (e.groupby("reading", sort=False) if len(e) else ()):
+        dev = np.nanmax(np.abs(np.concatenate([(g.kit_eps_start - g.paper_eps_start).to_numpy(float),
+                                               (g.kit_eps_end - g.paper_eps_end).to_numpy(float)])))
+        rows.append({"stage": stage, "reading": reading, "max_abs_difference": float(dev), "matches": bool(dev <= EPS_MATCH)})
+    return pd.DataFrame(rows, columns=["stage", "reading", "max_abs_difference", "matches"])
+
+
+def headline(tests: pd.DataFrame, epsilon: pd.DataFrame, steps: pd.DataFrame, effects: pd.DataFrame,
+             screen: pd.DataFrame, choices: pd.DataFrame, provenance: pd.DataFrame,
+             progress: Mapping[str, tuple[int, int]], profile_reading: str) -> list[str]:
+    """The study's answer in a few sentences, for the top of ``paper_vs_kit.md``; each from a table:
+
+    ``tests`` (:func:`~hsp_lib.rl.study.evidence.hsp_minus_dqn_tests`), ``epsilon``
+    (:func:`~hsp_lib.rl.study.evidence.epsilon_evidence`), ``steps``
+    (:func:`~hsp_lib.rl.study.evidence.step_distance_table`), ``effects``
+    (:func:`~hsp_lib.rl.study.variants.factorial_effects`), ``screen``
+    (:func:`~hsp_lib.rl.study.variants.template_screen`), ``choices``
+    (:func:`~hsp_lib.rl.study.variants.variant_comparisons` of the 16x16 choices stage), ``provenance``
+    (:func:`~hsp_lib.rl.study.evidence.provenance_table`) and ``progress`` (stage -> finished, planned runs).
+    A claim row is decided by the two-sided permutation test at :data:`ALPHA`."""
+    named: set[str] = set()
+    lines = []
+    open_total = sum(p - f for f, p in progress.values())
+    lines.append("**Status: " + ("complete" if not open_total else "partial") + ".** " + "; ".join(
+        f"{stage} {f}/{p} runs finished" for stage, (f, p) in progress.items()) + ".")
+    t16 = tests[tests.stage == "16x16"] if len(tests) else tests
+    if len(t16):
+        parts = []
+        for r in t16.itertuples():
+            word = decide(float(r.difference_pts), float(r.p_permutation))
+            parts.append(f"under {_reading(str(r.reading), named)}: {r.difference_pts:+.1f} points [{r.ci_lo:+.1f}, "
+                         f"{r.ci_hi:+.1f}], p = {r.p_permutation:.3f} ({r.n_better} HSP-DQN, {r.n_baseline} DQN seeds): "
+                         f"**{word}**")
+        lines.append("**The paper's claim** (Table 9: HSP-DQN's greedy policy succeeds from more of the 780 16x16 starts "
+                     "than DQN's), HSP-DQN minus DQN greedy success with its 95% bootstrap interval and the two-sided "
+                     f"exact permutation test at {ALPHA:g}: " + "; ".join(parts) + ".")
+    em = epsilon_match(epsilon)
+    if len(em):
+        match = [str(r) for r in em[em.matches].reading]
+        other = em[~em.matches]
+        words = (f"the paper's printed epsilon (every block of Table 2, and its stated final 0.018 for DQN and 0.178 for "
+                 f"HSP-DQN) is what {', '.join(_reading(r, named) for r in match)} give{'s' if len(match) == 1 else ''} "
+                 f"(within {EPS_MATCH:g})" if match else "no reading gives the paper's printed epsilon")
+        if len(other):
+            words += "; " + ", ".join(f"{_reading(str(r.reading), named)} is up to {r.max_abs_difference:.3f} off"
+                                      for r in other.itertuples())
+        s16 = steps[steps.stage == "16x16"] if len(steps) else steps
+        s8 = steps[steps.stage == "8x8"] if len(steps) else steps
+        if len(s8) or len(s16):
+            def fmt(t: pd.DataFrame) -> str:
+                return ", ".join(f"{_reading(str(r.reading), named)} {r.step_distance_pct:.0f}% "
+                                 f"[{r.ci_lo:.0f}, {r.ci_hi:.0f}]" for r in t.sort_values("step_distance_pct").itertuples())
+            words += ("; but the tables' step counts per block (how long episodes were, so how greedy the agent was) lie, "
+                      "as a mean relative difference, " + "; ".join(
+                          f"on {name}: {fmt(t)}" for name, t in (("8x8", s8), ("16x16", s16)) if len(t)))
+        lines.append("**The paper's own numbers disagree on when epsilon decays:** " + words + ".")
+    if len(effects):
+        e = effects.set_index("effect")
+        whole = e.iloc[0]
+        if bool(whole.complete):
+            def eff(i: int) -> str:
+                r = effects.iloc[i]
+                return f"{r.estimate_pts:+.1f} [{r.ci_lo:+.1f}, {r.ci_hi:+.1f}]"
+            lines.append(f"**The mechanism** (2x2 factorial under {_reading(profile_reading, named)}): HSP-DQN minus DQN "
+                         f"{eff(0)} points splits into the start curriculum alone {eff(1)} and the epsilon resets on top "
+                         f"{eff(2)}; the resets given to DQN change it by {eff(4)}; interaction {eff(7)} "
+                         "(bootstrap intervals; permutation p-values in the factorial table).")
+        else:
+            lines.append(f"**The mechanism** (2x2 factorial under {_reading(profile_reading, named)}): not answered yet, "
+                         "its two new cells (DQN with HSP's epsilon resets, HSP-DQN without them) have no finished runs "
+                         "of both kinds; see the status line.")
+    if len(screen) and bool(screen.screened.any()):
+        done = screen[screen.screened]
+        carried = sorted(set(done.loc[done.carried, "variant"]))
+        out = sorted(set(done.loc[~done.carried, "variant"]))
+        lines.append("**The Keras template's own choices** (8x8 screen, each against the profile's reading, margin "
+                     f"+-{float(screen.attrs.get('margin', np.nan)):g} points): "
+                     + (f"ruled out: {', '.join(out)}; " if out else "") + (f"carried to 16x16: {', '.join(carried)}"
+                                                                          if carried else "none carried") + ".")
+    if len(choices):
+        parts = [f"{r.variant}, {r.comparison}: {r.difference_pts:+.1f} [{r.ci_lo:+.1f}, {r.ci_hi:+.1f}], p = "
+                 f"{r.p_permutation:.3f} (n {r.n})" for r in choices.itertuples()]
+        lines.append("**16x16 under the template's choices:** " + "; ".join(parts) + ".")
+    if not provenance.empty:
+        prof = provenance[provenance.item.str.startswith("PROFILE_READING")]
+        if len(prof) and prof.iloc[0]["commit"]:
+            p = prof.iloc[0]
+            lines.append(f"**Chosen after seeing results:** {_reading(profile_reading, named)} became the paper profile's "
+                         f"reading in {p['commit']} ({str(p['date'])[:10]}), when {int(p.get('runs_16x16', 0))} 16x16 "
+                         "runs were already committed: a post hoc choice (the provenance table below gives every "
+                         "reading and rule).")
     return lines

@@ -182,7 +182,9 @@ def template_screen(df: pd.DataFrame, plan: StudyPlan, n_boot: int = stats.N_BOO
     out = pd.DataFrame(rows)
     ruled_out = out.groupby("variant").within_margin.transform("all")
     out["carried"] = (~ruled_out) | out.variant.isin(ALWAYS_CARRIED)
-    return out[cols]
+    out = out[cols]
+    out.attrs["margin"] = plan.screen_margin
+    return out
 
 
 # ----------------------------------------------------------------------------- variants against references
