@@ -21,14 +21,16 @@ algorithms: list[str] = ["dqn", "hsp-dqn", "hsp-gated"]  # algorithms to evaluat
 seeds: list[int] = [0]  # seeds of the runs to evaluate
 skip_runs: list[str] = []  # size/algorithm pairs notebook 02 left out, e.g. "16x16/hsp-gated"
 zone_goals: int = 196  # goal cells used in the goal-anywhere check (196: all of 16x16)
+study_root: str = ""  # the study's run folders whose runs of the paper profile's reading give Tables 1, 2, 8 and 9 over seeds (empty: <results_dir>/study/runs; missing folder: no such tables)
 
 # %%
 import time
+from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
-from IPython.display import display
+from IPython.display import Markdown, display
 
 from hsp_lib.kit.record import Recorder
 from hsp_lib.kit.style import ALGORITHM_COLORS
@@ -157,6 +159,32 @@ report = rl_report.evaluation_section(runs_root, results, sizes=sizes, algorithm
                                       runs_of=runs_of, comparisons=comparisons, zone_result=zone_result)
 rec.path("03_evaluation/paper_vs_kit.md").write_text(report)
 print(report)
+
+# %% [markdown]
+# ## Tables 1, 2, 8 and 9 over seeds
+# The runs above are one seed each: a worked example. The study (notebook 08) trains the paper
+# profile's reading over many seeds; its finished runs give the same tables as distributions, which is
+# what a reader should quote.
+
+# %%
+from hsp_lib.rl import study
+
+sroot = Path(study_root) if study_root else rec.root / "study" / "runs"
+reading = study.PROFILE_READING
+splan = study.StudyPlan()
+sruns = {n: c for stage in ("8x8", "16x16") for n, c in
+         study.stage_runs(splan, stage, [reading] if stage == "16x16" else None,
+                          seeds=study.seeds_needed_16(pd.DataFrame(), splan) if stage == "16x16" else None).items()
+         if n.split("/")[1] == reading}
+sdf = study.collect(sruns, sroot) if sroot.exists() else pd.DataFrame()
+dist = rl_report.seed_distribution_section(sdf, reading, study.READINGS[reading].name)
+if dist:
+    with open(rec.path("03_evaluation/paper_vs_kit.md"), "a") as fh:
+        fh.write("\n" + dist)
+    rec.metric("study_seeds", sdf.groupby(["stage", "algorithm"]).size().rename("seeds").reset_index().to_dict("records"))
+    display(Markdown(dist))
+else:
+    print(f"no finished study runs of reading ({reading}) under {sroot}: no tables over seeds")
 
 # %%
 for name, df in results.items():

@@ -50,7 +50,9 @@ def evaluation_section(runs_root: str | Path, results: Mapping[str, pd.DataFrame
         paper = json.loads(ev.PAPER_RESULTS.read_text())
     lines = ["## Training and greedy evaluation, paper profile (notebooks 02 and 03)", "",
              f"Seeds: {list(seeds)}. With more than one seed, kit values are means with a 95% bootstrap interval. "
-             "Notebook 08's study gives the multi-seed answer under each reading of the open choices.", ""]
+             + ("One seed is a worked example, not the result: the same tables over the study's seeds of the profile's "
+                "reading follow this section's seed-0 tables. " if len(seeds) == 1 else "")
+             + "Notebook 08's study gives the multi-seed answer under each reading of the open choices.", ""]
     for size, tname in ((8, "table1_8x8"), (16, "table2_16x16")):
         if size not in sizes:
             continue
@@ -120,4 +122,64 @@ def evaluation_section(runs_root: str | Path, results: Mapping[str, pd.DataFrame
                   f"{paper['table8_16x16']['dqn']['total_steps']:,}; kit HSP-DQN {steps['hsp-dqn']:,.0f}, DQN "
                   f"{steps['dqn']:,.0f}: HSP-DQN {'fewer' if steps['hsp-dqn'] < steps['dqn'] else 'not fewer'}.",
                   "- Too few seeds for a verdict: see the open-choice study (notebook 08) below."]
+    return "\n".join(lines) + "\n"
+
+
+def _spread(values: Sequence[float], fmt: str = ".1f") -> tuple[str, str]:
+    """``mean [95% CI]`` and ``min - max`` of per-seed values."""
+    v = np.asarray(values, float)
+    return ev.mean_ci_str(v), f"{v.min():{fmt}} - {v.max():{fmt}}"
+
+
+def seed_distribution_section(df: pd.DataFrame, reading: str, reading_name: str,
+                              paper: Mapping[str, Any] | None = None) -> str:
+    """The paper profile's Tables 1, 2, 8 and 9 as distributions over seeds: the study's finished runs of the
+    profile's ``reading`` (``df``: :func:`hsp_lib.rl.study.collect` rows of stages ``8x8`` and ``16x16``,
+    with their ``block <a-b>`` and ``steps <a-b>`` columns), per block and algorithm the mean with its 95%
+    bootstrap interval and the range over seeds, and Table 9's per-seed values. Empty string without runs."""
+    if paper is None:
+        paper = json.loads(ev.PAPER_RESULTS.read_text())
+    if df.empty:
+        return ""
+    lines = [f"## Tables 1, 2, 8 and 9 over seeds: the study's runs of the paper profile's reading ({reading})", "",
+             f"Reading ({reading}): {reading_name}. The seed-0 tables above are one draw of these distributions "
+             "(a worked example); these are the result, from every finished study run of the profile's reading "
+             "(notebook 08 trains them). On another CPU the same seed gives other bits, so only distributions "
+             "over seeds travel between machines.", ""]
+    for stage, size, tname, number in (("8x8", 8, "table1_8x8", 1), ("16x16", 16, "table2_16x16", 2)):
+        sub = df[(df.stage == stage) & (df.reading == reading)]
+        for algo in ("dqn", "hsp-dqn"):
+            g = sub[sub.algorithm == algo]
+            if g.empty:
+                continue
+            p = paper[tname][algo]
+            labels = list(ev.paper_block_curve(size, algo).index)
+            rows = []
+            for i, lab in enumerate(labels):
+                if f"block {lab}" not in g.columns or g[f"block {lab}"].isna().any():
+                    continue
+                st, sr = _spread(g[f"steps {lab}"], ".0f"), _spread(g[f"block {lab}"])
+                rows.append({"episodes": lab, "paper steps": p["total_steps"][i], "kit steps, mean [95% CI]": st[0],
+                             "kit steps, range": st[1], "paper success %": p["success_rate_pct"][i],
+                             "kit success %, mean [95% CI]": sr[0], "kit success %, range": sr[1]})
+            lines += [f"**Table {number}, {size}x{size}, {algo}**, {len(g)} seeds:", "", markdown_table(pd.DataFrame(rows)), ""]
+    sub = df[(df.stage == "16x16") & (df.reading == reading)]
+    if not sub.empty:
+        rows8, rows9 = [], []
+        for algo in ("dqn", "hsp-dqn"):
+            g = sub[sub.algorithm == algo].sort_values("seed")
+            if g.empty:
+                continue
+            steps, hours = _spread(g.train_steps, ".0f"), _spread(g.wall_s / 60, ".0f")
+            rows8.append({"algorithm": algo, "seeds": len(g), "paper steps": paper["table8_16x16"][algo]["total_steps"],
+                          "kit steps, mean [95% CI]": steps[0], "kit steps, range": steps[1],
+                          "kit minutes, mean [95% CI]": hours[0], "kit minutes, range": hours[1]})
+            rate = _spread(g.success_pct)
+            rows9.append({"algorithm": algo, "seeds": len(g), "paper %": paper["table9_16x16"][algo]["success_rate_pct"],
+                          "kit %, mean [95% CI]": rate[0], "kit %, range": rate[1],
+                          "kit % per seed": " ".join(f"{v:.0f}" for v in g.success_pct),
+                          "seeds >= 90%": f"{int((g.success_pct >= 90).sum())} of {len(g)}"})
+        lines += ["**Table 8, 16x16** (training cost; minutes on the machines the runs record, often two runs at a time):", "",
+                  markdown_table(pd.DataFrame(rows8)), "",
+                  "**Table 9, 16x16** (greedy success from all 780 starts):", "", markdown_table(pd.DataFrame(rows9)), ""]
     return "\n".join(lines) + "\n"
