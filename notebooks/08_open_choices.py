@@ -301,10 +301,11 @@ placement = study.paper_run_placement(df, n_boot=n_boot) if not df.empty else pd
 floors = study.distance_floors_by_algorithm(df) if not df.empty else pd.DataFrame()
 epsilon = study.epsilon_evidence({n: c for n, c in runs.items() if not study.variant_of(n)}, root)
 step_distances = study.step_distance_table(df, n_boot=n_boot) if not df.empty else pd.DataFrame()
+pairs = study.reading_differences(df, n_boot=n_boot) if not df.empty else pd.DataFrame()
 provenance = study.provenance_table()
 for table, name in ((claim_tests, "study_hsp_minus_dqn_tests"), (shares, "study_solved_share"),
                     (placement, "study_paper_run_placement"), (floors, "study_floors_by_algorithm"),
-                    (step_distances, "study_step_distance_to_paper")):
+                    (step_distances, "study_step_distance_to_paper"), (pairs, "study_reading_differences")):
     if not table.empty:
         show(table, name)
 show(epsilon, "study_epsilon_evidence", floatfmt=".3f")
@@ -381,6 +382,10 @@ if len(screen):
 if not choices.empty:
     section += ["", "16x16 under the epsilon floor 0.01 and the carried template choices:", "",
                 markdown_table(choices, floatfmt=".2f")]
+if not pairs.empty:
+    p16 = pairs[pairs.stage == "16x16"]
+    section += ["", "Reading against reading on 16x16 (first minus second, points, 95% bootstrap intervals; every "
+                "stage in `study_reading_differences.md`):", "", markdown_table(p16, floatfmt=".1f")]
 if not step_distances.empty:
     section += ["", "Distance of the kit's step counts per block from the paper's (mean |kit - paper| / paper, %, "
                 "95% interval over seeds; `floor_pct`: two kit runs of the reading apart):", "",

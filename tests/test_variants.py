@@ -140,3 +140,18 @@ def test_the_headline_decides_each_claim_by_the_permutation_test_and_defines_rea
     assert text.count("(g) [") == 1 and text.count("(a) [") == 1  # each reading defined where first used
     assert "is what (a) [" in text and "(g) is up to 0.778 off" in text
     assert "**The mechanism**" in text and "not answered yet" in text
+
+
+def test_reading_differences_give_every_pair_with_an_interval():
+    rows = []
+    for reading, shift, greedy in (("f", 0.0, 60.0), ("g", 10.0, 90.0)):
+        for algo in ("dqn", "hsp-dqn"):
+            paper = study.paper_curve(8, algo)
+            for s in range(4):
+                rows.append({"stage": "8x8", "reading": reading, "variant": "", "algorithm": algo, "seed": s, "size": 8,
+                             "episodes": 3000, "success_pct": greedy + s, **{c: min(100.0, v + shift) for c, v in paper.items()}})
+    t = study.reading_differences(pd.DataFrame(rows), n_boot=500)
+    dist = t[t.measure == "distance to the paper's blocks"].iloc[0]
+    assert (dist["first"], dist["second"]) == ("f", "g") and dist.difference_pts < 0 and dist.excludes_0
+    greedy = t[(t.measure == "greedy success") & (t.algorithm == "dqn")].iloc[0]
+    assert greedy.difference_pts == pytest.approx(-30.0) and greedy.ci_lo < -30.0 < greedy.ci_hi and greedy.n == "4 / 4"

@@ -83,6 +83,7 @@ from .evidence import (
     paper_run_placement,
     paper_steps,
     provenance_table,
+    reading_differences,
     solved_share,
     step_distance_table,
 )
@@ -137,4 +138,4 @@ __all__ = ["READINGS", "Reading", "StudyPlan", "StudyError", "StaleRunError", "F
            "provenance_table", "PROVENANCE_RULES", "claim_table", "provenance_words", "plain", "run_costs",
            "WORKER_COUNTS", "ALWAYS_CARRIED", "CHOICES_STAGE", "SCREEN_STAGE", "TEMPLATE_VARIANTS", "VARIANT_STAGES",
            "VARIANTS", "Variant", "variant_cells", "variant_of", "variant_runs", "FACTORIAL_CELLS", "factorial_cells",
-           "factorial_effects", "screen_reference_runs", "template_screen", "train_mean", "variant_comparisons", "paper_steps", "step_distance_table", "decide", "epsilon_match", "headline"]
+           "factorial_effects", "screen_reference_runs", "template_screen", "train_mean", "variant_comparisons", "paper_steps", "step_distance_table", "decide", "epsilon_match", "headline", "reading_differences"]

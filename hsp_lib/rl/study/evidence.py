@@ -243,6 +243,41 @@ def step_distance_table(df: pd.DataFrame, n_boot: int = stats.N_BOOT) -> pd.Data
                                                           "ci_lo", "ci_hi", "floor_pct"])
 
 
+def reading_differences(df: pd.DataFrame, n_boot: int = stats.N_BOOT) -> pd.DataFrame:
+    """Every reading against every other, per stage, with intervals: the difference of their distances to the
+    paper's training blocks (points; per-seed distances with the paper's algorithms as strata, as in
+    :func:`~hsp_lib.rl.study.analysis.distance_table`) and, per algorithm, of their greedy success (points).
+    ``first - second`` for readings in the order they appear; a negative distance difference means the first
+    is closer to the paper. ``excludes_0``: the 95% interval lies on one side of 0."""
+    from .analysis import _seed_distances
+
+    df = plain(df)
+    rows = []
+    for stage, g in df.groupby("stage", sort=False):
+        readings = list(dict.fromkeys(g.reading))
+        dists = {r: _seed_distances(g[g.reading == r]) for r in readings}
+        for i, r1 in enumerate(readings):
+            for r2 in readings[i + 1:]:
+                d1, d2 = dists[r1], dists[r2]
+                if set(d1) == set(d2) == set(paper_algorithms(int(g["size"].iloc[0]))):
+                    d = stats.difference(d1, d2, n_boot=n_boot)
+                    rows.append({"stage": stage, "first": r1, "second": r2, "measure": "distance to the paper's blocks",
+                                 "algorithm": "both", "n": f"{sum(map(len, d1.values()))} / {sum(map(len, d2.values()))}",
+                                 "difference_pts": d.estimate, "ci_lo": d.lo, "ci_hi": d.hi})
+                for algo in sorted(set(g.algorithm)):
+                    x = g[(g.reading == r1) & (g.algorithm == algo)].success_pct.to_numpy(float)
+                    y = g[(g.reading == r2) & (g.algorithm == algo)].success_pct.to_numpy(float)
+                    if len(x) and len(y):
+                        d = stats.difference(x, y, n_boot=n_boot)
+                        rows.append({"stage": stage, "first": r1, "second": r2, "measure": "greedy success",
+                                     "algorithm": algo, "n": f"{len(x)} / {len(y)}", "difference_pts": d.estimate,
+                                     "ci_lo": d.lo, "ci_hi": d.hi})
+    out = pd.DataFrame(rows, columns=["stage", "first", "second", "measure", "algorithm", "n", "difference_pts", "ci_lo",
+                                      "ci_hi"])
+    out["excludes_0"] = (out.ci_lo > 0) | (out.ci_hi < 0)
+    return out
+
+
 # The code whose history the provenance table reads: each reading's definition and the decision rules.
 PROVENANCE_RULES: dict[str, str] = {
     "choose_readings_16 (the 16x16 choice rule)": "def choose_readings_16",
