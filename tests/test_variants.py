@@ -155,3 +155,18 @@ def test_reading_differences_give_every_pair_with_an_interval():
     assert (dist["first"], dist["second"]) == ("f", "g") and dist.difference_pts < 0 and dist.excludes_0
     greedy = t[(t.measure == "greedy success") & (t.algorithm == "dqn")].iloc[0]
     assert greedy.difference_pts == pytest.approx(-30.0) and greedy.ci_lo < -30.0 < greedy.ci_hi and greedy.n == "4 / 4"
+
+
+def test_open_runs_train_seed_by_seed_across_cells(tmp_path, monkeypatch):
+    """A study cut short (``max_runs``, or stopped) leaves its cells balanced: every cell's seed 0 first."""
+    import contextlib
+
+    from hsp_lib.rl import sweep
+
+    got = []
+    monkeypatch.setattr(sweep, "ray_session", lambda *a, **k: contextlib.nullcontext())
+    monkeypatch.setattr(sweep, "run", lambda group, *a, **k: got.extend(group) or type("R", (), {"trained": list(group)})())
+    runs = study.stage_runs(study.StudyPlan(factorial_seeds=3), study.FACTORIAL_STAGE)
+    trained = study.train(runs, tmp_path, max_runs=4)
+    assert [study.variant_of(n) + f"/{runs[n].seed}" for n in trained] == [
+        "eps_resets=schedule/0", "eps_resets=none/0", "eps_resets=schedule/1", "eps_resets=none/1"]

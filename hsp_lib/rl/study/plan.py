@@ -346,13 +346,16 @@ def train(runs: Mapping[str, DQNConfig], root: str | Path, workers: int | None =
     ``workers``: CPUs of the local Ray (None: all), or the cap on a cluster at ``address``. ``population``:
     runs trained together in one task (default 1: on a CPU a population saves processes, not compute, and
     its finished members keep costing until its last one ends; the study's runs differ in length by more
-    than 2x, so one run per task is cheapest: ``bench/population_tail.py``). ``max_runs``: train at most
-    this many open runs (in order) and return, for a study that is spread over sessions.
+    than 2x, so one run per task is cheapest: ``bench/population_tail.py``). The open runs train seed by
+    seed across the cells (every cell's seed 0, then every cell's seed 1, ...), so a study stopped half way
+    has balanced cells. ``max_runs``: train at most this many open runs (in that order) and return, for a
+    study that is spread over sessions.
     """
     from .. import sweep
 
     root = Path(root)
     _, todo = split_runs(runs, root)
+    todo = sorted(todo, key=lambda n: runs[n].seed)  # seed by seed across the cells: a cut-short study stays balanced
     if max_runs is not None:
         todo = todo[:max_runs]
     if not todo:
