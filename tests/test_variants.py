@@ -170,3 +170,13 @@ def test_open_runs_train_seed_by_seed_across_cells(tmp_path, monkeypatch):
     trained = study.train(runs, tmp_path, max_runs=4)
     assert [study.variant_of(n) + f"/{runs[n].seed}" for n in trained] == [
         "eps_resets=schedule/0", "eps_resets=none/0", "eps_resets=schedule/1", "eps_resets=none/1"]
+
+
+def test_the_status_of_every_stage_at_once(tmp_path, capsys):
+    assert study.main(["all", "--status", "--root", str(tmp_path)]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert [line.split(":")[0] for line in out[:6]] == [*study.STAGES, *study.VARIANT_STAGES]
+    assert out[2] == "16x16: not planned yet (no 8x8 results to choose the 16x16 readings from)"
+    assert out[6].startswith("total: 0 runs finished (0.0 CPU-h)") and "without an estimate" in out[6]
+    assert study.main(["all", "--root", str(tmp_path)]) == 2
+    assert "'all' is for --status only" in capsys.readouterr().err

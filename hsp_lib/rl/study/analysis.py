@@ -32,6 +32,11 @@ def mean_ratio(rollout: pd.DataFrame) -> float:
     return float((rollout.loc[ok, "steps"] / rollout.loc[ok, "optimal"]).mean()) if ok.any() else float("nan")
 
 
+RUN_COLUMNS = ["run", "stage", "reading", "variant", "size", "algorithm", "seed", "episodes", "success_pct", "succeeded",
+               "starts", "ratio_total", "ratio_mean", "train_steps", "wall_s", "population", "train_success_last1000_pct"]
+"""The columns of :func:`collect` besides the per-block ones (an empty frame has these)."""
+
+
 def collect(runs: Mapping[str, DQNConfig], root: str | Path) -> pd.DataFrame:
     """One row per finished run: its cell, greedy results from every start, training cost, and its
     per-block training success (columns ``block <a-b>``, percent, the paper's blocks) and steps (columns
@@ -62,7 +67,7 @@ def collect(runs: Mapping[str, DQNConfig], root: str | Path) -> pd.DataFrame:
             row[f"block {b['episodes']}"] = float(b["success_rate_pct"])
             row[f"steps {b['episodes']}"] = int(b["total_steps"])
         rows.append(row)
-    return pd.DataFrame(rows)
+    return pd.DataFrame(rows, columns=None if rows else RUN_COLUMNS)
 
 
 def learning_curves(runs: Mapping[str, DQNConfig], root: str | Path, window: int = 100,

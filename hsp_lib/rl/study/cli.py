@@ -5,6 +5,8 @@ import argparse
 import sys
 from typing import Any
 
+import pandas as pd
+
 from ..rundir import split_runs
 from .analysis import choose_readings_16, collect, distance_table, seeds_needed_16, status_table, status_totals
 from .plan import (
@@ -34,10 +36,44 @@ def plan_from_args(args: argparse.Namespace) -> StudyPlan:
     return StudyPlan(**kw)
 
 
+def runs_of_stage(plan: StudyPlan, stage: str, root: str, say=print) -> dict:
+    """The runs a stage trains today: the 16x16 readings chosen from the 8x8 results (unless the plan fixes
+    them) with the seeds their intervals ask for; the 16x16 choices with the template variants the finished
+    8x8 screen carries (before it finishes: the floor and the initialisation only)."""
+    readings = None
+    seeds = None
+    if stage == "16x16":
+        readings = list(plan.readings_16) if plan.readings_16 else None
+        if readings is None:
+            eight = {**stage_runs(plan, "8x8"), **stage_runs(plan, "8x8-short")}
+            df = collect(eight, root)
+            readings, _ = choose_readings_16(distance_table(df), plan, per_seed=df)
+        sixteen = stage_runs(plan, "16x16", readings)
+        seeds = seeds_needed_16(collect(sixteen, root), plan)
+    if stage == CHOICES_STAGE:
+        screen = variant_runs(plan, SCREEN_STAGE)
+        table = template_screen(collect({**screen, **screen_reference_runs(plan)}, root), plan)
+        screened = bool(len(table)) and bool(table.screened.all())
+        carried = list(table.loc[table.carried, "variant"].unique()) if screened else []
+        if not screened:
+            say(f"16x16 choices: the 8x8 screen ({SCREEN_STAGE}) is not finished; its cells for now are those that do "
+                "not depend on it (the epsilon floor and the initialisation)")
+        return variant_runs(plan, CHOICES_STAGE, carried)
+    return stage_runs(plan, stage, readings, seeds)
+
+
+def _reference(plan: StudyPlan, stage: str) -> dict | None:
+    """Runs whose cost stands in for a variant stage's cells that have no finished run yet."""
+    if stage not in VARIANT_STAGES:
+        return None
+    return screen_reference_runs(plan) if stage == SCREEN_STAGE else dict(stage_runs(plan, "16x16", [PROFILE_READING]))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m hsp_lib.rl.study",
                                  description="Train (or resume) one stage of the open-choice study; notebook 08 analyses it.")
-    ap.add_argument("stage", choices=(*STAGES, *VARIANT_STAGES))
+    ap.add_argument("stage", choices=(*STAGES, *VARIANT_STAGES, "all"),
+                    help="the stage to train; 'all' with --status: every stage's status and the study's total")
     ap.add_argument("--root", default="results/study/runs", help="study run folders (default: %(default)s)")
     ap.add_argument("--workers", type=int, default=1, help="CPUs of the local Ray, or the cap on a cluster (default: %(default)s)")
     ap.add_argument("--address", default=None, help="a Ray cluster (host:port); default: a local Ray")
@@ -52,35 +88,26 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         plan = plan_from_args(args)
-        readings = None
-        seeds = None
-        if args.stage == "16x16":
-            readings = list(plan.readings_16) if plan.readings_16 else None
-            if readings is None:
-                eight = {**stage_runs(plan, "8x8"), **stage_runs(plan, "8x8-short")}
-                df = collect(eight, args.root)
-                readings, _ = choose_readings_16(distance_table(df), plan, per_seed=df)
-            sixteen = stage_runs(plan, "16x16", readings)
-            seeds = seeds_needed_16(collect(sixteen, args.root), plan)
-        if args.stage == CHOICES_STAGE:
-            screen = variant_runs(plan, SCREEN_STAGE)
-            table = template_screen(collect({**screen, **screen_reference_runs(plan)}, args.root), plan)
-            screened = bool(len(table)) and bool(table.screened.all())
-            carried = list(table.loc[table.carried, "variant"].unique()) if screened else []
-            if not screened:
-                print(f"16x16 choices: the 8x8 screen ({SCREEN_STAGE}) is not finished; training the cells that do not "
-                      "depend on it (the epsilon floor and the initialisation)", flush=True)
-            runs = variant_runs(plan, CHOICES_STAGE, carried)
-        else:
-            runs = stage_runs(plan, args.stage, readings, seeds)
+        if args.stage == "all":
+            if not args.status:
+                raise StudyError("'all' is for --status only: train one stage at a time (they depend on each other's results)")
+            tables = []
+            for stage in (*STAGES, *VARIANT_STAGES):
+                try:
+                    stage_of = runs_of_stage(plan, stage, args.root, say=lambda m: None)
+                except StudyError as exc:  # a stage whose runs depend on results not there yet
+                    print(f"{stage}: not planned yet ({exc})")
+                    continue
+                t = status_table(stage_of, args.root, _reference(plan, stage))
+                print(f"{stage}: {status_totals(t).splitlines()[0].removeprefix('total: ')}")
+                tables.append(t)
+            print(status_totals(pd.concat(tables, ignore_index=True)))
+            return 0
+        runs = runs_of_stage(plan, args.stage, args.root, say=lambda m: print(m, flush=True))
         finished, todo = split_runs(runs, args.root)
         print(f"stage {args.stage}: {len(runs)} runs, {len(finished)} finished, {len(todo)} to train", flush=True)
         if args.status:
-            reference = None
-            if args.stage in VARIANT_STAGES:  # open cells without a finished run: estimated from their reference cell
-                reference = screen_reference_runs(plan) if args.stage == SCREEN_STAGE else \
-                    {k: v for k, v in stage_runs(plan, "16x16", [PROFILE_READING]).items()}
-            table = status_table(runs, args.root, reference)
+            table = status_table(runs, args.root, _reference(plan, args.stage))
             print(table.to_string(index=False))
             print(status_totals(table))
             return 0
@@ -90,4 +117,3 @@ def main(argv: list[str] | None = None) -> int:
         print(f"study: {exc}", file=sys.stderr)
         return 2
     return 0
-
