@@ -30,13 +30,13 @@
 #   third of `sum`'s. With RMSprop's epsilon of 0.01 the scale of an update is not normalised away:
 #   `bench/train_throughput.py` measures one environment step's weight change differing by 40-65% between
 #   `keras_batched` and the literal reading, and notebook 08's study trains both: on 8x8 over the first
-#   1000 episodes, (b) literal and (g) batched lie 5.2 and 5.6 points from the paper's blocks, within what
-#   one run can tell apart. **The paper profile uses `keras_batched`** (the study's reading (g)) by a rule
-#   (`PROFILE_READING`): the profile takes the reading the study's verdict names closest to the paper's
-#   training curves over both sizes. That is (g): 2.8 points on 8x8 and 20.3 on 16x16 (mean 11.5),
-#   against 13.1 for `sum` with per-update decay, (f), the profile's loss until then. The baseline (a)
-#   cannot overtake it: its 16x16 DQN curves alone lie 41.1 points from Table 2, so its 16x16 distance is
-#   at least 20.6 and its mean over both sizes at least 16.7 whatever its HSP-DQN runs give
+#   1000 episodes the two lie about as far from the paper's blocks as two runs of one reading lie apart
+#   (notebook 08's short-stage comparison). **The paper profile uses `keras_batched`** (the study's
+#   reading (g)) by a rule (`PROFILE_READING`): the profile takes the reading the study's verdict names
+#   closest to the paper's training curves over both sizes. The table after this cell computes those
+#   distances from the study's runs. The rule was written after 16x16 results were in, so the choice is
+#   post hoc, and the distance intervals of (g) and of (f) overlap (`sum` with per-update decay, the
+#   profile's loss until then). The distance does not single (g) out; it is one defensible reading.
 #   (`results/paper_vs_kit.md` has the numbers). When that rule and each reading entered the code, and
 #   which study runs (16x16 ones included) were already committed then, is notebook 08's provenance table
 #   (`study_provenance`, read from git). `bench/open_choices.py` measures four combinations of
@@ -124,6 +124,25 @@ example = next(iter(configs.values())).to_dict()
 choice_table = pd.DataFrame([{"field": k, "value": str(v), "meaning": docs.get(k, "")} for k, v in example.items()])
 rec.table(choice_table, "dqn_config")
 choice_table
+
+
+# %% [markdown]
+# The study's distances behind the profile's reading: per reading with runs on both sizes, the mean of
+# its 8x8 and 16x16 distances from the paper's training blocks (points; conservative interval), computed
+# here from the study's committed runs (`results/study/runs`; none in a scratch folder).
+
+# %%
+from hsp_lib.rl import study
+
+study_runs_root = rec.root / "study" / "runs"
+if study_runs_root.exists():
+    splan = study.StudyPlan()
+    sruns = {**study.stage_runs(splan, "8x8"), **study.finished_runs(splan, "16x16", list(study.READINGS), study_runs_root)}
+    both = study.overall_distance(study.distance_table(study.collect(sruns, study_runs_root), n_boot=2000))
+    rec.table(both, "profile_reading_distances")
+    print(both.to_string(index=False))
+else:
+    print(f"{study_runs_root}: no study runs here, no distances")
 
 # %% [markdown]
 # ## Figures 6 and 8: the start regions per level
