@@ -360,7 +360,7 @@ for name in runs:
     f, p = progress.get(name.split("/")[0], (0, 0))
     progress[name.split("/")[0]] = (f + (name in finished), p + 1)
 head = study.headline(claim_tests, epsilon, step_distances, effects, screen, choices, provenance, progress,
-                      study.PROFILE_READING)
+                      study.PROFILE_READING, placement)
 rec.path("08_open_choices/verdict.md").write_text("\n".join(f"- {line}" for line in head) + "\n")
 rec.metric("headline", head)
 status = (f"All {len(runs)} planned runs finished." if not n_open else

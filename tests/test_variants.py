@@ -180,3 +180,20 @@ def test_the_status_of_every_stage_at_once(tmp_path, capsys):
     assert out[6].startswith("total: 0 runs finished (0.0 CPU-h)") and "without an estimate" in out[6]
     assert study.main(["all", "--root", str(tmp_path)]) == 2
     assert "'all' is for --status only" in capsys.readouterr().err
+
+
+def test_contradictions_name_the_papers_numbers_by_their_rules():
+    from hsp_lib.rl.study.report import contradictions
+
+    tests = pd.DataFrame([{"stage": "16x16", "reading": "a", "difference_pts": -31.5, "p_permutation": 0.012},
+                          {"stage": "16x16", "reading": "g", "difference_pts": 54.4, "p_permutation": 0.016}])
+    eps = pd.DataFrame([{"stage": "16x16", "reading": r, "algorithm": "dqn", "block": "1-500", "paper_eps_start": 1.0,
+                         "kit_eps_start": 1.0, "paper_eps_end": 0.779, "kit_eps_end": end} for r, end in (("a", 0.7788), ("g", 0.001))])
+    placement = pd.DataFrame([
+        {"stage": "16x16", "reading": "a", "algorithm": "dqn", "n": 5, "paper_pct": 56.67, "paper_quantile": 0.0,
+         "nearest_dist_pts": 38.3, "seed_within_5_pts": False},
+        {"stage": "16x16", "reading": "g", "algorithm": "dqn", "n": 10, "paper_pct": 56.67, "paper_quantile": 0.6,
+         "nearest_dist_pts": 12.8, "seed_within_5_pts": False}])
+    c = contradictions(tests, eps, placement).set_index("reading").contradicts
+    assert c["a"] == "Table 9's ordering (reversed); Table 9's DQN 56.67% (below all 5 seeds, the nearest 38.3 points away)"
+    assert c["g"] == "the printed epsilon (up to 0.778 off)"  # the paper's DQN value lies between (g)'s seeds

@@ -114,7 +114,7 @@ from .plan import (
     variant_runs,
 )
 from .plots import plot_forest, plot_learning_curves, plot_seed_curves
-from .report import ALGORITHM_NAMES, decide, epsilon_match, headline, provenance_words, verdict
+from .report import ALGORITHM_NAMES, contradictions, decide, epsilon_match, headline, provenance_words, verdict
 from .variants import (
     FACTORIAL_CELLS,
     factorial_cells,
@@ -138,4 +138,4 @@ __all__ = ["READINGS", "Reading", "StudyPlan", "StudyError", "StaleRunError", "F
            "provenance_table", "PROVENANCE_RULES", "claim_table", "provenance_words", "plain", "run_costs",
            "WORKER_COUNTS", "ALWAYS_CARRIED", "CHOICES_STAGE", "SCREEN_STAGE", "TEMPLATE_VARIANTS", "VARIANT_STAGES",
            "VARIANTS", "Variant", "variant_cells", "variant_of", "variant_runs", "FACTORIAL_CELLS", "factorial_cells",
-           "factorial_effects", "screen_reference_runs", "template_screen", "train_mean", "variant_comparisons", "paper_steps", "step_distance_table", "decide", "epsilon_match", "headline", "reading_differences"]
+           "factorial_effects", "screen_reference_runs", "template_screen", "train_mean", "variant_comparisons", "paper_steps", "step_distance_table", "decide", "epsilon_match", "headline", "contradictions", "reading_differences"]

@@ -186,9 +186,37 @@ def epsilon_match(epsilon: pd.DataFrame, stage: str = "16x16") -> pd.DataFrame:
     return pd.DataFrame(rows, columns=["stage", "reading", "max_abs_difference", "matches"])
 
 
+def contradictions(tests: pd.DataFrame, epsilon: pd.DataFrame, placement: pd.DataFrame,
+                   stage: str = "16x16") -> pd.DataFrame:
+    """Per reading of ``stage``: which of the paper's own numbers its runs contradict, each by a stated rule:
+    the printed epsilon (off by more than :data:`EPS_MATCH` somewhere in Table 2); Table 9's ordering (the
+    claim row decided ``reversed``); a Table 9 value (the paper's single run lies outside the range of the
+    cell's seeds, below or above every one, and no seed comes within 5 points of it). (The value rule was
+    written after the study's 16x16 placement table existed.)"""
+    rows = []
+    em = epsilon_match(epsilon, stage).set_index("reading") if len(epsilon) else pd.DataFrame()
+    readings = list(dict.fromkeys([*(tests.reading if len(tests) else []), *(em.index if len(em) else [])]))
+    for r in readings:
+        said = []
+        if len(em) and r in em.index and not bool(em.loc[r, "matches"]):
+            said.append(f"the printed epsilon (up to {em.loc[r, 'max_abs_difference']:.3f} off)")
+        t = tests[(tests.stage == stage) & (tests.reading == r)] if len(tests) else tests
+        if len(t) and decide(float(t.difference_pts.iloc[0]), float(t.p_permutation.iloc[0])) == "reversed":
+            said.append("Table 9's ordering (reversed)")
+        pl = placement[(placement.stage == stage) & (placement.reading == r)] if len(placement) else placement
+        for x in pl.itertuples():
+            if x.paper_quantile in (0.0, 1.0) and not bool(x.seed_within_5_pts):
+                where = "below" if x.paper_quantile == 0.0 else "above"
+                said.append(f"Table 9's {ALGORITHM_NAMES.get(str(x.algorithm), x.algorithm)} {x.paper_pct:.2f}% ({where} "
+                            f"all {int(x.n)} seeds, the nearest {x.nearest_dist_pts:.1f} points away)")
+        rows.append({"stage": stage, "reading": r, "contradicts": "; ".join(said) if said else "none of these"})
+    return pd.DataFrame(rows, columns=["stage", "reading", "contradicts"])
+
+
 def headline(tests: pd.DataFrame, epsilon: pd.DataFrame, steps: pd.DataFrame, effects: pd.DataFrame,
              screen: pd.DataFrame, choices: pd.DataFrame, provenance: pd.DataFrame,
-             progress: Mapping[str, tuple[int, int]], profile_reading: str) -> list[str]:
+             progress: Mapping[str, tuple[int, int]], profile_reading: str,
+             placement: pd.DataFrame | None = None) -> list[str]:
     """The study's answer in a few sentences, for the top of ``paper_vs_kit.md``; each from a table:
 
     ``tests`` (:func:`~hsp_lib.rl.study.evidence.hsp_minus_dqn_tests`), ``epsilon``
@@ -197,7 +225,8 @@ def headline(tests: pd.DataFrame, epsilon: pd.DataFrame, steps: pd.DataFrame, ef
     (:func:`~hsp_lib.rl.study.variants.factorial_effects`), ``screen``
     (:func:`~hsp_lib.rl.study.variants.template_screen`), ``choices``
     (:func:`~hsp_lib.rl.study.variants.variant_comparisons` of the 16x16 choices stage), ``provenance``
-    (:func:`~hsp_lib.rl.study.evidence.provenance_table`) and ``progress`` (stage -> finished, planned runs).
+    (:func:`~hsp_lib.rl.study.evidence.provenance_table`), ``progress`` (stage -> finished, planned runs) and
+    ``placement`` (:func:`~hsp_lib.rl.study.evidence.paper_run_placement`, for :func:`contradictions`).
     A claim row is decided by the two-sided permutation test at :data:`ALPHA`."""
     named: set[str] = set()
     lines = []
@@ -235,6 +264,11 @@ def headline(tests: pd.DataFrame, epsilon: pd.DataFrame, steps: pd.DataFrame, ef
                       "as a mean relative difference, " + "; ".join(
                           f"on {name}: {fmt(t)}" for name, t in (("8x8", s8), ("16x16", s16)) if len(t)))
         lines.append("**The paper's own numbers disagree on when epsilon decays:** " + words + ".")
+    if placement is not None:
+        c = contradictions(tests, epsilon, placement)
+        if len(c):
+            lines.append("**Which of the paper's own numbers each reading contradicts** (16x16): " + "; ".join(
+                f"{_reading(str(r.reading), named)}: {r.contradicts}" for r in c.itertuples()) + ".")
     if len(effects):
         e = effects.set_index("effect")
         whole = e.iloc[0]
