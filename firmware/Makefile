@@ -6,7 +6,6 @@
 BUILD   ?= build
 MCU     ?= atmega328p
 F_CPU   ?= 16000000UL
-ROBOT_ID ?= 1
 WATCHDOG_MS ?= 1000
 CC_AVR  ?= avr-gcc
 OBJCOPY ?= avr-objcopy
@@ -38,7 +37,7 @@ $(BUILD):
 	mkdir -p $(BUILD)
 
 $(BUILD)/robot.elf: robot/main.c $(COMMON_AVR) $(HDRS) Makefile | $(BUILD)
-	$(CC_AVR) $(AVR_CFLAGS) -DROBOT_ID=$(ROBOT_ID) -DWATCHDOG_MS=$(WATCHDOG_MS)UL robot/main.c $(COMMON_AVR) \
+	$(CC_AVR) $(AVR_CFLAGS) -DWATCHDOG_MS=$(WATCHDOG_MS)UL robot/main.c $(COMMON_AVR) \
 	    $(AVR_LDFLAGS) -o $@
 	$(SIZE) $@
 

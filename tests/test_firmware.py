@@ -104,8 +104,8 @@ def libproto(build_dir):
     lib.hsp_decode.restype = ctypes.c_int
     lib.hsp_decode.argtypes = [ctypes.c_char_p, ctypes.c_uint8, ctypes.POINTER(CFrame)]
     lib.hsp_encode.restype = ctypes.c_uint8
-    lib.hsp_encode.argtypes = [ctypes.c_uint8, ctypes.c_uint16, ctypes.c_char, ctypes.c_char_p, ctypes.c_uint8,
-                               ctypes.c_char_p]
+    lib.hsp_encode.argtypes = [ctypes.c_uint8, ctypes.c_uint16, ctypes.c_char, ctypes.c_uint16, ctypes.c_char_p,
+                               ctypes.c_uint8, ctypes.c_char_p]
     lib.hsp_packet_decode.restype = ctypes.c_int
     lib.hsp_packet_decode.argtypes = [ctypes.c_char_p, ctypes.c_uint8, ctypes.POINTER(CPacket)]
     lib.hsp_packet_encode.restype = ctypes.c_uint8
@@ -133,7 +133,8 @@ def firmware(build_dir):
 # ============================================================================ native build via ctypes
 class CFrame(ctypes.Structure):
     _fields_ = [("id", ctypes.c_uint8), ("seq", ctypes.c_uint16), ("type", ctypes.c_char),
-                ("payload_len", ctypes.c_uint8), ("payload", ctypes.c_char * 39), ("session", ctypes.c_uint16)]
+                ("payload_len", ctypes.c_uint8), ("payload", ctypes.c_char * 39), ("session", ctypes.c_uint16),
+                ("echo", ctypes.c_uint16), ("crc", ctypes.c_uint16)]
 
 
 class CPacket(ctypes.Structure):
@@ -161,8 +162,10 @@ def c_decode(lib, line: bytes):
     r = lib.hsp_decode(line, min(len(line), 255), ctypes.byref(f))
     if r:
         return REASON[r], None
-    frame = P.Frame(f.id, f.seq, f.type.decode(), f.payload[:f.payload_len].decode())
+    typ = f.type.decode()
+    frame = P.Frame(f.id, f.seq, typ, f.payload[:f.payload_len].decode(), f.echo if typ in P.ROBOT_TYPES else None)
     assert f.session == (frame.session if frame.type in "MS" else 0)
+    assert f.crc == frame.crc and (typ in P.ROBOT_TYPES or f.echo == 0)
     return None, frame
 
 
@@ -211,11 +214,11 @@ def test_c_frames_decode_and_encode(libproto, v):
     raw = bytes.fromhex(v["bytes_hex"])
     reason, f = c_decode(libproto, raw)
     assert reason is None
-    assert f == P.Frame(v["robot_id"], v["seq"], v["type"], v["payload"])
+    assert f == P.Frame(v["robot_id"], v["seq"], v["type"], v["payload"], v["echo"])
     assert c_decode(libproto, raw[:-1]) == (None, f)            # without the newline too
     out = ctypes.create_string_buffer(64)
     pl = v["payload"].encode()
-    n = libproto.hsp_encode(v["robot_id"], v["seq"], v["type"].encode(), pl, len(pl), out)
+    n = libproto.hsp_encode(v["robot_id"], v["seq"], v["type"].encode(), v["echo"] or 0, pl, len(pl), out)
     assert out.raw[:n] == raw
     if v["type"] == "R":                                          # status fields, both ways
         st = CStatus()
@@ -567,12 +570,12 @@ def test_garbage_and_truncated_frames_are_rejected_without_a_reset(sim_factory):
         model.settle()
         chunks = [bytes(rng.randrange(256) for _ in range(120)).replace(b"$", b"#"),      # noise, no frame
                   bytes(rng.randrange(256) for _ in range(120)),                          # noise with '$'
-                  good[:12] + b"\n", good[:20] + b"\n",                                    # truncated, NACK F
+                  good[:12] + b"\n", good[:20] + b"\n",                        # truncated: no CRC field to echo, no N
                   good[:15] + P.Frame(1, 0xFFF1, "Q").encode(),                            # truncated by a new '$'
                   b"$" + b"A" * 90 + b"\n",                                                # over-long
-                  good[:-6] + b"0000\n",                                                   # CRC wrong, NACK C
+                  good[:-5] + b"0000\n",                                                   # CRC wrong, NACK C
                   good.replace(b"M", b"M\x07"),                                            # control byte
-                  P.Frame(1, 0x0101, "A", "E").encode(),                                   # a robot's frame
+                  P.Frame(1, 0x0101, "A", "E", 0).encode(),                                # a robot's frame
                   P.Frame(2, 0x0101, "M", "0000" "00200000000255111").encode()[:-3] + b"00\n"]   # foreign, bad CRC
         for data in chunks:
             want = model.feed(data)
@@ -716,8 +719,9 @@ def _write_all(ser, data: bytes, chunk=512):
 
 def _flood_stream(n_blocks: int, seq0: int, rng: random.Random) -> bytes:
     """Blocks of 160 bytes of hostile traffic around one valid query each: noise, a foreign robot's
-    move, a bad-CRC and a truncated frame with our id (each answered N), an over-long line. The
-    replies need under half of the line's capacity, so every one of them can be sent."""
+    move, a bad-CRC frame with our id (answered N C, its CRC field echoed), a truncated one (no CRC
+    field to echo: not answered), an over-long line. The replies need under half of the line's
+    capacity, so every one of them can be sent."""
     good = P.Frame(1, 0x0100, "Q").encode()
     out = bytearray()
     for k in range(n_blocks):
@@ -755,7 +759,7 @@ def test_a_flood_at_full_baud_never_resets_the_chip_and_every_valid_query_is_ans
         writer.join()
         s1 = sim.state()
         assert_same_replies(got, want)
-        assert sum(P.decode(w).type == "R" for w in want) == 144 and len(want) == 3 * 144
+        assert sum(P.decode(w).type == "R" for w in want) == 144 and len(want) == 2 * 144
         rate = (s1["uart_in"] - s0["uart_in"]) / (s1["sim_s"] - s0["sim_s"])
         assert len(queued) > 10 and min(queued[1:-2]) > 0, queued           # the line never ran dry ...
         assert 5600 < rate <= 5761, rate                                     # ... and ran at 57600 baud

@@ -47,7 +47,7 @@ def test_packets(v):
 
 @pytest.mark.parametrize("v", GOLDEN["frames"], ids=lambda v: v["name"])
 def test_frames_encode_and_decode(v):
-    f = P.Frame(v["robot_id"], v["seq"], v["type"], v["payload"])
+    f = P.Frame(v["robot_id"], v["seq"], v["type"], v["payload"], v["echo"])
     assert f.encode() == bytes.fromhex(v["bytes_hex"]) == v["text"].encode()
     assert P.decode(bytes.fromhex(v["bytes_hex"])) == f
 
@@ -113,3 +113,48 @@ def test_move_and_stop_carry_the_session():
     assert P.Status.decode(st.encode()) == st and len(st.encode()) == P.STATUS_LEN == 38
     with pytest.raises(P.ProtocolError, match="no session"):
         _ = P.Frame(1, 1, "Q").session
+
+
+def test_a_reply_echoes_the_crc_of_the_request_it_answers():
+    """Version 2: a reply names its request by the request's CRC (ahead of its payload on the wire),
+    so two requests of one id and sequence (two hosts, or a stale frame) get replies that differ."""
+    assert GOLDEN["version"] == P.VERSION == 2
+    pk = P.MovePacket(100, 0, 0, 255, 1, ("forward",))
+    a = P.decode(P.move_frame(1, 7, 0, pk))
+    b = P.decode(P.move_frame(1, 7, 0, P.MovePacket(101, 0, 0, 255, 1, ("forward",))))
+    assert a.crc != b.crc
+    ra = P.decode(P.reply_frame(1, a, "A", "E"))
+    assert (ra.seq, ra.payload, ra.echo) == (7, "E", a.crc) and ra.echo != b.crc
+    assert P.reply_frame(1, a, "A", "E")[8:12] == f"{a.crc:04X}".encode()
+    bad = P.move_frame(1, 8, 0, pk)[:-5] + b"0000\n"                  # a CRC the body does not give
+    n = P.decode(P.reply_frame(1, bad, "N", "C"))
+    assert (n.seq, n.echo) == (8, 0) and P.crc_field(bad) == 0
+    with pytest.raises(P.ProtocolError, match="unreadable"):
+        P.reply_frame(1, b"$0100", "N", "F")
+    with pytest.raises(P.ProtocolError, match="echo"):
+        P.Frame(1, 1, "A", "E").encode()
+    with pytest.raises(P.ProtocolError, match="no echo"):
+        P.Frame(1, 1, "Q", "", 5).encode()
+
+
+def test_broadcast_carries_only_the_emergency_stop_and_the_configuration():
+    assert P.decode(P.estop_frame(3)) == P.Frame(0xFF, 3, "X")
+    for typ, payload in (("M", "0000" "00100000000255111"), ("S", "0000"), ("Q", "")):
+        with pytest.raises(P.ProtocolError, match="broadcast") as e:
+            P.decode(P.Frame(P.BROADCAST, 1, typ, payload).encode())
+        assert e.value.reason == "field"
+    with pytest.raises(P.ProtocolError, match="broadcast"):
+        P.decode(P.Frame(2, 1, "X").encode())
+
+
+def test_configuration_payloads():
+    prep = P.config_payload(0x48530002, 2)
+    assert prep == "PHSPID4853000202" and len(prep) == P.CONFIG_PREPARE_LEN
+    assert P.parse_config(prep) == P.Config("P", 0x48530002, 2, None)
+    com = P.config_payload(0x48530002, 2, 0xBEEF)
+    assert P.parse_config(com) == P.Config("C", 0x48530002, 2, 0xBEEF) and len(com) == P.CONFIG_COMMIT_LEN
+    with pytest.raises(P.ProtocolError, match="01..FE"):
+        P.parse_config(prep[:-2] + "FF")
+    for bad in ("new_id", 0), ("new_id", 255), ("serial", -1):
+        with pytest.raises(P.ProtocolError, match=bad[0].split("_")[-1]):
+            P.config_payload(**{"serial": 1, "new_id": 2, bad[0]: bad[1]})

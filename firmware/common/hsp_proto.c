@@ -86,7 +86,7 @@ static void put_dec(uint16_t v, uint8_t digits, char *out)
     }
 }
 
-static uint8_t is_host_type(char t) { return t == 'M' || t == 'S' || t == 'Q'; }
+static uint8_t is_host_type(char t) { return t == 'M' || t == 'S' || t == 'Q' || t == 'X' || t == 'C'; }
 static uint8_t is_robot_type(char t) { return t == 'A' || t == 'N' || t == 'R'; }
 
 /* ------------------------------------------------------------------------- the paper's packet */
@@ -140,7 +140,7 @@ int hsp_status_decode(const char *s, uint8_t n, hsp_status_t *out)
 {
     const uint8_t *u = (const uint8_t *)s;
     char st = s[HSP_ST_STATE], known = s[HSP_ST_KNOWN];
-    if (n != HSP_STATUS_LEN || !(st == 'I' || st == 'M' || st == 'W') || !(known == '0' || known == '1') ||
+    if (n != HSP_STATUS_LEN || !(st == 'I' || st == 'M' || st == 'W' || st == 'X') || !(known == '0' || known == '1') ||
         !is_hex(u + HSP_ST_LAST_SEQ, HSP_STATUS_LEN - HSP_ST_LAST_SEQ))
         return HSP_ERR_FORMAT;
     out->state = st;
@@ -167,7 +167,39 @@ uint8_t hsp_status_encode(const hsp_status_t *s, char *out)
     return HSP_STATUS_LEN;
 }
 
+/* ------------------------------------------------------------------------- configuration */
+int hsp_config_decode(const char *s, uint8_t n, hsp_config_t *out)
+{
+    const uint8_t *u = (const uint8_t *)s;
+    static const char magic[] = "HSPID";
+    uint8_t i;
+    if (!((s[0] == 'P' && n == HSP_CFG_PREPARE_LEN) || (s[0] == 'C' && n == HSP_CFG_COMMIT_LEN)))
+        return HSP_ERR_FORMAT;
+    for (i = 0; i < 5; i++)
+        if (s[1 + i] != magic[i])
+            return HSP_ERR_FORMAT;
+    if (!is_hex(u + 6, (uint8_t)(n - 6)))
+        return HSP_ERR_FORMAT;
+    out->step = s[0];
+    out->serial = hex_to_u32(u + 6, 8);
+    out->new_id = (uint8_t)hex_to_u32(u + 14, 2);
+    out->prepare_crc = n == HSP_CFG_COMMIT_LEN ? (uint16_t)hex_to_u32(u + 16, 4) : 0;
+    if (out->new_id == 0 || out->new_id == HSP_BROADCAST)
+        return HSP_ERR_FIELD;
+    return HSP_OK;
+}
+
 /* ------------------------------------------------------------------------- frames */
+uint8_t hsp_crc_field(const uint8_t *line, uint8_t n, uint16_t *crc)
+{
+    if (n && line[n - 1] == '\n')
+        n--;
+    if (n < 5 || line[n - 5] != '*' || !is_hex(line + n - 4, 4))
+        return 0;
+    *crc = (uint16_t)hex_to_u32(line + n - 4, 4);
+    return 1;
+}
+
 uint8_t hsp_parse_header(const uint8_t *line, uint8_t n, uint8_t *id, uint16_t *seq, char *type)
 {
     if (n < HSP_OFF_PAYLOAD || line[0] != '$' || !is_hex(line + HSP_OFF_ID, 6) ||
@@ -206,6 +238,17 @@ int hsp_decode(const uint8_t *line, uint8_t n, hsp_frame_t *out)
     plen = (uint8_t)(n - HSP_MIN_FRAME);
     t = out->type;
     out->session = 0;
+    out->echo = 0;
+    out->crc = (uint16_t)hex_to_u32(line + n - 4, 4);
+    if (is_robot_type(t)) {
+        if (plen < HSP_ECHO_LEN || !is_hex(payload, HSP_ECHO_LEN))
+            return HSP_ERR_FORMAT;
+        out->echo = (uint16_t)hex_to_u32(payload, HSP_ECHO_LEN);
+        payload += HSP_ECHO_LEN;
+        plen = (uint8_t)(plen - HSP_ECHO_LEN);
+    } else if ((out->id == HSP_BROADCAST) != (t == 'X' || t == 'C')) {
+        return HSP_ERR_FIELD;                     /* the broadcast id carries X and C only, and they only it */
+    }
     if (t == 'M' || t == 'S') {
         if (plen < HSP_SESSION_LEN || !is_hex(payload, HSP_SESSION_LEN))
             return HSP_ERR_FORMAT;
@@ -215,11 +258,17 @@ int hsp_decode(const uint8_t *line, uint8_t n, hsp_frame_t *out)
         int r = hsp_packet_decode((const char *)payload + HSP_SESSION_LEN, (uint8_t)(plen - HSP_SESSION_LEN), &pk);
         if (r != HSP_OK)
             return r;
-    } else if ((t == 'S' && plen != HSP_SESSION_LEN) || (t == 'Q' && plen)) {
+    } else if ((t == 'S' && plen != HSP_SESSION_LEN) || ((t == 'Q' || t == 'X') && plen)) {
         return HSP_ERR_FORMAT;
+    } else if (t == 'C') {
+        hsp_config_t cfg;
+        int r = plen ? hsp_config_decode((const char *)payload, plen, &cfg) : HSP_ERR_FORMAT;
+        if (r != HSP_OK)
+            return r;
     } else if (t == 'A' && !(plen == 1 && (payload[0] == 'E' || payload[0] == 'D'))) {
         return HSP_ERR_FORMAT;
-    } else if (t == 'N' && !(plen == 1 && (payload[0] == 'C' || payload[0] == 'F' || payload[0] == 'B' || payload[0] == 'S'))) {
+    } else if (t == 'N' && !(plen == 1 && (payload[0] == 'C' || payload[0] == 'F' || payload[0] == 'B' ||
+                                           payload[0] == 'S' || payload[0] == 'X'))) {
         return HSP_ERR_FORMAT;
     } else if (t == 'R') {
         int r = hsp_status_decode((const char *)payload, plen, &st);
@@ -235,19 +284,21 @@ int hsp_decode(const uint8_t *line, uint8_t n, hsp_frame_t *out)
     return HSP_OK;
 }
 
-uint8_t hsp_encode(uint8_t id, uint16_t seq, char type, const char *payload, uint8_t plen, uint8_t *out)
+uint8_t hsp_encode(uint8_t id, uint16_t seq, char type, uint16_t echo, const char *payload, uint8_t plen, uint8_t *out)
 {
-    uint8_t i, n;
+    uint8_t i, n, e = is_robot_type(type) ? HSP_ECHO_LEN : 0;
     uint16_t crc;
-    if (!(is_host_type(type) || is_robot_type(type)) || plen + HSP_MIN_FRAME + 1 > HSP_MAX_FRAME)
+    if (!(is_host_type(type) || e) || plen + e + HSP_MIN_FRAME + 1 > HSP_MAX_FRAME)
         return 0;
     out[0] = '$';
     u32_to_hex(id, 2, (char *)out + HSP_OFF_ID);
     u32_to_hex(seq, 4, (char *)out + HSP_OFF_SEQ);
     out[HSP_OFF_TYPE] = (uint8_t)type;
+    if (e)
+        u32_to_hex(echo, 4, (char *)out + HSP_OFF_PAYLOAD);
     for (i = 0; i < plen; i++)
-        out[HSP_OFF_PAYLOAD + i] = (uint8_t)payload[i];
-    n = (uint8_t)(HSP_OFF_PAYLOAD + plen);
+        out[HSP_OFF_PAYLOAD + e + i] = (uint8_t)payload[i];
+    n = (uint8_t)(HSP_OFF_PAYLOAD + e + plen);
     crc = hsp_crc16(out + HSP_OFF_ID, (uint16_t)(n - 1));
     out[n++] = '*';
     u32_to_hex(crc, 4, (char *)out + n);

@@ -5,7 +5,10 @@
  * data/protocol/golden_vectors.json). It mirrors hsp_lib/robot/protocol.py check for check; the tables
  * are in docs/protocol.md.
  *
- * Frame: '$' id(2 hex) seq(4 hex) type payload '*' CRC-16/CCITT-FALSE(4 hex) '\n', at most 64 bytes.
+ * Frame: '$' id(2 hex) seq(4 hex) type payload '*' CRC-16/CCITT-FALSE(4 hex) '\n', at most 64 bytes;
+ * a reply (A, N, R) carries the echo of its request's CRC (4 hex) ahead of its payload (protocol
+ * version 2). The broadcast id FF carries only X (emergency stop of every robot) and C (set a
+ * robot's id, addressed by its serial).
  * No heap, no stdio: plain byte loops that fit an ATmega328P.
  */
 #ifndef HSP_PROTO_H
@@ -13,8 +16,14 @@
 
 #include <stdint.h>
 
+#define HSP_VERSION       2
 #define HSP_MAX_FRAME     64      /* bytes, newline included */
-#define HSP_MAX_PAYLOAD   38      /* the status payload */
+#define HSP_MAX_PAYLOAD   38      /* the status payload (a reply's echo not counted) */
+#define HSP_ECHO_LEN      4       /* hex digits of the request's CRC at the head of a reply */
+#define HSP_BROADCAST     0xFF    /* the id of X and C */
+#define HSP_DEFAULT_ID    0x01    /* the id of a robot whose EEPROM holds none */
+#define HSP_CFG_PREPARE_LEN 16    /* 'P' "HSPID" serial(8 hex) id(2 hex) */
+#define HSP_CFG_COMMIT_LEN  20    /* 'C' "HSPID" serial(8 hex) id(2 hex) prepare CRC(4 hex) */
 #define HSP_MAX_MOVES     16
 #define HSP_STATUS_LEN    38
 #define HSP_SESSION_LEN   4       /* hex digits of the session at the head of M and S payloads */
@@ -68,11 +77,20 @@ enum {
 typedef struct {
     uint8_t  id;
     uint16_t seq;
-    char     type;                          /* 'M' 'S' 'Q' (host), 'A' 'N' 'R' (robot) */
+    char     type;                          /* 'M' 'S' 'Q' 'X' 'C' (host), 'A' 'N' 'R' (robot) */
     uint8_t  payload_len;
-    char     payload[HSP_MAX_PAYLOAD + 1];  /* NUL-terminated copy */
+    char     payload[HSP_MAX_PAYLOAD + 1];  /* NUL-terminated copy (a reply's echo not included) */
     uint16_t session;                       /* M and S: the session they carry; else 0 */
+    uint16_t echo;                          /* A N R: the CRC of the request they answer; else 0 */
+    uint16_t crc;                           /* the frame's own CRC */
 } hsp_frame_t;
+
+typedef struct {
+    char     step;                          /* 'P' prepare, 'C' commit */
+    uint32_t serial;                        /* the addressed robot's serial */
+    uint8_t  new_id;                        /* 1..254 */
+    uint16_t prepare_crc;                   /* commit: the CRC of the prepare frame it confirms */
+} hsp_config_t;
 
 typedef struct {
     uint16_t linear;                        /* encoder counts of every linear move, 0-9999 */
@@ -85,7 +103,7 @@ typedef struct {
 } hsp_packet_t;
 
 typedef struct {
-    char     state;                         /* 'I' idle, 'M' moving, 'W' stopped by the watchdog */
+    char     state;                         /* 'I' idle, 'M' moving, 'W' stopped by the watchdog, 'X' emergency stop */
     uint8_t  seq_known;
     uint16_t last_seq;
     int32_t  linear, lateral, rotation;     /* odometry in encoder counts: forward, right, clockwise + */
@@ -123,14 +141,21 @@ uint8_t hsp_packet_encode(const hsp_packet_t *p, char *out);          /* returns
 int hsp_status_decode(const char *s, uint8_t n, hsp_status_t *out);
 uint8_t hsp_status_encode(const hsp_status_t *s, char *out);           /* writes 34 bytes, returns 34 */
 
+/* a configuration payload: HSP_OK, HSP_ERR_FORMAT or HSP_ERR_FIELD (id 00 or FF) */
+int hsp_config_decode(const char *s, uint8_t n, hsp_config_t *out);
+
+/* the CRC field ('*' and 4 upper-case hex at the end, newline or not) of a line: 1 and *crc, else 0 */
+uint8_t hsp_crc_field(const uint8_t *line, uint8_t n, uint16_t *crc);
+
 /* id, seq and type if those bytes are readable (CRC not checked): returns 1, else 0 */
 uint8_t hsp_parse_header(const uint8_t *line, uint8_t n, uint8_t *id, uint16_t *seq, char *type);
 
 /* decode one frame line, with or without its trailing newline; HSP_OK or HSP_ERR_* */
 int hsp_decode(const uint8_t *line, uint8_t n, hsp_frame_t *out);
 
-/* encode a frame into out (at least HSP_MAX_FRAME bytes); returns its length or 0 if invalid */
-uint8_t hsp_encode(uint8_t id, uint16_t seq, char type, const char *payload, uint8_t plen, uint8_t *out);
+/* encode a frame into out (at least HSP_MAX_FRAME bytes); `echo` goes ahead of the payload of a
+ * reply (A N R) and is ignored for a host frame; returns its length or 0 if invalid */
+uint8_t hsp_encode(uint8_t id, uint16_t seq, char type, uint16_t echo, const char *payload, uint8_t plen, uint8_t *out);
 
 void hsp_reader_init(hsp_reader_t *r);
 /* feed one byte; returns the line length when r->buf holds a complete line (valid until the next feed) */

@@ -2,8 +2,17 @@
  * paper's Section 4.2. The host (hsp_lib.robot.link.RobotLink) talks 57600 8N1 to the board's USB serial
  * chip; every complete frame line it sends (cut by the shared frame reader, so stray bytes and
  * over-long lines never go on air) becomes one LoRa packet, and every LoRa packet received is
- * written back to the host unchanged. The controller does not check CRCs or ids: the robot answers
- * a damaged frame with N C, and the host ignores damaged replies, so both ends see the real link.
+ * written back to the host unchanged. The controller does not check CRCs: the robot answers a
+ * damaged frame with N C, and the host ignores damaged replies, so both ends see the real link.
+ *
+ * The channel is shared and half duplex, and the controller schedules it by polling: it sends one
+ * frame, then keeps the channel quiet until the reply that frame asks for has come (a robot-type
+ * packet with the frame's sequence) or the reply window has passed (REPLY_WINDOW_MS after its own
+ * transmission ended: a robot's turnaround and the longest reply's time on air, docs/protocol.md),
+ * and only then sends the next queued frame. A robot transmits only in answer to a frame addressed
+ * to it, so no two robots ever transmit at once; a robot switched off costs one window per frame
+ * to it and holds up nobody else. X (every robot) asks for no reply: the next frame follows after
+ * GUARD_MS.
  * Lines starting with '#' are diagnostics for a terminal; the host's frame reader skips them. */
 #include <avr/interrupt.h>
 #include <avr/io.h>
@@ -17,10 +26,22 @@
 #include "tick.h"
 #include "uart.h"
 
-#define QUEUE 2                                   /* frames waiting for the transmitter */
+#define QUEUE 6                                   /* frames waiting for the channel */
+#ifndef REPLY_WINDOW_MS
+#define REPLY_WINDOW_MS 80UL                      /* turnaround + the longest reply (64 bytes: 59 ms on air) */
+#endif
+#ifndef GUARD_MS
+#define GUARD_MS 2UL                              /* quiet time after a frame that asks for no reply */
+#endif
 
 static uint8_t q_buf[QUEUE][HSP_MAX_FRAME], q_len[QUEUE], q_head, q_count;
 static hsp_reader_t reader;
+
+/* the channel: free, sending a frame, or waiting for its reply until `until` */
+enum { CH_FREE = 0, CH_SENDING = 1, CH_WAITING = 2 };
+static uint8_t ch_state, ch_wants_reply;
+static uint16_t ch_seq;
+static uint32_t ch_until;
 
 static void enqueue(const uint8_t *p, uint8_t n)
 {
@@ -69,14 +90,36 @@ int main(void)
             }
         }
         switch (radio_poll(rbuf, sizeof rbuf, &rn)) {
-        case RADIO_RX:
+        case RADIO_RX: {
+            uint8_t id;
+            uint16_t seq;
+            char type;
             uart_write(rbuf, rn);
+            /* the reply we wait for ends the wait (header only: a damaged reply waits out the window) */
+            if (ch_state == CH_WAITING && hsp_parse_header(rbuf, rn, &id, &seq, &type) && seq == ch_seq &&
+                (type == 'A' || type == 'N' || type == 'R'))
+                ch_state = CH_FREE;
+            break;
+        }
+        case RADIO_TX_DONE:
+            if (ch_state == CH_SENDING) {
+                ch_state = CH_WAITING;
+                ch_until = millis() + (ch_wants_reply ? REPLY_WINDOW_MS : GUARD_MS);
+            }
             break;
         default:
             break;
         }
-        if (q_count && !radio_busy()) {
-            radio_send(q_buf[q_head], q_len[q_head]);
+        if (ch_state == CH_WAITING && (int32_t)(millis() - ch_until) >= 0)
+            ch_state = CH_FREE;                   /* no reply in the window: the host re-sends */
+        if (ch_state == CH_FREE && q_count && !radio_busy()) {
+            uint8_t id;
+            char type = 0;
+            if (!hsp_parse_header(q_buf[q_head], q_len[q_head], &id, &ch_seq, &type))
+                ch_seq = 0;
+            ch_wants_reply = type != 'X';         /* an unreadable header: wait as for a reply */
+            if (radio_send(q_buf[q_head], q_len[q_head]))
+                ch_state = CH_SENDING;
             q_head = (uint8_t)((q_head + 1) % QUEUE);
             q_count--;
         }

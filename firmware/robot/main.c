@@ -2,12 +2,23 @@
  * wire protocol (docs/protocol.md). Behaviour follows hsp_lib/robot/simrobot.py's SimRobot._handle:
  *
  *  - frames come from the UART (57600 8N1; the wired bench link and the simavr tests) and from the
- *    SX1278; each reply goes back the way its frame came;
+ *    SX1278; each reply goes back the way its frame came, and echoes the CRC of its request;
+ *  - the robot's id lives in EEPROM (EE_ID, with its complement), set by the configuration command;
+ *    an EEPROM that holds none (erased, or torn) gives HSP_DEFAULT_ID, so a robot never configured
+ *    behaves as the single robot of protocol version 1 (id 01);
  *  - a frame that fails decoding counts as rejected; it is answered N C (bad CRC) or N F (anything
- *    else) only when its id, sequence and type are readable, the id is ours and the type a host one;
+ *    else) only when its id, sequence, type and CRC field are readable, the id is ours and the type
+ *    M, S or Q;
  *  - frames of another robot are ignored; Q answers R (status) and never executes; M and S run only
  *    when they carry this boot's session (else N S) and their sequence is newer than the last
- *    executed one (else A D), M is refused N B while moving, S is always accepted;
+ *    executed one (else A D), M is refused N X while the emergency stop is latched and N B while
+ *    moving, S is always accepted (and releases the latch);
+ *  - X (id FF, every robot) stops the motors at once and latches state 'X'; it is never answered
+ *    (every robot would answer at once): the host reads each robot's status;
+ *  - C (id FF) sets the id: only the robot whose factory serial (EE_SERIAL, 32 bit; erased: no
+ *    serial, never configured by radio) the frame names acts on it; a prepare (new id) is answered
+ *    A E from the current id, its commit (the same id and the prepare's CRC, within CONFIG_WINDOW_MS)
+ *    writes the id and is answered A E from the new one; a retry of that commit A D, any other N F;
  *  - the session is a boot counter in EEPROM (session_boot): each reset starts a new one, so a
  *    frame sent before a reset is refused after it;
  *  - a move drives each of the four motors by PWM until its encoder has counted the move's counts
@@ -34,9 +45,12 @@
 #include "tick.h"
 #include "uart.h"
 
-#ifndef ROBOT_ID
-#define ROBOT_ID 1
+#ifndef CONFIG_WINDOW_MS
+#define CONFIG_WINDOW_MS 5000UL               /* a configuration commit must follow its prepare within this */
 #endif
+/* EEPROM: the boot counter ring from address 0 (EEMEM), the identity at the top of the 1 KiB */
+#define EE_SERIAL ((uint32_t *)0x3F0)         /* factory serial, little-endian, written by `make serial` */
+#define EE_ID     ((uint8_t *)0x3F4)          /* robot id, and at EE_ID + 1 its complement */
 #ifndef WATCHDOG_MS
 #define WATCHDOG_MS 1000UL                    /* SimRobot's default watchdog_s = 1.0 */
 #endif
@@ -157,8 +171,19 @@ static uint16_t session_boot(void)
     return v;
 }
 
+/* the configured id, or the default when the EEPROM holds none (erased 0xFF, or a torn write) */
+static uint8_t id_boot(void)
+{
+    uint8_t id = eeprom_read_byte(EE_ID), inv = eeprom_read_byte(EE_ID + 1);
+    if ((uint8_t)(id ^ inv) != 0xFF || id == 0 || id == HSP_BROADCAST)
+        return HSP_DEFAULT_ID;
+    return id;
+}
+
 /* ------------------------------------------------------------------------- robot state */
 static uint16_t session;
+static uint8_t robot_id = HSP_DEFAULT_ID;
+static uint32_t serial;
 static char state = 'I';
 static uint8_t seq_known;
 static uint16_t last_seq;
@@ -275,10 +300,10 @@ static void status_of(hsp_status_t *st)
 /* ------------------------------------------------------------------------- frames */
 enum { VIA_UART = 0, VIA_RADIO = 1 };
 
-static void reply(uint8_t via, uint16_t seq, char type, const char *payload, uint8_t plen)
+static void reply(uint8_t via, uint8_t id, uint16_t seq, uint16_t echo, char type, const char *payload, uint8_t plen)
 {
     uint8_t out[HSP_MAX_FRAME];
-    uint8_t n = hsp_encode(ROBOT_ID, seq, type, payload, plen, out);
+    uint8_t n = hsp_encode(id, seq, type, echo, payload, plen, out);
     if (!n)
         return;
     if (via == VIA_UART)
@@ -287,21 +312,72 @@ static void reply(uint8_t via, uint16_t seq, char type, const char *payload, uin
         radio_send(out, n);
 }
 
+/* the configuration prepare awaiting its commit, and the last commit (for its retries) */
+static uint8_t cfg_pending, cfg_pending_id, cfg_done, cfg_done_id;
+static uint16_t cfg_pending_crc, cfg_done_crc;
+static uint32_t cfg_t0;
+
+static void configure(uint8_t via, const hsp_frame_t *f)
+{
+    hsp_config_t c;
+    uint8_t old = robot_id;
+    hsp_config_decode(f->payload, f->payload_len, &c);             /* valid: hsp_decode checked it */
+    if (serial == 0xFFFFFFFFUL || c.serial != serial)
+        return;                                                     /* another robot's (or no serial) */
+    if (state == 'M') {
+        reply(via, robot_id, f->seq, f->crc, 'N', "B", 1);
+        return;
+    }
+    if (c.step == 'P') {
+        cfg_pending = 1;
+        cfg_pending_id = c.new_id;
+        cfg_pending_crc = f->crc;
+        cfg_t0 = millis();
+        reply(via, robot_id, f->seq, f->crc, 'A', "E", 1);
+        return;
+    }
+    if (cfg_pending && cfg_pending_crc == c.prepare_crc && cfg_pending_id == c.new_id &&
+        millis() - cfg_t0 <= CONFIG_WINDOW_MS) {
+        eeprom_write_byte(EE_ID, c.new_id);
+        eeprom_write_byte(EE_ID + 1, (uint8_t)~c.new_id);
+        robot_id = id_boot();                                       /* read back: what the next boot will use */
+        cfg_pending = 0;
+        cfg_done = 1;
+        cfg_done_id = c.new_id;
+        cfg_done_crc = c.prepare_crc;
+        reply(via, robot_id, f->seq, f->crc, robot_id == c.new_id ? 'A' : 'N', robot_id == c.new_id ? "E" : "F", 1);
+        return;
+    }
+    if (cfg_done && cfg_done_crc == c.prepare_crc && cfg_done_id == c.new_id && old == c.new_id)
+        reply(via, robot_id, f->seq, f->crc, 'A', "D", 1);
+    else
+        reply(via, robot_id, f->seq, f->crc, 'N', "F", 1);
+}
+
 static void handle(uint8_t via, const uint8_t *line, uint8_t n)
 {
     hsp_frame_t f;
     int r = hsp_decode(line, n, &f);
     if (r != HSP_OK) {
         uint8_t id;
-        uint16_t seq;
+        uint16_t seq, crc;
         char type;
         rejected++;
-        if (hsp_parse_header(line, n, &id, &seq, &type) && id == ROBOT_ID &&
-            (type == 'M' || type == 'S' || type == 'Q'))
-            reply(via, seq, 'N', r == HSP_ERR_CRC ? "C" : "F", 1);
+        if (hsp_parse_header(line, n, &id, &seq, &type) && id == robot_id &&
+            (type == 'M' || type == 'S' || type == 'Q') && hsp_crc_field(line, n, &crc))
+            reply(via, robot_id, seq, crc, 'N', r == HSP_ERR_CRC ? "C" : "F", 1);
         return;
     }
-    if (f.id != ROBOT_ID)
+    if (f.type == 'X') {                           /* every robot: stop now, latch, no reply */
+        halt();
+        state = 'X';
+        return;
+    }
+    if (f.type == 'C') {
+        configure(via, &f);
+        return;
+    }
+    if (f.id != robot_id)
         return;                                    /* another robot's frame */
     if (!(f.type == 'M' || f.type == 'S' || f.type == 'Q')) {
         rejected++;                                /* a robot-type frame sent to a robot */
@@ -313,21 +389,25 @@ static void handle(uint8_t via, const uint8_t *line, uint8_t n)
         char p[HSP_STATUS_LEN];
         status_of(&st);
         hsp_status_encode(&st, p);
-        reply(via, f.seq, 'R', p, HSP_STATUS_LEN);
+        reply(via, robot_id, f.seq, f.crc, 'R', p, HSP_STATUS_LEN);
         return;
     }
     switch (hsp_verdict(session, seq_known, last_seq, f.session, f.seq)) {
     case 'S':
-        reply(via, f.seq, 'N', "S", 1);            /* another session: sent before a reset */
+        reply(via, robot_id, f.seq, f.crc, 'N', "S", 1);   /* another session: sent before a reset */
         return;
     case 'D':
-        reply(via, f.seq, 'A', "D", 1);
+        reply(via, robot_id, f.seq, f.crc, 'A', "D", 1);
         return;
     default:
         break;
     }
+    if (f.type == 'M' && state == 'X') {
+        reply(via, robot_id, f.seq, f.crc, 'N', "X", 1);   /* the emergency stop is latched */
+        return;
+    }
     if (f.type == 'M' && state == 'M') {
-        reply(via, f.seq, 'N', "B", 1);
+        reply(via, robot_id, f.seq, f.crc, 'N', "B", 1);
         return;
     }
     last_seq = f.seq;
@@ -341,7 +421,7 @@ static void handle(uint8_t via, const uint8_t *line, uint8_t n)
         state = 'M';
         start_move();
     }
-    reply(via, f.seq, 'A', "E", 1);
+    reply(via, robot_id, f.seq, f.crc, 'A', "E", 1);
 }
 
 /* ------------------------------------------------------------------------- main */
@@ -356,6 +436,8 @@ int main(void)
     tick_init();                                   /* Timer2 1 ms tick, INT0/INT1 edge sensing */
     motors_init();                                 /* motors off first */
     session = session_boot();                      /* ~7 ms of EEPROM write, before anything is accepted */
+    robot_id = id_boot();
+    serial = eeprom_read_dword(EE_SERIAL);
     uart_init();
     hsp_reader_init(&uart_reader);
     hsp_reader_init(&radio_reader);

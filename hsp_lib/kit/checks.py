@@ -150,7 +150,7 @@ RULES: dict[str, tuple] = {
     "heading_step_deg": _num_in(0, 360, lo_open=True), "box_jitter": _num_in(0, 0.5), "colour_tol": _num_in(0, 255),
     "ref_rank": _int_in(0, 8), "scan_pick": _one_of("first", "middle"), "bilateral_d": _int_in(1, 31),
     "sigma_color": _num_in(0, None, lo_open=True), "n_detector_headings": _POS,
-    "robot_id": _int_in(0, 255), "sim_time_scale": _num_in(0, 1000, lo_open=True),
+    "robot_id": _int_in(0, 254), "sim_time_scale": _num_in(0, 1000, lo_open=True),
     "p_loss": _num_in(0, 1, hi_open=True), "p_ack_loss": _num_in(0, 1, hi_open=True),
     "p_corrupt": _num_in(0, 1, hi_open=True), "p_drop_frame": _num_in(0, 1, hi_open=True),
     "p_black_frame": _num_in(0, 1, hi_open=True),

@@ -12,15 +12,31 @@ and reports in its status) before their payload: a robot executes them only if t
 current one (else ``N S``) and the sequence is newer than the last executed one (mod 65536, half
 window; else ``A D``), so a retry never moves it twice and a frame from before a reset never runs
 again (:func:`verdict`).
+
+Protocol version 2 (:data:`VERSION`) adds what several robots on one channel need: every reply
+(``A``, ``N``, ``R``) echoes the CRC of the request it answers (:attr:`Frame.echo`), so a reply is
+bound to one frame, not only to an id and a sequence; the broadcast id ``FF`` carries only the
+emergency stop ``X`` (every robot stops and latches, no reply; a robot refuses moves ``N X`` until
+a stop of its own releases it) and the configuration command ``C``, which sets a robot's id in its
+EEPROM, addressed by the robot's serial, in two steps (prepare, then a commit that carries the
+prepare's CRC: :func:`config_payload`).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+VERSION = 2                      # 1: replies matched by id and sequence only; 2: echo, X, C (docs/protocol.md)
 START, SEP, END = b"$", b"*", b"\n"
 MAX_FRAME = 64
 STATUS_LEN = 38                  # state, seq-known flag, last seq, session, 3 x odometry, rejected
 SESSION_LEN = 4                  # hex digits of the session at the head of M and S payloads
+ECHO_LEN = 4                     # hex digits of the request's CRC at the head of every reply
+BROADCAST = 0xFF                 # the id of the emergency stop and the configuration command
+DEFAULT_ID = 0x01                # the id of a robot whose EEPROM holds none (never configured)
+CONFIG_MAGIC = "HSPID"           # in every configuration payload: a stray frame does not carry it
+CONFIG_PREPARE, CONFIG_COMMIT = "P", "C"
+CONFIG_PREPARE_LEN = 16          # step, magic, serial (8 hex), new id (2 hex)
+CONFIG_COMMIT_LEN = 20           # the same and the CRC of the prepare frame (4 hex)
 
 MOVE_CODES = {"stop": 0, "forward": 1, "turn_left": 2, "turn_right": 3, "backward": 4,
               "strafe_left": 5, "strafe_right": 6}
@@ -28,13 +44,14 @@ MOVE_NAMES = {v: k for k, v in MOVE_CODES.items()}
 LINEAR_MOVES = ("forward", "backward", "strafe_left", "strafe_right")
 TURN_MOVES = ("turn_left", "turn_right")
 
-HOST_TYPES = "MSQ"
+HOST_TYPES = "MSQXC"              # move, stop, query, emergency stop (broadcast), configuration (broadcast)
 ROBOT_TYPES = "ANR"
 ACK_EXECUTED, ACK_DUPLICATE = "E", "D"
-NACK_CRC, NACK_FORMAT, NACK_BUSY, NACK_SESSION = "C", "F", "B", "S"
+NACK_CRC, NACK_FORMAT, NACK_BUSY, NACK_SESSION, NACK_ESTOP = "C", "F", "B", "S", "X"
 NACK_REASONS = {NACK_CRC: "bad CRC", NACK_FORMAT: "bad format or field", NACK_BUSY: "busy: a move is running",
-                NACK_SESSION: "wrong session: the robot restarted, or the host has not read its status"}
-STATES = {"I": "idle", "M": "moving", "W": "watchdog"}
+                NACK_SESSION: "wrong session: the robot restarted, or the host has not read its status",
+                NACK_ESTOP: "emergency stop latched: a stop to this robot releases it"}
+STATES = {"I": "idle", "M": "moving", "W": "watchdog", "X": "emergency stop"}
 MODE_CONTINUOUS, MODE_DISCRETE = 0, 1
 
 
@@ -135,10 +152,13 @@ class Status:
 # ----------------------------------------------------------------------------- frames
 @dataclass(frozen=True)
 class Frame:
+    """One frame. A reply (``A``, ``N``, ``R``) carries ``echo``, the CRC of the request it answers,
+    on the wire ahead of ``payload``; a host frame carries none (``echo`` None)."""
     robot_id: int
     seq: int
     type: str
     payload: str = ""
+    echo: int | None = None
 
     def encode(self) -> bytes:
         if not 0 <= self.robot_id <= 0xFF:
@@ -147,11 +167,24 @@ class Frame:
             raise ProtocolError("field", f"sequence must be 0..65535, got {self.seq!r}")
         if self.type not in HOST_TYPES + ROBOT_TYPES:
             raise ProtocolError("field", f"frame type must be one of {HOST_TYPES + ROBOT_TYPES!r}, got {self.type!r}")
-        body = f"{self.robot_id:02X}{self.seq:04X}{self.type}{self.payload}".encode("ascii")
+        if self.type in ROBOT_TYPES:
+            if not isinstance(self.echo, int) or not 0 <= self.echo <= 0xFFFF:
+                raise ProtocolError("field", f"a {self.type} reply must echo its request's CRC (0..65535), got {self.echo!r}")
+            echo = f"{self.echo:04X}"
+        elif self.echo is not None:
+            raise ProtocolError("field", f"a {self.type} frame is a request: it carries no echo, got {self.echo!r}")
+        else:
+            echo = ""
+        body = f"{self.robot_id:02X}{self.seq:04X}{self.type}{echo}{self.payload}".encode("ascii")
         out = START + body + SEP + f"{crc16(body):04X}".encode() + END
         if len(out) > MAX_FRAME:
             raise ProtocolError("length", f"frame of {len(out)} bytes exceeds {MAX_FRAME}")
         return out
+
+    @property
+    def crc(self) -> int:
+        """The CRC this frame carries on the wire (what a reply to it echoes)."""
+        return int(self.encode()[-5:-1], 16)
 
     # typed views
     @property
@@ -174,6 +207,17 @@ class Frame:
 
 def _is_hex(s: str) -> bool:
     return all(c in "0123456789ABCDEF" for c in s)
+
+
+def crc_field(line: bytes) -> int | None:
+    """The CRC field of a frame line (``*`` and 4 upper-case hex digits at its end, newline or not),
+    whatever its body holds; None when the line does not end so. A robot echoes it in the NACK of a
+    frame it rejects, so the NACK, too, names the frame it answers."""
+    if line.endswith(END):
+        line = line[:-1]
+    if len(line) < 5 or line[-5:-4] != SEP or not _is_hex(line[-4:].decode("ascii", "replace")):
+        return None
+    return int(line[-4:], 16)
 
 
 def parse_header(line: bytes) -> tuple[int, int, str] | None:
@@ -206,14 +250,24 @@ def decode(line: bytes) -> Frame:
         raise ProtocolError("format", f"bad id, sequence or type in {line!r}")
     rid, seq, typ = hdr
     payload = body[7:].decode()
-    f = Frame(rid, seq, typ, payload)
-    # payload shape per type
+    echo = None
+    if typ in ROBOT_TYPES:
+        if len(payload) < ECHO_LEN or not _is_hex(payload[:ECHO_LEN]):
+            raise ProtocolError("format", f"a {typ} reply starts with the echo of its request's CRC (4 hex), got {payload!r}")
+        echo, payload = int(payload[:ECHO_LEN], 16), payload[ECHO_LEN:]
+    f = Frame(rid, seq, typ, payload, echo)
+    # payload shape per type; the broadcast id carries only X and C, and X and C only that id
+    if (rid == BROADCAST) != (typ in "XC") and typ in HOST_TYPES:
+        raise ProtocolError("field", f"a {typ} frame to id {rid:02X}: only X and C go to the broadcast id {BROADCAST:02X}, "
+                                     "and they only to it")
     if typ == "M":
         f.move()
     elif typ == "S" and (len(payload) != SESSION_LEN or not _is_hex(payload)):
         raise ProtocolError("format", f"a stop carries the session (4 hex) and nothing else, got {payload!r}")
-    elif typ == "Q" and payload:
-        raise ProtocolError("format", f"a Q frame carries no payload, got {payload!r}")
+    elif typ in "QX" and payload:
+        raise ProtocolError("format", f"a {typ} frame carries no payload, got {payload!r}")
+    elif typ == "C":
+        parse_config(payload)
     elif typ == "A" and payload not in (ACK_EXECUTED, ACK_DUPLICATE):
         raise ProtocolError("format", f"ack payload must be E or D, got {payload!r}")
     elif typ == "N" and payload not in NACK_REASONS:
@@ -285,3 +339,60 @@ def stop_payload(session: int) -> str:
 
 def move_frame(robot_id: int, seq: int, session: int, packet: MovePacket) -> bytes:
     return Frame(robot_id, seq, "M", move_payload(session, packet)).encode()
+
+
+def stop_frame(robot_id: int, seq: int, session: int) -> bytes:
+    return Frame(robot_id, seq, "S", stop_payload(session)).encode()
+
+
+def estop_frame(seq: int) -> bytes:
+    """The emergency stop of every robot: id :data:`BROADCAST`, no payload, no reply."""
+    return Frame(BROADCAST, seq, "X").encode()
+
+
+def reply_frame(robot_id: int, request: Frame | bytes, typ: str, payload: str) -> bytes:
+    """The reply of robot ``robot_id`` to ``request`` (a decoded frame, or the raw line of one that
+    failed decoding but whose header and CRC field are readable): its sequence, its CRC echoed."""
+    if isinstance(request, Frame):
+        seq, echo = request.seq, request.crc
+    else:
+        hdr, echo_or_none = parse_header(request), crc_field(request)
+        if hdr is None or echo_or_none is None:
+            raise ProtocolError("format", f"cannot answer {request!r}: its header or CRC field is unreadable")
+        seq, echo = hdr[1], echo_or_none
+    return Frame(robot_id, seq, typ, payload, echo).encode()
+
+
+@dataclass(frozen=True)
+class Config:
+    """A configuration payload: ``step`` P (prepare) or C (commit), the addressed robot's ``serial``
+    (32 bit), the ``new_id`` (1..254) and, in a commit, ``prepare_crc``: the CRC of the prepare frame
+    the commit confirms."""
+    step: str
+    serial: int
+    new_id: int
+    prepare_crc: int | None = None
+
+
+def parse_config(payload: str) -> Config:
+    n = len(payload)
+    if not (payload[:1] == CONFIG_PREPARE and n == CONFIG_PREPARE_LEN or payload[:1] == CONFIG_COMMIT and n == CONFIG_COMMIT_LEN):
+        raise ProtocolError("format", f"a configuration payload is P or C, {CONFIG_MAGIC}, serial, id (and in a commit the "
+                                      f"prepare's CRC): {CONFIG_PREPARE_LEN} or {CONFIG_COMMIT_LEN} bytes, got {payload!r}")
+    if payload[1:6] != CONFIG_MAGIC or not _is_hex(payload[6:]):
+        raise ProtocolError("format", f"a configuration payload carries {CONFIG_MAGIC} and then hex digits, got {payload!r}")
+    new_id = int(payload[14:16], 16)
+    if not 1 <= new_id <= 0xFE:
+        raise ProtocolError("field", f"a robot id is 01..FE (FF is the broadcast id), got {new_id:02X}")
+    return Config(payload[0], int(payload[6:14], 16), new_id, int(payload[16:20], 16) if n == CONFIG_COMMIT_LEN else None)
+
+
+def config_payload(serial: int, new_id: int, prepare_crc: int | None = None) -> str:
+    """The payload of a configuration prepare (``prepare_crc`` None) or of its commit."""
+    if not 0 <= serial <= 0xFFFFFFFF:
+        raise ProtocolError("field", f"a serial is 32 bits, got {serial!r}")
+    if not 1 <= new_id <= 0xFE:
+        raise ProtocolError("field", f"a robot id is 1..254 (255 is the broadcast id), got {new_id!r}")
+    step = CONFIG_PREPARE if prepare_crc is None else CONFIG_COMMIT
+    tail = "" if prepare_crc is None else f"{prepare_crc & 0xFFFF:04X}"
+    return f"{step}{CONFIG_MAGIC}{serial:08X}{new_id:02X}{tail}"

@@ -49,6 +49,7 @@ ARENA_W_CM, ARENA_H_CM = RIG.view_w_cm, RIG.view_h_cm  # the floor the camera se
 PAPER_COUNTS_PER_CM = 2070 / 30.0                       # Table 3, the one-unit row
 PAPER_COUNTS_PER_DEG = 900 / 90.0                       # Table 3, the 90-degree row
 ROBOT_RADIUS_CM = RIG.robot_radius_cm
+CONFIG_WINDOW_S = 5.0                                   # a configuration commit must follow its prepare within this
 
 
 @dataclass
@@ -72,9 +73,14 @@ class SimParams:
     watchdog_s: float = 1.0           # wall seconds without a valid frame before the motors stop
     session: int = -1                 # the first boot's session (0..65535); -1 draws it at random (a
     #                                   process start is a power-up of a robot whose EEPROM counter is unknown)
+    serial: int = -1                  # the robot's factory serial (32 bit, configuration frames name it);
+    #                                   -1: 0x48530000 + the seed's low 16 bits
     x: float = 105.0                  # initial pose, cm / degrees
     y: float = 78.75
     heading: float = 0.0
+
+    def serial_number(self) -> int:
+        return self.serial if self.serial >= 0 else 0x48530000 + (self.seed & 0xFFFF)
 
     def hidden(self) -> tuple[float, float]:
         rng = np.random.default_rng([self.seed, 7])
@@ -120,7 +126,13 @@ class SimRobot:
         self.executed: list[dict] = []
         self.counts = dict(frames_in=0, lost=0, corrupted_in=0, corrupted_out=0, acks_lost=0, nacks=0,
                            duplicates=0, busy=0, queries=0, watchdog_stops=0, stops=0, foreign=0,
-                           wrong_session=0, resets=0)
+                           wrong_session=0, resets=0, estops=0, estop_refused=0, configured=0)
+        self.robot_id = p.robot_id            # the id in its EEPROM (a configuration command changes it)
+        self.serial = p.serial_number()
+        if not 0 <= self.serial <= 0xFFFFFFFF:
+            raise ValueError(f"serial must be -1 or 0..0xFFFFFFFF, got {p.serial!r}")
+        self._prepared: tuple | None = None   # (prepare CRC, new id, wall time) of the last config prepare
+        self._committed: tuple | None = None  # (prepare CRC, new id) of the last commit
         self.last_command: str | None = None  # "M" or "S", the last executed
 
     # ----------------------------------------------------------------------------- radio
@@ -151,17 +163,24 @@ class SimRobot:
         return bytes(b)
 
     def _handle(self, line: bytes, now: float) -> bytes | None:
-        pid = self.params.robot_id
+        rid = self.robot_id
         try:
             f = P.decode(line)
         except P.ProtocolError as e:
             self.rejected += 1
             hdr = P.parse_header(line)
-            if hdr is None or hdr[0] != pid or hdr[2] not in P.HOST_TYPES:
-                return None
+            if hdr is None or hdr[0] != rid or hdr[2] not in "MSQ" or P.crc_field(line) is None:
+                return None                   # no NACK it could be bound to, or not ours to answer
             self.counts["nacks"] += 1
-            return P.Frame(pid, hdr[1], "N", P.NACK_CRC if e.reason == "crc" else P.NACK_FORMAT).encode()
-        if f.robot_id != pid:
+            return P.reply_frame(rid, line, "N", P.NACK_CRC if e.reason == "crc" else P.NACK_FORMAT)
+        if f.type == "X":                     # the emergency stop of every robot: stop, latch, no reply
+            self.counts["estops"] += 1
+            self._halt(now)
+            self.state = "X"
+            return None
+        if f.type == "C":
+            return self._configure(f)
+        if f.robot_id != rid:
             self.counts["foreign"] += 1
             return None
         if f.type not in P.HOST_TYPES:
@@ -170,20 +189,23 @@ class SimRobot:
         self.last_valid_wall = time.monotonic()
         if f.type == "Q":
             self.counts["queries"] += 1
-            return P.Frame(pid, f.seq, "R", self.status().encode()).encode()
+            return P.reply_frame(rid, f, "R", self.status().encode())
         v = P.verdict(self.session, self.seq_known, self.last_seq, f.session, f.seq)
         if v == P.NACK_SESSION:
             self.counts["wrong_session"] += 1
-            return P.Frame(pid, f.seq, "N", P.NACK_SESSION).encode()
+            return P.reply_frame(rid, f, "N", P.NACK_SESSION)
         if v == P.ACK_DUPLICATE:
             self.counts["duplicates"] += 1
-            return P.Frame(pid, f.seq, "A", P.ACK_DUPLICATE).encode()
+            return P.reply_frame(rid, f, "A", P.ACK_DUPLICATE)
+        if f.type == "M" and self.state == "X":
+            self.counts["estop_refused"] += 1
+            return P.reply_frame(rid, f, "N", P.NACK_ESTOP)
         if f.type == "M" and self.state == "M":
             self.counts["busy"] += 1
-            return P.Frame(pid, f.seq, "N", P.NACK_BUSY).encode()
+            return P.reply_frame(rid, f, "N", P.NACK_BUSY)
         self.last_seq, self.seq_known = f.seq, True
         self.executed.append({"seq": f.seq, "type": f.type, "payload": f.payload, "t": now,
-                              "session": self.session})
+                              "session": self.session, "robot_id": rid})
         self.last_command = f.type
         if f.type == "S":
             self.counts["stops"] += 1
@@ -194,7 +216,30 @@ class SimRobot:
             self.queue = [(m, pk) for m in pk.moves]
             self.state = "M"
             self._advance(now)
-        return P.Frame(pid, f.seq, "A", P.ACK_EXECUTED).encode()
+        return P.reply_frame(rid, f, "A", P.ACK_EXECUTED)
+
+    def _configure(self, f: P.Frame) -> bytes | None:
+        """A configuration frame (the firmware's rules): only the robot whose serial it names answers;
+        a prepare is acknowledged from the current id; a commit that carries the CRC of that prepare
+        (and its id) within CONFIG_WINDOW_S writes the new id and is acknowledged from it; a retry of
+        the last commit is a duplicate; any other commit is refused N F. Not while moving (N B)."""
+        c = P.parse_config(f.payload)
+        if c.serial != self.serial:
+            return None
+        rid, wall = self.robot_id, time.monotonic()
+        if self.state == "M":
+            return P.reply_frame(rid, f, "N", P.NACK_BUSY)
+        if c.step == P.CONFIG_PREPARE:
+            self._prepared = (f.crc, c.new_id, wall)
+            return P.reply_frame(rid, f, "A", P.ACK_EXECUTED)
+        pr = self._prepared
+        if pr is not None and pr[:2] == (c.prepare_crc, c.new_id) and wall - pr[2] <= CONFIG_WINDOW_S:
+            self.robot_id, self._committed, self._prepared = c.new_id, (c.prepare_crc, c.new_id), None
+            self.counts["configured"] += 1
+            return P.reply_frame(self.robot_id, f, "A", P.ACK_EXECUTED)
+        if self._committed == (c.prepare_crc, c.new_id) and rid == c.new_id:
+            return P.reply_frame(rid, f, "A", P.ACK_DUPLICATE)
+        return P.reply_frame(rid, f, "N", P.NACK_FORMAT)
 
     def status(self) -> P.Status:
         linear, lateral, rotation = self.odo
@@ -271,7 +316,8 @@ class SimRobot:
                 self.counts["watchdog_stops"] += 1
 
     def report(self) -> dict:
-        return {"executed": self.executed, "counts": self.counts, "state": self.state,
+        return {"executed": self.executed, "counts": self.counts, "state": self.state, "robot_id": self.robot_id,
+                "serial": self.serial,
                 "moving": self.state == "M", "last_command": self.last_command,
                 "pose": {"x": self.pose[0], "y": self.pose[1], "heading": self.pose[2]},
                 "odometry": self.odo, "hidden": {"counts_per_cm": self.cpc, "counts_per_deg": self.cpd},
