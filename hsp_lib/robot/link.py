@@ -114,6 +114,7 @@ class Channel:
         self.port = open_port(url, baudrate)
         self.reader = P.FrameReader()
         self.lock = threading.RLock()
+        self.estop = threading.Event()       # set by an emergency stop: no move frame goes out, not even a retry
         self.closed = False
 
     def write(self, data: bytes, robot_id: int | None = None):
@@ -233,6 +234,9 @@ class RobotLink:
             if attempt:
                 self.stats.retries += 1
                 time.sleep(self.backoff_s * min(attempt, 5) + self.rng.uniform(0, self.jitter_s))
+            if typ == "M" and self.channel.estop.is_set():
+                raise RobotEStopped(self.url, f"robot {dest}: the move seq {seq} was not sent"
+                                              f"{' again' if attempt else ''}: the channel is emergency-stopped", dest)
             with self.channel.lock:
                 if attempt == 0:
                     self._drain()
@@ -334,9 +338,9 @@ class RobotLink:
 
     def stop(self) -> P.Frame:
         """Stop the robot; returns the robot's ``A`` once its status, read after it, shows it not
-        moving. On a shared channel an ``A E`` may be the answer to another host's frame of the same
-        sequence, and an ``A D`` or ``N S`` is no stop at all, so only the status counts; a robot
-        still moving gets another stop with a fresh sequence (4 in all), then RobotRefused."""
+        moving. An ``A D`` (the sequence was stale: another host commanded the robot) or ``N S`` is
+        no stop at all, so only the status counts; a robot still moving gets another stop with a
+        fresh sequence (4 in all), then RobotRefused."""
         for _ in range(4):
             r = self.transact("S", P.stop_payload(self._known_session()), until_nack=P.NACK_SESSION)
             st = self.sync() if r.type == "A" else self._resync("wrong session")

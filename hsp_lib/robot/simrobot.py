@@ -20,6 +20,12 @@ The process also ends when its parent does (a host killed without stopping it le
 Motion runs ``--time-scale`` times faster than the wall clock (1 = real time); standby times are
 in simulated time, timeouts and the watchdog in wall time. :class:`SimRobotProcess` starts one and
 ends it by its process id.
+
+A fleet (``--fleet``, or :class:`SimRobotProcess` with a list of SimParams) is several robots
+behind the one pty, as behind one RF controller: each with its own id, serial, hidden
+calibration, slip, faults and session, and its own pose file (``pose_<i>.json``). Every frame
+reaches every robot that is switched on; two replies to one frame collide and are both lost.
+Robots are reset, switched off and on one by one through the process's stdin.
 """
 from __future__ import annotations
 
@@ -330,15 +336,32 @@ def _write_json(path: Path, obj: dict):
     os.replace(tmp, path)
 
 
-def serve(params: SimParams, pose_file: Path, report_file: Path, out=sys.stdout):
-    """Run the simulated robot on a fresh pty until SIGTERM/SIGINT."""
+def _pose_path(pose_file: Path, i: int, n: int) -> Path:
+    """Robot ``i``'s pose file: ``pose_file`` itself for one robot, ``<stem>_<i><suffix>`` in a fleet."""
+    return pose_file if n == 1 else pose_file.with_name(f"{pose_file.stem}_{i}{pose_file.suffix}")
+
+
+def serve(params: SimParams | list[SimParams], pose_file: Path, report_file: Path, out=sys.stdout,
+          control: IO[str] | None = None):
+    """Run the simulated robot (or a fleet: a list of SimParams, all behind the one pty, as
+    behind one RF controller) on a fresh pty until SIGTERM/SIGINT. In a fleet every frame reaches
+    every robot that is switched on, each with its own faults; when more than one robot answers one
+    frame (two robots of one id), the replies collide on air and none arrives. ``control`` (a fleet's
+    stdin) takes ``reset I``, ``off I`` (switched off: motors stop, it hears and says nothing) and
+    ``on I`` (powered up again: a new session), robot I counted from 0."""
+    plist = params if isinstance(params, list) else [params]
+    if not plist:
+        raise ValueError("a fleet needs at least one robot")
     master, slave = os.openpty()
     tty.setraw(slave)
     attrs = termios.tcgetattr(slave)
     attrs[3] &= ~termios.ECHO
     termios.tcsetattr(slave, termios.TCSANOW, attrs)
     os.set_blocking(master, False)
-    robot = SimRobot(params)
+    robots = [SimRobot(p) for p in plist]
+    ids = [r.robot_id for r in robots]
+    on = [True] * len(robots)
+    collisions = 0
     reader = P.FrameReader()
     stop = {"flag": False}
 
@@ -346,29 +369,57 @@ def serve(params: SimParams, pose_file: Path, report_file: Path, out=sys.stdout)
         stop["flag"] = True
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGUSR1, lambda *_: stop.__setitem__("reset", True))     # a reset of the robot
+    signal.signal(signal.SIGUSR1, lambda *_: stop.__setitem__("reset", True))     # a reset of every robot
     wall0 = time.monotonic()
     parent = os.getppid()                # if the host dies without ending us (SIGKILL, crash), we end too
+    scale = plist[0].time_scale
 
     def sim_now():
-        return (time.monotonic() - wall0) * params.time_scale
+        return (time.monotonic() - wall0) * scale
 
-    def publish():
-        _write_json(pose_file, {"x": robot.pose[0], "y": robot.pose[1], "heading": robot.pose[2],
-                                "moving": robot.state == "M", "t": time.time()})
-    publish()
-    print(json.dumps({"port": os.ttyname(slave), "pose_file": str(pose_file), "report_file": str(report_file),
-                      "pid": os.getpid()}), file=out, flush=True)
-    last_pose = None
+    paths = [_pose_path(pose_file, i, len(robots)) for i in range(len(robots))]
+
+    def publish(i):
+        r = robots[i]
+        _write_json(paths[i], {"x": r.pose[0], "y": r.pose[1], "heading": r.pose[2], "moving": r.state == "M",
+                               "t": time.time(), "robot_id": r.robot_id, "on": on[i]})
+
+    def command(line: str):
+        parts = line.split()
+        if len(parts) == 2 and parts[0] in ("reset", "off", "on") and parts[1].isdigit() and int(parts[1]) < len(robots):
+            i = int(parts[1])
+            if parts[0] == "off":
+                robots[i]._halt(sim_now())
+                robots[i].state, on[i] = "I", False
+            elif parts[0] == "reset" or not on[i]:
+                robots[i].reset(sim_now())
+                on[i] = True
+    for i in range(len(robots)):
+        publish(i)
+    info = {"port": os.ttyname(slave), "pose_file": str(pose_file), "report_file": str(report_file), "pid": os.getpid()}
+    if isinstance(params, list):
+        info.update(pose_files=[str(q) for q in paths], robot_ids=ids)
+    print(json.dumps(info), file=out, flush=True)
+    last_pose: list = [None] * len(robots)
+    pending = b""
     try:
         while not stop["flag"]:
             if os.getppid() != parent:
                 break
+            fds = [master] + ([control] if control is not None else [])
             try:
-                r, _, _ = select.select([master], [], [], 0.005)
+                r, _, _ = select.select(fds, [], [], 0.005)
             except InterruptedError:
                 continue
-            if r:
+            if control is not None and control in r:
+                chunk = os.read(control.fileno(), 4096)     # not readline: its buffer would hide lines from select
+                if not chunk:
+                    control = None                # the host closed our stdin: no more commands
+                pending += chunk
+                while b"\n" in pending:
+                    cmd, pending = pending.split(b"\n", 1)
+                    command(cmd.decode("ascii", "replace"))
+            if master in r:
                 try:
                     data = os.read(master, 4096)
                 except (BlockingIOError, InterruptedError):
@@ -377,46 +428,68 @@ def serve(params: SimParams, pose_file: Path, report_file: Path, out=sys.stdout)
                     data = b""
                     time.sleep(0.005)
                 for line in reader.feed(data):
-                    for rep in robot.receive(line, sim_now()):
+                    reps = [rep for i, rb in enumerate(robots) if on[i] for rep in rb.receive(line, sim_now())]
+                    if len(reps) > 1:
+                        collisions += 1       # two robots answered one frame at once: both lost on air
+                        continue
+                    for rep in reps:
                         try:
                             os.write(master, rep)
                         except OSError:
                             pass
             if stop.pop("reset", False):
-                robot.reset(sim_now())
-            robot.tick(sim_now())
-            if (robot.pose, robot.state) != last_pose:
-                publish()
-                last_pose = (list(robot.pose), robot.state)
+                for rb in robots:
+                    rb.reset(sim_now())
+            for i, rb in enumerate(robots):
+                if on[i]:
+                    rb.tick(sim_now())
+                if (rb.pose, rb.state) != last_pose[i]:
+                    publish(i)
+                    last_pose[i] = (list(rb.pose), rb.state)
     finally:
-        robot._halt(sim_now())
-        if robot.state == "M":
-            robot.state = "I"
-        publish()
-        _write_json(report_file, robot.report())
+        for i, rb in enumerate(robots):
+            rb._halt(sim_now())
+            if rb.state == "M":
+                rb.state = "I"
+            publish(i)
+        rep_all = robots[0].report() if not isinstance(params, list) else \
+            {"robots": [rb.report() for rb in robots], "collisions": collisions, "on": on}
+        _write_json(report_file, rep_all)
         os.close(master)
         os.close(slave)
 
 
 class SimRobotProcess:
-    """Start ``python -m hsp_lib.robot.simrobot`` with ``params``; ``port`` is its pty. ``stop()`` ends it by
-    pid (SIGTERM, then SIGKILL) and returns its report. Also a context manager."""
+    """Start ``python -m hsp_lib.robot.simrobot`` with ``params`` (a list of SimParams: a fleet
+    behind the one pty); ``port`` is its pty. ``stop()`` ends it by pid (SIGTERM, then SIGKILL) and
+    returns its report. Also a context manager."""
 
-    def __init__(self, params: SimParams | None = None, workdir: str | Path | None = None, start_timeout_s: float = 20):
+    def __init__(self, params: SimParams | list[SimParams] | None = None, workdir: str | Path | None = None,
+                 start_timeout_s: float = 20):
         self.params = params or SimParams()
+        self.fleet = isinstance(self.params, list)
+        plist = self.params if isinstance(self.params, list) else [self.params]
         self._own_dir = workdir is None
         self.dir = Path(workdir or tempfile.mkdtemp(prefix="hsp-sim-"))
         self.dir.mkdir(parents=True, exist_ok=True)
         self.pose_file = self.dir / "pose.json"
+        self.pose_files = [_pose_path(self.pose_file, i, len(plist)) for i in range(len(plist))] if self.fleet \
+            else [self.pose_file]
         self.report_file = self.dir / "report.json"
         args = [sys.executable, "-m", "hsp_lib.robot.simrobot", "--pose-file", str(self.pose_file),
                 "--report-file", str(self.report_file)]
-        for k, v in asdict(self.params).items():
-            args += [f"--{k.replace('_', '-')}", str(v)]
+        if self.fleet:
+            fleet_file = self.dir / "fleet.json"
+            fleet_file.write_text(json.dumps([asdict(q) for q in plist]))
+            args += ["--fleet", str(fleet_file)]
+        else:
+            for k, v in asdict(plist[0]).items():
+                args += [f"--{k.replace('_', '-')}", str(v)]
         env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
         self.stderr_file = self.dir / "stderr.txt"
         self._err = open(self.stderr_file, "w")
-        self.proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=self._err, text=True, env=env)
+        self.proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=self._err, text=True, env=env,
+                                     stdin=subprocess.PIPE if self.fleet else subprocess.DEVNULL)
         self.pid = self.proc.pid
         out = self.proc.stdout
         assert out is not None                       # stdout=PIPE
@@ -431,17 +504,32 @@ class SimRobotProcess:
             raise RuntimeError(f"simulated robot did not start within {start_timeout_s:.0f} s: {err}")
         info = json.loads(line)
         self.port = info["port"]
+        self.robot_ids = info.get("robot_ids", [plist[0].robot_id])
 
     def alive(self) -> bool:
         return self.proc.poll() is None
 
-    def pose(self) -> dict:
-        return json.loads(self.pose_file.read_text())
+    def pose(self, i: int = 0) -> dict:
+        """Robot ``i``'s true pose (fleet order; 0 for one robot)."""
+        return json.loads(self.pose_files[i].read_text())
 
-    def reset(self):
-        """Reset the robot (SIGUSR1): as a watchdog or power cycle would, it forgets its sequence and
-        boots into a new session."""
-        self.proc.send_signal(signal.SIGUSR1)
+    def reset(self, i: int | None = None):
+        """Reset the robot (SIGUSR1; in a fleet robot ``i``, None: every one): as a watchdog or
+        power cycle would, it forgets its sequence and boots into a new session."""
+        if i is None:
+            self.proc.send_signal(signal.SIGUSR1)
+        else:
+            self._control(f"reset {i}")
+
+    def switch(self, i: int, on: bool):
+        """Switch fleet robot ``i`` off (motors stop, it hears and answers nothing) or on (it boots)."""
+        self._control(f"{'on' if on else 'off'} {i}")
+
+    def _control(self, line: str):
+        if not self.fleet or self.proc.stdin is None:
+            raise ValueError("robot-by-robot control is for a fleet (SimRobotProcess with a list of SimParams)")
+        self.proc.stdin.write(line + "\n")
+        self.proc.stdin.flush()
 
     # Signals go through Popen, never os.kill(self.pid): another thread may be inside proc.wait()
     # (a test's timer that kills the robot mid-run), and then poll() cannot see that the child is
@@ -461,6 +549,11 @@ class SimRobotProcess:
                 self.proc.kill()
                 self.proc.wait(5)
         self._out.close()
+        if self.proc.stdin is not None:
+            try:
+                self.proc.stdin.close()
+            except OSError:
+                pass
         self._err.close()
         report = json.loads(self.report_file.read_text()) if self.report_file.exists() else None
         if self._own_dir:
@@ -479,6 +572,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m hsp_lib.robot.simrobot", description=__doc__.split("\n")[0])
     ap.add_argument("--pose-file", default=None)
     ap.add_argument("--report-file", default=None)
+    ap.add_argument("--fleet", default=None, help="a JSON file: a list of SimParams fields, one robot each, all behind "
+                                                  "one pty (the other robot options are then ignored)")
     for k, v in asdict(SimParams()).items():
         ap.add_argument(f"--{k.replace('_', '-')}", type=type(v), default=v)
     a = ap.parse_args(argv)
@@ -486,7 +581,11 @@ def main(argv=None):
     tmp = Path(tempfile.mkdtemp(prefix="hsp-sim-"))
     pose_file = Path(d.pop("pose_file") or tmp / "pose.json")
     report_file = Path(d.pop("report_file") or tmp / "report.json")
-    serve(SimParams(**d), pose_file, report_file)
+    fleet = d.pop("fleet")
+    if fleet:
+        serve([SimParams(**q) for q in json.loads(Path(fleet).read_text())], pose_file, report_file, control=sys.stdin)
+    else:
+        serve(SimParams(**d), pose_file, report_file)
 
 
 if __name__ == "__main__":
