@@ -33,7 +33,9 @@ import pytest
 import serial
 
 from hsp_lib.robot import protocol as P
-from hsp_lib.robot.link import RobotLink, RobotRestarted
+from hsp_lib.robot.airtime import lora_airtime_s
+from hsp_lib.robot.fleet import Fleet, configure_id
+from hsp_lib.robot.link import RobotEStopped, RobotLink, RobotNotResponding, RobotRestarted
 from hsp_lib.robot.simrobot import SimParams, SimRobot
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -655,7 +657,7 @@ def test_sx1278_driver_sets_the_datasheet_registers_and_the_robot_answers_over_r
     assert r["frf"] == 0x6C4000 == 433_000_000 * 2 ** 19 // 32_000_000     # Frf = f * 2^19 / F_XOSC
     assert (r["mc1"], r["mc2"], r["mc3"], r["sync"], r["pa"], r["preamble"], r["dio_map1"]) == (
         0x82, 0x74, 0x04, 0x12, 0x8F, 8, 0x00)            # BW 250k CR 4/5 explicit; SF7 CRC on; AGC
-    assert 0.035 < r["airtime_31"] < 0.037                # a 31-byte move frame: 36 ms on air
+    assert r["airtime_31"] == pytest.approx(lora_airtime_s(31), abs=1e-6) == pytest.approx(0.036, abs=1e-3)
     model = Model()
     frames = {v["name"]: bytes.fromhex(v["bytes_hex"]) for v in GOLDEN["frames"]}
     bad = frames["move_figure15"].replace(b"2070", b"2071")           # the crc_flipped_digit reject
@@ -851,3 +853,157 @@ def test_a_second_host_stops_a_move_the_first_one_left_running(sim_factory):
         b.stop()
         assert sim.state()["duty"] == [0] * 4 and b.status().state == "I"
     assert sim.state()["resets"] == 0
+
+
+# ============================================================================ several robots, one channel
+def test_emergency_stop_and_id_configuration_over_the_uart_give_the_reference_replies(sim_factory):
+    """Protocol version 2 on one chip (the harness writes serial 48530001 into its EEPROM): replies
+    echo their request's CRC, X stops and latches (N X to a move, unanswered), a stop releases it;
+    a configuration prepare and its commit set the id (answered from the new id), which survives a
+    reset (EEPROM); another serial, a commit of no prepare, a bad magic: nothing changes. The
+    replies equal the Python reference's (SimRobot with that serial) byte for byte."""
+    sim = sim_factory("--enc-rate", "400")
+    model = Model()
+    model.robot = SimRobot(SimParams(session=0, serial=0x48530001))
+    mv = P.MovePacket(3000, 0, 0, 255, 1, ("forward",))
+
+    def cfg(seq, serial, new_id, crc=None):
+        return P.Frame(P.BROADCAST, seq, "C", P.config_payload(serial, new_id, crc)).encode()
+    prep = cfg(0x10, 0x48530001, 5)
+    steps = [P.Frame(1, 1, "Q").encode(), P.move_frame(1, 2, 0, mv), P.estop_frame(3), P.Frame(1, 4, "Q").encode(),
+             P.move_frame(1, 5, 0, mv), P.move_frame(1, 2, 0, mv), P.stop_frame(1, 6, 0), P.Frame(1, 7, "Q").encode(),
+             cfg(0x11, 0x48530002, 5), cfg(0x12, 0x48530001, 5, 0x1234), prep.replace(b"HSPID", b"HSPIX"), prep,
+             cfg(0x13, 0x48530001, 6, P.decode(prep).crc), cfg(0x14, 0x48530001, 5, P.decode(prep).crc),
+             cfg(0x14, 0x48530001, 5, P.decode(prep).crc), P.Frame(1, 8, "Q").encode(), P.Frame(5, 9, "Q").encode()]
+    kinds = []
+    with open_raw(sim.port) as ser:
+        for data in steps:
+            want = model.feed(data)
+            got = exchange(ser, data, len(want), quiet_s=0.08)
+            assert_same_replies(got, want)
+            kinds += [(P.decode(g).robot_id, P.decode(g).type + P.decode(g).payload[:1]) for g in got]
+            if data == P.estop_frame(3):
+                assert sim.state()["duty"] == [0] * 4                     # stopped at once
+        assert kinds == [(1, "RI"), (1, "AE"), (1, "RX"), (1, "NX"), (1, "AD"), (1, "AE"), (1, "RI"), (1, "NF"),
+                         (1, "AE"), (1, "NF"), (5, "AE"), (5, "AD"), (5, "RI")]
+        sim.cmd("reset")
+        time.sleep(0.05)
+        st = exchange(ser, P.Frame(5, 10, "Q").encode(), 1)
+        assert P.decode(st[0]).robot_id == 5 and P.decode(st[0]).status().session == 1     # the id lives in EEPROM
+        assert exchange(ser, P.Frame(1, 11, "Q").encode(), 0, quiet_s=0.1) == []
+
+
+def _fleet_sim(sim_factory, *args):
+    return sim_factory("--rfctl", str(sim_factory.build / "rfctl.elf"), "--robots", "3", *args)
+
+
+def _rises(sim, i):
+    return sim.cmd(f"s {i}")["rises"]
+
+
+def test_three_robots_behind_one_controller_never_collide_and_a_stop_touches_one(sim_factory):
+    """One controller, three robot chips (ids 1-3 in their EEPROMs) on one simulated channel: moves
+    in flight to all three at once, a stop to robot 2 stops only robot 2, the emergency stop stops
+    all three (confirmed robot by robot from their status: state X); the controller's polling
+    keeps the channel free of collisions."""
+    sim = _fleet_sim(sim_factory, "--ids", "1,2,3")
+    assert sim.info["robots"] == 3 and sim.info["chips"] == 4
+    with Fleet(sim.port, [1, 2, 3]) as fleet:
+        acks = fleet.move_all({r: dict(moves=["forward"], linear=120 * r, standby_ms=0) for r in (1, 2, 3)})
+        assert [a.payload for a in acks.values()] == ["E"] * 3
+        done = fleet.wait_idle(poll_s=0.02)
+        assert [done[r].linear for r in (1, 2, 3)] == [120, 240, 360]
+        assert [_rises(sim, i) for i in range(3)] == [[120] * 4, [240] * 4, [360] * 4]
+        fleet.move_all({r: dict(moves=["forward"], linear=6000, standby_ms=0) for r in (1, 2, 3)})
+        fleet[2].stop()
+        assert [sim.cmd(f"s {i}")["duty"] for i in range(3)] == [[255] * 4, [0] * 4, [255] * 4]
+        assert [s.state for s in fleet.status_all().values()] == ["M", "I", "M"]
+        assert fleet.emergency_stop() == {1: "X", 2: "X", 3: "X"}
+        assert [sim.cmd(f"s {i}")["duty"] for i in range(3)] == [[0] * 4] * 3
+        with pytest.raises(RobotEStopped):
+            fleet.move(1, ["forward"], linear=10)
+        fleet.release()
+        stats = [link.stats for link in fleet.links.values()]
+    r = radio(sim)
+    assert sim.state()["collisions"] == 0 and all(r[c]["collisions"] == 0 for c in ("robot", "robot1", "robot2", "rfctl"))
+    assert sum(s.timeouts for s in stats) == 0 and sum(s.retries for s in stats) == 0
+    assert all(sim.cmd(f"s {i}")["resets"] == 0 for i in range(3)) and sim.state()["rfctl_resets"] == 0
+
+
+def test_unconfigured_robots_collide_until_each_is_given_its_id_by_serial(sim_factory):
+    """Three robots with erased ids all answer 01: their replies to one query overlap on air and are
+    all lost (the harness counts the collisions). Addressed by serial (48530001 + i), robots 2 and
+    3 take their ids; then each answers alone, and keeps its id across a reset."""
+    sim = _fleet_sim(sim_factory)
+    link = RobotLink(sim.port, 1, sync=False, retries=2)
+    with pytest.raises(RobotNotResponding, match="robot 1 did not answer Q"):
+        link.status()
+    assert sim.state()["collisions"] >= 3
+    assert configure_id(link, 0x48530002, 2).robot_id == 2
+    assert configure_id(link, 0x48530003, 3).robot_id == 3
+    link.close(stop=False)
+    sim.cmd("reset 1")
+    time.sleep(0.05)
+    c0 = sim.state()["collisions"]
+    with Fleet(sim.port, [1, 2, 3]) as fleet:
+        assert fleet.links[2].session == 1 and fleet.links[3].session == 0      # robot 2 rebooted, kept id 2
+        assert fleet.move(3, ["turn_left"], rotation=40, standby_ms=0).payload == "E"
+        assert fleet.wait_idle(poll_s=0.02)[3].rotation == -40
+    assert sim.state()["collisions"] == c0 and [_rises(sim, i)[0] for i in range(3)] == [0, 0, 40]
+
+
+def test_three_robots_through_loss_corruption_a_reset_and_one_switched_off(sim_factory):
+    """10 % of packets lost and 5 % corrupted per receiver: every robot's moves run exactly once
+    (its encoders count exactly the acknowledged moves); robot 2 reset between rounds refuses the
+    move of its old session (RobotRestarted, not re-sent); robot 3 switched off fails alone,
+    named, and holds the others up only by its own retries."""
+    sim = _fleet_sim(sim_factory, "--ids", "1,2,3", "--p-loss", "0.1", "--p-corrupt", "0.05", "--seed", "7")
+    acked = {1: 0, 2: 0, 3: 0}
+    with Fleet(sim.port, [1, 2, 3], retries=8, seed=1) as fleet:
+        for k in range(5):
+            if k == 2:
+                sim.cmd("reset 1")
+                time.sleep(0.05)
+            if k == 4:
+                sim.cmd("off 2")
+            t0 = time.monotonic()
+            for r in (1, 2, 3):
+                try:
+                    fleet.move(r, ["forward"], linear=30, standby_ms=0)
+                    acked[r] += 1
+                except RobotRestarted as e:
+                    assert (k, r, e.robot_id) == (2, 2, 2)
+                except RobotNotResponding as e:
+                    assert (k, r, e.robot_id) == (4, 3, 3) and "robot 3 did not answer" in str(e)
+            fleet.wait_idle([1, 2] + ([3] if k < 4 else []), poll_s=0.02)
+            assert time.monotonic() - t0 < 6.0                # robot 3 off costs its own retries, no more
+        retries = sum(link.stats.retries for link in fleet.links.values())
+        fleet.close()
+    assert acked == {1: 5, 2: 4, 3: 4}
+    assert [_rises(sim, i) for i in range(3)] == [[30 * acked[r]] * 4 for r in (1, 2, 3)]
+    r = radio(sim)
+    assert retries > 0 and sum(r[c]["rx_lost"] + r[c]["rx_corrupt"] for c in r) > 0
+    assert sim.state()["collisions"] == 0 and sim.cmd("s 1")["resets"] == 1 and sim.state()["rfctl_resets"] == 0
+
+
+def test_hostile_traffic_to_each_robot_through_the_controller_resets_no_chip(sim_factory):
+    """The flood of the one-robot test, aimed at each robot in turn through the controller: noise,
+    a move to an absent robot, bad-CRC and truncated frames, over-long lines, at the UART's full rate
+    for 1.5 s each. The controller forwards only frame lines (its queue drops what the channel cannot
+    carry); no chip resets, no robot moves, and afterwards each robot moves exactly once."""
+    sim = _fleet_sim(sim_factory, "--ids", "1,2,3")
+    rng = random.Random(5)
+    with open_raw(sim.port) as ser:
+        for rid in (1, 2, 3):
+            stream = _flood_stream(54, 0x2000, rng).replace(b"$01", b"$%02X" % rid).replace(b"$02", b"$09")
+            _write_all(ser, stream)
+            sim.wait(lambda s: s["rx_queued"] == 0, timeout_s=20)
+        time.sleep(0.8)                                      # the controller's queue: 6 frames at most
+        ser.reset_input_buffer()
+    assert [sim.cmd(f"s {i}")["resets"] for i in range(3)] == [0, 0, 0] and sim.state()["rfctl_resets"] == 0
+    assert [_rises(sim, i) for i in range(3)] == [[0] * 4] * 3
+    with Fleet(sim.port, [1, 2, 3]) as fleet:
+        assert all(s.rejected > 0 for s in fleet.status_all().values())
+        fleet.move_all({r: dict(moves=["strafe_left"], linear=25, standby_ms=0) for r in (1, 2, 3)})
+        assert [s.lateral for s in fleet.wait_idle(poll_s=0.02).values()] == [-25] * 3
+    assert [_rises(sim, i) for i in range(3)] == [[25] * 4] * 3

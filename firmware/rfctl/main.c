@@ -43,14 +43,21 @@ static uint8_t ch_state, ch_wants_reply;
 static uint16_t ch_seq;
 static uint32_t ch_until;
 
+/* queue a frame line; an emergency stop (type X) goes ahead of every frame waiting */
 static void enqueue(const uint8_t *p, uint8_t n)
 {
-    uint8_t slot, i;
-    if (q_count == QUEUE) {                       /* full: the oldest is stale (the host re-sends) */
-        q_head = (uint8_t)((q_head + 1) % QUEUE);
-        q_count--;
+    uint8_t slot, i, urgent = n > HSP_OFF_TYPE && p[HSP_OFF_TYPE] == 'X';
+    if (q_count == QUEUE) {                       /* full: one frame makes room (the host re-sends it) */
+        if (!urgent)
+            q_head = (uint8_t)((q_head + 1) % QUEUE);   /* the oldest: it is stale */
+        q_count--;                                /* (an X drops the newest instead) */
     }
-    slot = (uint8_t)((q_head + q_count) % QUEUE);
+    if (urgent) {
+        q_head = (uint8_t)((q_head + QUEUE - 1) % QUEUE);
+        slot = q_head;
+    } else {
+        slot = (uint8_t)((q_head + q_count) % QUEUE);
+    }
     for (i = 0; i < n; i++)
         q_buf[slot][i] = p[i];
     q_len[slot] = n;

@@ -1,7 +1,8 @@
 /* hsp_sim: the hsp-kit firmware under simavr (libsimavr 1.6): a chip's UART bridged to a pty, the
  * robot's four encoders simulated, optionally an SX1278 register model on each chip's SPI.
  *
- *   hsp_sim [--speed S] [--enc-rate R] [--baud B] [--no-auto] [--radio] [--rfctl rfctl.elf] robot.elf
+ *   hsp_sim [--speed S] [--enc-rate R] [--baud B] [--no-auto] [--radio] [--rfctl rfctl.elf [--robots N]]
+ *           [--ids 1,2,..] [--serial HEX] [--p-loss P] [--p-corrupt P] [--seed K] robot.elf
  *
  * Prints one JSON line {"port": "/dev/pts/N", "pid": ..., "freq": ...} on stdout, then runs the
  * ATmega328P(s) at 16 MHz. The pty carries a chip's UART both ways at B baud (57600, 8N1: 10 bit
@@ -18,8 +19,17 @@
  *
  * One chip (default): the pty is the robot's UART (any image works: the RF controller's too).
  * --rfctl rfctl.elf: a second chip runs the RF controller; the pty is the controller's UART and
- * the two chips' SX1278 models share one ideal channel (implies --radio): host -> controller UART ->
- * LoRa packet -> robot radio -> reply -> controller -> host, the paper's whole link.
+ * the chips' SX1278 models share one channel (implies --radio): host -> controller UART -> LoRa
+ * packet -> robot radio -> reply -> controller -> host, the paper's whole link. --robots N (1-4):
+ * N robot chips running the same image, each with its own encoders, on the one channel.
+ *
+ * The channel: a packet takes its LoRa time on air; every other radio in RX continuous (and
+ * switched on) receives it at its end; two transmissions that overlap in time are both lost for
+ * every receiver (counted as `collisions`); --p-loss drops a packet per receiver, --p-corrupt
+ * flips one bit of it per receiver and flags PayloadCrcError (the LoRa CRC catches it), both
+ * drawn from --seed.
+ * EEPROM: erased (0xFF), but for the factory serial at 0x3F0 (robot i: --serial + i, default
+ * 48530001 + i) and, with --ids, the i-th id at 0x3F4 (complement at 0x3F5), as configured before.
  *
  * Encoders: every 20 us of simulated time the harness reads each motor's PWM duty straight from the
  * robot's timer registers (OCR0A/OCR0B/OCR1AL/OCR1BL, counted only while the COM bits connect the
@@ -32,13 +42,15 @@
  * RegPayloadLength bytes from RegFifoTxBaseAddr taking the LoRa time on air of the configured
  * SF/BW/CR/preamble, then TxDone and standby; reception only in RX continuous, into
  * RegFifoRxBaseAddr with RxNbBytes/FifoRxCurrentAddr and RxDone; IRQ flags cleared by writing 1;
- * DIO0 = RxDone or TxDone per RegDioMapping1. No RF: packets arrive whole and intact.
+ * DIO0 = RxDone or TxDone per RegDioMapping1. No RF: a packet arrives whole (or flagged corrupt), or not at all.
  *
- * Commands on stdin, one per line; each answers one JSON line on stdout:
- *   s            state: cycles, simulated and wall seconds, duty/dir per motor, rising edges per
+ * Commands on stdin, one per line; each answers one JSON line on stdout (I: robot chip 0..N-1,
+ * default 0):
+ *   s [I]        state: cycles, simulated and wall seconds, duty/dir per motor, rising edges per
  *                motor (total and signed by the DIR pin) and the simulated time of each motor's
- *                last one, resets seen (pc back at 0), UART bytes in/out
- *   reset        reset the robot chip now (as the RESET pin would); answers the state after it
+ *                last one, resets seen (pc back at 0), UART bytes in/out, collisions on the channel
+ *   reset [I]    reset the robot chip now (as the RESET pin would); answers the state after it
+ *   off I, on I  switch robot chip I off (nothing runs, its radio is deaf and mute) and on (it boots)
  *   auto 0|1     switch the PWM-driven encoder model off/on (off: motors run without pulses)
  *   pulse M N    raise N pulses on encoder M (0-3) now, whatever the PWM
  *   radio        each chip's radio model: registers the driver set, packets sent/received,
@@ -95,8 +107,8 @@ typedef struct {
     int nss_low, nbytes, write;
     uint8_t addr;
     avr_irq_t *spi_in, *dio0;
-    int tx_active;
-    long tx_count, rx_count, rx_missed;
+    int tx_active, collided;
+    long tx_count, rx_count, rx_missed, rx_lost, rx_corrupt, collisions;
     uint8_t txlog[TXLOG][256];
     int txlog_len[TXLOG], txlog_n;
 } sx_t;
@@ -121,13 +133,34 @@ typedef struct chip {
     /* radio */
     int has_radio;
     sx_t sx;
-    struct chip *peer;
+    /* power: an `off` chip does not run, hears and sends nothing; `on` boots it (EEPROM kept) */
+    int off;
+    /* encoders (robot chips) */
+    int is_robot;
+    avr_irq_t *enc_irq[NM];
+    double enc_phase[NM];                   /* half periods accumulated */
+    long enc_rises[NM], enc_signed[NM], enc_pending[NM];
+    double enc_t_rise[NM];                  /* simulated time of the last rising edge */
+    uint8_t enc_ext;
 } chip_t;
 
-static chip_t chips[2];
+#define MAX_ROBOTS 4
+static chip_t chips[MAX_ROBOTS + 1];
 static unsigned long long n_runs, n_sleeping;   /* avr_run() calls, and those that found the CPU asleep */
-static int n_chips = 1;
+static int n_chips = 1, n_robots = 1;
 static chip_t *robot = &chips[0], *host = &chips[0];
+/* the shared channel's faults (--p-loss, --p-corrupt: per packet and receiver) and their generator */
+static double p_loss, p_corrupt;
+static uint64_t rng_state = 0x9E3779B97F4A7C15ULL;
+static long air_collisions;                 /* transmissions lost because another overlapped them */
+
+static double urand(void)
+{
+    rng_state ^= rng_state << 13;
+    rng_state ^= rng_state >> 7;
+    rng_state ^= rng_state << 17;
+    return (double)(rng_state >> 11) / 9007199254740992.0;
+}
 static int pty_master = -1, pty_slave = -1;
 static double baud = 57600.0;
 
@@ -136,11 +169,7 @@ static double sim_s_of(chip_t *c)
     return (double)c->avr->cycle / (double)c->avr->frequency;
 }
 
-/* ---------------------------------------------------------------------------- encoders (robot) */
-static avr_irq_t *enc_irq[NM];
-static double enc_phase[NM];                 /* half periods accumulated */
-static long enc_rises[NM], enc_signed[NM], enc_pending[NM];
-static double enc_t_rise[NM];                /* simulated time of the last rising edge */
+/* ---------------------------------------------------------------------------- encoders (robots) */
 static int auto_enc = 1;
 static double enc_rate = 2000.0;            /* pulses / s at duty 255 */
 static const double ENC_TICK_US = 20.0;
@@ -156,9 +185,9 @@ static const double ENC_TICK_US = 20.0;
 #define R_OCR1AL 0x88
 #define R_OCR1BL 0x8A
 
-static int duty(int m)
+static int duty(chip_t *c, int m)
 {
-    uint8_t *d = robot->avr->data;
+    uint8_t *d = c->avr->data;
     switch (m) {
     case 0: return (d[R_TCCR0A] & 0x80) ? d[R_OCR0A] : 0;
     case 1: return (d[R_TCCR0A] & 0x20) ? d[R_OCR0B] : 0;
@@ -168,9 +197,9 @@ static int duty(int m)
 }
 
 /* +1 wheel forward (DIR low), -1 backward */
-static int dir(int m)
+static int dir(chip_t *c, int m)
 {
-    uint8_t *d = robot->avr->data;
+    uint8_t *d = c->avr->data;
     int hi;
     switch (m) {
     case 0: hi = d[R_PORTD] & (1 << 4); break;
@@ -181,57 +210,55 @@ static int dir(int m)
     return hi ? -1 : 1;
 }
 
-static int enc_level(int m)
+static int enc_level(chip_t *c, int m)
 {
-    return enc_irq[m]->value != 0;
+    return c->enc_irq[m]->value != 0;
 }
 
 /* The encoder lines are driven from outside: tell the port, or simavr's pull-up emulation re-raises
  * them to 1 on every PORTC write (the radio's NSS toggles) and the firmware sees false edges. */
-static uint8_t enc_ext;
-
-static void enc_external(void)
+static void enc_external(chip_t *c)
 {
-    avr_ioport_external_t e = {.name = 'C', .mask = 0x0F, .value = enc_ext};
-    avr_ioctl(robot->avr, AVR_IOCTL_IOPORT_SET_EXTERNAL('C'), &e);
+    avr_ioport_external_t e = {.name = 'C', .mask = 0x0F, .value = c->enc_ext};
+    avr_ioctl(c->avr, AVR_IOCTL_IOPORT_SET_EXTERNAL('C'), &e);
 }
 
-static void enc_set(int m, int level)
+static void enc_set(chip_t *c, int m, int level)
 {
-    if (level == enc_level(m))
+    if (level == enc_level(c, m))
         return;
-    enc_ext = (uint8_t)(level ? enc_ext | (1 << m) : enc_ext & ~(1 << m));
-    enc_external();
+    c->enc_ext = (uint8_t)(level ? c->enc_ext | (1 << m) : c->enc_ext & ~(1 << m));
+    enc_external(c);
     if (level) {
-        enc_rises[m]++;
-        enc_signed[m] += dir(m);
-        enc_t_rise[m] = sim_s_of(robot);
+        c->enc_rises[m]++;
+        c->enc_signed[m] += dir(c, m);
+        c->enc_t_rise[m] = sim_s_of(c);
     }
-    avr_raise_irq(enc_irq[m], level);
+    avr_raise_irq(c->enc_irq[m], level);
 }
 
 static avr_cycle_count_t enc_tick(avr_t *a, avr_cycle_count_t when, void *param)
 {
-    (void)param;
+    chip_t *c = param;
     for (int m = 0; m < NM; m++) {
         double rate = 0;                     /* pulses per second now */
-        if (enc_pending[m] > 0 || (enc_level(m) && !auto_enc))
+        if (c->enc_pending[m] > 0 || (enc_level(c, m) && !auto_enc))
             rate = enc_rate;
         else if (auto_enc)
-            rate = enc_rate * duty(m) / 255.0;
+            rate = enc_rate * duty(c, m) / 255.0;
         if (rate <= 0) {
-            enc_phase[m] = 0;
+            c->enc_phase[m] = 0;
             continue;
         }
-        enc_phase[m] += 2.0 * rate * ENC_TICK_US * 1e-6;
-        if (enc_phase[m] >= 1.0) {
-            enc_phase[m] -= 1.0;
-            if (!enc_level(m)) {
-                enc_set(m, 1);
-                if (enc_pending[m] > 0)
-                    enc_pending[m]--;
+        c->enc_phase[m] += 2.0 * rate * ENC_TICK_US * 1e-6;
+        if (c->enc_phase[m] >= 1.0) {
+            c->enc_phase[m] -= 1.0;
+            if (!enc_level(c, m)) {
+                enc_set(c, m, 1);
+                if (c->enc_pending[m] > 0)
+                    c->enc_pending[m]--;
             } else {
-                enc_set(m, 0);
+                enc_set(c, m, 0);
             }
         }
     }
@@ -290,10 +317,10 @@ static double sx_airtime(sx_t *s, int len)
     return (pre + 4.25) * tsym + payload_sym * tsym;
 }
 
-static void sx_receive(sx_t *s, const uint8_t *p, int len)
+static void sx_receive(sx_t *s, const uint8_t *p, int len, int bad_crc)
 {
-    if (!(s->reg[SX_OPMODE] & 0x80) || (s->reg[SX_OPMODE] & 7) != 5) {
-        s->rx_missed++;                      /* not listening */
+    if (s->chip->off || !(s->reg[SX_OPMODE] & 0x80) || (s->reg[SX_OPMODE] & 7) != 5) {
+        s->rx_missed++;                      /* not listening (or switched off) */
         return;
     }
     uint8_t base = s->reg[SX_RX_BASE];
@@ -301,7 +328,7 @@ static void sx_receive(sx_t *s, const uint8_t *p, int len)
         s->fifo[(uint8_t)(base + i)] = p[i];
     s->reg[SX_RX_CURRENT] = base;
     s->reg[SX_RX_NB] = (uint8_t)len;
-    s->reg[SX_IRQ] |= 0x40 | 0x10;           /* RxDone, ValidHeader */
+    s->reg[SX_IRQ] |= 0x40 | 0x10 | (bad_crc ? 0x20 : 0);   /* RxDone, ValidHeader (, PayloadCrcError) */
     s->rx_count++;
     sx_dio0(s);
 }
@@ -323,8 +350,29 @@ static avr_cycle_count_t sx_tx_done(avr_t *a, avr_cycle_count_t when, void *para
         memcpy(s->txlog[s->txlog_n], pkt, (size_t)len);
         s->txlog_len[s->txlog_n++] = len;
     }
-    if (s->chip->peer && s->chip->peer->has_radio)
-        sx_receive(&s->chip->peer->sx, pkt, len);
+    if (s->collided) {                       /* another transmission overlapped this one: both lost */
+        s->collisions++;
+        air_collisions++;
+        return 0;
+    }
+    for (int i = 0; i < n_chips; i++) {      /* the one channel: every other radio hears it */
+        chip_t *c = &chips[i];
+        if (c == s->chip || !c->has_radio)
+            continue;
+        if (p_loss > 0 && urand() < p_loss) {
+            c->sx.rx_lost++;
+            continue;
+        }
+        if (p_corrupt > 0 && urand() < p_corrupt && len > 0) {
+            uint8_t bad[256];
+            memcpy(bad, pkt, (size_t)len);
+            bad[(int)(urand() * len) % len] ^= (uint8_t)(1 << (int)(urand() * 8) % 8);
+            c->sx.rx_corrupt++;
+            sx_receive(&c->sx, bad, len, 1);      /* the LoRa payload CRC catches it */
+            continue;
+        }
+        sx_receive(&c->sx, pkt, len, 0);
+    }
     return 0;
 }
 
@@ -339,8 +387,12 @@ static void sx_write_reg(sx_t *s, uint8_t addr, uint8_t v)
         if ((old & 7) != 0)                  /* LongRangeMode changes only in sleep */
             v = (uint8_t)((v & 0x7F) | (old & 0x80));
         s->reg[SX_OPMODE] = v;
-        if ((v & 0x80) && (v & 7) == 3 && !s->tx_active) {
+        if ((v & 0x80) && (v & 7) == 3 && !s->tx_active && !s->chip->off) {
             s->tx_active = 1;
+            s->collided = 0;
+            for (int i = 0; i < n_chips; i++)    /* overlapping transmissions: both are lost */
+                if (&chips[i] != s->chip && chips[i].has_radio && chips[i].sx.tx_active)
+                    s->collided = chips[i].sx.collided = 1;
             avr_cycle_timer_register_usec(s->chip->avr, (uint32_t)(sx_airtime(s, s->reg[SX_PLEN]) * 1e6),
                                           sx_tx_done, s);
         }
@@ -512,7 +564,7 @@ static void sleep_hook(avr_t *a, avr_cycle_count_t how_long)
     (void)a; (void)how_long;
 }
 
-static int chip_load(chip_t *c, const char *name, const char *elf)
+static int chip_load(chip_t *c, const char *name, const char *elf, uint32_t serial, int id)
 {
     elf_firmware_t fw;
     memset(&fw, 0, sizeof fw);
@@ -536,6 +588,13 @@ static int chip_load(chip_t *c, const char *name, const char *elf)
      * .eeprom section holds; it keeps what the firmware writes across resets, as the chip does */
     static uint8_t erased[1024];
     memset(erased, 0xFF, sizeof erased);
+    if (serial != 0xFFFFFFFFUL)                  /* the factory serial at 0x3F0 (little-endian), as `make serial` */
+        for (int k = 0; k < 4; k++)
+            erased[0x3F0 + k] = (uint8_t)(serial >> (8 * k));
+    if (id >= 0) {                               /* an id configured before (0x3F4, complement at 0x3F5) */
+        erased[0x3F4] = (uint8_t)id;
+        erased[0x3F5] = (uint8_t)~id;
+    }
     avr_eeprom_desc_t ee = {.ee = erased, .offset = 0, .size = sizeof erased};
     avr_ioctl(c->avr, AVR_IOCTL_EEPROM_SET, &ee);
     c->avr->sleep = sleep_hook;
@@ -567,15 +626,15 @@ static void chip_after_reset(chip_t *c)
     avr_cycle_timer_register_usec(c->avr, 200, uart_feed, c);
     if (c->has_radio)
         c->sx.tx_active = 0;                 /* its TxDone timer is gone; the driver resets the radio anyway */
-    if (c == robot) {
-        avr_cycle_timer_cancel(c->avr, enc_tick, NULL);
-        avr_cycle_timer_register_usec(c->avr, (uint32_t)ENC_TICK_US, enc_tick, NULL);
-        enc_external();
+    if (c->is_robot) {
+        avr_cycle_timer_cancel(c->avr, enc_tick, c);
+        avr_cycle_timer_register_usec(c->avr, (uint32_t)ENC_TICK_US, enc_tick, c);
+        enc_external(c);
     }
 }
 
 /* ---------------------------------------------------------------------------- commands */
-static void print_state(void)
+static void print_state(chip_t *robot)
 {
     double w = wall() - wall0, s = sim_s_of(robot);
     fprintf(jout, "{\"ev\": \"state\", \"cycle\": %llu, \"sim_s\": %.6f, \"wall_s\": %.6f, \"speed\": %.4f, "
@@ -583,18 +642,20 @@ static void print_state(void)
             "\"signed\": [%ld, %ld, %ld, %ld], \"resets\": %lu, \"uart_in\": %lu, \"uart_out\": %lu, "
             "\"auto\": %d, \"pending\": %ld, \"t_rise\": [%.6f, %.6f, %.6f, %.6f]",
             (unsigned long long)robot->avr->cycle, s, w, w > 0 ? s / w : 0.0,
-            duty(0), duty(1), duty(2), duty(3), dir(0), dir(1), dir(2), dir(3),
-            enc_rises[0], enc_rises[1], enc_rises[2], enc_rises[3],
-            enc_signed[0], enc_signed[1], enc_signed[2], enc_signed[3], robot->resets,
+            duty(robot, 0), duty(robot, 1), duty(robot, 2), duty(robot, 3),
+            dir(robot, 0), dir(robot, 1), dir(robot, 2), dir(robot, 3),
+            robot->enc_rises[0], robot->enc_rises[1], robot->enc_rises[2], robot->enc_rises[3],
+            robot->enc_signed[0], robot->enc_signed[1], robot->enc_signed[2], robot->enc_signed[3], robot->resets,
             host->uart_in, host->uart_out, auto_enc,
-            enc_pending[0] + enc_pending[1] + enc_pending[2] + enc_pending[3],
-            enc_t_rise[0], enc_t_rise[1], enc_t_rise[2], enc_t_rise[3]);
+            robot->enc_pending[0] + robot->enc_pending[1] + robot->enc_pending[2] + robot->enc_pending[3],
+            robot->enc_t_rise[0], robot->enc_t_rise[1], robot->enc_t_rise[2], robot->enc_t_rise[3]);
     fprintf(jout, ", \"runs\": %llu, \"sleeping\": %llu", n_runs, n_sleeping);
     fprintf(jout, ", \"rx_queued\": %u, \"rxq_max\": %u, \"rxq_full\": %lu, \"rx_off_lost\": %lu",
             rxq_len(host), host->rxq_max, host->rxq_full, host->rx_off_lost);
     if (n_chips > 1)
-        fprintf(jout, ", \"rfctl_sim_s\": %.6f, \"rfctl_resets\": %lu", sim_s_of(&chips[1]), chips[1].resets);
-    fprintf(jout, "}\n");
+        fprintf(jout, ", \"rfctl_sim_s\": %.6f, \"rfctl_resets\": %lu", sim_s_of(host), host->resets);
+    fprintf(jout, ", \"robot\": %d, \"off\": %d, \"collisions\": %ld}\n", (int)(robot - chips), robot->off,
+            air_collisions);
     fflush(jout);
 }
 
@@ -611,11 +672,11 @@ static void print_radio(void)
         }
         fprintf(jout, "{\"opmode\": %u, \"frf\": %u, \"mc1\": %u, \"mc2\": %u, \"mc3\": %u, \"sync\": %u, "
                 "\"pa\": %u, \"preamble\": %u, \"dio_map1\": %u, \"tx\": %ld, \"rx\": %ld, \"rx_missed\": %ld, "
-                "\"airtime_31\": %.6f, \"sent\": [",
+                "\"rx_lost\": %ld, \"rx_corrupt\": %ld, \"collisions\": %ld, \"airtime_31\": %.6f, \"sent\": [",
                 s->reg[SX_OPMODE], (s->reg[6] << 16) | (s->reg[7] << 8) | s->reg[8], s->reg[SX_MC1],
                 s->reg[SX_MC2], s->reg[0x26], s->reg[0x39], s->reg[0x09],
                 (s->reg[SX_PRE_MSB] << 8) | s->reg[SX_PRE_LSB], s->reg[SX_DIOMAP1], s->tx_count, s->rx_count,
-                s->rx_missed, sx_airtime(s, 31));
+                s->rx_missed, s->rx_lost, s->rx_corrupt, s->collisions, sx_airtime(s, 31));
         for (int k = 0; k < s->txlog_n; k++) {
             fprintf(jout, "%s\"", k ? ", " : "");
             for (int j = 0; j < s->txlog_len[k]; j++)
@@ -628,23 +689,50 @@ static void print_radio(void)
     fprintf(jout, "}}\n");
 }
 
+/* robot chip i (0-based) of a command, or NULL */
+static chip_t *robot_arg(int i)
+{
+    return i >= 0 && i < n_robots ? &chips[i] : NULL;
+}
+
 static void command(const char *c)
 {
-    int m, v;
+    int m, v, i;
     long n;
+    chip_t *r;
     if (!strcmp(c, "s")) {
-        print_state();
+        print_state(robot);
+        return;
+    } else if (sscanf(c, "s %d", &i) == 1 && (r = robot_arg(i))) {
+        print_state(r);
         return;
     } else if (sscanf(c, "auto %d", &v) == 1) {
         auto_enc = v != 0;
         fprintf(jout, "{\"ev\": \"ok\", \"auto\": %d}\n", auto_enc);
     } else if (sscanf(c, "pulse %d %ld", &m, &n) == 2 && m >= 0 && m < NM && n >= 0) {
-        enc_pending[m] += n;
+        robot->enc_pending[m] += n;
         fprintf(jout, "{\"ev\": \"ok\", \"pulse\": [%d, %ld]}\n", m, n);
-    } else if (!strcmp(c, "reset")) {
-        avr_reset(robot->avr);
-        chip_after_reset(robot);
-        print_state();
+    } else if (!strcmp(c, "reset") || (sscanf(c, "reset %d", &i) == 1 && robot_arg(i))) {
+        r = strcmp(c, "reset") ? robot_arg(i) : robot;
+        avr_reset(r->avr);
+        chip_after_reset(r);
+        print_state(r);
+        return;
+    } else if (sscanf(c, "off %d", &i) == 1 && (r = robot_arg(i))) {
+        r->off = 1;                          /* switched off: no cycles run, the radio is deaf and mute */
+        if (r->has_radio)
+            r->sx.tx_active = 0;
+        print_state(r);
+        return;
+    } else if (sscanf(c, "on %d", &i) == 1 && (r = robot_arg(i))) {
+        if (r->off) {                        /* power-up: a boot from the reset vector, EEPROM kept */
+            r->off = 0;
+            avr_reset(r->avr);
+            chip_after_reset(r);
+            if (r->has_radio)
+                sx_reset(&r->sx);
+        }
+        print_state(r);
         return;
     } else if (!strcmp(c, "radio")) {
         print_radio();
@@ -657,7 +745,7 @@ static void command(const char *c)
                 break;
             pkt[len++] = (uint8_t)b;
         }
-        sx_receive(&robot->sx, pkt, len);
+        sx_receive(&robot->sx, pkt, len, 0);
         fprintf(jout, "{\"ev\": \"ok\", \"rx\": %d}\n", len);
     } else if (!strcmp(c, "q")) {
         quit_flag = 1;
@@ -719,6 +807,11 @@ static void on_signal(int s)
 static int chip_run(chip_t *c, avr_cycle_count_t target)
 {
     int state = cpu_Running;
+    if (c->off) {                            /* no power: time passes, nothing runs (`on` resets it) */
+        if (c->avr->cycle < target)
+            c->avr->cycle = target;
+        return state;
+    }
     while (c->avr->cycle < target) {
         state = avr_run(c->avr);
         n_runs++;
@@ -739,8 +832,9 @@ static int chip_run(chip_t *c, avr_cycle_count_t target)
 int main(int argc, char **argv)
 {
     double speed = 1.0;
-    const char *elf = NULL, *rfctl_elf = NULL;
+    const char *elf = NULL, *rfctl_elf = NULL, *ids = NULL;
     int radio = 0;
+    uint32_t serial0 = 0x48530001UL;
     for (int i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--speed") && i + 1 < argc)
             speed = atof(argv[++i]);
@@ -754,39 +848,65 @@ int main(int argc, char **argv)
             radio = 1;
         else if (!strcmp(argv[i], "--rfctl") && i + 1 < argc)
             rfctl_elf = argv[++i];
+        else if (!strcmp(argv[i], "--robots") && i + 1 < argc)
+            n_robots = atoi(argv[++i]);
+        else if (!strcmp(argv[i], "--ids") && i + 1 < argc)
+            ids = argv[++i];
+        else if (!strcmp(argv[i], "--serial") && i + 1 < argc)
+            serial0 = (uint32_t)strtoul(argv[++i], NULL, 16);
+        else if (!strcmp(argv[i], "--p-loss") && i + 1 < argc)
+            p_loss = atof(argv[++i]);
+        else if (!strcmp(argv[i], "--p-corrupt") && i + 1 < argc)
+            p_corrupt = atof(argv[++i]);
+        else if (!strcmp(argv[i], "--seed") && i + 1 < argc)
+            rng_state ^= (uint64_t)strtoull(argv[++i], NULL, 10) * 0x2545F4914F6CDD1DULL;
         else
             elf = argv[i];
     }
-    if (!elf) {
+    if (!elf || n_robots < 1 || n_robots > MAX_ROBOTS || (n_robots > 1 && !rfctl_elf)) {
         fprintf(stderr, "usage: %s [--speed S] [--enc-rate R] [--baud B] [--no-auto] [--radio] "
-                "[--rfctl rfctl.elf] firmware.elf\n", argv[0]);
+                "[--rfctl rfctl.elf [--robots 1-%d]] [--ids 1,2,..] [--serial HEX] [--p-loss P] [--p-corrupt P] "
+                "[--seed N] firmware.elf\n", argv[0], MAX_ROBOTS);
         return 2;
     }
     int jfd = dup(1);                          /* JSON on the real stdout ... */
     dup2(2, 1);                                /* ... simavr's printf()s to stderr */
     jout = fdopen(jfd, "w");
 
-    if (chip_load(&chips[0], "robot", elf))
-        return 1;
-    if (rfctl_elf) {
-        if (chip_load(&chips[1], "rfctl", rfctl_elf))
+    static const char *names[MAX_ROBOTS] = {"robot", "robot1", "robot2", "robot3"};
+    const char *id_list = ids;
+    for (int i = 0; i < n_robots; i++) {       /* robot i: serial0 + i, the i-th of --ids (else none) */
+        int id = -1;
+        if (id_list && *id_list) {
+            id = atoi(id_list);
+            id_list = strchr(id_list, ',');
+            id_list = id_list ? id_list + 1 : NULL;
+        }
+        if (chip_load(&chips[i], names[i], elf, serial0 + (uint32_t)i, id))
             return 1;
-        n_chips = 2;
-        host = &chips[1];
-        chips[0].peer = &chips[1];
-        chips[1].peer = &chips[0];
+        chips[i].is_robot = 1;
+    }
+    n_chips = n_robots;
+    if (rfctl_elf) {
+        if (chip_load(&chips[n_robots], "rfctl", rfctl_elf, 0xFFFFFFFFUL, -1))
+            return 1;
+        n_chips = n_robots + 1;
+        host = &chips[n_robots];
         radio = 1;
     }
     host->bridged = 1;
     if (radio)
         for (int i = 0; i < n_chips; i++)
             sx_attach(&chips[i]);
-    enc_external();                            /* the encoders hold their lines low */
-    for (int m = 0; m < NM; m++) {
-        enc_irq[m] = avr_io_getirq(robot->avr, AVR_IOCTL_IOPORT_GETIRQ('C'), m);
-        avr_raise_irq(enc_irq[m], 0);
+    for (int i = 0; i < n_robots; i++) {
+        chip_t *c = &chips[i];
+        enc_external(c);                       /* the encoders hold their lines low */
+        for (int m = 0; m < NM; m++) {
+            c->enc_irq[m] = avr_io_getirq(c->avr, AVR_IOCTL_IOPORT_GETIRQ('C'), m);
+            avr_raise_irq(c->enc_irq[m], 0);
+        }
+        avr_cycle_timer_register_usec(c->avr, (uint32_t)ENC_TICK_US, enc_tick, c);
     }
-    avr_cycle_timer_register_usec(robot->avr, (uint32_t)ENC_TICK_US, enc_tick, NULL);
 
     pty_master = posix_openpt(O_RDWR | O_NOCTTY);
     if (pty_master < 0 || grantpt(pty_master) || unlockpt(pty_master)) {
@@ -806,9 +926,9 @@ int main(int argc, char **argv)
     signal(SIGPIPE, SIG_IGN);
 
     fprintf(jout, "{\"port\": \"%s\", \"pid\": %d, \"freq\": %u, \"speed\": %g, \"enc_rate\": %g, \"baud\": %g, "
-            "\"chips\": %d, \"radio\": %d, \"uart\": \"%s\"}\n",
+            "\"chips\": %d, \"radio\": %d, \"uart\": \"%s\", \"robots\": %d}\n",
             slave_name, (int)getpid(), (unsigned)robot->avr->frequency, speed, enc_rate, baud, n_chips, radio,
-            host->name);
+            host->name, n_robots);
     fflush(jout);
 
     wall0 = wall();
