@@ -3,6 +3,7 @@
 #   make                 everything into $(BUILD) (default firmware/build)
 #   make BUILD=/tmp/x    elsewhere (the tests build into a temporary directory)
 #   make flash-robot PORT=/dev/ttyUSB0 | flash-rfctl | fuses    see docs/firmware.md
+#   make serial SERIAL=48530002          a robot's 32-bit factory serial into its EEPROM (once per board)
 BUILD   ?= build
 MCU     ?= atmega328p
 F_CPU   ?= 16000000UL
@@ -26,7 +27,7 @@ HDRS = common/hsp_proto.h common/board.h common/uart.h common/sx1278.h common/ti
 SIMAVR_CFLAGS := $(shell pkg-config --cflags simavr 2>/dev/null || echo -I/usr/include/simavr)
 SIMAVR_LIBS   := $(shell pkg-config --libs simavr 2>/dev/null || echo -lsimavr) -lelf -lm
 
-.PHONY: all avr host sim clean flash-robot flash-rfctl fuses size
+.PHONY: all avr host sim clean flash-robot flash-rfctl fuses size serial
 
 all: avr host sim
 avr: $(BUILD)/robot.hex $(BUILD)/rfctl.hex
@@ -70,3 +71,11 @@ flash-rfctl: $(BUILD)/rfctl.hex
 
 clean:
 	rm -rf $(BUILD)
+
+# the factory serial (32 bit, hex) at EEPROM 0x3F0, little-endian: read the EEPROM, patch those four
+# bytes, write it back (the boot counter and a configured id elsewhere in it are kept)
+serial: | $(BUILD)
+	@test -n "$(SERIAL)" || { echo "usage: make serial SERIAL=48530002 [PROGRAMMER=... PORT=...]"; exit 2; }
+	$(AVRDUDE) -c $(PROGRAMMER) -P $(PORT) -p m328p -U eeprom:r:$(BUILD)/eeprom.bin:r
+	python3 -c "import sys; p=sys.argv[1]; b=bytearray(open(p,'rb').read()); b[0x3F0:0x3F4]=int(sys.argv[2],16).to_bytes(4,'little'); open(p,'wb').write(b)" $(BUILD)/eeprom.bin $(SERIAL)
+	$(AVRDUDE) -c $(PROGRAMMER) -P $(PORT) -p m328p -U eeprom:w:$(BUILD)/eeprom.bin:r

@@ -698,7 +698,7 @@ def test_the_whole_link_through_the_rf_controller(sim_factory):
     s = sim.state()
     assert s["rises"] == [180] * 4 and s["signed"] == [180, 60, 180, 60]
     assert stats.retries == 0 and stats.timeouts == 0 and stats.bad_replies == 0
-    # a status round trip: 14 + 47 bytes on the UART and on air (SF7, BW 250 kHz): about 0.12 s
+    # a status round trip: 14 + 56 bytes on the UART and on air (SF7, BW 250 kHz): about 0.11 s
     assert 0.08 < sorted(rtt)[2] < 0.2, rtt
     r = radio(sim)
     assert r["rfctl"]["tx"] == r["robot"]["rx"] == stats.frames_sent and r["robot"]["tx"] == r["rfctl"]["rx"]

@@ -239,3 +239,9 @@ def test_fleet_through_faults_moves_each_robot_exactly_once():
         moves = [e for e in r["executed"] if e["type"] == "M"]
         assert len(moves) == 8 and len({e["seq"] for e in moves}) == 8 and r["odometry"][0] == 200
         assert r["counts"]["duplicates"] > 0 and not r["moving"]
+
+
+def test_the_protocol_doc_prints_the_budget_this_module_computes():
+    from pathlib import Path
+    doc = (Path(__file__).resolve().parents[1] / "docs/protocol.md").read_text()
+    assert AT.budget_markdown(AT.budget()) in doc

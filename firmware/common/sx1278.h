@@ -1,9 +1,10 @@
 /* SX1276/77/78 (Semtech datasheet rev. 7, "LoRa mode register map", section 6.4) in LoRa mode at
  * 433 MHz, on the ATmega328P's SPI (mode 0, MSB first, F_CPU/4). Explicit header, CRC on,
  * SF7 / BW 250 kHz / CR 4/5, sync word 0x12, preamble 8, PA_BOOST +17 dBm (Ra-02 modules).
- * BW 250 kHz rather than the common 125 kHz: a status round trip (14-byte query, 47-byte reply)
- * then spends 70 ms on air instead of 139 ms (0.12 s instead of 0.19 s end to end, measured in the
- * two-chip simulation), well inside the host link's 0.25 s reply timeout; the arena is a few
+ * BW 250 kHz rather than the common 125 kHz: a status round trip (14-byte query, 56-byte reply
+ * in protocol version 2) then spends 77 ms on air instead of 154 ms (about 0.11 s end to end in the
+ * two-chip simulation), well inside the host link's 0.25 s reply timeout, and a shared channel
+ * polled among several robots gives each twice the commands (docs/protocol.md); the arena is a few
  * metres, so the 3 dB of sensitivity given up do not matter.
  * One packet carries one protocol frame line. Non-blocking: radio_poll() reports a received
  * packet or a finished transmission; after a transmission the radio listens again. */

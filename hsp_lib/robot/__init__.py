@@ -2,6 +2,8 @@
 
 - ``protocol``    the wire format: Figure 14/15's packet in a CRC frame, ACK/NACK/status, exactly-once
 - ``link``        the host side of the radio link over any pyserial URL, with timeouts, retries, clear errors
+- ``fleet``       several robots behind one RF controller: a link per robot on one port, the emergency stop, ids
+- ``airtime``     LoRa time on air at the firmware's settings and what the polled channel gives each robot
 - ``simrobot``    the simulated robot behind a pty (``python -m hsp_lib.robot.simrobot``)
 - ``camera``      camera sources: OpenCV capture and the simulated camera
 - ``session``     one session with the robot: port and camera opened and closed together, measured poses and moves
