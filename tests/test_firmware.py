@@ -924,6 +924,12 @@ def test_three_robots_behind_one_controller_never_collide_and_a_stop_touches_one
             fleet.move(1, ["forward"], linear=10)
         fleet.release()
         stats = [link.stats for link in fleet.links.values()]
+    # frames to all three written at once: the controller sends one, waits for its reply, then the next
+    with open_raw(sim.port) as ser:
+        burst = [P.Frame(r, 0x100 + r, "Q").encode() for r in (1, 2, 3, 1, 2, 3)]
+        got = [P.decode(g) for g in exchange(ser, b"".join(burst), 6, timeout_s=3)]
+    assert [(g.robot_id, g.seq, g.echo) for g in got] == [(f[0], f[1], P.decode(b).crc) for b in burst
+                                                         for f in [P.parse_header(b)]]
     r = radio(sim)
     assert sim.state()["collisions"] == 0 and all(r[c]["collisions"] == 0 for c in ("robot", "robot1", "robot2", "rfctl"))
     assert sum(s.timeouts for s in stats) == 0 and sum(s.retries for s in stats) == 0

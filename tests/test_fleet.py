@@ -213,6 +213,10 @@ def test_configuring_ids_of_unconfigured_robots_over_one_channel():
             assert configure_id(link, 0x48530001 + i, new_id).robot_id == new_id
         with pytest.raises(RobotNotResponding, match="did not answer C"):
             configure_id(link, 0x4853FFFF, 4)                      # no robot has that serial
+        with pytest.raises(FleetError, match="id 03 is taken: a robot already answers it.*keeps id 02") as e:
+            configure_id(link, 0x48530002, 3)                      # robot 2 may not become a second 3
+        assert e.value.robot_id == 3
+        assert configure_id(link, 0x48530002, 2).payload == "E"    # its own id again: no probe, harmless
         link.close(stop=False)
         with Fleet(sim.port, [1, 2, 3], **FAST) as fleet:
             assert fleet.robot_ids == [1, 2, 3]

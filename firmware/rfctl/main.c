@@ -7,7 +7,8 @@
  *
  * The channel is shared and half duplex, and the controller schedules it by polling: it sends one
  * frame, then keeps the channel quiet until the reply that frame asks for has come (a robot-type
- * packet with the frame's sequence) or the reply window has passed (REPLY_WINDOW_MS after its own
+ * packet with the frame's sequence and id; any id for a configuration frame, which names the robot
+ * by its serial) or the reply window has passed (REPLY_WINDOW_MS after its own
  * transmission ended: a robot's turnaround and the longest reply's time on air, docs/protocol.md),
  * and only then sends the next queued frame. A robot transmits only in answer to a frame addressed
  * to it, so no two robots ever transmit at once; a robot switched off costs one window per frame
@@ -39,7 +40,7 @@ static hsp_reader_t reader;
 
 /* the channel: free, sending a frame, or waiting for its reply until `until` */
 enum { CH_FREE = 0, CH_SENDING = 1, CH_WAITING = 2 };
-static uint8_t ch_state, ch_wants_reply;
+static uint8_t ch_state, ch_wants_reply, ch_id;
 static uint16_t ch_seq;
 static uint32_t ch_until;
 
@@ -104,7 +105,7 @@ int main(void)
             uart_write(rbuf, rn);
             /* the reply we wait for ends the wait (header only: a damaged reply waits out the window) */
             if (ch_state == CH_WAITING && hsp_parse_header(rbuf, rn, &id, &seq, &type) && seq == ch_seq &&
-                (type == 'A' || type == 'N' || type == 'R'))
+                (id == ch_id || ch_id == HSP_BROADCAST) && (type == 'A' || type == 'N' || type == 'R'))
                 ch_state = CH_FREE;
             break;
         }
@@ -120,9 +121,8 @@ int main(void)
         if (ch_state == CH_WAITING && (int32_t)(millis() - ch_until) >= 0)
             ch_state = CH_FREE;                   /* no reply in the window: the host re-sends */
         if (ch_state == CH_FREE && q_count && !radio_busy()) {
-            uint8_t id;
             char type = 0;
-            if (!hsp_parse_header(q_buf[q_head], q_len[q_head], &id, &ch_seq, &type))
+            if (!hsp_parse_header(q_buf[q_head], q_len[q_head], &ch_id, &ch_seq, &type))
                 ch_seq = 0;
             ch_wants_reply = type != 'X';         /* an unreadable header: wait as for a reply */
             if (radio_send(q_buf[q_head], q_len[q_head]))

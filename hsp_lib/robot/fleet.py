@@ -54,13 +54,30 @@ class FleetMoveError(FleetError):
         self.errors, self.acks = dict(errors), dict(acks)
 
 
-def configure_id(link: RobotLink, serial: int, new_id: int) -> P.Frame:
+def configure_id(link: RobotLink, serial: int, new_id: int, probe_tries: int = 2) -> P.Frame:
     """Set the id of the robot whose serial is ``serial`` to ``new_id`` (1..254), over ``link``'s
-    channel: a prepare, then a commit carrying the prepare's CRC; returns the commit's ``A``, sent
-    by the robot from its new id. Raises :class:`~hsp_lib.robot.link.RobotNotResponding` when no
-    robot with that serial answers, RobotRefused when it refuses (moving: N B)."""
+    channel: a prepare (answered from the robot's current id), then, unless that already is
+    ``new_id``, a status query to ``new_id`` (``probe_tries`` tries): a robot that answers it holds
+    that id already, and two robots of one id would both obey every command to it, so FleetError
+    (nothing committed; the prepare lapses). Then the commit, carrying the prepare's CRC; returns
+    its ``A``, sent by the robot from its new id. Raises RobotNotResponding when no robot with that
+    serial answers, RobotRefused when it refuses (moving: N B). Robots never configured all answer
+    ``01`` at once and their replies collide, so the probe cannot see them: give ``01`` last."""
     prep = link.transact("C", P.config_payload(serial, new_id), robot_id=P.BROADCAST)
     assert prep.echo is not None                  # a reply: transact matched it by its echo
+    if prep.robot_id != new_id:
+        retries = link.retries
+        link.retries = max(0, probe_tries - 1)
+        try:
+            st = link.transact("Q", robot_id=new_id)
+        except RobotNotResponding:
+            st = None
+        finally:
+            link.retries = retries
+        if st is not None:
+            raise FleetError(link.url, f"id {new_id:02X} is taken: a robot already answers it (status "
+                                       f"{P.STATES.get(st.status().state, '?')}); robot {serial:08X} keeps id "
+                                       f"{prep.robot_id:02X}", new_id)
     ack = link.transact("C", P.config_payload(serial, new_id, prep.echo), robot_id=P.BROADCAST)
     if ack.robot_id != new_id:
         raise FleetError(link.url, f"robot with serial {serial:08X} acknowledged its new id {new_id:02X} from id "

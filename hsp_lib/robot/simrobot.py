@@ -258,6 +258,7 @@ class SimRobot:
         self.state, self.last_seq, self.seq_known = "I", 0, False
         self.odo, self.rejected = [0, 0, 0], 0
         self.session = (self.session + 1) & 0xFFFF
+        self._prepared = None                 # RAM: a configuration prepare does not survive a boot
         self.counts["resets"] += 1
 
     # ----------------------------------------------------------------------------- motion
