@@ -201,6 +201,33 @@ def test_a_robot_switched_off_or_reset_holds_up_no_other(simfleet):
         assert {r: s.linear for r, s in fleet.wait_idle(poll_s=0.01).items()} == {1: 60, 2: 10, 3: 0}   # 3 reset: odometry 0
 
 
+def test_a_robot_that_is_off_does_not_stall_another_driven_at_the_same_time(simfleet):
+    """Robot 2 is off; one thread retries a move to it while another drives robot 1: robot 1's
+    moves go on between robot 2's tries, and robot 2's thread fails alone, named."""
+    with Fleet(simfleet.port, [1, 2, 3], retries=15, **FAST) as fleet:
+        simfleet.switch(1, False)
+        out: dict = {}
+
+        def dead():
+            try:
+                fleet.move(2, ["forward"], linear=10, standby_ms=0)
+            except RobotNotResponding as e:
+                out["dead"] = (time.monotonic(), e.robot_id)
+
+        def alive():
+            for _ in range(5):
+                fleet.move(1, ["forward"], linear=10, standby_ms=0)
+                fleet[1].wait_idle(poll_s=0.005)
+            out["alive"] = time.monotonic()
+        threads = [threading.Thread(target=dead), threading.Thread(target=alive)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(30)
+        assert out["dead"][1] == 2 and out["alive"] < out["dead"][0]        # robot 1 was done first
+        assert fleet[1].status().linear == 50 and fleet.links[1].stats.timeouts == 0
+
+
 def test_configuring_ids_of_unconfigured_robots_over_one_channel():
     """Three robots never configured all answer id 01: a query to 01 is answered by three at once,
     the replies collide, nobody hears any. Addressed by serial, each takes its id in turn."""
