@@ -112,7 +112,7 @@ def test_id_configuration_needs_the_serial_the_magic_and_a_commit_of_that_prepar
 
 # ----------------------------------------------------------------------------- the fleet over one pty
 def _fleet_params(n=3, **kw):
-    return [SimParams(robot_id=i + 1, seed=10 + i, time_scale=5.0, watchdog_s=5.0, **kw) for i in range(n)]
+    return [SimParams(robot_id=i + 1, seed=10 + i, time_scale=2.0, watchdog_s=5.0, **kw) for i in range(n)]
 
 
 @pytest.fixture
@@ -124,8 +124,8 @@ def simfleet():
 
 def test_fleet_moves_several_robots_at_once_and_stops_one_without_the_others(simfleet):
     with Fleet(simfleet.port, [1, 2, 3], **FAST) as fleet:
-        acks = fleet.move_all({1: dict(moves=["forward"], linear=2000, standby_ms=0),     # 0.2 s of wall time
-                               2: dict(moves=["turn_left"], rotation=1800, standby_ms=0),  # 0.3 s
+        acks = fleet.move_all({1: dict(moves=["forward"], linear=2000, standby_ms=0),     # 0.6 s of wall time
+                               2: dict(moves=["turn_left"], rotation=1800, standby_ms=0),  # 0.75 s
                                3: dict(moves=["forward"], linear=9000, standby_ms=0)})
         assert {r: a.payload for r, a in acks.items()} == {1: "E", 2: "E", 3: "E"}
         st = fleet.status_all()

@@ -5,7 +5,8 @@
 ``loop://`` all work unchanged. It is stop-and-wait: each command gets a sequence number and is
 re-sent with the *same* number, after a jittered back-off, until the robot answers it; the robot
 executes a sequence at most once (see :mod:`hsp_lib.robot.protocol`), so a retry after a lost ACK never
-moves it twice. Replies with another sequence, another robot id or a bad CRC are ignored.
+moves it twice. Replies with another sequence, another robot id, another echo (the CRC of the frame
+they answer) or a bad CRC are ignored.
 
 Opening a link reads the robot's status (``sync``): its session (moves and stops must carry it)
 and its last executed sequence (the link continues after it). A stop counts as done only when the
