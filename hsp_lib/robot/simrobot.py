@@ -20,6 +20,12 @@ The process also ends when its parent does (a host killed without stopping it le
 Motion runs ``--time-scale`` times faster than the wall clock (1 = real time); standby times are
 in simulated time, timeouts and the watchdog in wall time. :class:`SimRobotProcess` starts one and
 ends it by its process id.
+
+A fleet (``--fleet``, or :class:`SimRobotProcess` with a list of SimParams) is several robots
+behind the one pty, as behind one RF controller: each with its own id, serial, hidden
+calibration, slip, faults and session, and its own pose file (``pose_<i>.json``). Every frame
+reaches every robot that is switched on; two replies to one frame collide and are both lost.
+Robots are reset, switched off and on one by one through the process's stdin.
 """
 from __future__ import annotations
 
@@ -49,6 +55,7 @@ ARENA_W_CM, ARENA_H_CM = RIG.view_w_cm, RIG.view_h_cm  # the floor the camera se
 PAPER_COUNTS_PER_CM = 2070 / 30.0                       # Table 3, the one-unit row
 PAPER_COUNTS_PER_DEG = 900 / 90.0                       # Table 3, the 90-degree row
 ROBOT_RADIUS_CM = RIG.robot_radius_cm
+CONFIG_WINDOW_S = 5.0                                   # a configuration commit must follow its prepare within this
 
 
 @dataclass
@@ -72,9 +79,14 @@ class SimParams:
     watchdog_s: float = 1.0           # wall seconds without a valid frame before the motors stop
     session: int = -1                 # the first boot's session (0..65535); -1 draws it at random (a
     #                                   process start is a power-up of a robot whose EEPROM counter is unknown)
+    serial: int = -1                  # the robot's factory serial (32 bit, configuration frames name it);
+    #                                   -1: 0x48530000 + the seed's low 16 bits
     x: float = 105.0                  # initial pose, cm / degrees
     y: float = 78.75
     heading: float = 0.0
+
+    def serial_number(self) -> int:
+        return self.serial if self.serial >= 0 else 0x48530000 + (self.seed & 0xFFFF)
 
     def hidden(self) -> tuple[float, float]:
         rng = np.random.default_rng([self.seed, 7])
@@ -120,7 +132,13 @@ class SimRobot:
         self.executed: list[dict] = []
         self.counts = dict(frames_in=0, lost=0, corrupted_in=0, corrupted_out=0, acks_lost=0, nacks=0,
                            duplicates=0, busy=0, queries=0, watchdog_stops=0, stops=0, foreign=0,
-                           wrong_session=0, resets=0)
+                           wrong_session=0, resets=0, estops=0, estop_refused=0, configured=0)
+        self.robot_id = p.robot_id            # the id in its EEPROM (a configuration command changes it)
+        self.serial = p.serial_number()
+        if not 0 <= self.serial <= 0xFFFFFFFF:
+            raise ValueError(f"serial must be -1 or 0..0xFFFFFFFF, got {p.serial!r}")
+        self._prepared: tuple | None = None   # (prepare CRC, new id, wall time) of the last config prepare
+        self._committed: tuple | None = None  # (prepare CRC, new id) of the last commit
         self.last_command: str | None = None  # "M" or "S", the last executed
 
     # ----------------------------------------------------------------------------- radio
@@ -151,17 +169,24 @@ class SimRobot:
         return bytes(b)
 
     def _handle(self, line: bytes, now: float) -> bytes | None:
-        pid = self.params.robot_id
+        rid = self.robot_id
         try:
             f = P.decode(line)
         except P.ProtocolError as e:
             self.rejected += 1
             hdr = P.parse_header(line)
-            if hdr is None or hdr[0] != pid or hdr[2] not in P.HOST_TYPES:
-                return None
+            if hdr is None or hdr[0] != rid or hdr[2] not in "MSQ" or P.crc_field(line) is None:
+                return None                   # no NACK it could be bound to, or not ours to answer
             self.counts["nacks"] += 1
-            return P.Frame(pid, hdr[1], "N", P.NACK_CRC if e.reason == "crc" else P.NACK_FORMAT).encode()
-        if f.robot_id != pid:
+            return P.reply_frame(rid, line, "N", P.NACK_CRC if e.reason == "crc" else P.NACK_FORMAT)
+        if f.type == "X":                     # the emergency stop of every robot: stop, latch, no reply
+            self.counts["estops"] += 1
+            self._halt(now)
+            self.state = "X"
+            return None
+        if f.type == "C":
+            return self._configure(f)
+        if f.robot_id != rid:
             self.counts["foreign"] += 1
             return None
         if f.type not in P.HOST_TYPES:
@@ -170,20 +195,23 @@ class SimRobot:
         self.last_valid_wall = time.monotonic()
         if f.type == "Q":
             self.counts["queries"] += 1
-            return P.Frame(pid, f.seq, "R", self.status().encode()).encode()
+            return P.reply_frame(rid, f, "R", self.status().encode())
         v = P.verdict(self.session, self.seq_known, self.last_seq, f.session, f.seq)
         if v == P.NACK_SESSION:
             self.counts["wrong_session"] += 1
-            return P.Frame(pid, f.seq, "N", P.NACK_SESSION).encode()
+            return P.reply_frame(rid, f, "N", P.NACK_SESSION)
         if v == P.ACK_DUPLICATE:
             self.counts["duplicates"] += 1
-            return P.Frame(pid, f.seq, "A", P.ACK_DUPLICATE).encode()
+            return P.reply_frame(rid, f, "A", P.ACK_DUPLICATE)
+        if f.type == "M" and self.state == "X":
+            self.counts["estop_refused"] += 1
+            return P.reply_frame(rid, f, "N", P.NACK_ESTOP)
         if f.type == "M" and self.state == "M":
             self.counts["busy"] += 1
-            return P.Frame(pid, f.seq, "N", P.NACK_BUSY).encode()
+            return P.reply_frame(rid, f, "N", P.NACK_BUSY)
         self.last_seq, self.seq_known = f.seq, True
         self.executed.append({"seq": f.seq, "type": f.type, "payload": f.payload, "t": now,
-                              "session": self.session})
+                              "session": self.session, "robot_id": rid})
         self.last_command = f.type
         if f.type == "S":
             self.counts["stops"] += 1
@@ -194,7 +222,30 @@ class SimRobot:
             self.queue = [(m, pk) for m in pk.moves]
             self.state = "M"
             self._advance(now)
-        return P.Frame(pid, f.seq, "A", P.ACK_EXECUTED).encode()
+        return P.reply_frame(rid, f, "A", P.ACK_EXECUTED)
+
+    def _configure(self, f: P.Frame) -> bytes | None:
+        """A configuration frame (the firmware's rules): only the robot whose serial it names answers;
+        a prepare is acknowledged from the current id; a commit that carries the CRC of that prepare
+        (and its id) within CONFIG_WINDOW_S writes the new id and is acknowledged from it; a retry of
+        the last commit is a duplicate; any other commit is refused N F. Not while moving (N B)."""
+        c = P.parse_config(f.payload)
+        if c.serial != self.serial:
+            return None
+        rid, wall = self.robot_id, time.monotonic()
+        if self.state == "M":
+            return P.reply_frame(rid, f, "N", P.NACK_BUSY)
+        if c.step == P.CONFIG_PREPARE:
+            self._prepared = (f.crc, c.new_id, wall)
+            return P.reply_frame(rid, f, "A", P.ACK_EXECUTED)
+        pr = self._prepared
+        if pr is not None and pr[:2] == (c.prepare_crc, c.new_id) and wall - pr[2] <= CONFIG_WINDOW_S:
+            self.robot_id, self._committed, self._prepared = c.new_id, (c.prepare_crc, c.new_id), None
+            self.counts["configured"] += 1
+            return P.reply_frame(self.robot_id, f, "A", P.ACK_EXECUTED)
+        if self._committed == (c.prepare_crc, c.new_id) and rid == c.new_id:
+            return P.reply_frame(rid, f, "A", P.ACK_DUPLICATE)
+        return P.reply_frame(rid, f, "N", P.NACK_FORMAT)
 
     def status(self) -> P.Status:
         linear, lateral, rotation = self.odo
@@ -207,6 +258,7 @@ class SimRobot:
         self.state, self.last_seq, self.seq_known = "I", 0, False
         self.odo, self.rejected = [0, 0, 0], 0
         self.session = (self.session + 1) & 0xFFFF
+        self._prepared = None                 # RAM: a configuration prepare does not survive a boot
         self.counts["resets"] += 1
 
     # ----------------------------------------------------------------------------- motion
@@ -271,7 +323,8 @@ class SimRobot:
                 self.counts["watchdog_stops"] += 1
 
     def report(self) -> dict:
-        return {"executed": self.executed, "counts": self.counts, "state": self.state,
+        return {"executed": self.executed, "counts": self.counts, "state": self.state, "robot_id": self.robot_id,
+                "serial": self.serial,
                 "moving": self.state == "M", "last_command": self.last_command,
                 "pose": {"x": self.pose[0], "y": self.pose[1], "heading": self.pose[2]},
                 "odometry": self.odo, "hidden": {"counts_per_cm": self.cpc, "counts_per_deg": self.cpd},
@@ -284,15 +337,32 @@ def _write_json(path: Path, obj: dict):
     os.replace(tmp, path)
 
 
-def serve(params: SimParams, pose_file: Path, report_file: Path, out=sys.stdout):
-    """Run the simulated robot on a fresh pty until SIGTERM/SIGINT."""
+def _pose_path(pose_file: Path, i: int, n: int) -> Path:
+    """Robot ``i``'s pose file: ``pose_file`` itself for one robot, ``<stem>_<i><suffix>`` in a fleet."""
+    return pose_file if n == 1 else pose_file.with_name(f"{pose_file.stem}_{i}{pose_file.suffix}")
+
+
+def serve(params: SimParams | list[SimParams], pose_file: Path, report_file: Path, out=sys.stdout,
+          control: IO[str] | None = None):
+    """Run the simulated robot (or a fleet: a list of SimParams, all behind the one pty, as
+    behind one RF controller) on a fresh pty until SIGTERM/SIGINT. In a fleet every frame reaches
+    every robot that is switched on, each with its own faults; when more than one robot answers one
+    frame (two robots of one id), the replies collide on air and none arrives. ``control`` (a fleet's
+    stdin) takes ``reset I``, ``off I`` (switched off: motors stop, it hears and says nothing) and
+    ``on I`` (powered up again: a new session), robot I counted from 0."""
+    plist = params if isinstance(params, list) else [params]
+    if not plist:
+        raise ValueError("a fleet needs at least one robot")
     master, slave = os.openpty()
     tty.setraw(slave)
     attrs = termios.tcgetattr(slave)
     attrs[3] &= ~termios.ECHO
     termios.tcsetattr(slave, termios.TCSANOW, attrs)
     os.set_blocking(master, False)
-    robot = SimRobot(params)
+    robots = [SimRobot(p) for p in plist]
+    ids = [r.robot_id for r in robots]
+    on = [True] * len(robots)
+    collisions = 0
     reader = P.FrameReader()
     stop = {"flag": False}
 
@@ -300,29 +370,57 @@ def serve(params: SimParams, pose_file: Path, report_file: Path, out=sys.stdout)
         stop["flag"] = True
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGUSR1, lambda *_: stop.__setitem__("reset", True))     # a reset of the robot
+    signal.signal(signal.SIGUSR1, lambda *_: stop.__setitem__("reset", True))     # a reset of every robot
     wall0 = time.monotonic()
     parent = os.getppid()                # if the host dies without ending us (SIGKILL, crash), we end too
+    scale = plist[0].time_scale
 
     def sim_now():
-        return (time.monotonic() - wall0) * params.time_scale
+        return (time.monotonic() - wall0) * scale
 
-    def publish():
-        _write_json(pose_file, {"x": robot.pose[0], "y": robot.pose[1], "heading": robot.pose[2],
-                                "moving": robot.state == "M", "t": time.time()})
-    publish()
-    print(json.dumps({"port": os.ttyname(slave), "pose_file": str(pose_file), "report_file": str(report_file),
-                      "pid": os.getpid()}), file=out, flush=True)
-    last_pose = None
+    paths = [_pose_path(pose_file, i, len(robots)) for i in range(len(robots))]
+
+    def publish(i):
+        r = robots[i]
+        _write_json(paths[i], {"x": r.pose[0], "y": r.pose[1], "heading": r.pose[2], "moving": r.state == "M",
+                               "t": time.time(), "robot_id": r.robot_id, "on": on[i]})
+
+    def command(line: str):
+        parts = line.split()
+        if len(parts) == 2 and parts[0] in ("reset", "off", "on") and parts[1].isdigit() and int(parts[1]) < len(robots):
+            i = int(parts[1])
+            if parts[0] == "off":
+                robots[i]._halt(sim_now())
+                robots[i].state, on[i] = "I", False
+            elif parts[0] == "reset" or not on[i]:
+                robots[i].reset(sim_now())
+                on[i] = True
+    for i in range(len(robots)):
+        publish(i)
+    info = {"port": os.ttyname(slave), "pose_file": str(pose_file), "report_file": str(report_file), "pid": os.getpid()}
+    if isinstance(params, list):
+        info.update(pose_files=[str(q) for q in paths], robot_ids=ids)
+    print(json.dumps(info), file=out, flush=True)
+    last_pose: list = [None] * len(robots)
+    pending = b""
     try:
         while not stop["flag"]:
             if os.getppid() != parent:
                 break
+            fds = [master] + ([control] if control is not None else [])
             try:
-                r, _, _ = select.select([master], [], [], 0.005)
+                r, _, _ = select.select(fds, [], [], 0.005)
             except InterruptedError:
                 continue
-            if r:
+            if control is not None and control in r:
+                chunk = os.read(control.fileno(), 4096)     # not readline: its buffer would hide lines from select
+                if not chunk:
+                    control = None                # the host closed our stdin: no more commands
+                pending += chunk
+                while b"\n" in pending:
+                    cmd, pending = pending.split(b"\n", 1)
+                    command(cmd.decode("ascii", "replace"))
+            if master in r:
                 try:
                     data = os.read(master, 4096)
                 except (BlockingIOError, InterruptedError):
@@ -331,46 +429,68 @@ def serve(params: SimParams, pose_file: Path, report_file: Path, out=sys.stdout)
                     data = b""
                     time.sleep(0.005)
                 for line in reader.feed(data):
-                    for rep in robot.receive(line, sim_now()):
+                    reps = [rep for i, rb in enumerate(robots) if on[i] for rep in rb.receive(line, sim_now())]
+                    if len(reps) > 1:
+                        collisions += 1       # two robots answered one frame at once: both lost on air
+                        continue
+                    for rep in reps:
                         try:
                             os.write(master, rep)
                         except OSError:
                             pass
             if stop.pop("reset", False):
-                robot.reset(sim_now())
-            robot.tick(sim_now())
-            if (robot.pose, robot.state) != last_pose:
-                publish()
-                last_pose = (list(robot.pose), robot.state)
+                for rb in robots:
+                    rb.reset(sim_now())
+            for i, rb in enumerate(robots):
+                if on[i]:
+                    rb.tick(sim_now())
+                if (rb.pose, rb.state) != last_pose[i]:
+                    publish(i)
+                    last_pose[i] = (list(rb.pose), rb.state)
     finally:
-        robot._halt(sim_now())
-        if robot.state == "M":
-            robot.state = "I"
-        publish()
-        _write_json(report_file, robot.report())
+        for i, rb in enumerate(robots):
+            rb._halt(sim_now())
+            if rb.state == "M":
+                rb.state = "I"
+            publish(i)
+        rep_all = robots[0].report() if not isinstance(params, list) else \
+            {"robots": [rb.report() for rb in robots], "collisions": collisions, "on": on}
+        _write_json(report_file, rep_all)
         os.close(master)
         os.close(slave)
 
 
 class SimRobotProcess:
-    """Start ``python -m hsp_lib.robot.simrobot`` with ``params``; ``port`` is its pty. ``stop()`` ends it by
-    pid (SIGTERM, then SIGKILL) and returns its report. Also a context manager."""
+    """Start ``python -m hsp_lib.robot.simrobot`` with ``params`` (a list of SimParams: a fleet
+    behind the one pty); ``port`` is its pty. ``stop()`` ends it by pid (SIGTERM, then SIGKILL) and
+    returns its report. Also a context manager."""
 
-    def __init__(self, params: SimParams | None = None, workdir: str | Path | None = None, start_timeout_s: float = 20):
+    def __init__(self, params: SimParams | list[SimParams] | None = None, workdir: str | Path | None = None,
+                 start_timeout_s: float = 20):
         self.params = params or SimParams()
+        self.fleet = isinstance(self.params, list)
+        plist = self.params if isinstance(self.params, list) else [self.params]
         self._own_dir = workdir is None
         self.dir = Path(workdir or tempfile.mkdtemp(prefix="hsp-sim-"))
         self.dir.mkdir(parents=True, exist_ok=True)
         self.pose_file = self.dir / "pose.json"
+        self.pose_files = [_pose_path(self.pose_file, i, len(plist)) for i in range(len(plist))] if self.fleet \
+            else [self.pose_file]
         self.report_file = self.dir / "report.json"
         args = [sys.executable, "-m", "hsp_lib.robot.simrobot", "--pose-file", str(self.pose_file),
                 "--report-file", str(self.report_file)]
-        for k, v in asdict(self.params).items():
-            args += [f"--{k.replace('_', '-')}", str(v)]
+        if self.fleet:
+            fleet_file = self.dir / "fleet.json"
+            fleet_file.write_text(json.dumps([asdict(q) for q in plist]))
+            args += ["--fleet", str(fleet_file)]
+        else:
+            for k, v in asdict(plist[0]).items():
+                args += [f"--{k.replace('_', '-')}", str(v)]
         env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
         self.stderr_file = self.dir / "stderr.txt"
         self._err = open(self.stderr_file, "w")
-        self.proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=self._err, text=True, env=env)
+        self.proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=self._err, text=True, env=env,
+                                     stdin=subprocess.PIPE if self.fleet else subprocess.DEVNULL)
         self.pid = self.proc.pid
         out = self.proc.stdout
         assert out is not None                       # stdout=PIPE
@@ -385,17 +505,32 @@ class SimRobotProcess:
             raise RuntimeError(f"simulated robot did not start within {start_timeout_s:.0f} s: {err}")
         info = json.loads(line)
         self.port = info["port"]
+        self.robot_ids = info.get("robot_ids", [plist[0].robot_id])
 
     def alive(self) -> bool:
         return self.proc.poll() is None
 
-    def pose(self) -> dict:
-        return json.loads(self.pose_file.read_text())
+    def pose(self, i: int = 0) -> dict:
+        """Robot ``i``'s true pose (fleet order; 0 for one robot)."""
+        return json.loads(self.pose_files[i].read_text())
 
-    def reset(self):
-        """Reset the robot (SIGUSR1): as a watchdog or power cycle would, it forgets its sequence and
-        boots into a new session."""
-        self.proc.send_signal(signal.SIGUSR1)
+    def reset(self, i: int | None = None):
+        """Reset the robot (SIGUSR1; in a fleet robot ``i``, None: every one): as a watchdog or
+        power cycle would, it forgets its sequence and boots into a new session."""
+        if i is None:
+            self.proc.send_signal(signal.SIGUSR1)
+        else:
+            self._control(f"reset {i}")
+
+    def switch(self, i: int, on: bool):
+        """Switch fleet robot ``i`` off (motors stop, it hears and answers nothing) or on (it boots)."""
+        self._control(f"{'on' if on else 'off'} {i}")
+
+    def _control(self, line: str):
+        if not self.fleet or self.proc.stdin is None:
+            raise ValueError("robot-by-robot control is for a fleet (SimRobotProcess with a list of SimParams)")
+        self.proc.stdin.write(line + "\n")
+        self.proc.stdin.flush()
 
     # Signals go through Popen, never os.kill(self.pid): another thread may be inside proc.wait()
     # (a test's timer that kills the robot mid-run), and then poll() cannot see that the child is
@@ -415,6 +550,11 @@ class SimRobotProcess:
                 self.proc.kill()
                 self.proc.wait(5)
         self._out.close()
+        if self.proc.stdin is not None:
+            try:
+                self.proc.stdin.close()
+            except OSError:
+                pass
         self._err.close()
         report = json.loads(self.report_file.read_text()) if self.report_file.exists() else None
         if self._own_dir:
@@ -433,6 +573,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m hsp_lib.robot.simrobot", description=__doc__.split("\n")[0])
     ap.add_argument("--pose-file", default=None)
     ap.add_argument("--report-file", default=None)
+    ap.add_argument("--fleet", default=None, help="a JSON file: a list of SimParams fields, one robot each, all behind "
+                                                  "one pty (the other robot options are then ignored)")
     for k, v in asdict(SimParams()).items():
         ap.add_argument(f"--{k.replace('_', '-')}", type=type(v), default=v)
     a = ap.parse_args(argv)
@@ -440,7 +582,11 @@ def main(argv=None):
     tmp = Path(tempfile.mkdtemp(prefix="hsp-sim-"))
     pose_file = Path(d.pop("pose_file") or tmp / "pose.json")
     report_file = Path(d.pop("report_file") or tmp / "report.json")
-    serve(SimParams(**d), pose_file, report_file)
+    fleet = d.pop("fleet")
+    if fleet:
+        serve([SimParams(**q) for q in json.loads(Path(fleet).read_text())], pose_file, report_file, control=sys.stdin)
+    else:
+        serve(SimParams(**d), pose_file, report_file)
 
 
 if __name__ == "__main__":
