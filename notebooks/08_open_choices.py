@@ -209,17 +209,18 @@ if "16x16" in stages:
 screen = study.template_screen(pd.DataFrame(), plan)
 effects, choices = pd.DataFrame(), pd.DataFrame()
 vruns: dict = {}
-for stage in variant_stages:
-    if stage == study.CHOICES_STAGE:  # its cells depend on the finished screen
-        sdf = study.collect({**study.variant_runs(plan, study.SCREEN_STAGE), **study.screen_reference_runs(plan)}, root)
-        screen = study.template_screen(sdf, plan, n_boot=n_boot)
-        done = bool(len(screen)) and bool(screen.screened.all())
-        stage_runs = study.variant_runs(plan, stage, sorted(set(screen.loc[screen.carried, "variant"])) if done else [])
-    else:
-        stage_runs = study.stage_runs(plan, stage)
-    vruns.update(stage_runs)
+for stage in [s for s in variant_stages if s != study.CHOICES_STAGE]:
+    vruns.update(study.stage_runs(plan, stage))
+if train and vruns:  # one Ray session for the stages that depend on no other's results
+    study.train(vruns, root, workers, ray_address or None, population)
+if study.CHOICES_STAGE in variant_stages:  # its cells depend on the finished screen
+    sdf = study.collect({**study.variant_runs(plan, study.SCREEN_STAGE), **study.screen_reference_runs(plan)}, root)
+    screen = study.template_screen(sdf, plan, n_boot=n_boot)
+    done = bool(len(screen)) and bool(screen.screened.all())
+    choice_runs = study.variant_runs(plan, study.CHOICES_STAGE, sorted(set(screen.loc[screen.carried, "variant"])) if done else [])
+    vruns.update(choice_runs)
     if train:
-        study.train(stage_runs, root, workers, ray_address or None, population)
+        study.train(choice_runs, root, workers, ray_address or None, population)
 runs.update(vruns)
 vdf = study.collect({**vruns, **{n: c for n, c in runs.items() if n.split("/")[0] in ("8x8", "16x16")}}, root)
 finished, open_runs = study.split_runs(runs, root)

@@ -35,4 +35,5 @@ notebooks:
     expected_minutes: 2
     parameters: {readings_8: ["a", "d"], seeds_8: 2, episodes_8: 30, literal_seeds: 2, literal_episodes: 5,
                  readings_16: ["a"], min_readings_16: 1, seeds_16: 2, seeds_16_max: 2, episodes_16: 10, n_boot: 500,
-                 checkpoint_every: 10}
+                 checkpoint_every: 10, variant_stages: ["16x16-factorial", "8x8-template"], factorial_seeds: 1,
+                 screen_seeds: 1}
