@@ -405,6 +405,7 @@ class PopulationTrainer:
         from tqdm.auto import tqdm
 
         here = machine_record()
+        commit = code_commit()  # the checkout as the run starts (its modules are loaded by now), not as it ends
 
         for m, mb in enumerate(self.members):
             (mb.out / "config.json").write_text(mb.cfg.to_json() + "\n")
@@ -442,7 +443,6 @@ class PopulationTrainer:
             for mb in self.members:
                 mb.log_fh.close()
         summaries = []
-        commit = code_commit()
         for m, mb in enumerate(self.members):
             if mb.episode == mb.cfg.n_episodes:
                 state = self.net.member_state(m)
