@@ -219,7 +219,8 @@ def start_states(lay: Layout) -> np.ndarray:
     return np.array(rows, dtype=np.int64).reshape(-1, 3)
 
 
-def _triple(start: Any) -> tuple[int, int, int]:
+def as_triple(start: Any) -> tuple[int, int, int]:
+    """``(x, y, dir)`` as three ints; a ValueError if it is not such a triple."""
     try:
         x, y, d = (int(v) for v in start)
     except (TypeError, ValueError):
@@ -229,7 +230,7 @@ def _triple(start: Any) -> tuple[int, int, int]:
 
 def check_start(lay: Layout, start: Any) -> tuple[int, int, int]:
     """Validate ``(x, y, dir)`` on a layout; a ValueError names what is wrong (wall, goal, cut off)."""
-    x, y, d = _triple(start)
+    x, y, d = as_triple(start)
     if not (0 <= d <= 3):
         raise ValueError(f"start direction {d} out of range: must be 0..3 (right, down, left, up)")
     where = f"the {lay.room} layout" + (f" of seed {lay.seed}" if lay.seed is not None else "")
@@ -366,7 +367,7 @@ class HSPDynamicObstaclesEnv(DynamicObstaclesEnv):
     minigrid's own default is ``4 * size**2``).
     """
 
-    def __init__(self, room: str = "dynamic-16x16", start_state: Any = None, max_steps: int = MAX_STEPS,
+    def __init__(self, room: str | RoomSpec = "dynamic-16x16", start_state: Any = None, max_steps: int = MAX_STEPS,
                  render_mode: str | None = None):
         spec = get_room(room)
         if spec.kind != "dynamic":
@@ -420,14 +421,14 @@ class HSPCrossingEnv(CrossingEnv):
     ``max_steps`` (the kit's 50 by default; minigrid's ``4 * size**2``). Three actions; flat observation.
     """
 
-    def __init__(self, room: str = "crossing-s9n1", start_state: Any = None, max_steps: int = MAX_STEPS,
+    def __init__(self, room: str | RoomSpec = "crossing-s9n1", start_state: Any = None, max_steps: int = MAX_STEPS,
                  render_mode: str | None = None):
         spec = get_room(room)
         if spec.kind != "crossing":
             raise ValueError(f"room {spec.name!r} is not a crossing room: use one of "
                              f"{', '.join(n for n, s in ROOMS.items() if s.kind == 'crossing')}")
         self.spec_room = spec
-        self._start = None if start_state is None else _triple(start_state)
+        self._start = None if start_state is None else as_triple(start_state)
         self._episode_start: tuple[int, int, int] | None = None
         self._seed: int | None = None
         self.layout: Layout | None = None
@@ -450,7 +451,7 @@ class HSPCrossingEnv(CrossingEnv):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         options = _reset_options(options)
         start = options.get("start_state")
-        self._episode_start = _triple(start) if start is not None else self._start
+        self._episode_start = as_triple(start) if start is not None else self._start
         self._seed = check_seed(seed) if seed is not None else None
         return super().reset(seed=seed)
 
