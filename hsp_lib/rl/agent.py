@@ -33,6 +33,8 @@ EPS_RESETS = ("levels", "schedule", "none")
 """The values of :attr:`DQNConfig.eps_resets`."""
 INITS = ("torch", "keras")
 """The values of :attr:`DQNConfig.init`."""
+ALGORITHMS = ("dqn", "hsp-dqn", "hsp-gated", "hsp-distance", "hsp-distance-gated", "reverse")
+"""The values of :attr:`DQNConfig.algorithm` (the last three beyond the paper)."""
 
 
 @dataclass
@@ -43,7 +45,11 @@ class DQNConfig:
     """Grid size, 8 or 16 (MiniGrid-Empty-8x8 / -16x16)."""
     algorithm: str = "hsp-dqn"
     """``dqn`` (uniform random starts), ``hsp-dqn`` (the paper's fixed schedule, Table 7 / Figure 6) or
-    ``hsp-gated`` (beyond the paper: the next level opens when the rolling success rate passes a threshold)."""
+    ``hsp-gated`` (beyond the paper: the next level opens when the rolling success rate passes a threshold).
+    Beyond the paper, for comparison with the rooms with obstacles (:mod:`hsp_lib.rl.distance_curriculum`,
+    :mod:`hsp_lib.rl.reverse_curriculum`): ``hsp-distance`` and ``hsp-distance-gated`` (the same two with levels
+    by path distance to the goal instead of squares) and ``reverse`` (Florensa et al.'s reverse curriculum,
+    its default parameters)."""
     n_episodes: int = 8000
     """Training episodes: 8000 on 16x16, 3000 on 8x8 (Table 6, Section 3)."""
     max_steps: int = MAX_STEPS
@@ -144,7 +150,7 @@ class DQNConfig:
         check_fields(type(self), dataclasses.asdict(self), "DQNConfig")     # types first, then ranges
 
         check_size(self.size)
-        need(self.algorithm in ("dqn", "hsp-dqn", "hsp-gated"), "algorithm", "must be 'dqn', 'hsp-dqn' or 'hsp-gated'")
+        need(self.algorithm in ALGORITHMS, "algorithm", f"must be {', '.join(map(repr, ALGORITHMS[:-1]))} or {ALGORITHMS[-1]!r}")
         for name in ("n_episodes", "max_steps", "memory", "batch_size", "train_every", "gate_window", "checkpoint_every"):
             v = getattr(self, name)
             need(isinstance(v, int) and not isinstance(v, bool) and v > 0, name, "must be a positive integer")
