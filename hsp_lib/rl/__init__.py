@@ -17,4 +17,8 @@
 - ``recheck``    the skeptical reader's check: retrain committed runs, same bits or where they fall among their cell's seeds
 - ``study``      the open-choice study of notebook 08: readings of the paper's open training choices
 - ``zones``      goal anywhere: the zone mapping of Section 5.4 and its exhaustive check
+- ``rooms``      rooms with obstacles (Dynamic-Obstacles, SimpleCrossing) in the paper's encoding: layouts, start states, BFS optimum
+- ``distance_curriculum`` HSP's levels by path distance to the goal, per layout; schedule and gated samplers
+- ``reverse_curriculum``  the reverse curriculum of Florensa et al. 2017 as a start sampler
+- ``room_evaluation``     success, collision and timeout rates per start in the rooms with obstacles
 """
