@@ -20,5 +20,6 @@
 - ``rooms``      rooms with obstacles (Dynamic-Obstacles, SimpleCrossing) in the paper's encoding: layouts, start states, BFS optimum
 - ``distance_curriculum`` HSP's levels by path distance to the goal, per layout; schedule and gated samplers
 - ``reverse_curriculum``  the reverse curriculum of Florensa et al. 2017 as a start sampler
+- ``roomgrid``            a batched numpy twin of the rooms with obstacles (proven equal to the minigrid envs by tests)
 - ``room_evaluation``     success, collision and timeout rates per start in the rooms with obstacles
 """

@@ -95,9 +95,12 @@ def _check_starts(lay: rooms.Layout, starts: Any) -> np.ndarray:
 
 
 def evaluate_dynamic(policy: Policy, room: str | rooms.RoomSpec, obstacle_seeds: int | Sequence[int] = 10,
-                     starts: Any = None, max_steps: int = MAX_STEPS) -> RoomEvaluation:
+                     starts: Any = None, max_steps: int = MAX_STEPS,
+                     batched_policy: Callable[[np.ndarray], Any] | None = None) -> RoomEvaluation:
     """Every start (default: all of them) under every obstacle seed (an int ``k``: the fixed first ``k``
-    evaluation seeds) of a dynamic-obstacle room."""
+    evaluation seeds) of a dynamic-obstacle room. With ``batched_policy`` (observations (B, n) -> B
+    actions) the episodes run in the numpy twin (:mod:`hsp_lib.rl.roomgrid`), all at once, to the same
+    outcomes; ``policy`` is then unused."""
     spec = rooms.get_room(room)
     if spec.kind != "dynamic":
         raise ValueError(f"evaluate_dynamic: room {spec.name!r} has no moving obstacles (use evaluate_crossing "
@@ -109,34 +112,48 @@ def evaluate_dynamic(policy: Policy, room: str | rooms.RoomSpec, obstacle_seeds:
     lay = rooms.empty_layout(spec)
     pool = _check_starts(lay, starts)
     opt_all = dict(zip(map(tuple, rooms.start_states(lay).tolist()), rooms.optimal_steps(lay).tolist()))
+    pairs = [(s, seed) for s in pool.tolist() for seed in seeds]
+    if batched_policy is not None:
+        return _twin(spec, pairs, [opt_all[tuple(s)] for s, _ in pairs], batched_policy, max_steps)
     env = rooms.HSPDynamicObstaclesEnv(spec, max_steps=max_steps)
-    rows = []
-    for s in pool.tolist():
-        for seed in seeds:
-            rows.append((*s, seed, *run_episode(env, policy, seed, s, max_steps), opt_all[tuple(s)]))
+    rows = [(*s, seed, *run_episode(env, policy, seed, s, max_steps), opt_all[tuple(s)]) for s, seed in pairs]
     return _collect(spec, rows)
 
 
+def _twin(spec: rooms.RoomSpec, pairs: list, optimal: list[int], batched_policy, max_steps: int) -> RoomEvaluation:
+    from .roomgrid import rollout
+
+    starts = np.array([s for s, _ in pairs], np.int64)
+    seeds = np.array([seed for _, seed in pairs], np.int64)
+    got = rollout(spec, starts, seeds, batched_policy, max_steps)
+    return RoomEvaluation(spec.name, spec.kind, starts, seeds, got["outcome"], got["steps"], np.array(optimal, np.int64))
+
+
 def evaluate_crossing(policy: Policy, room: str | rooms.RoomSpec, layouts: Sequence[rooms.Layout] | None = None,
-                      starts: str = "all", max_steps: int = MAX_STEPS) -> RoomEvaluation:
+                      starts: str = "all", max_steps: int = MAX_STEPS,
+                      batched_policy: Callable[[np.ndarray], Any] | None = None) -> RoomEvaluation:
     """Each held-out layout (default :func:`rooms.eval_layouts`) from every start (``starts="all"``) or
-    from minigrid's own start, the top-left cell facing right (``"corner"``)."""
+    from minigrid's own start, the top-left cell facing right (``"corner"``); ``batched_policy`` as in
+    :func:`evaluate_dynamic`."""
     spec = rooms.get_room(room)
     if spec.kind != "crossing":
         raise ValueError(f"evaluate_crossing: room {spec.name!r} is not a crossing room")
     if starts not in ("all", "corner"):
         raise ValueError(f"evaluate_crossing: starts {starts!r} must be 'all' or 'corner'")
     layouts = rooms.eval_layouts(spec) if layouts is None else list(layouts)
-    env = rooms.HSPCrossingEnv(spec, max_steps=max_steps)
-    rows = []
+    pairs, optimal = [], []
     for lay in layouts:
         if lay.room != spec.name or lay.seed is None:
             raise ValueError(f"evaluate_crossing: a layout of room {lay.room!r} (seed {lay.seed}) is not a seeded "
                              f"layout of {spec.name!r}")
         pool = rooms.start_states(lay) if starts == "all" else np.array([[1, 1, 0]])
         opt = dict(zip(map(tuple, rooms.start_states(lay).tolist()), rooms.optimal_steps(lay).tolist()))
-        for s in pool.tolist():
-            rows.append((*s, lay.seed, *run_episode(env, policy, lay.seed, s, max_steps), opt[tuple(s)]))
+        pairs += [(s, lay.seed) for s in pool.tolist()]
+        optimal += [opt[tuple(s)] for s in pool.tolist()]
+    if batched_policy is not None:
+        return _twin(spec, pairs, optimal, batched_policy, max_steps)
+    env = rooms.HSPCrossingEnv(spec, max_steps=max_steps)
+    rows = [(*s, seed, *run_episode(env, policy, seed, s, max_steps), o) for (s, seed), o in zip(pairs, optimal)]
     return _collect(spec, rows)
 
 

@@ -332,7 +332,8 @@ def _flat_obs(env) -> np.ndarray:
     return full[1:-1, 1:-1].reshape(-1).astype(np.uint8)
 
 
-def _check_max_steps(max_steps: Any) -> int:
+def check_max_steps(max_steps: Any) -> int:
+    """``max_steps`` as a positive int; a ValueError naming it otherwise."""
     if isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
         raise ValueError(f"max_steps {max_steps!r} must be a positive integer")
     return int(max_steps)
@@ -376,7 +377,7 @@ class HSPDynamicObstaclesEnv(DynamicObstaclesEnv):
         self.spec_room, self.layout = spec, empty_layout(spec)
         self._start = check_start(self.layout, start_state) if start_state is not None else None
         super().__init__(size=spec.size, agent_start_pos=None, n_obstacles=spec.n_obstacles,
-                         max_steps=_check_max_steps(max_steps), render_mode=render_mode)
+                         max_steps=check_max_steps(max_steps), render_mode=render_mode)
         self.action_space = spaces.Discrete(N_ACTIONS)
         self.observation_space = spaces.Box(0, 255, (obs_size(spec),), dtype=np.uint8)
 
@@ -433,7 +434,7 @@ class HSPCrossingEnv(CrossingEnv):
         self._seed: int | None = None
         self.layout: Layout | None = None
         super().__init__(size=spec.size, num_crossings=spec.num_crossings, obstacle_type=Wall,
-                         max_steps=_check_max_steps(max_steps), render_mode=render_mode)
+                         max_steps=check_max_steps(max_steps), render_mode=render_mode)
         self.action_space = spaces.Discrete(N_ACTIONS)
         self.observation_space = spaces.Box(0, 255, (obs_size(spec),), dtype=np.uint8)
 
@@ -481,7 +482,7 @@ def make_env(room: str | RoomSpec, **kwargs):
 def minigrid_env(room: str | RoomSpec, max_steps: int = MAX_STEPS, **kwargs) -> gym.Env:
     """Plain minigrid's env of the room (no kit code), with ``max_steps`` (the kit's 50 by default)."""
     spec = get_room(room)
-    return gym.make(spec.minigrid_id, max_steps=_check_max_steps(max_steps), **kwargs)
+    return gym.make(spec.minigrid_id, max_steps=check_max_steps(max_steps), **kwargs)
 
 
 # ----------------------------------------------------------------------------- the trainer's limits
