@@ -146,6 +146,10 @@ def test_bad_distance_schedules(kwargs, match):
 def test_bad_gate_and_thresholds():
     with pytest.raises(ValueError, match="gate threshold 1.5"):
         dc.DistanceGatedSampler("dynamic-8x8", threshold=1.5)
+    with pytest.raises(ValueError, match="gate threshold 'high'"):
+        dc.DistanceGatedSampler("dynamic-8x8", threshold="high")
+    with pytest.raises(ValueError, match="not both"):
+        dc.DistanceScheduleSampler("empty-8x8", fractions=[0.2, 0.5, 1.0], levels=dc.SquareLevels([3, 5, 6]))
     with pytest.raises(ValueError, match="gate window 0"):
         dc.DistanceGatedSampler("dynamic-8x8", window=0)
     with pytest.raises(ValueError, match="non-decreasing"):

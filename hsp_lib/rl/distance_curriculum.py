@@ -257,6 +257,8 @@ class DistanceScheduleSampler(LevelSampler):
                  fractions: Sequence[float] | None = None,
                  levels: Callable[[rooms.Layout], LevelPools] | None = None):
         sch = _check_schedule(default_schedule(room) if schedule is None else schedule)
+        if levels is not None and fractions is not None:
+            raise ValueError("give 'fractions' (distance levels) or 'levels' (a level function), not both")
         if levels is None:
             fractions = square_fractions(sch, 16 if len(sch) == 7 else 8) if fractions is None else fractions
             if len(check_fractions(fractions)) != len(sch):
@@ -278,8 +280,8 @@ class DistanceGatedSampler(LevelSampler):
 
     def __init__(self, room: str | rooms.RoomSpec, n_levels: int | None = None, threshold: float = 0.9,
                  window: int = 100, fractions: Sequence[float] | None = None):
-        if not 0 <= float(threshold) <= 1:
-            raise ValueError(f"gate threshold {threshold!r} must be in [0, 1]")
+        if isinstance(threshold, bool) or not isinstance(threshold, (int, float)) or not 0 <= threshold <= 1:
+            raise ValueError(f"gate threshold {threshold!r} must be a number in [0, 1]")
         if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 1:
             raise ValueError(f"gate window {window!r} must be a positive integer")
         if fractions is None:
