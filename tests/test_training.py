@@ -230,3 +230,48 @@ def test_epsilon_reset_rule():
     assert epsilon_reset_due(DQNConfig(eps_resets="levels"), 7, True) and not epsilon_reset_due(DQNConfig(eps_resets="none"), 501, True)
     with pytest.raises(ValueError, match="eps_resets"):
         DQNConfig(eps_resets="sometimes")
+
+
+class StopAfterTicks:
+    """A stop request that becomes true after ``n`` checks (the trainer checks once per step)."""
+
+    def __init__(self, n):
+        self.n = n
+
+    def is_set(self):
+        self.n -= 1
+        return self.n < 0
+
+
+def test_stop_request_saves_where_the_run_is_and_resume_is_bit_exact(tmp_path):
+    """Ctrl-C as the trainer sees it: the episode under way ends, the checkpoint is saved at that episode
+    (not the last multiple of checkpoint_every), and the resumed run equals the uninterrupted one."""
+    from hsp_lib.kit.interrupts import Interrupted
+
+    cfg = DQNConfig(algorithm="hsp-dqn", seed=1, size=8, n_episodes=12, checkpoint_every=8, memory=300, learning_starts=64)
+    Trainer(cfg, tmp_path / "full").train(progress=False)
+    with pytest.raises(Interrupted, match="at episode 4"):  # 17 + 15 + 6 steps end episodes 1-3; step 40 is in episode 4
+        Trainer(cfg, tmp_path / "cut").train(progress=False, stop=StopAfterTicks(40))
+    assert load_torch_file(tmp_path / "cut" / "checkpoint.pt")["episode"] == 4
+    assert len(pd.read_csv(tmp_path / "cut" / "log.csv")) == 4 and not (tmp_path / "cut" / "model.pt").exists()
+    Trainer(cfg, tmp_path / "cut").train(progress=False)
+    pd.testing.assert_frame_equal(log_without_time(tmp_path / "cut" / "log.csv"), log_without_time(tmp_path / "full" / "log.csv"))
+    a = torch.load(tmp_path / "full" / "model.pt", weights_only=True)
+    b = torch.load(tmp_path / "cut" / "model.pt", weights_only=True)
+    assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_stop_on_signals_turns_the_first_signal_into_a_flag_and_restores_the_handler():
+    import os
+    import signal
+
+    from hsp_lib.kit.interrupts import stop_on_signals
+
+    before = signal.getsignal(signal.SIGTERM)
+    with stop_on_signals() as stop:
+        assert not stop.is_set()
+        os.kill(os.getpid(), signal.SIGTERM)
+        assert stop.is_set()  # no exception: the loop decides when to stop
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGINT)  # the second one stops at once
+    assert signal.getsignal(signal.SIGTERM) is before

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from ..kit.interrupts import Interrupted
 from ..kit.machine import code_commit, machine_record, torch_settings
 from . import gridworld as gw
 from . import rundir
@@ -39,6 +40,7 @@ LOG_FIELDS = ["episode", "level", "start_x", "start_y", "start_dir", "steps", "r
               "epsilon", "mean_loss", "wall_s"]
 CHECKPOINT_FORMAT = "hsp-kit-checkpoint-v2"  # v2: one member of a population (v1: the single-run trainer)
 OLD_CHECKPOINT_FORMATS = ("hsp-kit-checkpoint-v1",)
+LOG_FLUSH_S = 1.0  # the longest a finished episode waits in the log's buffer (a sweep's progress reads the logs)
 def q_table(net: QNetwork, size: int) -> np.ndarray:
     """Q(s, a) of every start state (:func:`gridworld.start_states` order), float32, shape (N, 3)."""
     with torch.no_grad():
@@ -390,16 +392,23 @@ class PopulationTrainer:
 
     # ------------------------------------------------------------------ the run
     def train(self, resume: bool = True, progress: bool = True, position: int = 0,
-              stop_after: int | None = None) -> list[dict[str, Any]]:
+              stop_after: int | None = None, stop: Any = None) -> list[dict[str, Any]]:
         """Train every member to its ``n_episodes`` (or ``stop_after`` more episodes, for tests of resuming).
+
+        ``stop``: anything with ``is_set()`` (a :class:`threading.Event`, set by
+        :func:`hsp_lib.kit.interrupts.stop_on_signals` for Ctrl-C); once it is set, every member ends the
+        episode under way, its checkpoint is saved there and :class:`~hsp_lib.kit.interrupts.Interrupted`
+        is raised, so that a resume continues from that episode with the log an uninterrupted run writes.
+        The log is flushed at least every :data:`LOG_FLUSH_S` seconds, so it shows the episodes done.
 
         torch runs on one thread (measured faster than two for this MLP) with denormals flushed to zero
         (RMSprop averages of never-used weights decay into slow denormals) while it trains; both settings
         are restored afterwards."""
         with torch_settings(threads=1, flush_denormal=True):
-            return self._train(resume, progress, position, stop_after)
+            return self._train(resume, progress, position, stop_after, stop)
 
-    def _train(self, resume: bool, progress: bool, position: int, stop_after: int | None) -> list[dict[str, Any]]:
+    def _train(self, resume: bool, progress: bool, position: int, stop_after: int | None,
+               stop: Any) -> list[dict[str, Any]]:
         from tqdm.auto import tqdm
 
         here = machine_record()
@@ -427,14 +436,28 @@ class PopulationTrainer:
         bar = tqdm(total=total, initial=done0, position=position, mininterval=2, desc=desc, disable=not progress)
         t0s = [time.perf_counter() - mb.wall_s for mb in self.members]
         t0 = min(t0s)  # wall_s of a member: time since its own (resumed) start
+        stopping, flushed = False, time.perf_counter()
         try:
             while True:
+                if stop is not None and not stopping and stop.is_set():  # end the episodes under way, then stop
+                    stopping = True
+                    for mb in self.members:
+                        mb.last = min(mb.last, mb.episode + int(mb.running))
                 active = [m for m, mb in enumerate(self.members) if mb.episode < mb.last]
                 if not active:
                     break
                 before = sum(mb.episode for mb in self.members)
                 self.tick(active, t0)
                 bar.update(sum(mb.episode for mb in self.members) - before)
+                if time.perf_counter() - flushed > LOG_FLUSH_S:
+                    flushed = time.perf_counter()
+                    for mb in self.members:
+                        mb.log_fh.flush()
+            if stopping:  # every member is between episodes: its checkpoint is where it stopped
+                for m, mb in enumerate(self.members):
+                    if 0 < mb.episode < mb.cfg.n_episodes:
+                        mb.log_fh.flush()
+                        self.save_checkpoint(m)
         finally:
             bar.close()
             for mb in self.members:
@@ -455,6 +478,10 @@ class PopulationTrainer:
                        "machine": here, "machines": mb.machines}
             rundir.write_json(mb.out / "summary.json", summary)
             summaries.append(summary)
+        if stopping:
+            where = ", ".join(f"{mb.out} at episode {mb.episode}" for mb in self.members if mb.episode < mb.cfg.n_episodes)
+            raise Interrupted(f"training stopped on request; checkpoints saved ({where or 'every run had finished'}): "
+                              "train again to resume from there")
         return summaries
 
     # ------------------------------------------------------------------ checkpoints (one file per member)
@@ -525,8 +552,8 @@ class Trainer(PopulationTrainer):
         return self.members[0].episode
 
     def train(self, resume: bool = True, progress: bool = True, position: int = 0,  # type: ignore[override]
-              stop_after: int | None = None) -> dict[str, Any]:
-        return super().train(resume, progress, position, stop_after)[0]
+              stop_after: int | None = None, stop: Any = None) -> dict[str, Any]:
+        return super().train(resume, progress, position, stop_after, stop)[0]
 
 
 def epsilon_reset_due(cfg: DQNConfig, episode: int, opened: bool) -> bool:
@@ -600,9 +627,10 @@ def load_model(run_dir: str | Path, size: int | None = None) -> tuple[QNetwork, 
 
 
 def train_population(configs: list[DQNConfig], out_dirs: list[str | Path], progress: bool = True,
-                     device: str = "cpu") -> list[dict]:
+                     device: str = "cpu", stop: Any = None) -> list[dict]:
     """Train a population of runs (one folder each), resuming any that has a checkpoint; their summaries.
 
-    The unit of work of a sweep: one :class:`PopulationTrainer` (all configs must share ``size`` and ``hidden``).
+    The unit of work of a sweep: one :class:`PopulationTrainer` (all configs must share ``size`` and ``hidden``);
+    ``stop`` as in :meth:`PopulationTrainer.train`.
     """
-    return PopulationTrainer(configs, out_dirs, device=device).train(progress=progress)
+    return PopulationTrainer(configs, out_dirs, device=device).train(progress=progress, stop=stop)
