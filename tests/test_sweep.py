@@ -9,6 +9,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -257,3 +258,100 @@ def test_probe_names_a_server_of_another_protocol():
         with pytest.raises(ConnectionError, match=f"Ray cluster at '{address}': port .* is not a Ray head .*it sent b'HTTP/1.1"):
             sweep.probe(address, timeout_s=5)
         t.join(5)
+
+
+def test_local_default_asks_ray_for_a_new_local_instance(tmp_path, monkeypatch):
+    """Without an address, and with --address local, ray.init is asked for a Ray of its own (address='local'),
+    so a cluster file another Ray left under RAY_TMPDIR is not read; no probe of a host called 'local'."""
+    import ray
+
+    (tmp_path / "ray").mkdir()
+    (tmp_path / "ray" / "ray_current_cluster").write_text("127.0.0.1:1\n")  # stale: nothing listens there
+    monkeypatch.setenv("RAY_TMPDIR", str(tmp_path))
+    monkeypatch.setenv("RAY_ADDRESS", "")
+    calls = []
+    monkeypatch.setattr(ray, "is_initialized", lambda: False)
+    monkeypatch.setattr(ray, "init", lambda **kw: calls.append(kw))
+    monkeypatch.setattr(ray, "shutdown", lambda: None)
+    monkeypatch.setattr(sweep, "probe", lambda *a, **k: pytest.fail("probed"))
+    from hsp_lib.rl import raysession
+    monkeypatch.setattr(raysession, "probe", lambda *a, **k: pytest.fail("probed"))
+    for address in (None, "local"):
+        with raysession.ray_session(address, cpus=1):
+            pass
+    assert [c["address"] for c in calls] == ["local", "local"] and calls[0]["num_cpus"] == 1
+
+
+@pytest.mark.slow
+def test_local_sweep_runs_beside_another_ray_whose_cluster_file_it_finds(ray_local, tmp_path):
+    """The default local sweep with RAY_TMPDIR's cluster file naming another Ray that is up (the session's)."""
+    tmpdir = Path(tempfile.mkdtemp(prefix="rt", dir="/tmp"))  # short: Ray's socket paths live under it
+    try:
+        (tmpdir / "ray").mkdir()
+        (tmpdir / "ray" / "ray_current_cluster").write_text(ray_local + "\n")
+        env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"} | {"PYTHONPATH": str(REPO), "RAY_TMPDIR": str(tmpdir)}
+        proc = subprocess.run([sys.executable, "-m", "hsp_lib.rl.sweep", "--root", str(tmp_path), "--size", "8",
+                               "--algorithm", "hsp-dqn", "--seeds", "0", "--set", "n_episodes=3", "--cpus", "1",
+                               "--no-progress"], env=env, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    finally:
+        shutil.rmtree(tmpdir, ignore_errors=True)
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "8x8/hsp-dqn/seed0/model.pt").exists()
+
+
+def test_dry_run_names_the_episode_a_run_resumes_from(tmp_path, capsys):
+    run = tmp_path / "8x8/dqn/seed0"
+    run.mkdir(parents=True)
+    torch.save({"episode": 7}, run / "checkpoint.pt")
+    rc = sweep.main(["--root", str(tmp_path), "--size", "8", "--algorithm", "dqn", "hsp-dqn", "--seeds", "0",
+                     "--set", "n_episodes=20", "--dry-run"])
+    out = capsys.readouterr().out
+    assert rc == 0
+    assert "8x8/dqn/seed0  (20 episodes, resume from episode 7)" in out and "8x8/hsp-dqn/seed0  (20 episodes, to train)" in out
+
+
+def test_progress_counts_the_last_complete_row_of_each_log(tmp_path):
+    (tmp_path / "a").mkdir()
+    counter = sweep._Episodes({"a": tmp_path / "a", "b": tmp_path / "b"})
+    assert counter.count("b") == 0  # no log yet
+    (tmp_path / "a" / "log.csv").write_text("episode,level\n")
+    assert counter.count("a") == 0
+    (tmp_path / "a" / "log.csv").write_text("episode,level\n1,1\n2,1\n3,1\n4,")  # a row being written
+    assert counter.count("a") == 3
+    (tmp_path / "a" / "log.csv").write_text("episode,level\n1,1\n")  # truncated to its checkpoint on resume
+    assert counter.count("a") == 1
+
+
+@pytest.mark.slow
+def test_ctrl_c_saves_each_run_where_it_is_and_the_sweep_resumes_from_there(ray_local, tmp_path):
+    """SIGINT to the sweep's driver: the task ends its episode and checkpoints it (no periodic checkpoint
+    falls in the run), the driver names it; the sweep again resumes there and equals an uninterrupted run."""
+    grid = {"size": 8, "algorithm": "hsp-dqn", "seed": 2, "n_episodes": 40, "checkpoint_every": 1000, "memory": 300}
+    (name, cfg), = sweep.expand(grid).items()
+    train_population([cfg], [tmp_path / "direct"], progress=False)
+    grid_file = tmp_path / "grid.json"
+    grid_file.write_text(json.dumps(grid))
+    root = tmp_path / "s"
+    cmd = [sys.executable, "-m", "hsp_lib.rl.sweep", str(grid_file), "--root", str(root), "--address", ray_local,
+           "--no-progress"]
+    proc = subprocess.Popen(cmd, env=dict(os.environ, PYTHONPATH=str(REPO), RAY_AUTH_MODE="token"), cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 300
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            log = root / name / "log.csv"
+            if log.exists() and log.read_text().count("\n") >= 3:  # two episodes flushed
+                proc.send_signal(signal.SIGINT)
+                break
+            time.sleep(0.05)
+        _, err = proc.communicate(timeout=150)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    episode = torch.load(root / name / "checkpoint.pt", weights_only=True)["episode"]
+    assert 2 <= episode < 40 and f"{name} at episode {episode}" in err, err
+    assert len(pd.read_csv(root / name / "log.csv")) == episode
+    result = sweep.run(grid, root, progress=False)
+    assert result.trained == [name] and attempts(root / name)[-1]["checkpoint_episode"] == episode
+    assert_same_run(root / name, tmp_path / "direct")

@@ -84,11 +84,12 @@ def probe(address: str, timeout_s: float = 10.0) -> None:
 def ray_session(address: str | None = None, cpus: int | None = None, connect_timeout_s: float = 10.0,
                 ship_code: bool | None = None):
     """Ray for one sweep: an existing connection of this process as it is; else the cluster at
-    ``address`` (or ``RAY_ADDRESS``); else an embedded local Ray with ``cpus`` CPUs, shut down after."""
+    ``address`` (or ``RAY_ADDRESS``); else (no address, or ``"local"``) an embedded local Ray with
+    ``cpus`` CPUs, shut down after."""
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     import ray
 
-    address = address or os.environ.get("RAY_ADDRESS") or None
+    address = None if address == "local" else (address or os.environ.get("RAY_ADDRESS") or None)
     if address:
         probe(address, connect_timeout_s)
     if ray.is_initialized():

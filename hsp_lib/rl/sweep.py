@@ -231,6 +231,7 @@ def _checkpoint_episode(run_dir: Path) -> int | None:
 def _train_task(names: list[str], cfg_dicts: list[dict], root: str, marker: str, device: str,
                 lock_timeout_s: float) -> list[dict]:
     """One Ray task: train a population of same-size runs in this worker (skipping finished ones)."""
+    from ..kit.interrupts import stop_on_signals
     from ..kit.machine import keep_freed_memory
     from .training import train_population
 
@@ -248,8 +249,10 @@ def _train_task(names: list[str], cfg_dicts: list[dict], root: str, marker: str,
                        "checkpoint_episode": _checkpoint_episode(dirs[i])}
             with open(dirs[i] / ATTEMPTS, "a") as fh:
                 fh.write(json.dumps(attempt) + "\n")
-        if todo:
-            train_population([configs[i] for i in todo], [dirs[i] for i in todo], progress=False, device=device)
+        if todo:  # a cancel (SIGINT) or SIGTERM: the trainer saves each run where it is, then raises
+            with stop_on_signals() as stop:
+                train_population([configs[i] for i in todo], [dirs[i] for i in todo], progress=False, device=device,
+                                 stop=stop)
     return [{"name": n, "node": node, "pid": os.getpid(), "trained": i in todo} for i, n in enumerate(names)]
 
 
@@ -277,26 +280,25 @@ def populations(runs: Mapping[str, DQNConfig], slots: int, population: int | Non
 
 # ----------------------------------------------------------------------------- progress
 class _Episodes:
-    """Episodes logged so far per run, read incrementally from the shared ``log.csv`` files."""
+    """Episodes done so far per run: the episode number of the last complete row of its ``log.csv``
+    (the trainer flushes the log every :data:`~hsp_lib.rl.training.LOG_FLUSH_S` seconds)."""
 
     def __init__(self, dirs: dict[str, Path]):
         self.dirs = dirs
-        self.state = {n: (0, 0) for n in dirs}  # name -> (bytes read, newlines seen)
 
     def count(self, name: str) -> int:
-        path = self.dirs[name] / "log.csv"
-        offset, lines = self.state[name]
         try:
-            size = path.stat().st_size
-            if size < offset:  # truncated on resume (a resume caught after it regrew is over-counted until the run ends)
-                offset, lines = 0, 0
-            with open(path, "rb") as fh:
-                fh.seek(offset)
-                chunk = fh.read()
+            with open(self.dirs[name] / "log.csv", "rb") as fh:
+                fh.seek(0, os.SEEK_END)
+                fh.seek(max(0, fh.tell() - 4096))
+                tail = fh.read()
         except OSError:
             return 0
-        self.state[name] = (offset + len(chunk), lines + chunk.count(b"\n"))
-        return max(0, self.state[name][1] - 1)  # minus the header
+        rows = tail.split(b"\n")[:-1]  # complete lines only
+        try:
+            return int(rows[-1].split(b",", 1)[0]) if rows else 0
+        except ValueError:  # the header: no episode yet
+            return 0
 
 
 # ----------------------------------------------------------------------------- the sweep
@@ -315,16 +317,20 @@ def run(configs_or_grid: Any, root: str | Path, address: str | None = None, cpus
         cpus_per_task: float = 1, population: int | None = None, max_retries: int = 3, device: str = "cpu",
         gpus_per_task: float = 0, progress: bool = True, connect_timeout_s: float = 10.0,
         lock_timeout_s: float = 300.0, table_name: str | None = "sweep", ship_code: bool | None = None,
-        poll_s: float = 1.0) -> SweepResult:
+        poll_s: float = 1.0, grace_s: float = 120.0) -> SweepResult:
     """Train every run of a sweep on Ray into ``root/<name>/``; the sweep's results table.
 
     ``configs_or_grid``: a grid mapping (see the module docstring), a ``name -> DQNConfig`` dict or a
     list of configs. ``address``: a Ray cluster (``host:port``, ``ray://host:10001``, ``auto``; default
-    ``RAY_ADDRESS``); none starts Ray inside this process with ``cpus`` CPUs (default: all) and stops
+    ``RAY_ADDRESS``); none (or ``"local"``) starts Ray inside this process with ``cpus`` CPUs (default: all) and stops
     it after; a Ray this process already started is used as it is. ``cpus`` on a cluster caps the CPUs
     the sweep uses at once. ``max_retries``: times Ray reruns a task whose worker died or that raised
     an ``OSError`` (each retry resumes from the checkpoints). Finished runs are skipped; the table
     (one row per run) is written to ``root/<table_name>.csv`` and ``.md`` unless ``table_name`` is None.
+
+    Ctrl-C (:class:`KeyboardInterrupt`) asks every running task to stop: each ends the episodes under way
+    and saves its runs' checkpoints there (:meth:`~hsp_lib.rl.training.PopulationTrainer.train`), waited
+    for up to ``grace_s`` seconds (a second Ctrl-C stops at once); a new sweep resumes from them.
     """
     t_start = time.perf_counter()
     runs = as_runs(configs_or_grid)
@@ -349,7 +355,7 @@ def run(configs_or_grid: Any, root: str | Path, address: str | None = None, cpus
             queue = populations(todo, slots, 1 if population is None and device == "cpu" else population)
             try:
                 trained, failures = _drive(ray, task, queue, runs, dirs, done, str(root.resolve()), marker, device,
-                                           lock_timeout_s, slots, progress, poll_s)
+                                           lock_timeout_s, slots, progress, poll_s, grace_s)
             finally:
                 marker_file.unlink(missing_ok=True)
     summaries = {n: json.loads((dirs[n] / "summary.json").read_text()) for n in runs if n not in failures}
@@ -364,8 +370,8 @@ def run(configs_or_grid: Any, root: str | Path, address: str | None = None, cpus
     return SweepResult(runs, dirs, summaries, table, trained, round(time.perf_counter() - t_start, 3))
 
 
-def _drive(ray, task, queue, runs, dirs, done, root, marker, device, lock_timeout_s, slots, progress, poll_s
-           ) -> tuple[list[str], dict[str, str]]:
+def _drive(ray, task, queue, runs, dirs, done, root, marker, device, lock_timeout_s, slots, progress, poll_s,
+           grace_s) -> tuple[list[str], dict[str, str]]:
     """Submit the populations (at most ``slots`` at once), follow them, one progress bar for all."""
     from tqdm.auto import tqdm
 
@@ -409,15 +415,34 @@ def _drive(ray, task, queue, runs, dirs, done, root, marker, device, lock_timeou
                 finished.update(n for n in names if n not in failures)
             refresh()
     except KeyboardInterrupt:
-        for ref in pending:
-            ray.cancel(ref, force=True)
         bar.close()
+        _stop_tasks(ray, list(pending), grace_s)
         n_done = len(done) + sum(is_finished(dirs[n], runs[n]) for n in open_runs)
-        print(f"sweep interrupted: {n_done} of {len(runs)} runs finished; run it again to resume the others "
-              "from their checkpoints", file=sys.stderr)
+        saved = [f"{n} at episode {_checkpoint_episode(dirs[n])}" for n in open_runs
+                 if not is_finished(dirs[n], runs[n]) and _checkpoint_episode(dirs[n])]
+        print(f"sweep interrupted: {n_done} of {len(runs)} runs finished"
+              + (f"; checkpoints of {'; '.join(saved)}" if saved else "")
+              + "; run it again to resume the others from their checkpoints", file=sys.stderr)
         raise
     bar.close()
     return trained, failures
+
+
+def _stop_tasks(ray, refs: list, grace_s: float) -> None:
+    """Ask running tasks to stop (each saves its checkpoints, :func:`_train_task`); wait up to ``grace_s``;
+    force what is left (and everything on a second Ctrl-C)."""
+    for ref in refs:
+        ray.cancel(ref, force=False)  # a KeyboardInterrupt (SIGINT handler) in the task's worker
+    if refs:
+        print(f"sweep: stopping {len(refs)} task(s); each saves its runs where they are "
+              "(Ctrl-C again to stop at once, losing what is not saved)", file=sys.stderr, flush=True)
+    try:
+        ray.wait(refs, num_returns=len(refs), timeout=grace_s)
+    except KeyboardInterrupt:
+        pass
+    for ref in refs:
+        with contextlib.suppress(Exception):
+            ray.cancel(ref, force=True)
 
 
 def results_table(runs: Mapping[str, DQNConfig], dirs: Mapping[str, Path], summaries: Mapping[str, dict]) -> pd.DataFrame:
@@ -493,7 +518,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--algorithm", nargs="+", help="algorithms (axis): dqn hsp-dqn hsp-gated")
     ap.add_argument("--seeds", type=int, nargs="+", help="seeds (axis)")
     ap.add_argument("--set", action="append", metavar="FIELD=V[,V...]", help="any DQNConfig field; several values make an axis")
-    ap.add_argument("--address", default=None, help="Ray cluster address (default: RAY_ADDRESS, else a local Ray)")
+    ap.add_argument("--address", default=None,
+                    help="Ray cluster: host:port, ray://host:10001, auto (the cluster this machine runs), or local "
+                         "(a Ray of the sweep's own; the default when RAY_ADDRESS is not set)")
     ap.add_argument("--cpus", type=int, default=None, help="CPUs for the sweep (local Ray: its size; cluster: a cap)")
     ap.add_argument("--cpus-per-task", type=float, default=1, help="CPUs each population task asks for")
     ap.add_argument("--population", type=int, default=None,
@@ -507,7 +534,9 @@ def main(argv: list[str] | None = None) -> int:
         runs = as_runs(grid_from_args(args), source=args.grid or "flags")
         if args.dry_run:
             for n, c in runs.items():
-                state = "finished" if is_finished(Path(args.root) / n, c) else "to train"
+                episode = _checkpoint_episode(Path(args.root) / n)
+                state = ("finished" if is_finished(Path(args.root) / n, c)
+                         else f"resume from episode {episode}" if episode else "to train")
                 print(f"{n}  ({c.n_episodes} episodes, {state})")
             return 0
         result = run(runs, args.root, address=args.address, cpus=args.cpus, cpus_per_task=args.cpus_per_task,
