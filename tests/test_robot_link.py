@@ -285,10 +285,11 @@ def run_cli(*args):
 
 @pytest.mark.slow
 def test_cli_defaults_to_the_simulator(tmp_path):
-    p = run_cli("--calibration", "table3", "--sim-time-scale", "50", "--out", str(tmp_path))
+    p = run_cli("--calibration", "table3", "--sim-time-scale", "50", "--out", str(tmp_path), "--json")
     assert p.returncode == 0, p.stderr[-2000:]
     out = json.loads(p.stdout.strip().splitlines()[-1])
-    assert out["outcome"] == "reached"
+    assert out["outcome"] == "reached" and out["log"] == str(tmp_path / "live_log.json")
+    assert out["plan"] and set(out["plan"]) <= {"turn_left", "turn_right", "forward"}
     log = json.loads((tmp_path / "live_log.json").read_text())
     assert log["summary"]["outcome"] == "reached"
     from pathlib import Path
@@ -297,6 +298,41 @@ def test_cli_defaults_to_the_simulator(tmp_path):
     with Image.open(out["animation"]) as gif:  # the run as the camera saw it: one frame per pose at least
         assert Path(out["animation"]) == tmp_path / "live_run.gif"
         assert gif.n_frames >= len(log["trajectory"]) and gif.size == (400, 300)
+
+
+@pytest.mark.slow
+def test_cli_from_another_folder_uses_the_repositorys_files_and_says_where_its_log_is(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    elsewhere, out = tmp_path / "elsewhere", tmp_path / "out"
+    elsewhere.mkdir()
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    p = subprocess.run([sys.executable, "-m", "hsp_lib.robot.live", "--sim-time-scale", "50", "--out", str(out)],
+                       capture_output=True, text=True, timeout=300, cwd=elsewhere, env=env)
+    assert p.returncode in (0, 1), p.stderr[-2000:]  # the default calibration (notebook 06's file) was found
+    lines = p.stdout.strip().splitlines()
+    assert lines[0].startswith("live run: ") and lines[1].startswith("plan: ")
+    assert set(lines[1][len("plan: "):].split(", ")) <= {"turn_left", "turn_right", "forward"}
+    assert f"log: {out / 'live_log.json'}" in lines and f"animation: {out / 'live_run.gif'}" in lines
+    assert list(elsewhere.iterdir()) == []  # nothing written into the current folder
+
+
+def test_cli_refusals_name_what_is_missing_and_leave_no_earlier_gif(tmp_path, capsys):
+    from hsp_lib.robot import live
+
+    (tmp_path / "live_run.gif").write_bytes(b"GIF89a an earlier run")
+    assert live.main(["--port", "/dev/ttyUSB9", "--out", str(tmp_path)]) == live.EXIT_FAILED
+    err = capsys.readouterr().err
+    assert "--port /dev/ttyUSB9 without --camera" in err and "real camera" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "live_run.gif").exists()  # the earlier run's GIF is not left beside this log
+    assert json.loads((tmp_path / "live_log.json").read_text())["summary"]["outcome"] == "failed"
+    assert live.main(["--calibration", str(tmp_path / "nosuch.json"), "--out", str(tmp_path)]) == live.EXIT_FAILED
+    err = capsys.readouterr().err
+    assert f"--calibration {tmp_path / 'nosuch.json'}: no such file" in err and "--calibration table3" in err
+    assert "explicitly" not in err and len(err.strip().splitlines()) == 1
+    assert live.DEFAULT_CALIBRATION.is_absolute() and live.DEFAULT_OUT.is_absolute()  # not from the current folder
 
 
 @pytest.mark.slow

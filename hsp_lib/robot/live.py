@@ -382,7 +382,10 @@ def live_floor(calibration: Calibration, grid_step: str = "floor", sim_camera: s
 
 
 # ----------------------------------------------------------------------------- one call: hardware or simulator
-DEFAULT_MODEL = Path(__file__).resolve().parents[2] / "results" / "runs" / run_name(16, "hsp-dqn", 0)
+REPO = Path(__file__).resolve().parents[2]
+DEFAULT_MODEL = REPO / "results" / "runs" / run_name(16, "hsp-dqn", 0)
+DEFAULT_CALIBRATION = REPO / "results" / "calibration" / "calibration.json"
+DEFAULT_OUT = REPO / "results" / "live" / "cli"  # git-ignored
 
 
 def run_live(port: str | None = None, camera: str | None = None, *, model_dir=DEFAULT_MODEL, calibration=None,
@@ -432,9 +435,27 @@ class Terminated(BaseException):
     """SIGTERM arrived (raised in the main thread so the run stops the robot and writes its log)."""
 
 
+def _setup_failed(out, error: str, calibration=None) -> int:
+    """The CLI's refusal before the run: the log says why, one line on stderr says it and where the log is."""
+    write_log(out, summary=summarise(None, "failed", error, wall_s=0.0),
+              events=[{"t": 0.0, "ev": "setup_failed", "error": error}], trajectory=[], timings_ms={}, config=None,
+              calibration=calibration)
+    print(f"live run failed: {error.split(': ', 1)[-1]} (log in {Path(out) / 'live_log.json'})", file=sys.stderr)
+    return EXIT_FAILED
+
+
+def _report(summary: dict, log: Path, gif: Path | None) -> str:
+    """What the CLI prints after a run: the outcome, the plan as action names, where the log and GIF are."""
+    plan = ", ".join(ACTION_NAMES.get(a, str(a)) for a in summary["plan"]) or "(none)"
+    return "\n".join([f"live run: {summary['outcome']} after {summary['actions']} actions and {summary['corrections']} "
+                      f"corrections in {summary['wall_s']:.1f} s", f"plan: {plan}", f"log: {log}"]
+                     + ([f"animation: {gif}"] if gif else []))
+
+
 def main(argv=None) -> int:
     """``python -m hsp_lib.robot.live``. Exit status: 0 reached, 1 gave up, 2 failed (the error on one
-    line), 130 interrupted by Ctrl-C, 143 by SIGTERM; the log is written in every case."""
+    line), 130 interrupted by Ctrl-C, 143 by SIGTERM; the log is written in every case. Default paths are
+    the repository's, whatever the current folder; the paths given are taken from the current folder."""
     import argparse
 
     from .simrobot import SimParams
@@ -447,9 +468,9 @@ def main(argv=None) -> int:
     ap.add_argument("--camera", help="camera: device index, video file or RTSP/HTTP URL; none: simulated")
     ap.add_argument("--robot-id", type=int, default=1, help="the robot's radio id")
     ap.add_argument("--model", default=str(DEFAULT_MODEL), help="run folder of the trained HSP-DQN (model.pt + config.json)")
-    ap.add_argument("--calibration", default="results/calibration/calibration.json",
+    ap.add_argument("--calibration", default=str(DEFAULT_CALIBRATION),
                     help="notebook 06's calibration file ('table3' for the paper's Table 3, unit reading)")
-    ap.add_argument("--out", default="results/live/cli", help="folder for live_log.json (git-ignored)")
+    ap.add_argument("--out", default=str(DEFAULT_OUT), help="folder for live_log.json and the GIF")
     ap.add_argument("--sim-seed", type=int, default=0, help="simulated robot: seed of its hidden constants and noise")
     ap.add_argument("--sim-pose", type=float, nargs=3, default=(45.0, 40.0, 200.0), metavar=("X_CM", "Y_CM", "DEG"),
                     help="simulated robot: start pose")
@@ -467,28 +488,33 @@ def main(argv=None) -> int:
     ap.add_argument("--floor-tilt-max-deg", type=float, default=8.0,
                     help="simulated hidden camera: notebook 06's floor_tilt_max_deg")
     ap.add_argument("--animation", default="live_run.gif", help="GIF of the run under --out ('' for none)")
+    ap.add_argument("--json", action="store_true", help="print the summary as one JSON line instead")
     a = ap.parse_args(argv)
     from .liveplot import FrameTape, write_animation
     tape = FrameTape()
+    if a.animation:
+        (Path(a.out) / a.animation).unlink(missing_ok=True)  # a failed run never leaves an earlier run's GIF
+    if a.port and not a.camera:
+        return _setup_failed(a.out, f"ValueError: --port {a.port} without --camera: a real robot needs a real camera "
+                                    "(--camera: a device index, video file or RTSP/HTTP URL); the simulated camera "
+                                    "sees only the simulated robot (leave --port out for both)")
     cal = Calibration.table3("unit") if a.calibration == "table3" else a.calibration
-    sim_camera = None
     try:
         loaded = cal if isinstance(cal, Calibration) else Calibration.load(cal)
-    except (OSError, ValueError):
-        loaded = None                    # run_live names the file's problem (and writes the log)
-    if loaded is not None:
-        step = a.grid_step if a.grid_step != "auto" else ("floor" if loaded.floor is not None else "box")
-        kind = None if a.camera else (a.sim_camera if a.sim_camera != "auto" else
-                                      ("hidden" if loaded.floor is not None else "perfect"))
-        try:
-            cal, model, _ = live_floor(loaded, step, kind, a.floor_camera_seed, a.floor_tilt_max_deg, where=str(a.calibration))
-        except ValueError as e:
-            write_log(a.out, summary=summarise(None, "failed", f"ValueError: {e}", wall_s=0.0),
-                      events=[{"t": 0.0, "ev": "setup_failed", "error": f"ValueError: {e}"}], trajectory=[],
-                      timings_ms={}, config=None, calibration=loaded.as_dict())
-            print(f"live run failed: {e} (log in {Path(a.out) / 'live_log.json'})", file=sys.stderr)
-            return EXIT_FAILED
-        sim_camera = None if a.camera else {"camera_model": model}
+    except FileNotFoundError:
+        return _setup_failed(a.out, f"FileNotFoundError: --calibration {a.calibration}: no such file; run notebook "
+                                    f"06_robot_calibration (it writes {DEFAULT_CALIBRATION}) or use --calibration table3 "
+                                    "(the paper's Table 3, unit reading)")
+    except (OSError, ValueError) as e:
+        return _setup_failed(a.out, f"{type(e).__name__}: --calibration: {e}")
+    step = a.grid_step if a.grid_step != "auto" else ("floor" if loaded.floor is not None else "box")
+    kind = None if a.camera else (a.sim_camera if a.sim_camera != "auto" else
+                                  ("hidden" if loaded.floor is not None else "perfect"))
+    try:
+        cal, model, _ = live_floor(loaded, step, kind, a.floor_camera_seed, a.floor_tilt_max_deg, where=str(a.calibration))
+    except ValueError as e:
+        return _setup_failed(a.out, f"ValueError: {e}", loaded.as_dict())
+    sim_camera = None if a.camera else {"camera_model": model}
     sim = SimParams(robot_id=a.robot_id, seed=a.sim_seed, x=a.sim_pose[0], y=a.sim_pose[1], heading=a.sim_pose[2],
                     time_scale=a.sim_time_scale)
     log = Path(a.out) / "live_log.json"
@@ -519,8 +545,12 @@ def main(argv=None) -> int:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     gif = write_animation(tape, Path(a.out) / a.animation) if a.animation else None
-    print(json.dumps({k: summary[k] for k in ("outcome", "actions", "corrections", "plan", "wall_s")}
-                     | {"animation": str(gif) if gif else None}))
+    if a.json:
+        print(json.dumps({k: summary[k] for k in ("outcome", "actions", "corrections", "wall_s")}
+                         | {"plan": [ACTION_NAMES.get(x, x) for x in summary["plan"]], "log": str(log.resolve()),
+                            "animation": str(gif) if gif else None}))
+    else:
+        print(_report(summary, log.resolve(), gif))
     return EXIT_REACHED if summary["outcome"] == "reached" else EXIT_NOT_REACHED
 
 
