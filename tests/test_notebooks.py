@@ -502,3 +502,51 @@ def test_detector_section_names_the_weakest_bucket():
         vision_report.bucket_summary(b.drop(columns="err_cm_p95"))
     with pytest.raises(ValueError, match="no bucket besides 'all'"):
         vision_report.bucket_summary(b[b.bucket == "all"])
+
+
+# ----------------------------------------------------------------------------- what a newcomer sees
+def test_paper_profile_refuses_overrides_on_the_committed_results(capsys):
+    manifest = REPO / "results" / "manifest.json"
+    before = manifest.stat().st_mtime_ns
+    assert runner.main(["run", "01", "--profile", "paper", "-p", "tile_size", "8"]) == 2
+    err = capsys.readouterr().err
+    assert "-p tile_size 8: the paper profile writes the committed results/" in err and "--results DIR" in err
+    assert manifest.stat().st_mtime_ns == before  # nothing ran
+
+
+def test_runner_prints_one_line_per_notebook_and_logs_the_rest(tmp_path, monkeypatch, capsys):
+    _fake_project(tmp_path, monkeypatch, '# %% tags=["parameters"]\nresults_dir: str = ""  # out\n\n'
+                  '# %%\nfrom hsp_lib.kit.record import Recorder\nprint("detail " * 50)\n'
+                  'rec = Recorder("01_fake", results_dir)\nrec.save()\n')
+    monkeypatch.setenv("HSP_SCRATCH_DIR", str(tmp_path / "scratch"))
+    assert runner.main(["run", "--profile", "t", "--results", str(tmp_path / "r")]) == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    log = tmp_path / "scratch" / "logs" / "t.log"
+    assert len(out) == 3 and f"details -> {log}" in out[0], out
+    assert out[1].startswith("[1/1] 01_fake: ok in ") and out[1].endswith(f"-> {tmp_path / 'r' / '01_fake'}/")
+    assert "detail detail" not in "\n".join(out) and "detail detail" in log.read_text()
+
+
+@pytest.mark.slow
+def test_plain_papermill_only_warns_about_an_unknown_name_where_the_runner_refuses(tmp_path, monkeypatch, capsys):
+    """What the README says holds: the runner checks names and values; plain papermill passes an unknown
+    name to the notebook with a warning (the notebook runs with its defaults)."""
+    nbdir = _fake_project(tmp_path, monkeypatch, '# %% tags=["parameters"]\nresults_dir: str = ""  # out\n'
+                          'tile_size: int = 32  # px\n\n# %%\nprint(tile_size)\n')
+    assert runner.main(["run", "--profile", "t", "--results", str(tmp_path / "r"), "-p", "tile_sise", "8"]) == 2
+    assert "-p tile_sise: unknown parameter name" in capsys.readouterr().err
+    p = subprocess.run([str(Path(sys.executable).parent / "papermill"), str(nbdir / "01_fake.ipynb"), str(tmp_path / "o.ipynb"),
+                        "-p", "tile_sise", "8", "--no-progress-bar", "-k", "python3"], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0 and "Passed unknown parameter: tile_sise" in p.stderr, p.stderr[-2000:]
+
+
+def test_readme_quotes_the_profiles_expected_durations():
+    """One source for every expected duration: the profiles' expected_minutes (the runner prints them)."""
+    readme = (REPO / "README.md").read_text()
+    for target, profile in (("smoke", "smoke"), ("reproduce", "paper")):
+        quoted = f"`make {target}` ({runner.minutes_str(runner.expected_minutes(profile))}"
+        assert quoted in readme, quoted
+    stated = re.compile(r"(make smoke|make reproduce|smoke profile|paper profile)[^.\n]{0,80}?\b\d+(\.\d+)? ?(min|minutes|h|hours)\b")
+    for path in [REPO / "Makefile", *(REPO / "docs").glob("*.md"), *(REPO / "notebooks" / "profiles").glob("*.yaml")]:
+        found = stated.search(path.read_text())
+        assert found is None, f"{path.name} states a duration of its own: {found.group(0)!r}"

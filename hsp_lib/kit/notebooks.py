@@ -2,7 +2,7 @@
 
     python -m hsp_lib.kit.notebooks --list                       # notebooks in order, with parameters
     python -m hsp_lib.kit.notebooks run --profile smoke          # all of them, quick look
-    python -m hsp_lib.kit.notebooks run 01_environment_analysis --profile paper -p seed 3
+    python -m hsp_lib.kit.notebooks run 01_environment_analysis --profile paper -p seed 3 --results /tmp/mine
     python -m hsp_lib.kit.notebooks sync                         # regenerate .ipynb from the .py sources
 
 Notebooks are authored as jupytext percent-format ``notebooks/NN_name.py`` files (readable diffs)
@@ -19,7 +19,13 @@ library versions and the files written (path, sha256).
 Where results go: ``--results`` if given, else the profile's ``results_dir``, else the git-ignored
 scratch folder ``results/scratch/``. Only the ``paper`` profile may write the committed ``results/``
 (``hsp_lib.kit.record.results_root`` refuses it to everything else, plain papermill and JupyterLab
-included), so the committed files and their manifest stay in step.
+included), so the committed files and their manifest stay in step; and only with the profile's own
+values: ``-p`` there is refused unless ``--results`` names the folder (naming ``results`` itself
+replaces the committed results with the overridden ones, said on stderr before anything runs).
+
+The console gets one line per notebook (its time and its folder); the cell-by-cell progress and the
+notebooks' own output go to :func:`log_path` (git-ignored). Expected durations have one source, the
+profiles' ``expected_minutes`` (:func:`expected_minutes`), which the runner prints and the README quotes.
 """
 from __future__ import annotations
 
@@ -328,6 +334,20 @@ def plan(names: list[str], profile: str, overrides: list[tuple[str, str]]) -> li
     return jobs
 
 
+def expected_minutes(profile: str) -> float:
+    """A profile's expected duration, all notebooks in order: the sum of its ``expected_minutes``."""
+    return sum(float((e or {}).get("expected_minutes", 0)) for e in (load_profile(profile).get("notebooks") or {}).values())
+
+
+def log_path(profile: str) -> Path:
+    """Where a run of ``profile`` logs its cells and the notebooks' output (rewritten by every run)."""
+    return scratch_root() / "logs" / f"{profile}.log"
+
+
+def _shown(path: Path) -> str:
+    return str(path.relative_to(REPO)) if path.is_relative_to(REPO) else str(path)
+
+
 def minutes_str(minutes: float) -> str:
     """'under 1 min' below a minute, else 'about N min'."""
     return "under 1 min" if minutes < 1 else f"about {minutes:.0f} min"
@@ -500,6 +520,7 @@ def run(names: list[str], profile: str, overrides: list[tuple[str, str]], result
     from papermill.exceptions import PapermillExecutionError
 
     prof = load_profile(profile)
+    named = results is not None
     results = Path(results or prof.get("results_dir") or scratch_root())
     if not results.is_absolute():
         results = REPO / results
@@ -510,11 +531,29 @@ def run(names: list[str], profile: str, overrides: list[tuple[str, str]], result
     if stale:
         raise RunnerError(f"notebooks out of sync with their .py sources: {stale}; run `python -m hsp_lib.kit.notebooks sync`")
     jobs = plan(names, profile, overrides)
-    # Cell-by-cell progress and the notebooks' own output (tqdm bars included) go to the log.
-    logging.basicConfig(level=logging.INFO, format="    %(message)s")
+    if overrides and results.resolve() == COMMITTED_RESULTS.resolve():
+        given = " ".join(f"-p {k} {v}" for k, v in overrides)
+        if not named:
+            raise RunnerError(f"{given}: the {profile} profile writes the committed results/, which hold its own values; "
+                              "name a results folder for a run with other values (--results DIR), or --results results "
+                              "to replace the committed results with these on purpose")
+        print(f"WARNING: {given} replaces the committed results of {', '.join(j[0] for j in jobs)} in {results} "
+              "(its files and manifest entries) with results of other values than the profile's", file=sys.stderr)
     timeout = int(timeout_s or prof.get("timeout_s") or 3600)
     total = sum(job[-1] for job in jobs)
-    print(f"profile {profile}: {len(jobs)} notebook(s), expected {minutes_str(total)} on 2 cores; results -> {results}")
+    log_file = log_path(profile)
+    log_file.parent.mkdir(parents=True, exist_ok=True)
+    print(f"profile {profile}: {len(jobs)} notebook(s), expected {minutes_str(total)} on 2 cores; "
+          f"results -> {_shown(results)}; details -> {_shown(log_file)}", flush=True)
+    # Cell-by-cell progress and the notebooks' own output (tqdm bars included) go to the log file only.
+    pm_logger = logging.getLogger("papermill")
+    handler = logging.FileHandler(log_file, mode="w")
+    handler.setFormatter(logging.Formatter("    %(message)s"))
+    saved = pm_logger.level, pm_logger.propagate
+    pm_logger.addHandler(handler)
+    pm_logger.setLevel(logging.INFO)
+    pm_logger.propagate = False
+    t_run = time.perf_counter()
     commit = _git("rev-parse", "HEAD") or "unknown"
     dirty = code_dirty()
     previous = os.environ.get(PROFILE_ENV)
@@ -529,7 +568,7 @@ def run(names: list[str], profile: str, overrides: list[tuple[str, str]], result
             (out_dir / METRICS_FILE).unlink(missing_ok=True)
             executed = out_dir / f"{nb}.ipynb"
             all_params = {**params, "results_dir": str(results)}
-            print(f"[{i}/{len(jobs)}] {nb} ({minutes_str(minutes)}) parameters {params}", flush=True)
+            handler.stream.write(f"[{i}/{len(jobs)}] {nb}: parameters {params}\n")
             start, t0 = dt.datetime.now(dt.UTC), time.perf_counter()
             error = None
             try:
@@ -570,15 +609,24 @@ def run(names: list[str], profile: str, overrides: list[tuple[str, str]], result
                 "files": files,
             })
             if error:
-                print(f"FAILED {nb} after {wall:.1f}s: {error}\n  executed copy: {executed}", file=sys.stderr)
+                print(f"[{i}/{len(jobs)}] {nb}: FAILED after {wall:.1f} s: {error}\n  executed copy: {executed}; "
+                      f"log: {_shown(log_file)}", file=sys.stderr)
                 return 1
             if not metrics_path.exists():
-                print(f"FAILED {nb}: it recorded no {METRICS_FILE} (the notebook must call rec.save())", file=sys.stderr)
+                print(f"[{i}/{len(jobs)}] {nb}: FAILED: it recorded no {METRICS_FILE} (the notebook must call rec.save())",
+                      file=sys.stderr)
                 return 1
             write_report(results)
-            print(f"[{i}/{len(jobs)}] {nb} done in {wall:.1f}s", flush=True)
+            print(f"[{i}/{len(jobs)}] {nb}: ok in {wall:.1f} s (expected {minutes_str(minutes)}) -> {_shown(out_dir)}/",
+                  flush=True)
+        print(f"{len(jobs)} notebook(s) in {(time.perf_counter() - t_run) / 60:.1f} min; results in {_shown(results)}"
+              + (f", the paper beside the kit in {_shown(results / REPORT)}" if (results / REPORT).exists() else ""))
         return 0
     finally:
+        pm_logger.removeHandler(handler)
+        handler.close()
+        pm_logger.setLevel(saved[0])
+        pm_logger.propagate = saved[1]
         if previous is None:
             os.environ.pop(PROFILE_ENV, None)
         else:

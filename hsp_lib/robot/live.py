@@ -444,7 +444,7 @@ def _setup_failed(out, error: str, calibration=None) -> int:
     return EXIT_FAILED
 
 
-def _report(summary: dict, log: Path, gif: Path | None) -> str:
+def _describe(summary: dict, log: Path, gif: Path | None) -> str:
     """What the CLI prints after a run: the outcome, the plan as action names, where the log and GIF are."""
     plan = ", ".join(ACTION_NAMES.get(a, str(a)) for a in summary["plan"]) or "(none)"
     return "\n".join([f"live run: {summary['outcome']} after {summary['actions']} actions and {summary['corrections']} "
@@ -550,7 +550,7 @@ def main(argv=None) -> int:
                          | {"plan": [ACTION_NAMES.get(x, x) for x in summary["plan"]], "log": str(log.resolve()),
                             "animation": str(gif) if gif else None}))
     else:
-        print(_report(summary, log.resolve(), gif))
+        print(_describe(summary, log.resolve(), gif.resolve() if gif else None))
     return EXIT_REACHED if summary["outcome"] == "reached" else EXIT_NOT_REACHED
 
 

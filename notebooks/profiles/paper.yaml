@@ -1,4 +1,7 @@
 # paper profile: the whole reproduction with the paper's values. Results go to results/ (committed).
+# expected_minutes: what each notebook took on a 2-core machine on a clone (the committed runs reused),
+# as wall_s in results/manifest.json records it: the one source of the durations the runner prints and
+# the README quotes (tests/test_notebooks.py keeps the README in step).
 results_dir: results
 timeout_s: 7200  # per-cell execution timeout, seconds
 notebooks:
@@ -6,26 +9,26 @@ notebooks:
     expected_minutes: 0.5
     parameters: {}
   02_training:
-    expected_minutes: 40  # its longest run, 16x16 DQN under (g), took 42 minutes in the study beside other runs
+    expected_minutes: 0.5  # from the committed runs; training them again (-p resume false): its longest run, 16x16 DQN under (g), took 42 minutes in the study beside other runs
     parameters:
       skip_runs: ["16x16/hsp-gated"]  # about 15 more minutes on 2 cores; run it with -p skip_runs "[]"
   03_evaluation:
-    expected_minutes: 1
+    expected_minutes: 0.5
     parameters:
       skip_runs: ["16x16/hsp-gated"]
   04_detector_training:
-    expected_minutes: 26  # the widened recipe (26 minutes end to end on 2 cores, 2026-12-14): two fine-tune phases, the decoding rules' tuning renders, the evaluation
+    expected_minutes: 30  # the widened recipe (30 minutes end to end on 2 cores, 2026-12-21): two fine-tune phases, the decoding rules' tuning renders, the evaluation
     parameters: {retrain: true, train_recipe: widened, evaluate: trained, n_eval_images: 600, n_latency_frames: 20}
   05_angle_algorithm:
-    expected_minutes: 5
+    expected_minutes: 17
     parameters: {heading_step_deg: 1.0, n_detector_headings: 360}
   06_robot_calibration:
-    expected_minutes: 5
+    expected_minutes: 2
     parameters: {}
   07_live_run:
     expected_minutes: 0.5
     parameters: {}
   08_open_choices:
-    expected_minutes: 1400  # about 40 CPU-hours on this 2-core machine, two runs at a time (the notebook's cost table has the measured total); resumes when run again
+    expected_minutes: 0.5  # analyses the committed runs; training the study from scratch is about 40 CPU-hours on this 2-core machine, two runs at a time (the notebook's cost table has the measured total; docs/study.md); resumes when run again
     timeout_s: 259200  # its training cells run for hours: three days per cell
     parameters: {workers: 2}  # two runs at a time, one per core (one run per task: the notebook's default population 1)

@@ -1,4 +1,5 @@
-# smoke profile: the quick look (all notebooks, small sizes), under 10 minutes on 2 cores.
+# smoke profile: the quick look (all notebooks, small sizes); expected_minutes: each notebook's time on 2 cores
+# (the one source of the durations the runner prints and the README quotes).
 # Results go to results/smoke/ (ignored by git) so the committed paper results stay intact.
 results_dir: results/smoke
 timeout_s: 900  # per-cell execution timeout, seconds
