@@ -568,7 +568,7 @@ def run(names: list[str], profile: str, overrides: list[tuple[str, str]], result
             (out_dir / METRICS_FILE).unlink(missing_ok=True)
             executed = out_dir / f"{nb}.ipynb"
             all_params = {**params, "results_dir": str(results)}
-            handler.stream.write(f"[{i}/{len(jobs)}] {nb}: parameters {params}\n")
+            pm_logger.info(f"[{i}/{len(jobs)}] {nb}: parameters {params}")
             start, t0 = dt.datetime.now(dt.UTC), time.perf_counter()
             error = None
             try:
