@@ -183,6 +183,12 @@ for size in sizes:
         ax.set_ylabel("reward"); ax.set_ylim(-0.02, 1.3); ax.set_yticks([0, 0.25, 0.5, 0.75, 1.0])
         ax.set_title(f"{algo}, {size}x{size}", fontsize=10)
         ax.legend(loc="upper right", fontsize=7, ncol=min(4, len(seeds) + 1), markerscale=6)  # above reward 1
+        if algo == "hsp-gated" and "hsp-dqn" in runs_of[size] and all(
+                logs[run_name(size, algo, s)].drop(columns="wall_s").equals(logs[run_name(size, "hsp-dqn", s)].drop(columns="wall_s"))
+                for s in seeds):
+            note = "identical to HSP-DQN: in runs this short the success gate changed nothing"
+            ax.text(0.01, 0.96, note, transform=ax.transAxes, fontsize=8, va="top")
+            print(f"{size}x{size} hsp-gated: {note}")
     axes[-1, 0].set_xlabel("episode")
     rec.figure(fig, f"fig{7 if size == 8 else 9}_rewards_{size}x{size}")
 

@@ -31,7 +31,7 @@ import pandas as pd
 from IPython.display import display
 
 from hsp_lib.kit.record import Recorder
-from hsp_lib.kit.style import ALGORITHM_COLORS
+from hsp_lib.kit.style import ALGORITHM_COLORS, outcome_cmap
 from hsp_lib.rl import evaluation as ev
 from hsp_lib.rl import gridworld as gw
 from hsp_lib.rl import report as rl_report
@@ -88,10 +88,10 @@ for r, algo in enumerate(algos):
         part = df[df["dir"] == d]
         img[part.y - 1, part.x - 1] = part.success.astype(float)
         ax = axes[r, d]
-        ax.imshow(img, cmap="RdYlGn", vmin=0, vmax=1)
+        ax.imshow(img, cmap=outcome_cmap(), vmin=0, vmax=1)
         ax.plot(size - 3, size - 3, "s", color="gold", ms=6)
         ax.set_title(f"{algo}, facing {gw.DIR_NAMES[d]}", fontsize=9); ax.axis("off")
-fig.suptitle(f"Figure 29(a): greedy success per start state, {size}x{size} (green: reaches the goal)")
+fig.suptitle(f"Figure 29(a): greedy success per start state, {size}x{size} (blue: reaches the goal, orange: fails)")
 rec.figure(fig, "fig29a_success_per_start")
 
 fig, ax = plt.subplots(figsize=(12, 4))

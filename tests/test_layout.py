@@ -138,3 +138,16 @@ def test_the_checker_sees_an_upward_import(tmp_path):
     deps = _imports("hsp_lib.rl.x", p, {"hsp_lib.robot", "hsp_lib.robot.live", "hsp_lib.rl.x"})
     assert "hsp_lib.robot.live" in deps
     assert _upward({"hsp_lib.rl.x": deps}) == ["hsp_lib.rl.x -> hsp_lib.robot", "hsp_lib.rl.x -> hsp_lib.robot.live"]
+
+
+def test_one_colour_blind_safe_palette():
+    """The kit's colours are the Okabe-Ito palette; no red-green colour map or pair is the only cue anywhere."""
+    from hsp_lib.kit import style
+
+    okabe_ito = {"#E69F00", "#56B4E9", "#009E73", "#F0E442", "#0072B2", "#D55E00", "#CC79A7", "#999999", "#000000"}
+    assert set(style.ALGORITHM_COLORS.values()) | set(style.OUTCOME_COLORS.values()) <= okabe_ito
+    root = Path(__file__).resolve().parents[1]
+    for path in [*(root / "notebooks").glob("*.py"), *(root / "hsp_lib").rglob("*.py")]:
+        text = path.read_text()
+        for bad in ("RdYlGn", "RdGn", '"tab:green"', '"tab:red"'):
+            assert bad not in text, f"{path.relative_to(root)}: {bad}"

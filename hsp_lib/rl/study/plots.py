@@ -5,7 +5,7 @@ import textwrap
 
 import pandas as pd
 
-from ...kit.style import ALGORITHM_COLORS
+from ...kit.style import ALGORITHM_COLORS, OUTCOME_COLORS
 from .analysis import paper_algorithms, paper_curve
 from .plan import ALGORITHMS, READINGS, StudyError
 
@@ -113,7 +113,7 @@ def plot_forest(ordering: pd.DataFrame, ax=None):
         fig, ax = plt.subplots(figsize=(6.5, 0.45 * len(o) + 1.2))
     else:
         fig = ax.figure
-    colours = {"yes": "tab:green", "no": "tab:red", "undecided": "tab:grey"}
+    colours = {"yes": OUTCOME_COLORS["success"], "no": OUTCOME_COLORS["failure"], "undecided": OUTCOME_COLORS["undecided"]}
     for i, r in o.iterrows():
         ax.errorbar(r.difference_pts, i, xerr=[[r.difference_pts - r.ci_lo], [r.ci_hi - r.difference_pts]],
                     fmt="o", color=colours[r.ordering_holds], capsize=3)
