@@ -28,58 +28,19 @@ import torch
 
 from ..kit.interrupts import Interrupted
 from ..kit.machine import code_commit, machine_record, torch_settings
-from . import gridworld as gw
 from . import rundir
 from .agent import DQNConfig, QNetwork
 from .checks import check_state_dict
 from .curriculum import PAPER_SCHEDULES, StartSampler, make_sampler
 from .fastgrid import BatchedGrid
 from .popnet import PopulationNet
+from .qvalues import q_table, read_qvalues, write_qvalues  # noqa: F401  (importable from here)
 
 LOG_FIELDS = ["episode", "level", "start_x", "start_y", "start_dir", "steps", "reward", "success",
               "epsilon", "mean_loss", "wall_s"]
 CHECKPOINT_FORMAT = "hsp-kit-checkpoint-v2"  # v2: one member of a population (v1: the single-run trainer)
 OLD_CHECKPOINT_FORMATS = ("hsp-kit-checkpoint-v1",)
 LOG_FLUSH_S = 1.0  # the longest a finished episode waits in the log's buffer (a sweep's progress reads the logs)
-def q_table(net: QNetwork, size: int) -> np.ndarray:
-    """Q(s, a) of every start state (:func:`gridworld.start_states` order), float32, shape (N, 3)."""
-    with torch.no_grad():
-        return net.q_states(torch.from_numpy(gw.start_states(size))).numpy().astype(np.float32)
-
-
-def write_qvalues(path: str | Path, q: np.ndarray, size: int) -> None:
-    """``x, y, dir, q0, q1, q2`` per start state, gzip (mtime 0: same bytes for the same values). Nine
-    significant digits: float32 values read back exactly, so the greedy actions are the network's."""
-    starts = gw.start_states(size)
-    lines = ["x,y,dir," + ",".join(f"q{a}" for a in range(q.shape[1]))]
-    lines += [",".join(map(str, s)) + "," + ",".join(f"{v:.9g}" for v in row) for s, row in zip(starts.tolist(), q)]
-    with gzip.GzipFile(path, "wb", mtime=0) as fh:
-        fh.write(("\n".join(lines) + "\n").encode())
-
-
-def read_qvalues(path: str | Path, size: int) -> np.ndarray:
-    """The Q-table written by :func:`write_qvalues`, checked against the grid's start states."""
-    import pandas as pd
-
-    path = Path(path)
-    try:
-        df = pd.read_csv(path)
-    except FileNotFoundError:
-        raise FileNotFoundError(f"{path}: missing (a finished run writes qvalues.csv.gz)") from None
-    except Exception as exc:  # truncated gzip, not CSV
-        raise ValueError(f"{path}: not a readable Q-table ({type(exc).__name__}: {exc})") from None
-    starts = gw.start_states(size)
-    cols = [f"q{a}" for a in range(gw.N_ACTIONS)]
-    if list(df.columns) != ["x", "y", "dir", *cols]:
-        raise ValueError(f"{path}: columns {list(df.columns)}, expected x, y, dir, {', '.join(cols)}")
-    if df[["x", "y", "dir"]].to_numpy().shape != starts.shape or (df[["x", "y", "dir"]].to_numpy() != starts).any():
-        raise ValueError(f"{path}: rows are not the {len(starts)} start states of the {size}x{size} grid in order")
-    q = df[cols].to_numpy(np.float32)
-    if not np.isfinite(q).all():
-        raise ValueError(f"{path}: Q-values hold NaN or inf")
-    return q
-
-
 def _gzip_copy(src: Path, dst: Path) -> None:
     with open(src, "rb") as fh, gzip.GzipFile(dst, "wb", mtime=0) as out:
         out.write(fh.read())
