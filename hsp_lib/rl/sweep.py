@@ -322,8 +322,8 @@ def run(configs_or_grid: Any, root: str | Path, address: str | None = None, cpus
 
     ``configs_or_grid``: a grid mapping (see the module docstring), a ``name -> DQNConfig`` dict or a
     list of configs. ``address``: a Ray cluster (``host:port``, ``ray://host:10001``, ``auto``; default
-    ``RAY_ADDRESS``); none (or ``"local"``) starts Ray inside this process with ``cpus`` CPUs (default: all) and stops
-    it after; a Ray this process already started is used as it is. ``cpus`` on a cluster caps the CPUs
+    ``RAY_ADDRESS``); none (or ``"local"``) starts Ray inside this process with ``cpus`` CPUs (default:
+    all) and stops it after; a Ray this process already started is used as it is. ``cpus`` on a cluster caps the CPUs
     the sweep uses at once. ``max_retries``: times Ray reruns a task whose worker died or that raised
     an ``OSError`` (each retry resumes from the checkpoints). Finished runs are skipped; the table
     (one row per run) is written to ``root/<table_name>.csv`` and ``.md`` unless ``table_name`` is None.
