@@ -140,6 +140,32 @@ def test_killed_population_resumes_to_the_same_result(population_runs, tmp_path)
 
 
 @pytest.mark.slow
+def test_population_stopped_on_request_resumes_to_the_same_result(population_runs, tmp_path):
+    """A stop request (Ctrl-C) mid-episode: every member ends its episode, its checkpoint is saved there
+    (whatever checkpoint_every says), and the resumed population equals the uninterrupted one."""
+    from hsp_lib.kit.interrupts import Interrupted
+
+    class StopAfter:  # true after n checks: the trainer checks once per step of the population
+        def __init__(self, n):
+            self.n = n
+
+        def is_set(self):
+            self.n -= 1
+            return self.n < 0
+
+    members = (0, 1, 2, 6)
+    cfgs, dirs = [MIXED[i] for i in members], [tmp_path / f"m{i}" for i in members]
+    with pytest.raises(Interrupted):
+        PopulationTrainer(cfgs, dirs).train(progress=False, stop=StopAfter(300))
+    episodes = [load_torch_file(d / "checkpoint.pt")["episode"] for d in dirs]
+    assert all(e == len(log_of(d)) for e, d in zip(episodes, dirs)) and any(e % 10 for e in episodes), episodes
+    PopulationTrainer(cfgs, dirs).train(progress=False)
+    for i, d in zip(members, dirs):
+        pd.testing.assert_frame_equal(log_of(d), log_of(population_runs / f"m{i}"))
+        assert weights_equal(d, population_runs / f"m{i}")
+
+
+@pytest.mark.slow
 def test_same_population_twice_is_bit_identical(population_runs, tmp_path):
     train_population(MIXED[:2], [tmp_path / "a", tmp_path / "b"], progress=False)
     assert weights_equal(tmp_path / "a", population_runs / "m0") and weights_equal(tmp_path / "b", population_runs / "m1")
