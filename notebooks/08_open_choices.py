@@ -366,7 +366,8 @@ rec.path("08_open_choices/verdict.md").write_text("\n".join(f"- {line}" for line
 rec.metric("headline", head)
 status = (f"All {len(runs)} planned runs finished." if not n_open else
           f"**Partial: {len(runs) - n_open} of {len(runs)} planned runs finished; {n_open} still to train** "
-          "(run this notebook again, or `python -m hsp_lib.rl.study <stage>`, to resume).")
+          "(train them with `python -m hsp_lib.rl.study <stage>`, which resumes; `python -m hsp_lib.rl.study all "
+          "--status` lists them with their cost).")
 section = ["## The open-choice study (notebook 08)", "", status, "", "The verdict in one minute (also at the top of "
            "`results/paper_vs_kit.md`):", ""] + [f"- {line}" for line in head] + [
            "", "The readings compared here: " + "; ".join(f"({k}) {r.name}" for k, r in study.READINGS.items()) + ".",

@@ -29,6 +29,9 @@ notebooks:
     expected_minutes: 0.5
     parameters: {}
   08_open_choices:
-    expected_minutes: 0.5  # analyses the committed runs; training the study from scratch is about 40 CPU-hours on this 2-core machine, two runs at a time (the notebook's cost table has the measured total; docs/study.md); resumes when run again
-    timeout_s: 259200  # its training cells run for hours: three days per cell
-    parameters: {workers: 2}  # two runs at a time, one per core (one run per task: the notebook's default population 1)
+    expected_minutes: 1  # analyses the committed study runs; it does not train (train: false)
+    timeout_s: 259200  # with -p train true its training cells run for hours: three days per cell
+    # The study's runs are trained by `python -m hsp_lib.rl.study <stage>` (docs/study.md; `all --status` gives
+    # what is open and its cost: tens of CPU-hours on 2 cores), which resumes; this notebook then analyses
+    # whatever is finished and says "partial" while runs are open.
+    parameters: {workers: 2, train: false}
