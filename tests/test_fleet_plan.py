@@ -228,6 +228,18 @@ def test_head_on_in_a_two_lane_corridor_is_resolved(nets):
     assert any(1 in lane for lane in lanes.values()), "one robot leaves the shared lane"
 
 
+def test_four_robots_crowded_on_the_arenas_grid(nets):
+    """Four robots on a 7 x 5 grid (the arena's plots) whose network paths cross many times: hundreds
+    of constraint-tree nodes (more than an earlier budget of 500), within the default budget."""
+    shape = (7, 5)
+    fp = FleetPlanner.from_network(nets[16], 16, shape)
+    poses = {1: (0, 0, 0), 2: (6, 0, 3), 3: (0, 1, 2), 4: (3, 1, 0)}
+    targets = {1: (6, 4), 2: (1, 0), 3: (4, 1), 4: (1, 1)}
+    plan = fp.plan(poses, targets)
+    check_plan(shape, poses, targets, plan, fp.horizon)
+    assert 1 < plan.nodes <= fp.max_nodes
+
+
 def test_crossing_paths_are_resolved_by_waiting_or_a_detour(nets):
     shape = (5, 5)
     fp = FleetPlanner.from_network(nets[8], 8, shape)
@@ -239,7 +251,7 @@ def test_crossing_paths_are_resolved_by_waiting_or_a_detour(nets):
 
 
 def test_head_on_in_a_one_lane_corridor_gives_up_naming_both(nets):
-    fp = FleetPlanner.from_network(nets[8], 8, (3, 1), horizon=12)
+    fp = FleetPlanner.from_network(nets[8], 8, (3, 1), horizon=12, max_nodes=200)
     res = fp.plan({1: (0, 0, 0), 2: (2, 0, 2)}, {1: (2, 0), 2: (0, 0)})
     assert isinstance(res, GaveUp) and res.exhausted and set(res.robots) == {1, 2}
     assert "no conflict-free plan exists" in str(res) and "robots 1, 2" in str(res)

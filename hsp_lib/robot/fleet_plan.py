@@ -55,27 +55,22 @@ from __future__ import annotations
 
 import heapq
 import itertools
-from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..rl import zones
 from . import planner
+from .fleet_grid import WAIT, Cell, Conflict, Pose, action_between, apply, distances, first_conflict, inside, joint_search
 from .planner import Room
 
-WAIT = 3
-"""The action "stay on the cell this step" (the grid world's actions are 0 left, 1 right, 2 forward)."""
+__all__ = ["WAIT", "FleetPlan", "FleetPlanner", "GaveUp", "RobotPlan", "check_fleet", "first_conflict"]
+
 STEP_NAMES = {**planner.ACTION_NAMES, WAIT: "wait"}
-DIRS = ((1, 0), (0, 1), (-1, 0), (0, -1))
 SOURCES = ("network", "repair", "bfs", "search", "joint", "arrived")
 """Where a robot's plan came from: the network's greedy path, the network's Q-ordered repair, the
 BFS fallback, the space-time search (it had to give way), the exact joint search of a small
 instance, or nothing to do (already on its target)."""
-
-Cell = tuple[int, int]
-Pose = tuple[int, int, int]
-
 
 # ----------------------------------------------------------------------------- results
 @dataclass(frozen=True)
@@ -140,51 +135,6 @@ class GaveUp:
         return f"gave up (robots {', '.join(map(str, self.robots))}): {self.reason}"
 
 
-# ----------------------------------------------------------------------------- the grid
-def forward(cell: Cell, d: int) -> Cell:
-    return cell[0] + DIRS[d][0], cell[1] + DIRS[d][1]
-
-
-def inside(cell: Cell, shape) -> bool:
-    return 0 <= cell[0] < shape[0] and 0 <= cell[1] < shape[1]
-
-
-def apply(pose: Pose, a: int) -> Pose:
-    """The pose after action ``a`` (forward is not checked against the edge here)."""
-    x, y, d = pose
-    if a == 0:
-        return x, y, (d - 1) % 4
-    if a == 1:
-        return x, y, (d + 1) % 4
-    if a == 2:
-        fx, fy = forward((x, y), d)
-        return fx, fy, d
-    return pose
-
-
-def distances(shape, target: Cell, blocked: frozenset = frozenset()) -> dict[Pose, int]:
-    """Fewest steps from every pose (not on ``target``) to entering ``target``, off ``blocked`` cells
-    (breadth-first search backwards from the target; poses that cannot reach it are absent)."""
-    dist: dict[Pose, int] = {}
-    q: deque[Pose] = deque()
-    for d in range(4):                                   # entering the target facing d
-        p = forward(target, (d + 2) % 4)
-        pose = (p[0], p[1], d)
-        if inside(p, shape) and p not in blocked and pose not in dist:
-            dist[pose] = 1
-            q.append(pose)
-    while q:
-        x, y, d = q.popleft()
-        n = dist[(x, y, d)] + 1
-        back = forward((x, y), (d + 2) % 4)
-        for prev in ((x, y, (d + 1) % 4), (x, y, (d - 1) % 4), (back[0], back[1], d)):
-            c = (prev[0], prev[1])
-            if inside(c, shape) and c != target and c not in blocked and prev not in dist:
-                dist[prev] = n
-                q.append(prev)
-    return dist
-
-
 # ----------------------------------------------------------------------------- validation
 def _int(v, what: str) -> int:
     if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
@@ -243,50 +193,6 @@ def check_fleet(shape, poses: dict, targets: dict) -> tuple[dict[int, Pose], dic
     return ps, ts
 
 
-# ----------------------------------------------------------------------------- conflicts
-@dataclass(frozen=True)
-class Conflict:
-    """The earliest conflict of a joint plan, as the two constraints that would each remove it:
-    ``(robot, cell, t)`` (robot not on cell at step t) or ``(robot, (from, to), t)`` (robot not moving
-    from -> to in step t)."""
-    kind: str                        # "vertex", "swap" or "follow"
-    t: int
-    a: tuple
-    b: tuple
-
-
-def first_conflict(paths: dict[int, tuple[Pose, ...]], allow_following: bool = False) -> Conflict | None:
-    """The earliest vertex, swap or (unless allowed) following conflict among ``paths`` (each robot's
-    poses from step 0; a robot stays on its last pose after its path ends)."""
-    robots = sorted(paths)
-    end = max(len(p) for p in paths.values())
-
-    def cell(r, t):
-        p = paths[r]
-        s = p[min(t, len(p) - 1)]
-        return s[0], s[1]
-
-    for t in range(end):
-        seen: dict[Cell, int] = {}
-        for r in robots:
-            c = cell(r, t)
-            if c in seen:
-                return Conflict("vertex", t, (seen[c], c, t), (r, c, t))
-            seen[c] = r
-        if t + 1 >= end:
-            break
-        for i, j in itertools.combinations(robots, 2):
-            ci, cj, ni, nj = cell(i, t), cell(j, t), cell(i, t + 1), cell(j, t + 1)
-            if ci != ni and ni == cj and nj == ci:
-                return Conflict("swap", t, (i, (ci, ni), t), (j, (cj, nj), t))
-            if not allow_following:
-                if ni == cj and ci != ni:         # i enters the cell j held
-                    return Conflict("follow", t, (i, ni, t + 1), (j, cj, t))
-                if nj == ci and cj != nj:
-                    return Conflict("follow", t, (j, nj, t + 1), (i, ci, t))
-    return None
-
-
 # ----------------------------------------------------------------------------- the planner
 @dataclass
 class _Node:
@@ -311,7 +217,7 @@ class FleetPlanner:
     giving up; ``planner_name``: the single-robot planner giving each robot's preferred path (one of
     :data:`hsp_lib.robot.planner.PLANNERS`); ``allow_following``: see the module doc."""
 
-    def __init__(self, room: Room, q: np.ndarray, shape, horizon: int = 60, max_nodes: int = 500,
+    def __init__(self, room: Room, q: np.ndarray, shape, horizon: int = 60, max_nodes: int = 2000,
                  planner_name: str = "repair", allow_following: bool = False, joint_limit: int = 50_000):
         self.room, self.q = room, np.asarray(q)
         if self.q.shape != (len(room.states), 3):
@@ -435,8 +341,8 @@ class FleetPlanner:
                     for b in acts:
                         walked.append(apply(walked[-1], b))
                     return tuple(walked), tuple(acts)
-                if s2 not in dist or (s2, t + 1) in closed:
-                    continue
+                if s2 not in dist or t + 1 + dist[s2] > self.horizon or (s2, t + 1) in closed:
+                    continue                              # cannot arrive in time from there, or done
                 key = (n_busy + busy(c, t + 1), n_rank + (3 if a == WAIT or ranks is None else int(ranks[s[0], s[1], s[2], a])))
                 if key < best.get((s2, t + 1), (1 << 30, 0)):
                     best[(s2, t + 1)] = key
@@ -491,11 +397,11 @@ class FleetPlanner:
             if conflict is None:
                 return FleetPlan({r: RobotPlan(r, node.paths[r], node.acts[r], node.sources[r]) for r in ps},
                                  ts, self.horizon, expanded)
-            for r, where, t in (conflict.a, conflict.b):
+            for r, new in self._split(conflict, node.paths):
                 involved[r] = involved.get(r, 0) + 1
                 if r in static:
                     continue                              # an arrived robot cannot give way
-                cons = {**node.constraints, r: node.constraints[r] | {("e" if conflict.kind == "swap" else "v", where, t)}}
+                cons = {**node.constraints, r: node.constraints[r] | new}
                 k = self._key(cons)
                 if k in seen:
                     continue
@@ -511,48 +417,40 @@ class FleetPlanner:
         return GaveUp(names(), f"no conflict-free plan exists within the horizon of {self.horizon} steps "
                                f"(constraint tree exhausted after {expanded} nodes)", True, expanded)
 
+    def _split(self, conflict: Conflict, paths: dict) -> list[tuple[int, frozenset]]:
+        """The two branches of a conflict: (robot, constraints it gets). A robot that meets another
+        on the other's target after that one has arrived gets the cell for every step from then on
+        (the other stays there for good unless it arrives later, which is the other branch); one
+        constraint per branch would push that arrival back one step per node."""
+        out = []
+        for mine, theirs in ((conflict.a, conflict.b), (conflict.b, conflict.a)):
+            r, where, t = mine
+            o, where_o, t_o = theirs
+            if conflict.kind == "swap":
+                new = {("e", where, t)}
+            elif where_o == where == paths[o][-1][:2] and t_o >= len(paths[o]) - 1:
+                new = {("v", where, u) for u in range(t, self.horizon + 1)}
+            else:
+                new = {("v", where, t)}
+            out.append((r, frozenset(new)))
+        return out
+
     def _joint(self, ps: dict[int, Pose], ts: dict[int, Cell]) -> dict[int, RobotPlan] | int | None:
-        """Breadth-first search over the joint poses of all robots, step by step up to the horizon
-        (the same rules as the plan), for small instances where the constraint tree grows too fast
-        (a narrow corridor: the ways to time two robots' waits multiply with the horizon). A plan
-        (the fewest steps until all have arrived), the number of joint states visited when none
-        exists, or None when the instance has more than ``joint_limit`` joint poses."""
+        """:func:`~hsp_lib.robot.fleet_grid.joint_search` for a small instance whose constraint tree
+        grows too fast (a narrow corridor: the ways to time two robots' waits multiply with the
+        horizon): the plan, the joint states visited when none exists, or None (too many joint poses)."""
         robots = sorted(ps)
-        if np.prod([4.0 * self.shape[0] * self.shape[1]] * len(robots)) > self.joint_limit:
-            return None
-        start = tuple(ps[r] for r in robots)
-        goal = tuple(ts[r] for r in robots)
-        parent: dict[tuple, tuple | None] = {start: None}
-        layer = [start]
-        for _ in range(self.horizon + 1):
-            nxt = []
-            for js in layer:
-                if all(s[:2] == g for s, g in zip(js, goal)):
-                    states = [js]
-                    while (prev := parent[states[-1]]) is not None:
-                        states.append(prev)
-                    states.reverse()
-                    out = {}
-                    for i, r in enumerate(robots):
-                        track = [j[i] for j in states]
-                        n = next(t for t, s in enumerate(track) if s[:2] == goal[i])
-                        acts = tuple(next(a for a in (0, 1, 2, WAIT) if apply(track[t], a) == track[t + 1]) for t in range(n))
-                        out[r] = RobotPlan(r, tuple(track[:n + 1]), acts, "arrived" if n == 0 else "joint")
-                    return out
-                moves = [[s] if s[:2] == g else [m for a in (0, 1, 2, WAIT) if inside((m := apply(s, a))[:2], self.shape)]
-                         for s, g in zip(js, goal)]
-                held = [s[:2] for s in js]
-                for new in itertools.product(*moves):
-                    cells = [s[:2] for s in new]
-                    if new in parent or len(set(cells)) < len(cells):
-                        continue
-                    entered = [(i, held.index(c)) for i, c in enumerate(cells) if c != held[i] and c in held]
-                    if any(not self.allow_following or cells[j] == held[i] for i, j in entered):
-                        continue                          # a swap, or following when it is not allowed
-                    parent[new] = js
-                    nxt.append(new)
-            layer = nxt
-        return len(parent)
+        found = joint_search(self.shape, [ps[r] for r in robots], [ts[r] for r in robots], self.horizon,
+                             self.allow_following, self.joint_limit)
+        if not isinstance(found, list):
+            return found
+        out = {}
+        for i, r in enumerate(robots):
+            track = [j[i] for j in found]
+            n = next(t for t, s in enumerate(track) if s[:2] == ts[r])
+            acts = tuple(action_between(track[t], track[t + 1]) for t in range(n))
+            out[r] = RobotPlan(r, tuple(track[:n + 1]), acts, "arrived" if n == 0 else "joint")
+        return out
 
     def replan(self, poses: dict, targets: dict, plan: FleetPlan | None = None, step: int = 0) -> FleetPlan | GaveUp:
         """The replanning hook: the rest of ``plan`` from ``step`` when every robot's fresh pose (from
