@@ -9,6 +9,8 @@
 - ``session``     one session with the robot: port and camera opened and closed together, measured poses and moves
 - ``calibration`` Table 3's readings, the test moves a session makes, counts per cm and per degree by least squares
 - ``planner``     the path planner as pure functions of Q-values and the grid (greedy, loop repair, coverage)
+- ``fleet_plan``  several robots to their targets: the network's paths, conflict-based search, ``GaveUp``
+- ``fleet_grid``  the fleet planner's grid: moves, distances, conflicts, the exact joint search
 - ``live``        the closed-loop live run of Section 5 and its CLI (``python -m hsp_lib.robot.live``)
 - ``liveplot``    the live run's figures (20, 23, 26-28, trajectory)
 - ``report``      the robot notebooks' sections of ``results/paper_vs_kit.md`` (calibration: 06, live run: 07)

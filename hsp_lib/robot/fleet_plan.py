@@ -22,26 +22,35 @@ simulation of every step):
 
 Where the paths come from. Each robot's *preferred* path is the single-robot planner's
 (:func:`hsp_lib.robot.planner.plan_from`, ``planner = "repair"`` by default, as the live run): the
-trained network's greedy path through the zone mapping of :mod:`hsp_lib.rl.zones` when it is valid,
-else the network's Q-ordered repair. Where that path does not reach the target within the horizon,
-a breadth-first shortest path on the real grid is the fallback (``source = "bfs"``). When the
-preferred paths conflict, the robot that gives way is replanned by a space-time A* (the BFS
-distance as its exact heuristic, waiting allowed) that prefers, among the shortest paths allowed,
-the ones crossing fewest of the other robots' current cells, then the network's ranking of the
-actions (:meth:`FleetPlanner.ranking`: the 3 actions by Q-value in that robot's zone frame).
+trained network's greedy path through the zone mapping of :mod:`hsp_lib.rl.zones` when it is valid
+(``source = "network"``), else the network's Q-ordered repair (``"repair"``). The grid must fit the
+network's virtual room (at most ``size - 2`` cells each way). Where that path is longer than the
+horizon or crosses a robot already parked on its target, a shortest path on the real grid around
+the parked robots is the fallback (``"bfs"``; the space-time search below without constraints).
+When the preferred paths conflict, the robot that gives way is replanned by a space-time A* (the
+breadth-first distance to its target as an exact heuristic, waiting allowed) that prefers, among
+the shortest paths allowed, those stepping on fewest cells the other robots' current paths hold,
+then the network's ranking of the actions (:meth:`FleetPlanner.ranking`: the 3 actions by Q-value
+in that robot's zone frame); ``"search"``.
 
 Why conflict-based search (CBS) and not prioritised planning. Prioritised planning (plan robots one
 after another, each around the reservations of those before) is cheap but incomplete: a robot
 planned early can park on, or pass through at the wrong time, the only way another robot has, and
-no order may work (two robots in a corridor each of whose targets lies beyond the other). It also
-cannot tell "no plan exists" from "this order failed". CBS keeps every robot's own best path and
-resolves one conflict at a time by branching on which of the two robots must avoid the contested
-cell at that step; each branch replans one robot only. Within a bounded horizon the tree of
-constraints is finite and each split keeps every conflict-free plan in one branch, so when the tree
-is exhausted there is provably no plan within the horizon (:class:`GaveUp` with ``exhausted``);
-for up to four robots on the empty grid conflicts are few and the tree stays small (a handful of
-nodes typically). A node budget (``max_nodes``) bounds the work; running out of it is reported as
-such (``exhausted`` False), never as a proof.
+no order may work. It also cannot tell "no plan exists" from "this order failed", and the executor
+must know which it is. CBS keeps every robot's own path (the network's) until it actually meets
+another, and resolves the earliest conflict by branching on which of the two robots must avoid the
+contested cell (or move) at that step; each branch replans one robot only. Within a bounded
+horizon the tree of constraints is finite and each split keeps every conflict-free plan in one of
+its branches, so an exhausted tree proves that no plan within the horizon exists (:class:`GaveUp`
+with ``exhausted``). Two refinements: a robot that meets another on the other's target after it
+has arrived is kept off that cell for good in its branch (the other branch: the other arrives
+later), one node where point constraints would need one per step; and when the node budget
+(``max_nodes``) is spent on an instance small enough (``joint_limit`` joint poses, a few cells:
+a narrow corridor, where the ways to time two robots' waits multiply with the horizon), an exact
+breadth-first search over the joint poses decides it (``"joint"``, or a proof of no plan). Running
+out of the budget otherwise is reported as such (``exhausted`` False), never as a proof. Measured
+with the committed networks on random instances of four robots: on 14 x 14 cells at most 10 nodes,
+on the arena's 7 x 5 up to about 600 (a second or so in Python).
 
 The executor's contract (what the live code does with the answer). A :class:`FleetPlan` is run in
 lockstep: for step ``t`` every robot is sent ``plan.step(t)[robot]`` (nothing for :data:`WAIT`),
