@@ -145,7 +145,7 @@ def test_no_plan_claims_agree_with_exhaustive_search(nets, joint_limit):
         shape = rng.choice([(3, 1), (4, 1), (2, 2), (3, 2), (2, 3), (3, 3)])
         n = rng.randint(2, 3 if shape[0] * shape[1] <= 6 else 2)
         horizon = rng.randint(2, 8)
-        fp = FleetPlanner.from_network(nets[8], 8, shape, horizon=horizon, max_nodes=150, joint_limit=joint_limit)
+        fp = FleetPlanner.from_network(nets[8], 8, shape, horizon=horizon, max_nodes=80, joint_limit=joint_limit)
         poses, targets = instance(rng, shape, n)
         plan = fp.plan(poses, targets)
         exact = solvable(shape, poses, targets, horizon)
@@ -246,8 +246,10 @@ def test_crossing_paths_are_resolved_by_waiting_or_a_detour(nets):
     poses, targets = {1: (0, 2, 0), 2: (2, 0, 1)}, {1: (4, 2), 2: (2, 4)}
     plan = fp.plan(poses, targets)
     check_plan(shape, poses, targets, plan, fp.horizon)
-    assert plan.makespan >= 5
     assert plan.nodes > 1
+    gave_way = [p for p in plan.robots.values() if p.source == "search"]
+    assert len(gave_way) == 1 and WAIT in gave_way[0].actions      # it waits, it does not turn to and fro
+    assert [a for a in gave_way[0].actions if a != WAIT] == [2, 2, 2, 2]
 
 
 def test_head_on_in_a_one_lane_corridor_gives_up_naming_both(nets):

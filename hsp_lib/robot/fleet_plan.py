@@ -31,7 +31,7 @@ When the preferred paths conflict, the robot that gives way is replanned by a sp
 breadth-first distance to its target as an exact heuristic, waiting allowed) that prefers, among
 the shortest paths allowed, those stepping on fewest cells the other robots' current paths hold,
 then the network's ranking of the actions (:meth:`FleetPlanner.ranking`: the 3 actions by Q-value
-in that robot's zone frame); ``"search"``.
+in that robot's zone frame; a wait counts as the best action); ``"search"``.
 
 Why conflict-based search (CBS) and not prioritised planning. Prioritised planning (plan robots one
 after another, each around the reservations of those before) is cheap but incomplete: a robot
@@ -307,7 +307,8 @@ class FleetPlanner:
         horizon, avoiding ``blocked`` cells and the constraints ``cons`` (``("v", cell, t)``: not on the
         cell at step t; ``("e", (from, to), t)``: not that move in step t). Among the shortest, fewest
         steps onto cells of ``others`` (cell -> (steps, step from which it is held for good or None)),
-        then the network's preference (the sum of the actions' ``ranks``). None: no such path."""
+        then the network's preference (the sum of the actions' ``ranks``; a wait counts as the best
+        action, so a robot that must give way waits rather than turning to and fro). None: no such path."""
         if ("v", pose[:2], 0) in cons:
             return None
         if pose[:2] == target:
@@ -352,7 +353,7 @@ class FleetPlanner:
                     return tuple(walked), tuple(acts)
                 if s2 not in dist or t + 1 + dist[s2] > self.horizon or (s2, t + 1) in closed:
                     continue                              # cannot arrive in time from there, or done
-                key = (n_busy + busy(c, t + 1), n_rank + (3 if a == WAIT or ranks is None else int(ranks[s[0], s[1], s[2], a])))
+                key = (n_busy + busy(c, t + 1), n_rank + (0 if a == WAIT or ranks is None else int(ranks[s[0], s[1], s[2], a])))
                 if key < best.get((s2, t + 1), (1 << 30, 0)):
                     best[(s2, t + 1)] = key
                     parent[(s2, t + 1)] = ((s, t), a)
@@ -464,7 +465,8 @@ class FleetPlanner:
     def replan(self, poses: dict, targets: dict, plan: FleetPlan | None = None, step: int = 0) -> FleetPlan | GaveUp:
         """The replanning hook: the rest of ``plan`` from ``step`` when every robot's fresh pose (from
         the camera) is the one the plan has there and the targets are unchanged, else a new plan from
-        the fresh poses (robots already on their targets stay there)."""
+        the fresh poses (robots already on their targets stay there). Fresh poses that put two robots
+        on one cell raise ValueError like any bad input (the executor stops every robot then too)."""
         if plan is not None:
             ps, ts = check_fleet(self.shape, poses, targets)
             if ts == plan.targets and set(ps) == set(plan.robots) and all(plan.at(r, step) == ps[r] for r in ps):
