@@ -73,7 +73,7 @@ from . import planner
 from .fleet_grid import WAIT, Cell, Conflict, Pose, action_between, apply, distances, first_conflict, inside, joint_search
 from .planner import Room
 
-__all__ = ["WAIT", "FleetPlan", "FleetPlanner", "GaveUp", "RobotPlan", "check_fleet", "first_conflict"]
+__all__ = ["SOURCES", "STEP_NAMES", "WAIT", "FleetPlan", "FleetPlanner", "GaveUp", "RobotPlan", "check_fleet", "first_conflict"]
 
 STEP_NAMES = {**planner.ACTION_NAMES, WAIT: "wait"}
 SOURCES = ("network", "repair", "bfs", "search", "joint", "arrived")
@@ -222,8 +222,7 @@ class FleetPlanner:
     ``room`` (see the module doc). ``horizon``: steps every robot must arrive within;
     ``max_nodes``: constraint-tree nodes expanded before the exact joint search of small instances
     (at most ``joint_limit`` joint poses, ``(4 x cells) ** robots``: 2 robots on up to 7x7 cells,
-    3 on up to 3x3; see :meth:`_joint`) or
-    giving up; ``planner_name``: the single-robot planner giving each robot's preferred path (one of
+    3 on up to 3x3; see :meth:`_joint`) or giving up; ``planner_name``: the single-robot planner giving each robot's preferred path (one of
     :data:`hsp_lib.robot.planner.PLANNERS`); ``allow_following``: see the module doc."""
 
     def __init__(self, room: Room, q: np.ndarray, shape, horizon: int = 60, max_nodes: int = 2000,
@@ -274,8 +273,9 @@ class FleetPlanner:
 
     def preferred(self, pose: Pose, target: Cell, blocked: frozenset = frozenset()) -> tuple[tuple[int, ...], str]:
         """One robot's preferred actions to its target ignoring the other robots: the single-robot
-        planner's (``network`` where greedy was valid, else ``repair``), or the BFS fallback when
-        that does not reach the target within the horizon; ``((), "arrived")`` on the target. Raises
+        planner's (``network`` where greedy was valid, else ``repair``), or the shortest-path fallback
+        (``bfs``) when that is longer than the horizon or enters a ``blocked`` cell (a robot parked on
+        its target); ``((), "arrived")`` on the target. Raises
         ValueError when the target cannot be reached within the horizon at all."""
         if pose[:2] == target:
             return (), "arrived"
