@@ -305,6 +305,34 @@ def test_replan_keeps_the_plan_when_poses_agree_and_plans_again_when_not(nets):
     assert isinstance(done, FleetPlan) and done.makespan == 0
 
 
+def test_lockstep_run_with_missed_moves_replans_and_never_collides(nets):
+    """The executor's contract on a simulated floor: steps in lockstep, a robot that fails to move
+    stays where it was (without following, nobody enters a cell held the step before, so staying is
+    safe), the fresh poses are replanned from, and the executed tracks are conflict-free."""
+    shape, rng = (6, 6), random.Random(5)
+    fp = FleetPlanner.from_network(nets[8], 8, shape)
+    replans = 0
+    for _ in range(8):
+        poses, targets = instance(rng, shape, rng.randint(2, 4))
+        plan, t, now = fp.plan(poses, targets), 0, dict(poses)
+        history = [now]
+        while not all(now[r][:2] == targets[r] for r in now):
+            assert isinstance(plan, FleetPlan) and len(history) < 200
+            nxt = {}
+            for r, a in plan.step(t).items():
+                nxt[r] = now[r] if a != WAIT and rng.random() < 0.2 else move(now[r], a, shape)   # a missed move
+            history.append(nxt)
+            now, t = nxt, t + 1
+            if any(now[r] != plan.at(r, t) for r in now):
+                plan, t, replans = fp.replan(now, targets, plan, t), 0, replans + 1
+        cells = [{r: p[:2] for r, p in h.items()} for h in history]
+        for before, after in zip(cells, cells[1:]):
+            assert len(set(after.values())) == len(after)
+            for r, o in itertools.permutations(after, 2):
+                assert not (after[r] == before[o] and after[r] != before[r]), "a robot entered a cell held the step before"
+    assert replans >= 5
+
+
 # ----------------------------------------------------------------------------- bad input
 @pytest.mark.parametrize("poses,targets,words", [
     ({1: (0, 0, 0), 2: (0, 0, 1)}, {1: (3, 3), 2: (4, 4)}, "robots 1 and 2 both start on cell (0, 0)"),

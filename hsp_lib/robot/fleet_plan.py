@@ -12,7 +12,8 @@ simulation of every step):
 - no two robots swapping cells in one step (edge conflict);
 - unless ``allow_following``, no robot entering a cell that another robot occupied at the step
   before (a following conflict: on the floor two robots do not start and stop at exactly the same
-  moment, so the one behind could touch the one leaving); this also rules out every swap;
+  moment, so the one behind could touch the one leaving); this also rules out every swap, and it
+  makes a missed move safe: a robot that stays on its cell instead of moving is run into by nobody;
 - a robot's plan ends when it enters its target (as an episode of the grid world does); from then
   on it stays there, heading unchanged, and its cell is blocked for the others for good. A robot
   is never sent aside once it has arrived: the search may instead make it arrive later (wait or
