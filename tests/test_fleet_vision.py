@@ -185,3 +185,15 @@ def test_fleet_stress_rows_on_a_few_frames(detector):
     t = fleet_table(rows).iloc[0]
     assert t.robots == 6 and t.identity_recall == 1.0 and t.wrong_identities == 0
     assert t.swap_given == 0 and t.heading_p99_deg < 1.0
+
+
+def test_the_code_leaves_the_heading_as_it_was():
+    from hsp_lib.vision.heading import robust_heading
+    for hd in (0.0, 73.0, 161.0, 295.0):
+        plain, t = render_fleet([scene.Pose(100, 80, hd)], [None], None)
+        coded, _ = render_fleet([scene.Pose(100, 80, hd)], [26], None)
+        r = t.robots[0]
+        a = robust_heading(plain, r.box, center=r.center)
+        b = robust_heading(coded, r.box, center=r.center)
+        assert a.found and b.found and abs((a.heading - b.heading + 180) % 360 - 180) < 0.2
+        assert b.confidence > 0.3

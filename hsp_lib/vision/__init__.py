@@ -14,5 +14,9 @@
 - ``gridplot``   equations 2-4: plot step and centres, nearest plot, corrections, Figures 20/23
 - ``perception`` one perception cycle: detect, heading, grid plot (or a fixed one), corrections
 - ``stress``     stress-condition families (shadow, highlight, occluder, out of frame, dark, ...) and their table
+- ``identity``   a robot's identity on its plate: the colour code (four dots, 27 identities), drawn and read
+- ``fleet_scene`` the simulated camera with several robots, each with its code; the stress families on a fleet
+- ``fleet``      one perception cycle for a fleet: every robot, its heading and identity, refused not guessed
+- ``fleet_stress`` the stress families with a fleet in view: identity recall, wrong identities, headings
 - ``report``     the perception notebooks' sections of ``results/paper_vs_kit.md`` (detector: 04, heading: 05)
 """

@@ -6,7 +6,7 @@
 identity given, right or wrong, its heading error) plus one row per detection that matches no robot
 (a false robot; wrong if it was given an identity). With ``swaps`` each frame is followed by a
 second one with two robots' plates exchanged and a :class:`hsp_lib.vision.fleet.FleetTracker` of the
-first: a swapped identity given is a wrong identity. :func:`fleet_table` sums them per family.
+first: an identity the first frame gave one robot and the second gives the other is a swap given. :func:`fleet_table` sums them per family.
 """
 from __future__ import annotations
 
@@ -46,18 +46,28 @@ def _match(views, robots) -> dict[int, int]:
     return out
 
 
-def _rows_of(fam: str, seed: int, kind: str, p, truth, ms: float) -> list[dict]:
+def _given(p, truth) -> dict[int, int | None]:
+    """Truth robot index -> the identity the perception gave it (None: not found or refused)."""
+    match = _match(p.robots, truth.robots)
+    return {k: p.robots[match[k]].identity if k in match else None for k in range(len(truth.robots))}
+
+
+def _rows_of(fam: str, seed: int, kind: str, p, truth, ms: float, before: dict | None = None) -> list[dict]:
+    """Rows of one perceived frame; ``before``: what the previous frame gave each robot (a swap is an
+    identity given here that the previous frame gave another robot)."""
     rows = []
     match = _match(p.robots, truth.robots)
     for k, r in enumerate(truth.robots):
         row = {"family": fam, "seed": seed, "frame": kind, "robot": k, "true_identity": r.identity, "found": False,
                "identity": None, "identity_ok": False, "identity_wrong": False, "heading_err": np.nan,
-               "heading_refused": False, "refusal": "", "ms": ms}
+               "heading_refused": False, "refusal": "", "ms": ms, "swap_given": False}
         if k in match:
             v = p.robots[match[k]]
             row.update(found=True, identity=v.identity, identity_ok=v.identity == r.identity,
                        identity_wrong=v.identity is not None and v.identity != r.identity,
                        heading_refused=not v.heading.found, refusal=v.refusal[:90])
+            if before is not None and v.identity is not None:
+                row["swap_given"] = v.identity in before.values() and before.get(k) != v.identity
             if v.heading.found and v.identity == r.identity:
                 row["heading_err"] = angle_error(v.heading.heading, r.heading)
         rows.append(row)
@@ -65,7 +75,8 @@ def _rows_of(fam: str, seed: int, kind: str, p, truth, ms: float) -> list[dict]:
         if j not in match.values():
             rows.append({"family": fam, "seed": seed, "frame": kind, "robot": -1, "true_identity": None, "found": False,
                          "identity": v.identity, "identity_ok": False, "identity_wrong": v.identity is not None,
-                         "heading_err": np.nan, "heading_refused": False, "refusal": v.refusal[:90], "ms": ms})
+                         "heading_err": np.nan, "heading_refused": False, "refusal": v.refusal[:90], "ms": ms,
+                         "swap_given": False})
     return rows
 
 
@@ -91,7 +102,7 @@ def fleet_rows(detector, families: Sequence[str] = stress.FAMILIES, seeds: Itera
                 ids[0], ids[1] = ids[1], ids[0]
                 frame2, truth2 = render_fleet_scene(fs, code, ids)
                 p2 = perceive_fleet(frame2, detector, roster=fs.identities, tracker=tracker, code=code)
-                rows += _rows_of(fam, sd, "swapped", p2, truth2, np.nan)
+                rows += _rows_of(fam, sd, "swapped", p2, truth2, np.nan, _given(p, truth))
     return pd.DataFrame(rows)
 
 
@@ -100,8 +111,9 @@ def fleet_table(rows: pd.DataFrame) -> pd.DataFrame:
     identity given), wrong identities (given to the wrong robot, or to no robot: the goal is 0),
     heading mean / p99 / max and flips (> 90 degrees) of the robots given their right identity,
     headings refused, identities refused for two claims, and the median cycle ms per frame (every
-    robot in it); with swapped frames, how many of the two exchanged robots kept an identity
-    (``swap_given``: a right one cannot be given, so every one is wrong) and how many were refused."""
+    robot in it); with swapped frames, of the two robots whose plates were exchanged, how many were
+    given an identity the first frame had given the other one (``swap_given``, the goal is 0) and how
+    many were refused as a swap (an identity the first frame gave no robot is no swap to the tracker)."""
     out = []
     for fam, d in rows.groupby("family", sort=False):
         s = d[d.frame == "single"]
@@ -119,8 +131,7 @@ def fleet_table(rows: pd.DataFrame) -> pd.DataFrame:
                "ms_median": float(s.drop_duplicates("seed").ms.median())}
         w = d[(d.frame == "swapped") & (d.robot.isin([0, 1]))]
         if len(w):
-            given = w[w.identity.notna()]
-            row.update(swap_robots=len(w), swap_given=int(len(given)),
+            row.update(swap_robots=len(w), swap_given=int(w.swap_given.sum()),
                        swap_refused=int(w.refusal.str.contains("swap|misread code|new here", regex=True).sum()))
         out.append(row)
     return pd.DataFrame(out)

@@ -59,15 +59,24 @@ class PlateCode:
     """Inner and outer radius in R, around each dot, of the ring whose plate pixels are the dot's
     reference colour."""
     brightness_slack: float = 2.0
-    """A dot's brightness (its largest ratio to the plate) may differ from its colour's by this factor
-    either way at no cost (clipping, a highlight's edge, JPEG) (:func:`colour_distances`)."""
+    """A coloured dot's brightness (its largest ratio to the plate) may differ from its colour's by this
+    factor either way at no cost (clipping, a highlight's edge, JPEG) (:func:`colour_distances`)."""
+    dark_slack: float = 3.0
+    """A dark colour's dot may be up to this many times brighter than the colour (bloom, a highlight's
+    edge, blur bring light into it; nothing makes it darker than black)."""
+    plate_min: float = 0.8
+    """A disc at least this bright (its largest ratio to the plate beside it) may be plate (no dot)."""
     brightness_weight: float = 0.5
     """Weight of the brightness's log difference beyond the slack against the chromaticity's distance."""
     max_dist: float = 0.2
     """Largest distance (:func:`colour_distances`) from a colour at which a dot is read as that colour."""
     min_ratio: float = 2.0
-    """The second-nearest colour must be at least this many times farther than the nearest."""
-    max_spread: float = 0.16
+    """Every other code colour must be at least this many times farther than the nearest (a dot
+    between two colours could be read as the wrong one)."""
+    plate_ratio: float = 1.2
+    """The plate (no dot) must be at least this many times farther than the nearest colour (a faded
+    dot is still its colour; reading it as plate only refuses)."""
+    max_spread: float = 0.22
     """Largest spread (the per-channel inter-quartile range of the ratios, max over channels) of the
     sampled disc: more means the disc is not one colour (an edge, an occluder, a highlight)."""
 
@@ -85,8 +94,9 @@ class PlateCode:
         for k in ("max_dist", "max_spread"):
             if not getattr(self, k) > 0:
                 raise ValueError(f"PlateCode.{k} must be positive, got {getattr(self, k)!r}")
-        if not self.min_ratio >= 1:
-            raise ValueError(f"PlateCode.min_ratio must be at least 1, got {self.min_ratio!r}")
+        for k in ("min_ratio", "plate_ratio"):
+            if not getattr(self, k) >= 1:
+                raise ValueError(f"PlateCode.{k} must be at least 1, got {getattr(self, k)!r}")
 
     @property
     def n_symbols(self) -> int:
@@ -215,6 +225,7 @@ def read_identity(frame: np.ndarray, center_px, heading_deg: float, radius_px: f
     img = frame[oy:min(int(np.ceil(c[1] + half)) + 1, H), ox:min(int(np.ceil(c[0] + half)) + 1, W)].astype(np.float32)
     off = np.array([ox, oy], float)
     c, found = locate_dots(img, c - off, heading_deg, radius_px, code)
+    gy, gx = np.mgrid[0:img.shape[0], 0:img.shape[1]].astype(np.float32)
     tri_keep = _off_triangle(img.shape[:2], c, heading_deg, radius_px)
     symbols: list[int | None] = []
     dots: list[dict] = []
@@ -223,7 +234,7 @@ def read_identity(frame: np.ndarray, center_px, heading_deg: float, radius_px: f
         x0, y0 = max(int(np.floor(p[0] - reach)), 0), max(int(np.floor(p[1] - reach)), 0)
         x1, y1 = min(int(np.ceil(p[0] + reach)) + 1, img.shape[1]), min(int(np.ceil(p[1] + reach)) + 1, img.shape[0])
         crop = img[y0:y1, x0:x1]
-        yy, xx = np.mgrid[y0:y1, x0:x1]
+        yy, xx = gy[y0:y1, x0:x1], gx[y0:y1, x0:x1]
         d2 = (xx - p[0]) ** 2 + (yy - p[1]) ** 2
         inner = d2 <= (code.sample_radius * radius_px) ** 2 + 0.25
         ring = (d2 >= (code.ring[0] * radius_px) ** 2) & (d2 <= (code.ring[1] * radius_px) ** 2)
@@ -243,7 +254,7 @@ def read_identity(frame: np.ndarray, center_px, heading_deg: float, radius_px: f
         spread = float((np.percentile(q, 75, axis=0) - np.percentile(q, 25, axis=0)).max())
         dist = colour_distances(ratio, code)
         order = np.argsort(dist)
-        d1, d2nd = float(dist[order[0]]), float(dist[order[1]])
+        d1 = float(dist[order[0]])
         dots.append({"center": tuple(float(x) for x in p + off), "ratio": tuple(float(x) for x in ratio),
                      "dist": tuple(float(x) for x in dist), "spread": spread})
         names = code.names + ("plate",)
@@ -256,9 +267,13 @@ def read_identity(frame: np.ndarray, center_px, heading_deg: float, radius_px: f
         elif d1 > code.max_dist:
             symbols.append(None)
             why.append(f"dot {k + 1} near no code colour (ratio {ratio[0]:.2f}, {ratio[1]:.2f}, {ratio[2]:.2f})")
-        elif d2nd < code.min_ratio * d1:
+        elif min(dist[j] for j in range(code.n_symbols) if j != order[0]) < code.min_ratio * d1:
             symbols.append(None)
-            why.append(f"dot {k + 1} between {names[order[0]]} and {names[order[1]]}")
+            other = min((j for j in range(code.n_symbols) if j != order[0]), key=lambda j: dist[j])
+            why.append(f"dot {k + 1} between {names[order[0]]} and {names[other]}")
+        elif dist[code.n_symbols] < code.plate_ratio * d1:
+            symbols.append(None)
+            why.append(f"dot {k + 1} between {names[order[0]]} and plate (faded)")
         else:
             symbols.append(int(order[0]))
     if why:
@@ -274,17 +289,23 @@ def colour_distances(ratio, code: PlateCode = PLATE_CODE) -> np.ndarray:
     """Distances of a dot's ratio to the plate (per channel, BGR) from each code colour and, last, from
     the plate itself (no dot). A colour is its chromaticity (the ratio over its sum: unchanged by a
     gain the plate shares, and by the plate's clipping in an over-exposed frame) and its brightness
-    (the largest ratio, compared in log with a dead zone of a factor :attr:`PlateCode.brightness_slack`
-    either way); a dark colour (largest reference ratio under 0.3) is its brightness alone, as its
-    chromaticity is mostly noise."""
+    (the largest ratio), which costs nothing inside a window and its log distance beyond it: a
+    factor :attr:`PlateCode.brightness_slack` either way of the colour's; for a dark colour (largest
+    reference ratio under 0.3), up to :attr:`PlateCode.dark_slack` times its own and no chromaticity
+    (mostly noise); for the plate, at least :attr:`PlateCode.plate_min`."""
     q = np.maximum(np.asarray(ratio, float), 1e-3)
-    refs = np.vstack([code.references(), np.ones((1, 3))])
     chroma = q / q.sum()
+    m = float(q.max())
     out = []
-    for ref in refs:
-        b = max(0.0, abs(float(np.log(q.max() / ref.max()))) - float(np.log(code.brightness_slack)))
-        c = float(np.linalg.norm(chroma - ref / ref.sum())) if ref.max() >= 0.3 else 0.0
+    for ref in code.references():
+        top = float(ref.max())
+        dark = top < 0.3
+        lo, hi = (0.0, top * code.dark_slack) if dark else (top / code.brightness_slack, top * code.brightness_slack)
+        b = float(np.log(lo / m)) if m < lo else (float(np.log(m / hi)) if m > hi else 0.0)
+        c = 0.0 if dark else float(np.linalg.norm(chroma - ref / ref.sum()))
         out.append(c + code.brightness_weight * b)
+    plate_b = float(np.log(code.plate_min / m)) if m < code.plate_min else 0.0
+    out.append(float(np.linalg.norm(chroma - 1 / 3)) + code.brightness_weight * plate_b)
     return np.array(out)
 
 
@@ -303,7 +324,7 @@ def _off_triangle(shape, c, heading_deg: float, radius_px: float, grow: float = 
 
 
 def locate_dots(img: np.ndarray, center_px, heading_deg: float, radius_px: float, code: PlateCode = PLATE_CODE,
-                search: float = 0.14, iterations: int = 2, max_shift: float = 0.6) -> tuple[np.ndarray, np.ndarray]:
+                search: float = 0.14, iterations: int = 1, max_shift: float = 0.6) -> tuple[np.ndarray, np.ndarray]:
     """(plate centre, dot centres) refined from where the code puts the dots at this pose: each dot
     is the centroid of the pixels unlike the plate around it (each colour against the median of a
     ring of plate just outside the search disc, so a shadow's edge is not taken for a dot) within
@@ -316,6 +337,7 @@ def locate_dots(img: np.ndarray, center_px, heading_deg: float, radius_px: float
     keep = _off_triangle((H, W), c, heading_deg, radius_px)
     r_dot, r_win = code.dot_radius * radius_px, (code.dot_radius + search) * radius_px
     r_ref = r_win + 0.15 * radius_px
+    gy, gx = np.mgrid[0:H, 0:W].astype(np.float32)
     found = code.dot_centres(c, heading_deg, radius_px)
     for it in range(iterations + 1):
         pred = code.dot_centres(c, heading_deg, radius_px)
@@ -323,7 +345,7 @@ def locate_dots(img: np.ndarray, center_px, heading_deg: float, radius_px: float
         for k, p in enumerate(pred):
             x0, y0 = max(int(np.floor(p[0] - r_ref)), 0), max(int(np.floor(p[1] - r_ref)), 0)
             x1, y1 = min(int(np.ceil(p[0] + r_ref)) + 1, W), min(int(np.ceil(p[1] + r_ref)) + 1, H)
-            yy, xx = np.mgrid[y0:y1, x0:x1]
+            yy, xx = gy[y0:y1, x0:x1], gx[y0:y1, x0:x1]
             d2 = (xx - p[0]) ** 2 + (yy - p[1]) ** 2
             ok = keep[y0:y1, x0:x1] & ((xx - c[0]) ** 2 + (yy - c[1]) ** 2 <= (0.88 * radius_px) ** 2)
             ring = ok & (d2 > r_win ** 2) & (d2 <= r_ref ** 2)
