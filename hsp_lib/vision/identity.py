@@ -46,7 +46,7 @@ class PlateCode:
     finds no dots instead of reading the word backwards (another identity)."""
     dot_radius: float = 0.14
     """Dot radius in R (2.2 cm dots on the rig's 16 cm plate: 8.5 px across in the 800x600 frame)."""
-    colours_bgr: tuple[tuple[float, float, float], ...] = ((35.0, 35.0, 35.0), (185.0, 75.0, 25.0), (45.0, 150.0, 35.0))
+    colours_bgr: tuple[tuple[float, float, float], ...] = ((35.0, 35.0, 35.0), (185.0, 75.0, 25.0), (60.0, 185.0, 40.0))
     """The printed colours (BGR, as the renderer draws them on a 235-grey plate): black, blue, green."""
     names: tuple[str, ...] = ("black", "blue", "green")
     """The colours' names, in :attr:`colours_bgr`'s order."""
@@ -55,9 +55,10 @@ class PlateCode:
     sample_radius: float = 0.07
     """Radius in R of the disc sampled at each dot's centre (half the dot: a heading or centre error
     of up to half the dot's radius still samples the dot alone)."""
-    ring: tuple[float, float] = (0.24, 0.40)
-    """Inner and outer radius in R, around each dot, of the ring whose plate pixels are the dot's
-    reference colour."""
+    ring: tuple[float, float] = (0.28, 0.43)
+    """Inner and outer radius in R, around where the code puts each dot: a dot is looked for within the
+    inner one (its radius and half its radius again: a detector's centre a few px off), and the plate
+    pixels between the two are its reference colour."""
     brightness_slack: float = 2.0
     """A coloured dot's brightness (its largest ratio to the plate) may differ from its colour's by this
     factor either way at no cost (clipping, a highlight's edge, JPEG) (:func:`colour_distances`)."""
@@ -66,7 +67,7 @@ class PlateCode:
     edge, blur bring light into it; nothing makes it darker than black)."""
     plate_min: float = 0.8
     """A disc at least this bright (its largest ratio to the plate beside it) may be plate (no dot)."""
-    brightness_weight: float = 0.5
+    brightness_weight: float = 1.0
     """Weight of the brightness's log difference beyond the slack against the chromaticity's distance."""
     max_dist: float = 0.2
     """Largest distance (:func:`colour_distances`) from a colour at which a dot is read as that colour."""
@@ -224,34 +225,26 @@ def read_identity(frame: np.ndarray, center_px, heading_deg: float, radius_px: f
     ox, oy = max(int(np.floor(c[0] - half)), 0), max(int(np.floor(c[1] - half)), 0)
     img = frame[oy:min(int(np.ceil(c[1] + half)) + 1, H), ox:min(int(np.ceil(c[0] + half)) + 1, W)].astype(np.float32)
     off = np.array([ox, oy], float)
-    c, found = locate_dots(img, c - off, heading_deg, radius_px, code)
-    gy, gx = np.mgrid[0:img.shape[0], 0:img.shape[1]].astype(np.float32)
-    tri_keep = _off_triangle(img.shape[:2], c, heading_deg, radius_px)
+    c, found, refs = locate_dots(img, c - off, heading_deg, radius_px, code)
     symbols: list[int | None] = []
     dots: list[dict] = []
     why: list[str] = []
-    for k, p in enumerate(found):
-        x0, y0 = max(int(np.floor(p[0] - reach)), 0), max(int(np.floor(p[1] - reach)), 0)
-        x1, y1 = min(int(np.ceil(p[0] + reach)) + 1, img.shape[1]), min(int(np.ceil(p[1] + reach)) + 1, img.shape[0])
+    rs = code.sample_radius * radius_px
+    for k, (p, plate) in enumerate(zip(found, refs)):
+        x0, y0 = max(int(np.floor(p[0] - rs)) - 1, 0), max(int(np.floor(p[1] - rs)) - 1, 0)
+        x1, y1 = min(int(np.ceil(p[0] + rs)) + 2, img.shape[1]), min(int(np.ceil(p[1] + rs)) + 2, img.shape[0])
         crop = img[y0:y1, x0:x1]
-        yy, xx = gy[y0:y1, x0:x1], gx[y0:y1, x0:x1]
-        d2 = (xx - p[0]) ** 2 + (yy - p[1]) ** 2
-        inner = d2 <= (code.sample_radius * radius_px) ** 2 + 0.25
-        ring = (d2 >= (code.ring[0] * radius_px) ** 2) & (d2 <= (code.ring[1] * radius_px) ** 2)
-        ring &= (xx - c[0]) ** 2 + (yy - c[1]) ** 2 <= (0.85 * radius_px) ** 2        # on the white plate
-        ring &= tri_keep[y0:y1, x0:x1]
-        for j, q in enumerate(found):
-            if j != k:
-                ring &= (xx - q[0]) ** 2 + (yy - q[1]) ** 2 > ((code.dot_radius + 0.08) * radius_px) ** 2
-        if inner.sum() < 3 or ring.sum() < 12:
+        yy, xx = np.mgrid[y0:y1, x0:x1]
+        inner = (xx - p[0]) ** 2 + (yy - p[1]) ** 2 <= rs ** 2 + 0.25
+        if inner.sum() < 3 or not np.all(np.isfinite(plate)):
             symbols.append(None)
             dots.append({"center": tuple(p + off)})
-            why.append(f"dot {k + 1}: too few pixels to read")
+            why.append(f"dot {k + 1}: too little plate around it to read")
             continue
-        plate = np.median(crop[ring], axis=0) + 1.0
         q = crop[inner] / plate
         ratio = np.median(q, axis=0)
-        spread = float((np.percentile(q, 75, axis=0) - np.percentile(q, 25, axis=0)).max())
+        q25, q75 = np.percentile(q, [25, 75], axis=0)
+        spread = float((q75 - q25).max())
         dist = colour_distances(ratio, code)
         order = np.argsort(dist)
         d1 = float(dist[order[0]])
@@ -324,21 +317,22 @@ def _off_triangle(shape, c, heading_deg: float, radius_px: float, grow: float = 
 
 
 def locate_dots(img: np.ndarray, center_px, heading_deg: float, radius_px: float, code: PlateCode = PLATE_CODE,
-                search: float = 0.14, iterations: int = 1, max_shift: float = 0.6) -> tuple[np.ndarray, np.ndarray]:
-    """(plate centre, dot centres) refined from where the code puts the dots at this pose: each dot
-    is the centroid of the pixels unlike the plate around it (each colour against the median of a
-    ring of plate just outside the search disc, so a shadow's edge is not taken for a dot) within
-    ``search`` R beyond its radius, off the triangle and on the plate; the plate centre moves by the
+                iterations: int = 1, max_shift: float = 0.6) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(plate centre, dot centres, each dot's plate colour) refined from where the code puts the dots
+    at this pose (a float32 BGR crop and its px): each dot is the centroid of the pixels unlike the
+    plate within :attr:`PlateCode.ring`'s inner radius, off the triangle and on the plate, each
+    pixel against the median of the ring's plate pixels (the dot's plate colour: a shadow's edge is
+    not taken for a dot; NaN where the ring holds too little plate); the plate centre moves by the
     dots' median offset (``iterations`` times), then each dot found keeps its own centroid (the
     heading's small error) if that lies within ``max_shift`` dot radii of where the layout puts it;
     a dot not found there stays where the code puts it (it reads as no colour)."""
     c = np.asarray(center_px, float).copy()
     H, W = img.shape[:2]
     keep = _off_triangle((H, W), c, heading_deg, radius_px)
-    r_dot, r_win = code.dot_radius * radius_px, (code.dot_radius + search) * radius_px
-    r_ref = r_win + 0.15 * radius_px
+    r_dot, r_win, r_ref = code.dot_radius * radius_px, code.ring[0] * radius_px, code.ring[1] * radius_px
     gy, gx = np.mgrid[0:H, 0:W].astype(np.float32)
     found = code.dot_centres(c, heading_deg, radius_px)
+    refs = np.full((len(found), 3), np.nan)
     for it in range(iterations + 1):
         pred = code.dot_centres(c, heading_deg, radius_px)
         got: list[np.ndarray | None] = []
@@ -353,10 +347,12 @@ def locate_dots(img: np.ndarray, center_px, heading_deg: float, radius_px: float
                 if j != k:
                     ring &= (xx - q[0]) ** 2 + (yy - q[1]) ** 2 > r_win ** 2
             if ring.sum() < 12:
+                refs[k] = np.nan
                 got.append(None)
                 continue
             win = img[y0:y1, x0:x1]
             plate = np.median(win[ring], axis=0) + 1.0
+            refs[k] = plate
             dev = np.abs(win / plate - 1.0).max(axis=2)
             w = np.clip((dev - 0.25) / 0.25, 0, 1) * (ok & (d2 <= r_win ** 2))
             if w.sum() >= 0.4 * np.pi * r_dot ** 2:
@@ -373,10 +369,4 @@ def locate_dots(img: np.ndarray, center_px, heading_deg: float, radius_px: float
             found = pred
             break
         c = c + np.median(np.array(offs), axis=0)
-    return c, found
-
-
-def _disc_mask(H: int, W: int, p, r: float) -> np.ndarray:
-    m = np.zeros((H, W), np.uint8)
-    cv2.circle(m, (int(round(p[0] * 16)), int(round(p[1] * 16))), int(round(r * 16)), 1, -1, cv2.LINE_8, shift=4)
-    return m.astype(bool)
+    return c, found, refs
