@@ -15,7 +15,8 @@ view (:func:`hsp_lib.vision.fleet_scene.fleet_family_scene`, held-out seeds): ro
 identity recall (the right identity given), wrong identities (the goal is 0), the heading error of
 the identified robots (p99), headings refused, and with swaps (default) a second frame per draw with
 two robots' plates exchanged under a tracker of the first: a swapped identity given is counted (the
-goal is 0). A benchmark, not a test.
+goal is 0). The row ``randomised`` is the renderer's every randomisation at once (JPEG, noise,
+blur, scale, colour jitter, distractors) instead of a stress condition. A benchmark, not a test.
 """
 from __future__ import annotations
 
@@ -33,7 +34,7 @@ import pandas as pd  # noqa: E402
 from hsp_lib.vision import stress  # noqa: E402
 from hsp_lib.vision.detector import DEFAULT_WEIGHTS, load_detector  # noqa: E402
 from hsp_lib.vision.fleet import DETECTION, HEADING, IDENTITY, perceive_fleet  # noqa: E402
-from hsp_lib.vision.fleet_scene import fleet_family_scene, render_fleet_scene  # noqa: E402
+from hsp_lib.vision.fleet_scene import RANDOMISED, fleet_family_scene, render_fleet_scene  # noqa: E402
 from hsp_lib.vision.fleet_stress import fleet_rows, fleet_table  # noqa: E402
 from hsp_lib.vision.perception import perceive  # noqa: E402
 
@@ -71,7 +72,8 @@ def main(argv=None) -> None:
     ap.add_argument("--frames", type=int, default=30, help="held-out fleet frames per stress family (0: none)")
     ap.add_argument("--cycle-frames", type=int, default=30, help="clean fleet frames the cycle is timed on")
     ap.add_argument("--robots", type=int, default=3)
-    ap.add_argument("--families", default=",".join(stress.FAMILIES))
+    ap.add_argument("--families", default=",".join(stress.FAMILIES + (RANDOMISED,)),
+                    help=f"stress families, and {RANDOMISED!r}: the renderer's every randomisation at once")
     ap.add_argument("--no-swaps", action="store_true", help="skip the swapped second frames")
     ap.add_argument("--weights", default=str(DEFAULT_WEIGHTS))
     a = ap.parse_args(argv)
@@ -82,7 +84,7 @@ def main(argv=None) -> None:
         cycle(det, a.cycle_frames, a.robots)
     if a.frames <= 0:
         return
-    fams = [stress.check_family(f) for f in a.families.split(",")]
+    fams = [f if f == RANDOMISED else stress.check_family(f) for f in a.families.split(",")]
     t0 = time.perf_counter()
     rows = fleet_rows(det, fams, stress.held_out_seeds(a.frames), a.robots, swaps=not a.no_swaps)
     table = fleet_table(rows)

@@ -30,6 +30,10 @@ MIN_APART_CM = 30.0
 planner keeps robots in different plots), 14 cm of floor between their plates."""
 FLEET_TAG = 33_033
 """Second word of every fleet scene's seed sequence (after :data:`hsp_lib.vision.stress.STRESS_TAG`)."""
+RANDOMISED = "randomised"
+"""The family name of fleet scenes under the renderer's every randomisation at once (its "all"
+bucket: floor, gain, cast, gradient, noise, blur, JPEG, scale, colour jitter, distractors, border)
+instead of a stress family's condition."""
 
 
 @dataclass
@@ -156,7 +160,7 @@ class FleetScene:
 
 
 def place_robots(rng: np.random.Generator, n: int, fixed: Sequence[scene.Pose] = (), target: tuple | None = None,
-                 min_apart_cm: float = MIN_APART_CM, margin_cm: float = 12.0) -> list[scene.Pose]:
+                 min_apart_cm: float = MIN_APART_CM, margin_cm: float = 15.0) -> list[scene.Pose]:
     """``n`` more poses (uniform headings) inside the view, ``margin_cm`` from its border, at least
     ``min_apart_cm`` from every robot in ``fixed`` and each other and clear of the target; ValueError
     when 1000 draws find no room."""
@@ -178,12 +182,20 @@ def place_robots(rng: np.random.Generator, n: int, fixed: Sequence[scene.Pose] =
 
 def fleet_family_scene(name: str, seed: int, n_robots: int = 3, code: PlateCode = PLATE_CODE) -> FleetScene:
     """Family ``name``'s draw for ``seed`` with ``n_robots`` robots (module docstring), each with a
-    distinct identity drawn from the code's; deterministic from (name, seed, n_robots)."""
-    stress.check_family(name)
+    distinct identity drawn from the code's; deterministic from (name, seed, n_robots). ``name`` may
+    also be :data:`RANDOMISED`: the renderer's every randomisation at once, no stress condition."""
+    if name != RANDOMISED:
+        stress.check_family(name)
     if isinstance(n_robots, bool) or not isinstance(n_robots, int) or not 1 <= n_robots <= len(code.identities):
         raise ValueError(f"n_robots must be an integer 1..{len(code.identities)}, got {n_robots!r}")
-    base = stress.family_scene(name, seed)
-    rng = np.random.default_rng([stress.STRESS_TAG, FLEET_TAG, stress.FAMILIES.index(name), int(seed), n_robots])
+    if name == RANDOMISED:
+        robot, target, cond = scene.sample_scene(np.random.default_rng([stress.STRESS_TAG, FLEET_TAG, int(seed)]), "all")
+        assert robot is not None and target is not None
+        base = stress.StressScene(robot, target, cond, info={"families": [RANDOMISED]})
+    else:
+        base = stress.family_scene(name, seed)
+    k = stress.FAMILIES.index(name) if name != RANDOMISED else len(stress.FAMILIES)
+    rng = np.random.default_rng([stress.STRESS_TAG, FLEET_TAG, k, int(seed), n_robots])
     others = place_robots(rng, n_robots - 1, [base.robot], base.target)
     ids = [int(i) for i in rng.choice(np.asarray(code.identities), size=n_robots, replace=False)]
     return FleetScene([base.robot] + others, ids, base)
