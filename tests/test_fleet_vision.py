@@ -47,6 +47,10 @@ def test_bad_identities_and_codes_name_the_problem():
         check_roster([1, 1])
     with pytest.raises(ValueError, match="plate identity"):
         check_roster([40])
+    with pytest.raises(ValueError, match="roster must be a collection"):
+        check_roster("1,2")
+    with pytest.raises(ValueError, match="frame is uniform"):
+        perceive_fleet(np.zeros((600, 800, 3), np.uint8), None)
     frame, _ = render_fleet(POSES[:1], [3], None)
     with pytest.raises(ValueError, match="heading must be a finite angle"):
         read_identity(frame, (100, 100), float("nan"), R_PX)
