@@ -431,6 +431,9 @@ display(Markdown("\n".join(section)))
 if not df.empty:
     for t in (study.cell_table(df, ["success_pct"], n_boot=200),):
         assert ((t.ci_lo <= t["mean"] + 1e-9) & (t["mean"] <= t.ci_hi + 1e-9)).all()
-    assert set(df.run) == set(finished)
+    assert set(df.run) <= set(finished)  # every analysed run is finished (a run may finish while this notebook runs)
+    late = sorted(set(finished) - set(df.run))
+    if late:
+        print(f"{len(late)} run(s) finished while the notebook ran, analysed next time:", late)
 assert len(lines) >= 1
 rec.save()
