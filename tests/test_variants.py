@@ -194,6 +194,8 @@ def test_contradictions_name_the_papers_numbers_by_their_rules():
          "nearest_dist_pts": 38.3, "seed_within_5_pts": False},
         {"stage": "16x16", "reading": "g", "algorithm": "dqn", "n": 10, "paper_pct": 56.67, "paper_quantile": 0.6,
          "nearest_dist_pts": 12.8, "seed_within_5_pts": False}])
-    c = contradictions(tests, eps, placement).set_index("reading").contradicts
+    eight = pd.DataFrame([{"stage": "8x8", "reading": "d", "difference_pts": 1.0, "p_permutation": 0.5}])
+    c = contradictions(pd.concat([tests, eight]), eps, placement).set_index("reading").contradicts
+    assert list(c.index) == ["a", "g"]  # the 8x8 stage's readings are not 16x16 rows
     assert c["a"] == "Table 9's ordering (reversed); Table 9's DQN 56.67% (below all 5 seeds, the nearest 38.3 points away)"
     assert c["g"] == "the printed epsilon (up to 0.778 off)"  # the paper's DQN value lies between (g)'s seeds

@@ -195,7 +195,8 @@ def contradictions(tests: pd.DataFrame, epsilon: pd.DataFrame, placement: pd.Dat
     written after the study's 16x16 placement table existed.)"""
     rows = []
     em = epsilon_match(epsilon, stage).set_index("reading") if len(epsilon) else pd.DataFrame()
-    readings = list(dict.fromkeys([*(tests.reading if len(tests) else []), *(em.index if len(em) else [])]))
+    t_stage = tests[tests.stage == stage] if len(tests) else tests
+    readings = list(dict.fromkeys([*(t_stage.reading if len(t_stage) else []), *(em.index if len(em) else [])]))
     for r in readings:
         said = []
         if len(em) and r in em.index and not bool(em.loc[r, "matches"]):
