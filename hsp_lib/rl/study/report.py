@@ -282,9 +282,14 @@ def headline(tests: pd.DataFrame, epsilon: pd.DataFrame, steps: pd.DataFrame, ef
                          f"{eff(2)}; the resets given to DQN change it by {eff(4)}; interaction {eff(7)} "
                          "(bootstrap intervals; permutation p-values in the factorial table).")
         else:
+            have = [r for r in effects.iloc[1:].itertuples()  # row 0, HSP-DQN - DQN, is the claim line's
+                    if np.isfinite(r.estimate_pts) and r.p_permutation]
+            so_far = ("; so far, from the cells with runs: " + "; ".join(
+                f"{r.effect.strip()} {r.estimate_pts:+.1f} points [{r.ci_lo:+.1f}, {r.ci_hi:+.1f}] (seeds {r.n}, "
+                f"p = {r.p_permutation})" for r in have) if have else "")
             lines.append(f"**The mechanism** (2x2 factorial under {_reading(profile_reading, named)}): not answered yet, "
-                         "its two new cells (DQN with HSP's epsilon resets, HSP-DQN without them) have no finished runs "
-                         "of both kinds; see the status line.")
+                         "its two new cells (DQN with HSP's epsilon resets, HSP-DQN without them) do not both have "
+                         f"finished runs (see the status line){so_far}.")
     if len(screen) and bool(screen.screened.any()):
         done = screen[screen.screened]
         carried = sorted(set(done.loc[done.carried, "variant"]))
