@@ -199,3 +199,15 @@ def test_contradictions_name_the_papers_numbers_by_their_rules():
     assert list(c.index) == ["a", "g"]  # the 8x8 stage's readings are not 16x16 rows
     assert c["a"] == "Table 9's ordering (reversed); Table 9's DQN 56.67% (below all 5 seeds, the nearest 38.3 points away)"
     assert c["g"] == "the printed epsilon (up to 0.778 off)"  # the paper's DQN value lies between (g)'s seeds
+
+
+def test_a_partial_factorial_reports_what_its_finished_cells_give():
+    from hsp_lib.rl.study.report import headline
+
+    df = frame({("16x16", "dqn", ""): [0, 50, 100], ("16x16", "hsp-dqn", ""): [90, 95, 100],
+                (study.FACTORIAL_STAGE, "dqn", "eps_resets=schedule"): [29, 97]})
+    lines = headline(pd.DataFrame(), pd.DataFrame(), pd.DataFrame(), study.factorial_effects(df, n_boot=200),
+                     pd.DataFrame(), pd.DataFrame(), pd.DataFrame(), {study.FACTORIAL_STAGE: (2, 20)}, "g")
+    mech = next(x for x in lines if x.startswith("**The mechanism**"))
+    assert "not answered yet" in mech and "resets, uniform starts: DQN with resets - DQN +13.0 points" in mech
+    assert "(seeds 2 / 3, p = " in mech and "curriculum alone" not in mech  # that cell has no runs yet
