@@ -163,13 +163,16 @@ def test_open_runs_train_seed_by_seed_across_cells(tmp_path, monkeypatch):
 
     from hsp_lib.rl import sweep
 
-    got = []
+    calls = []
     monkeypatch.setattr(sweep, "ray_session", lambda *a, **k: contextlib.nullcontext())
-    monkeypatch.setattr(sweep, "run", lambda group, *a, **k: got.extend(group) or type("R", (), {"trained": list(group)})())
+    monkeypatch.setattr(sweep, "run", lambda group, *a, **k: calls.append(list(group)) or type("R", (), {"trained": list(group)})())
     runs = study.stage_runs(study.StudyPlan(factorial_seeds=3), study.FACTORIAL_STAGE)
     trained = study.train(runs, tmp_path, max_runs=4)
     assert [study.variant_of(n) + f"/{runs[n].seed}" for n in trained] == [
         "eps_resets=schedule/0", "eps_resets=none/0", "eps_resets=schedule/1", "eps_resets=none/1"]
+    assert [len(c) for c in calls] == [2, 2]  # a wave per seed: the sweep's own longest-first order cannot skip ahead
+    calls.clear()
+    assert len(study.train(runs, tmp_path, balanced=False)) == 6 and [len(c) for c in calls] == [6]
 
 
 def test_the_status_of_every_stage_at_once(tmp_path, capsys):

@@ -80,6 +80,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--population", type=int, default=1,
                     help="runs per task (default: %(default)s; larger populations pay for their longest member's tail)")
     ap.add_argument("--max-runs", type=int, default=None, help="train at most this many open runs, then stop")
+    ap.add_argument("--longest-first", action="store_true",
+                    help="one sweep over all open runs, longest first (default: seed by seed across the cells, so a "
+                         "study stopped half way has balanced cells)")
     ap.add_argument("--readings-16", nargs="+", default=None, help="16x16 readings (default: chosen from the 8x8 results)")
     ap.add_argument("--status", action="store_true",
                     help="print the stage's finished and open runs per reading and algorithm, with the projected compute, and exit")
@@ -111,7 +114,8 @@ def main(argv: list[str] | None = None) -> int:
             print(table.to_string(index=False))
             print(status_totals(table))
             return 0
-        trained = train(runs, args.root, args.workers, args.address, args.population, max_runs=args.max_runs)
+        trained = train(runs, args.root, args.workers, args.address, args.population, max_runs=args.max_runs,
+                        balanced=not args.longest_first)
         print(f"trained {len(trained)} runs", flush=True)
     except (StudyError, ValueError, ConnectionError) as exc:
         print(f"study: {exc}", file=sys.stderr)

@@ -340,34 +340,40 @@ def finished_runs(plan: StudyPlan, stage: str, readings: Sequence[str], root: st
 
 
 def train(runs: Mapping[str, DQNConfig], root: str | Path, workers: int | None = 1, address: str | None = None,
-          population: int | None = 1, progress: bool = True, max_runs: int | None = None) -> list[str]:
+          population: int | None = 1, progress: bool = True, max_runs: int | None = None,
+          balanced: bool = True) -> list[str]:
     """Train the open runs (reading by reading, through the sweep), skipping finished ones; the runs trained.
 
     ``workers``: CPUs of the local Ray (None: all), or the cap on a cluster at ``address``. ``population``:
     runs trained together in one task (default 1: on a CPU a population saves processes, not compute, and
     its finished members keep costing until its last one ends; the study's runs differ in length by more
-    than 2x, so one run per task is cheapest: ``bench/population_tail.py``). The open runs train seed by
-    seed across the cells (every cell's seed 0, then every cell's seed 1, ...), so a study stopped half way
-    has balanced cells. ``max_runs``: train at most this many open runs (in that order) and return, for a
-    study that is spread over sessions.
+    than 2x, so one run per task is cheapest: ``bench/population_tail.py``). ``balanced`` (default): the
+    open runs train in waves, one seed at a time across the cells (every cell's seed 0, then every cell's
+    seed 1, ...), so a study stopped half way has balanced cells; each wave waits for its longest run, which
+    leaves workers idle when there are more workers than cells. ``balanced=False``: one sweep over all open
+    runs, longest first (the shortest total time on many workers). ``max_runs``: train at most this many open
+    runs (in that order) and return, for a study that is spread over sessions.
     """
     from .. import sweep
 
     root = Path(root)
     _, todo = split_runs(runs, root)
-    todo = sorted(todo, key=lambda n: runs[n].seed)  # seed by seed across the cells: a cut-short study stays balanced
+    if balanced:
+        todo = sorted(todo, key=lambda n: runs[n].seed)  # seed by seed across the cells
     if max_runs is not None:
         todo = todo[:max_runs]
     if not todo:
         return []
-    groups: dict[str, dict[str, DQNConfig]] = {}
+    waves: dict[int, dict[str, dict[str, DQNConfig]]] = {}
     for name in todo:
-        groups.setdefault(name.rsplit("/", 3)[0], {})[name] = runs[name]  # stage/reading
+        wave = waves.setdefault(runs[name].seed if balanced else 0, {})
+        wave.setdefault(name.rsplit("/", 3)[0], {})[name] = runs[name]  # stage/reading
     trained: list[str] = []
-    with sweep.ray_session(address, workers):
-        for group in groups.values():
-            result = sweep.run(group, root, address=address, cpus=workers, population=population,
-                               progress=progress, table_name=None)
-            trained += result.trained
+    with sweep.ray_session(address, workers):  # one Ray for every wave
+        for wave in waves.values():
+            for group in wave.values():
+                result = sweep.run(group, root, address=address, cpus=workers, population=population,
+                                   progress=progress, table_name=None)
+                trained += result.trained
     return trained
 
