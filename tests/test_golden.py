@@ -1,5 +1,6 @@
 """The golden training logs guard the training semantics: today's code reproduces them (bit for bit on the
-CPU that wrote them, within the tolerance elsewhere), another ISA's rounding passes, a real change fails."""
+CPU that wrote them under the arithmetic that wrote them, within the tolerance elsewhere and under another
+arithmetic of the same semantics), another ISA's rounding passes, a real change fails."""
 import os
 import subprocess
 import sys
@@ -12,7 +13,10 @@ from hsp_lib.rl.agent import DQNConfig
 from hsp_lib.rl.study import READINGS
 
 META = golden.golden_meta()
-SAME_MACHINE = all(META["machine"].get(k) == machine_record().get(k) for k in ("cpu", "isa", "packages"))
+SAME_MACHINE = all(META["machine"].get(k) == machine_record().get(k) for k in rundir.BIT_KEYS)
+GOLDEN_ARITHMETIC = rundir.arithmetic_of(META)
+SAME_BITS = rundir.same_bits_expected(META, machine_record(), rundir.TRAINING_ARITHMETIC)
+"""Today's training gives the golden bits: the same machine and the arithmetic that wrote them."""
 FAST = {"a-dqn", "e-dqn", "g-dqn"}  # the batched loss readings, a target network, per-episode and per-update decay
 
 
@@ -33,8 +37,19 @@ def test_todays_training_reproduces_the_golden_log(name):
     today = golden.train_case(name)
     result = golden.compare(golden.read_golden(name), today)
     assert not result, f"{name}: {len(result.mismatches)} mismatches, first {result.mismatches[0]}"
-    if SAME_MACHINE:  # the same CPU, ISA and numeric packages: the same bits, and every episode compared
+    if SAME_BITS:  # the same CPU, ISA, numeric packages and arithmetic: the same bits, every episode compared
         assert today == golden.read_golden(name) and result.compared == result.episodes
+
+
+@pytest.mark.parametrize("name", sorted(FAST))
+def test_the_golden_arithmetic_reproduces_the_golden_log_bit_for_bit_on_its_machine(name):
+    """The trainer still computes with the arithmetic that wrote the golden logs (the committed runs' too),
+    and on their machine it gives their bits."""
+    if not SAME_MACHINE:
+        pytest.skip(f"the golden logs were made on another machine ({META['machine'].get('cpu')}, "
+                    f"{META['machine'].get('isa')}): bits are promised there only")
+    today = golden.train_case(name, arithmetic=GOLDEN_ARITHMETIC)
+    assert today == golden.read_golden(name)
 
 
 def _scaled_loss(monkeypatch, factor):

@@ -3,7 +3,8 @@
 One case per reading of the study (:data:`~hsp_lib.rl.study.READINGS`) and algorithm: the reading's 8x8
 config, seed 0, trained for its first episodes (:data:`CASE_EPISODES`, a few hundred updates each). The
 committed golden log (``tests/golden/training/<case>.csv``, with ``golden.json`` naming the semantics key,
-the configs and the machine it was made on) is compared with a fresh run of today's code
+the arithmetic that computed it (:func:`~hsp_lib.rl.rundir.arithmetic_of`: absent, the reference
+arithmetic), the configs and the machine it was made on) is compared with a fresh run of today's code
 (:func:`compare`):
 
 - the discrete columns (level, start, steps, reward, success) exactly, and epsilon to the log's 6 decimals;
@@ -12,7 +13,8 @@ the configs and the machine it was made on) is compared with a fresh run of toda
   scale off by 1e-3 moves the first losses 40-100x more than the tolerance; ``tests/test_golden.py``
   shows both, the CPU side by running cases under another ISA of torch's).
 
-So a refactor, a docstring or a faster kernel that only rounds differently passes; a change to the
+So a refactor, a docstring or a faster kernel that only rounds differently (another arithmetic of the same
+semantics) passes; a change to the
 update, the epsilon schedule, the replay or the curriculum fails. When such a change is meant, bump
 ``TRAINING_SEMANTICS`` and write new golden logs::
 
@@ -75,15 +77,19 @@ def case_config(name: str) -> DQNConfig:
     return make_config(reading, 8, algo, 0, episodes)
 
 
-def train_case(name: str, trainer: Callable[[DQNConfig, Path], Any] | None = None) -> list[dict[str, str]]:
+def train_case(name: str, trainer: Callable[[DQNConfig, Path], Any] | None = None,
+               arithmetic: str | None = None) -> list[dict[str, str]]:
     """Train one case in a temporary folder; its log rows (the :data:`COLUMNS` as the log writes them).
-    ``trainer(cfg, folder)`` trains a config into a folder (default: :class:`~hsp_lib.rl.training.Trainer`)."""
+    ``trainer(cfg, folder)`` trains a config into a folder (default: :class:`~hsp_lib.rl.training.Trainer`
+    with ``arithmetic``, default today's)."""
+    from .rundir import TRAINING_ARITHMETIC
+
     cfg = case_config(name)
     with tempfile.TemporaryDirectory(prefix="hsp-golden-") as tmp:
         if trainer is None:
             from .training import Trainer
 
-            Trainer(cfg, tmp).train(resume=False, progress=False)
+            Trainer(cfg, tmp, arithmetic=arithmetic or TRAINING_ARITHMETIC).train(resume=False, progress=False)
         else:
             trainer(cfg, Path(tmp))
         with open(Path(tmp) / "log.csv", newline="") as fh:
@@ -188,7 +194,7 @@ def write(names: Iterable[str] | None = None, folder: Path = GOLDEN_DIR, force: 
     key exist and today's code disagrees with one of them: that is a change of semantics, and needs a new
     key first (or ``force``, to replace logs made wrongly)."""
     from ..kit.machine import code_commit, machine_record
-    from .rundir import TRAINING_SEMANTICS
+    from .rundir import TRAINING_ARITHMETIC, TRAINING_SEMANTICS
 
     names = list(names or case_names())
     runs = {n: train_case(n) for n in names}
@@ -204,7 +210,8 @@ def write(names: Iterable[str] | None = None, folder: Path = GOLDEN_DIR, force: 
     folder.mkdir(parents=True, exist_ok=True)
     for n, rows in runs.items():
         (folder / f"{n}.csv").write_text(_csv_text(rows))
-    meta = {"semantics": TRAINING_SEMANTICS, "made_by": code_commit(), "machine": machine_record(),
+    meta = {"semantics": TRAINING_SEMANTICS, "arithmetic": TRAINING_ARITHMETIC, "made_by": code_commit(),
+            "machine": machine_record(),
             "episodes": {n: case_config(n).n_episodes for n in names}, "loss_rtol": LOSS_RTOL,
             "cases": {n: case_config(n).to_dict() for n in sorted(set(case_names()) | set(names))
                       if (folder / f"{n}.csv").exists()}}

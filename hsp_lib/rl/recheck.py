@@ -3,12 +3,16 @@
     python -m hsp_lib.rl.recheck results/study/runs/8x8/g/8x8/dqn/seed3          # runs you pick
     python -m hsp_lib.rl.recheck --random 2 --root results/study/runs --size 8    # or k at random
 
-Each run is retrained from its ``config.json`` into a temporary folder with today's code. Then:
+Each run is retrained from its ``config.json`` into a temporary folder with today's code, computing
+with the arithmetic the run records (:func:`~hsp_lib.rl.rundir.arithmetic_of`; today's where it names
+one the trainer no longer has, or ``mixed`` for a run resumed under another). Then:
 
 - **bits**: whether the retrained log (every column but wall time) and Q-values equal the committed ones,
-  and whether that was to be expected: the committed run's recorded machine (CPU, ISA, numeric packages)
-  is this machine's (``same CPU``), another (``other CPU``), or was not recorded (``unknown``; runs
-  finished before machines were recorded).
+  and whether that was to be expected (:func:`~hsp_lib.rl.rundir.same_bits_expected`): the committed
+  run's recorded machine (CPU, ISA, numeric packages) is this machine's and its arithmetic the one
+  retrained with (``same CPU``), the machine is another (``other CPU``), the machine is this one but
+  the arithmetic could not be repeated (``other arithmetic``), or no machine was recorded (``unknown``;
+  runs finished before machines were recorded).
 - **distribution**: the retrained run's greedy success from every start, placed among the committed
   per-seed values of its cell (the other seeds of the same folder's parent): its quantile, and whether
   it lies within the cell's range. Across CPUs this is what reproduces, never one seed's number.
@@ -28,17 +32,24 @@ import numpy as np
 
 from ..kit.machine import machine_record
 from . import evaluation as ev
-from .rundir import is_finished, read_config, read_summary
+from .rundir import (
+    ARITHMETICS,
+    BIT_KEYS,
+    TRAINING_ARITHMETIC,
+    arithmetic_of,
+    is_finished,
+    read_config,
+    read_summary,
+    same_bits_expected,
+)
 from .training import Trainer, read_qvalues
-
-BIT_KEYS = ("cpu", "isa", "packages")
 
 
 @dataclass
 class Recheck:
     run: str
     same_bits: bool
-    expected: str  # "same CPU", "other CPU" or "unknown"
+    expected: str  # "same CPU", "other CPU", "other arithmetic" or "unknown"
     success_pct: float
     committed_pct: float
     cell_n: int
@@ -70,12 +81,20 @@ def _greedy_pct(q: np.ndarray, size: int, max_steps: int) -> float:
     return 100 * float(ev.evaluate_table(q.argmax(1), size, max_steps).success.mean())
 
 
+def retrain_arithmetic(summary: dict) -> str:
+    """The arithmetic a run is retrained with: the one it records, if the trainer still has it."""
+    recorded = arithmetic_of(summary)
+    return recorded if recorded in ARITHMETICS else TRAINING_ARITHMETIC
+
+
 def _expected(summary: dict) -> str:
     then = summary.get("machine")
     if not isinstance(then, dict):
         return "unknown"
     now = machine_record()
-    return "same CPU" if all(then.get(k) == now.get(k) for k in BIT_KEYS) else "other CPU"
+    if not all(then.get(k) == now.get(k) for k in BIT_KEYS):
+        return "other CPU"
+    return "same CPU" if same_bits_expected(summary, now, retrain_arithmetic(summary)) else "other arithmetic"
 
 
 def recheck(run_dir: str | Path) -> Recheck:
@@ -85,8 +104,9 @@ def recheck(run_dir: str | Path) -> Recheck:
     if not is_finished(run_dir, cfg):
         raise ValueError(f"{run_dir}: not a finished run (nothing committed to compare with)")
     committed_q = read_qvalues(run_dir / "qvalues.csv.gz", cfg.size)
+    summary = read_summary(run_dir)
     with tempfile.TemporaryDirectory(prefix="hsp-recheck-") as tmp:
-        Trainer(cfg, tmp).train(resume=False, progress=False)
+        Trainer(cfg, tmp, arithmetic=retrain_arithmetic(summary)).train(resume=False, progress=False)
         q = read_qvalues(Path(tmp) / "qvalues.csv.gz", cfg.size)
         same = _log_rows(Path(tmp) / "log.csv") == _log_rows(run_dir / "log.csv.gz") and np.array_equal(q, committed_q)
     cell = []
@@ -96,7 +116,7 @@ def recheck(run_dir: str | Path) -> Recheck:
     pct = _greedy_pct(q, cfg.size, cfg.max_steps)
     values = np.asarray(cell, float)
     quantile = float(((values < pct).sum() + 0.5 * (values == pct).sum()) / len(values))
-    return Recheck(str(run_dir), same, _expected(read_summary(run_dir)), pct,
+    return Recheck(str(run_dir), same, _expected(summary), pct,
                    _greedy_pct(committed_q, cfg.size, cfg.max_steps), len(values), quantile,
                    bool(values.min() <= pct <= values.max()))
 

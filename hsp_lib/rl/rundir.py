@@ -29,9 +29,12 @@ Semantics and bits. Two things can be meant by "the same training":
   them, and their writer refuses new golden logs under an unchanged key.
 - *bits*: the exact log and weights. They also depend on the CPU, the ISA torch dispatches to, the
   thread count and the numeric packages, so each run records those (``summary.json``'s ``machine``,
-  :func:`hsp_lib.kit.machine.machine_record`) beside the commit that trained it. The same config on
-  the same machine gives the same bits; on another CPU, the same semantics and, over seeds, the same
-  distribution of results.
+  :func:`hsp_lib.kit.machine.machine_record`) beside the commit that trained it, and on the sequence
+  of floating-point operations the update is computed with, its *arithmetic*
+  (:data:`TRAINING_ARITHMETIC`, recorded beside the semantics key). The same config on the same
+  machine under the same arithmetic gives the same bits (:func:`same_bits_expected`); on another CPU,
+  or under another arithmetic of the same semantics, the same results up to rounding and, over seeds,
+  the same distribution of results.
 
 Runs finished before the key existed carry the byte fingerprint of the training modules instead
 (``summary.json``'s ``code``). :data:`LEGACY_CODE` maps each such fingerprint to the semantics its
@@ -51,6 +54,22 @@ TRAINING_SEMANTICS = "hsp-train-1"
 """Key of today's training semantics. Bump it (``hsp-train-2``, ...) exactly when the arithmetic or the
 data flow of training changes for some existing config, and write new golden logs
 (``python -m hsp_lib.rl.golden write``); every finished run of the old key then counts as stale."""
+
+TRAINING_ARITHMETIC = "fused-1"
+"""Key of today's arithmetic of the update: how the trainer computes it, op by op (the forward pass over
+``[s; s2]`` where there is no target network, RMSprop in ``torch._foreach`` calls). Another arithmetic
+of the same semantics computes the same numbers up to rounding (it passes the golden logs within their
+tolerances) but may differ in the last bits, so bits are promised only between runs of one arithmetic.
+Bump it (``fused-2``, ...) when the trainer's op sequence changes in a way that can change a result's
+bits without changing its semantics."""
+REFERENCE_ARITHMETIC = "reference-1"
+"""The readable reference arithmetic: two forward passes per update and RMSprop exactly as
+``torch.optim.RMSprop`` computes it, tensor by tensor
+(:meth:`~hsp_lib.rl.popnet.PopulationNet.rmsprop_reference`). Every run, checkpoint and golden log
+that records no arithmetic was made with it; ``PopulationTrainer(arithmetic=REFERENCE_ARITHMETIC)``
+still trains with it (bit for bit the committed runs, on their machine)."""
+ARITHMETICS = (TRAINING_ARITHMETIC, REFERENCE_ARITHMETIC)
+"""The arithmetics the trainer can compute with."""
 
 LEGACY_CODE: dict[str, str] = {
     "b4e22facaed1b4e4": "hsp-train-1",
@@ -164,6 +183,27 @@ def semantics_of(record: Mapping[str, Any]) -> str | None:
     return LEGACY_CODE.get(code) if isinstance(code, str) else None
 
 
+def arithmetic_of(record: Mapping[str, Any]) -> str:
+    """The arithmetic a ``summary.json``, checkpoint or golden ``golden.json`` names: its ``arithmetic``,
+    else :data:`REFERENCE_ARITHMETIC` (what everything made before the key existed was computed with)."""
+    key = record.get("arithmetic")
+    return key if isinstance(key, str) and key else REFERENCE_ARITHMETIC
+
+
+BIT_KEYS = ("cpu", "isa", "packages")
+"""The fields of :func:`hsp_lib.kit.machine.machine_record` that decide the bits besides the arithmetic."""
+
+
+def same_bits_expected(record: Mapping[str, Any], machine: Mapping[str, Any], arithmetic: str) -> bool:
+    """Whether training like ``record``'s (a ``summary.json`` or ``golden.json``: its ``machine`` and
+    arithmetic) gives the same bits as training on ``machine`` with ``arithmetic``: the same CPU, ISA and
+    numeric packages, and the same arithmetic."""
+    then = record.get("machine")
+    if not isinstance(then, Mapping):
+        return False
+    return all(then.get(k) == machine.get(k) for k in BIT_KEYS) and arithmetic_of(record) == arithmetic
+
+
 # ----------------------------------------------------------------------------- state
 def run_state(run_dir: str | Path, cfg: DQNConfig) -> RunState:
     """``open``, ``finished`` or ``stale`` (see the module docstring); a :class:`RunFolderError` when the
@@ -205,6 +245,7 @@ def read_summary(run_dir: str | Path) -> dict[str, Any]:
     return read_json(Path(run_dir) / "summary.json")
 
 
-__all__ = ["TRAINING_SEMANTICS", "LEGACY_CODE", "FINISHED_FILES", "RunState", "RunFolderError", "StaleRunError",
+__all__ = ["TRAINING_SEMANTICS", "TRAINING_ARITHMETIC", "REFERENCE_ARITHMETIC", "ARITHMETICS", "BIT_KEYS",
+           "arithmetic_of", "same_bits_expected", "LEGACY_CODE", "FINISHED_FILES", "RunState", "RunFolderError", "StaleRunError",
            "grid_name", "format_value", "run_name", "config_run_name", "config_diff", "check_config", "read_json",
            "read_config", "write_json", "semantics_of", "run_state", "is_finished", "split_runs", "read_summary"]
