@@ -202,13 +202,14 @@ def test_keras_per_sample_equals_the_reference_loop(size, tmp_path):
     for _ in range(200):  # a replay memory of random transitions, some terminal
         s, s2 = pool[rng.integers(len(pool))], pool[rng.integers(len(pool))]
         a, r, d = np.array([rng.integers(3)]), np.array([rng.random()]), np.array([rng.random() < 0.2])
-        tr._push([0], s[None], a, r, s2[None], d)
+        tr.memory.push([0], s[None], a, r, s2[None], d)
     torch.manual_seed(cfg.seed)
     net = QNetwork(size)
     opt = torch.optim.RMSprop(net.parameters(), lr=cfg.lr, alpha=cfg.rms_rho, eps=cfg.rms_eps)
     for _ in range(3):  # three environment steps' worth of updates
         idx = copy.deepcopy(tr.members[0].rng).integers(0, tr.mem_len(0), cfg.batch_size)
-        batch = [(tr.mem_s[0, i], int(tr.mem_a[0, i]), float(tr.mem_r[0, i]), tr.mem_s2[0, i], bool(tr.mem_done[0, i])) for i in idx]
+        mem = tr.memory
+        batch = [(mem.s[0, i], int(mem.a[0, i]), float(mem.r[0, i]), mem.s2[0, i], bool(mem.done[0, i])) for i in idx]
         keras_reference(net, opt, batch, cfg.gamma)
         tr.update([0])
     for k, v in net.state_dict().items():

@@ -4,10 +4,13 @@
 - ``fastgrid``   a batched numpy twin of the grid world (proven equal to minigrid by tests)
 - ``agent``      Table 5's Q-network (with an exact fast path) and ``DQNConfig``
 - ``popnet``     the Q-network for a population of N agents at once: stacked weights, hand-written passes, RMSprop
+- ``rmsprop_kernel`` RMSprop's step in one pass over each tensor (a small C++ loop torch builds), the same numbers
 - ``checks``     checks of a run folder's ``config.json`` fields and ``model.pt`` state_dict before use
 - ``curriculum`` Table 7 / Figure 6 start-region schedules and the start-state samplers
-- ``training``   the DQN / HSP-DQN training loop (one run or a population), replay memory, resumable checkpoints
-- ``rundir``     one owner of a run folder: its name, state (open, finished, stale), config check, the training semantics key
+- ``training``   the DQN / HSP-DQN training loop (one run or a population), resumable checkpoints
+- ``replay``     the replay memory of a population: one ring buffer of transitions per member
+- ``runfiles``   a trained run's files for its readers: Q-table, model, torch files
+- ``rundir``     one owner of a run folder: its name, state (open, finished, stale), config check, the training semantics and arithmetic keys
 - ``golden``     golden training logs that guard the training semantics
 - ``evaluation`` greedy evaluation from every start state, the paper's tables, greedy failure analysis
 - ``report``     notebook 03's section of ``results/paper_vs_kit.md`` (Tables 1, 2, 8, 9, Section 5.4)

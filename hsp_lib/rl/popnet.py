@@ -23,13 +23,25 @@ as it was after the fused step.
 """
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
 import torch
 
+from . import rmsprop_kernel
 from .agent import QNetwork
 from .gridworld import AGENT, EMPTY, GOAL, N_ACTIONS, check_size, obs_size
+
+TINY = torch.finfo(torch.float32).tiny
+"""The smallest normal float32."""
+
+
+@functools.lru_cache(maxsize=8)
+def clamp_is_exact(eps: float) -> bool:
+    """Whether ``sqrt(TINY) + eps == eps`` in float32 (``sqrt(TINY)`` is 1.1e-19: true for any ``eps`` above
+    about 1e-11), so that clamping RMSprop's ``v`` at ``TINY`` before the root changes no result."""
+    return bool(torch.tensor(TINY).sqrt().add(eps) == torch.tensor(eps, dtype=torch.float32))
 
 
 def room_base(size: int) -> torch.Tensor:
@@ -63,6 +75,11 @@ class PopulationNet:
         self.nz = [torch.nonzero(bk).flatten() for bk in self.base]  # cells where the room is nonzero, per channel
         self.dense = [len(nz) > self.cells // 2 for nz in self.nz]
         self.agent = torch.tensor(AGENT[:2], dtype=torch.float32, device=self.device)
+        # the agent's observation minus the room's, per (cell, direction) (row cell * 4 + dir) and channel
+        agent = torch.stack([self.agent[0].expand(self.cells, 4), self.agent[1].expand(self.cells, 4),
+                             torch.arange(4, device=self.device).float().expand(self.cells, 4)], -1)
+        self.deltas = (agent - base.unsqueeze(1)).view(-1, 3)
+        self.offsets = (torch.arange(self.n, device=self.device) * self.cells).unsqueeze(1)
         f32, dev = torch.float32, self.device
         h1 = self.dims[1]
         self.A = [torch.zeros((self.n, self.cells, h1), dtype=f32, device=dev) for _ in range(3)]
@@ -164,22 +181,29 @@ class PopulationNet:
                     t.index_copy_(0, ix, s)
 
     # ------------------------------------------------------------------ maths
-    def _first(self, A: list[torch.Tensor], b1: torch.Tensor, states: torch.Tensor):
-        """First layer pre-activation (N, B, H1) from states (N, B, 3), and what its gradient needs."""
-        x, y, d = states[..., 0], states[..., 1], states[..., 2]
-        cell = (x - 1) * (self.size - 2) + (y - 1)  # (N, B)
-        agent = (self.agent[0].expand_as(x), self.agent[1].expand_as(x), d.float())
-        rows = torch.arange(states.shape[0], device=self.device).unsqueeze(1)
+    def room(self, A: list[torch.Tensor], b1: torch.Tensor) -> torch.Tensor:
+        """``b1 + W1 @ base`` (N, H1): the first layer's pre-activation in the empty room, per member (only
+        the channels and cells where the room is nonzero)."""
         z = b1
-        for k in range(3):  # the room's contribution, per channel (only where the room is nonzero)
+        for k in range(3):
             if self.dense[k]:
                 z = z + torch.matmul(self.base[k], A[k])
             elif len(self.nz[k]):
-                z = z + torch.matmul(self.base[k][self.nz[k]], A[k][:, self.nz[k]])
-        deltas = [agent[k] - self.base[k][cell] for k in range(3)]  # (N, B) each: the agent's cell minus the room
-        z1 = z.unsqueeze(1)
+                z = z + torch.matmul(self.base[k][self.nz[k]], A[k].index_select(1, self.nz[k]))
+        return z
+
+    def _first(self, A: list[torch.Tensor], b1: torch.Tensor, states: torch.Tensor, room: torch.Tensor | None = None):
+        """First layer pre-activation (N, B, H1) from states (N, B, 3), and what its gradient needs.
+        ``room``: :meth:`room` of these weights, if already computed."""
+        n, bsz = states.shape[0], states.shape[1]
+        x, y, d = states[..., 0], states[..., 1], states[..., 2]
+        cell = (x - 1) * (self.size - 2) + (y - 1)  # (N, B)
+        deltas = self.deltas[cell * 4 + d].unbind(-1)  # (N, B) each: the agent's cell minus the room, per channel
+        z1 = (self.room(A, b1) if room is None else room).unsqueeze(1)
+        flat = (cell + self.offsets[:n]).view(-1)  # row of each sample's cell in A[k] viewed as (N * cells, H1)
         for k in range(3):  # plus the agent's cell: one row of weights per sample and channel
-            z1 = z1 + A[k][rows, cell] * deltas[k].unsqueeze(2)
+            rows = A[k].view(-1, A[k].shape[2]).index_select(0, flat).view(n, bsz, -1)
+            z1 = z1 + rows * deltas[k].unsqueeze(2)
         return z1, cell, deltas
 
     def forward(self, states: torch.Tensor, target: bool = False, keep: bool = False):
@@ -197,6 +221,13 @@ class PopulationNet:
                 h = torch.relu(z)
                 hs.append(h)
         return (z, (cell, deltas, acts, hs)) if keep else z
+
+    @staticmethod
+    def head(cache, stop: int):
+        """The :meth:`forward` cache of the first ``stop`` samples of each member (views, no copies)."""
+        cell, deltas, acts, hs = cache
+        return (cell[:, :stop], tuple(d[:, :stop] for d in deltas), [t[:, :stop] for t in acts],
+                [t[:, :stop] for t in hs])
 
     def backward(self, gq: torch.Tensor, cache):
         """Gradients from ``gq`` = dL/dQ (N, B, 3): ``(gA, gW, gb)``; ``gA[k]`` is dense (N, cells, H1) for a
@@ -236,8 +267,66 @@ class PopulationNet:
         return gA, gW, gb
 
     def rmsprop(self, grads, lr: float, rho: float, eps: float, frozen: list[int] | None = None) -> None:
-        """One RMSprop step of every member, exactly ``torch.optim.RMSprop``'s (``foreach=False``) ops; the
-        members in ``frozen`` are left bit-for-bit as they were (their rows are saved and put back)."""
+        """One RMSprop step of every member, the update of :meth:`rmsprop_reference` with one difference of
+        rounding: the square root is correctly rounded (IEEE 754's ``sqrt``, the CPU's instruction), where
+        torch's float32 ``sqrt`` on the CPU (MKL's vector math) may be off by an ulp. It runs in one pass over
+        each tensor (:mod:`~hsp_lib.rl.rmsprop_kernel`) where that kernel is built and the tensors suit it,
+        else in torch operations with the root taken in float64 and rounded to float32 (the correctly rounded
+        value, so the same numbers). Both use ``sqrt(max(v, tiny))`` for ``sqrt(v)``: ``sqrt(tiny) + eps``
+        rounds to ``eps`` exactly, as ``sqrt(0) + eps`` does, wherever :func:`clamp_is_exact` (elsewhere the
+        plain root is taken), and torch's ``sqrt`` of exactly 0 (a unit that never fired, a cell never
+        visited) is 20-30x slower here than of other values. The members in ``frozen`` are left bit-for-bit
+        as they were."""
+        gA, gW, gb = grads
+        keep = None
+        if frozen:
+            ix = torch.tensor(frozen, device=self.device)
+            keep = [(t, t.index_select(0, ix)) for t in self.A + self.W + self.b + self.vA + self.vW + self.vb]
+        sparse = [k for k, g in enumerate(gA) if isinstance(g, tuple)]
+        dense = [(p, v, g) for p, v, g in zip(self.A, self.vA, gA) if not isinstance(g, tuple)]
+        ps, vs, gs = (list(t) for t in zip(*dense, *zip(self.W + self.b, self.vW + self.vb, gW + gb)))
+        kernel = rmsprop_kernel.kernel() if self.device.type == "cpu" and clamp_is_exact(eps) else None
+        if kernel is not None and not rmsprop_kernel.usable(ps + vs + gs):
+            kernel = None
+        torch._foreach_mul_([self.vA[k] for k in sparse], rho)  # a zero gradient: v decays, exactly
+        if kernel is not None:
+            for p, v, g in zip(ps, vs, gs):
+                kernel.rmsprop_(p, v, g, lr, rho, eps, rho)
+        else:
+            torch._foreach_mul_(vs, rho)
+            torch._foreach_addcmul_(vs, gs, gs, value=1 - rho)
+            den = self._denominators(vs, eps)
+            torch._foreach_addcdiv_(ps, gs, den, value=-lr)
+        for k in sparse:  # the rows with a gradient (repeats hold equal values)
+            where, grad = gA[k]
+            p, v = self.A[k], self.vA[k]
+            h1 = p.shape[2]
+            flat = (where + self.offsets[: p.shape[0]]).view(-1)
+            vc = v.view(-1, h1).index_select(0, flat).view_as(grad)
+            pc = p.view(-1, h1).index_select(0, flat).view_as(grad)
+            if kernel is not None and grad.is_contiguous():
+                kernel.rmsprop_(pc, vc, grad, lr, rho, eps, 1.0)  # v decayed above
+            else:
+                vc.addcmul_(grad, grad, value=1 - rho)
+                pc.addcdiv_(grad, self._denominators([vc], eps)[0], value=-lr)
+            v.view(-1, h1).index_copy_(0, flat, vc.view(-1, h1))
+            p.view(-1, h1).index_copy_(0, flat, pc.view(-1, h1))
+        if keep is not None:
+            for t, saved in keep:
+                t.index_copy_(0, ix, saved)
+
+    @staticmethod
+    def _denominators(vs: list[torch.Tensor], eps: float) -> list[torch.Tensor]:
+        """``sqrt(v) + eps`` of each tensor, the root correctly rounded (see :meth:`rmsprop`)."""
+        src = torch._foreach_clamp_min(vs, TINY) if clamp_is_exact(eps) else vs
+        den = [torch.sqrt(v.double()).float() for v in src]  # float64's root rounds to float32's correct one
+        torch._foreach_add_(den, eps)
+        return den
+
+    def rmsprop_reference(self, grads, lr: float, rho: float, eps: float, frozen: list[int] | None = None) -> None:
+        """The readable reference of :meth:`rmsprop`: one RMSprop step of every member, exactly
+        ``torch.optim.RMSprop``'s (``foreach=False``) ops, tensor by tensor; the members in ``frozen`` are left
+        bit-for-bit as they were (their rows are saved and put back)."""
         gA, gW, gb = grads
         keep = None
         if frozen:

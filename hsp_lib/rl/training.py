@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import csv
 import gzip
-import json
 import os
 import time
 from dataclasses import dataclass, field
@@ -27,57 +26,20 @@ import numpy as np
 import torch
 
 from ..kit.machine import code_commit, machine_record, torch_settings
-from . import gridworld as gw
 from . import rundir
 from .agent import DQNConfig, QNetwork
-from .checks import check_state_dict
 from .curriculum import PAPER_SCHEDULES, StartSampler, make_sampler
 from .fastgrid import BatchedGrid
 from .popnet import PopulationNet
+from .replay import ReplayMemory
+from .runfiles import load_model as load_model  # re-exported: the readers of a run import them from here
+from .runfiles import load_torch_file, q_table, write_qvalues
+from .runfiles import read_qvalues as read_qvalues
 
 LOG_FIELDS = ["episode", "level", "start_x", "start_y", "start_dir", "steps", "reward", "success",
               "epsilon", "mean_loss", "wall_s"]
 CHECKPOINT_FORMAT = "hsp-kit-checkpoint-v2"  # v2: one member of a population (v1: the single-run trainer)
 OLD_CHECKPOINT_FORMATS = ("hsp-kit-checkpoint-v1",)
-def q_table(net: QNetwork, size: int) -> np.ndarray:
-    """Q(s, a) of every start state (:func:`gridworld.start_states` order), float32, shape (N, 3)."""
-    with torch.no_grad():
-        return net.q_states(torch.from_numpy(gw.start_states(size))).numpy().astype(np.float32)
-
-
-def write_qvalues(path: str | Path, q: np.ndarray, size: int) -> None:
-    """``x, y, dir, q0, q1, q2`` per start state, gzip (mtime 0: same bytes for the same values). Nine
-    significant digits: float32 values read back exactly, so the greedy actions are the network's."""
-    starts = gw.start_states(size)
-    lines = ["x,y,dir," + ",".join(f"q{a}" for a in range(q.shape[1]))]
-    lines += [",".join(map(str, s)) + "," + ",".join(f"{v:.9g}" for v in row) for s, row in zip(starts.tolist(), q)]
-    with gzip.GzipFile(path, "wb", mtime=0) as fh:
-        fh.write(("\n".join(lines) + "\n").encode())
-
-
-def read_qvalues(path: str | Path, size: int) -> np.ndarray:
-    """The Q-table written by :func:`write_qvalues`, checked against the grid's start states."""
-    import pandas as pd
-
-    path = Path(path)
-    try:
-        df = pd.read_csv(path)
-    except FileNotFoundError:
-        raise FileNotFoundError(f"{path}: missing (a finished run writes qvalues.csv.gz)") from None
-    except Exception as exc:  # truncated gzip, not CSV
-        raise ValueError(f"{path}: not a readable Q-table ({type(exc).__name__}: {exc})") from None
-    starts = gw.start_states(size)
-    cols = [f"q{a}" for a in range(gw.N_ACTIONS)]
-    if list(df.columns) != ["x", "y", "dir", *cols]:
-        raise ValueError(f"{path}: columns {list(df.columns)}, expected x, y, dir, {', '.join(cols)}")
-    if df[["x", "y", "dir"]].to_numpy().shape != starts.shape or (df[["x", "y", "dir"]].to_numpy() != starts).any():
-        raise ValueError(f"{path}: rows are not the {len(starts)} start states of the {size}x{size} grid in order")
-    q = df[cols].to_numpy(np.float32)
-    if not np.isfinite(q).all():
-        raise ValueError(f"{path}: Q-values hold NaN or inf")
-    return q
-
-
 def _gzip_copy(src: Path, dst: Path) -> None:
     with open(src, "rb") as fh, gzip.GzipFile(dst, "wb", mtime=0) as out:
         out.write(fh.read())
@@ -103,6 +65,7 @@ class Member:
     env_steps: int = 0
     wall_s: float = 0.0
     semantics: str = ""  # training semantics it was trained under ("mixed" after resuming a checkpoint of other semantics)
+    arithmetic: str = ""  # the update's arithmetic it was trained with ("mixed" after resuming one of another)
     machines: list[dict] = field(default_factory=list)  # every machine that trained part of it
     # the episode under way
     running: bool = False
@@ -143,7 +106,8 @@ class PopulationTrainer:
     single-sample updates), all in one batched computation.
     """
 
-    def __init__(self, configs: list[DQNConfig], out_dirs: list[str | Path], device: str = "cpu"):
+    def __init__(self, configs: list[DQNConfig], out_dirs: list[str | Path], device: str = "cpu",
+                 arithmetic: str = rundir.TRAINING_ARITHMETIC):
         if not configs:
             raise ValueError("PopulationTrainer: no configs (a population needs at least one member)")
         if len(configs) != len(out_dirs):
@@ -159,8 +123,12 @@ class PopulationTrainer:
         if device != "cpu" and not (device.startswith("cuda") and torch.cuda.is_available()):
             raise ValueError(f"PopulationTrainer: device {device!r} is not available (use 'cpu'"
                              f"{', or cuda' if torch.cuda.is_available() else '; no CUDA device here'})")
+        if arithmetic not in rundir.ARITHMETICS:
+            raise ValueError(f"PopulationTrainer: arithmetic {arithmetic!r} is not one of {', '.join(rundir.ARITHMETICS)}")
         self.device = torch.device(device)
         self.semantics = rundir.TRAINING_SEMANTICS
+        self.arithmetic = arithmetic
+        self.fused = arithmetic == rundir.TRAINING_ARITHMETIC
         self.n = len(configs)
         c0 = configs[0]
         self.size, self.max_b = c0.size, max(c.batch_size for c in configs)
@@ -172,6 +140,7 @@ class PopulationTrainer:
             self.net.init_member(m, cfg.seed)
             self.members.append(Member(cfg, out, rng, make_sampler(cfg.size, cfg.algorithm, cfg.gate_threshold, cfg.gate_window),
                                        cfg.eps_start))
+        self.bootstrap_timeout = np.array([c.bootstrap_timeout for c in configs])
         self.periods = [c.target_update for c in configs]
         if any(self.periods):
             self.net.enable_targets()
@@ -183,53 +152,39 @@ class PopulationTrainer:
         # dL/dq = scale * (q - y): 'sum' 2, 'mean' 2/B, Keras mse over the 3 outputs 2/3 (one sample or summed)
         self.scale = torch.tensor([LOSS_SCALE[c.loss_reduction](c.batch_size) for c in configs], dtype=f32, device=dev)
         self.per_sample = [c.loss_reduction == "keras_per_sample" for c in configs]
-        cap = max(c.memory for c in configs)
-        self.mem_s = torch.zeros((self.n, cap, 3), dtype=torch.long, device=dev)
-        self.mem_a = torch.zeros((self.n, cap), dtype=torch.long, device=dev)
-        self.mem_r = torch.zeros((self.n, cap), dtype=f32, device=dev)
-        self.mem_s2 = torch.zeros((self.n, cap, 3), dtype=torch.long, device=dev)
-        self.mem_done = torch.zeros((self.n, cap), dtype=f32, device=dev)
-        self.mem_pos = [0] * self.n
-        self.mem_full = [False] * self.n
+        self.memory = ReplayMemory([c.memory for c in configs], dev)
+        self.batch = [c.batch_size for c in configs]
+        self.ready = [max(c.learning_starts, c.batch_size) for c in configs]  # memory length before updates begin
         self.env = BatchedGrid(self.size, self.n, max(c.max_steps for c in configs))
         self.env.done[:] = True
         self._rows = torch.arange(self.n, device=dev)
 
-    # ------------------------------------------------------------------ replay memory (one ring buffer per member)
     def mem_len(self, m: int) -> int:
-        return self.members[m].cfg.memory if self.mem_full[m] else self.mem_pos[m]
-
-    def _push(self, rows: list[int], s: np.ndarray, a: np.ndarray, r: np.ndarray, s2: np.ndarray, done: np.ndarray) -> None:
-        pos = torch.tensor([self.mem_pos[m] for m in rows], device=self.device)
-        ri = torch.tensor(rows, device=self.device)
-        self.mem_s[ri, pos] = torch.from_numpy(s[rows]).to(self.device)
-        self.mem_a[ri, pos] = torch.from_numpy(a[rows]).to(self.device)
-        self.mem_r[ri, pos] = torch.from_numpy(r[rows].astype(np.float32)).to(self.device)
-        self.mem_s2[ri, pos] = torch.from_numpy(s2[rows]).to(self.device)
-        self.mem_done[ri, pos] = torch.from_numpy(done[rows].astype(np.float32)).to(self.device)
-        for m in rows:
-            cap = self.members[m].cfg.memory
-            self.mem_pos[m] = (self.mem_pos[m] + 1) % cap
-            self.mem_full[m] = self.mem_full[m] or self.mem_pos[m] == 0
+        """Transitions in member ``m``'s replay memory."""
+        return self.memory.length(m)
 
     # ------------------------------------------------------------------ one gradient update of the due members
     def update(self, due: list[int]) -> dict[int, float]:
         """One update for each member in ``due`` (the others stay exactly as they are); their losses."""
         idx = np.zeros((self.n, self.max_b), np.int64)
         for m in due:  # each member draws its minibatch from its own generator, as a lone run does
-            b = self.members[m].cfg.batch_size
-            idx[m, :b] = self.members[m].rng.integers(0, self.mem_len(m), b)
-        ix = torch.from_numpy(idx).to(self.device)
-        rows = self._rows.unsqueeze(1)
-        s, a, r = self.mem_s[rows, ix], self.mem_a[rows, ix], self.mem_r[rows, ix]
-        s2, done = self.mem_s2[rows, ix], self.mem_done[rows, ix]
-        mask = torch.zeros((self.n, self.max_b), dtype=torch.float32, device=self.device)
-        for m in due:
-            mask[m, : self.members[m].cfg.batch_size] = 1.0
+            b = self.batch[m]
+            idx[m, :b] = self.members[m].rng.integers(0, self.memory.length(m), b)
+        s, a, r, s2, done = self.memory.sample(idx)
+        whole = len(due) == self.n and all(b == self.max_b for b in self.batch)
+        if whole:
+            mask = torch.ones((self.n, self.max_b), dtype=torch.float32, device=self.device)
+        else:
+            mask = torch.zeros((self.n, self.max_b), dtype=torch.float32, device=self.device)
+            for m in due:
+                mask[m, : self.batch[m]] = 1.0
         keras = [m for m in due if self.per_sample[m]]
         if len(keras) < len(due):
-            m_batched = mask * torch.tensor([0.0 if p else 1.0 for p in self.per_sample], device=self.device).unsqueeze(1)
-            losses = self._batched_step(s, a, r, s2, done, m_batched, due)
+            exact_ones = whole and not keras  # a mask of ones multiplies nothing: leave it out
+            batched = None if exact_ones else mask * torch.tensor(
+                [0.0 if p else 1.0 for p in self.per_sample], device=self.device).unsqueeze(1)
+            losses = self._batched_step(s, a, r, s2, done, batched,
+                                        [m for m in due if not self.per_sample[m]])
         else:
             losses = {}
         if keras:  # the sequential single-sample steps, on those members only
@@ -245,8 +200,7 @@ class PopulationTrainer:
             if not whole:
                 self.net.write_back(sel, net)
         for m in due:
-            mb = self.members[m]
-            mb.updates += 1
+            self.members[m].updates += 1
         self._sync_targets(due)
         return losses
 
@@ -275,21 +229,33 @@ class PopulationTrainer:
             return r + gamma.unsqueeze(1) * q_next * (1 - done)
 
     def _batched_step(self, s: torch.Tensor, a: torch.Tensor, r: torch.Tensor, s2: torch.Tensor, done: torch.Tensor,
-                      mask: torch.Tensor, due: list[int]) -> dict[int, float]:
-        """One update on the whole minibatch: the 'sum', 'mean' and 'keras_batched' readings."""
-        frozen = [m for m in range(self.n) if not bool(mask[m, 0] > 0)]
-        y = self._bootstrap(self.net, s2, r, done, self.gamma, self.no_target)
-        q_all, cache = self.net.forward(s, keep=True)
+                      mask: torch.Tensor | None, due: list[int]) -> dict[int, float]:
+        """One update on the whole minibatch for the members ``due`` (the 'sum', 'mean' and 'keras_batched'
+        readings; the others stay as they are). ``mask`` (N, B): 1 for the samples that count, None for all.
+
+        Without target networks the fused arithmetic computes ``Q(s)`` and ``Q(s2)`` in one forward pass
+        over ``[s; s2]`` (the same weights); the reference arithmetic in two, as written in
+        :meth:`_bootstrap`."""
+        due_set = set(due)
+        frozen = [m for m in range(self.n) if m not in due_set]
+        bsz = s.shape[1]
+        if self.fused and self.net.tA is None:
+            q_both, cache = self.net.forward(torch.cat([s, s2], 1), keep=True)
+            q_all, cache = q_both[:, :bsz], self.net.head(cache, bsz)
+            y = r + self.gamma.unsqueeze(1) * q_both[:, bsz:].max(2).values * (1 - done)
+        else:
+            y = self._bootstrap(self.net, s2, r, done, self.gamma, self.no_target)
+            q_all, cache = self.net.forward(s, keep=True)
         q = q_all.gather(2, a.unsqueeze(2)).squeeze(2)
-        err = (q - y) * mask
+        err = q - y if mask is None else (q - y) * mask
         gq = torch.zeros_like(q_all).scatter_(2, a.unsqueeze(2), (self.scale.unsqueeze(1) * err).unsqueeze(2))
-        self.net.rmsprop(self.net.backward(gq, cache), self.lr, self.rho, self.eps, frozen)
-        sq = (err * err).sum(1)
+        step = self.net.rmsprop if self.fused else self.net.rmsprop_reference
+        step(self.net.backward(gq, cache), self.lr, self.rho, self.eps, frozen)
+        sq = (err * err).sum(1).tolist()
         out = {}
         for m in due:
-            if not self.per_sample[m]:
-                c = self.members[m].cfg
-                out[m] = float(sq[m]) / (c.batch_size if c.loss_reduction == "mean" else 1) / (3 if c.loss_reduction == "keras_batched" else 1)
+            c = self.members[m].cfg
+            out[m] = sq[m] / (c.batch_size if c.loss_reduction == "mean" else 1) / (3 if c.loss_reduction == "keras_batched" else 1)
         return out
 
     def _per_sample_steps(self, net: PopulationNet, s: torch.Tensor, a: torch.Tensor, r: torch.Tensor,
@@ -311,7 +277,8 @@ class PopulationTrainer:
             q = q_all.gather(2, aj.unsqueeze(2)).squeeze(2)
             err = (q - y) * mj
             gq = torch.zeros_like(q_all).scatter_(2, aj.unsqueeze(2), ((2.0 / 3.0) * err).unsqueeze(2))
-            net.rmsprop(net.backward(gq, cache), self.lr, self.rho, self.eps, frozen)
+            step = net.rmsprop if self.fused else net.rmsprop_reference
+            step(net.backward(gq, cache), self.lr, self.rho, self.eps, frozen)
             total += (err * err).squeeze(1) / 3
         return {k: float(total[k]) / int(mask[k].sum()) for k in due}
 
@@ -367,16 +334,14 @@ class PopulationTrainer:
                 actions[m] = best[m]
         _, r, term, trunc = env.step(actions)
         s2 = env.states
-        done = np.zeros(n, bool)
-        for m in active:
-            done[m] = bool(term[m]) or (bool(trunc[m]) and not self.members[m].cfg.bootstrap_timeout)
-        self._push(active, s, actions, r, s2, done)
+        done = term | (trunc & ~self.bootstrap_timeout)
+        self.memory.push(active, s, actions, r, s2, done)
         due = []
         for m in active:
-            mb, cfg = self.members[m], self.members[m].cfg
+            mb = self.members[m]
             mb.env_steps += 1
             mb.ret += float(r[m])
-            if self.mem_len(m) >= max(cfg.learning_starts, cfg.batch_size) and mb.env_steps % cfg.train_every == 0:
+            if self.memory.length(m) >= self.ready[m] and mb.env_steps % mb.cfg.train_every == 0:
                 due.append(m)
         if due:
             for m, loss in self.update(due).items():
@@ -411,7 +376,7 @@ class PopulationTrainer:
                 self.load_checkpoint(m, ckpt)
                 _truncate_log(log_path, mb.episode)
             else:
-                mb.semantics, mb.machines = self.semantics, []
+                mb.semantics, mb.arithmetic, mb.machines = self.semantics, self.arithmetic, []
                 with open(log_path, "w", newline="") as fh:
                     csv.DictWriter(fh, LOG_FIELDS).writeheader()
             if here not in mb.machines:
@@ -451,7 +416,8 @@ class PopulationTrainer:
                 _gzip_copy(mb.out / "log.csv", mb.out / "log.csv.gz")
             summary = {"episodes": mb.episode, "env_steps": mb.env_steps, "updates": mb.updates,
                        "wall_s": round(mb.wall_s, 2), "final_epsilon": mb.epsilon, "population": self.n,
-                       "semantics": mb.semantics or self.semantics, "trained_by": commit,
+                       "semantics": mb.semantics or self.semantics, "arithmetic": mb.arithmetic or self.arithmetic,
+                       "trained_by": commit,
                        "machine": here, "machines": mb.machines}
             rundir.write_json(mb.out / "summary.json", summary)
             summaries.append(summary)
@@ -460,19 +426,16 @@ class PopulationTrainer:
     # ------------------------------------------------------------------ checkpoints (one file per member)
     def save_checkpoint(self, m: int) -> None:
         mb = self.members[m]
-        cap = mb.cfg.memory
         state = {
             "format": CHECKPOINT_FORMAT,
             "config": mb.cfg.to_dict(),
             "episode": mb.episode, "updates": mb.updates, "env_steps": mb.env_steps,
             "epsilon": mb.epsilon, "wall_s": mb.wall_s, "semantics": mb.semantics or self.semantics,
-            "machines": mb.machines,
+            "arithmetic": mb.arithmetic or self.arithmetic, "machines": mb.machines,
             "model": self.net.member_state(m),
             "target": self.net.member_state(m, "target") if self.net.tA is not None else self.net.member_state(m),
             "optimizer": self.net.optimizer_state(m),
-            "memory": {"s": self.mem_s[m, :cap].clone().cpu(), "a": self.mem_a[m, :cap].clone().cpu(),
-                       "r": self.mem_r[m, :cap].clone().cpu(), "s2": self.mem_s2[m, :cap].clone().cpu(),
-                       "done": self.mem_done[m, :cap].clone().cpu(), "pos": self.mem_pos[m], "full": self.mem_full[m]},
+            "memory": self.memory.state(m),
             "rng": mb.rng.bit_generator.state,
             "sampler": mb.sampler.state_dict(),
         }
@@ -494,26 +457,23 @@ class PopulationTrainer:
         if self.net.tA is not None:
             self.net.set_member(m, state["target"], which="target")
         self.net.set_optimizer_state(m, state["optimizer"])
-        mem, cap = state["memory"], mb.cfg.memory
-        if mem["s"].shape[0] != cap:
-            raise ValueError(f"{path}: replay memory of capacity {mem['s'].shape[0]} does not fit capacity {cap}")
-        self.mem_s[m, :cap], self.mem_a[m, :cap], self.mem_r[m, :cap] = mem["s"], mem["a"], mem["r"]
-        self.mem_s2[m, :cap], self.mem_done[m, :cap] = mem["s2"], mem["done"]
-        self.mem_pos[m], self.mem_full[m] = int(mem["pos"]), bool(mem["full"])
+        self.memory.load(m, state["memory"], str(path))
         mb.rng.bit_generator.state = state["rng"]
         mb.sampler.load_state_dict(state["sampler"])
         mb.episode, mb.updates, mb.env_steps = int(state["episode"]), int(state["updates"]), int(state["env_steps"])
         mb.epsilon, mb.wall_s = float(state["epsilon"]), float(state["wall_s"])
         # A run resumed under other training semantics is recorded as such (never counted as finished).
         mb.semantics = self.semantics if rundir.semantics_of(state) == self.semantics else "mixed"
+        mb.arithmetic = self.arithmetic if rundir.arithmetic_of(state) == self.arithmetic else "mixed"
         mb.machines = [m for m in state.get("machines", []) if isinstance(m, dict)]
 
 
 class Trainer(PopulationTrainer):
     """A population of one: the ordinary single run (the same code path as any population)."""
 
-    def __init__(self, cfg: DQNConfig, out_dir: str | Path, device: str = "cpu"):
-        super().__init__([cfg], [out_dir], device=device)
+    def __init__(self, cfg: DQNConfig, out_dir: str | Path, device: str = "cpu",
+                 arithmetic: str = rundir.TRAINING_ARITHMETIC):
+        super().__init__([cfg], [out_dir], device=device, arithmetic=arithmetic)
         self.cfg = cfg
 
     @property
@@ -555,48 +515,6 @@ def _truncate_log(path: Path, episodes: int) -> None:
     if not lines:
         lines = [",".join(LOG_FIELDS) + "\n"]
     path.write_text("".join(lines[: 1 + episodes]))
-
-
-def load_torch_file(path: str | Path) -> Any:
-    """``torch.load(weights_only=True)`` with a clear error naming the file."""
-    path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"{path}: no such checkpoint")
-    try:
-        return torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # truncated zip, foreign pickle, random bytes...
-        raise ValueError(f"{path}: not a readable torch checkpoint (truncated or foreign file?): "
-                         f"{type(exc).__name__}") from None
-
-
-def load_model(run_dir: str | Path, size: int | None = None) -> tuple[QNetwork, DQNConfig]:
-    """The trained Q-network of a run folder (``model.pt`` + ``config.json``), checked before use."""
-    run_dir = Path(run_dir)
-    cfg_path = run_dir / "config.json"
-    try:
-        cfg = DQNConfig.from_dict(json.loads(cfg_path.read_text()), source=str(cfg_path))
-    except FileNotFoundError:
-        raise FileNotFoundError(f"{cfg_path}: missing (a run folder holds config.json and model.pt)") from None
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{cfg_path}: not valid JSON ({exc.msg})") from None
-    if size is not None and cfg.size != size:
-        raise ValueError(f"{run_dir}: model was trained on the {cfg.size}x{cfg.size} grid, not {size}x{size}")
-    state = load_torch_file(run_dir / "model.pt")
-    net = QNetwork(cfg.size, cfg.hidden)
-    expected = net.state_dict()
-    if not isinstance(state, dict) or set(state) != set(expected):
-        raise ValueError(f"{run_dir / 'model.pt'}: not a Q-network state_dict (keys {sorted(state)[:4]}...)"
-                         if isinstance(state, dict) else f"{run_dir / 'model.pt'}: not a state_dict")
-    check_state_dict(state, expected, str(run_dir / "model.pt"))     # tensors, floating point, finite
-    for k, v in state.items():
-        if tuple(v.shape) != tuple(expected[k].shape):
-            n_in = state["net.0.weight"].shape[1] if "net.0.weight" in state else "?"
-            raise ValueError(f"{run_dir / 'model.pt'}: tensor {k} has shape {tuple(v.shape)}, expected "
-                             f"{tuple(expected[k].shape)}: the weights (input {n_in}) do not fit the "
-                             f"{cfg.size}x{cfg.size} network of config.json")
-    net.load_state_dict(state)
-    net.eval()
-    return net, cfg
 
 
 def train_population(configs: list[DQNConfig], out_dirs: list[str | Path], progress: bool = True,
