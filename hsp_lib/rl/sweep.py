@@ -35,7 +35,10 @@ processes, not compute, and a finished member keeps its share of every step unti
 last member ends (``bench/population_tail.py``: 4.5x the cost per step in the tail of a 16x16
 population of 4). On a GPU, where a population's members share the device's batched arithmetic, the
 runs of each size are by default split into as many populations as the sweep has task slots (its CPUs
-/ ``cpus_per_task``), so every slot holds one. ``population`` fixes the number of runs per task.
+/ ``cpus_per_task``, and at most its GPUs / ``gpus_per_task``), so every slot holds one. ``population``
+fixes the number of runs per task. A GPU sweep (``device="cuda"``, ``--device cuda``) asks Ray for
+``gpus_per_task`` GPUs per task (default 1: one population per GPU), and Ray places each task on a GPU
+of its own (``CUDA_VISIBLE_DEVICES``).
 
 Where results go: a shared results folder. Workers write each run's folder under ``root`` themselves
 (the driver writes nothing but the sweep's table), so a run's checkpoint survives its worker, its
@@ -327,6 +330,7 @@ def run(configs_or_grid: Any, root: str | Path, address: str | None = None, cpus
     (one row per run) is written to ``root/<table_name>.csv`` and ``.md`` unless ``table_name`` is None.
     """
     t_start = time.perf_counter()
+    gpus_per_task = check_device(device, gpus_per_task, address)
     runs = as_runs(configs_or_grid)
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
@@ -340,6 +344,11 @@ def run(configs_or_grid: Any, root: str | Path, address: str | None = None, cpus
             total_cpus = ray.cluster_resources().get("CPU", 1)
             usable = min(total_cpus, cpus) if cpus else total_cpus
             slots = max(1, int(usable // cpus_per_task))
+            if gpus_per_task:
+                gpus = ray.cluster_resources().get("GPU", 0)
+                if gpus < gpus_per_task:
+                    raise SweepError(f"device {device!r}: the Ray cluster has {gpus:g} GPUs, a task asks for {gpus_per_task:g}")
+                slots = max(1, min(slots, int(gpus // gpus_per_task)))
             marker = uuid.uuid4().hex
             marker_file = root / MARKER.format(marker)
             marker_file.write_text(f"{socket.gethostname()} {os.getpid()}\n")
@@ -362,6 +371,23 @@ def run(configs_or_grid: Any, root: str | Path, address: str | None = None, cpus
         raise SweepError(f"{len(failures)} of {len(runs)} runs failed (the others are in {root}; "
                          f"run the sweep again to retry):\n{lines}")
     return SweepResult(runs, dirs, summaries, table, trained, round(time.perf_counter() - t_start, 3))
+
+
+def check_device(device: str, gpus_per_task: float = 0, address: str | None = None) -> float:
+    """The GPUs a task of a sweep on ``device`` asks Ray for: ``gpus_per_task``, or 1 for a CUDA device
+    when it is 0; a ValueError for another device, or for CUDA on a local sweep of a machine without it
+    (a cluster's workers may have GPUs the driver lacks)."""
+    if device == "cpu":
+        return gpus_per_task
+    if not device.startswith("cuda"):
+        raise ValueError(f"device {device!r}: use 'cpu' or 'cuda'")
+    if address is None and not os.environ.get("RAY_ADDRESS"):
+        import torch
+
+        if not torch.cuda.is_available():
+            raise ValueError(f"device {device!r}: no CUDA device on this machine (torch {torch.__version__}); "
+                             "train on 'cpu', or on a Ray cluster with GPUs (--address)")
+    return gpus_per_task or 1
 
 
 def _drive(ray, task, queue, runs, dirs, done, root, marker, device, lock_timeout_s, slots, progress, poll_s
@@ -498,6 +524,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cpus-per-task", type=float, default=1, help="CPUs each population task asks for")
     ap.add_argument("--population", type=int, default=None,
                     help="runs per task (default: 1 on a CPU; on a GPU one population per task slot)")
+    ap.add_argument("--device", default="cpu", help="where each population trains: cpu, or cuda (one GPU per task)")
+    ap.add_argument("--gpus-per-task", type=float, default=0, help="GPUs each task asks for (default: 1 with --device cuda)")
     ap.add_argument("--max-retries", type=int, default=3, help="Ray reruns of a task whose worker died")
     ap.add_argument("--connect-timeout", type=float, default=10.0, help="seconds to wait for the cluster's head")
     ap.add_argument("--dry-run", action="store_true", help="print the runs and their state, train nothing")
@@ -512,6 +540,7 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         result = run(runs, args.root, address=args.address, cpus=args.cpus, cpus_per_task=args.cpus_per_task,
                      population=args.population, max_retries=args.max_retries, progress=not args.no_progress,
+                     device=args.device, gpus_per_task=args.gpus_per_task,
                      connect_timeout_s=args.connect_timeout)
     except (ValueError, FileNotFoundError, ConnectionError, SweepError) as exc:
         print(f"error: {exc}", file=sys.stderr)

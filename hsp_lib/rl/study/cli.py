@@ -29,8 +29,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--root", default="results/study/runs", help="study run folders (default: %(default)s)")
     ap.add_argument("--workers", type=int, default=1, help="CPUs of the local Ray, or the cap on a cluster (default: %(default)s)")
     ap.add_argument("--address", default=None, help="a Ray cluster (host:port); default: a local Ray")
-    ap.add_argument("--population", type=int, default=1,
-                    help="runs per task (default: %(default)s; larger populations pay for their longest member's tail)")
+    ap.add_argument("--population", type=int, default=None,
+                    help="runs per task (default: 1 on a CPU, where larger populations pay for their longest member's "
+                         "tail; with --device cuda one population per GPU)")
+    ap.add_argument("--device", default="cpu", help="cpu, or cuda: a population per task on a GPU of its own")
     ap.add_argument("--max-runs", type=int, default=None, help="train at most this many open runs, then stop")
     ap.add_argument("--readings-16", nargs="+", default=None, help="16x16 readings (default: chosen from the 8x8 results)")
     ap.add_argument("--status", action="store_true",
@@ -58,7 +60,9 @@ def main(argv: list[str] | None = None) -> int:
             print(table.to_string(index=False))
             print(status_totals(table))
             return 0
-        trained = train(runs, args.root, args.workers, args.address, args.population, max_runs=args.max_runs)
+        population = args.population if args.population is not None or args.device != "cpu" else 1
+        trained = train(runs, args.root, args.workers, args.address, population, max_runs=args.max_runs,
+                        device=args.device)
         print(f"trained {len(trained)} runs", flush=True)
     except (StudyError, ValueError, ConnectionError) as exc:
         print(f"study: {exc}", file=sys.stderr)

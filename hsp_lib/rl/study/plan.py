@@ -237,17 +237,21 @@ def finished_runs(plan: StudyPlan, stage: str, readings: Sequence[str], root: st
 
 
 def train(runs: Mapping[str, DQNConfig], root: str | Path, workers: int | None = 1, address: str | None = None,
-          population: int | None = 1, progress: bool = True, max_runs: int | None = None) -> list[str]:
+          population: int | None = 1, progress: bool = True, max_runs: int | None = None,
+          device: str = "cpu") -> list[str]:
     """Train the open runs (reading by reading, through the sweep), skipping finished ones; the runs trained.
 
     ``workers``: CPUs of the local Ray (None: all), or the cap on a cluster at ``address``. ``population``:
     runs trained together in one task (default 1: on a CPU a population saves processes, not compute, and
     its finished members keep costing until its last one ends; the study's runs differ in length by more
     than 2x, so one run per task is cheapest: ``bench/population_tail.py``). ``max_runs``: train at most
-    this many open runs (in order) and return, for a study that is spread over sessions.
+    this many open runs (in order) and return, for a study that is spread over sessions. ``device``:
+    ``"cuda"`` trains each population on a GPU (one GPU per task; ``population`` None then splits each
+    reading's runs into one population per GPU slot, see :mod:`hsp_lib.rl.sweep`).
     """
     from .. import sweep
 
+    sweep.check_device(device, 0, address)  # before anything starts
     root = Path(root)
     _, todo = split_runs(runs, root)
     if max_runs is not None:
@@ -261,7 +265,7 @@ def train(runs: Mapping[str, DQNConfig], root: str | Path, workers: int | None =
     with sweep.ray_session(address, workers):
         for group in groups.values():
             result = sweep.run(group, root, address=address, cpus=workers, population=population,
-                               progress=progress, table_name=None)
+                               progress=progress, table_name=None, device=device)
             trained += result.trained
     return trained
 

@@ -1,0 +1,200 @@
+"""The fast update against its readable reference, the arithmetic key, the replay memory's device path and
+the GPU plumbing of the sweep and the study (run on a CPU; the CUDA run itself skips without CUDA)."""
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from hsp_lib.rl import golden, rmsprop_kernel, rundir, sweep
+from hsp_lib.rl.agent import DQNConfig
+from hsp_lib.rl.gridworld import start_states
+from hsp_lib.rl.popnet import PopulationNet
+from hsp_lib.rl.replay import ReplayMemory
+from hsp_lib.rl.study import cli as study_cli
+from hsp_lib.rl.training import PopulationTrainer, Trainer, load_torch_file
+
+SHORT = dict(size=8, n_episodes=12, checkpoint_every=6, memory=300, learning_starts=64)
+NO_CUDA = "no CUDA device here (torch.cuda.is_available() is false): the GPU run is checked where one is"
+
+
+def _states(size, n, seed):
+    pool = start_states(size)
+    return torch.from_numpy(pool[np.random.default_rng(seed).integers(0, len(pool), n)])
+
+
+def _stepped_pair(kernel_on, monkeypatch):
+    """Two copies of a population of 3 (16x16), one stepped by ``rmsprop``, one by ``rmsprop_reference``."""
+    if not kernel_on:
+        monkeypatch.setattr(rmsprop_kernel, "kernel", lambda: None)
+    nets = [PopulationNet(16, (32, 16), 3) for _ in range(2)]
+    for net in nets:
+        for m in range(3):
+            net.init_member(m, seed=m)
+    for step in range(5):
+        s = torch.stack([_states(16, 64, 10 * step + m) for m in range(3)])
+        s[0, :6] = torch.tensor([14, 14, 1])  # repeats of the cell next to the goal
+        gq = torch.randn(3, 64, 3, generator=torch.Generator().manual_seed(step))
+        frozen = [1] if step == 2 else None
+        for net, fn in zip(nets, ("rmsprop", "rmsprop_reference")):
+            q, cache = net.forward(s, keep=True)
+            getattr(net, fn)(net.backward(gq, cache), 0.01, 0.95, 0.01, frozen)
+    return nets
+
+
+@pytest.mark.parametrize("kernel_on", [True, False], ids=["one-pass kernel", "foreach"])
+def test_the_fast_rmsprop_agrees_with_the_reference_step(kernel_on, monkeypatch):
+    fast, ref = _stepped_pair(kernel_on, monkeypatch)
+    for name in ("A", "W", "b", "vA", "vW", "vb"):
+        for a, b in zip(getattr(fast, name), getattr(ref, name)):
+            # the root's last bit apart in a few weights: within 5e-6 of one step (lr 0.01) after five steps
+            torch.testing.assert_close(a, b, rtol=1e-6, atol=5e-8)
+
+
+def test_the_one_pass_kernel_and_its_torch_fallback_give_the_same_bits(monkeypatch):
+    kernel = rmsprop_kernel.kernel()
+    if kernel is None:
+        pytest.skip("the one-pass RMSprop kernel could not be built here (no C++ compiler or ninja): "
+                    "training uses the torch fallback")
+    with_kernel, _ = _stepped_pair(True, monkeypatch)
+    fallback, _ = _stepped_pair(False, monkeypatch)
+    for name in ("A", "W", "b", "vA", "vW", "vb"):
+        assert all(torch.equal(a, b) for a, b in zip(getattr(with_kernel, name), getattr(fallback, name))), name
+    gen = torch.Generator().manual_seed(0)  # and on values across the whole range, exact zeros included
+    v = torch.rand(4096, generator=gen) ** 8 * (torch.rand(4096, generator=gen) > 0.2)
+    g = torch.randn(4096, generator=gen) * torch.logspace(-8, 1, 4096)
+    p = torch.randn(4096, generator=gen)
+    pk, vk = p.clone(), v.clone()
+    kernel.rmsprop_(pk, vk, g, 2.5e-4, 0.95, 0.01, 0.95)
+    vt = v.clone().mul_(0.95).addcmul_(g, g, value=0.05)
+    pt = p.clone().addcdiv_(g, PopulationNet._denominators([vt], 0.01)[0], value=-2.5e-4)
+    assert torch.equal(vk, vt) and torch.equal(pk, pt)
+
+
+def test_the_clamp_before_the_root_changes_no_denominator():
+    from hsp_lib.rl.popnet import TINY, clamp_is_exact
+
+    assert clamp_is_exact(0.01) and clamp_is_exact(1e-8) and not clamp_is_exact(1e-15)
+    v = torch.tensor([0.0, TINY, 1e-30, 1e-20, 0.5])
+    for eps in (0.01, 1e-8):
+        assert torch.equal(v.clamp_min(TINY).sqrt() + eps, v.sqrt() + eps)
+
+
+def test_the_kernel_is_used_only_for_contiguous_float32_cpu_tensors():
+    t = torch.zeros(4, 4)
+    assert rmsprop_kernel.usable([t]) and not rmsprop_kernel.usable([t.t()]) and not rmsprop_kernel.usable([t.double()])
+
+
+def test_both_arithmetics_train_the_same_semantics_and_record_their_key(tmp_path):
+    cfg = DQNConfig(algorithm="dqn", seed=2, loss_reduction="keras_batched", eps_decay_per="update", **SHORT)
+    logs = {}
+    for arith in rundir.ARITHMETICS:
+        out = tmp_path / arith
+        Trainer(cfg, out, arithmetic=arith).train(progress=False)
+        summary = json.loads((out / "summary.json").read_text())
+        assert summary["arithmetic"] == arith and summary["semantics"] == rundir.TRAINING_SEMANTICS
+        assert load_torch_file(out / "checkpoint.pt")["arithmetic"] == arith
+        assert rundir.run_state(out, cfg) == "finished"
+        with open(out / "log.csv") as fh:
+            logs[arith] = [{k: row[k] for k in golden.COLUMNS} for row in pd.read_csv(fh, dtype=str, keep_default_na=False)
+                           .to_dict("records")]
+    assert not golden.compare(logs[rundir.REFERENCE_ARITHMETIC], logs[rundir.TRAINING_ARITHMETIC])
+
+
+def test_a_run_resumed_under_another_arithmetic_records_mixed(tmp_path):
+    cfg = DQNConfig(algorithm="hsp-dqn", seed=1, **SHORT)
+    Trainer(cfg, tmp_path, arithmetic=rundir.REFERENCE_ARITHMETIC).train(progress=False, stop_after=6)
+    summary = Trainer(cfg, tmp_path).train(progress=False)
+    assert summary["arithmetic"] == "mixed" and summary["semantics"] == rundir.TRAINING_SEMANTICS
+
+
+def test_an_unknown_arithmetic_is_refused(tmp_path):
+    with pytest.raises(ValueError, match="arithmetic 'fast-99' is not one of"):
+        Trainer(DQNConfig(**SHORT), tmp_path, arithmetic="fast-99")
+
+
+def test_same_bits_need_the_same_machine_and_the_same_arithmetic():
+    here = {"cpu": "X", "isa": "AVX512", "packages": {"torch": "2"}}
+    assert rundir.arithmetic_of({}) == rundir.REFERENCE_ARITHMETIC
+    assert rundir.same_bits_expected({"machine": here}, here, rundir.REFERENCE_ARITHMETIC)
+    assert not rundir.same_bits_expected({"machine": here}, here, rundir.TRAINING_ARITHMETIC)
+    assert rundir.same_bits_expected({"machine": here, "arithmetic": rundir.TRAINING_ARITHMETIC}, here,
+                                     rundir.TRAINING_ARITHMETIC)
+    assert not rundir.same_bits_expected({"machine": {**here, "cpu": "Y"}}, here, rundir.REFERENCE_ARITHMETIC)
+    assert not rundir.same_bits_expected({}, here, rundir.REFERENCE_ARITHMETIC)
+
+
+def test_the_replay_memorys_torch_path_stores_and_returns_what_the_numpy_path_does():
+    """The path a GPU memory takes (torch indexing), run on the CPU against the CPU's numpy path."""
+    rng = np.random.default_rng(0)
+    mems = [ReplayMemory([5, 7, 3]) for _ in range(2)]
+    mems[1]._np = None
+    pool = start_states(8)
+    for _ in range(9):
+        rows = sorted(rng.choice(3, size=rng.integers(1, 4), replace=False).tolist())
+        s, s2 = pool[rng.integers(len(pool), size=3)], pool[rng.integers(len(pool), size=3)]
+        a, r, d = rng.integers(3, size=3), rng.random(3), rng.random(3) < 0.3
+        for mem in mems:
+            mem.push(rows, s, a, r, s2, d)
+    assert [mems[0].length(m) for m in range(3)] == [mems[1].length(m) for m in range(3)]
+    assert all(torch.equal(x, y) for x, y in zip(mems[0]._arrays, mems[1]._arrays))
+    idx = rng.integers(0, 3, size=(3, 4))
+    assert all(torch.equal(x, y) for x, y in zip(mems[0].sample(idx), mems[1].sample(idx)))
+    assert mems[0].state(1)["pos"] == mems[1].state(1)["pos"]
+
+
+def test_a_cuda_device_is_checked_before_a_sweep_starts():
+    assert sweep.check_device("cpu") == 0
+    assert sweep.check_device("cuda", 0, address="head:6379") == 1  # a cluster's workers may have the GPUs
+    assert sweep.check_device("cuda", 0.5, address="head:6379") == 0.5
+    with pytest.raises(ValueError, match="use 'cpu' or 'cuda'"):
+        sweep.check_device("tpu")
+    if not torch.cuda.is_available():
+        with pytest.raises(ValueError, match="no CUDA device on this machine"):
+            sweep.check_device("cuda")
+        with pytest.raises(ValueError, match="not available"):
+            PopulationTrainer([DQNConfig(**SHORT)], ["unused"], device="cuda")
+
+
+def test_the_sweep_and_study_command_lines_pass_the_device_to_each_task(monkeypatch, tmp_path):
+    seen = {}
+
+    def fake_run(runs, root, **kw):
+        seen.update(kw)
+        raise sweep.SweepError("stop here")
+
+    monkeypatch.setattr(sweep, "run", fake_run)
+    assert sweep.main(["--root", str(tmp_path), "--size", "8", "--seeds", "0", "--device", "cuda"]) == 2
+    assert seen["device"] == "cuda" and seen["gpus_per_task"] == 0  # run() makes it 1 for cuda
+    got = {}
+    monkeypatch.setattr(study_cli, "train", lambda runs, root, workers, address, population, **kw: got.update(
+        population=population, **kw) or [])
+    assert study_cli.main(["8x8", "--root", str(tmp_path), "--seeds-8", "1", "--device", "cuda"]) == 0
+    assert got["device"] == "cuda" and got["population"] is None  # a population per GPU slot
+    assert study_cli.main(["8x8", "--root", str(tmp_path), "--seeds-8", "1"]) == 0
+    assert got["device"] == "cpu" and got["population"] == 1
+
+
+def test_a_sweep_task_trains_its_population_on_the_device_it_is_given(tmp_path):
+    marker = "a" * 32
+    (tmp_path / sweep.MARKER.format(marker)).write_text("test\n")
+    cfgs = [DQNConfig(algorithm="dqn", seed=s, **{**SHORT, "n_episodes": 3}) for s in range(2)]
+    out = sweep._train_task(["8x8/dqn/seed0", "8x8/dqn/seed1"], [c.to_dict() for c in cfgs], str(tmp_path), marker,
+                            "cpu", 5)
+    assert all(r["trained"] for r in out)
+    assert json.loads((tmp_path / "8x8/dqn/seed1/summary.json").read_text())["population"] == 2
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason=NO_CUDA)
+def test_a_population_on_cuda_trains_what_it_trains_on_the_cpu(tmp_path):
+    cfgs = [DQNConfig(algorithm=a, seed=s, **SHORT) for a, s in (("dqn", 0), ("hsp-dqn", 1), ("dqn", 2))]
+    logs = {}
+    for device in ("cpu", "cuda"):
+        dirs = [tmp_path / device / str(i) for i in range(len(cfgs))]
+        PopulationTrainer(cfgs, dirs, device=device).train(progress=False)
+        logs[device] = [[{k: str(v) for k, v in row.items() if k in golden.COLUMNS}
+                         for row in pd.read_csv(d / "log.csv", dtype=str, keep_default_na=False).to_dict("records")]
+                        for d in dirs]
+    for a, b in zip(logs["cpu"], logs["cuda"]):
+        assert not golden.compare(a, b)
