@@ -198,3 +198,14 @@ def test_a_population_on_cuda_trains_what_it_trains_on_the_cpu(tmp_path):
                         for d in dirs]
     for a, b in zip(logs["cpu"], logs["cuda"]):
         assert not golden.compare(a, b)
+
+
+def test_a_notebook_that_trains_promises_its_bits_only_under_todays_arithmetic():
+    from hsp_lib.kit import notebooks
+    from hsp_lib.kit.machine import machine_record
+
+    trains = {"machine": machine_record(), "code": {"modules": {"hsp_lib.rl.training": "0" * 16}}}
+    assert "same bits expected here" in notebooks._bits_promise({**trains, "arithmetic": rundir.TRAINING_ARITHMETIC})
+    older = notebooks._bits_promise(trains)  # recorded before the key: the reference arithmetic
+    assert "same bits" not in older and repr(rundir.REFERENCE_ARITHMETIC) in older
+    assert "same bits expected here" in notebooks._bits_promise({"machine": machine_record(), "code": {"modules": {}}})
