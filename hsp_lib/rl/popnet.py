@@ -229,10 +229,11 @@ class PopulationNet:
         return (cell[:, :stop], tuple(d[:, :stop] for d in deltas), [t[:, :stop] for t in acts],
                 [t[:, :stop] for t in hs])
 
-    def backward(self, gq: torch.Tensor, cache):
+    def backward(self, gq: torch.Tensor, cache, fused: bool = False):
         """Gradients from ``gq`` = dL/dQ (N, B, 3): ``(gA, gW, gb)``; ``gA[k]`` is dense (N, cells, H1) for a
         dense channel, else ``(cells, grads)``: the cells (N, L) whose rows have a nonzero gradient
-        (repeats allowed) and that gradient (N, L, H1)."""
+        (repeats allowed) and that gradient (N, L, H1). ``fused``: the fused arithmetic's ops (the same
+        gradient, rounded alike up to the order of the row sums; see the comments)."""
         cell, deltas, acts, hs = cache
         L = len(self.W)
         gW: list[torch.Tensor] = [torch.empty(0)] * L
@@ -241,7 +242,10 @@ class PopulationNet:
         for i in range(L - 1, -1, -1):
             gW[i] = torch.bmm(g.transpose(1, 2), hs[i])
             gb[i + 1] = g.sum(1)
-            g = torch.bmm(g, self.W[i]) * (acts[i] > 0)
+            g = torch.bmm(g, self.W[i])
+            # ReLU's gradient: zero where the activation is not positive (fused: one op; the reference's product
+            # by the mask gives -0 for negative gradients there, a sign of zero that changes no later sum)
+            g = torch.ops.aten.threshold_backward(g, acts[i], 0) if fused else g * (acts[i] > 0)
         n, bsz, h1 = g.shape
         gsum = g.sum(1)  # (N, H1)
         gb[0] = gsum
@@ -251,7 +255,10 @@ class PopulationNet:
             contrib = g * deltas[k].unsqueeze(2)  # (N, B, H1): each sample's gradient at its cell's row
             if self.dense[k]:
                 gk = self.base[k].view(1, -1, 1) * gsum.unsqueeze(1)  # outer(room, sum_b g_b)
-                gk.scatter_add_(1, cell.unsqueeze(2).expand(n, bsz, h1), contrib)
+                if fused:  # one row add per sample, into gk viewed as (N * cells, H1)
+                    gk.view(-1, h1).index_add_(0, (cell + self.offsets[:n]).reshape(-1), contrib.reshape(-1, h1))
+                else:
+                    gk.scatter_add_(1, cell.unsqueeze(2).expand(n, bsz, h1), contrib)
                 gA.append(gk)
             else:
                 rows = torch.bmm(same, contrib)  # each sample's cell's summed gradient, per sample

@@ -250,7 +250,7 @@ class PopulationTrainer:
         err = q - y if mask is None else (q - y) * mask
         gq = torch.zeros_like(q_all).scatter_(2, a.unsqueeze(2), (self.scale.unsqueeze(1) * err).unsqueeze(2))
         step = self.net.rmsprop if self.fused else self.net.rmsprop_reference
-        step(self.net.backward(gq, cache), self.lr, self.rho, self.eps, frozen)
+        step(self.net.backward(gq, cache, self.fused), self.lr, self.rho, self.eps, frozen)
         sq = (err * err).sum(1).tolist()
         out = {}
         for m in due:
@@ -278,7 +278,7 @@ class PopulationTrainer:
             err = (q - y) * mj
             gq = torch.zeros_like(q_all).scatter_(2, aj.unsqueeze(2), ((2.0 / 3.0) * err).unsqueeze(2))
             step = net.rmsprop if self.fused else net.rmsprop_reference
-            step(net.backward(gq, cache), self.lr, self.rho, self.eps, frozen)
+            step(net.backward(gq, cache, self.fused), self.lr, self.rho, self.eps, frozen)
             total += (err * err).squeeze(1) / 3
         return {k: float(total[k]) / int(mask[k].sum()) for k in due}
 
