@@ -1,15 +1,22 @@
 """Training throughput of the population trainer against Stable-Baselines3 DQN, side by side in one run.
 
     .venv/bin/pip install -r bench/requirements.txt      # SB3 is a benchmark-only dependency
-    .venv/bin/python bench/train_throughput.py [--steps 3000] [--repeats 2] [--pop 8] [--device cpu]
+    .venv/bin/python bench/train_throughput.py [--steps 3000] [--repeats 2] [--pop 8] [--real-episodes 1000]
+    .venv/bin/python bench/train_throughput.py --device cuda --pop 64   # on a machine with a GPU
 
 Rows (all on one torch thread, interleaved so that machine load hits every row alike):
 - SB3: env steps per second with one update per step, 16x16 paper network.
 - kit N=1: the same for a population of one (the ordinary run); ratio to SB3.
 - kit N=8: agent-steps per second of a population of 8 (seeds 0-7; all members together) against SB3's
   steps per second: how much more training one core does per second as a population.
+- real training: the paper profile's 16x16 runs (DQN and HSP-DQN under the profile's reading, seed 0)
+  trained by ``Trainer.train`` for their first ``--real-episodes`` episodes (log, checkpoints and all),
+  alone, in ms per env step (wall, and this process's CPU time, which a loaded machine inflates less),
+  beside SB3's ms per step of this run.
 - the physical limit: the FLOPs of one update divided by a single-core matmul peak measured here.
 - the literal Keras reading (``keras_per_sample``): ms per environment step on 8x8 and 16x16.
+- ``--device cuda``: the kit rows on the GPU (SB3 stays on the CPU); ``--pop 64`` gives the agent-steps per
+  second of a population of 64 on one GPU. Without CUDA the bench refuses at once.
 
 Both trainers: MLP 588-512-256-64-3 (ReLU), RMSprop (lr 0.00025, alpha 0.95, eps 0.01), replay 2000,
 minibatch 64, gamma 0.95, target network every 500 updates, one update per step after 64 transitions,
@@ -89,7 +96,7 @@ def keras_gap(size: int, warm_updates: int) -> float:
     rng, pool = np.random.default_rng(1), start_states(size)
     for _ in range(2000):  # a replay memory of random transitions (reward 1 for a few)
         s, s2 = pool[rng.integers(len(pool))], pool[rng.integers(len(pool))]
-        tr._push([0], s[None], np.array([rng.integers(3)]), np.array([float(rng.random() < 0.1)]), s2[None],
+        tr.memory.push([0], s[None], np.array([rng.integers(3)]), np.array([float(rng.random() < 0.1)]), s2[None],
                  np.array([rng.random() < 0.1]))
     for _ in range(warm_updates):  # train a little, so RMSprop's squares are no longer zero
         tr.update([0])
@@ -140,6 +147,22 @@ def sb3_steps_per_s(steps: int) -> float:
     return steps / (time.perf_counter() - t0)
 
 
+def real_ms_per_step(algorithm: str, episodes: int, device: str = "cpu") -> tuple[float, float, int]:
+    """A paper-profile 16x16 run's first ``episodes`` episodes, trained as a run is: (wall ms, CPU ms) per
+    env step, and the env steps."""
+    from hsp_lib.rl.study import PROFILE_READING, make_config
+    from hsp_lib.rl.training import Trainer
+
+    cfg = make_config(PROFILE_READING, 16, algorithm, 0, episodes)
+    with tempfile.TemporaryDirectory(prefix="bench_real_") as tmp:
+        tr = Trainer(cfg, tmp, device=device)
+        t0, c0 = time.perf_counter(), time.process_time()
+        summary = tr.train(resume=False, progress=False)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    n = summary["env_steps"]
+    return 1000 * wall / n, 1000 * cpu / n, n
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--steps", type=int, default=3000)
@@ -147,7 +170,16 @@ def main():
     ap.add_argument("--pop", type=int, default=8)
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--keras-steps", type=int, default=40)
+    ap.add_argument("--real-episodes", type=int, default=1000, help="episodes of the real-training rows (0: none)")
+    ap.add_argument("--no-keras", action="store_true", help="leave out the literal Keras rows")
     a = ap.parse_args()
+    if a.device != "cpu" and not (a.device.startswith("cuda") and torch.cuda.is_available()):
+        raise SystemExit(f"error: --device {a.device}: no CUDA device here (torch {torch.__version__}, "
+                         f"torch.cuda.is_available() is {torch.cuda.is_available()}); run it on a machine with a GPU")
+    try:
+        import stable_baselines3  # noqa: F401
+    except ImportError:
+        raise SystemExit("error: Stable-Baselines3 is not installed: .venv/bin/pip install -r bench/requirements.txt") from None
     sb3, k1, kn = [], [], []
     for _ in range(a.repeats):  # interleaved so that machine load affects every row alike
         sb3.append(sb3_steps_per_s(a.steps))
@@ -159,13 +191,19 @@ def main():
     print(f"{a.steps} env steps with one update each, 16x16, best of {a.repeats} interleaved runs, device {a.device}")
     print(f"Stable-Baselines3 DQN      : {s:7.1f} steps/s   ({1000 / s:.2f} ms/step)  runs {[round(v, 1) for v in sb3]}")
     print(f"kit, population N=1        : {one:7.1f} steps/s   ({1000 / one:.2f} ms/step)  runs {[round(v, 1) for v in k1]}"
-          f"   ratio to SB3 {one / s:.2f}x (goal 2x)")
+          f"   ratio to SB3 {one / s:.2f}x (goal 2.5x)")
     print(f"kit, population N={a.pop:<2}       : {many:7.1f} agent-steps/s ({1000 / many:.2f} ms/agent-step)  runs {[round(v, 1) for v in kn]}"
           f"   ratio to SB3 {many / s:.2f}x (goal 3x)")
+    print(f"ratios to SB3 within each interleaved repeat: N=1 {[round(x / y, 2) for x, y in zip(k1, sb3)]}, "
+          f"N={a.pop} {[round(x / y, 2) for x, y in zip(kn, sb3)]} (a loaded machine moves the best-of rows apart)")
+    for algo in ("dqn", "hsp-dqn") if a.real_episodes else ():
+        wall, cpu, n = real_ms_per_step(algo, a.real_episodes, a.device)
+        print(f"real training, paper profile 16x16 {algo:7s}: first {a.real_episodes} episodes ({n} env steps) "
+              f"{wall:.2f} ms/step wall, {cpu:.2f} ms/step CPU  (SB3 {1000 / s:.2f} ms/step: {1000 / s / wall:.2f}x)")
     print(f"physical limit: {FLOPS_PER_UPDATE_16 / 1e6:.1f} MFLOP per update (dense: {DENSE_FLOPS_PER_UPDATE_16 / 1e6:.1f}), "
           f"matmul peak {peak / 1e9:.1f} GFLOP/s on one thread -> {limit:.0f} updates/s; "
           f"the kit reaches {one / limit:.0%} of it at N=1, {many / limit:.0%} at N={a.pop}")
-    for size in (8, 16):
+    for size in (8, 16) if not a.no_keras else ():
         t = kit_agent_steps_per_s(a.keras_steps, 1, a.device, size=size, loss_reduction="keras_per_sample", target_update=0)
         b = kit_agent_steps_per_s(max(a.keras_steps, 300), 1, a.device, size=size, loss_reduction="keras_batched", target_update=0)
         gaps = {w: keras_gap(size, w) for w in (0, 200)}

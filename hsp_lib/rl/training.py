@@ -6,11 +6,12 @@ row per episode: episode, level, start, steps, reward, success, epsilon, mean lo
 states, epsilon, curriculum) and, when finished, ``model.pt`` (the Q-network's ``state_dict``),
 ``qvalues.csv.gz`` (its Q-values of every start state: all a greedy evaluation needs, small enough to
 commit for a study of hundreds of runs), ``log.csv.gz`` (the log, compressed) and ``summary.json``
-(counts, wall time, the training semantics key, the machine and the commit that trained it). The run
+(counts, wall time, the training semantics and arithmetic keys, the machine and the commit that trained it). The run
 folder's name, state and config check belong to :mod:`hsp_lib.rl.rundir`.
 A run killed mid-way resumes from its last checkpoint and produces the same log as an uninterrupted
-one (apart from the wall-time column). The same seed on the same CPU gives bit-identical logs; on another
-CPU the same semantics (see :mod:`hsp_lib.rl.rundir`).
+one (apart from the wall-time column). The same seed on the same CPU under the same arithmetic gives
+bit-identical logs; on another CPU, or under the other arithmetic (``arithmetic=``), the same semantics
+(see :mod:`hsp_lib.rl.rundir`).
 """
 from __future__ import annotations
 
@@ -104,6 +105,10 @@ class PopulationTrainer:
     epsilon-greedy action, the batched grid steps, the transitions go to the members' memories, and every
     member whose update is due does one (or, in the ``keras_per_sample`` reading, ``batch_size``
     single-sample updates), all in one batched computation.
+
+    ``device``: ``"cpu"`` or a CUDA device (the whole population on that GPU). ``arithmetic``: how the
+    update is computed (:data:`~hsp_lib.rl.rundir.ARITHMETICS`): today's fused one, or the readable
+    reference that every run recording no arithmetic was computed with.
     """
 
     def __init__(self, configs: list[DQNConfig], out_dirs: list[str | Path], device: str = "cpu",
