@@ -341,7 +341,7 @@ def finished_runs(plan: StudyPlan, stage: str, readings: Sequence[str], root: st
 
 def train(runs: Mapping[str, DQNConfig], root: str | Path, workers: int | None = 1, address: str | None = None,
           population: int | None = 1, progress: bool = True, max_runs: int | None = None,
-          balanced: bool = True) -> list[str]:
+          balanced: bool = True, device: str = "cpu") -> list[str]:
     """Train the open runs (reading by reading, through the sweep), skipping finished ones; the runs trained.
 
     ``workers``: CPUs of the local Ray (None: all), or the cap on a cluster at ``address``. ``population``:
@@ -353,9 +353,12 @@ def train(runs: Mapping[str, DQNConfig], root: str | Path, workers: int | None =
     leaves workers idle when there are more workers than cells. ``balanced=False``: one sweep over all open
     runs, longest first (the shortest total time on many workers). ``max_runs``: train at most this many open
     runs (in that order) and return, for a study that is spread over sessions.
+    ``device``: ``"cuda"`` trains each population on a GPU (one GPU per task; ``population`` None then
+    splits each reading's runs into one population per GPU slot, see :mod:`hsp_lib.rl.sweep`).
     """
     from .. import sweep
 
+    sweep.check_device(device, 0, address)  # before anything starts
     root = Path(root)
     _, todo = split_runs(runs, root)
     if balanced:
@@ -373,7 +376,7 @@ def train(runs: Mapping[str, DQNConfig], root: str | Path, workers: int | None =
         for wave in waves.values():
             for group in wave.values():
                 result = sweep.run(group, root, address=address, cpus=workers, population=population,
-                                   progress=progress, table_name=None)
+                                   progress=progress, table_name=None, device=device)
                 trained += result.trained
     return trained
 
