@@ -212,5 +212,23 @@ def test_a_partial_factorial_reports_what_its_finished_cells_give():
     lines = headline(pd.DataFrame(), pd.DataFrame(), pd.DataFrame(), study.factorial_effects(df, n_boot=200),
                      pd.DataFrame(), pd.DataFrame(), pd.DataFrame(), {study.FACTORIAL_STAGE: (2, 20)}, "g")
     mech = next(x for x in lines if x.startswith("**The mechanism**"))
-    assert "not answered yet" in mech and "resets, uniform starts: DQN with resets - DQN +13.0 points" in mech
+    assert "not answered yet, a cell has fewer than 5 finished seeds" in mech
+    assert "resets, uniform starts: DQN with resets - DQN +13.0 points" in mech
     assert "(seeds 2 / 3, p = " in mech and "curriculum alone" not in mech  # that cell has no runs yet
+
+
+def test_the_mechanism_is_answered_once_every_cell_has_its_minimum_of_seeds():
+    from hsp_lib.rl.study.report import MIN_FACTORIAL_SEEDS, headline
+
+    n = MIN_FACTORIAL_SEEDS
+    cells = {("16x16", "dqn", ""): [10] * n, (study.FACTORIAL_STAGE, "dqn", "eps_resets=schedule"): [30] * n,
+             ("16x16", "hsp-dqn", ""): [95] * n, (study.FACTORIAL_STAGE, "hsp-dqn", "eps_resets=none"): [90] * (n - 1)}
+    args = (pd.DataFrame(), pd.DataFrame(), pd.DataFrame(), {}, "g")
+
+    def mech(cells):
+        lines = headline(pd.DataFrame(), pd.DataFrame(), pd.DataFrame(), study.factorial_effects(frame(cells), n_boot=200), *args)
+        return next(x for x in lines if x.startswith("**The mechanism**"))
+
+    assert "not answered yet" in mech(cells)
+    cells[(study.FACTORIAL_STAGE, "hsp-dqn", "eps_resets=none")] = [90] * n
+    assert "splits into the start curriculum alone +80.0" in mech(cells) and "resets on top +5.0" in mech(cells)

@@ -152,6 +152,9 @@ def provenance_words(provenance: pd.DataFrame) -> list[str]:
 # ----------------------------------------------------------------------------- the verdict in one minute
 ALPHA = 0.05
 """Level of the two-sided permutation tests that decide a claim row."""
+MIN_FACTORIAL_SEEDS = 5
+"""The factorial answers the mechanism only when each of its four cells has at least this many seeds; before
+that the verdict lists the effects so far with their seeds."""
 EPS_MATCH = 0.0015
 """A reading's epsilon matches the paper's printed value when they differ by at most this (the tables print
 three decimals)."""
@@ -273,7 +276,7 @@ def headline(tests: pd.DataFrame, epsilon: pd.DataFrame, steps: pd.DataFrame, ef
     if len(effects):
         e = effects.set_index("effect")
         whole = e.iloc[0]
-        if bool(whole.complete):
+        if bool(whole.complete) and int(whole.min_seeds) >= MIN_FACTORIAL_SEEDS:
             def eff(i: int) -> str:
                 r = effects.iloc[i]
                 return f"{r.estimate_pts:+.1f} [{r.ci_lo:+.1f}, {r.ci_hi:+.1f}]"
@@ -288,8 +291,7 @@ def headline(tests: pd.DataFrame, epsilon: pd.DataFrame, steps: pd.DataFrame, ef
                 f"{r.effect.strip()} {r.estimate_pts:+.1f} points [{r.ci_lo:+.1f}, {r.ci_hi:+.1f}] (seeds {r.n}, "
                 f"p = {r.p_permutation})" for r in have) if have else "")
             lines.append(f"**The mechanism** (2x2 factorial under {_reading(profile_reading, named)}): not answered yet, "
-                         "its two new cells (DQN with HSP's epsilon resets, HSP-DQN without them) do not both have "
-                         f"finished runs (see the status line){so_far}.")
+                         f"a cell has fewer than {MIN_FACTORIAL_SEEDS} finished seeds (see the status line){so_far}.")
     if len(screen) and bool(screen.screened.any()):
         done = screen[screen.screened]
         carried = sorted(set(done.loc[done.carried, "variant"]))

@@ -108,7 +108,8 @@ def factorial_effects(df: pd.DataFrame, value: str = "success_pct", n_boot: int 
       (HSP-DQN without resets minus DQN) and what the resets add on top of it (HSP-DQN minus HSP-DQN
       without resets); the two parts sum to the whole.
 
-    ``complete`` says whether all four cells have runs; an effect needing a missing cell is nan."""
+    ``complete`` says whether all four cells have runs, ``min_seeds`` how many the smallest has; an effect
+    needing a missing cell is nan."""
     cells = {k: _values(_cell(df, *where), value) for k, where in FACTORIAL_CELLS.items()}
     un, ur, hn, hr = cells["uniform", "no"], cells["uniform", "yes"], cells["HSP", "no"], cells["HSP", "yes"]
     complete = all(len(v) for v in cells.values())
@@ -147,6 +148,7 @@ def factorial_effects(df: pd.DataFrame, value: str = "success_pct", n_boot: int 
         else:
             row["p_permutation"] = "" if pair is None else "n/a"
         row["complete"] = complete
+        row["min_seeds"] = min(len(v) for v in cells.values())
         rows.append(row)
     return pd.DataFrame(rows)
 
