@@ -87,7 +87,7 @@ def test_03_evaluation_numbers(smoke_results):
     text = (smoke_results / "03_evaluation" / "paper_vs_kit.md").read_text()
     assert "Table 9" in text and "97.95" in text and "56.67" in text
     joined = (smoke_results / "paper_vs_kit.md").read_text()  # the runner joins the sections in notebook order
-    assert joined.index("notebooks/03_evaluation") < joined.index("notebooks/08_open_choices")
+    assert joined.index("<!-- 03_evaluation") < joined.index("<!-- 08_open_choices")
     assert "Section 5.4 and Table 9" in joined
 
 
@@ -371,6 +371,12 @@ def test_good_values_pass_the_checks():
     assert jobs[0][1]["p_loss"] == 0.25 and jobs[0][1]["sim_time_scale"] == 100.0
 
 
+def joined_first(results):
+    """The first section of the joined ``paper_vs_kit.md``, after its title and preamble."""
+    text = (results / "paper_vs_kit.md").read_text()
+    return text[text.index("\n## ") + 1:]
+
+
 @pytest.mark.notebook
 def test_08_open_choices_numbers(smoke_results):
     m = metrics(smoke_results, "08_open_choices")
@@ -378,6 +384,9 @@ def test_08_open_choices_numbers(smoke_results):
     assert m["runs_8x8"] == {"planned": 16, "finished": 16, "open": 0}
     assert m["runs_16x16"] == {"planned": 6, "finished": 6}
     assert m["readings_16"] == ["a"]
+    assert m["runs_variants"] == {"planned": 8, "finished": 8}  # factorial 1 seed x 2 cells, screen 1 x 3 x 2
+    assert m["headline"][0].startswith("**Status: complete.**")  # every planned run of the smoke plan finished
+    assert joined_first(smoke_results).startswith("## The verdict in one minute")
     assert any("16x16, reading (a)" in line for line in m["verdict"])
     worst = m["worst_hsp_run"]
     assert worst["run"].startswith("16x16/a/16x16/hsp-dqn/")
@@ -385,10 +394,10 @@ def test_08_open_choices_numbers(smoke_results):
     assert m["worst_dqn_run"]["run"].startswith("16x16/a/16x16/dqn/")
     import pandas as pd
     runs = pd.read_csv(smoke_results / "tables" / "study_runs.csv")
-    assert len(runs) == 22 and runs.succeeded.between(0, runs.starts).all()
-    assert set(runs.reading) == {"a", "b", "g", "d"}  # the short stage: (b) beside its batched partner (g)
+    assert len(runs) == 30 and runs.succeeded.between(0, runs.starts).all()
+    assert set(runs.reading) == {"a", "b", "g", "d"}  # the short stage: (b) beside its batched partner (g); variants of (g)
     section = (smoke_results / "08_open_choices" / "paper_vs_kit.md").read_text()
-    assert "All 22 planned runs finished." in section
+    assert "All 30 planned runs finished." in section
     for fig in ("study_curves_8x8", "study_curves_16x16", "study_seed_curves_16x16", "study_forest_hsp_minus_dqn",
                 "study_worst_hsp_failures", "study_worst_dqn_failures"):
         assert (smoke_results / "figures" / f"{fig}.png").exists()
