@@ -5,6 +5,7 @@ import pytest
 from hsp_lib.rl import distance_curriculum as dc
 from hsp_lib.rl import gridworld as gw
 from hsp_lib.rl import rooms as R
+from hsp_lib.rl import samplers
 from hsp_lib.rl.curriculum import PAPER_SCHEDULES, GatedSampler, Level, ScheduleSampler
 
 
@@ -119,17 +120,17 @@ def test_distance_gated_sampler():
 
 
 def test_uniform_room_sampler_and_factory():
-    smp, rng = dc.make_room_sampler("crossing-s9n1", "dqn"), np.random.default_rng(1)
+    smp, rng = samplers.make_room_sampler("crossing-s9n1", "dqn"), np.random.default_rng(1)
     lay = R.layout("crossing-s9n1", 2)
     seen = {tuple(int(v) for v in smp.start(e, rng, lay)[0]) for e in range(1, 2000)}
     assert seen == as_set(R.start_states(lay))
-    assert isinstance(dc.make_room_sampler("dynamic-16x16", "hsp-dqn"), dc.DistanceScheduleSampler)
-    assert isinstance(dc.make_room_sampler("dynamic-16x16", "hsp-gated"), dc.DistanceGatedSampler)
-    assert type(dc.make_room_sampler("dynamic-16x16", "reverse")).__name__ == "ReverseCurriculumSampler"
+    assert isinstance(samplers.make_room_sampler("dynamic-16x16", "hsp-dqn"), dc.DistanceScheduleSampler)
+    assert isinstance(samplers.make_room_sampler("dynamic-16x16", "hsp-gated"), dc.DistanceGatedSampler)
+    assert type(samplers.make_room_sampler("dynamic-16x16", "reverse")).__name__ == "ReverseCurriculumSampler"
     with pytest.raises(ValueError, match="unknown algorithm 'ppo'"):
-        dc.make_room_sampler("dynamic-16x16", "ppo")
+        samplers.make_room_sampler("dynamic-16x16", "ppo")
     with pytest.raises(ValueError, match="reverse curriculum's, not 'dqn'"):
-        dc.make_room_sampler("dynamic-16x16", "dqn", r_min=0.2)
+        samplers.make_room_sampler("dynamic-16x16", "dqn", r_min=0.2)
 
 
 @pytest.mark.parametrize("kwargs,match", [

@@ -9,6 +9,7 @@ from minigrid.envs import CrossingEnv, DynamicObstaclesEnv
 from minigrid.wrappers import FullyObsWrapper
 
 from hsp_lib.rl import gridworld as gw
+from hsp_lib.rl import room_training
 from hsp_lib.rl import rooms as R
 
 
@@ -218,6 +219,6 @@ def test_held_out_layouts_are_never_training_layouts():
 def test_trainer_refuses_obstacle_rooms():
     for room in R.OBSTACLE_ROOMS:
         with pytest.raises(ValueError, match=f"room '{room}'.*cannot be trained yet.*empty room"):
-            R.make_trainer(room, [], [])
+            room_training.make_trainer(room, [], [])
     with pytest.raises(ValueError, match="'size' = 8 does not fit room 'empty-16x16'"):
-        R.make_trainer("empty-16x16", [SimpleNamespace(size=8)], ["/nonexistent"])  # checked before torch loads
+        room_training.make_trainer("empty-16x16", [SimpleNamespace(size=8)], ["/nonexistent"])  # checked before torch loads

@@ -1,6 +1,7 @@
 """The fast update against its readable reference, the arithmetic key, the replay memory's device path and
 the GPU plumbing of the sweep and the study (run on a CPU; the CUDA run itself skips without CUDA)."""
 import json
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -200,12 +201,14 @@ def test_a_population_on_cuda_trains_what_it_trains_on_the_cpu(tmp_path):
         assert not golden.compare(a, b)
 
 
-def test_a_notebook_that_trains_promises_its_bits_only_under_todays_arithmetic():
+def test_a_notebooks_bit_promise_needs_the_machine_its_arithmetic_is_part_of_its_code():
+    """check-results promises bits on the recorded CPU only; a change of the training arithmetic changes
+    ``hsp_lib.rl.rundir``'s code, which makes a notebook that imported it stale (no bits promised)."""
     from hsp_lib.kit import notebooks
     from hsp_lib.kit.machine import machine_record
 
-    trains = {"machine": machine_record(), "code": {"modules": {"hsp_lib.rl.training": "0" * 16}}}
-    assert "same bits expected here" in notebooks._bits_promise({**trains, "arithmetic": rundir.TRAINING_ARITHMETIC})
-    older = notebooks._bits_promise(trains)  # recorded before the key: the reference arithmetic
-    assert "same bits" not in older and repr(rundir.REFERENCE_ARITHMETIC) in older
-    assert "same bits expected here" in notebooks._bits_promise({"machine": machine_record(), "code": {"modules": {}}})
+    here = {"machine": machine_record(), "code": {"modules": {"hsp_lib.rl.training": "0" * 16}}}
+    assert "same bits expected here" in notebooks._bits_promise(here)
+    other = {**here, "machine": {**machine_record(), "isa": "another"}}
+    assert "bits reproduce on" in notebooks._bits_promise(other)
+    assert rundir.BIT_KEYS == notebooks.BIT_KEYS and "TRAINING_ARITHMETIC = " in (Path(rundir.__file__).read_text())

@@ -368,13 +368,6 @@ def versions() -> dict[str, str]:
         ("torch", "numpy", "minigrid", "gymnasium", "papermill", "opencv-python-headless", "pandas", "pyserial"))}
 
 
-def training_arithmetic() -> str:
-    """The arithmetic a notebook that trains computes its updates with (:data:`hsp_lib.rl.rundir.TRAINING_ARITHMETIC`)."""
-    from ..rl.rundir import TRAINING_ARITHMETIC
-
-    return TRAINING_ARITHMETIC
-
-
 def machine() -> dict[str, Any]:
     """The machine a notebook ran on (:func:`hsp_lib.kit.machine.machine_record`)."""
     from .machine import machine_record
@@ -435,19 +428,20 @@ def _same_code(nb: str, e: dict) -> list[str]:
     return out
 
 
+BIT_KEYS = ("cpu", "isa", "packages")
+"""The fields of :func:`hsp_lib.kit.machine.machine_record` that decide a notebook's bits besides its code
+(the same tuple as ``hsp_lib.rl.rundir.BIT_KEYS``, which a test holds them to)."""
+
+
 def _bits_promise(e: dict) -> str:
-    """What a matching entry promises here: the same bits on its CPU (for a notebook that trains, under the
-    training arithmetic it recorded), the same semantics everywhere."""
-    from ..rl.rundir import BIT_KEYS, TRAINING_ARITHMETIC, arithmetic_of
+    """What a matching entry promises here: the same bits on its CPU, the same semantics everywhere. (A change
+    of the training arithmetic is a change of ``hsp_lib.rl.rundir``'s code, so an entry made under another
+    arithmetic is stale, never ok.)"""
     from .machine import machine_record
 
     then, now = e.get("machine") or {}, machine_record()
     where = f"{then.get('cpu', 'an unrecorded CPU')} ({then.get('isa', 'ISA not recorded')})"
-    trains = "hsp_lib.rl.training" in (e.get("code") or {}).get("modules", {})
     if all(then.get(k) == now.get(k) for k in BIT_KEYS):
-        if trains and arithmetic_of(e) != TRAINING_ARITHMETIC:
-            return (f"same CPU ({where}), but its training computed with arithmetic {arithmetic_of(e)!r}, today's "
-                    f"{TRAINING_ARITHMETIC!r}: the same results up to rounding")
         return f"same bits expected here (same CPU, ISA and numeric packages: {where})"
     return f"bits reproduce on {where}; here the same code and semantics, so the same results up to rounding"
 
@@ -626,7 +620,6 @@ def run(names: list[str], profile: str, overrides: list[tuple[str, str]], result
                 "wall_s": round(wall, 2),
                 "versions": versions(),
                 "machine": machine(),
-                "arithmetic": training_arithmetic(),
                 "code": code_record(nb, modules),
                 "files": files,
             })

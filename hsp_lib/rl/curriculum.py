@@ -180,11 +180,5 @@ def make_sampler(size: int, algorithm: str, threshold: float = 0.9, window: int 
         return ScheduleSampler(size)
     if algorithm == "hsp-gated":
         return GatedSampler(size, threshold=threshold, window=window)
-    if algorithm in ("hsp-distance", "hsp-distance-gated", "reverse"):  # beyond the paper: the rooms' samplers
-        from .distance_curriculum import make_room_sampler
-
-        room = f"empty-{check_size(size)}x{size}"
-        return make_room_sampler(room, {"hsp-distance": "hsp-dqn", "hsp-distance-gated": "hsp-gated"}.get(algorithm, algorithm),
-                                 threshold=threshold, window=window)
     raise ValueError(f"unknown algorithm {algorithm!r}: use 'dqn', 'hsp-dqn', 'hsp-gated', 'hsp-distance', "
                      "'hsp-distance-gated' or 'reverse'")

@@ -314,23 +314,3 @@ class DistanceGatedSampler(LevelSampler):
 
 
 ROOM_ALGORITHMS = ("dqn", "hsp-dqn", "hsp-gated", "reverse")
-
-
-def make_room_sampler(room: str | rooms.RoomSpec, algorithm: str, threshold: float = 0.9, window: int = 100,
-                      **reverse_kwargs) -> RoomSampler:
-    """The start sampler of ``algorithm`` on ``room``: uniform (``dqn``), distance levels on the paper's
-    schedule (``hsp-dqn``) or gated (``hsp-gated``), or the reverse curriculum (``reverse``, keyword
-    arguments passed on to :class:`~hsp_lib.rl.reverse_curriculum.ReverseCurriculumSampler`)."""
-    if reverse_kwargs and algorithm != "reverse":
-        raise ValueError(f"options {sorted(reverse_kwargs)} are the reverse curriculum's, not {algorithm!r}'s")
-    if algorithm == "dqn":
-        return RoomUniformSampler(room)
-    if algorithm == "hsp-dqn":
-        return DistanceScheduleSampler(room)
-    if algorithm == "hsp-gated":
-        return DistanceGatedSampler(room, threshold=threshold, window=window)
-    if algorithm == "reverse":
-        from .reverse_curriculum import ReverseCurriculumSampler
-
-        return ReverseCurriculumSampler(room, **reverse_kwargs)
-    raise ValueError(f"unknown algorithm {algorithm!r}: use one of {', '.join(map(repr, ROOM_ALGORITHMS))}")

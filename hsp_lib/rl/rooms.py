@@ -502,15 +502,3 @@ def check_trainable(room: str | RoomSpec) -> RoomSpec:
     if spec.kind != "empty":
         raise ValueError(f"room {spec.name!r} ({spec.minigrid_id}) cannot be trained yet: {TRAINER_LIMIT}")
     return spec
-
-
-def make_trainer(room: str | RoomSpec, configs: list, out_dirs: list, device: str = "cpu"):
-    """A :class:`~hsp_lib.rl.training.PopulationTrainer` for the room: the empty rooms only (each config's
-    ``size`` must be the room's); the obstacle rooms raise :func:`check_trainable`'s error."""
-    spec = check_trainable(room)
-    for cfg in configs:
-        if cfg.size != spec.size:
-            raise ValueError(f"DQNConfig field 'size' = {cfg.size} does not fit room {spec.name!r} ({spec.size}x{spec.size})")
-    from .training import PopulationTrainer
-
-    return PopulationTrainer(configs, out_dirs, device=device)

@@ -30,13 +30,14 @@ from ..kit.interrupts import Interrupted
 from ..kit.machine import code_commit, machine_record, torch_settings
 from . import rundir
 from .agent import DQNConfig, QNetwork
-from .curriculum import PAPER_SCHEDULES, StartSampler, make_sampler
+from .curriculum import PAPER_SCHEDULES, StartSampler
 from .fastgrid import BatchedGrid
 from .popnet import PopulationNet
 from .replay import ReplayMemory
 from .runfiles import load_model as load_model  # re-exported: the readers of a run import them from here
 from .runfiles import load_torch_file, q_table, write_qvalues
 from .runfiles import read_qvalues as read_qvalues
+from .samplers import make_sampler
 
 LOG_FIELDS = ["episode", "level", "start_x", "start_y", "start_dir", "steps", "reward", "success",
               "epsilon", "mean_loss", "wall_s"]
