@@ -36,6 +36,27 @@ def attempts(run_dir):
     return [json.loads(line) for line in p.read_text().splitlines()] if p.exists() else []
 
 
+def interrupted_sweep(grid_file, root, address, ready, signum, *flags) -> tuple[int | None, str]:
+    """Start the sweep's command line on ``grid_file``, send ``signum`` once ``ready()`` holds (polled every
+    50 ms, for up to 300 s), and return its exit code and standard error."""
+    cmd = [sys.executable, "-m", "hsp_lib.rl.sweep", str(grid_file), "--root", str(root), "--address", address,
+           "--no-progress", *flags]
+    proc = subprocess.Popen(cmd, env=dict(os.environ, PYTHONPATH=str(REPO), RAY_AUTH_MODE="token"), cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 300
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            if ready():
+                proc.send_signal(signum)
+                break
+            time.sleep(0.05)
+        _, err = proc.communicate(timeout=150)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    return proc.returncode, err
+
+
 def assert_same_run(a, b):
     pd.testing.assert_frame_equal(log_without_time(Path(a) / "log.csv"), log_without_time(Path(b) / "log.csv"))
     sa = torch.load(Path(a) / "model.pt", weights_only=True)
@@ -115,27 +136,21 @@ def test_killed_worker_is_retried_and_its_run_resumes(ray_local, reference, tmp_
 @pytest.mark.slow
 def test_interrupted_driver_restarts_without_retraining_finished_runs(ray_local, reference, tmp_path):
     order = list(sweep.expand(GRID))
-    env = dict(os.environ, PYTHONPATH=str(REPO), RAY_AUTH_MODE="token")
     grid_file = tmp_path / "grid.json"
     grid_file.write_text(json.dumps(GRID))
-    cmd = [sys.executable, "-m", "hsp_lib.rl.sweep", str(grid_file), "--root", str(tmp_path / "s"),
-           "--address", ray_local, "--cpus", "1", "--population", "1", "--no-progress"]
-    proc = subprocess.Popen(cmd, env=env, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     root = tmp_path / "s"
-    deadline = time.monotonic() + 300
-    try:
-        while time.monotonic() < deadline and proc.poll() is None:
-            done = [n for n in order if (root / n / "summary.json").exists() and (root / n / "model.pt").exists()]
-            started = [n for n in order if n not in done and (root / n / "checkpoint.pt").exists()]
-            if done and started:
-                proc.send_signal(signal.SIGINT)  # Ctrl-C: one run finished, one part-trained
-                break
-            time.sleep(0.05)
-        _, err = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 130, err
+    state: dict[str, list[str]] = {}
+
+    def one_finished_one_started() -> bool:
+        state["done"] = [n for n in order if (root / n / "summary.json").exists() and (root / n / "model.pt").exists()]
+        state["started"] = [n for n in order if n not in state["done"] and (root / n / "checkpoint.pt").exists()]
+        return bool(state["done"] and state["started"])
+
+    # a scheduler's stop (SIGTERM) once one run has finished and one is part-trained
+    returncode, err = interrupted_sweep(grid_file, root, ray_local, one_finished_one_started, signal.SIGTERM,
+                                        "--cpus", "1", "--population", "1")
+    done, started = state["done"], state["started"]
+    assert returncode == 130, err
     assert "sweep interrupted" in err
     finished, unfinished = done[0], started[0]
     mtime = (root / finished / "model.pt").stat().st_mtime_ns
@@ -326,31 +341,18 @@ def test_progress_counts_the_last_complete_row_of_each_log(tmp_path):
 def test_ctrl_c_saves_each_run_where_it_is_and_the_sweep_resumes_from_there(ray_local, tmp_path):
     """SIGINT to the sweep's driver: the task ends its episode and checkpoints it (no periodic checkpoint
     falls in the run), the driver names it; the sweep again resumes there and equals an uninterrupted run."""
-    grid = {"size": 8, "algorithm": "hsp-dqn", "seed": 2, "n_episodes": 40, "checkpoint_every": 1000, "memory": 300}
+    grid = {"size": 8, "algorithm": "hsp-dqn", "seed": 2, "n_episodes": 120, "checkpoint_every": 1000, "memory": 300}
     (name, cfg), = sweep.expand(grid).items()
     train_population([cfg], [tmp_path / "direct"], progress=False)
     grid_file = tmp_path / "grid.json"
     grid_file.write_text(json.dumps(grid))
     root = tmp_path / "s"
-    cmd = [sys.executable, "-m", "hsp_lib.rl.sweep", str(grid_file), "--root", str(root), "--address", ray_local,
-           "--no-progress"]
-    proc = subprocess.Popen(cmd, env=dict(os.environ, PYTHONPATH=str(REPO), RAY_AUTH_MODE="token"), cwd=REPO,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 300
-    try:
-        while time.monotonic() < deadline and proc.poll() is None:
-            log = root / name / "log.csv"
-            if log.exists() and log.read_text().count("\n") >= 3:  # two episodes flushed
-                proc.send_signal(signal.SIGINT)
-                break
-            time.sleep(0.05)
-        _, err = proc.communicate(timeout=150)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 130, err
+    log = root / name / "log.csv"
+    returncode, err = interrupted_sweep(grid_file, root, ray_local,  # Ctrl-C once two episodes are flushed
+                                        lambda: log.exists() and log.read_text().count("\n") >= 3, signal.SIGINT)
+    assert returncode == 130, err
     episode = torch.load(root / name / "checkpoint.pt", weights_only=True)["episode"]
-    assert 2 <= episode < 40 and f"{name} at episode {episode}" in err, err
+    assert 2 <= episode < 120 and f"{name} at episode {episode}" in err, err
     assert len(pd.read_csv(root / name / "log.csv")) == episode
     result = sweep.run(grid, root, progress=False)
     assert result.trained == [name] and attempts(root / name)[-1]["checkpoint_episode"] == episode

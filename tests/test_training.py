@@ -329,3 +329,24 @@ def test_stop_on_signals_turns_the_first_signal_into_a_flag_and_restores_the_han
         with pytest.raises(KeyboardInterrupt):
             os.kill(os.getpid(), signal.SIGINT)  # the second one stops at once
     assert signal.getsignal(signal.SIGTERM) is before
+
+
+def test_interrupt_on_signals_raises_even_where_sigint_was_inherited_ignored():
+    """A shell without job control starts background commands with SIGINT ignored: a command line that
+    saves on Ctrl-C must still see it, and SIGTERM alike; the inherited handlers come back after."""
+    import os
+    import signal
+
+    from hsp_lib.kit.interrupts import interrupt_on_signals
+
+    before_int, before_term = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            with pytest.raises(KeyboardInterrupt, match=signal.Signals(signum).name):
+                with interrupt_on_signals():
+                    os.kill(os.getpid(), signum)
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+        assert signal.getsignal(signal.SIGTERM) is before_term
+    finally:
+        signal.signal(signal.SIGINT, before_int)

@@ -76,6 +76,7 @@ from typing import Any
 
 import pandas as pd
 
+from ..kit.interrupts import interrupt_on_signals
 from ..kit.record import markdown_table
 from .agent import DQNConfig
 from .raysession import probe, ray_session  # noqa: F401  (the sweep's Ray connection; importable from here)
@@ -331,7 +332,8 @@ def run(configs_or_grid: Any, root: str | Path, address: str | None = None, cpus
     an ``OSError`` (each retry resumes from the checkpoints). Finished runs are skipped; the table
     (one row per run) is written to ``root/<table_name>.csv`` and ``.md`` unless ``table_name`` is None.
 
-    Ctrl-C (:class:`KeyboardInterrupt`) asks every running task to stop: each ends the episodes under way
+    Ctrl-C or SIGTERM while the runs train (handled in the main thread even where the process inherited
+    SIGINT ignored, as a shell's background command does) asks every running task to stop: each ends the episodes under way
     and saves its runs' checkpoints there (:meth:`~hsp_lib.rl.training.PopulationTrainer.train`), waited
     for up to ``grace_s`` seconds (a second Ctrl-C stops at once); a new sweep resumes from them.
     """
@@ -418,38 +420,39 @@ def _drive(ray, task, queue, runs, dirs, done, root, marker, device, lock_timeou
         bar.set_postfix_str(f"runs {len(done) + len(complete)}/{len(runs)}", refresh=False)
         bar.update(max(0, eps - bar.n))
 
-    try:
-        refresh()
-        while queue or pending:
-            while queue and len(pending) < slots:
-                names = queue.pop(0)
-                ref = task.remote(names, [runs[n].to_dict() for n in names], root, marker, device, lock_timeout_s)
-                pending[ref] = names
-            ready, _ = ray.wait(list(pending), num_returns=1, timeout=poll_s)
-            for ref in ready:
-                names = pending.pop(ref)
-                try:
-                    for r in ray.get(ref):
-                        if r["trained"]:
-                            trained.append(r["name"])
-                except Exception as exc:  # RayTaskError (its cause), WorkerCrashedError after the retries
-                    cause = getattr(exc, "cause", None) or exc
-                    first = (str(cause).strip().splitlines() or [""])[0]
-                    for n in names:
-                        if not is_finished(dirs[n], runs[n]):
-                            failures[n] = f"{type(cause).__name__}: {first}"
-                finished.update(n for n in names if n not in failures)
+    with interrupt_on_signals():  # after Ray's start, which installs its own SIGTERM handler in the driver
+        try:
             refresh()
-    except KeyboardInterrupt:
-        bar.close()
-        _stop_tasks(ray, list(pending), grace_s)
-        n_done = len(done) + sum(is_finished(dirs[n], runs[n]) for n in open_runs)
-        saved = [f"{n} at episode {_checkpoint_episode(dirs[n])}" for n in open_runs
-                 if not is_finished(dirs[n], runs[n]) and _checkpoint_episode(dirs[n])]
-        print(f"sweep interrupted: {n_done} of {len(runs)} runs finished"
-              + (f"; checkpoints of {'; '.join(saved)}" if saved else "")
-              + "; run it again to resume the others from their checkpoints", file=sys.stderr)
-        raise
+            while queue or pending:
+                while queue and len(pending) < slots:
+                    names = queue.pop(0)
+                    ref = task.remote(names, [runs[n].to_dict() for n in names], root, marker, device, lock_timeout_s)
+                    pending[ref] = names
+                ready, _ = ray.wait(list(pending), num_returns=1, timeout=poll_s)
+                for ref in ready:
+                    names = pending.pop(ref)
+                    try:
+                        for r in ray.get(ref):
+                            if r["trained"]:
+                                trained.append(r["name"])
+                    except Exception as exc:  # RayTaskError (its cause), WorkerCrashedError after the retries
+                        cause = getattr(exc, "cause", None) or exc
+                        first = (str(cause).strip().splitlines() or [""])[0]
+                        for n in names:
+                            if not is_finished(dirs[n], runs[n]):
+                                failures[n] = f"{type(cause).__name__}: {first}"
+                    finished.update(n for n in names if n not in failures)
+                refresh()
+        except KeyboardInterrupt:
+            bar.close()
+            _stop_tasks(ray, list(pending), grace_s)
+            n_done = len(done) + sum(is_finished(dirs[n], runs[n]) for n in open_runs)
+            saved = [f"{n} at episode {_checkpoint_episode(dirs[n])}" for n in open_runs
+                     if not is_finished(dirs[n], runs[n]) and _checkpoint_episode(dirs[n])]
+            print(f"sweep interrupted: {n_done} of {len(runs)} runs finished"
+                  + (f"; checkpoints of {'; '.join(saved)}" if saved else "")
+                  + "; run it again to resume the others from their checkpoints", file=sys.stderr)
+            raise
     bar.close()
     return trained, failures
 
@@ -462,11 +465,12 @@ def _stop_tasks(ray, refs: list, grace_s: float) -> None:
     if refs:
         print(f"sweep: stopping {len(refs)} task(s); each saves its runs where they are "
               "(Ctrl-C again to stop at once, losing what is not saved)", file=sys.stderr, flush=True)
+    left = refs
     try:
-        ray.wait(refs, num_returns=len(refs), timeout=grace_s)
+        _, left = ray.wait(refs, num_returns=len(refs), timeout=grace_s)
     except KeyboardInterrupt:
         pass
-    for ref in refs:
+    for ref in left:  # only tasks still running: cancelling a finished one can trip Ray's task manager
         with contextlib.suppress(Exception):
             ray.cancel(ref, force=True)
 

@@ -123,4 +123,7 @@ def main(argv: list[str] | None = None) -> int:
     except (StudyError, ValueError, ConnectionError) as exc:
         print(f"study: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # Ctrl-C or SIGTERM: the sweep saved the runs under way and said where
+        print("study: stopped; the same command resumes from the saved checkpoints", file=sys.stderr)
+        return 130
     return 0
