@@ -4,7 +4,7 @@ with the paper's tables and the compute tables."""
 from __future__ import annotations
 
 import json
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -154,6 +154,25 @@ def greedy_vs_paper(cells: pd.DataFrame) -> pd.DataFrame:
     return t.assign(paper_in_ci=words.where(t.paper_pct.notna(), ""))
 
 
+def paper_curve_groups(df: pd.DataFrame, curve: Callable[[pd.DataFrame, str, int, int], tuple[pd.DataFrame, pd.Series] | None]
+                       ) -> Iterator[tuple[str, str, int, int, dict[str, pd.DataFrame], dict[str, pd.Series]]]:
+    """Per stage and reading with finished runs of both of the paper's algorithms: ``(stage, reading, size,
+    episodes, curves, refs)``, where ``curve(runs of one algorithm, algorithm, size, episodes)`` gives that
+    algorithm's per-seed curves (one row per seed) and the paper's reference, or None where there is none.
+    A reading with runs of only one algorithm is left out (a distance over one algorithm is not comparable
+    with one over both)."""
+    for (stage, reading), g in plain(df).groupby(["stage", "reading"], sort=False):
+        size, episodes = int(g["size"].iloc[0]), int(g["episodes"].iloc[0])
+        curves, refs = {}, {}
+        for algo in paper_algorithms(size):
+            a = g[g.algorithm == algo]
+            picked = None if a.empty else curve(a, algo, size, episodes)
+            if picked is not None:
+                curves[algo], refs[algo] = picked
+        if set(curves) == set(paper_algorithms(size)):
+            yield str(stage), str(reading), size, episodes, curves, refs
+
+
 def distance_table(df: pd.DataFrame, n_boot: int = stats.N_BOOT) -> pd.DataFrame:
     """Per stage and reading: mean absolute difference (points) between the kit's per-block training
     success and the paper's (Tables 1, 2), over the blocks the stage trains and both of the paper's
@@ -167,20 +186,12 @@ def distance_table(df: pd.DataFrame, n_boot: int = stats.N_BOOT) -> pd.DataFrame
     the same blocks and algorithms). The paper's tables are one run each; were that run one more draw of
     the reading, its expected distance would be the floor, so ``distance_pts`` near ``floor_pts`` is as close
     as one reference run allows, and well above it means the reading's curves differ from the paper's."""
-    df = plain(df)
+    def success(g: pd.DataFrame, algo: str, size: int, episodes: int) -> tuple[pd.DataFrame, pd.Series] | None:
+        ref = paper_curve(size, algo, episodes)
+        return None if ref.empty else (g[list(ref.index)].reset_index(drop=True), ref)  # empty: runs too short
+
     rows = []
-    for (stage, reading), g in df.groupby(["stage", "reading"], sort=False):
-        size, episodes = int(g["size"].iloc[0]), int(g["episodes"].iloc[0])
-        curves, refs = {}, {}
-        for algo in paper_algorithms(size):
-            a = g[g.algorithm == algo]
-            ref = paper_curve(size, algo, episodes)
-            if a.empty or ref.empty:  # no run of it, or runs shorter than the paper's first block
-                continue
-            curves[algo] = a[list(ref.index)].reset_index(drop=True)
-            refs[algo] = ref
-        if set(curves) != set(paper_algorithms(size)):
-            continue
+    for stage, reading, size, episodes, curves, refs in paper_curve_groups(df, success):
         cd = stats.curve_distance(curves, refs, n_boot=n_boot)
         row = {"stage": stage, "reading": reading, "size": size, "episodes": episodes,
                "blocks": ", ".join(b.removeprefix("block ") for b in next(iter(refs.values())).index),

@@ -16,7 +16,7 @@ from ...kit import stats
 from .. import evaluation as ev
 from ..agent import DQNConfig
 from ..rundir import split_runs
-from .analysis import CELL, greedy_vs_paper, paper_algorithms, paper_curve, plain
+from .analysis import CELL, greedy_vs_paper, paper_algorithms, paper_curve, paper_curve_groups, plain
 from .plan import VARIANT_STAGES
 
 
@@ -218,20 +218,15 @@ def step_distance_table(df: pd.DataFrame, n_boot: int = stats.N_BOOT) -> pd.Data
     with its stratified bootstrap interval over seeds and the reading's own seed-to-seed floor on the same
     scale (beside :func:`~hsp_lib.rl.study.analysis.distance_table`'s success distance). The step counts say
     how long episodes were, so how greedy the agent was: the evidence on when epsilon decays."""
-    df = plain(df)
+    def steps(g: pd.DataFrame, algo: str, size: int, episodes: int) -> tuple[pd.DataFrame, pd.Series] | None:
+        ref = paper_steps(size, algo)
+        ref = ref[[c in g.columns and int(c.split("-")[1]) <= episodes for c in ref.index]]
+        if ref.empty:
+            return None
+        return (100 * g[list(ref.index)].astype(float) / ref).reset_index(drop=True), pd.Series(100.0, index=ref.index)
+
     rows = []
-    for (stage, reading), g in df.groupby(["stage", "reading"], sort=False):
-        size, episodes = int(g["size"].iloc[0]), int(g["episodes"].iloc[0])
-        curves, refs = {}, {}
-        for algo in paper_algorithms(size):
-            a, ref = g[g.algorithm == algo], paper_steps(size, algo)
-            ref = ref[[c in g.columns and int(c.split("-")[1]) <= episodes for c in ref.index]]
-            if a.empty or ref.empty:
-                continue
-            curves[algo] = (100 * a[list(ref.index)].astype(float) / ref).reset_index(drop=True)
-            refs[algo] = pd.Series(100.0, index=ref.index)
-        if set(curves) != set(paper_algorithms(size)):
-            continue
+    for stage, reading, size, episodes, curves, refs in paper_curve_groups(df, steps):
         cd = stats.curve_distance(curves, refs, n_boot=n_boot)
         row: dict[str, Any] = {"stage": stage, "reading": reading, "size": size, "episodes": episodes,
                                "step_distance_pct": cd.distance.estimate, "ci_lo": cd.distance.lo,
