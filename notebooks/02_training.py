@@ -89,7 +89,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from hsp_lib.kit.notebooks import machine
+from hsp_lib.kit.provenance import machine
 from hsp_lib.kit.record import Recorder
 from hsp_lib.kit.style import ALGORITHM_COLORS
 from hsp_lib.rl import curriculum, sweep

@@ -204,11 +204,11 @@ def test_a_population_on_cuda_trains_what_it_trains_on_the_cpu(tmp_path):
 def test_a_notebooks_bit_promise_needs_the_machine_its_arithmetic_is_part_of_its_code():
     """check-results promises bits on the recorded CPU only; a change of the training arithmetic changes
     ``hsp_lib.rl.rundir``'s code, which makes a notebook that imported it stale (no bits promised)."""
-    from hsp_lib.kit import notebooks
+    from hsp_lib.kit import provenance
     from hsp_lib.kit.machine import machine_record
 
     here = {"machine": machine_record(), "code": {"modules": {"hsp_lib.rl.training": "0" * 16}}}
-    assert "same bits expected here" in notebooks._bits_promise(here)
+    assert "same bits expected here" in provenance.bits_promise(here)
     other = {**here, "machine": {**machine_record(), "isa": "another"}}
-    assert "bits reproduce on" in notebooks._bits_promise(other)
-    assert rundir.BIT_KEYS == notebooks.BIT_KEYS and "TRAINING_ARITHMETIC = " in (Path(rundir.__file__).read_text())
+    assert "bits reproduce on" in provenance.bits_promise(other)
+    assert rundir.BIT_KEYS == provenance.BIT_KEYS and "TRAINING_ARITHMETIC = " in (Path(rundir.__file__).read_text())

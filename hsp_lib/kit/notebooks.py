@@ -33,8 +33,6 @@ import argparse
 import datetime as dt
 import json
 import os
-import platform
-import subprocess
 import sys
 import time
 from dataclasses import dataclass
@@ -43,13 +41,13 @@ from typing import Any
 
 import yaml
 
-from . import checks
+from . import checks, notebook_sync, provenance
 from .record import COMMITTED_RESULTS, METRICS_FILE, PROFILE_ENV, scratch_root, sha256_of
 
 REPO = Path(__file__).resolve().parents[2]
 NOTEBOOK_DIR = REPO / "notebooks"
 PROFILE_DIR = NOTEBOOK_DIR / "profiles"
-KERNEL = "python3"
+KERNEL = notebook_sync.KERNEL
 RESERVED = {"results_dir"}  # set by the runner, not by profiles or -p
 # The kernel's own log carries nothing about the notebook (cell errors come back through the notebook):
 # ipykernel's warning that a local kernel talks TCP without encryption, and the 'KeyboardInterrupt caught
@@ -81,109 +79,12 @@ def resolve(names: list[str]) -> list[str]:
     return out
 
 
-def _canonical(nb):
-    """The output-free, id-free form the repository keeps (``nb`` is changed in place)."""
-    nb.metadata["kernelspec"] = {"display_name": "Python 3", "language": "python", "name": KERNEL}
-    nb.metadata["language_info"] = {"name": "python"}
-    nb.metadata.pop("jupytext", None)
-    for cell in nb.cells:
-        if cell.cell_type == "code":
-            cell.outputs = []
-            cell.execution_count = None
-        cell.pop("id", None)
-    nb.nbformat, nb.nbformat_minor = 4, 4
-    return nb
-
-
-def to_notebook(py: Path):
-    import jupytext
-
-    return _canonical(jupytext.read(py, fmt="py:percent"))
-
-
-def notebook_text(py: Path) -> str:
-    import nbformat
-
-    return nbformat.writes(to_notebook(py), version=4) + "\n"
-
-
-def _cells(nb) -> list[tuple]:
-    """What counts as the notebook's work: each cell's type, source and tags (not outputs or ids)."""
-    return [(c.cell_type, c.source.strip(), tuple(c.metadata.get("tags", ()))) for c in nb.cells]
-
-
-def _write_py(nb, py: Path) -> None:
-    """The percent-format source from a notebook, with only the cells' tags kept (as the sources are)."""
-    import copy
-
-    import jupytext
-
-    nb = copy.deepcopy(nb)
-    nb.metadata = {"jupytext": {"notebook_metadata_filter": "-all", "cell_metadata_filter": "tags,-all"}}
-    jupytext.write(nb, py, fmt="py:percent")
-
-
 def sync(check: bool = False, prefer: str | None = None) -> list[str]:
-    """Keep each ``notebooks/NN_name.py`` and its output-free ``.ipynb`` in step; returns the names
-    that were (or, with ``check``, are) out of step.
-
-    Never deletes work. When the cells (source and tags) agree, the ``.ipynb`` is rewritten in the
-    repository's form (outputs and cell ids dropped). When they differ:
-
-    * an ``.ipynb`` in the repository's form was written by ``sync`` or git, so holds no edits: it is
-      rewritten from the ``.py``;
-    * an ``.ipynb`` saved by Jupyter (outside the pairing) newer than its ``.py``: the ``.py`` is
-      regenerated from it (as ``jupytext --sync`` takes the newer file), then the ``.ipynb``;
-    * an ``.ipynb`` saved by Jupyter but older than a ``.py`` edited since: both hold edits, and
-      :class:`RunnerError` names the notebook; ``prefer="py"`` or ``"ipynb"`` picks a side.
-
-    The ``.ipynb`` gets its ``.py``'s modification time, so jupytext's pairing in JupyterLab (which
-    refuses an ``.ipynb`` newer than its text file when they differ) opens it.
-    """
-    import os
-
-    import nbformat
-
-    if prefer not in (None, "py", "ipynb"):
-        raise RunnerError(f"sync: --from must be 'py' or 'ipynb', got {prefer!r}")
-    stale, conflicts = [], []
-    for name in notebook_names():
-        py, target = NOTEBOOK_DIR / f"{name}.py", ipynb_path(name)
-        text = notebook_text(py)
-        if target.exists() and target.read_text() == text:
-            continue
-        stale.append(name)
-        if check:
-            continue
-        if target.exists():
-            current = target.read_text()
-            try:
-                nb = nbformat.reads(current, as_version=4)
-            except Exception as exc:  # not a notebook at all: the .py is the only source left
-                raise RunnerError(f"{target}: not a readable notebook ({exc}); move it away and run sync again") from exc
-            if _cells(nb) != _cells(to_notebook(py)):
-                import copy
-
-                saved_by_jupyter = nbformat.writes(_canonical(copy.deepcopy(nb)), version=4) + "\n" != current
-                ipynb_newer = target.stat().st_mtime > py.stat().st_mtime
-                side = prefer or ("py" if not saved_by_jupyter else "ipynb" if ipynb_newer else None)
-                if side is None:
-                    conflicts.append(name)
-                    continue
-                if side == "ipynb":
-                    _write_py(nb, py)
-                    print(f"{name}: {py.name} regenerated from {target.name} (the newer file, saved by Jupyter)")
-                    text = notebook_text(py)
-        target.write_text(text)
-        st = py.stat()
-        os.utime(target, ns=(st.st_atime_ns, st.st_mtime_ns))
-    if conflicts:
-        raise RunnerError(
-            "both files were edited (the .ipynb saved by Jupyter without the pairing, the .py changed after it): "
-            + ", ".join(f"notebooks/{n}.ipynb has cells notebooks/{n}.py lacks" for n in conflicts)
-            + ". Nothing was overwritten for them; merge by hand, or run `python -m hsp_lib.kit.notebooks sync "
-            "--from py` (keeps the .py) or `--from ipynb` (keeps the .ipynb)")
-    return stale
+    """Keep every notebook's ``.py`` and ``.ipynb`` in step (:func:`hsp_lib.kit.notebook_sync.sync`)."""
+    try:
+        return notebook_sync.sync(NOTEBOOK_DIR, notebook_names(), check, prefer)
+    except notebook_sync.SyncError as exc:
+        raise RunnerError(str(exc)) from exc
 
 
 # ----------------------------------------------------------------------------- parameters
@@ -354,96 +255,13 @@ def minutes_str(minutes: float) -> str:
 
 
 # ----------------------------------------------------------------------------- manifest
-def _git(*args) -> str:
-    try:
-        return subprocess.run(["git", *args], cwd=REPO, capture_output=True, text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return ""
-
-
-def versions() -> dict[str, str]:
-    from .machine import package_versions
-
-    return {"python": platform.python_version(), **package_versions(
-        ("torch", "numpy", "minigrid", "gymnasium", "papermill", "opencv-python-headless", "pandas", "pyserial"))}
-
-
-def machine() -> dict[str, Any]:
-    """The machine a notebook ran on (:func:`hsp_lib.kit.machine.machine_record`)."""
-    from .machine import machine_record
-
-    return machine_record()
-
-
-def update_manifest(results: Path, nb: str, record: dict) -> None:
-    """Merge one notebook's record into ``manifest.json`` (locked: two runners may share a folder)."""
-    import fcntl
-
-    path = results / "manifest.json"
-    with open(results / ".manifest.lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        data = json.loads(path.read_text()) if path.exists() else {}
-        data.setdefault("notebooks", {})[nb] = record
-        data["updated"] = record["end"]
-        tmp = path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
-        os.replace(tmp, path)
-
-
-CODE_PATHS = ("hsp_lib", "notebooks")
-"""Where a notebook's code lives: a run from a working tree with uncommitted changes here is marked dirty."""
-
-
-def code_dirty() -> bool:
-    """Changes (tracked or new files) under :data:`CODE_PATHS` not in HEAD. Results written by an earlier
-    notebook of the same run do not count: they are outputs, not code."""
-    return bool(_git("status", "--porcelain", "--untracked-files=normal", "--", *CODE_PATHS))
+def _git(*args: str) -> str:
+    return provenance.git(REPO, *args)
 
 
 def code_record(nb: str, modules: list[str]) -> dict[str, Any]:
-    """What decides a notebook's results besides its parameters and the machine: the code of its ``.py``
-    and of every ``hsp_lib`` module its kernel had imported, each as a hash of its syntax tree without
-    docstrings and comments (:func:`hsp_lib.kit.machine.source_hash`). The training semantics key is a
-    constant in ``hsp_lib.rl.rundir``, so a notebook that trains or reads runs sees a change of it as a
-    change of that module's code."""
-    from .machine import module_hashes, source_hash
-
-    return {"notebook": source_hash(NOTEBOOK_DIR / f"{nb}.py"), "modules": module_hashes(modules)}
-
-
-def _same_code(nb: str, e: dict) -> list[str]:
-    """What changed in the code of a manifest entry since it ran (empty: nothing)."""
-    code = e.get("code")
-    if not isinstance(code, dict):  # an entry of a runner that recorded only the commit
-        commit = str(e.get("git_commit", ""))
-        changed = [p for p in (*CODE_PATHS, "environment.txt") if _git("rev-parse", f"{commit}:{p}") != _git("rev-parse", f"HEAD:{p}")]
-        return [f"commit {commit[:7]}: {', '.join(changed)} changed since (an entry without module hashes)"] if changed else []
-    today = code_record(nb, list(code.get("modules", {})))
-    out = []
-    if code.get("notebook") != today["notebook"]:
-        out.append(f"notebooks/{nb}.py changed")
-    mods = [m for m, h in code.get("modules", {}).items() if today["modules"].get(m) != h]
-    if mods:
-        out.append(f"code of {', '.join(mods[:4])}{' ...' if len(mods) > 4 else ''} changed")
-    return out
-
-
-BIT_KEYS = ("cpu", "isa", "packages")
-"""The fields of :func:`hsp_lib.kit.machine.machine_record` that decide a notebook's bits besides its code
-(the same tuple as ``hsp_lib.rl.rundir.BIT_KEYS``, which a test holds them to)."""
-
-
-def _bits_promise(e: dict) -> str:
-    """What a matching entry promises here: the same bits on its CPU, the same semantics everywhere. (A change
-    of the training arithmetic is a change of ``hsp_lib.rl.rundir``'s code, so an entry made under another
-    arithmetic is stale, never ok.)"""
-    from .machine import machine_record
-
-    then, now = e.get("machine") or {}, machine_record()
-    where = f"{then.get('cpu', 'an unrecorded CPU')} ({then.get('isa', 'ISA not recorded')})"
-    if all(then.get(k) == now.get(k) for k in BIT_KEYS):
-        return f"same bits expected here (same CPU, ISA and numeric packages: {where})"
-    return f"bits reproduce on {where}; here the same code and semantics, so the same results up to rounding"
+    """The code a notebook's results depend on (:func:`hsp_lib.kit.provenance.code_record`)."""
+    return provenance.code_record(NOTEBOOK_DIR / f"{nb}.py", modules)
 
 
 def check_results(results: Path = COMMITTED_RESULTS) -> list[tuple[str, bool, str]]:
@@ -478,13 +296,13 @@ def check_results(results: Path = COMMITTED_RESULTS) -> list[tuple[str, bool, st
             diff = sorted(k for k in set(today) | set(ran) if today.get(k) != ran.get(k))
             if diff:
                 problems.append(f"paper-profile parameters changed since: {', '.join(diff[:4])}")
-        problems += _same_code(nb, e)
+        problems += provenance.same_code(REPO, NOTEBOOK_DIR / f"{nb}.py", e)
         bad = [f["path"] for f in e.get("files", []) if not (results / f["path"]).exists()
                or sha256_of(results / f["path"]) != f["sha256"]]
         if bad:
             problems.append(f"{len(bad)} recorded file(s) differ or are missing, e.g. {bad[0]}")
         ok = not problems
-        why = "; ".join(problems) if problems else f"matches today's code (commit {commit[:7]}, {e.get('wall_s')} s): {_bits_promise(e)}"
+        why = "; ".join(problems) if problems else f"matches today's code (commit {commit[:7]}, {e.get('wall_s')} s): {provenance.bits_promise(e)}"
         out.append((nb, ok, why))
     return out
 
@@ -570,7 +388,7 @@ def run(names: list[str], profile: str, overrides: list[tuple[str, str]], result
     pm_logger.propagate = False
     t_run = time.perf_counter()
     commit = _git("rev-parse", "HEAD") or "unknown"
-    dirty = code_dirty()
+    dirty = provenance.code_dirty(REPO)
     previous = os.environ.get(PROFILE_ENV)
     os.environ[PROFILE_ENV] = profile  # the kernels inherit it: results_root() lets only 'paper' write results/
     def cell_timeout(nb: str) -> int:  # --timeout, else the notebook's own timeout_s, else the profile's
@@ -606,7 +424,7 @@ def run(names: list[str], profile: str, overrides: list[tuple[str, str]], result
                 files.append({"path": str(metrics_path.relative_to(results)), "sha256": sha256_of(metrics_path)})
             if executed.exists():
                 files.append({"path": str(executed.relative_to(results)), "sha256": sha256_of(executed)})
-            update_manifest(results, nb, {
+            provenance.update_manifest(results, nb, {
                 "status": "failed" if error else "ok",
                 "error": error,
                 "git_commit": commit,
@@ -618,8 +436,8 @@ def run(names: list[str], profile: str, overrides: list[tuple[str, str]], result
                 "start": start.isoformat(timespec="seconds"),
                 "end": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
                 "wall_s": round(wall, 2),
-                "versions": versions(),
-                "machine": machine(),
+                "versions": provenance.versions(),
+                "machine": provenance.machine(),
                 "code": code_record(nb, modules),
                 "files": files,
             })
@@ -683,8 +501,8 @@ def main(argv: list[str] | None = None) -> int:
             rows = check_results(args.results)
             for nb, ok, why in rows:
                 print(f"{'ok   ' if ok else 'STALE'} {nb}: {why}")
-            if code_dirty():
-                print("note: the working tree has uncommitted changes under " + ", ".join(CODE_PATHS))
+            if provenance.code_dirty(REPO):
+                print("note: the working tree has uncommitted changes under " + ", ".join(provenance.CODE_PATHS))
             return 0 if all(ok for _, ok, _ in rows) else 1
         if args.cmd == "sync":
             stale = sync(check=args.check, prefer=args.prefer)
