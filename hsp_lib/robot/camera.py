@@ -10,7 +10,8 @@
   barrel distortion, all drawn from its seed and hidden from the kit (``camera_model`` holds it, for
   checks only), and it can show the printed calibration board (:meth:`SimCamera.show_board`). It
   can switch on a harsher condition family of :mod:`hsp_lib.vision.stress` (``stress="dark"``, ...),
-  also through a hidden camera.
+  also through a hidden camera. ``boxes`` (floor cm, of ``box_spec``) stand on the floor in every
+  frame (:func:`hsp_lib.vision.boxes.overlay`, seen through the same camera).
 
 ``open_camera("sim", ...)`` or ``open_camera("rtsp://...")`` picks one.
 """
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -77,13 +79,15 @@ class SimCamera:
     cable or a highlight in another place each frame, as a re-measurement would see), with the
     family's own conditions instead of ``conditions``; the robot and the target are where they truly are;
     ``stress_p``: the probability that a frame shows the family (a hand or a cable that comes and
-    goes; 1.0: every frame), else the frame is rendered with ``conditions``.
+    goes; 1.0: every frame), else the frame is rendered with ``conditions``; ``boxes``: (x, y) cm
+    of boxes of ``box_spec`` (:class:`hsp_lib.vision.boxes.BoxSpec`, None: the kit's) on the floor.
     """
 
     def __init__(self, pose_file, target_cm, conditions: scene.Conditions | None = None,
                  p_drop: float = 0.0, p_black: float = 0.0, seed: int = 0, hidden_camera: bool = False,
                  tilt_max_deg: float = 8.0, camera_model: scene.CameraModel | None = None,
-                 stress: str | None = None, stress_p: float = 1.0):
+                 stress: str | None = None, stress_p: float = 1.0, boxes=(), box_spec=None):
+        from ..vision import boxes as box_mod
         from ..vision import scene  # the renderer: only the simulated camera needs it
         self._scene = scene
         self.pose_file = Path(pose_file)
@@ -96,6 +100,8 @@ class SimCamera:
         if hidden_camera and camera_model is None:
             camera_model = hidden_camera_model(seed, tilt_max_deg)
         self.camera_model = camera_model
+        self.boxes = [tuple(float(v) for v in b) for b in boxes]
+        self._overlay = box_mod.overlay(self.boxes, box_spec or box_mod.BOX, camera_model) if self.boxes else None
         self.board: tuple | None = None      # (Board, BoardPose) shown instead of the robot, or None
         self.stress, self.seed, self.stress_p = stress, int(seed), float(stress_p)
         if not 0.0 <= self.stress_p <= 1.0:
@@ -129,9 +135,12 @@ class SimCamera:
             self.counts["black"] += 1
             return np.zeros((RIG.image_h, RIG.image_w, 3), np.uint8)
         if self.stress is None or (self.stress_p < 1.0 and self.rng.random() >= self.stress_p):
-            frame, self.last_truth = self._scene.render(pose, self.target, self.cond, camera=self.camera_model)
+            frame, self.last_truth = self._scene.render(pose, self.target, self.cond, camera=self.camera_model,
+                                                        overlay=self._overlay)
             return frame
         s = self._stress_mod.family_scene(self.stress, self.seed * 100_003 + self.counts["frames"])
+        if self._overlay is not None:            # the boxes first, the family's occluders over them
+            s = replace(s, overlays=[self._overlay] + list(s.overlays))
         frame, self.last_truth = self._stress_mod.render_scene(s, pose, self.target, camera=self.camera_model)
         return frame
 

@@ -15,6 +15,12 @@
    when the robot did not land where :func:`hsp_lib.robot.planner.expected_after` said, until the
    robot's plot is the target's.
 
+Boxes on the floor (:mod:`hsp_lib.vision.boxes`): the first frame's boxes are found by colour and
+their plots marked blocked (never the robot's or the target's own plot); every plan is then made
+off them through the zone rotation (``planner`` ``guarded`` or ``repair``; ``greedy`` is refused),
+with the network a pluggable :class:`hsp_lib.robot.planner.QSource`. A bump
+(:class:`hsp_lib.robot.session.Bump`) fails the run like any fault: the robot is told to stop and the log says so.
+
 Invariants the reliability bench checks from the event log: no move is sent unless the pose was
 measured after the previous move (``PoseUnknown`` stops the run instead), and a stop is attempted
 on every exit path. :func:`run_live` writes ``live_log.json`` (events, trajectory, last known pose,
@@ -36,12 +42,13 @@ import math
 import signal
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from ..rl.rundir import run_name
+from ..vision import boxes as box_mod
 from ..vision import perception
 from ..vision.gridplot import GridPlot, correction, locate
 from ..vision.rig import RIG
@@ -50,7 +57,7 @@ from .calibration import Calibration
 from .camera import CameraError
 from .link import LinkError
 from .planner import ACTION_NAMES, Room
-from .session import SENDING, Observation, PoseUnknown, Session, SessionConfig, open_session, write_log
+from .session import SENDING, Bump, Observation, PoseUnknown, Session, SessionConfig, open_session, write_log
 
 AREA = "area determination"
 PLANNING = "path planning"
@@ -65,7 +72,7 @@ SHIFTS = {"forward": lambda cm: (cm, 0.0), "backward": lambda cm: (-cm, 0.0), "r
           "left": lambda cm: (0.0, -cm)}
 """What a linear correction of ``cm`` is meant to do, (forward, right) cm in the robot's frame."""
 
-__all__ = ["ACTION_NAMES", "LiveConfig", "LiveRun", "Observation", "PoseUnknown", "TABLE11_STAGES", "check_log",
+__all__ = ["ACTION_NAMES", "Bump", "LiveConfig", "LiveRun", "Observation", "PoseUnknown", "TABLE11_STAGES", "check_log",
            "run_live", "main"]
 
 
@@ -82,6 +89,9 @@ class LiveConfig(SessionConfig):
     """Frames tried for each pose of the start (before the first move nothing is at stake, so the
     loop may wait longer for a frame it can accept: a hand or a cable over the robot, a dim room);
     later poses use ``perception_retries``."""
+    detect_boxes: bool = True
+    """Look for boxes (``box_spec``) in the first frame and plan off the plots they block."""
+    box_spec: box_mod.BoxSpec = box_mod.BOX
     known_target_px: tuple | None = None
     """Where the target marker lies in the image (px), when the operator knows it: resolves look-alike
     green objects from the first frame on (None: the first accepted target detection is the known one)."""
@@ -100,7 +110,10 @@ class LiveRun:
         self.cfg = config or LiveConfig()
         self.out_dir = Path(out_dir) if out_dir else None
         self.room = Room.of(self.cfg.size)
-        self.q = planner.q_values(net, self.room)
+        self.source = planner.as_source(net)
+        self.q = self.source.q_values(self.room, np.zeros((self.cfg.size, self.cfg.size), bool))
+        self.blocked: list[tuple] = []                # (column, row) plots the camera found boxes on
+        self.box_detection: box_mod.BoxDetection | None = None
         self.grid: GridPlot | None = None            # plotted by start() from the first frame
         self.first_frame: np.ndarray | None = None
         self.corrected_frame: np.ndarray | None = None
@@ -171,6 +184,13 @@ class LiveRun:
         self.first_frame, self.target_center = obs.frame, obs.target
         self.session.event("grid", step_px=round(g.step_px, 2), shape=list(g.shape),
                            target_cell=list(g.target_cell), robot_cell=list(g.robot_cell))
+        if self.cfg.detect_boxes and obs.frame is not None:
+            det = self.box_detection = box_mod.detect(obs.frame, g, self.cfg.box_spec)
+            own = {tuple(g.target_cell), tuple(g.robot_cell)}
+            self.blocked = [c for c in det.blocked if c not in own]
+            self.session.event("boxes", found=len(det.footprints_cm), blocked=[list(c) for c in self.blocked],
+                               ignored=[list(c) for c in det.blocked if c in own],
+                               footprints_cm=[[round(v, 1) for v in f] for f in det.footprints_cm])
 
     def align(self, cell=None) -> tuple[tuple, int, Observation]:
         """Turn to the nearest grid direction and move onto ``cell``'s centre (default: the nearest),
@@ -220,9 +240,10 @@ class LiveRun:
         """The plan from a virtual state seen through rotation ``k``, kept on the real grid; timed as
         Table 11's path planning (the network's forward pass plus the search)."""
         t = time.perf_counter()
-        self.q = planner.q_values(self.net, self.room)
         g = self.plotted
-        p = planner.plan_from(self.room, self.q, vstate, k, g.target_cell, g.shape, self.cfg.planner)
+        allowed = planner.allowed_mask(self.room, k, g.target_cell, g.shape, self.blocked)
+        self.q = self.source.q_values(self.room, planner.virtual_walls(self.room, allowed))
+        p = planner.plan_from(self.room, self.q, vstate, k, g.target_cell, g.shape, self.cfg.planner, self.blocked)
         self.session.timed(PLANNING, t)
         return p
 
@@ -285,7 +306,8 @@ class LiveRun:
             self.save()
 
     def summary(self) -> dict:
-        return summarise(self.session, self.outcome, self.error, plan=self.plan, mapping=self.mapping, grid=self.grid)
+        s = summarise(self.session, self.outcome, self.error, plan=self.plan, mapping=self.mapping, grid=self.grid)
+        return {**s, "blocked": [list(c) for c in self.blocked], "bumps": self.session.bumps}
 
     def save(self) -> Path | None:
         return write_log(self.out_dir, summary=self.summary(), events=self.events, trajectory=self.trajectory,
@@ -391,13 +413,15 @@ DEFAULT_OUT = REPO / "results" / "live" / "cli"  # git-ignored
 def run_live(port: str | None = None, camera: str | None = None, *, model_dir=DEFAULT_MODEL, calibration=None,
              detector=None, out_dir=None, sim=None, target_cm=(150.0, 100.0), sim_camera: dict | None = None,
              config: LiveConfig | None = None, robot_id: int = 1, link_kw: dict | None = None,
-             on_start=None) -> tuple[dict, LiveRun, dict | None]:
+             on_start=None, boxes=None) -> tuple[dict, LiveRun, dict | None]:
     """Run the live loop once. ``port`` None starts the simulated robot (``sim``: SimParams) and, with
     ``camera`` None, the simulated camera (target at ``target_cm``); both are ended (by pid) on every
     exit path. ``calibration``: a Calibration, a path to notebook 06's file, or None (Table 3, unit
     reading). ``on_start(run, simulator process or None)`` is called before the run starts (tests
 use it to inject faults). ``out_dir``'s ``live_log.json`` is removed first and written on every exit, also when
-    setting up fails. Returns (summary, the LiveRun, the simulator's report or None)."""
+    setting up fails. ``boxes``: (x, y) cm of boxes of ``config.box_spec`` on the simulated floor
+    (the simulated robot bumps into them, the simulated camera draws them; checked by
+    :func:`hsp_lib.vision.boxes.check_boxes`). Returns (summary, the LiveRun, the simulator's report or None)."""
     from ..rl.training import load_model
 
     cfg = config or LiveConfig()
@@ -408,6 +432,12 @@ use it to inject faults). ``out_dir``'s ``live_log.json`` is removed first and w
         if isinstance(calibration, (str, Path)):
             calibration = Calibration.load(calibration)
         calibration = calibration or Calibration.table3("unit")
+        if boxes:
+            if port is not None:
+                raise ValueError("boxes: only the simulated floor takes boxes; a real floor has its own")
+            from .simrobot import SimParams
+            sim = replace(sim or SimParams(robot_id=robot_id),
+                          boxes=box_mod.to_json(box_mod.check_boxes(boxes, target_cm, None, cfg.box_spec), cfg.box_spec))
         net, _ = load_model(model_dir, size=cfg.size)
         with open_session(port, camera, detector=detector, sim=sim, target_cm=target_cm, sim_camera=sim_camera,
                           config=cfg, robot_id=robot_id, link_kw=link_kw, floor=calibration.floor,
@@ -476,6 +506,8 @@ def main(argv=None) -> int:
                     help="simulated robot: start pose")
     ap.add_argument("--sim-target", type=float, nargs=2, default=(150.0, 100.0), metavar=("X_CM", "Y_CM"),
                     help="simulated camera: where the target lies")
+    ap.add_argument("--sim-box", type=float, nargs=2, action="append", default=[], metavar=("X_CM", "Y_CM"),
+                    help="simulated floor: a box there (repeat for more)")
     ap.add_argument("--sim-time-scale", type=float, default=1.0, help="simulated seconds per wall second")
     ap.add_argument("--grid-step", choices=("auto",) + GRID_STEPS, default="auto",
                     help="floor: cells and corrections in floor cm through the calibration's floor section; box: the "
@@ -529,14 +561,14 @@ def main(argv=None) -> int:
     try:
         summary, _run, _report = run_live(a.port, a.camera, model_dir=a.model, calibration=cal, out_dir=a.out, sim=sim,
                                           target_cm=tuple(a.sim_target), robot_id=a.robot_id, sim_camera=sim_camera,
-                                          on_start=tape.attach)
+                                          on_start=tape.attach, boxes=[tuple(b) for b in a.sim_box])
     except KeyboardInterrupt:
         print(f"live run interrupted (Ctrl-C): robot told to stop; log and last known pose in {log}", file=sys.stderr)
         return EXIT_SIGINT
     except Terminated:
         print(f"live run terminated (SIGTERM): robot told to stop; log and last known pose in {log}", file=sys.stderr)
         return EXIT_SIGTERM
-    except (LinkError, PoseUnknown, CameraError, OSError, ValueError) as e:
+    except (LinkError, PoseUnknown, Bump, CameraError, OSError, ValueError) as e:
         gif = write_animation(tape, Path(a.out) / a.animation) if a.animation and tape.run is not None else None
         print(f"live run failed: {e} (log and last known pose in {log}"
               + (f", what the camera saw in {gif}" if gif else "") + ")", file=sys.stderr)

@@ -10,8 +10,21 @@ The trained network is queried once for the Q-values of every state of the virtu
 - :func:`search`: the greedy plan where it is valid (reaches the goal, no state visited twice, never
   off the real grid), otherwise a depth-first search in the network's Q order that skips revisits
   and off-grid states (``planner = "repair"``).
+- :func:`blocked_mask`: which virtual states lie on a plot the camera found a box on (the zone
+  rotation maps the boxes with the rest of the real grid).
+- :func:`guarded`: the plan for a floor with boxes (``planner = "guarded"``): the greedy plan when
+  it is valid on the free plots (reaches the goal, no revisit, never off the grid, never onto a
+  blocked plot), otherwise at every step the action the network prefers among those that keep a
+  shortest path over the free plots (:func:`bfs_steps`, the BFS optimum that knows the walls). It
+  reaches the goal exactly when the free plots connect the robot to it, and never enters a blocked
+  plot whatever the network says. ``repair`` also keeps off blocked plots; ``greedy`` is refused
+  when any plot is blocked.
 - :func:`coverage`: both planners from every situation a real grid can present.
 - :func:`expected_after`: the real (cell, direction) one action should lead to.
+
+Where the preferences come from is pluggable (:class:`QSource`): :class:`EmptyRoomNetwork` wraps the
+empty-room network (it never sees the boxes; the guard does); a network trained with obstacles
+implements the same ``q_values(room, walls)`` and is given the virtual room's blocked cells.
 
 States are rows of :func:`hsp_lib.rl.gridworld.start_states`; virtual states are ``(x, y, dir)``.
 """
@@ -19,6 +32,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 import torch
@@ -26,7 +40,7 @@ import torch
 from ..rl import gridworld as gw
 from ..rl import zones
 
-PLANNERS = ("greedy", "repair")
+PLANNERS = ("greedy", "repair", "guarded")
 ACTION_NAMES = {0: "turn_left", 1: "turn_right", 2: "forward"}      # minigrid's left, right, forward
 
 
@@ -74,6 +88,29 @@ def q_values(net, room: Room) -> np.ndarray:
         return net.q_states(torch.from_numpy(room.states)).numpy()
 
 
+@runtime_checkable
+class QSource(Protocol):
+    """Where a plan's action preferences come from: Q-values (N, 3) for every state of ``room``, given
+    ``walls`` (bool ``[x, y]`` of the virtual room's cells: off the real grid or blocked by a box)."""
+
+    def q_values(self, room: Room, walls: np.ndarray) -> np.ndarray: ...
+
+
+@dataclass(frozen=True)
+class EmptyRoomNetwork:
+    """The empty-room network as a :class:`QSource`: the same Q-values whatever the walls (the
+    planner's guard keeps its plans off blocked plots)."""
+    net: Any
+
+    def q_values(self, room: Room, walls: np.ndarray) -> np.ndarray:
+        return q_values(self.net, room)
+
+
+def as_source(net) -> QSource:
+    """``net`` itself when it is a :class:`QSource`, else the empty-room network wrapped."""
+    return net if isinstance(net, QSource) else EmptyRoomNetwork(net)
+
+
 def greedy_plan(room: Room, q: np.ndarray, s0: int, max_steps: int = gw.MAX_STEPS) -> tuple[list[int], bool]:
     """Argmax Q from ``s0`` until the goal or ``max_steps``: (actions, reaches the goal)."""
     actions: list[int] = []
@@ -102,12 +139,84 @@ def inside_mask(room: Room, k: int, target_cell, shape) -> np.ndarray:
     """Which states of ``room``, seen through the zone rotation ``k`` with the goal on ``target_cell``,
     lie on a plot of a real grid of ``shape`` (columns, rows)."""
     cols, rows = shape
+    rx, ry = real_cells(room, k, target_cell)
+    return (rx >= 0) & (rx < cols) & (ry >= 0) & (ry < rows)
+
+
+def real_cells(room: Room, k: int, target_cell) -> tuple[np.ndarray, np.ndarray]:
+    """The real (column, row) of every state of ``room`` seen through rotation ``k`` with the goal on
+    ``target_cell``."""
     gx, gy = gw.goal_cell(room.size)
     dx, dy = room.states[:, 0] - gx, room.states[:, 1] - gy
     for _ in range((-k) % 4):
         dx, dy = -dy, dx
-    rx, ry = target_cell[0] + dx, target_cell[1] + dy
-    return (rx >= 0) & (rx < cols) & (ry >= 0) & (ry < rows)
+    return target_cell[0] + dx, target_cell[1] + dy
+
+
+def blocked_mask(room: Room, k: int, target_cell, blocked) -> np.ndarray:
+    """Which states of ``room``, seen through rotation ``k`` with the goal on ``target_cell``, lie on
+    one of the real plots ``blocked`` ((column, row) pairs)."""
+    rx, ry = real_cells(room, k, target_cell)
+    cells = {(int(c), int(r)) for c, r in blocked}
+    return np.fromiter(((int(x), int(y)) in cells for x, y in zip(rx, ry)), bool, len(rx))
+
+
+def virtual_walls(room: Room, allowed: np.ndarray) -> np.ndarray:
+    """Bool ``[x, y]`` of the virtual room: its outer wall and every interior cell none of whose
+    states is allowed (off the real grid or blocked)."""
+    walls = np.ones((room.size, room.size), bool)
+    ok = room.states[allowed]
+    walls[ok[:, 0], ok[:, 1]] = False
+    g = gw.goal_cell(room.size)
+    walls[g[0], g[1]] = False
+    return walls
+
+
+def bfs_steps(room: Room, allowed: np.ndarray) -> np.ndarray:
+    """Fewest actions from each state to the goal moving only through ``allowed`` states (-1: the
+    goal cannot be reached from it); the same arithmetic as :func:`hsp_lib.rl.rooms.optimal_steps`."""
+    inf = np.iinfo(np.int64).max // 4
+    nxt = np.where(allowed[np.maximum(room.nxt, 0)] & (room.nxt >= 0), room.nxt, -1)
+    dist = np.full(len(nxt), inf, np.int64)
+    while True:
+        via = np.where(nxt >= 0, dist[np.maximum(nxt, 0)], inf) + 1
+        via = np.where(room.goal, 1, via)
+        new = np.where(allowed, np.minimum(dist, via.min(1)), inf)
+        if (new == dist).all():
+            break
+        dist = new
+    return np.where(dist >= inf, -1, dist)
+
+
+def _greedy_valid(room: Room, q: np.ndarray, s0: int, allowed: np.ndarray) -> tuple[list[int], bool, bool]:
+    greedy, reached = greedy_plan(room, q, s0)
+    passed = path_states(room, s0, greedy[:-1])
+    return greedy, reached, reached and len(set(passed)) == len(passed) and bool(allowed[passed[1:]].all())
+
+
+def guarded(room: Room, q: np.ndarray, s0: int, allowed: np.ndarray) -> Plan:
+    """The ``guarded`` plan from state ``s0`` over the ``allowed`` states (see the module docstring)."""
+    greedy, reached, valid = _greedy_valid(room, q, s0, allowed)
+    if valid:
+        return Plan(greedy, True, False, True)
+    dist = bfs_steps(room, allowed)
+    if dist[s0] < 0:
+        return Plan([], False, True, False)
+    order = np.argsort(-q, axis=1, kind="stable")
+    acts: list[int] = []
+    s = s0
+    while True:
+        d = int(dist[s])
+        for a in (int(x) for x in order[s]):
+            if room.goal[s, a] and d == 1:
+                return Plan(acts + [a], True, True, False)
+            n = int(room.nxt[s, a])
+            if n >= 0 and allowed[n] and dist[n] == d - 1:
+                break
+        else:                                # pragma: no cover - a state at distance d has a move to d - 1
+            raise RuntimeError("internal: no shortest-path action from a reachable state")
+        acts.append(a)
+        s = n
 
 
 def search(room: Room, q: np.ndarray, s0: int, inside: np.ndarray, planner: str = "repair") -> Plan:
@@ -121,9 +230,9 @@ def search(room: Room, q: np.ndarray, s0: int, inside: np.ndarray, planner: str 
     search ordered by the network's Q-values). It reaches the goal whenever the real grid connects
     the robot to it."""
     check_planner(planner)
-    greedy, reached = greedy_plan(room, q, s0)
-    passed = path_states(room, s0, greedy[:-1])
-    valid = reached and len(set(passed)) == len(passed) and bool(inside[passed[1:]].all())
+    if planner == "guarded":
+        return guarded(room, q, s0, inside)
+    greedy, reached, valid = _greedy_valid(room, q, s0, inside)
     if planner == "greedy" or valid:
         return Plan(greedy, reached, False, valid)
     order = np.argsort(-q, axis=1)
@@ -151,13 +260,27 @@ def search(room: Room, q: np.ndarray, s0: int, inside: np.ndarray, planner: str 
     return Plan(acts, False, True, False)
 
 
+def allowed_mask(room: Room, k: int = 0, target_cell=None, shape=None, blocked=()) -> np.ndarray:
+    """The states a plan may pass through: on a real grid of ``shape`` with the target on
+    ``target_cell`` (``shape`` None: the whole virtual room) and on none of the ``blocked`` plots."""
+    ok = np.ones(len(room.states), bool) if shape is None else inside_mask(room, k, target_cell, shape)
+    if len(blocked):
+        if target_cell is None:
+            raise ValueError("blocked plots need the target's plot to be mapped into the virtual room")
+        ok &= ~blocked_mask(room, k, target_cell, blocked)
+    return ok
+
+
 def plan_from(room: Room, q: np.ndarray, vstate, k: int = 0, target_cell=None, shape=None,
-              planner: str = "repair") -> Plan:
+              planner: str = "repair", blocked=()) -> Plan:
     """:func:`search` from the virtual state ``vstate`` seen through rotation ``k``, kept on a real grid
-    of ``shape`` with the target on ``target_cell`` (both None: the virtual room only)."""
-    inside = (np.ones(len(room.states), bool) if shape is None
-              else inside_mask(room, k, target_cell, shape))
-    return search(room, q, room.index(vstate), inside, planner)
+    of ``shape`` with the target on ``target_cell`` (both None: the virtual room only) and off the
+    ``blocked`` plots ((column, row) pairs; ``planner = "greedy"`` is refused when there are any)."""
+    check_planner(planner)
+    if len(blocked) and planner == "greedy":
+        raise ValueError(f"planner 'greedy' ignores the {len(blocked)} blocked plot(s) the camera found and can drive "
+                         "into a box; use 'guarded' or 'repair'")
+    return search(room, q, room.index(vstate), allowed_mask(room, k, target_cell, shape, blocked), planner)
 
 
 def coverage(room: Room, q: np.ndarray, shape) -> dict:

@@ -24,6 +24,14 @@ the command line all open their hardware here, so they cannot drift apart:
   a pose measured since the previous move), :meth:`Session.settle` (robot idle and two frames agreeing),
   :meth:`Session.stop` (the stop attempted on the way out). Each call lands in ``events`` and the
   stage times (Table 11's names) in ``timings``.
+- A bump is a fault, never accepted: :meth:`Session.settle` raises :class:`Bump` (after logging a
+  ``bump`` event) when a straight move of at least ``bump_min_cm`` covered less than
+  ``bump_fraction`` of its length between the measured poses before and after it (what the camera
+  sees of a robot stopped by an obstacle), or when the simulated robot's bumper count (its pose
+  file's ``bumps``) went up. The run then stops the robot and writes its log, as for any fault.
+- With boxes on the simulated floor (``SimParams.boxes``) the simulated camera draws the same boxes;
+  their placement is checked against the target and the robot's start first
+  (:func:`hsp_lib.vision.boxes.check_boxes`: one ValueError naming the box).
 """
 from __future__ import annotations
 
@@ -55,6 +63,10 @@ SENDING = "sending the motion signal"        # Table 11's name for the radio rou
 
 class PoseUnknown(RuntimeError):
     """The camera gave no usable pose within the retries: the run stops rather than move blind."""
+
+
+class Bump(RuntimeError):
+    """The robot ran into something: a move stopped short (the camera) or the bumper counted a hit."""
 
 
 @dataclass
@@ -92,6 +104,10 @@ class SessionConfig:
     (partly hidden: a cable, a hand) is tracked too, at the detected centre with the predicted heading."""
     track_max_moves: int = 1
     """Moves in a row allowed on a tracked pose before a measured one is needed (0: never track)."""
+    bump_min_cm: float = 10.0
+    """Straight moves at least this long are checked for a bump (corrections are shorter)."""
+    bump_fraction: float = 0.5
+    """A checked move that covered less than this fraction of its length is a bump."""
 
     def __post_init__(self):
         if self.heading_method not in METHODS:
@@ -147,6 +163,9 @@ class Session:
         self._ppc: float = RIG.px_per_cm
         self._tracked_moves = 0                    # moves in a row made on tracked poses
         self._on_tracked = False                   # the pose a move would act on is a tracked one
+        self._checked_move: tuple | None = None    # (measured centre px before, commanded cm) of a straight move
+        self._bumps_seen = 0                       # the simulated bumper's count at the last check
+        self.bumps = 0                             # bumps this session reported
 
     # ----------------------------------------------------------------------------- bookkeeping
     def event(self, ev: str, **kw):
@@ -275,7 +294,8 @@ class Session:
         return obs
 
     def settle(self, grid: GridPlot | None = None) -> Observation:
-        """Wait until the robot says it is idle and two consecutive frames agree on its pose."""
+        """Wait until the robot says it is idle and two consecutive frames agree on its pose; then
+        check the move for a bump (:class:`Bump`, see the module docstring)."""
         self.link.wait_idle(timeout_s=self.cfg.idle_timeout_s)
         prev = self.observe(grid)
         for _ in range(self.cfg.max_settle_frames):
@@ -283,10 +303,32 @@ class Session:
             moved = floor_distance_cm(grid.floor if grid is not None else self.floor, prev.center, cur.center,
                                       grid.px_per_cm if grid is not None else cur.px_per_cm)
             if moved <= self.cfg.settle_cm and angle_error(cur.heading, prev.heading) <= self.cfg.settle_deg:
+                self._check_bump(cur, grid)
                 return cur
             prev = cur
         self.event("not_settled")
+        self._check_bump(prev, grid)
         return prev
+
+    def _check_bump(self, obs: Observation, grid: GridPlot | None) -> None:
+        """Raise :class:`Bump` (logged) when the last straight move stopped short or the simulated bumper counted a hit."""
+        checked, self._checked_move = self._checked_move, None
+        if self.truth is not None:
+            n = int(self.truth().get("bumps", 0))
+            if n > self._bumps_seen:
+                self._bumps_seen = n
+                self.bumps += 1
+                self.event("bump", source="bumper", count=n)
+                raise Bump(f"the robot bumped into an obstacle (its bumper counted {n}); stopping")
+        if checked is None or obs.tracked:
+            return
+        before, cm = checked
+        moved = floor_distance_cm(grid.floor if grid is not None else self.floor, before, obs.center,
+                                  grid.px_per_cm if grid is not None else obs.px_per_cm)
+        if moved < self.cfg.bump_fraction * cm:
+            self.bumps += 1
+            self.event("bump", source="camera", commanded_cm=round(cm, 2), moved_cm=round(moved, 2))
+            raise Bump(f"a {cm:.0f} cm move covered {moved:.1f} cm: the robot ran into something; stopping")
 
     # ----------------------------------------------------------------------------- moving
     def sync(self):
@@ -303,6 +345,9 @@ class Session:
             raise PoseUnknown("internal: a move was about to be sent without a fresh pose")
         on_tracked, self._on_tracked = self._on_tracked, False
         self._tracked_moves += int(on_tracked)
+        length = math.hypot(*shift_cm)
+        self._checked_move = (self.last.center, length) if (self.last is not None and not on_tracked
+                                                            and length >= self.cfg.bump_min_cm) else None
         self.pose_fresh = False
         if self.predicted is not None:
             (x, y), hd = self.predicted
@@ -365,9 +410,14 @@ def open_session(port: str | None = None, camera: str | None = None, *, detector
         raise ValueError("a real robot (port) needs a real camera: the simulated camera can only see the simulated robot")
     detector = detector or load_detector()
     proc = None
+    placed: tuple = ([], None)
     if port is None:
+        from ..vision import boxes as box_mod
         from .simrobot import SimParams, SimRobotProcess
-        proc = SimRobotProcess(sim or SimParams(robot_id=robot_id), workdir=workdir)
+        sim = sim or SimParams(robot_id=robot_id)
+        placed = box_mod.from_json(sim.boxes)
+        box_mod.check_boxes(placed[0], target_cm, (sim.x, sim.y), placed[1], name="SimParams.boxes")
+        proc = SimRobotProcess(sim, workdir=workdir)
         port = proc.port
     session = None
     try:
@@ -376,7 +426,8 @@ def open_session(port: str | None = None, camera: str | None = None, *, detector
             if camera is None:
                 assert proc is not None                 # no port and no camera: checked above
                 from .camera import SimCamera
-                cam = SimCamera(proc.pose_file, target_cm, **(sim_camera or {}))
+                cam = SimCamera(proc.pose_file, target_cm, **{"boxes": placed[0], "box_spec": placed[1],
+                                                              **(sim_camera or {})})
             else:
                 cam = open_camera(camera)
         except BaseException:

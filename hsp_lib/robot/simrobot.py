@@ -7,7 +7,9 @@ moves an omni-wheeled robot in continuous space by encoder counts, using *hidden
 constants (counts per cm and per degree; by default drawn from ``--seed`` within ±15 % of Table 3's
 2070 per 30 cm and 900 per 90 degrees, so calibration has something to find). Floor slip and noise
 are of the paper's size: turns land within about 3 degrees, lines within about 1 cm. Faults on
-demand: packet loss, corrupted frames (both directions), ACK loss. A watchdog stops the motors when
+demand: packet loss, corrupted frames (both directions), ACK loss. Boxes on the floor (``--boxes``,
+:func:`hsp_lib.vision.boxes.to_json`) stop a straight move where the plate touches one: a bump,
+counted in the report and the pose file's ``bumps``, the robot's bumper. A watchdog stops the motors when
 no valid frame has arrived for ``--watchdog-s`` (wall time) while moving. SIGUSR1 resets it (motors
 off, sequence forgotten, a new session, as the firmware's boot does).
 
@@ -48,6 +50,7 @@ from typing import IO
 
 import numpy as np
 
+from ..vision import boxes as B
 from ..vision.rig import RIG
 from . import protocol as P
 
@@ -84,6 +87,7 @@ class SimParams:
     x: float = 105.0                  # initial pose, cm / degrees
     y: float = 78.75
     heading: float = 0.0
+    boxes: str = ""                   # boxes on the floor: hsp_lib.vision.boxes.to_json ("" none)
 
     def serial_number(self) -> int:
         return self.serial if self.serial >= 0 else 0x48530000 + (self.seed & 0xFFFF)
@@ -119,6 +123,8 @@ class SimRobot:
         self.fault_rng = np.random.default_rng([p.seed, 13])
         self.cpc, self.cpd = p.hidden()
         self.pose = [p.x, p.y, p.heading % 360.0]
+        self.boxes, self.box_spec = B.from_json(p.boxes)
+        self.bumps: list[dict] = []
         self.queue: list[tuple[str, P.MovePacket]] = []
         self.motion: _Motion | None = None
         self.last_seq, self.seq_known = 0, False
@@ -132,7 +138,7 @@ class SimRobot:
         self.executed: list[dict] = []
         self.counts = dict(frames_in=0, lost=0, corrupted_in=0, corrupted_out=0, acks_lost=0, nacks=0,
                            duplicates=0, busy=0, queries=0, watchdog_stops=0, stops=0, foreign=0,
-                           wrong_session=0, resets=0, estops=0, estop_refused=0, configured=0)
+                           wrong_session=0, resets=0, estops=0, estop_refused=0, configured=0, bumps=0)
         self.robot_id = p.robot_id            # the id in its EEPROM (a configuration command changes it)
         self.serial = p.serial_number()
         if not 0 <= self.serial <= 0xFFFFFFFF:
@@ -284,6 +290,10 @@ class SimRobot:
         ey = y + real * math.sin(a) + side * math.cos(a)
         ex = min(max(ex, ROBOT_RADIUS_CM), ARENA_W_CM - ROBOT_RADIUS_CM)       # the arena's walls
         ey = min(max(ey, ROBOT_RADIUS_CM), ARENA_H_CM - ROBOT_RADIUS_CM)
+        ex, ey, bumped = B.stop_before(self.boxes, (x, y), (ex, ey), ROBOT_RADIUS_CM, self.box_spec)
+        if bumped:
+            self.counts["bumps"] += 1
+            self.bumps.append({"t": now, "move": move, "at": [ex, ey]})
         dh = r.normal(0, p.drift_deg_per_m) * dist / 100.0
         axis = 0 if move in ("forward", "backward") else 1
         counts = pk.linear if move in ("forward", "strafe_right") else -pk.linear
@@ -323,7 +333,7 @@ class SimRobot:
                 self.counts["watchdog_stops"] += 1
 
     def report(self) -> dict:
-        return {"executed": self.executed, "counts": self.counts, "state": self.state, "robot_id": self.robot_id,
+        return {"executed": self.executed, "counts": self.counts, "bumps": self.bumps, "state": self.state, "robot_id": self.robot_id,
                 "serial": self.serial,
                 "moving": self.state == "M", "last_command": self.last_command,
                 "pose": {"x": self.pose[0], "y": self.pose[1], "heading": self.pose[2]},
@@ -383,7 +393,7 @@ def serve(params: SimParams | list[SimParams], pose_file: Path, report_file: Pat
     def publish(i):
         r = robots[i]
         _write_json(paths[i], {"x": r.pose[0], "y": r.pose[1], "heading": r.pose[2], "moving": r.state == "M",
-                               "t": time.time(), "robot_id": r.robot_id, "on": on[i]})
+                               "t": time.time(), "robot_id": r.robot_id, "on": on[i], "bumps": r.counts["bumps"]})
 
     def command(line: str):
         parts = line.split()
