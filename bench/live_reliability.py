@@ -2,6 +2,7 @@
 
     python bench/live_reliability.py [--runs 100] [--calibration table3|hidden] [--vanish 5] [--stress all]
                                      [--camera hidden] [--detector data/detector/detector_widened.pt]
+                                     [--family faults|boxes] [--max-boxes 3]
 
 Each run draws a robot pose anywhere in the arena (any heading) and a target anywhere, starts a fresh
 simulated robot (its own hidden calibration constants, slip and noise) behind a pty, and drives it
@@ -30,6 +31,14 @@ move. ``--stress`` and ``--camera hidden`` combine (the family seen through the 
 session re-measures up to ``remeasure_frames`` while the camera gives usable frames: a hand or a
 cable in another place in every frame), ``frames_per_pose_max`` the most frames one accepted pose
 took. ``--detector PATH`` runs with other weights (e.g. ``data/detector/detector_widened.pt``).
+
+``--family boxes`` puts 1 to ``--max-boxes`` boxes (:data:`hsp_lib.vision.boxes.BOX`) on the floor of
+every run, on plots between the robot and the target (the rectangle their plots span, one plot
+wider), never on either's plot, always leaving a way through (a 4-neighbour search over the plots in
+view), each up to 3 cm off its plot's centre; the run plans with ``--box-planner`` (``guarded``). The
+tally adds ``bumps`` (the session's and the simulator's own count: the goal is 0),
+``poses_on_blocked`` (measured poses on a plot the camera marked blocked: 0) and ``boxes_missed``
+(placed boxes whose plot the camera did not mark blocked).
 """
 from __future__ import annotations
 
@@ -51,8 +60,9 @@ import torch
 from hsp_lib.robot.calibration import Calibration
 from hsp_lib.robot.camera import SimCamera
 from hsp_lib.robot.link import LinkLost
-from hsp_lib.robot.live import check_log, run_live
+from hsp_lib.robot.live import LiveConfig, check_log, run_live
 from hsp_lib.robot.simrobot import ARENA_H_CM, ARENA_W_CM, SimParams
+from hsp_lib.vision import boxes as box_mod
 from hsp_lib.vision import floorcal_eval, scene, stress
 from hsp_lib.vision.detector import load_detector
 from hsp_lib.vision.floorcal import BOARD
@@ -84,6 +94,42 @@ def draw(rng, cam=None):
             return robot, target
 
 
+def draw_boxes(rng, robot, target, max_boxes: int, tries: int = 200) -> list[tuple]:
+    """1..``max_boxes`` boxes on distinct plots between the robot and the target (see the module
+    docstring); the free plots in view still connect the two."""
+    rc = box_mod.cell_of(robot, target)
+    lo = (min(rc[0], 0) - 1, min(rc[1], 0) - 1)
+    hi = (max(rc[0], 0) + 1, max(rc[1], 0) + 1)
+
+    def in_view(c):
+        x, y = target[0] + box_mod.RIG.cell_cm * c[0], target[1] + box_mod.RIG.cell_cm * c[1]
+        return 15 <= x <= ARENA_W_CM - 15 and 15 <= y <= ARENA_H_CM - 15
+    cells = [(c, r) for c in range(lo[0], hi[0] + 1) for r in range(lo[1], hi[1] + 1)
+             if (c, r) not in ((0, 0), rc) and in_view((c, r))]
+    for _ in range(tries):
+        n = int(rng.integers(1, max_boxes + 1))
+        if len(cells) < n:
+            return []
+        pick = [cells[i] for i in rng.choice(len(cells), n, replace=False)]
+        out = [(target[0] + box_mod.RIG.cell_cm * c + rng.uniform(-3, 3), target[1] + box_mod.RIG.cell_cm * r
+                + rng.uniform(-3, 3)) for c, r in pick]
+        try:
+            box_mod.check_boxes(out, target, robot[:2])
+        except ValueError:
+            continue
+        seen, todo = {rc}, [rc]                   # a way through over the free plots in view
+        while todo:
+            c = todo.pop()
+            for d in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+                nb = (c[0] + d[0], c[1] + d[1])
+                if nb not in seen and nb not in pick and (in_view(nb) or nb == (0, 0)):
+                    seen.add(nb)
+                    todo.append(nb)
+        if (0, 0) in seen:
+            return out
+    return []
+
+
 def board_calibration(cam, workdir: Path):
     """The floor calibration of the simulated camera ``cam`` from the printed board shown to it."""
     sc = SimCamera(workdir / "no_pose.json", None, camera_model=cam)
@@ -110,6 +156,10 @@ def main(argv=None):
                     help="probability that a frame shows the run's stress family (1.0: every frame)")
     ap.add_argument("--detector", default=None,
                     help="detector weights (e.g. data/detector/detector_shipped_v1.pt; default: data/detector/detector.pt)")
+    ap.add_argument("--family", choices=("faults", "boxes"), default="faults",
+                    help="faults: the runs as above; boxes: also 1..--max-boxes boxes between robot and target")
+    ap.add_argument("--max-boxes", type=int, default=3, help="--family boxes: most boxes per run")
+    ap.add_argument("--box-planner", choices=("guarded", "repair"), default="guarded", help="--family boxes: planner")
     ap.add_argument("--out", default=None, help="folder for per-run logs (default: a temporary folder)")
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
@@ -119,7 +169,7 @@ def main(argv=None):
     tally = dict(runs=0, reached=0, failed=0, executed_twice=0, executed_not_sent=0, blind_moves=0, tracked_moves=0,
                  not_stopped=0, plans_repaired=0, moves=0, retries=0, duplicate_acks=0, frames_bad=0, deviations=0,
                  refusals=0, unconfirmed=0, reached_truly=0, reached_elsewhere=0, remeasured=0, frames_per_pose_max=0,
-                 perception_errors=0)
+                 perception_errors=0, bumps=0, poses_on_blocked=0, boxes_placed=0, boxes_missed=0)
     by_family: dict[str, list[int]] = {}
     t0 = time.perf_counter()
     cams, floors = [None], [None]
@@ -131,6 +181,11 @@ def main(argv=None):
     for i in range(a.runs):
         cam, floor = cams[i % len(cams)], floors[i % len(floors)]
         robot, target = draw(rng, cam)
+        placed = draw_boxes(rng, robot, target, a.max_boxes) if a.family == "boxes" else []
+        if a.family == "boxes" and not placed:
+            while not placed:                    # a start with no room between robot and target: draw again
+                robot, target = draw(rng, cam)
+                placed = draw_boxes(rng, robot, target, a.max_boxes)
         fam = None if a.stress == "none" else (LIVE_FAMILIES[i % len(LIVE_FAMILIES)] if a.stress == "all" else a.stress)
         sim = SimParams(seed=a.seed * 100000 + i, x=robot[0], y=robot[1], heading=robot[2], time_scale=a.time_scale,
                         **FAULTS)
@@ -140,12 +195,16 @@ def main(argv=None):
             summary, run, rep = run_live(sim=sim, calibration=cal, detector=det, out_dir=out / f"run{i:03d}",
                                          target_cm=target, sim_camera=dict(CAMERA, seed=i, camera_model=cam,
                                                                            stress=fam, stress_p=a.stress_p),
-                                         link_kw=dict(reply_timeout_s=0.08, retries=25, seed=i))
+                                         link_kw=dict(reply_timeout_s=0.08, retries=25, seed=i), boxes=placed or None,
+                                         config=LiveConfig(planner=a.box_planner) if placed else None)
             ok = summary["outcome"] == "reached"
         except Exception as e:                      # counted, never hidden
             print(f"run {i}: {type(e).__name__}: {e}", file=sys.stderr)
             saved = json.loads((out / f"run{i:03d}" / "live_log.json").read_text())
             summary, ok, rep, run = saved["summary"], False, None, None
+            sim_rep = out / f"run{i:03d}" / "sim" / "report.json"
+            if placed and sim_rep.exists():
+                tally["bumps"] += max(int(summary.get("bumps") or 0), json.loads(sim_rep.read_text())["counts"]["bumps"])
         tally["runs"] += 1
         if ok and rep is not None:           # the simulator's true pose, not the loop's belief
             truly = bool(np.hypot(rep["pose"]["x"] - target[0], rep["pose"]["y"] - target[1]) < TRUE_REACH_CM)
@@ -153,6 +212,14 @@ def main(argv=None):
         tally["reached" if ok else "failed"] += 1
         fr = by_family.setdefault(str(fam), [0, 0])
         fr[0], fr[1] = fr[0] + 1, fr[1] + int(ok)
+        if run is not None and placed:
+            tally["bumps"] += max(summary["bumps"], rep["counts"]["bumps"])
+            tally["boxes_placed"] += len(placed)
+            g = run.grid
+            cells = {(g.target_cell[0] + c, g.target_cell[1] + r) for c, r in (box_mod.cell_of(b, target) for b in placed)}
+            tally["boxes_missed"] += len(cells - set(run.blocked))
+            tally["poses_on_blocked"] += sum(1 for e in run.events if e["ev"] == "pose" and e["cell"] is not None
+                                             and tuple(e["cell"]) in set(run.blocked))
         if run is not None:
             log = check_log(run.events)
             sent = [e["seq"] for e in run.events if e["ev"] == "move"]
@@ -196,13 +263,14 @@ def main(argv=None):
             vanish["log_saved"] += 1
             vanish["last_pose_saved"] += int(json.loads(p.read_text())["summary"]["last_pose"] is not None)
     wall = time.perf_counter() - t0
-    print(json.dumps({"calibration": a.calibration, "camera_model": a.camera, "detector": a.detector or "default (data/detector/detector.pt)",
+    print(json.dumps({"family": a.family, "max_boxes": a.max_boxes if a.family == "boxes" else None,
+                      "box_planner": a.box_planner if a.family == "boxes" else None, "calibration": a.calibration, "camera_model": a.camera, "detector": a.detector or "default (data/detector/detector.pt)",
                       "faults": FAULTS, "camera": CAMERA,
                       "stress": a.stress, "stress_p": a.stress_p,
                       "runs_reached_by_family": by_family, "random_runs": tally,
                       "port_vanishing": vanish, "wall_s": round(wall, 1), "logs": str(out)}, indent=1))
     bad = (tally["failed"] or tally["executed_twice"] or tally["executed_not_sent"] or tally["blind_moves"]
-           or tally["not_stopped"] or vanish["link_lost"] != vanish["runs"] or vanish["log_saved"] != vanish["runs"])
+           or tally["not_stopped"] or tally["bumps"] or tally["poses_on_blocked"] or vanish["link_lost"] != vanish["runs"] or vanish["log_saved"] != vanish["runs"])
     return 1 if bad else 0
 
 

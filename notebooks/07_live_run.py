@@ -44,6 +44,16 @@
 # counts, over every situation an arena of this size can present, how often the greedy plan is
 # drivable and how often the repaired one reaches the target. Table 11's "decoding by the robot" cannot be timed from the host:
 # the kit's "sending the motion signal" is the whole round trip, send to ACK, which includes it.
+#
+# **Boxes on the floor.** A second run puts two boxes (`boxes_cm`, 20 cm square, 12 cm high, blue:
+# `hsp_lib.vision.boxes.BOX`) between the robot and the target. The camera finds them by colour in the
+# first frame and marks their plots blocked; the simulated robot stops at a box it is driven into (a
+# bump, which the session reports as a fault and ends the run on). The kit has no network trained with
+# obstacles yet, so the run plans with `box_planner = "guarded"`: the empty-room HSP-DQN's greedy plan
+# when it keeps off the blocked plots, otherwise at every step the network's preferred action among
+# those that keep a shortest path over the free plots (a BFS over them); the network is a pluggable
+# source (`hsp_lib.robot.planner.QSource`) that an obstacle-trained one can replace
+# (docs/obstacles.md).
 
 # %% tags=["parameters"]
 results_dir: str = ""                 # where figures, tables, metrics and the run log go (empty: the git-ignored results/scratch/; relative: from the repo root)
@@ -73,6 +83,9 @@ planner: str = "repair"               # greedy (argmax Q only, may loop) or repa
 turn_tolerance_deg: float = 4.0       # a heading this close to the grid direction needs no turn
 position_tolerance_cm: float = 3.0    # a centre this close to the plot centre needs no move
 reply_timeout_s: float = 0.25         # radio: wait for an answer before a retry (Table 11 gives 100-150 ms a way)
+boxes_cm: list[list[float]] = [[90.0, 70.0], [120.0, 100.0]]  # the box run: boxes (x cm, y cm) on the simulated
+                                      # floor between the robot and the target; [] leaves the box run out
+box_planner: str = "guarded"          # the box run's planner: guarded (network under a BFS guard) or repair
 
 # %%
 import json
@@ -285,6 +298,60 @@ print(f"Not in the table: the paper's 'decoding by the robot' ({paper11['decodin
       "cannot be timed from the host; it is inside 'sending the motion signal' (send to ACK).")
 rec.table(t11.round(2), "table11_stage_times", floatfmt=".2f")
 t11.round(2)
+
+# %% [markdown]
+# ## Boxes between the robot and the target
+# The same robot, start, target, faults and camera, with two boxes on the floor (`boxes_cm`). Left: the
+# first frame with the plots the camera marked blocked (red crosses) and the plan onto the free plots;
+# right: the measured track. The run's animation is `<results>/figures/live_run_boxes.gif`; its log
+# `<results>/live_boxes/live_log.json`.
+
+# %%
+box_summary = None
+if boxes_cm:
+    if any(len(b) != 2 for b in boxes_cm):
+        raise ValueError("boxes_cm is a list of [x_cm, y_cm]")
+    box_cfg = LiveConfig(heading_method=heading_method, turn_tolerance_deg=turn_tolerance_deg,
+                         position_tolerance_cm=position_tolerance_cm, planner=box_planner)
+    box_tape = liveplot.FrameTape()
+    box_summary, box_run, box_report = run_live(
+        port or None, camera or None, model_dir=model_dir, calibration=live_calibration, out_dir=rec.root / "live_boxes",
+        sim=sim, target_cm=tuple(target_cm), config=box_cfg, robot_id=robot_id, link_kw=dict(reply_timeout_s=reply_timeout_s),
+        sim_camera=dict(p_drop=p_drop_frame, p_black=p_black_frame, seed=sim_seed, camera_model=cam_model),
+        on_start=box_tape.attach, boxes=[tuple(b) for b in boxes_cm] if simulated else None)
+    rec.path("live_boxes/live_log.json")
+    if simulated:
+        rec.path("live_boxes/sim/report.json")
+    found = next(e for e in box_run.events if e["ev"] == "boxes")
+    print({k: box_summary[k] for k in ("outcome", "actions", "corrections", "deviations", "blocked", "bumps", "wall_s")})
+    print("boxes found (floor cm footprints):", found["footprints_cm"])
+    print("plan (0 left, 1 right, 2 forward):", box_summary["plan"])
+    fig, axes = plt.subplots(1, 2, figsize=(13, 5))
+    axes[0].imshow(rgb(liveplot.planned_path(box_run)))
+    axes[0].set_title(f"{len(box_summary['blocked'])} plots blocked by boxes; the plan on the free plots")
+    axes[0].axis("off")
+    liveplot.trajectory_figure(box_run, ax=axes[1])
+    axes[1].set_title(f"{box_summary['actions']} actions, {box_summary['corrections']} corrections: "
+                      f"{box_summary['outcome']}", fontsize=10)
+    rec.figure(fig, "fig_live_boxes")
+    box_gif = liveplot.write_animation(box_tape, rec.path("figures/live_run_boxes.gif"))
+    display(Image(filename=str(box_gif)))
+    box_log = check_log(box_run.events)
+    box_cells = [e["cell"] for e in box_run.events if e["ev"] == "pose" and e["cell"] is not None]
+    rec.metric("boxes", {"placed_cm": boxes_cm, "found": found["found"], "footprints_cm": found["footprints_cm"],
+                         "blocked_cells": box_summary["blocked"], "planner": box_planner,
+                         "outcome": box_summary["outcome"], "actions": box_summary["actions"],
+                         "corrections": box_summary["corrections"], "plan": box_summary["plan"],
+                         "bumps": box_summary["bumps"], "blind_moves": box_log["blind_moves"],
+                         "stop_acknowledged": box_log["stop_acknowledged"],
+                         "poses_on_blocked_cells": sum(c in box_summary["blocked"] for c in box_cells)})
+    assert box_summary["outcome"] == "reached" and box_summary["bumps"] == 0 and box_log["blind_moves"] == 0
+    assert not any(c in box_summary["blocked"] for c in box_cells)
+    if simulated:
+        assert len(box_summary["blocked"]) == len(boxes_cm) and box_report["counts"]["bumps"] == 0
+        box_miss = float(np.hypot(box_report["pose"]["x"] - target_cm[0], box_report["pose"]["y"] - target_cm[1]))
+        rec.metric("boxes_final_distance_to_target_cm", box_miss)
+        assert box_miss < 15.0 and box_report["last_command"] == "S" and not box_report["moving"]
 
 # %%
 log = check_log(run.events)

@@ -59,6 +59,17 @@ def cell_borders(grid: GridPlot, image_wh=RIG.image_wh, n: int = 48) -> list[np.
     return out
 
 
+def draw_blocked(img: np.ndarray, grid: GridPlot, blocked, colour=(0, 0, 230)) -> np.ndarray:
+    """Mark the ``blocked`` plots (column, row) in place: outline and both diagonals."""
+    for c in blocked:
+        poly = cell_polygon(grid, c, n=2)
+        cv2.polylines(img, [poly], True, colour, 2, cv2.LINE_AA)
+        q = len(poly) // 4
+        cv2.line(img, tuple(int(v) for v in poly[0]), tuple(int(v) for v in poly[2 * q]), colour, 2, cv2.LINE_AA)
+        cv2.line(img, tuple(int(v) for v in poly[q]), tuple(int(v) for v in poly[3 * q]), colour, 2, cv2.LINE_AA)
+    return img
+
+
 def plotted_environment(run) -> np.ndarray:
     """Figure 20: the first frame with the plot grid, the target and the robot's nearest plot."""
     return draw_grid(run.first_frame, run.grid, run.target_center)
@@ -124,8 +135,9 @@ def draw_virtual(ax, run, states=None):
 
 
 def planned_path(run) -> np.ndarray:
-    """Figure 28, real side: the plan's virtual path mapped back onto the real plots."""
-    img = draw_grid(run.corrected_frame, run.grid, run.target_center)
+    """Figure 28, real side: the plan's virtual path mapped back onto the real plots (and the plots
+    the camera found boxes on, crossed out)."""
+    img = draw_blocked(draw_grid(run.corrected_frame, run.grid, run.target_center), run.grid, getattr(run, "blocked", ()))
     if run.mapping is None:
         return img
     pts = _plan_points(run)
@@ -332,6 +344,7 @@ def animation_frames(tape: FrameTape, scale: float = 0.5) -> list[np.ndarray]:
         if g is not None and n_poses > 0:
             cv2.polylines(img, borders, False, (0, 200, 255), 1, cv2.LINE_AA)
             cv2.polylines(img, [cell_polygon(g, g.target_cell)], True, (60, 220, 60), 2)
+            draw_blocked(img, g, getattr(run, "blocked", ()))
         if n_plans > 0:
             for a, b in zip(plan[:-1], plan[1:]):
                 cv2.arrowedLine(img, a, b, (255, 0, 255), 2, cv2.LINE_AA, tipLength=0.12)
@@ -350,7 +363,7 @@ def animation_frames(tape: FrameTape, scale: float = 0.5) -> list[np.ndarray]:
 
 def write_animation(tape: FrameTape, path, fps: float = 4.0, scale: float = 0.5, hold_last_s: float = 2.0):
     """The live run as a looping GIF: camera frames with the plotted grid (orange), the target's plot
-    (green), the first plan (magenta arrows) and the measured track (red). Returns the path, or None
+    (green), the plots blocked by boxes (crossed out in red), the first plan (magenta arrows) and the measured track (red). Returns the path, or None
     when the tape holds no frame."""
     from pathlib import Path
 

@@ -408,7 +408,6 @@ def open_session(port: str | None = None, camera: str | None = None, *, detector
 
     if camera is None and port is not None:
         raise ValueError("a real robot (port) needs a real camera: the simulated camera can only see the simulated robot")
-    detector = detector or load_detector()
     proc = None
     placed: tuple = ([], None)
     if port is None:
@@ -417,6 +416,8 @@ def open_session(port: str | None = None, camera: str | None = None, *, detector
         sim = sim or SimParams(robot_id=robot_id)
         placed = box_mod.from_json(sim.boxes)
         box_mod.check_boxes(placed[0], target_cm, (sim.x, sim.y), placed[1], name="SimParams.boxes")
+    detector = detector or load_detector()
+    if port is None:
         proc = SimRobotProcess(sim, workdir=workdir)
         port = proc.port
     session = None

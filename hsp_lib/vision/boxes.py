@@ -203,7 +203,7 @@ def colour_mask(frame: np.ndarray, spec: BoxSpec = BOX, hue_tol: int = 12) -> np
     """Pixels of the top face's colour: its hue within ``hue_tol`` (OpenCV's 0..179), at least half
     its saturation and three quarters of its brightness (the darker sides are left out)."""
     hsv = cv2.cvtColor(frame, cv2.COLOR_BGR2HSV)
-    ref = cv2.cvtColor(np.uint8([[list(spec.bgr)]]), cv2.COLOR_BGR2HSV)[0, 0].astype(int)
+    ref = np.asarray(cv2.cvtColor(np.array([[spec.bgr]], np.uint8), cv2.COLOR_BGR2HSV))[0, 0].astype(int)
     dh = np.abs(hsv[..., 0].astype(int) - ref[0])
     dh = np.minimum(dh, 180 - dh)
     m = (dh <= hue_tol) & (hsv[..., 1] >= ref[1] * 0.5) & (hsv[..., 2] >= ref[2] * 0.75)
