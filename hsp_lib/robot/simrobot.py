@@ -7,11 +7,10 @@ moves an omni-wheeled robot in continuous space by encoder counts, using *hidden
 constants (counts per cm and per degree; by default drawn from ``--seed`` within ±15 % of Table 3's
 2070 per 30 cm and 900 per 90 degrees, so calibration has something to find). Floor slip and noise
 are of the paper's size: turns land within about 3 degrees, lines within about 1 cm. Faults on
-demand: packet loss, corrupted frames (both directions), ACK loss. Boxes on the floor (``--boxes``,
-:func:`hsp_lib.vision.boxes.to_json`) stop a straight move where the plate touches one: a bump,
-counted in the report and the pose file's ``bumps``, the robot's bumper. A watchdog stops the motors when
-no valid frame has arrived for ``--watchdog-s`` (wall time) while moving. SIGUSR1 resets it (motors
-off, sequence forgotten, a new session, as the firmware's boot does).
+demand: packet loss, corrupted frames (both directions), ACK loss. Boxes (``--boxes``) stop a straight
+move where the plate touches one: a bump, counted in the report and the pose file (its bumper). A
+watchdog stops the motors when no valid frame has arrived for ``--watchdog-s`` (wall time) while
+moving. SIGUSR1 resets it (motors off, sequence forgotten, a new session, as the firmware's boot does).
 
 Its true pose (cm and degrees, :mod:`hsp_lib.vision.rig`'s convention) goes to ``pose_file`` (JSON,
 replaced atomically), which :class:`hsp_lib.robot.camera.SimCamera` renders. On SIGTERM/SIGINT it stops
@@ -123,8 +122,7 @@ class SimRobot:
         self.fault_rng = np.random.default_rng([p.seed, 13])
         self.cpc, self.cpd = p.hidden()
         self.pose = [p.x, p.y, p.heading % 360.0]
-        self.boxes, self.box_spec = B.from_json(p.boxes)
-        self.bumps: list[dict] = []
+        (self.boxes, self.box_spec), self.bumps = B.from_json(p.boxes), []    # bumps: [{t, move, at}]
         self.queue: list[tuple[str, P.MovePacket]] = []
         self.motion: _Motion | None = None
         self.last_seq, self.seq_known = 0, False
@@ -334,8 +332,7 @@ class SimRobot:
 
     def report(self) -> dict:
         return {"executed": self.executed, "counts": self.counts, "bumps": self.bumps, "state": self.state, "robot_id": self.robot_id,
-                "serial": self.serial,
-                "moving": self.state == "M", "last_command": self.last_command,
+                "serial": self.serial, "moving": self.state == "M", "last_command": self.last_command,
                 "pose": {"x": self.pose[0], "y": self.pose[1], "heading": self.pose[2]},
                 "odometry": self.odo, "hidden": {"counts_per_cm": self.cpc, "counts_per_deg": self.cpd},
                 "params": asdict(self.params)}
