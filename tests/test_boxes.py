@@ -72,10 +72,10 @@ def test_the_simulated_robot_bumps_counts_it_and_publishes_it():
     r = SimRobot(SimParams(seed=3, x=60.0, y=70.0, heading=0.0, slip_sd=0, linear_noise_cm=0, lateral_cm_per_m=0,
                            drift_deg_per_m=0, boxes=boxes.to_json([(90.0, 70.0)])))
     m = r._plan("forward", P.MovePacket(int(30 * r.cpc), 0, 0, 255, 1, ("forward",)), 0.0)
-    assert r.counts["bumps"] == 1 and m.end[0] <= 72.0 and r.report()["bumps"][0]["move"] == "forward"
+    assert r.report()["counts"]["bumps"] == 1 and m.end[0] <= 72.0 and r.report()["bumps"][0]["move"] == "forward"
     r2 = SimRobot(SimParams(seed=3, x=60.0, y=40.0, heading=0.0, boxes=boxes.to_json([(90.0, 70.0)])))
     r2._plan("forward", P.MovePacket(int(30 * r2.cpc), 0, 0, 255, 1, ("forward",)), 0.0)
-    assert r2.counts["bumps"] == 0
+    assert r2.report()["counts"]["bumps"] == 0
 
 
 # ----------------------------------------------------------------------------- the render and the detection

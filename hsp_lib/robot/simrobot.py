@@ -122,7 +122,8 @@ class SimRobot:
         self.fault_rng = np.random.default_rng([p.seed, 13])
         self.cpc, self.cpd = p.hidden()
         self.pose = [p.x, p.y, p.heading % 360.0]
-        (self.boxes, self.box_spec), self.bumps = B.from_json(p.boxes), []    # bumps: [{t, move, at}]
+        self.boxes, self.box_spec = B.from_json(p.boxes)
+        self.bumps: list[dict] = []           # {t, move, at}: each move a box stopped short
         self.queue: list[tuple[str, P.MovePacket]] = []
         self.motion: _Motion | None = None
         self.last_seq, self.seq_known = 0, False
@@ -136,7 +137,7 @@ class SimRobot:
         self.executed: list[dict] = []
         self.counts = dict(frames_in=0, lost=0, corrupted_in=0, corrupted_out=0, acks_lost=0, nacks=0,
                            duplicates=0, busy=0, queries=0, watchdog_stops=0, stops=0, foreign=0,
-                           wrong_session=0, resets=0, estops=0, estop_refused=0, configured=0, bumps=0)
+                           wrong_session=0, resets=0, estops=0, estop_refused=0, configured=0)
         self.robot_id = p.robot_id            # the id in its EEPROM (a configuration command changes it)
         self.serial = p.serial_number()
         if not 0 <= self.serial <= 0xFFFFFFFF:
@@ -290,7 +291,6 @@ class SimRobot:
         ey = min(max(ey, ROBOT_RADIUS_CM), ARENA_H_CM - ROBOT_RADIUS_CM)
         ex, ey, bumped = B.stop_before(self.boxes, (x, y), (ex, ey), ROBOT_RADIUS_CM, self.box_spec)
         if bumped:
-            self.counts["bumps"] += 1
             self.bumps.append({"t": now, "move": move, "at": [ex, ey]})
         dh = r.normal(0, p.drift_deg_per_m) * dist / 100.0
         axis = 0 if move in ("forward", "backward") else 1
@@ -331,9 +331,9 @@ class SimRobot:
                 self.counts["watchdog_stops"] += 1
 
     def report(self) -> dict:
-        return {"executed": self.executed, "counts": self.counts, "bumps": self.bumps, "state": self.state, "robot_id": self.robot_id,
-                "serial": self.serial, "moving": self.state == "M", "last_command": self.last_command,
-                "pose": {"x": self.pose[0], "y": self.pose[1], "heading": self.pose[2]},
+        return {"executed": self.executed, "counts": {**self.counts, "bumps": len(self.bumps)}, "bumps": self.bumps,
+                "state": self.state, "robot_id": self.robot_id, "serial": self.serial, "moving": self.state == "M",
+                "last_command": self.last_command, "pose": {"x": self.pose[0], "y": self.pose[1], "heading": self.pose[2]},
                 "odometry": self.odo, "hidden": {"counts_per_cm": self.cpc, "counts_per_deg": self.cpd},
                 "params": asdict(self.params)}
 
@@ -390,7 +390,7 @@ def serve(params: SimParams | list[SimParams], pose_file: Path, report_file: Pat
     def publish(i):
         r = robots[i]
         _write_json(paths[i], {"x": r.pose[0], "y": r.pose[1], "heading": r.pose[2], "moving": r.state == "M",
-                               "t": time.time(), "robot_id": r.robot_id, "on": on[i], "bumps": r.counts["bumps"]})
+                               "t": time.time(), "robot_id": r.robot_id, "on": on[i], "bumps": len(r.bumps)})
 
     def command(line: str):
         parts = line.split()
