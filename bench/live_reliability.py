@@ -66,6 +66,7 @@ from hsp_lib.vision import boxes as box_mod
 from hsp_lib.vision import floorcal_eval, scene, stress
 from hsp_lib.vision.detector import load_detector
 from hsp_lib.vision.floorcal import BOARD
+from hsp_lib.vision.rig import RIG
 
 FAULTS = dict(p_loss=0.2, p_corrupt=0.05, p_ack_loss=0.25)
 CAMERA = dict(p_drop=0.05, p_black=0.05)
@@ -102,7 +103,7 @@ def draw_boxes(rng, robot, target, max_boxes: int, tries: int = 200) -> list[tup
     hi = (max(rc[0], 0) + 1, max(rc[1], 0) + 1)
 
     def in_view(c):
-        x, y = target[0] + box_mod.RIG.cell_cm * c[0], target[1] + box_mod.RIG.cell_cm * c[1]
+        x, y = target[0] + RIG.cell_cm * c[0], target[1] + RIG.cell_cm * c[1]
         return 15 <= x <= ARENA_W_CM - 15 and 15 <= y <= ARENA_H_CM - 15
     cells = [(c, r) for c in range(lo[0], hi[0] + 1) for r in range(lo[1], hi[1] + 1)
              if (c, r) not in ((0, 0), rc) and in_view((c, r))]
@@ -111,7 +112,7 @@ def draw_boxes(rng, robot, target, max_boxes: int, tries: int = 200) -> list[tup
         if len(cells) < n:
             return []
         pick = [cells[i] for i in rng.choice(len(cells), n, replace=False)]
-        out = [(target[0] + box_mod.RIG.cell_cm * c + rng.uniform(-3, 3), target[1] + box_mod.RIG.cell_cm * r
+        out = [(target[0] + RIG.cell_cm * c + rng.uniform(-3, 3), target[1] + RIG.cell_cm * r
                 + rng.uniform(-3, 3)) for c, r in pick]
         try:
             box_mod.check_boxes(out, target, robot[:2])

@@ -70,5 +70,15 @@ def live_section(table11: pd.DataFrame, metrics: Mapping[str, Any]) -> str:
         lines.append(f"- On held-out frames of that camera, wrong cells: paper's box step {metrics['box_wrong_cell_pct']:.1f} %, "
                      f"floor calibration {metrics['floor_wrong_cell_pct']:.1f} %; mean centre error "
                      f"{metrics['box_centre_err_mean_cm']:.2f} cm vs {metrics['floor_centre_err_mean_cm']:.2f} cm.")
+    if isinstance(metrics.get("boxes"), Mapping):
+        b = metrics["boxes"]
+        lines.append(f"- Beyond the paper (its future work, static obstacles): the same run with {len(b['placed_cm'])} boxes "
+                     f"between the robot and the target; the camera found {b['found']} and blocked plots "
+                     f"{', '.join(str(tuple(c)) for c in b['blocked_cells']) or 'none'}; planner {b['planner']} (the "
+                     f"empty-room network under a BFS guard over the free plots): outcome **{b['outcome']}** after "
+                     f"{int(b['actions'])} actions, {int(b['bumps'])} bumps, {int(b['poses_on_blocked_cells'])} poses on a "
+                     "blocked plot" + (f", true final distance to the target centre "
+                                       f"{metrics['boxes_final_distance_to_target_cm']:.1f} cm"
+                                       if "boxes_final_distance_to_target_cm" in metrics else "") + ".")
     lines += ["", markdown_table(table11, floatfmt=".2f")]
     return "\n".join(lines) + "\n"
