@@ -259,3 +259,14 @@ def test_a_bump_is_a_fault_the_session_reports_and_the_robot_is_stopped(tmp_path
     assert saved["events"][-1]["ev"] == "exit" and saved["events"][-1]["stop_acknowledged"]
     rep = json.loads((tmp_path / "sim" / "report.json").read_text())
     assert rep["counts"]["bumps"] >= 1 and rep["last_command"] == "S" and not rep["moving"]
+
+
+@pytest.mark.slow
+def test_cli_refuses_a_box_on_the_target_naming_it(tmp_path):
+    import subprocess
+    import sys
+    p = subprocess.run([sys.executable, "-m", "hsp_lib.robot.live", "--out", str(tmp_path), "--calibration", "table3",
+                        "--sim-box", "90", "70", "--sim-box", "150", "100"], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 2 and "boxes[1]" in p.stderr and "target's plot" in p.stderr
+    saved = json.loads((tmp_path / "live_log.json").read_text())
+    assert saved["summary"]["outcome"] == "failed" and "boxes[1]" in saved["summary"]["error"]

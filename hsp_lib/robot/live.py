@@ -211,7 +211,7 @@ class LiveRun:
             if off > c.position_tolerance_cm:
                 mv, cm = max(fix.moves, key=lambda m: m[1])
                 ses.move([LINEAR_MOVES[mv]], linear=self.counts(cm=cm), why="position correction",
-                         shift_cm=SHIFTS[mv](cm))
+                         shift_cm=SHIFTS[mv](cm), check_bump=False)   # within its plot; may end at the floor's edge
                 obs = ses.settle(g)
                 continue
             ses.event("aligned", cell=list(cl), direction=d, off_cm=round(off, 2), off_deg=round(turn, 2))

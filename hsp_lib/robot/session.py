@@ -25,9 +25,9 @@ the command line all open their hardware here, so they cannot drift apart:
   :meth:`Session.stop` (the stop attempted on the way out). Each call lands in ``events`` and the
   stage times (Table 11's names) in ``timings``.
 - A bump is a fault, never accepted: :meth:`Session.settle` raises :class:`Bump` (after logging a
-  ``bump`` event) when a straight move of at least ``bump_min_cm`` covered less than
-  ``bump_fraction`` of its length between the measured poses before and after it (what the camera
-  sees of a robot stopped by an obstacle), or when the simulated robot's bumper count (its pose
+  ``bump`` event) when a straight move of at least ``bump_min_cm`` sent with ``check_bump`` (the
+  live run's forward actions) covered less than ``bump_fraction`` of its length between the
+  measured poses before and after it (what the camera sees of a robot stopped by an obstacle), or when the simulated robot's bumper count (its pose
   file's ``bumps``) went up. The run then stops the robot and writes its log, as for any fault.
 - With boxes on the simulated floor (``SimParams.boxes``) the simulated camera draws the same boxes;
   their placement is checked against the target and the robot's start first
@@ -105,7 +105,7 @@ class SessionConfig:
     track_max_moves: int = 1
     """Moves in a row allowed on a tracked pose before a measured one is needed (0: never track)."""
     bump_min_cm: float = 10.0
-    """Straight moves at least this long are checked for a bump (corrections are shorter)."""
+    """Straight moves at least this long, sent with ``check_bump``, are checked for a bump."""
     bump_fraction: float = 0.5
     """A checked move that covered less than this fraction of its length is a bump."""
 
@@ -336,17 +336,18 @@ class Session:
         return self.link.sync()
 
     def move(self, moves: list[str], linear: int = 0, rotation: int = 0, why: str = "", turn_deg: float = 0.0,
-             shift_cm: tuple[float, float] = (0.0, 0.0)):
+             shift_cm: tuple[float, float] = (0.0, 0.0), check_bump: bool = True):
         """Send one move packet; refused (PoseUnknown) unless a pose was accepted (or tracked) since
         the previous move. ``turn_deg`` (+ = clockwise) and ``shift_cm`` (forward, right in the
         robot's frame) are what the move is meant to do: the prediction the next heading is checked
-        against and a tracked pose is drawn from."""
+        against and a tracked pose is drawn from; with ``check_bump`` the next :meth:`settle` checks
+        that it covered its length (see the module docstring)."""
         if not self.pose_fresh:
             raise PoseUnknown("internal: a move was about to be sent without a fresh pose")
         on_tracked, self._on_tracked = self._on_tracked, False
         self._tracked_moves += int(on_tracked)
         length = math.hypot(*shift_cm)
-        self._checked_move = (self.last.center, length) if (self.last is not None and not on_tracked
+        self._checked_move = (self.last.center, length) if (check_bump and self.last is not None and not on_tracked
                                                             and length >= self.cfg.bump_min_cm) else None
         self.pose_fresh = False
         if self.predicted is not None:
