@@ -270,3 +270,55 @@ def test_cli_refuses_a_box_on_the_target_naming_it(tmp_path):
     assert p.returncode == 2 and "boxes[1]" in p.stderr and "target's plot" in p.stderr
     saved = json.loads((tmp_path / "live_log.json").read_text())
     assert saved["summary"]["outcome"] == "failed" and "boxes[1]" in saved["summary"]["error"]
+
+
+def _connected(shape, blocked, a, b) -> bool:
+    seen, todo = {a}, [a]
+    while todo:
+        c = todo.pop()
+        for d in planner.DIR_VEC:
+            n = (c[0] + d[0], c[1] + d[1])
+            if n not in seen and 0 <= n[0] < shape[0] and 0 <= n[1] < shape[1] and n not in blocked:
+                seen.add(n)
+                todo.append(n)
+    return b in seen
+
+
+def test_grid_plan_goes_round_boxes_the_zone_frame_cannot_and_never_onto_one():
+    """The way round can leave the zone's quadrant (a wall of boxes across it): the BFS on the real
+    grid finds it whenever the free plots connect robot and target, and never enters a blocked plot."""
+    rng = np.random.default_rng(4)
+    found = 0
+    for _ in range(300):
+        shape = (int(rng.integers(3, 8)), int(rng.integers(3, 6)))
+        cells = list(np.ndindex(*shape))
+        pick = rng.choice(len(cells), 2 + int(rng.integers(len(cells) // 2)), replace=False)
+        tc, rc, blocked = cells[pick[0]], cells[pick[1]], [cells[i] for i in pick[2:]]
+        d = int(rng.integers(4))
+        acts = planner.grid_plan(shape, blocked, rc, d, tc)
+        assert (acts is not None) == _connected(shape, set(blocked), rc, tc)
+        if acts is None:
+            continue
+        found += 1
+        st = (*rc, d)
+        for a in acts:
+            st = planner.grid_after(st[:2], st[2], a)
+            assert 0 <= st[0] < shape[0] and 0 <= st[1] < shape[1] and st[:2] not in blocked
+        assert st[:2] == tc
+    assert found > 100
+    # the bench's case: the target's left and upper plots blocked, the way in is from its right,
+    # outside the zone's quadrant; the other quarter-turn that holds the robot (on the target's column) finds it
+    shape, tc, rc, blocked = (7, 5), (5, 4), (5, 2), [(4, 3), (4, 4), (5, 3)]
+    m = zones.to_virtual(16, rc, 1, tc)
+    q = _q(None, "optimal")
+    assert not planner.plan_from(ROOM, q, m["state"], m["k"], tc, shape, "guarded", blocked).reached
+    others = planner.other_frames(16, rc, 1, tc)
+    assert [o["k"] for o in others] == [3]
+    p = planner.plan_from(ROOM, q, others[0]["state"], 3, tc, shape, "guarded", blocked)
+    assert p.reached
+    st = (*rc, 1)
+    for a in p.actions:
+        st = planner.grid_after(st[:2], st[2], a)
+        assert st[:2] not in blocked
+    assert st[:2] == tc
+    assert planner.other_frames(16, (2, 1), 0, tc) == []        # strictly inside a quadrant: only the zone's frame

@@ -56,6 +56,7 @@ from . import planner
 from .calibration import Calibration
 from .camera import CameraError
 from .link import LinkError
+from .livefloor import FLOOR_MATCH_PX, GRID_STEPS, SIM_CAMERAS, live_floor
 from .planner import ACTION_NAMES, Room
 from .session import SENDING, Bump, Observation, PoseUnknown, Session, SessionConfig, open_session, write_log
 
@@ -72,8 +73,8 @@ SHIFTS = {"forward": lambda cm: (cm, 0.0), "backward": lambda cm: (-cm, 0.0), "r
           "left": lambda cm: (0.0, -cm)}
 """What a linear correction of ``cm`` is meant to do, (forward, right) cm in the robot's frame."""
 
-__all__ = ["ACTION_NAMES", "Bump", "LiveConfig", "LiveRun", "Observation", "PoseUnknown", "TABLE11_STAGES", "check_log",
-           "run_live", "main"]
+__all__ = ["ACTION_NAMES", "Bump", "FLOOR_MATCH_PX", "GRID_STEPS", "LiveConfig", "LiveRun", "Observation", "PoseUnknown",
+           "SIM_CAMERAS", "TABLE11_STAGES", "check_log", "live_floor", "run_live", "main"]
 
 
 @dataclass
@@ -230,11 +231,38 @@ class LiveRun:
         self.session.move(["turn_right" if deg > 0 else "turn_left"], rotation=n, why=why, turn_deg=deg)
         return True
 
-    def virtual(self, cell, direction) -> dict:
+    def virtual(self, cell, direction, k: int | None = None) -> dict:
+        """The zone mapping of the real (cell, direction); with ``k`` (the frame a queued plan was made
+        in) the mapping through that quarter-turn, or the real grid's (``planner.GRID``, no state)."""
         t = time.perf_counter()
-        m = planner.zones.to_virtual(self.cfg.size, cell, direction, self.plotted.target_cell)
+        g = self.plotted
+        m = planner.zones.to_virtual(self.cfg.size, cell, direction, g.target_cell)
+        if k == planner.GRID:
+            m = {"zone": m["zone"], "k": planner.GRID, "state": None}
+        elif k is not None and k != m["k"]:
+            m = planner.frame_mapping(self.cfg.size, cell, direction, g.target_cell, k) or m
         self.session.timed(AREA, t)
         return m
+
+    def plan_at(self, m: dict, cell, direction) -> tuple[dict, planner.Plan]:
+        """The plan from mapping ``m`` (the zone's); with boxes, when it cannot reach the target, the
+        other quarter-turns whose virtual room holds the robot, then the BFS on the real grid's free
+        plots (:func:`hsp_lib.robot.planner.other_frames`, :func:`~hsp_lib.robot.planner.grid_plan`).
+        Returns (the mapping the plan was made in, the plan)."""
+        p = self.rollout(m["state"], m["k"])
+        if p.reached or not self.blocked:
+            return m, p
+        g = self.plotted
+        for m2 in planner.other_frames(self.cfg.size, cell, direction, g.target_cell):
+            p2 = self.rollout(m2["state"], m2["k"])
+            if p2.reached:
+                return m2, p2
+        t = time.perf_counter()
+        acts = planner.grid_plan(g.shape, self.blocked, cell, direction, g.target_cell)
+        self.session.timed(PLANNING, t)
+        if acts is None:
+            return m, p
+        return {"zone": m["zone"], "k": planner.GRID, "state": None}, planner.Plan(acts, True, True, False)
 
     def rollout(self, vstate, k: int = 0) -> planner.Plan:
         """The plan from a virtual state seen through rotation ``k``, kept on the real grid; timed as
@@ -263,17 +291,20 @@ class LiveRun:
             cell, d, obs = self.align()
             self.corrected_frame, self.corrected_center, self.start_cell = obs.frame, obs.center, cell
             queue: list[int] = []
+            plan_k: int | None = None            # the frame the queued actions were planned in
             n = 0
             g = self.plotted
             while cell != tuple(g.target_cell):
                 if n >= self.cfg.max_actions:
                     self.outcome = "gave up: too many actions"
                     break
-                m = self.virtual(cell, d)
+                m = self.virtual(cell, d, plan_k if queue else None)
                 if not queue:                    # plan (again) from where the robot actually is
-                    p = self.rollout(m["state"], m["k"])
-                    ses.event("plan", zone=m["zone"], k=m["k"], state=list(m["state"]), plan=p.actions,
-                              reached_in_virtual=p.reached, repaired=p.repaired, cell=list(cell), direction=d)
+                    m, p = self.plan_at(m, cell, d)
+                    plan_k = m["k"]
+                    ses.event("plan", zone=m["zone"], k=m["k"], state=None if m["state"] is None else list(m["state"]),
+                              plan=p.actions, reached_in_virtual=p.reached, repaired=p.repaired, cell=list(cell),
+                              direction=d)
                     if self.mapping is None:
                         self.mapping = {**m, "real_cell": list(cell), "real_direction": d, "repaired": p.repaired}
                         self.plan = list(p.actions)
@@ -282,7 +313,8 @@ class LiveRun:
                         break
                     queue = list(p.actions)
                 a = queue.pop(0)
-                exp = planner.expected_after(self.room, m["state"], a, m["k"], g.target_cell)
+                exp = (planner.grid_after(cell, d, a) if m["k"] == planner.GRID
+                       else planner.expected_after(self.room, m["state"], a, m["k"], g.target_cell))
                 self.act(a)
                 n += 1
                 got = ses.settle(g).cell
@@ -358,49 +390,6 @@ def check_log(events: list[dict]) -> dict:
             "unconfirmed": sum(1 for e in events if e["ev"] == "heading_unconfirmed"),
             "perception_errors": sum(1 for e in events if e["ev"] == "perception_error"),
             "exit_logged": bool(exits), "stop_acknowledged": bool(exits and exits[-1]["stop_acknowledged"])}
-
-
-# ----------------------------------------------------------------------------- which floor the run measures on
-GRID_STEPS = ("floor", "box")
-"""How pixels become floor cm and cells: ``floor`` through the calibration file's floor section (the
-default), ``box`` the paper's equation 2 (the step from the robot's detector box, one px/cm scale)."""
-SIM_CAMERAS = ("hidden", "perfect")
-"""The simulated camera: ``hidden`` a real rig's (notebook 06's hidden camera, calibrated from the
-board), ``perfect`` the kit's ideal renders (straight above, no lens distortion)."""
-FLOOR_MATCH_PX = 1.0
-"""A floor section is the simulated camera's when a board lying at a fresh place reprojects within this."""
-
-
-def live_floor(calibration: Calibration, grid_step: str = "floor", sim_camera: str | None = None,
-               floor_camera_seed: int = 0, floor_tilt_max_deg: float = 8.0, where: str = "calibration file"):
-    """The calibration the run measures with and the simulated camera's model: ``grid_step`` (one of
-    :data:`GRID_STEPS`; ``floor`` needs the file's floor section), ``sim_camera`` (one of
-    :data:`SIM_CAMERAS`, None for a real camera; ``hidden`` is
-    :func:`hsp_lib.robot.camera.hidden_camera_model` of ``floor_camera_seed``). On the simulator a
-    floor section must be that camera's: a board at a fresh place reprojects within
-    :data:`FLOOR_MATCH_PX` (else ValueError naming ``where``). Returns (calibration, camera model or
-    None, reprojection px or None)."""
-    from ..vision import floorcal_eval
-    from .camera import hidden_camera_model
-
-    if grid_step not in GRID_STEPS:
-        raise ValueError(f"grid step must be one of {list(GRID_STEPS)}, got {grid_step!r}")
-    if sim_camera is not None and sim_camera not in SIM_CAMERAS:
-        raise ValueError(f"simulated camera must be one of {list(SIM_CAMERAS)}, got {sim_camera!r}")
-    if grid_step == "floor" and calibration.floor is None:
-        raise ValueError(f"{where}: no floor section, so grid step 'floor' has nothing to measure through; calibrate "
-                         "the camera from the board (notebook 06, save_floor) or use grid step 'box' (the paper's)")
-    floor = calibration.floor if grid_step == "floor" else None
-    cal = Calibration(calibration.counts_per_cm, calibration.counts_per_deg, calibration.source, floor)
-    model = hidden_camera_model(floor_camera_seed, floor_tilt_max_deg) if sim_camera == "hidden" else None
-    reproj = None
-    if sim_camera is not None and floor is not None:
-        reproj = floorcal_eval.check_reprojection(floor, model)
-        if not reproj < FLOOR_MATCH_PX:
-            raise ValueError(f"{where}: its floor section is not this simulated camera's ({sim_camera}, floor camera seed "
-                             f"{floor_camera_seed}): a board at a fresh place reprojects {reproj:.1f} px off; calibrate "
-                             "the same camera (notebook 06's floor_camera_seed and floor_tilt_max_deg) or use grid step 'box'")
-    return cal, model, reproj
 
 
 # ----------------------------------------------------------------------------- one call: hardware or simulator

@@ -18,7 +18,7 @@ from ..rl import gridworld as gw
 from ..rl import zones
 from ..vision.gridplot import GridPlot, draw_grid, locate
 from ..vision.rig import RIG
-from .planner import path_states
+from .planner import GRID, grid_after, path_states
 
 ZONE_BGR = {1: (230, 160, 60), 2: (60, 200, 230), 3: (90, 90, 230), 4: (120, 210, 120)}
 
@@ -106,7 +106,7 @@ def zones_overlay(run) -> np.ndarray:
 
 def virtual_states(run) -> list[tuple[int, int, int]]:
     """The virtual states the plan visits, from the mapped start (the goal itself not included)."""
-    if run.mapping is None:
+    if run.mapping is None or run.mapping["k"] == GRID:
         return []
     room = run.room
     return [room.state(s) for s in path_states(room, room.index(run.mapping["state"]), run.plan)]
@@ -317,8 +317,15 @@ def _plan_points(run) -> list[tuple[int, int]]:
     if run.mapping is None or run.grid is None:
         return []
     pts = []
-    for st in virtual_states(run):
-        x, y, _ = zones.to_real(run.cfg.size, st, run.mapping["k"], run.grid.target_cell)
+    if run.mapping["k"] == GRID:                  # planned on the real grid: step it there
+        cells, st = [], (*run.mapping["real_cell"], run.mapping["real_direction"])
+        for a in run.plan[:-1]:
+            cells.append(st[:2])
+            st = grid_after(st[:2], st[2], a)
+        real = cells + [st[:2]]
+    else:
+        real = [zones.to_real(run.cfg.size, st, run.mapping["k"], run.grid.target_cell)[:2] for st in virtual_states(run)]
+    for x, y in real:
         cx, cy = run.grid.centre_px((x, y))
         pts.append((int(round(cx)), int(round(cy))))
     cx, cy = run.grid.centre_px(run.grid.target_cell)

@@ -19,8 +19,14 @@ The trained network is queried once for the Q-values of every state of the virtu
   reaches the goal exactly when the free plots connect the robot to it, and never enters a blocked
   plot whatever the network says. ``repair`` also keeps off blocked plots; ``greedy`` is refused
   when any plot is blocked.
+- :func:`other_frames`: with boxes, the way round them can leave the zone's quadrant, which the
+  virtual room (the goal in its corner) does not hold; the other quarter-turns whose virtual room
+  holds the robot are tried next, and last :func:`grid_plan`, a BFS over the free plots of the real
+  grid itself (``k`` = :data:`GRID`), which reaches the target whenever the free plots connect the
+  robot to it.
 - :func:`coverage`: both planners from every situation a real grid can present.
-- :func:`expected_after`: the real (cell, direction) one action should lead to.
+- :func:`expected_after`: the real (cell, direction) one action should lead to (:func:`grid_after`
+  on the real grid).
 
 Where the preferences come from is pluggable (:class:`QSource`): :class:`EmptyRoomNetwork` wraps the
 empty-room network (it never sees the boxes; the guard does); a network trained with obstacles
@@ -41,6 +47,9 @@ from ..rl import gridworld as gw
 from ..rl import zones
 
 PLANNERS = ("greedy", "repair", "guarded")
+GRID = -1
+"""The ``k`` of a plan made on the real grid (:func:`grid_plan`), not in a rotated virtual room."""
+DIR_VEC = ((1, 0), (0, 1), (-1, 0), (0, -1))          # directions 0 right, 1 down, 2 left, 3 up
 ACTION_NAMES = {0: "turn_left", 1: "turn_right", 2: "forward"}      # minigrid's left, right, forward
 
 
@@ -305,6 +314,60 @@ def coverage(room: Room, q: np.ndarray, shape) -> dict:
                 lengths.append(len(p.actions))
     return {"situations": n, "greedy_valid": greedy_ok, "repair_reaches": repair_ok,
             "mean_plan_length": float(np.mean(lengths)) if lengths else 0.0}
+
+
+def frame_mapping(size: int, cell, direction: int, goal, k: int) -> dict | None:
+    """The real (cell, direction) as a state of the virtual room seen through quarter-turn ``k`` (as
+    :func:`hsp_lib.rl.zones.to_virtual` returns it, with that ``k``), or None when that room does not
+    hold the robot (it lies outside the quadrant ``k`` brings to the goal's upper left)."""
+    z = zones.to_virtual(size, cell, direction, goal)
+    vx, vy = zones.rotate(cell[0] - goal[0], cell[1] - goal[1], k)
+    gx, gy = gw.goal_cell(size)
+    if vx > 0 or vy > 0 or gx + vx < 1 or gy + vy < 1:
+        return None
+    return {"zone": z["zone"], "k": k, "state": (gx + vx, gy + vy, (direction + k) % 4)}
+
+
+def other_frames(size: int, cell, direction: int, goal) -> list[dict]:
+    """The mappings through every quarter-turn other than the zone's whose virtual room holds the robot."""
+    own = zones.to_virtual(size, cell, direction, goal)["k"]
+    return [m for k in range(4) if k != own and (m := frame_mapping(size, cell, direction, goal, k)) is not None]
+
+
+def grid_after(cell, direction: int, a: int) -> tuple[int, int, int]:
+    """The real (cell x, cell y, direction) action ``a`` leads to on the real grid."""
+    if a == 2:
+        return int(cell[0]) + DIR_VEC[direction][0], int(cell[1]) + DIR_VEC[direction][1], int(direction)
+    return int(cell[0]), int(cell[1]), (int(direction) + (1 if a == 1 else -1)) % 4
+
+
+def grid_plan(shape, blocked, cell, direction: int, goal) -> list[int] | None:
+    """The fewest actions from the real (cell, direction) onto ``goal`` over the free plots of a real
+    grid of ``shape`` (a BFS over (cell, direction); forward first among equals), or None when the
+    free plots do not connect them."""
+    cols, rows = shape
+    bad = {(int(c), int(r)) for c, r in blocked}
+    start = (int(cell[0]), int(cell[1]), int(direction))
+    back: dict[tuple, tuple | None] = {start: None}
+    frontier = [start]
+    while frontier:
+        nxt = []
+        for st in frontier:
+            for a in (2, 0, 1):
+                s2 = grid_after(st[:2], st[2], a)
+                if s2 in back or not (0 <= s2[0] < cols and 0 <= s2[1] < rows) or s2[:2] in bad:
+                    continue
+                back[s2] = (st, a)
+                if s2[:2] == (int(goal[0]), int(goal[1])):
+                    acts = []
+                    cur: tuple = s2
+                    while back[cur] is not None:
+                        cur, act = back[cur]          # type: ignore[misc]
+                        acts.append(act)
+                    return acts[::-1]
+                nxt.append(s2)
+        frontier = nxt
+    return None
 
 
 def expected_after(room: Room, vstate, a: int, k: int, target_cell) -> tuple[int, int, int]:
