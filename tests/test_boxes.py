@@ -322,3 +322,18 @@ def test_grid_plan_goes_round_boxes_the_zone_frame_cannot_and_never_onto_one():
         assert st[:2] not in blocked
     assert st[:2] == tc
     assert planner.other_frames(16, (2, 1), 0, tc) == []        # strictly inside a quadrant: only the zone's frame
+
+
+@pytest.mark.slow
+def test_live_run_goes_round_boxes_that_wall_off_the_zones_quadrant(tmp_path):
+    """Boxes on the target's left and upper plots, the robot up and to the left: no rotated virtual
+    room holds a way in, so the run plans on the real grid's free plots and still arrives."""
+    s, run, rep = run_live(calibration=Calibration.table3("unit"), out_dir=tmp_path, target_cm=(150, 100),
+                           boxes=[(120.0, 100.0), (150.0, 70.0)], sim=SimParams(x=45, y=40, heading=200, time_scale=40),
+                           config=LiveConfig(planner="guarded"), link_kw=FAST)
+    assert s["outcome"] == "reached" and s["bumps"] == 0 and rep["counts"]["bumps"] == 0
+    plans = [e for e in run.events if e["ev"] == "plan"]
+    assert plans[0]["k"] == planner.GRID and s["mapping"]["k"] == planner.GRID
+    cells = [e["cell"] for e in run.events if e["ev"] == "pose" and e["cell"] is not None]
+    assert len(s["blocked"]) == 2 and not any(c in s["blocked"] for c in cells)
+    assert np.hypot(rep["pose"]["x"] - 150, rep["pose"]["y"] - 100) < 15 and rep["last_command"] == "S"
