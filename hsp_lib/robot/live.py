@@ -85,7 +85,8 @@ class LiveConfig(SessionConfig):
     position_tolerance_cm: float = 3.0  # accept a centre within this of the plot centre
     max_corrections: int = 6           # per alignment, before giving up
     max_actions: int = 60              # policy actions before giving up
-    planner: str = "repair"            # "greedy" (argmax Q) or "repair" (greedy unless it loops or leaves the grid)
+    planner: str = "repair"            # "greedy" (argmax Q), "repair" (greedy unless it loops or leaves the grid) or
+    #                                    "guarded" (greedy where valid, else the network under a BFS over free plots)
     start_retries: int = 48
     """Frames tried for each pose of the start (before the first move nothing is at stake, so the
     loop may wait longer for a frame it can accept: a hand or a cable over the robot, a dim room);
