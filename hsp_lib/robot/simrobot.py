@@ -7,9 +7,10 @@ moves an omni-wheeled robot in continuous space by encoder counts, using *hidden
 constants (counts per cm and per degree; by default drawn from ``--seed`` within ±15 % of Table 3's
 2070 per 30 cm and 900 per 90 degrees, so calibration has something to find). Floor slip and noise
 are of the paper's size: turns land within about 3 degrees, lines within about 1 cm. Faults on
-demand: packet loss, corrupted frames (both directions), ACK loss. A watchdog stops the motors when
-no valid frame has arrived for ``--watchdog-s`` (wall time) while moving. SIGUSR1 resets it (motors
-off, sequence forgotten, a new session, as the firmware's boot does).
+demand: packet loss, corrupted frames (both directions), ACK loss. Boxes (``--boxes``) stop a straight
+move where the plate touches one: a bump, counted in the report and the pose file (its bumper). A
+watchdog stops the motors when no valid frame has arrived for ``--watchdog-s`` (wall time) while
+moving. SIGUSR1 resets it (motors off, sequence forgotten, a new session, as the firmware's boot does).
 
 Its true pose (cm and degrees, :mod:`hsp_lib.vision.rig`'s convention) goes to ``pose_file`` (JSON,
 replaced atomically), which :class:`hsp_lib.robot.camera.SimCamera` renders. On SIGTERM/SIGINT it stops
@@ -48,6 +49,7 @@ from typing import IO
 
 import numpy as np
 
+from ..vision import boxes as B
 from ..vision.rig import RIG
 from . import protocol as P
 
@@ -84,6 +86,7 @@ class SimParams:
     x: float = 105.0                  # initial pose, cm / degrees
     y: float = 78.75
     heading: float = 0.0
+    boxes: str = ""                   # boxes on the floor: hsp_lib.vision.boxes.to_json ("" none)
 
     def serial_number(self) -> int:
         return self.serial if self.serial >= 0 else 0x48530000 + (self.seed & 0xFFFF)
@@ -119,6 +122,8 @@ class SimRobot:
         self.fault_rng = np.random.default_rng([p.seed, 13])
         self.cpc, self.cpd = p.hidden()
         self.pose = [p.x, p.y, p.heading % 360.0]
+        self.boxes, self.box_spec = B.from_json(p.boxes)
+        self.bumps: list[dict] = []           # {t, move, at}: each move a box stopped short
         self.queue: list[tuple[str, P.MovePacket]] = []
         self.motion: _Motion | None = None
         self.last_seq, self.seq_known = 0, False
@@ -284,6 +289,9 @@ class SimRobot:
         ey = y + real * math.sin(a) + side * math.cos(a)
         ex = min(max(ex, ROBOT_RADIUS_CM), ARENA_W_CM - ROBOT_RADIUS_CM)       # the arena's walls
         ey = min(max(ey, ROBOT_RADIUS_CM), ARENA_H_CM - ROBOT_RADIUS_CM)
+        ex, ey, bumped = B.stop_before(self.boxes, (x, y), (ex, ey), ROBOT_RADIUS_CM, self.box_spec)
+        if bumped:
+            self.bumps.append({"t": now, "move": move, "at": [ex, ey]})
         dh = r.normal(0, p.drift_deg_per_m) * dist / 100.0
         axis = 0 if move in ("forward", "backward") else 1
         counts = pk.linear if move in ("forward", "strafe_right") else -pk.linear
@@ -323,10 +331,9 @@ class SimRobot:
                 self.counts["watchdog_stops"] += 1
 
     def report(self) -> dict:
-        return {"executed": self.executed, "counts": self.counts, "state": self.state, "robot_id": self.robot_id,
-                "serial": self.serial,
-                "moving": self.state == "M", "last_command": self.last_command,
-                "pose": {"x": self.pose[0], "y": self.pose[1], "heading": self.pose[2]},
+        return {"executed": self.executed, "counts": {**self.counts, "bumps": len(self.bumps)}, "bumps": self.bumps,
+                "state": self.state, "robot_id": self.robot_id, "serial": self.serial, "moving": self.state == "M",
+                "last_command": self.last_command, "pose": {"x": self.pose[0], "y": self.pose[1], "heading": self.pose[2]},
                 "odometry": self.odo, "hidden": {"counts_per_cm": self.cpc, "counts_per_deg": self.cpd},
                 "params": asdict(self.params)}
 
@@ -383,7 +390,7 @@ def serve(params: SimParams | list[SimParams], pose_file: Path, report_file: Pat
     def publish(i):
         r = robots[i]
         _write_json(paths[i], {"x": r.pose[0], "y": r.pose[1], "heading": r.pose[2], "moving": r.state == "M",
-                               "t": time.time(), "robot_id": r.robot_id, "on": on[i]})
+                               "t": time.time(), "robot_id": r.robot_id, "on": on[i], "bumps": len(r.bumps)})
 
     def command(line: str):
         parts = line.split()
