@@ -240,9 +240,25 @@ def check_start(lay: Layout, start: Any) -> tuple[int, int, int]:
         raise ValueError(f"start cell ({x}, {y}) is a wall in {where}")
     if (x, y) == lay.goal:
         raise ValueError(f"start cell ({x}, {y}) is the goal")
-    if cell_distance(lay)[x, y] < 0:
+    if _distance_of(lay)[x, y] < 0:
         raise ValueError(f"start cell ({x}, {y}) cannot reach the goal in {where}")
     return x, y, d
+
+
+_DISTANCES: dict[tuple[str, tuple[int, int]], np.ndarray] = {}
+
+
+def _distance_of(lay: Layout) -> np.ndarray:
+    """:func:`cell_distance` of ``lay``, cached by its wall cells and goal (read-only; the last 1024
+    layouts): a batch of starts on one layout runs the search once."""
+    key = (lay.fingerprint, lay.goal)
+    dist = _DISTANCES.get(key)
+    if dist is None:
+        if len(_DISTANCES) >= 1024:
+            _DISTANCES.pop(next(iter(_DISTANCES)))
+        dist = _DISTANCES[key] = cell_distance(lay)
+        dist.flags.writeable = False
+    return dist
 
 
 def transition_table(lay: Layout, walls_collide: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -84,6 +84,15 @@ FINISHED_FILES = ("config.json", "summary.json", "log.csv.gz", "qvalues.csv.gz")
 """The files of a finished run that git keeps (the weights are in ``qvalues.csv.gz`` as far as any
 evaluation needs them; ``model.pt`` is optional)."""
 
+ROOM_TRAINING_SEMANTICS = "hsp-room-train-1"
+"""Key of the semantics of the room trainer (:class:`~hsp_lib.rl.room_training.RoomTrainer`, the runs in the
+rooms with obstacles): a code path of its own (observation replay, a dense network), keyed apart from
+:data:`TRAINING_SEMANTICS` so that neither trainer's change marks the other's runs stale."""
+
+ROOM_FINISHED_FILES = ("config.json", "summary.json", "log.csv.gz", "evaluation.csv.gz")
+"""The files of a finished room run that git keeps: the greedy evaluation stands in for the Q-table (the
+observation of an obstacle room is not a function of the agent's cell)."""
+
 RunState = Literal["open", "finished", "stale"]
 
 
@@ -125,6 +134,11 @@ def run_name(size: int, algorithm: str, seed: int | None = None, axes: Mapping[s
 def config_run_name(cfg: DQNConfig, named: Iterable[str] = (), prefix: str = "") -> str:
     """The name of the run of ``cfg``; ``named``: the config fields to spell out (a sweep's other axes)."""
     axes = {k: getattr(cfg, k) for k in named}
+    room = getattr(cfg, "room", None)
+    if room is not None:  # a RoomConfig: the room's name in place of the grid size
+        parts = [prefix.strip("/")] if prefix else []
+        rest = run_name(cfg.size, cfg.algorithm, cfg.seed, axes=axes).split("/", 1)[1]
+        return "/".join([*parts, room, rest])
     return run_name(cfg.size, cfg.algorithm, cfg.seed, axes=axes, prefix=prefix)
 
 
@@ -155,12 +169,33 @@ def read_json(path: Path) -> dict[str, Any]:
     return data
 
 
+def config_from_dict(data: Mapping[str, Any], source: str = "config") -> DQNConfig:
+    """A config dict as a :class:`DQNConfig`, or as a :class:`~hsp_lib.rl.room_config.RoomConfig` when it
+    names a ``room``."""
+    if isinstance(data, Mapping) and "room" in data:
+        from .room_config import RoomConfig
+
+        return RoomConfig.from_dict(dict(data), source=source)
+    return DQNConfig.from_dict(data, source=source)  # type: ignore[arg-type]
+
+
+def finished_files(cfg: DQNConfig) -> tuple[str, ...]:
+    """:data:`ROOM_FINISHED_FILES` for a room run, else :data:`FINISHED_FILES`."""
+    return ROOM_FINISHED_FILES if hasattr(cfg, "room") else FINISHED_FILES
+
+
+def semantics_key(cfg: DQNConfig) -> str:
+    """The semantics key today's training of ``cfg`` writes (:data:`ROOM_TRAINING_SEMANTICS` for a room run)."""
+    return ROOM_TRAINING_SEMANTICS if hasattr(cfg, "room") else TRAINING_SEMANTICS
+
+
 def read_config(run_dir: str | Path) -> DQNConfig:
-    """The run's ``config.json`` as a :class:`DQNConfig` (errors name the file and the field)."""
+    """The run's ``config.json`` as a :class:`DQNConfig` (a :class:`~hsp_lib.rl.room_config.RoomConfig` when it
+    names a room; errors name the file and the field)."""
     path = Path(run_dir) / "config.json"
     data = read_json(path)
     try:
-        return DQNConfig.from_dict(data, source=str(path))
+        return config_from_dict(data, source=str(path))
     except (TypeError, ValueError) as exc:
         raise RunFolderError(str(exc)) from None
 
@@ -211,12 +246,12 @@ def run_state(run_dir: str | Path, cfg: DQNConfig) -> RunState:
     run_dir = Path(run_dir)
     if (run_dir / "config.json").exists():
         check_config(read_config(run_dir), cfg, run_dir)
-    if not all((run_dir / f).exists() for f in FINISHED_FILES):
+    if not all((run_dir / f).exists() for f in finished_files(cfg)):
         return "open"
     summary = read_json(run_dir / "summary.json")
     if summary.get("episodes") != cfg.n_episodes:
         return "open"
-    return "finished" if semantics_of(summary) == TRAINING_SEMANTICS else "stale"
+    return "finished" if semantics_of(summary) == semantics_key(cfg) else "stale"
 
 
 def is_finished(run_dir: str | Path, cfg: DQNConfig) -> bool:
@@ -226,7 +261,7 @@ def is_finished(run_dir: str | Path, cfg: DQNConfig) -> bool:
         summary = read_json(Path(run_dir) / "summary.json")
         named = summary.get("semantics") or f"code fingerprint {summary.get('code')!r}"
         raise StaleRunError(f"{run_dir}: trained under other training semantics ({named}; today's "
-                            f"{TRAINING_SEMANTICS!r}); results of different training are never mixed: delete "
+                            f"{semantics_key(cfg)!r}); results of different training are never mixed: delete "
                             "the run folder (or use another root) to retrain it")
     return state == "finished"
 
@@ -245,7 +280,8 @@ def read_summary(run_dir: str | Path) -> dict[str, Any]:
     return read_json(Path(run_dir) / "summary.json")
 
 
-__all__ = ["TRAINING_SEMANTICS", "TRAINING_ARITHMETIC", "REFERENCE_ARITHMETIC", "ARITHMETICS", "BIT_KEYS",
+__all__ = ["TRAINING_SEMANTICS", "ROOM_TRAINING_SEMANTICS", "ROOM_FINISHED_FILES", "config_from_dict",
+           "finished_files", "semantics_key", "TRAINING_ARITHMETIC", "REFERENCE_ARITHMETIC", "ARITHMETICS", "BIT_KEYS",
            "arithmetic_of", "same_bits_expected", "LEGACY_CODE", "FINISHED_FILES", "RunState", "RunFolderError", "StaleRunError",
            "grid_name", "format_value", "run_name", "config_run_name", "config_diff", "check_config", "read_json",
            "read_config", "write_json", "semantics_of", "run_state", "is_finished", "split_runs", "read_summary"]

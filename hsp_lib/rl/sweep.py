@@ -22,6 +22,11 @@ The grid. A mapping of :class:`~hsp_lib.rl.agent.DQNConfig` fields (YAML or JSON
     checkpoint_every: 500                # a scalar is fixed for every run
     hidden: [512, 256, 64]               # (``hidden`` is one value; a list of lists is an axis)
 
+A grid with a ``room`` field is one of :class:`~hsp_lib.rl.room_config.RoomConfig` runs in the rooms with
+obstacles (``room: [dynamic-8x8, crossing-s9n1]``; ``size`` follows the room, and a per-size mapping may be
+keyed by room name instead); each trains in its task by :class:`~hsp_lib.rl.room_training.RoomTrainer`,
+one run per task, named ``<room>/<algorithm>/[...]/seed<k>``.
+
 Each run is named ``<size>x<size>/<algorithm>/[<field>=<value>,.../]seed<k>`` (the fields of the
 other axes with more than one value; :func:`hsp_lib.rl.rundir.config_run_name`) and trains in ``<root>/<name>/`` as
 :class:`~hsp_lib.rl.training.Trainer` writes it (config.json, log.csv, checkpoint.pt, model.pt,
@@ -79,10 +84,12 @@ import pandas as pd
 from ..kit.record import markdown_table
 from .agent import DQNConfig
 from .raysession import probe, ray_session  # noqa: F401  (the sweep's Ray connection; importable from here)
-from .rundir import config_run_name, format_value, is_finished
+from .room_config import RoomConfig
+from .rundir import config_from_dict, config_run_name, format_value, is_finished
 from .training import population_key
 
 FIELDS = [f.name for f in dataclasses.fields(DQNConfig)]
+ROOM_FIELDS = [f.name for f in dataclasses.fields(RoomConfig)]
 MARKER = ".hsp-sweep-{}"  # written by the driver in root for one sweep; every task checks it sees it
 ATTEMPTS = "sweep_attempts.jsonl"
 LOCK = ".sweep.lock"
@@ -93,11 +100,13 @@ class SweepError(RuntimeError):
 
 
 # ----------------------------------------------------------------------------- the grid
-def _check_field(name: str, source: str) -> None:
-    if name not in FIELDS:
-        close = difflib.get_close_matches(name, FIELDS, n=1)
+def _check_field(name: str, source: str, room: bool = False) -> None:
+    known = ROOM_FIELDS if room else FIELDS
+    if name not in known:
+        close = difflib.get_close_matches(name, ROOM_FIELDS, n=1)
         hint = f" (did you mean {close[0]!r}?)" if close else ""
-        raise ValueError(f"{source}: unknown DQNConfig field {name!r}{hint}; known fields: {', '.join(FIELDS)}")
+        what = "RoomConfig" if room else "DQNConfig"
+        raise ValueError(f"{source}: unknown {what} field {name!r}{hint}; known fields: {', '.join(known)}")
 
 
 def _is_axis(name: str, value: Any) -> bool:
@@ -112,14 +121,15 @@ def expand(grid: Mapping[str, Any], source: str = "grid") -> dict[str, DQNConfig
         raise ValueError(f"{source}: a grid is a mapping of DQNConfig fields to values, not {type(grid).__name__}")
     if not grid:
         raise ValueError(f"{source}: empty grid (no fields, so no runs)")
+    room_grid = "room" in grid
     for name in grid:
-        _check_field(str(name), source)
+        _check_field(str(name), source, room_grid)
     axes = {k: list(v) for k, v in grid.items() if _is_axis(k, v)}
     for k, v in axes.items():
         if not v:
             raise ValueError(f"{source}: axis {k!r} is an empty list: the grid has no runs")
     fixed = {k: v for k, v in grid.items() if k not in axes}
-    sizes = axes.get("size", [fixed.get("size", DQNConfig.size)])
+    sizes = axes.get("room" if room_grid else "size", [fixed.get("room" if room_grid else "size", DQNConfig.size)])
     for k, v in fixed.items():
         if isinstance(v, Mapping):
             missing = [s for s in sizes if s not in v and str(s) not in v]
@@ -130,11 +140,19 @@ def expand(grid: Mapping[str, Any], source: str = "grid") -> dict[str, DQNConfig
     keys = list(axes)
     for values in itertools.product(*(axes[k] for k in keys)):
         point = dict(zip(keys, values))
-        size = point.get("size", fixed.get("size", DQNConfig.size))
+        key = "room" if room_grid else "size"
+        size = point.get(key, fixed.get(key, DQNConfig.size))
         d = {k: (v.get(size, v.get(str(size))) if isinstance(v, Mapping) else v) for k, v in fixed.items()}
         d.update(point)
+        if room_grid and "size" not in d:
+            from .rooms import get_room
+
+            try:
+                d["size"] = get_room(d["room"]).size
+            except ValueError as exc:
+                raise ValueError(f"{source}: run {point}: {exc}") from None
         try:
-            cfg = DQNConfig.from_dict(d, source=source)
+            cfg = config_from_dict(d, source=source)
         except (TypeError, ValueError) as exc:
             raise ValueError(f"{source}: run {point}: {exc}") from None
         configs[config_run_name(cfg, named)] = cfg
@@ -144,7 +162,7 @@ def expand(grid: Mapping[str, Any], source: str = "grid") -> dict[str, DQNConfig
 def varying_fields(configs: Iterable[DQNConfig]) -> list[str]:
     """The DQNConfig fields whose value differs between the given configs, in field order."""
     dicts = [c.to_dict() for c in configs]
-    return [k for k in FIELDS if len({json.dumps(d[k]) for d in dicts}) > 1]
+    return [k for k in ROOM_FIELDS if len({json.dumps(d.get(k)) for d in dicts}) > 1]
 
 
 def as_runs(configs_or_grid: Any, source: str = "grid") -> dict[str, DQNConfig]:
@@ -243,7 +261,7 @@ def _train_task(names: list[str], cfg_dicts: list[dict], root: str, marker: str,
     if not (Path(root) / MARKER.format(marker)).exists():
         raise SweepError(f"results folder {root} is not the driver's on node {node}: on a cluster the sweep "
                          "root must be the same shared folder (e.g. an NFS mount) at the same path on every node")
-    configs = [DQNConfig.from_dict(d) for d in cfg_dicts]
+    configs = [config_from_dict(d) for d in cfg_dicts]
     dirs = [Path(root) / n for n in names]
     with _locked(dirs, lock_timeout_s):
         todo = [i for i, (c, d) in enumerate(zip(configs, dirs)) if not is_finished(d, c)]
@@ -254,8 +272,13 @@ def _train_task(names: list[str], cfg_dicts: list[dict], root: str, marker: str,
                 fh.write(json.dumps(attempt) + "\n")
         if todo:  # a cancel (SIGINT) or SIGTERM: the trainer saves each run where it is, then raises
             with stop_on_signals() as stop:
-                train_population([configs[i] for i in todo], [dirs[i] for i in todo], progress=False, device=device,
-                                 stop=stop)
+                if isinstance(configs[todo[0]], RoomConfig):  # a room run trains alone (populations())
+                    from .room_training import train_room_runs
+
+                    train_room_runs([configs[i] for i in todo], [dirs[i] for i in todo], stop=stop)  # type: ignore[misc]
+                else:
+                    train_population([configs[i] for i in todo], [dirs[i] for i in todo], progress=False,
+                                     device=device, stop=stop)
     return [{"name": n, "node": node, "pid": os.getpid(), "trained": i in todo} for i, n in enumerate(names)]
 
 
@@ -270,7 +293,8 @@ def populations(runs: Mapping[str, DQNConfig], slots: int, population: int | Non
     as many populations per key as there are task slots; most expensive first."""
     by_size: dict[tuple, list[str]] = {}
     for name, cfg in runs.items():
-        by_size.setdefault(population_key(cfg), []).append(name)
+        key = ("room", name) if isinstance(cfg, RoomConfig) else population_key(cfg)  # room runs: one per task
+        by_size.setdefault(key, []).append(name)
     out = []
     for names in by_size.values():
         names.sort(key=lambda n: -_cost(runs[n]))
@@ -480,6 +504,9 @@ def results_table(runs: Mapping[str, DQNConfig], dirs: Mapping[str, Path], summa
     vary = [k for k in varying_fields(runs.values()) if k not in ("size", "algorithm", "seed")]
     rows = []
     for name, cfg in runs.items():
+        if isinstance(cfg, RoomConfig):
+            rows.append(_room_row(name, cfg, dirs[name], summaries[name], vary))
+            continue
         net, _ = load_model(dirs[name], cfg.size)
         ev = evaluate(net, cfg.size, cfg.max_steps)
         s = summaries[name]
@@ -497,7 +524,27 @@ def results_table(runs: Mapping[str, DQNConfig], dirs: Mapping[str, Path], summa
     return pd.DataFrame(rows)
 
 
-COLUMN_FORMATS = {"success_pct": "{:.2f}", "path_ratio": "{:.3f}", "wall_s": "{:.1f}"}
+def _room_row(name: str, cfg: RoomConfig, run_dir: Path, summary: Mapping[str, Any], vary: list[str]) -> dict[str, Any]:
+    """A room run's row: its greedy evaluation (``evaluation.csv.gz``) as rates, beside the empty rooms' columns."""
+    from .room_training import read_evaluation
+
+    ev = read_evaluation(run_dir, cfg)
+    rates = ev.rates()
+    ratio = rates["path_over_optimum"]
+    row: dict[str, Any] = {"run": name, "size": cfg.size, "algorithm": cfg.algorithm, "room": cfg.room}
+    row.update({k: format_value(getattr(cfg, k)) if k == "hidden" else getattr(cfg, k) for k in vary if k != "room"})
+    row.update({
+        "seed": cfg.seed, "episodes": int(summary["episodes"]),
+        "success_pct": round(100 * rates["success_rate"], 2),
+        "succeeded": int((ev.outcome == 0).sum()), "starts": len(ev.outcome),
+        "collision_pct": round(100 * rates["collision_rate"], 2), "timeout_pct": round(100 * rates["timeout_rate"], 2),
+        "path_ratio": round(ratio, 4) if math.isfinite(ratio) else None,
+        "train_steps": int(summary["env_steps"]), "wall_s": round(float(summary["wall_s"]), 1),
+    })
+    return row
+
+
+COLUMN_FORMATS = {"success_pct": "{:.2f}", "collision_pct": "{:.2f}", "timeout_pct": "{:.2f}", "path_ratio": "{:.3f}", "wall_s": "{:.1f}"}
 
 
 def table_markdown(table: pd.DataFrame) -> str:
