@@ -216,9 +216,11 @@ def test_held_out_layouts_are_never_training_layouts():
         R.eval_layouts("dynamic-8x8")
 
 
-def test_trainer_refuses_obstacle_rooms():
+def test_make_trainer_checks_the_room():
     for room in R.OBSTACLE_ROOMS:
-        with pytest.raises(ValueError, match=f"room '{room}'.*cannot be trained yet.*empty room"):
+        with pytest.raises(ValueError, match=f"room '{room}': the room trainer trains one run"):
             room_training.make_trainer(room, [], [])
+        with pytest.raises(ValueError, match=f"room '{room}': needs a RoomConfig with room='{room}'"):
+            room_training.make_trainer(room, [SimpleNamespace(size=8)], ["/nonexistent"])
     with pytest.raises(ValueError, match="'size' = 8 does not fit room 'empty-16x16'"):
         room_training.make_trainer("empty-16x16", [SimpleNamespace(size=8)], ["/nonexistent"])  # checked before torch loads

@@ -499,22 +499,3 @@ def minigrid_env(room: str | RoomSpec, max_steps: int = MAX_STEPS, **kwargs) -> 
     """Plain minigrid's env of the room (no kit code), with ``max_steps`` (the kit's 50 by default)."""
     spec = get_room(room)
     return gym.make(spec.minigrid_id, max_steps=check_max_steps(max_steps), **kwargs)
-
-
-# ----------------------------------------------------------------------------- the trainer's limits
-TRAINER_LIMIT = (
-    "the population trainer (hsp_lib.rl.training, popnet) assumes the empty room: its replay memory stores "
-    "(x, y, dir) states, its first layer computes W @ obs as W @ base + the agent cell's columns with the "
-    "empty room's constant base, and its batched grid has no walls or balls. Training here needs per-layout "
-    "observations (the dense first layer, or the layout's base per transition), a batched twin of this room's "
-    "dynamics and a room-aware sampler; see docs/obstacles.md"
-)
-
-
-def check_trainable(room: str | RoomSpec) -> RoomSpec:
-    """The room's spec if the kit's trainer can train on it (the empty rooms); else a ValueError naming the
-    room and why (the obstacle rooms, until the trainer learns per-layout observations)."""
-    spec = get_room(room)
-    if spec.kind != "empty":
-        raise ValueError(f"room {spec.name!r} ({spec.minigrid_id}) cannot be trained yet: {TRAINER_LIMIT}")
-    return spec

@@ -35,3 +35,10 @@ notebooks:
     # what is open and its cost: tens of CPU-hours on 2 cores), which resumes; this notebook then analyses
     # whatever is finished and says "partial" while runs are open.
     parameters: {workers: 2, train: false}
+  10_obstacles:
+    expected_minutes: 0.5  # analyses the finished runs under results/obstacles/runs; it does not train (train: false)
+    timeout_s: 259200  # with -p train true its training cell runs for days: three days per cell
+    # The study's runs are trained by `python -m hsp_lib.rl.obstacle_study --workers N` (resumes; `--status` gives
+    # what is open and its projected CPU-hours); this notebook then analyses whatever is finished and says how
+    # many runs are missing.
+    parameters: {train: false}

@@ -38,3 +38,7 @@ notebooks:
                  readings_16: ["a"], min_readings_16: 1, seeds_16: 2, seeds_16_max: 2, episodes_16: 10, n_boot: 500,
                  checkpoint_every: 10, variant_stages: ["16x16-factorial", "8x8-template"], factorial_seeds: 1,
                  screen_seeds: 1}
+  10_obstacles:
+    expected_minutes: 1.5
+    parameters: {rooms: ["dynamic-8x8", "crossing-s9n1"], cell_seeds: 1, cell_seeds_max: 1, episodes_small: 4, eval_obstacle_seeds: 1,
+                 train: true, workers: 2, checkpoint_every: 2, n_boot: 500}

@@ -1,0 +1,162 @@
+"""The obstacle rooms' trainer and study: runs train and resume bit for bit, run folders are judged as room
+runs, the plan is the documented one, and the analysis decides only what the data decide."""
+import gzip
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from hsp_lib.rl import obstacle_analysis as oa
+from hsp_lib.rl import obstacle_study as ost
+from hsp_lib.rl import rooms as R
+from hsp_lib.rl import rundir
+from hsp_lib.rl.agent import DQNConfig
+from hsp_lib.rl.room_config import RoomConfig, room_config
+from hsp_lib.rl.room_training import RoomTrainer, make_trainer, read_evaluation
+from hsp_lib.rl.study.plan import PROFILE_READING, READINGS
+
+TINY = dict(n_episodes=4, checkpoint_every=2, memory=200, batch_size=16, learning_starts=16, max_steps=20,
+            hidden=(16, 8), eval_obstacle_seeds=1)
+PROFILE = dict(READINGS[PROFILE_READING].fields)
+
+
+def _log(path):
+    return pd.read_csv(path).drop(columns=["wall_s"])
+
+
+@pytest.mark.parametrize("room,algorithm,extra", [("dynamic-8x8", "hsp-dqn", {}),
+                                                  ("crossing-s9n1", "reverse", {"target_update": 3}),
+                                                  ("dynamic-8x8", "hsp-gated", {"loss_reduction": "mean"})])
+def test_room_run_trains_and_resumes_bit_for_bit(tmp_path, room, algorithm, extra):
+    cfg = room_config(room, algorithm=algorithm, seed=3, **{**PROFILE, **TINY, **extra})
+    full = RoomTrainer(cfg, tmp_path / "full").train()
+    # cut after 3 episodes: the checkpoint is of episode 2, the log has a third row to be redone
+    assert RoomTrainer(cfg, tmp_path / "cut").train(stop_after=3)["episodes"] == 3
+    assert rundir.run_state(tmp_path / "cut", cfg) == "open"
+    cut = RoomTrainer(cfg, tmp_path / "cut").train()  # resumes from episode 2 and redoes episode 3
+    a, b = _log(tmp_path / "full" / "log.csv"), _log(tmp_path / "cut" / "log.csv")
+    pd.testing.assert_frame_equal(a, b)
+    assert len(a) == 4 and full["updates"] > 0 and full["updates"] == cut["updates"]
+    wa, wb = (torch.load(tmp_path / k / "model.pt") for k in ("full", "cut"))
+    assert all(torch.equal(wa[k], wb[k]) for k in wa)
+    ea, eb = (read_evaluation(tmp_path / k, cfg) for k in ("full", "cut"))
+    assert np.array_equal(ea.outcome, eb.outcome) and np.array_equal(ea.steps, eb.steps)
+    assert rundir.run_state(tmp_path / "cut", cfg) == "finished"
+    assert isinstance(rundir.read_config(tmp_path / "cut"), RoomConfig)
+    # the episodes ran in the room: its start states, its reset seeds below the evaluation seeds
+    lay_starts = {tuple(s) for s in R.start_states(R.empty_layout(room)).tolist()} if room.startswith("dynamic") else None
+    assert (a.reset_seed < R.EVAL_SEED_BASE).all()
+    if lay_starts:
+        assert all(tuple(r) in lay_starts for r in a[["start_x", "start_y", "start_dir"]].to_numpy().tolist())
+    else:
+        for seed, x, y in a[["reset_seed", "start_x", "start_y"]].to_numpy():
+            assert R.cell_distance(R.layout(room, int(seed)))[x, y] > 0
+    n_starts = len(R.start_states(R.empty_layout(room))) if room.startswith("dynamic") else None
+    if n_starts:
+        assert len(ea.outcome) == n_starts  # one obstacle seed, every start
+
+
+def test_another_config_in_a_run_folder_is_refused(tmp_path):
+    cfg = room_config("crossing-s9n1", algorithm="dqn", **{**PROFILE, **TINY})
+    RoomTrainer(cfg, tmp_path).train(stop_after=2)
+    other = room_config("crossing-s9n1", algorithm="dqn", **{**PROFILE, **TINY, "seed": 1})
+    with pytest.raises(rundir.RunFolderError, match="'seed': \\(0, 1\\)"):
+        RoomTrainer(other, tmp_path).train()
+
+
+def test_room_config_names_the_bad_field():
+    with pytest.raises(ValueError, match="'size' = 16: must be 9, the grid size of room 'crossing-s9n1'"):
+        RoomConfig(room="crossing-s9n1", size=16)
+    with pytest.raises(ValueError, match="'room' = 'empty-8x8': must be one of"):
+        RoomConfig(room="empty-8x8", size=8)
+    with pytest.raises(ValueError, match="'loss_reduction' = 'keras_per_sample': not implemented"):
+        room_config("dynamic-8x8", loss_reduction="keras_per_sample")
+    with pytest.raises(ValueError, match="'algorithm' = 'hsp-distance'"):
+        room_config("dynamic-8x8", algorithm="hsp-distance")
+    with pytest.raises(ValueError, match="RoomConfig field 'gamma' = 0"):
+        room_config("dynamic-8x8", gamma=0)
+    with pytest.raises(ValueError, match="unknown DQNConfig field"):
+        RoomConfig.from_dict({"room": "dynamic-8x8", "size": 8, "rooms": 1})
+    cfg = room_config("crossing-s11n5", seed=4)
+    assert RoomConfig.from_dict(json.loads(cfg.to_json())) == cfg and cfg != DQNConfig()
+    assert rundir.config_run_name(cfg) == "crossing-s11n5/hsp-dqn/seed4"
+    with pytest.raises(ValueError, match="needs a RoomConfig with room='dynamic-8x8'"):
+        make_trainer("dynamic-8x8", [cfg], ["/nonexistent"])
+
+
+def test_the_plan_is_the_documented_one():
+    plan = ost.ObstaclePlan()
+    runs = ost.study_runs(plan)
+    assert len(runs) == 4 * 4 * 5
+    cells = {(c.room, c.algorithm) for c in runs.values()}
+    assert cells == {(r, a) for r in ost.ROOMS for a in ("dqn", "hsp-dqn", "hsp-gated", "reverse")}
+    for name, c in runs.items():
+        assert name == f"{c.room}/{c.algorithm}/seed{c.seed}" and 0 <= c.seed < 5
+        assert c.n_episodes == {"dynamic-8x8": 3000, "dynamic-16x16": 8000, "crossing-s9n1": 3000,
+                                "crossing-s11n5": 8000}[c.room]
+        assert all(getattr(c, k) == v for k, v in PROFILE.items()) and c.eval_obstacle_seeds == 10
+    assert ost.EPISODES["dynamic-16x16"] == 8000  # the paper's budget on its grid
+    with pytest.raises(ValueError, match="rooms \\['dynamic-9x9'\\]"):
+        ost.ObstaclePlan(rooms=("dynamic-9x9",))
+    # a cell whose interval over 5 seeds is wider than +-10 points asks for 10
+    df = pd.DataFrame({"room": "dynamic-8x8", "algorithm": ["dqn"] * 5 + ["reverse"] * 5, "seed": list(range(5)) * 2,
+                       "success_pct": [0, 90, 10, 80, 40] + [50, 51, 50, 52, 50]})
+    assert oa.seeds_needed(df, plan) == {("dynamic-8x8", "dqn"): 10}
+    assert len(ost.study_runs(plan, oa.seeds_needed(df, plan))) == 80 + 5
+
+
+def test_the_analysis_decides_only_what_the_data_decide():
+    rng = np.random.default_rng(0)
+    rows = []
+    for room, shift in (("dynamic-8x8", 30.0), ("crossing-s9n1", 0.0)):
+        for alg in ("dqn", "hsp-dqn"):
+            for seed in range(5):
+                rows.append({"room": room, "algorithm": alg, "seed": seed,
+                             "success_pct": 40 + (shift if alg == "hsp-dqn" else 0) + rng.normal(0, 3)})
+    d = oa.differences(pd.DataFrame(rows), n_boot=500)
+    got = dict(zip(d.room, d.decision))
+    assert got["dynamic-8x8"] == "holds" and d.exact.all()
+    assert got["crossing-s9n1"] == "not decided"  # no shift: the test does not reject
+    lines = oa.verdict(d, 20, 30)
+    assert lines[0].startswith("**Status: partial.** 20 of 30") and "10 missing" in lines[0]
+    assert "better than DQN in dynamic-8x8" in lines[1] and "not decided in crossing-s9n1" in lines[1]
+    assert oa.verdict(d.iloc[0:0], 0, 80)[1].startswith("**Not decided:**")
+
+
+def test_status_projects_the_open_runs(tmp_path):
+    plan = ost.ObstaclePlan(rooms=("crossing-s9n1",), algorithms=("dqn",), seeds=2, episodes={"crossing-s9n1": 4})
+    runs = ost.study_runs(plan)
+    t = ost.status_table(runs, tmp_path)
+    assert list(t.state) == ["open", "open"] and set(t.projection) == {"prior"}
+    assert t.cpu_h_left.gt(0).all()
+    text = ost.status_text(t)
+    assert "0 of 2 runs finished" in text and "1: " in text
+    assert ost.makespan_h([3.0, 1.0, 1.0, 1.0], 2) == 3.0 and ost.makespan_h([1.0] * 4, 2) == 2.0
+
+
+def test_bfs_distance_cache_is_per_layout_and_read_only():
+    a, b = R.layout("crossing-s11n5", 1), R.layout("crossing-s11n5", 2)
+    assert a.fingerprint != b.fingerprint
+    da, db = R._distance_of(a), R._distance_of(b)
+    assert np.array_equal(da, R.cell_distance(a)) and np.array_equal(db, R.cell_distance(b))
+    with pytest.raises(ValueError):
+        da[1, 1] = 5
+
+
+@pytest.mark.slow
+def test_the_study_through_the_sweep(tmp_path, monkeypatch):
+    monkeypatch.setenv("RAY_TMPDIR", str(tmp_path / "ray"))
+    plan = ost.ObstaclePlan(rooms=("dynamic-8x8", "crossing-s9n1"), algorithms=("dqn", "reverse"), seeds=1,
+                            max_seeds=1, episodes={"dynamic-8x8": 3, "crossing-s9n1": 3}, eval_obstacle_seeds=1,
+                            checkpoint_every=2)
+    runs = ost.study_runs(plan)
+    res = ost.train(runs, tmp_path / "runs", workers=2, progress=False)
+    assert set(res.trained) == set(runs) and {"collision_pct", "timeout_pct", "room"} <= set(res.table.columns)
+    again = ost.train(runs, tmp_path / "runs", workers=2, progress=False)
+    assert again.trained == []  # finished runs are skipped
+    a = oa.analyse(runs, tmp_path / "runs", n_boot=200)
+    assert a.n_finished == 4 and a.n_missing == 0 and len(a.diffs) == 2
+    with gzip.open(tmp_path / "runs" / "dynamic-8x8/dqn/seed0/evaluation.csv.gz", "rt") as fh:
+        assert fh.readline().strip() == "x,y,dir,seed,outcome,steps,optimal"
