@@ -72,7 +72,7 @@ rec.table(status, "obstacles_status")
 # optimum (1 is a shortest path; in the dynamic rooms a detour around a ball counts against it).
 
 # %%
-text = (f"Reading ({plan.reading}) of the paper's open choices; {plan.seeds} seeds per cell ({plan.max_seeds} where the "
+text = (f"Rooms: {', '.join(plan.rooms)}. Reading ({plan.reading}) of the paper's open choices; {plan.seeds} seeds per cell ({plan.max_seeds} where the "
         f"interval is wider than +-{plan.ci_halfwidth:g} points); budgets {dict(plan.episodes)} episodes.")
 a = oa.analyse(runs, root, text, n_boot=n_boot)
 rec.metric("runs", {"planned": len(runs), "finished": a.n_finished, "missing": a.n_missing})

@@ -403,6 +403,23 @@ def test_08_open_choices_numbers(smoke_results):
         assert (smoke_results / "figures" / f"{fig}.png").exists()
 
 
+@pytest.mark.notebook
+def test_10_obstacles_numbers(smoke_results):
+    m = metrics(smoke_results, "10_obstacles")
+    # smoke plan: dynamic-8x8 and crossing-s9n1 x 4 algorithms x 1 seed, 4 episodes each, trained through the sweep
+    assert m["runs"] == {"planned": 8, "finished": 8, "missing": 0}
+    assert m["verdict"][0].startswith("**Status: complete.** 8 of 8")
+    import pandas as pd
+    runs = pd.read_csv(smoke_results / "tables" / "obstacles_runs.csv")
+    assert set(runs.room) == {"dynamic-8x8", "crossing-s9n1"} and (runs.episodes == 4).all()
+    assert ((runs.success_pct + runs.collision_pct + runs.timeout_pct - 100).abs() < 1e-6).all()
+    assert (runs[runs.room == "crossing-s9n1"].collision_pct == 0).all()  # a bump into a wall is a no-op there
+    diffs = pd.read_csv(smoke_results / "tables" / "obstacles_minus_dqn.csv")
+    assert len(diffs) == 6 and set(diffs.decision) == {"not decided"}  # one seed against one decides nothing
+    assert "## Rooms with obstacles (notebook 10)" in (smoke_results / "10_obstacles" / "paper_vs_kit.md").read_text()
+    assert (smoke_results / "figures" / "obstacles_forest_minus_dqn.png").exists()
+
+
 def test_the_report_joins_the_sections_in_notebook_order(tmp_path, monkeypatch):
     monkeypatch.setattr(runner, "notebook_names", lambda: ["03_evaluation", "05_angle_algorithm", "08_open_choices"])
     assert runner.write_report(tmp_path) is None  # no section: no report

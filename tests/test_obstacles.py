@@ -123,6 +123,11 @@ def test_the_analysis_decides_only_what_the_data_decide():
     assert lines[0].startswith("**Status: partial.** 20 of 30") and "10 missing" in lines[0]
     assert "better than DQN in dynamic-8x8" in lines[1] and "not decided in crossing-s9n1" in lines[1]
     assert oa.verdict(d.iloc[0:0], 0, 80)[1].startswith("**Not decided:**")
+    curves = pd.DataFrame({"room": "crossing-s11n5", "algorithm": ["dqn", "dqn", "reverse"], "seed": [0, 1, 0],
+                           "train_before_pct": [40.0, 50.0, 80.0], "train_last_pct": [50.0, 52.0, 81.0]})
+    lim = oa.budget_limited(curves)
+    assert list(lim.budget_limited) == [True, False]  # DQN's mean still rises by 6 points, reverse's by 1
+    assert "Budget-limited" in oa.verdict(d, 20, 20, lim)[-1] and "crossing-s11n5/dqn" in oa.verdict(d, 20, 20, lim)[-1]
 
 
 def test_status_projects_the_open_runs(tmp_path):

@@ -30,6 +30,8 @@ VALUES = ("success_pct", "collision_pct", "timeout_pct", "path_ratio", "train_st
 """The per-run values a cell summarises (greedy success, collision and timeout rates in points of all
 evaluation episodes; path length over the static optimum on the successes; training steps; wall seconds)."""
 BASELINE = "dqn"
+MIN_CURVE_EPISODES = 200
+"""Runs shorter than this are not judged budget-limited (a tenth of their episodes is too few to tell)."""
 FLAT_PTS = 5.0
 """A run's training success over its last tenth of episodes more than this many points above the tenth
 before counts as still rising (a cell whose mean still rises is reported as budget-limited)."""
@@ -55,7 +57,8 @@ def collect(runs: Mapping[str, RoomConfig], root: str | Path) -> pd.DataFrame:
                      "train_steps": int(summary["env_steps"]), "wall_s": float(summary["wall_s"]),
                      "eval_wall_s": float(summary.get("eval_wall_s", float("nan"))),
                      "train_last_pct": 100 * float(log.success.iloc[-tenth:].mean()),
-                     "train_before_pct": 100 * float(log.success.iloc[-2 * tenth:-tenth].mean()) if len(log) >= 2 else float("nan")})
+                     "train_before_pct": (100 * float(log.success.iloc[-2 * tenth:-tenth].mean())
+                                          if len(log) >= MIN_CURVE_EPISODES else float("nan"))})
     cols = ["run", "room", "algorithm", "seed", "episodes", "eval_episodes", *VALUES, "eval_wall_s",
             "train_last_pct", "train_before_pct"]
     return pd.DataFrame(rows, columns=cols)
@@ -85,7 +88,7 @@ def budget_limited(df: pd.DataFrame) -> pd.DataFrame:
     g = df.groupby(["room", "algorithm"], sort=False)
     out = g.agg(n=("seed", "size"), train_before_pct=("train_before_pct", "mean"),
                 train_last_pct=("train_last_pct", "mean")).reset_index()
-    out["budget_limited"] = out.train_last_pct - out.train_before_pct > FLAT_PTS
+    out["budget_limited"] = (out.train_last_pct - out.train_before_pct > FLAT_PTS).fillna(False).astype(bool)
     return out
 
 
@@ -241,7 +244,7 @@ def report_section(lines: list[str], cells: pd.DataFrame, diffs: pd.DataFrame, p
 
     out = ["## Rooms with obstacles (notebook 10)", "",
            "The paper's future work, measured: DQN, HSP-DQN with levels by path distance, HSP-gated and the reverse "
-           "curriculum in Dynamic-Obstacles 8x8 and 16x16 and in SimpleCrossing S9N1 and S11N5. " + plan_text, ""]
+           "curriculum in rooms with moving balls (Dynamic-Obstacles) and with walls (SimpleCrossing). " + plan_text, ""]
     out += [f"- {line}" for line in lines] + [""]
     succ = cells[cells.value == "success_pct"] if len(cells) else cells
     if len(succ):
