@@ -151,17 +151,32 @@ def test_bfs_distance_cache_is_per_layout_and_read_only():
 
 
 @pytest.mark.slow
-def test_the_study_through_the_sweep(tmp_path, monkeypatch):
-    monkeypatch.setenv("RAY_TMPDIR", str(tmp_path / "ray"))
+def test_the_study_through_the_sweep(ray_local, tmp_path):
     plan = ost.ObstaclePlan(rooms=("dynamic-8x8", "crossing-s9n1"), algorithms=("dqn", "reverse"), seeds=1,
                             max_seeds=1, episodes={"dynamic-8x8": 3, "crossing-s9n1": 3}, eval_obstacle_seeds=1,
                             checkpoint_every=2)
     runs = ost.study_runs(plan)
-    res = ost.train(runs, tmp_path / "runs", workers=2, progress=False)
+    res = ost.train(runs, tmp_path / "runs", workers=2, address=ray_local, progress=False)
     assert set(res.trained) == set(runs) and {"collision_pct", "timeout_pct", "room"} <= set(res.table.columns)
-    again = ost.train(runs, tmp_path / "runs", workers=2, progress=False)
+    again = ost.train(runs, tmp_path / "runs", workers=2, address=ray_local, progress=False)
     assert again.trained == []  # finished runs are skipped
     a = oa.analyse(runs, tmp_path / "runs", n_boot=200)
     assert a.n_finished == 4 and a.n_missing == 0 and len(a.diffs) == 2
     with gzip.open(tmp_path / "runs" / "dynamic-8x8/dqn/seed0/evaluation.csv.gz", "rt") as fh:
         assert fh.readline().strip() == "x,y,dir,seed,outcome,steps,optimal"
+
+
+def test_a_sweep_grid_with_rooms():
+    from hsp_lib.rl import sweep
+
+    runs = sweep.expand({"room": ["dynamic-8x8", "crossing-s11n5"], "algorithm": ["dqn", "reverse"], "seed": [0, 1],
+                         "n_episodes": {"dynamic-8x8": 30, "crossing-s11n5": 80}, "gamma": [0.9, 0.95]})
+    assert len(runs) == 16 and all(isinstance(c, RoomConfig) for c in runs.values())
+    c = runs["crossing-s11n5/reverse/gamma=0.9/seed1"]
+    assert (c.size, c.n_episodes, c.gamma) == (11, 80, 0.9)
+    with pytest.raises(ValueError, match="unknown RoomConfig field 'rom' \\(did you mean 'room'\\?\\)"):
+        sweep.expand({"room": ["dynamic-8x8"], "rom": 1})
+    with pytest.raises(ValueError, match="unknown room 'dynamic-9x9'"):
+        sweep.expand({"room": ["dynamic-9x9"]})
+    pops = sweep.populations(runs, slots=1, population=None)
+    assert all(len(p) == 1 for p in pops) and len(pops) == 16  # a room run trains alone

@@ -212,8 +212,9 @@ def verdict(diffs: pd.DataFrame, n_finished: int, n_planned: int, limited: pd.Da
     curriculum the rooms where it beats DQN, loses to it, or where the data do not decide, and the cells
     reported as budget-limited."""
     status = "complete" if n_finished == n_planned else "partial"
-    lines = [f"**Status: {status}.** {n_finished} of {n_planned} planned runs finished; "
-             f"{n_planned - n_finished} missing."]
+    lines = [f"**Status: {status}.** {n_finished} of {n_planned} planned runs finished; {n_planned - n_finished} missing"
+             + (" (train them with `python -m hsp_lib.rl.obstacle_study --workers N`, which resumes; `--status` gives "
+                "their projected CPU-hours)." if n_finished < n_planned else ".")]
     if diffs.empty:
         lines.append("**Not decided:** no room has finished runs of both DQN and a curriculum.")
         return lines

@@ -135,7 +135,7 @@ def expand(grid: Mapping[str, Any], source: str = "grid") -> dict[str, DQNConfig
             missing = [s for s in sizes if s not in v and str(s) not in v]
             if missing:
                 raise ValueError(f"{source}: field {k!r} is given per grid size but has no value for size {missing[0]}")
-    named = [k for k, v in axes.items() if len(v) > 1 and k not in ("size", "algorithm", "seed")]
+    named = [k for k, v in axes.items() if len(v) > 1 and k not in ("size", "algorithm", "seed", "room")]
     configs: dict[str, DQNConfig] = {}
     keys = list(axes)
     for values in itertools.product(*(axes[k] for k in keys)):
@@ -175,7 +175,7 @@ def as_runs(configs_or_grid: Any, source: str = "grid") -> dict[str, DQNConfig]:
     elif isinstance(configs_or_grid, list | tuple):
         if not all(isinstance(c, DQNConfig) for c in configs_or_grid):
             raise ValueError(f"{source}: a list of runs must hold DQNConfig objects")
-        named = [k for k in varying_fields(configs_or_grid) if k not in ("size", "algorithm", "seed")]
+        named = [k for k in varying_fields(configs_or_grid) if k not in ("size", "algorithm", "seed", "room")]
         runs = {}
         for c in configs_or_grid:
             name = config_run_name(c, named)
@@ -501,7 +501,7 @@ def results_table(runs: Mapping[str, DQNConfig], dirs: Mapping[str, Path], summa
     from .evaluation import evaluate, over_optimal
     from .training import load_model
 
-    vary = [k for k in varying_fields(runs.values()) if k not in ("size", "algorithm", "seed")]
+    vary = [k for k in varying_fields(runs.values()) if k not in ("size", "algorithm", "seed", "room")]
     rows = []
     for name, cfg in runs.items():
         if isinstance(cfg, RoomConfig):
@@ -532,7 +532,7 @@ def _room_row(name: str, cfg: RoomConfig, run_dir: Path, summary: Mapping[str, A
     rates = ev.rates()
     ratio = rates["path_over_optimum"]
     row: dict[str, Any] = {"run": name, "size": cfg.size, "algorithm": cfg.algorithm, "room": cfg.room}
-    row.update({k: format_value(getattr(cfg, k)) if k == "hidden" else getattr(cfg, k) for k in vary if k != "room"})
+    row.update({k: format_value(getattr(cfg, k)) if k == "hidden" else getattr(cfg, k) for k in vary})
     row.update({
         "seed": cfg.seed, "episodes": int(summary["episodes"]),
         "success_pct": round(100 * rates["success_rate"], 2),
