@@ -180,3 +180,18 @@ def test_a_sweep_grid_with_rooms():
         sweep.expand({"room": ["dynamic-9x9"]})
     pops = sweep.populations(runs, slots=1, population=None)
     assert all(len(p) == 1 for p in pops) and len(pops) == 16  # a room run trains alone
+
+
+def test_a_stop_request_saves_where_the_run_is(tmp_path):
+    import threading
+
+    from hsp_lib.kit.interrupts import Interrupted
+
+    cfg = room_config("crossing-s9n1", algorithm="hsp-gated", seed=1, **{**PROFILE, **TINY, "checkpoint_every": 10})
+    stop = threading.Event()
+    stop.set()  # asked at once: the episode under way ends, its checkpoint is written, the run raises
+    with pytest.raises(Interrupted, match="at episode 1"):
+        RoomTrainer(cfg, tmp_path / "cut").train(stop=stop)
+    RoomTrainer(cfg, tmp_path / "cut").train()
+    RoomTrainer(cfg, tmp_path / "full").train()
+    pd.testing.assert_frame_equal(_log(tmp_path / "full" / "log.csv"), _log(tmp_path / "cut" / "log.csv"))
