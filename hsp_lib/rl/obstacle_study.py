@@ -44,11 +44,13 @@ ALGORITHMS = ROOM_ALGORITHMS
 """DQN, HSP-DQN (distance levels), HSP-gated (distance levels) and the reverse curriculum."""
 EPISODES = {"dynamic-8x8": 3000, "dynamic-16x16": 8000, "crossing-s9n1": 3000, "crossing-s11n5": 8000}
 """Training episodes per room (the module docstring and ``docs/obstacles.md`` argue them)."""
-PRIOR_MS_PER_EPISODE = {"dynamic-8x8": 360.0, "dynamic-16x16": 470.0, "crossing-s9n1": 410.0, "crossing-s11n5": 630.0}
+PRIOR_MS_PER_EPISODE = {"dynamic-8x8": 440.0, "dynamic-16x16": 720.0, "crossing-s9n1": 550.0, "crossing-s11n5": 700.0}
 """A room's training milliseconds per episode assumed for an open run before any run of the room has logged
-20 episodes: the first 30 episodes of DQN in each room on a 2-core machine shared with two other trainings
-(15-25 ms per step with an update); replaced by the logs' own rate as soon as a run has trained. Later
-episodes are shorter where the agent learns and as long where it times out, so this is a rough guide."""
+20 episodes, measured on a 2-core machine shared with two other trainings: 10-18 ms a step with an update,
+about 40 steps an episode (DQN under the profile's reading learns to avoid the balls and then times out at
+50 steps in dynamic-8x8 within 500 episodes, and times out from episode 150 on in crossing-s9n1; HSP-DQN's
+first level took 35-40 steps an episode there). Replaced by the logs' own rate as soon as a run has
+trained; a rough guide until then."""
 PRIOR_EVAL_S = {"dynamic-8x8": 15.0, "dynamic-16x16": 120.0, "crossing-s9n1": 3.0, "crossing-s11n5": 10.0}
 """A room's final greedy evaluation in seconds (10 obstacle seeds; the held-out layouts), on the same machine."""
 WORKER_COUNTS = (1, 2, 4, 8, 16)
