@@ -128,7 +128,8 @@ class FleetLiveRun:
         self.tracker = FleetTracker()
         self.timings: dict[str, list] = {}
         self.first_plan: FleetPlan | None = None
-        self.outcome, self.error = "not started", None
+        self.outcome: str = "not started"
+        self.error: str | None = None
         self.failed_robot: int | None = None
         self.stops: dict[int, bool] = {}
         self.steps = 0
@@ -231,7 +232,7 @@ class FleetLiveRun:
                     need = 3
                 if len(run) >= need:
                     x, y, h = (float(np.mean([q[0] for q in run])), float(np.mean([q[1] for q in run])), m[2])
-                    got[r] = RobotPose(x, y, h, tuple(float(u) for u in v.center), time.monotonic() - self.t0)  # type: ignore[union-attr]
+                    got[r] = RobotPose(x, y, h, tuple(float(u) for u in v.center), time.monotonic() - self.t0)
                 else:
                     reasons[r] = "frames disagree" if need == 2 else "heading contradicts the commanded turns"
             if set(got) == want:

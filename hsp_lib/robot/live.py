@@ -27,7 +27,8 @@ one: then every pixel becomes a floor position through it) comes from notebook 0
 through the floor section, or ``box``, the paper's equation 2 with one px/cm scale) and the
 simulated camera (notebook 06's hidden real-rig camera or the perfect one), refusing a floor
 section that is not the simulated camera's.
-The command line is :func:`main` (``python -m hsp_lib.robot.live --help``).
+The command line is :func:`main` (``python -m hsp_lib.robot.live --help``); with ``--robots`` it
+drives a fleet (:mod:`hsp_lib.robot.fleet_cli`).
 """
 from __future__ import annotations
 
@@ -458,6 +459,10 @@ def main(argv=None) -> int:
     the repository's, whatever the current folder; the paths given are taken from the current folder."""
     import argparse
 
+    args = sys.argv[1:] if argv is None else list(argv)
+    if any(x == "--robots" or x.startswith("--robots=") for x in args):    # a fleet: hsp_lib.robot.fleet_cli
+        from .fleet_cli import main as fleet_main
+        return fleet_main(args)
     from .simrobot import SimParams
     ap = argparse.ArgumentParser(prog="python -m hsp_lib.robot.live", formatter_class=argparse.ArgumentDefaultsHelpFormatter,
                                  description="Drive the robot to its target from the top-view camera (Section 5). "
@@ -467,6 +472,8 @@ def main(argv=None) -> int:
                                    "none: start the simulated robot")
     ap.add_argument("--camera", help="camera: device index, video file or RTSP/HTTP URL; none: simulated")
     ap.add_argument("--robot-id", type=int, default=1, help="the robot's radio id")
+    ap.add_argument("--robots", help="drive a fleet instead: a number of robots (ids 1..N) or a list of ids, e.g. 1,4,7 "
+                                     "(see --robots 3 --help)")
     ap.add_argument("--model", default=str(DEFAULT_MODEL), help="run folder of the trained HSP-DQN (model.pt + config.json)")
     ap.add_argument("--calibration", default=str(DEFAULT_CALIBRATION),
                     help="notebook 06's calibration file ('table3' for the paper's Table 3, unit reading)")
