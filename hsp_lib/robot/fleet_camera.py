@@ -11,6 +11,7 @@ A robot the simulator reports switched off is still drawn: it stands where it st
 from __future__ import annotations
 
 import json
+import math
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -102,3 +103,46 @@ class FleetSimCamera:
 
     def close(self):
         pass
+
+
+class TruthMonitor:
+    """Samples the simulated robots' true poses every ``period_s`` in a thread of its own (started by
+    :meth:`start`, ended by :meth:`stop`): ``min_distance_cm`` is the closest two robots' centres came,
+    ``collisions`` the samples at which two plates overlapped (centres nearer than a plate's diameter)."""
+
+    def __init__(self, pose_files: Sequence, period_s: float = 0.01):
+        import threading
+
+        self.pose_files = [Path(p) for p in pose_files]
+        self.period_s = period_s
+        self.min_distance_cm = math.inf
+        self.collisions = 0
+        self.samples = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, daemon=True)
+
+    def _loop(self):
+        while not self._stop.is_set():
+            try:
+                ps = [json.loads(p.read_text()) for p in self.pose_files]
+            except (OSError, json.JSONDecodeError):
+                time.sleep(self.period_s)
+                continue
+            self.samples += 1
+            hit = False
+            for i in range(len(ps)):
+                for j in range(i + 1, len(ps)):
+                    d = math.hypot(ps[i]["x"] - ps[j]["x"], ps[i]["y"] - ps[j]["y"])
+                    self.min_distance_cm = min(self.min_distance_cm, d)
+                    hit = hit or d < RIG.robot_diameter_cm
+            self.collisions += hit
+            time.sleep(self.period_s)
+
+    def start(self) -> TruthMonitor:
+        self._thread.start()
+        return self
+
+    def stop(self) -> TruthMonitor:
+        self._stop.set()
+        self._thread.join(5)
+        return self

@@ -52,15 +52,14 @@ def parse_robots(text: str) -> list[int]:
     return vals
 
 
-def parse_list(text: str | None, n: int, width: int, what: str, default) -> list[tuple]:
-    """``"x,y x,y ..."`` -> n tuples of ``width`` numbers (``default`` when None and n <= its length)."""
-    if text is None:
+def parse_list(items: list[str] | None, n: int, width: int, what: str, default) -> list[tuple]:
+    """``["x,y", "x,y", ...]`` -> n tuples of ``width`` numbers (``default`` when None and n <= its length)."""
+    if items is None:
         if n > len(default):
             raise ValueError(f"{what}: no default for {n} robots (defaults for up to {len(default)}); give one per robot")
         return [tuple(d) for d in default[:n]]
-    items = text.split()
     if len(items) != n:
-        raise ValueError(f"{what} {text!r}: {len(items)} given for {n} robots, one per robot")
+        raise ValueError(f"{what} {' '.join(items)}: {len(items)} given for {n} robots, one per robot")
     out = []
     for k, it in enumerate(items):
         try:
@@ -92,8 +91,8 @@ def main(argv=None) -> int:
     ap.add_argument("--robots", required=True, help="number of robots (ids 1..N) or a comma-separated list of ids")
     ap.add_argument("--port", help="serial port of the RF controller; none: the simulated fleet")
     ap.add_argument("--camera", help="camera of a real rig: device index, video file or URL; none: simulated")
-    ap.add_argument("--targets", help="target cells, one 'x,y' per robot, space-separated (default for up to 3 robots)")
-    ap.add_argument("--sim-poses", help="simulated robots' starts, one 'x_cm,y_cm,deg' per robot, space-separated")
+    ap.add_argument("--targets", nargs="+", help="target cells, one 'x,y' per robot (default for up to 3 robots)")
+    ap.add_argument("--sim-poses", nargs="+", help="simulated robots' starts, one 'x_cm,y_cm,deg' per robot")
     ap.add_argument("--model", default=str(DEFAULT_MODEL), help="run folder of the trained HSP-DQN")
     ap.add_argument("--calibration", default=str(DEFAULT_CALIBRATION), help="notebook 06's calibration file (with its floor section)")
     ap.add_argument("--out", default=str(DEFAULT_OUT / "fleet"), help="folder for fleet_log.json and the GIF")

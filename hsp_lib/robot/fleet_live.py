@@ -116,6 +116,11 @@ class FleetLiveRun:
         if set(targets) != set(self.ids):
             raise ValueError(f"targets name robots {sorted(targets)}, the fleet is robots {self.ids}: one target per robot")
         self.targets = {int(r): (int(c[0]), int(c[1])) for r, c in targets.items()}
+        for r, c in self.targets.items():
+            if not (0 <= c[0] < self.cfg.shape[0] and 0 <= c[1] < self.cfg.shape[1]):
+                raise ValueError(f"robot {r}: target cell {c} is outside the {self.cfg.shape[0]}x{self.cfg.shape[1]} grid")
+        if len(set(self.targets.values())) != len(self.targets):
+            raise ValueError(f"two robots have one target cell: {self.targets}")
         if tuple(planner.shape) != tuple(self.cfg.shape):
             raise ValueError(f"the planner's grid {planner.shape} is not the run's {self.cfg.shape}")
         self.truth = truth                      # callable -> {robot: (x, y, heading)} (simulator only)
@@ -503,7 +508,7 @@ def run_fleet_live(port: str | None = None, camera=None, *, robot_ids=(1, 2, 3),
         if port is None:
             if sim is None or [p.robot_id for p in sim] != ids:
                 raise ValueError(f"simulated fleet: give one SimParams per robot {ids}, in that order")
-            proc = SimRobotProcess(list(sim), workdir=None if out_dir is None else Path(out_dir) / "sim")
+            proc = SimRobotProcess(list(sim))        # its own temporary folder, removed when it ends
             port = proc.port
         fleet = Fleet(port, ids, **(link_kw or {}))
         if camera is None:

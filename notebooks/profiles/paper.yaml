@@ -35,3 +35,6 @@ notebooks:
     # what is open and its cost: tens of CPU-hours on 2 cores), which resumes; this notebook then analyses
     # whatever is finished and says "partial" while runs are open.
     parameters: {workers: 2, train: false}
+  09_fleet:
+    expected_minutes: 1
+    parameters: {}

@@ -38,3 +38,6 @@ notebooks:
                  readings_16: ["a"], min_readings_16: 1, seeds_16: 2, seeds_16_max: 2, episodes_16: 10, n_boot: 500,
                  checkpoint_every: 10, variant_stages: ["16x16-factorial", "8x8-template"], factorial_seeds: 1,
                  screen_seeds: 1}
+  09_fleet:
+    expected_minutes: 0.7
+    parameters: {sim_time_scale: 50.0}
