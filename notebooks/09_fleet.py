@@ -47,12 +47,11 @@ from IPython.display import Image, display
 
 from hsp_lib.kit.record import Recorder
 from hsp_lib.rl.training import load_model
-from hsp_lib.robot import fleet_liveplot
-from hsp_lib.robot import report as paper_report
+from hsp_lib.robot import fleet_liveplot, fleet_report
 from hsp_lib.robot.calibration import Calibration
 from hsp_lib.robot.fleet_camera import TruthMonitor
 from hsp_lib.robot.fleet_live import check_fleet_log, run_fleet_live, sim_fleet_params
-from hsp_lib.robot.live import live_floor
+from hsp_lib.robot.floorsetup import live_floor
 from hsp_lib.vision.rig import RIG
 
 n = len(robot_ids)
@@ -169,5 +168,5 @@ assert (table.moves_sent == table.moves_executed).all() and table.stop_confirmed
 assert (table.last_command == "S").all() and truth.collisions == 0 and truth.min_distance_cm > 2 * RIG.robot_radius_cm
 assert table.track_err_mean_cm.max() < 3.0
 # The paper beside the kit: this notebook's section of results/paper_vs_kit.md (the runner joins them).
-rec.path("09_fleet/paper_vs_kit.md").write_text(paper_report.fleet_section(table.round(2), rec.metrics))
+rec.path("09_fleet/paper_vs_kit.md").write_text(fleet_report.fleet_section(table.round(2), rec.metrics))
 rec.save()

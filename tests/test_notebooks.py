@@ -157,6 +157,26 @@ def test_07_live_run_numbers(smoke_results):
 
 
 @pytest.mark.notebook
+def test_09_fleet_numbers(smoke_results):
+    m = metrics(smoke_results, "09_fleet")
+    assert m["outcome"] == "reached" and m["reached"] == m["robots"] == 3
+    assert m["blind_moves"] == 0 and m["executed_twice"] == 0 and m["collisions"] == 0 and m["stops_confirmed"]
+    assert m["min_distance_cm"] > 2 * m["robot_radius_cm"] and m["track_err_mean_cm"] < 3.0
+    assert m["floor_reprojection_px"] < 1.0 and set(m["plans"]) == {"1", "2", "3"}
+    table = (smoke_results / "tables" / "table_fleet_robots.csv").read_text()
+    assert table.count("\n") == 4 and "executed_twice" in table
+    section = (smoke_results / "09_fleet" / "paper_vs_kit.md").read_text()
+    assert "the paper's future work" in section and "3 of 3 on their targets" in section
+    joined = (smoke_results / "paper_vs_kit.md").read_text()
+    assert joined.index("<!-- 08_open_choices") < joined.index("<!-- 09_fleet")
+    from PIL import Image
+    with Image.open(smoke_results / "figures" / "fleet_run.gif") as gif:
+        assert gif.n_frames == m["animation_frames"] > 0
+    log = json.loads((smoke_results / "fleet" / "fleet_log.json").read_text())
+    assert log["summary"]["outcome"] == "reached" and set(log["tracks"]) == {"1", "2", "3"}
+
+
+@pytest.mark.notebook
 def test_02_reruns_on_a_fresh_clone_of_its_runs(smoke_results, tmp_path):
     """A fresh clone has the committed run files only: what .gitignore leaves out of results/runs/
     (the plain log.csv, checkpoints) is absent. Notebook 02 run again must skip the finished runs and

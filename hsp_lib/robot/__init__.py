@@ -12,6 +12,12 @@
 - ``fleet_plan``  several robots to their targets: the network's paths, conflict-based search, ``GaveUp``
 - ``fleet_grid``  the fleet planner's grid: moves, distances, conflicts, the exact joint search
 - ``live``        the closed-loop live run of Section 5 and its CLI (``python -m hsp_lib.robot.live``)
+- ``floorsetup``  what a live run measures on (floor section or box step, the simulated camera) and the default paths
+- ``fleet_live``  several robots to their targets from the camera: every robot's pose, the fleet plan in lockstep
+- ``fleet_camera`` the simulated fleet's camera (a hand over one robot on demand) and the true poses' monitor
+- ``fleet_cli``   the live CLI driving a fleet (``python -m hsp_lib.robot.live --robots 3``)
+- ``fleet_liveplot`` the fleet run's figures: each robot's track, the GIF
+- ``fleet_report`` notebook 09's section of ``results/paper_vs_kit.md``
 - ``liveplot``    the live run's figures (20, 23, 26-28, trajectory)
 - ``report``      the robot notebooks' sections of ``results/paper_vs_kit.md`` (calibration: 06, live run: 07)
 """

@@ -19,6 +19,7 @@ from ..vision.identity import PLATE_CODE
 from .calibration import Calibration
 from .camera import CameraError
 from .fleet_live import LOG_NAME, FleetLiveConfig, FleetPlanGaveUp, run_fleet_live, save_log, sim_fleet_params
+from .floorsetup import DEFAULT_CALIBRATION, DEFAULT_MODEL, DEFAULT_OUT, live_floor
 from .link import LinkError
 from .session import PoseUnknown
 
@@ -84,8 +85,6 @@ def describe(summary: dict, log: Path, gif: Path | None) -> str:
 
 
 def main(argv=None) -> int:
-    from .live import DEFAULT_CALIBRATION, DEFAULT_MODEL, DEFAULT_OUT, live_floor
-
     ap = argparse.ArgumentParser(prog="python -m hsp_lib.robot.live --robots N",
                                  formatter_class=argparse.ArgumentDefaultsHelpFormatter, description=__doc__.split("\n")[0])
     ap.add_argument("--robots", required=True, help="number of robots (ids 1..N) or a comma-separated list of ids")

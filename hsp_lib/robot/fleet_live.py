@@ -141,6 +141,7 @@ class FleetLiveRun:
         self.replans = 0
         self.step_s: list[float] = []
         self.frames: list[np.ndarray] = []      # a frame per accepted round (the animation)
+        self.sim_report: dict | None = None     # the simulator's report once it has ended (simulator only)
 
     # ----------------------------------------------------------------------------- bookkeeping
     def event(self, ev: str, **kw):
@@ -540,5 +541,7 @@ def run_fleet_live(port: str | None = None, camera=None, *, robot_ids=(1, 2, 3),
             cam.close()
         if proc is not None:
             report = proc.stop()
+            if run is not None:
+                run.sim_report = report
     save_log(out_dir, run, summary, cfg)
     return summary, run, report

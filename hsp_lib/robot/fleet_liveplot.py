@@ -8,7 +8,7 @@ import numpy as np
 
 from .fleet_live import FleetLiveRun
 
-COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
+COLOURS = ("#0072B2", "#E69F00", "#009E73", "#CC79A7", "#56B4E9", "#D55E00")   # the Okabe-Ito palette (hsp_lib.kit.style)
 
 
 def plot_tracks(run: FleetLiveRun, ax=None):

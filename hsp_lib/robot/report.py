@@ -1,4 +1,4 @@
-"""The robot notebooks' sections of ``results/paper_vs_kit.md`` (calibration: notebook 06; live run: 07; fleet: 09).
+"""The robot notebooks' sections of ``results/paper_vs_kit.md`` (calibration: notebook 06; live run: 07).
 
 Every kit number is read from the notebook's metrics or tables, every paper number from
 ``data/paper_results.json`` or the paper's Table 3 as the notebook transcribes it.
@@ -71,25 +71,4 @@ def live_section(table11: pd.DataFrame, metrics: Mapping[str, Any]) -> str:
                      f"floor calibration {metrics['floor_wrong_cell_pct']:.1f} %; mean centre error "
                      f"{metrics['box_centre_err_mean_cm']:.2f} cm vs {metrics['floor_centre_err_mean_cm']:.2f} cm.")
     lines += ["", markdown_table(table11, floatfmt=".2f")]
-    return "\n".join(lines) + "\n"
-
-
-def fleet_section(table: pd.DataFrame, metrics: Mapping[str, Any]) -> str:
-    """Notebook 09: several robots at once, the paper's future work."""
-    for k in ("outcome", "robots", "reached", "blind_moves", "min_distance_cm", "stops_confirmed", "simulated"):
-        if k not in metrics:
-            raise KeyError(f"fleet report: metric {k!r} not recorded")
-    lines = ["## Several robots at once (notebook 09; the paper's future work)", "",
-             "- Paper: one robot at a time; several robots in one room are beyond it (its future work).",
-             f"- Kit ({'simulated robots behind one pty, as behind one RF controller; rendered camera' if metrics['simulated'] else 'real robots and camera'}, "
-             "cells and moves in floor cm through notebook 06's floor calibration): "
-             f"{int(metrics['robots'])} robots, outcome **{metrics['outcome']}**, {int(metrics['reached'])} of "
-             f"{int(metrics['robots'])} on their targets after {int(metrics['steps'])} lockstep steps "
-             f"({int(metrics['replans'])} replans); moves without a fresh pose of that robot: {int(metrics['blind_moves'])}; "
-             f"every stop confirmed from the robots' status: {bool(metrics['stops_confirmed'])}.",
-             "- Planning: each robot's path is the trained HSP-DQN's (through the zone mapping with its own target); "
-             "conflict-based search makes them conflict-free (a robot that has to give way waits).",
-             f"- Closest two robots' true centres came during the run: {metrics['min_distance_cm']:.1f} cm "
-             f"(plates touch below {2 * metrics.get('robot_radius_cm', 8.0):.0f} cm).",
-             "", markdown_table(table, floatfmt=".2f")]
     return "\n".join(lines) + "\n"
