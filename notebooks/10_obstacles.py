@@ -30,7 +30,7 @@
 results_dir: str = ""  # where figures, tables and metrics go (empty: the git-ignored results/scratch/; relative: from the repo root)
 runs_root: str = ""  # the study's run folders (empty: <results_dir>/obstacles/runs)
 rooms: list[str] = ["dynamic-8x8", "dynamic-16x16", "crossing-s9n1", "crossing-s11n5"]  # rooms of the study
-algorithms: list[str] = ["dqn", "hsp-dqn", "hsp-gated", "reverse"]  # algorithms of the study
+room_algorithms: list[str] = ["dqn", "hsp-dqn", "hsp-gated", "reverse"]  # algorithms of the study
 cell_seeds: int = 5  # seeds per cell at first
 cell_seeds_max: int = 10  # seeds of a cell whose interval is wider than +-10 points after the first ones
 episodes_small: int = 3000  # training episodes on dynamic-8x8 and crossing-s9n1 (the paper's 8x8 budget)
@@ -54,7 +54,7 @@ from hsp_lib.rl import obstacle_study as ost
 rec = Recorder("10_obstacles", results_dir)
 root = Path(runs_root) if runs_root else rec.root / "obstacles" / "runs"
 small = {"dynamic-8x8", "crossing-s9n1"}
-plan = ost.ObstaclePlan(rooms=tuple(rooms), algorithms=tuple(algorithms), seeds=cell_seeds, max_seeds=cell_seeds_max,
+plan = ost.ObstaclePlan(rooms=tuple(rooms), algorithms=tuple(room_algorithms), seeds=cell_seeds, max_seeds=cell_seeds_max,
                         episodes={r: episodes_small if r in small else episodes_large for r in rooms},
                         eval_obstacle_seeds=eval_obstacle_seeds, checkpoint_every=checkpoint_every)
 rec.metric("plan", plan.as_dict())

@@ -195,3 +195,13 @@ def test_a_stop_request_saves_where_the_run_is(tmp_path):
     RoomTrainer(cfg, tmp_path / "cut").train()
     RoomTrainer(cfg, tmp_path / "full").train()
     pd.testing.assert_frame_equal(_log(tmp_path / "full" / "log.csv"), _log(tmp_path / "cut" / "log.csv"))
+
+
+def test_notebook_parameter_rule_knows_the_room_algorithms():
+    """kit.checks may not import rl: its list of the rooms' algorithms is held to room_config's here."""
+    from hsp_lib.kit import checks
+    from hsp_lib.rl import room_config
+
+    assert checks.ROOM_ALGORITHMS == room_config.ROOM_ALGORITHMS
+    with pytest.raises(ValueError, match="room_algorithms"):
+        checks.check_values("10_obstacles", {"room_algorithms": ["dqn", "hsp-distance"]})

@@ -102,6 +102,7 @@ def read_profile(path: Path, error=ValueError) -> dict:
 
 # ----------------------------------------------------------------------------- parameter values
 ALGORITHMS = ("dqn", "hsp-dqn", "hsp-gated")
+ROOM_ALGORITHMS = (*ALGORITHMS, "reverse")  # the obstacle rooms add the reverse curriculum (hsp_lib.rl.room_config)
 
 
 def _int_in(lo, hi=None):
@@ -138,6 +139,8 @@ RULES: dict[str, tuple] = {
     "example_state": _each(_NONNEG, 3),
     "sizes": (lambda v: len(v) > 0 and all(x in (8, 16) for x in v), "a non-empty list of grid sizes, each 8 or 16"),
     "algorithms": (lambda v: len(v) > 0 and all(x in ALGORITHMS for x in v), f"a non-empty list, each one of {list(ALGORITHMS)}"),
+    "room_algorithms": (lambda v: len(v) > 0 and all(x in ROOM_ALGORITHMS for x in v),
+                        f"a non-empty list, each one of {list(ROOM_ALGORITHMS)}"),
     "skip_runs": (lambda v: all(_RUN.match(x) for x in v), "a list of 'SIZExSIZE/algorithm' names, e.g. '16x16/hsp-gated'"),
     "seeds": (lambda v: len(v) > 0 and all(x >= 0 for x in v), "a non-empty list of integers >= 0"),
     "episodes_8": _POS, "episodes_16": _POS, "gamma": _num_in(0, 1, lo_open=True), "target_update": _NONNEG,

@@ -29,11 +29,12 @@ vanishing), a failure while setting up (model, calibration, port, camera), Ctrl-
 
 Calibration (counts per cm and per degree, and the camera's floor calibration when the file has
 one: then every pixel becomes a floor position through it) comes from notebook 06's file; see
-:class:`Calibration`. :func:`live_floor` picks what the run measures on (``grid_step``: ``floor``,
+:class:`Calibration`. :func:`live_floor` (:mod:`hsp_lib.robot.floorsetup`) picks what the run measures on (``grid_step``: ``floor``,
 through the floor section, or ``box``, the paper's equation 2 with one px/cm scale) and the
 simulated camera (notebook 06's hidden real-rig camera or the perfect one), refusing a floor
 section that is not the simulated camera's.
-The command line is :func:`main` (``python -m hsp_lib.robot.live --help``).
+The command line is :func:`main` (``python -m hsp_lib.robot.live --help``); with ``--robots`` it
+drives a fleet (:mod:`hsp_lib.robot.fleet_cli`).
 """
 from __future__ import annotations
 
@@ -47,7 +48,6 @@ from pathlib import Path
 
 import numpy as np
 
-from ..rl.rundir import run_name
 from ..vision import boxes as box_mod
 from ..vision import perception
 from ..vision.gridplot import GridPlot, correction, locate
@@ -55,8 +55,8 @@ from ..vision.rig import RIG
 from . import planner
 from .calibration import Calibration
 from .camera import CameraError
+from .floorsetup import DEFAULT_CALIBRATION, DEFAULT_MODEL, DEFAULT_OUT, FLOOR_MATCH_PX, GRID_STEPS, REPO, SIM_CAMERAS, live_floor
 from .link import LinkError
-from .livefloor import FLOOR_MATCH_PX, GRID_STEPS, SIM_CAMERAS, live_floor
 from .planner import ACTION_NAMES, Room
 from .session import SENDING, Bump, Observation, PoseUnknown, Session, SessionConfig, open_session, write_log
 
@@ -73,8 +73,9 @@ SHIFTS = {"forward": lambda cm: (cm, 0.0), "backward": lambda cm: (-cm, 0.0), "r
           "left": lambda cm: (0.0, -cm)}
 """What a linear correction of ``cm`` is meant to do, (forward, right) cm in the robot's frame."""
 
-__all__ = ["ACTION_NAMES", "Bump", "FLOOR_MATCH_PX", "GRID_STEPS", "LiveConfig", "LiveRun", "Observation", "PoseUnknown",
-           "SIM_CAMERAS", "TABLE11_STAGES", "check_log", "live_floor", "run_live", "main"]
+__all__ = ["ACTION_NAMES", "Bump", "DEFAULT_CALIBRATION", "DEFAULT_MODEL", "DEFAULT_OUT", "FLOOR_MATCH_PX", "GRID_STEPS",
+           "LiveConfig", "LiveRun", "Observation", "PoseUnknown", "REPO", "SIM_CAMERAS", "TABLE11_STAGES", "check_log",
+           "live_floor", "run_live", "main"]
 
 
 @dataclass
@@ -394,10 +395,6 @@ def check_log(events: list[dict]) -> dict:
 
 
 # ----------------------------------------------------------------------------- one call: hardware or simulator
-REPO = Path(__file__).resolve().parents[2]
-DEFAULT_MODEL = REPO / "results" / "runs" / run_name(16, "hsp-dqn", 0)
-DEFAULT_CALIBRATION = REPO / "results" / "calibration" / "calibration.json"
-DEFAULT_OUT = REPO / "results" / "live" / "cli"  # git-ignored
 
 
 def run_live(port: str | None = None, camera: str | None = None, *, model_dir=DEFAULT_MODEL, calibration=None,
@@ -478,6 +475,10 @@ def main(argv=None) -> int:
     the repository's, whatever the current folder; the paths given are taken from the current folder."""
     import argparse
 
+    args = sys.argv[1:] if argv is None else list(argv)
+    if any(x == "--robots" or x.startswith("--robots=") for x in args):    # a fleet: hsp_lib.robot.fleet_cli
+        from .fleet_cli import main as fleet_main
+        return fleet_main(args)
     from .simrobot import SimParams
     ap = argparse.ArgumentParser(prog="python -m hsp_lib.robot.live", formatter_class=argparse.ArgumentDefaultsHelpFormatter,
                                  description="Drive the robot to its target from the top-view camera (Section 5). "
@@ -487,6 +488,8 @@ def main(argv=None) -> int:
                                    "none: start the simulated robot")
     ap.add_argument("--camera", help="camera: device index, video file or RTSP/HTTP URL; none: simulated")
     ap.add_argument("--robot-id", type=int, default=1, help="the robot's radio id")
+    ap.add_argument("--robots", help="drive a fleet instead: a number of robots (ids 1..N) or a list of ids, e.g. 1,4,7 "
+                                     "(see --robots 3 --help)")
     ap.add_argument("--model", default=str(DEFAULT_MODEL), help="run folder of the trained HSP-DQN (model.pt + config.json)")
     ap.add_argument("--calibration", default=str(DEFAULT_CALIBRATION),
                     help="notebook 06's calibration file ('table3' for the paper's Table 3, unit reading)")

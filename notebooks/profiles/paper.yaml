@@ -35,6 +35,9 @@ notebooks:
     # what is open and its cost: tens of CPU-hours on 2 cores), which resumes; this notebook then analyses
     # whatever is finished and says "partial" while runs are open.
     parameters: {workers: 2, train: false}
+  09_fleet:
+    expected_minutes: 1
+    parameters: {}
   10_obstacles:
     expected_minutes: 0.5  # analyses the finished runs under results/obstacles/runs; it does not train (train: false)
     timeout_s: 259200  # with -p train true its training cell runs for days: three days per cell

@@ -1,10 +1,20 @@
-"""Which floor the live run measures on: the grid step (floor calibration or the paper's box step)
-and the simulated camera, checked against each other (:func:`live_floor`; re-exported by
-:mod:`hsp_lib.robot.live`)."""
+"""What a live run measures on and where its files are: the floor section or the paper's box step, the
+simulated camera, and the repository's default model, calibration and output paths.
+
+:func:`live_floor` picks what a run measures on (``grid_step``: ``floor``, through the calibration
+file's floor section, or ``box``, the paper's equation 2 with one px/cm scale) and the simulated
+camera (notebook 06's hidden real-rig camera or the perfect one), refusing a floor section that is
+not the simulated camera's. The single-robot run (:mod:`hsp_lib.robot.live`) and the fleet run
+(:mod:`hsp_lib.robot.fleet_cli`) both use it.
+"""
 from __future__ import annotations
 
+from pathlib import Path
+
+from ..rl.rundir import run_name
 from .calibration import Calibration
 
+# ----------------------------------------------------------------------------- which floor the run measures on
 GRID_STEPS = ("floor", "box")
 """How pixels become floor cm and cells: ``floor`` through the calibration file's floor section (the
 default), ``box`` the paper's equation 2 (the step from the robot's detector box, one px/cm scale)."""
@@ -45,3 +55,10 @@ def live_floor(calibration: Calibration, grid_step: str = "floor", sim_camera: s
                              f"{floor_camera_seed}): a board at a fresh place reprojects {reproj:.1f} px off; calibrate "
                              "the same camera (notebook 06's floor_camera_seed and floor_tilt_max_deg) or use grid step 'box'")
     return cal, model, reproj
+
+
+# ----------------------------------------------------------------------------- the repository's paths
+REPO = Path(__file__).resolve().parents[2]
+DEFAULT_MODEL = REPO / "results" / "runs" / run_name(16, "hsp-dqn", 0)
+DEFAULT_CALIBRATION = REPO / "results" / "calibration" / "calibration.json"
+DEFAULT_OUT = REPO / "results" / "live" / "cli"  # git-ignored
