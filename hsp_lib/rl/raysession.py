@@ -80,6 +80,26 @@ def probe(address: str, timeout_s: float = 10.0) -> None:
                               f"{got})")
 
 
+LOCAL_START_TRIES = 3
+"""Starts of a local Ray before giving up: Ray waits a fixed 30 s for its raylet, which a loaded machine can miss."""
+
+
+def start_local(cpus: int | None = None, tries: int = LOCAL_START_TRIES) -> None:
+    """``ray.init`` of a new local Ray with ``cpus`` CPUs (default: all), retried after Ray's own "timed out
+    during startup" (its raylet did not register within Ray's fixed 30 s, as happens on a loaded machine)."""
+    import ray
+
+    for attempt in range(1, tries + 1):
+        try:
+            ray.init(address="local", num_cpus=cpus or os.cpu_count(), include_dashboard=False,
+                     object_store_memory=150 * 2 ** 20, logging_level=logging.WARNING)
+            return
+        except Exception as exc:  # Ray raises a bare Exception for this
+            if "timed out during startup" not in str(exc) or attempt == tries:
+                raise
+            ray.shutdown()
+
+
 @contextlib.contextmanager
 def ray_session(address: str | None = None, cpus: int | None = None, connect_timeout_s: float = 10.0,
                 ship_code: bool | None = None):
@@ -114,8 +134,7 @@ def ray_session(address: str | None = None, cpus: int | None = None, connect_tim
     else:
         os.environ.pop("RAY_ADDRESS", None)  # an empty RAY_ADDRESS would make ray.init look for a cluster
         # "local": a new Ray of this process's own, whatever cluster file another Ray left behind
-        ray.init(address="local", num_cpus=cpus or os.cpu_count(), include_dashboard=False, object_store_memory=150 * 2 ** 20,
-                 logging_level=logging.WARNING)
+        start_local(cpus)
     try:
         yield ray
     finally:
