@@ -78,7 +78,9 @@ class BatchedGrid:
         return self.observe()
 
     # ------------------------------------------------------------------ dynamics
-    def step(self, actions: np.ndarray):
+    def step(self, actions: np.ndarray, observe: bool = True):
+        """One step of every episode: ``(obs, reward, terminated, truncated)``; ``obs`` is None with
+        ``observe=False`` (a caller that reads the states ``x, y, d`` only)."""
         a = np.asarray(actions)
         if a.shape != (self.n,) or not np.issubdtype(a.dtype, np.integer):
             raise ValueError(f"actions must be an integer array of shape ({self.n},), got {a.dtype} {a.shape}")
@@ -102,7 +104,7 @@ class BatchedGrid:
         truncated = live & (self.steps >= self.max_steps)
         reward = np.where(terminated, 1 - 0.9 * (self.steps / self.max_steps), 0.0)
         self.done = self.done | terminated | truncated
-        return self.observe(), reward, terminated, truncated
+        return (self.observe() if observe else None), reward, terminated, truncated
 
 
 def rollout(size: int, starts: np.ndarray, policy, max_steps: int = MAX_STEPS) -> dict[str, np.ndarray]:

@@ -213,19 +213,27 @@ class PopulationNet:
         n, bsz = states.shape[0], states.shape[1]
         x, y, d = states[..., 0], states[..., 1], states[..., 2]
         cell = (x - 1) * (self.size - 2) + (y - 1)  # (N, B)
-        deltas = self.deltas[cell * 4 + d].unbind(-1)  # (N, B) each: the agent's cell minus the room, per channel
-        z1 = (self.room(A, b1) if room is None else room).unsqueeze(1)
+        table = self.deltas[cell * 4 + d]  # (N, B, 3): the agent's cell minus the room, per channel
+        deltas = table.unbind(-1)
+        z1 = self.room(A, b1) if room is None else room
         flat = (cell + self.offsets[:n]).view(-1)  # row of each sample's cell in A[k] viewed as (N * cells, H1)
+        kernel = rmsprop_kernel.kernel() if self.device.type == "cpu" else None
+        if kernel is not None:  # the loop below in one pass (the same float32 products and sums, in order)
+            z = kernel.first_layer(z1, A[0], A[1], A[2], flat, table, bsz)
+            if z.numel():
+                return z, cell, deltas
+        z1 = z1.unsqueeze(1)
         for k in range(3):  # plus the agent's cell: one row of weights per sample and channel
             rows = A[k].view(-1, A[k].shape[2]).index_select(0, flat).view(n, bsz, -1)
             z1 = z1 + rows * deltas[k].unsqueeze(2)
         return z1, cell, deltas
 
-    def forward(self, states: torch.Tensor, target: bool = False, keep: bool = False):
-        """Q-values (N, B, 3) of states (N, B, 3); with ``keep`` also the activations for :meth:`backward`."""
+    def forward(self, states: torch.Tensor, target: bool = False, keep: bool = False, room: torch.Tensor | None = None):
+        """Q-values (N, B, 3) of states (N, B, 3); with ``keep`` also the activations for :meth:`backward`.
+        ``room``: :meth:`room` of these weights, if already computed."""
         A, W, b = (self.tA, self.tW, self.tb) if target else (self.A, self.W, self.b)
         assert A is not None and W is not None and b is not None
-        z, cell, deltas = self._first(A, b[0], states)
+        z, cell, deltas = self._first(A, b[0], states, room)
         acts, hs = [z], []
         h = torch.relu(z)
         hs.append(h)
@@ -312,23 +320,19 @@ class PopulationNet:
         dense = [(p, v, g) for p, v, g in zip(self.A, self.vA, gA) if not isinstance(g, tuple)]
         ps, vs, gs = (list(t) for t in zip(*dense, *zip(self.W + self.b, self.vW + self.vb, gW + gb)))
         kernel = rmsprop_kernel.kernel() if self.device.type == "cpu" and clamp_is_exact(eps) else None
-        if kernel is not None and not rmsprop_kernel.usable(ps + vs + gs):
-            kernel = None
-        if sparse:
-            torch._foreach_mul_([self.vA[k] for k in sparse], rho)  # a zero gradient: v decays, exactly
-        if kernel is not None:
-            for p, v, g in zip(ps, vs, gs):
-                kernel.rmsprop_(p, v, g, lr, rho, eps, rho)
-        else:
+        if kernel is None or not kernel.rmsprop_all_(ps, vs, gs, lr, rho, eps, rho):  # else every tensor in one call
             torch._foreach_mul_(vs, rho)
             torch._foreach_addcmul_(vs, gs, gs, value=1 - rho)
             den = self._denominators(vs, eps)
             torch._foreach_addcdiv_(ps, gs, den, value=-lr)
-        for k in sparse:  # the rows with a gradient (repeats hold equal values)
+        for k in sparse:  # v decays everywhere (a zero gradient), then the rows with a gradient step
             where, grad = gA[k]
             p, v = self.A[k], self.vA[k]
-            h1 = p.shape[2]
             flat = (where + self.offsets[: p.shape[0]]).view(-1)
+            if kernel is not None and kernel.rmsprop_rows_(p, v, flat, grad, lr, rho, eps):
+                continue
+            h1 = p.shape[2]  # the same numbers in torch ops (repeated rows hold equal values; the last one is kept)
+            v.mul_(rho)
             vc = v.view(-1, h1).index_select(0, flat).view_as(grad)
             pc = p.view(-1, h1).index_select(0, flat).view_as(grad)
             if kernel is not None and grad.is_contiguous():

@@ -32,6 +32,7 @@ SOURCE = r"""
 #include <torch/extension.h>
 #include <algorithm>
 #include <cmath>
+#include <vector>
 
 // One RMSprop step of w (weights), v (square averages) with gradient g, in place; float32, contiguous.
 // decay: what v is multiplied by first (rho; 1 for squares already decayed).
@@ -48,6 +49,101 @@ void rmsprop_(torch::Tensor w, torch::Tensor v, torch::Tensor g, double lr, doub
     V[i] = vi;
     W[i] = W[i] + (m * gi) / (std::sqrt(std::max(vi, tiny)) + e);
   }
+}
+
+static bool fits(const torch::Tensor& t, at::ScalarType type) {
+  return t.device().is_cpu() && t.scalar_type() == type && t.is_contiguous();
+}
+
+// rmsprop_ of each (w, v, g) triple; false, and nothing stepped, unless every tensor fits and sizes match.
+bool rmsprop_all_(std::vector<torch::Tensor> w, std::vector<torch::Tensor> v, std::vector<torch::Tensor> g,
+                  double lr, double rho, double eps, double decay) {
+  if (w.size() != v.size() || w.size() != g.size()) return false;
+  for (size_t k = 0; k < w.size(); ++k) {
+    if (!fits(w[k], at::kFloat) || !fits(v[k], at::kFloat) || !fits(g[k], at::kFloat)) return false;
+    if (v[k].numel() != w[k].numel() || g[k].numel() != w[k].numel()) return false;
+  }
+  for (size_t k = 0; k < w.size(); ++k) rmsprop_(w[k], v[k], g[k], lr, rho, eps, decay);
+  return true;
+}
+
+// A channel whose gradient is zero outside some rows: w, v of shape (R, H) (any shape of R * H elements),
+// rows (L) int64 into R, g (L, H). First v *= rho everywhere (a zero gradient), then the step with decay 1
+// of each listed row; a row listed more than once takes its last listing's gradient (as index_copy_ does).
+// False, and nothing stepped, unless every tensor fits.
+bool rmsprop_rows_(torch::Tensor w, torch::Tensor v, torch::Tensor rows, torch::Tensor g, double lr, double rho,
+                   double eps) {
+  if (!fits(w, at::kFloat) || !fits(v, at::kFloat) || !fits(g, at::kFloat) || !fits(rows, at::kLong)) return false;
+  const int64_t L = rows.numel();
+  if (L == 0 || g.numel() % L != 0 || v.numel() != w.numel()) return false;
+  const int64_t H = g.numel() / L;
+  if (H == 0 || w.numel() % H != 0) return false;
+  const int64_t R = w.numel() / H;
+  const int64_t* I = rows.data_ptr<int64_t>();
+  for (int64_t l = 0; l < L; ++l) if (I[l] < 0 || I[l] >= R) return false;
+  float* W = w.data_ptr<float>();
+  float* V = v.data_ptr<float>();
+  const float* G = g.data_ptr<float>();
+  const float r = (float)rho, c = (float)(1.0 - rho), m = (float)(-lr), e = (float)eps;
+  const float tiny = 1.17549435e-38f;
+  const int64_t n = v.numel();
+  for (int64_t i = 0; i < n; ++i) V[i] = V[i] * r;
+  std::vector<char> seen(R, 0);
+  for (int64_t l = L - 1; l >= 0; --l) {
+    const int64_t row = I[l];
+    if (seen[row]) continue;
+    seen[row] = 1;
+    float* Wr = W + row * H;
+    float* Vr = V + row * H;
+    const float* Gr = G + l * H;
+    for (int64_t j = 0; j < H; ++j) {
+      const float gj = Gr[j];
+      const float vj = std::fma(c * gj, gj, Vr[j] * 1.0f);
+      Vr[j] = vj;
+      Wr[j] = Wr[j] + (m * gj) / (std::sqrt(std::max(vj, tiny)) + e);
+    }
+  }
+  return true;
+}
+
+// The first layer's pre-activation in the empty room: z[n, b, :] = ((room[n] + A0[i] * d0) + A1[i] * d1) + A2[i] * d2,
+// i = flat[n * B + b] a row of A_k viewed as (N * cells, H), d_k = delta[n * B + b, k]: each product and sum
+// rounded to float32 in that order, as torch's separate mul and add compute them. room (N, H); flat (N * B).
+// An empty tensor unless every tensor fits.
+torch::Tensor first_layer(torch::Tensor room, torch::Tensor a0, torch::Tensor a1, torch::Tensor a2,
+                          torch::Tensor flat, torch::Tensor delta, int64_t bsz) {
+  if (!fits(room, at::kFloat) || !fits(a0, at::kFloat) || !fits(a1, at::kFloat) || !fits(a2, at::kFloat)
+      || !fits(flat, at::kLong) || !fits(delta, at::kFloat) || room.dim() != 2 || bsz <= 0) return torch::Tensor();
+  const int64_t N = room.size(0), H = room.size(1);
+  if (flat.numel() != N * bsz || delta.numel() != 3 * N * bsz || a0.numel() % H != 0
+      || a1.numel() != a0.numel() || a2.numel() != a0.numel()) return torch::Tensor();
+  const int64_t R = a0.numel() / H;
+  const int64_t* I = flat.data_ptr<int64_t>();
+  for (int64_t l = 0; l < N * bsz; ++l) if (I[l] < 0 || I[l] >= R) return torch::Tensor();
+  torch::Tensor z = torch::empty({N, bsz, H}, room.options());
+  float* Z = z.data_ptr<float>();
+  const float* Q = room.data_ptr<float>();
+  const float* P0 = a0.data_ptr<float>();
+  const float* P1 = a1.data_ptr<float>();
+  const float* P2 = a2.data_ptr<float>();
+  const float* D = delta.data_ptr<float>();
+  for (int64_t n = 0; n < N; ++n) {
+    for (int64_t b = 0; b < bsz; ++b) {
+      const int64_t l = n * bsz + b;
+      const float d0 = D[3 * l], d1 = D[3 * l + 1], d2 = D[3 * l + 2];
+      const float* r0 = P0 + I[l] * H;
+      const float* r1 = P1 + I[l] * H;
+      const float* r2 = P2 + I[l] * H;
+      const float* q = Q + n * H;
+      float* out = Z + l * H;
+      for (int64_t j = 0; j < H; ++j) {
+        float t = q[j] + r0[j] * d0;
+        t = t + r1[j] * d1;
+        out[j] = t + r2[j] * d2;
+      }
+    }
+  }
+  return z;
 }
 """
 
@@ -74,7 +170,7 @@ def kernel() -> Any | None:
     try:
         from torch.utils.cpp_extension import load_inline
 
-        return load_inline(_name(), cpp_sources=SOURCE, functions=["rmsprop_"],
+        return load_inline(_name(), cpp_sources=SOURCE, functions=["rmsprop_", "rmsprop_all_", "rmsprop_rows_", "first_layer"],
                            extra_cflags=["-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno"])
     except Exception:  # no compiler, no ninja, a failed build: the torch step computes the same numbers
         return None

@@ -172,8 +172,10 @@ class PopulationTrainer:
         return self.memory.length(m)
 
     # ------------------------------------------------------------------ one gradient update of the due members
-    def update(self, due: list[int]) -> dict[int, float]:
-        """One update for each member in ``due`` (the others stay exactly as they are); their losses."""
+    def update(self, due: list[int], room: torch.Tensor | None = None) -> dict[int, float]:
+        """One update for each member in ``due`` (the others stay exactly as they are); their losses.
+        ``room``: the online network's :meth:`~hsp_lib.rl.popnet.PopulationNet.room` at its current
+        weights, if already computed (the fused arithmetic's step uses it)."""
         idx = np.zeros((self.n, self.max_b), np.int64)
         for m in due:  # each member draws its minibatch from its own generator, as a lone run does
             b = self.batch[m]
@@ -192,7 +194,7 @@ class PopulationTrainer:
             batched = None if exact_ones else mask * torch.tensor(
                 [0.0 if p else 1.0 for p in self.per_sample], device=self.device).unsqueeze(1)
             losses = self._batched_step(s, a, r, s2, done, batched,
-                                        [m for m in due if not self.per_sample[m]])
+                                        [m for m in due if not self.per_sample[m]], room)
         else:
             losses = {}
         if keras:  # the sequential single-sample steps, on those members only
@@ -237,7 +239,7 @@ class PopulationTrainer:
             return r + gamma.unsqueeze(1) * q_next * (1 - done)
 
     def _batched_step(self, s: torch.Tensor, a: torch.Tensor, r: torch.Tensor, s2: torch.Tensor, done: torch.Tensor,
-                      mask: torch.Tensor | None, due: list[int]) -> dict[int, float]:
+                      mask: torch.Tensor | None, due: list[int], room: torch.Tensor | None = None) -> dict[int, float]:
         """One update on the whole minibatch for the members ``due`` (the 'sum', 'mean' and 'keras_batched'
         readings; the others stay as they are). ``mask`` (N, B): 1 for the samples that count, None for all.
 
@@ -248,7 +250,7 @@ class PopulationTrainer:
         frozen = [m for m in range(self.n) if m not in due_set]
         bsz = s.shape[1]
         if self.fused and self.net.tA is None:
-            q_both, cache = self.net.forward(torch.cat([s, s2], 1), keep=True)
+            q_both, cache = self.net.forward(torch.cat([s, s2], 1), keep=True, room=room)
             q_all, cache = q_both[:, :bsz], self.net.head(cache, bsz)
             y = r + self.gamma.unsqueeze(1) * q_both[:, bsz:].max(2).values * (1 - done)
         else:
@@ -334,13 +336,15 @@ class PopulationTrainer:
                 actions[m] = int(mb.rng.integers(3))
             else:
                 greedy_needed.append(m)
+        room = None  # the first layer's room term at today's weights, shared with this tick's update
         if greedy_needed:
             with torch.no_grad():
-                q = self.net.forward(torch.from_numpy(s).to(self.device).unsqueeze(1))
+                room = self.net.room(self.net.A, self.net.b[0])
+                q = self.net.forward(torch.from_numpy(s).to(self.device).unsqueeze(1), room=room)
                 best = q[:, 0].argmax(1).cpu().numpy()
             for m in greedy_needed:
                 actions[m] = best[m]
-        _, r, term, trunc = env.step(actions)
+        _, r, term, trunc = env.step(actions, observe=False)
         s2 = env.states
         done = term | (trunc & ~self.bootstrap_timeout)
         self.memory.push(active, s, actions, r, s2, done)
@@ -354,7 +358,7 @@ class PopulationTrainer:
                     and (mb.cfg.update_on_last_step or not last)):
                 due.append(m)
         if due:
-            for m, loss in self.update(due).items():
+            for m, loss in self.update(due, room).items():
                 mb, cfg = self.members[m], self.members[m].cfg
                 mb.losses.append(loss)
                 if cfg.eps_decay_per == "update":  # the Keras template's replay(): decay after every update
