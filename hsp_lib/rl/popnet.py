@@ -96,6 +96,7 @@ class PopulationNet:
                              torch.arange(4, device=self.device).float().expand(self.cells, 4)], -1)
         self.deltas = (agent - base.unsqueeze(1)).view(-1, 3)
         self.offsets = (torch.arange(self.n, device=self.device) * self.cells).unsqueeze(1)
+        self._deltas_np, self._offsets_np = self.deltas.cpu().numpy(), self.offsets.cpu().numpy()
         f32, dev = torch.float32, self.device
         h1 = self.dims[1]
         self.A = [torch.zeros((self.n, self.cells, h1), dtype=f32, device=dev) for _ in range(3)]
@@ -211,12 +212,19 @@ class PopulationNet:
         """First layer pre-activation (N, B, H1) from states (N, B, 3), and what its gradient needs.
         ``room``: :meth:`room` of these weights, if already computed."""
         n, bsz = states.shape[0], states.shape[1]
-        x, y, d = states[..., 0], states[..., 1], states[..., 2]
-        cell = (x - 1) * (self.size - 2) + (y - 1)  # (N, B)
-        table = self.deltas[cell * 4 + d]  # (N, B, 3): the agent's cell minus the room, per channel
+        if self.device.type == "cpu":  # the same integer arithmetic and gather in numpy (fewer, cheaper calls)
+            st = states.numpy()
+            cell_np = (st[..., 0] - 1) * (self.size - 2) + (st[..., 1] - 1)
+            cell = torch.from_numpy(cell_np)
+            table = torch.from_numpy(self._deltas_np[cell_np * 4 + st[..., 2]])
+            flat = torch.from_numpy((cell_np + self._offsets_np[:n]).reshape(-1))
+        else:
+            x, y, d = states[..., 0], states[..., 1], states[..., 2]
+            cell = (x - 1) * (self.size - 2) + (y - 1)  # (N, B)
+            table = self.deltas[cell * 4 + d]  # (N, B, 3): the agent's cell minus the room, per channel
+            flat = (cell + self.offsets[:n]).view(-1)  # row of each sample's cell in A[k] viewed as (N * cells, H1)
         deltas = table.unbind(-1)
         z1 = self.room(A, b1) if room is None else room
-        flat = (cell + self.offsets[:n]).view(-1)  # row of each sample's cell in A[k] viewed as (N * cells, H1)
         kernel = rmsprop_kernel.kernel() if self.device.type == "cpu" else None
         if kernel is not None:  # the loop below in one pass (the same float32 products and sums, in order)
             z = kernel.first_layer(z1, A[0], A[1], A[2], flat, table, bsz)

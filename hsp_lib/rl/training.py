@@ -182,16 +182,18 @@ class PopulationTrainer:
             idx[m, :b] = self.members[m].rng.integers(0, self.memory.length(m), b)
         s, a, r, s2, done = self.memory.sample(idx)
         whole = len(due) == self.n and all(b == self.max_b for b in self.batch)
-        if whole:
+        keras = [m for m in due if self.per_sample[m]]
+        exact_ones = whole and not keras  # a mask of ones multiplies nothing: leave it out
+        if exact_ones:
+            mask = None
+        elif whole:
             mask = torch.ones((self.n, self.max_b), dtype=torch.float32, device=self.device)
         else:
             mask = torch.zeros((self.n, self.max_b), dtype=torch.float32, device=self.device)
             for m in due:
                 mask[m, : self.batch[m]] = 1.0
-        keras = [m for m in due if self.per_sample[m]]
         if len(keras) < len(due):
-            exact_ones = whole and not keras  # a mask of ones multiplies nothing: leave it out
-            batched = None if exact_ones else mask * torch.tensor(
+            batched = None if mask is None else mask * torch.tensor(
                 [0.0 if p else 1.0 for p in self.per_sample], device=self.device).unsqueeze(1)
             losses = self._batched_step(s, a, r, s2, done, batched,
                                         [m for m in due if not self.per_sample[m]], room)
@@ -202,6 +204,7 @@ class PopulationTrainer:
             sel = list(range(self.n)) if whole else keras
             net = self.net if whole else self.net.subset(sel)
             ix = torch.tensor(sel, device=self.device)
+            assert mask is not None  # keras members are due, so the mask was made
             ks, ka, kr, ks2, kdone, kmask = (t.index_select(0, ix) for t in (s, a, r, s2, done, mask))
             kgamma, kno_target = (t.index_select(0, ix) for t in (self.gamma, self.no_target))
             got = self._per_sample_steps(net, ks, ka, kr, ks2, kdone, kmask, kgamma, kno_target,
