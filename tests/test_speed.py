@@ -73,6 +73,65 @@ def test_the_one_pass_kernel_and_its_torch_fallback_give_the_same_bits(monkeypat
     assert torch.equal(vk, vt) and torch.equal(pk, pt)
 
 
+def _kernel_or_skip():
+    kernel = rmsprop_kernel.kernel()
+    if kernel is None:
+        pytest.skip("the C++ loops could not be built here (no C++ compiler or ninja): the torch operations run")
+    return kernel
+
+
+def test_the_first_layers_loop_gives_the_bits_of_its_torch_operations(monkeypatch):
+    _kernel_or_skip()
+    net = PopulationNet(16, (48, 16), 3)
+    for m in range(3):
+        net.init_member(m, seed=m)
+    s = torch.stack([_states(16, 40, m) for m in range(3)])
+    s[1, :5] = torch.tensor([14, 14, 1])  # repeats, beside the goal
+    fast = net.forward(s, keep=True)
+    monkeypatch.setattr(rmsprop_kernel, "kernel", lambda: None)
+    slow = net.forward(s, keep=True)
+    assert torch.equal(fast[0], slow[0]) and all(torch.equal(a, b) for a, b in zip(fast[1][2], slow[1][2]))
+    one = s[:, :1].contiguous()  # the greedy action's batch of one
+    assert torch.equal(net.forward(one), PopulationNet.forward(net, one))
+
+
+def test_the_cells_of_states_in_numpy_are_those_of_the_torch_reference():
+    net = PopulationNet(16, (8,), 3)
+    s = torch.stack([_states(16, 50, m) for m in range(3)])
+    for a, b in zip(net.cells_of(s), net.cells_of_reference(s)):
+        assert a.dtype == b.dtype and torch.equal(a, b)
+
+
+def test_the_loops_refuse_tensors_that_do_not_suit_them_and_touch_nothing():
+    kernel = _kernel_or_skip()
+    w, v, g = torch.randn(6, 4), torch.rand(6, 4), torch.randn(2, 4)
+    w0, v0 = w.clone(), v.clone()
+    assert not kernel.rmsprop_all_([w, w.t()], [v, v], [w, w], 1e-3, 0.95, 0.01, 0.95)
+    assert not kernel.rmsprop_rows_(w, v, torch.tensor([1, 6]), g, 1e-3, 0.95, 0.01)  # a row past the end
+    assert not kernel.rmsprop_rows_(w, v, torch.tensor([1, 2], dtype=torch.int32), g, 1e-3, 0.95, 0.01)
+    assert torch.equal(w, w0) and torch.equal(v, v0)
+    assert kernel.first_layer(torch.zeros(1, 4), w, w, w.double(), torch.tensor([0]), torch.zeros(1, 3), 1) is None
+    assert kernel.rmsprop_rows_(w, v, torch.tensor([1, 3, 1]), torch.randn(3, 4), 1e-3, 0.95, 0.01)
+    assert torch.equal(v[0], v0[0] * 0.95) and torch.equal(w[0], w0[0]) and not torch.equal(w[1], w0[1])
+
+
+def test_a_step_without_observations_moves_the_episodes_alike():
+    from hsp_lib.rl.fastgrid import BatchedGrid
+
+    grids = [BatchedGrid(8, 5) for _ in range(2)]
+    starts = start_states(8)[:5]
+    for grid in grids:
+        grid.reset(starts)
+    rng = np.random.default_rng(0)
+    for _ in range(12):
+        a = rng.integers(3, size=5)
+        obs, *rest = grids[0].step(a)
+        none, *same = grids[1].step(a, observe=False)
+        assert none is None and obs.shape == (5, 108)
+        assert all(np.array_equal(x, y) for x, y in zip(rest, same))
+        assert np.array_equal(grids[0].states, grids[1].states)
+
+
 def test_the_clamp_before_the_root_changes_no_denominator():
     from hsp_lib.rl.popnet import TINY, clamp_is_exact
 

@@ -208,27 +208,35 @@ class PopulationNet:
                 z = z + torch.matmul(self.base[k][self.nz[k]], A[k].index_select(1, self.nz[k]))
         return z
 
+    def cells_of(self, states: torch.Tensor):
+        """For states (N, B, 3): each sample's cell (N, B), its row in ``A[k]`` viewed as (N * cells, H1)
+        (N * B,) and its agent-minus-room table (N, B, 3). On the CPU the same integers and gather in numpy
+        (fewer and cheaper calls); :meth:`cells_of_reference` is the torch version, used on other devices."""
+        if self.device.type != "cpu":
+            return self.cells_of_reference(states)
+        st = states.numpy()
+        cell = (st[..., 0] - 1) * (self.size - 2) + (st[..., 1] - 1)
+        flat = (cell + self._offsets_np[: st.shape[0]]).reshape(-1)
+        return torch.from_numpy(cell), torch.from_numpy(flat), torch.from_numpy(self._deltas_np[cell * 4 + st[..., 2]])
+
+    def cells_of_reference(self, states: torch.Tensor):
+        """:meth:`cells_of` in torch operations."""
+        x, y, d = states[..., 0], states[..., 1], states[..., 2]
+        cell = (x - 1) * (self.size - 2) + (y - 1)  # (N, B)
+        flat = (cell + self.offsets[: states.shape[0]]).view(-1)
+        return cell, flat, self.deltas[cell * 4 + d]  # the agent's cell minus the room, per channel
+
     def _first(self, A: list[torch.Tensor], b1: torch.Tensor, states: torch.Tensor, room: torch.Tensor | None = None):
         """First layer pre-activation (N, B, H1) from states (N, B, 3), and what its gradient needs.
         ``room``: :meth:`room` of these weights, if already computed."""
         n, bsz = states.shape[0], states.shape[1]
-        if self.device.type == "cpu":  # the same integer arithmetic and gather in numpy (fewer, cheaper calls)
-            st = states.numpy()
-            cell_np = (st[..., 0] - 1) * (self.size - 2) + (st[..., 1] - 1)
-            cell = torch.from_numpy(cell_np)
-            table = torch.from_numpy(self._deltas_np[cell_np * 4 + st[..., 2]])
-            flat = torch.from_numpy((cell_np + self._offsets_np[:n]).reshape(-1))
-        else:
-            x, y, d = states[..., 0], states[..., 1], states[..., 2]
-            cell = (x - 1) * (self.size - 2) + (y - 1)  # (N, B)
-            table = self.deltas[cell * 4 + d]  # (N, B, 3): the agent's cell minus the room, per channel
-            flat = (cell + self.offsets[:n]).view(-1)  # row of each sample's cell in A[k] viewed as (N * cells, H1)
+        cell, flat, table = self.cells_of(states)
         deltas = table.unbind(-1)
         z1 = self.room(A, b1) if room is None else room
         kernel = rmsprop_kernel.kernel() if self.device.type == "cpu" else None
         if kernel is not None:  # the loop below in one pass (the same float32 products and sums, in order)
             z = kernel.first_layer(z1, A[0], A[1], A[2], flat, table, bsz)
-            if z.numel():
+            if z is not None:
                 return z, cell, deltas
         z1 = z1.unsqueeze(1)
         for k in range(3):  # plus the agent's cell: one row of weights per sample and channel

@@ -1,4 +1,5 @@
-"""RMSprop's step in one pass over each tensor: a small C++ loop, built by torch's own extension tooling.
+"""The update's small C++ loops, built by torch's own extension tooling: RMSprop's step in one pass over each
+tensor, and the first layer's pass over the agent's cells.
 
 The step of :meth:`~hsp_lib.rl.popnet.PopulationNet.rmsprop` is memory-bound: at the 16x16 network's
 449,539 weights, torch operations read and write the weights, squares, gradients and temporaries about
@@ -11,12 +12,20 @@ multiply-add included), with the square root correctly rounded::
 
 (torch's own float32 ``sqrt`` on the CPU may differ from the correctly rounded root by an ulp, so this
 differs from :meth:`~hsp_lib.rl.popnet.PopulationNet.rmsprop_reference` in the last bits of some
-weights: the fused arithmetic of :data:`~hsp_lib.rl.rundir.TRAINING_ARITHMETIC`). It is compiled on first
-use (:func:`kernel`: one to three minutes, once per machine; the build is kept in torch's extension
-folder, ``TORCH_EXTENSIONS_DIR`` or ``~/.cache/torch_extensions``) with the machine's own vector
-instructions, and used for contiguous float32 CPU tensors only. Where it cannot be built (no C++
-compiler or no ``ninja``) or ``HSP_RMSPROP_KERNEL=0``, ``rmsprop`` computes the same numbers in torch
-operations, slower (``tests/test_speed.py`` checks the two agree bit for bit).
+weights: the fused arithmetic of :data:`~hsp_lib.rl.rundir.TRAINING_ARITHMETIC`). ``rmsprop_all_`` steps a
+list of tensors in one call, ``rmsprop_rows_`` a first-layer channel whose gradient is zero outside some
+rows (``v`` decays everywhere, the rows step). ``first_layer`` computes the first layer's pre-activation
+from the room term and the agent cell's three rows of weights, with the float32 products and sums of
+:meth:`~hsp_lib.rl.popnet.PopulationNet._first`'s torch loop in their order (the same bits). Each call
+checks its tensors and refuses (``False``, or None) where they do not suit it, touching
+nothing; the caller then takes its torch operations.
+
+It is compiled on first use (:func:`kernel`: one to three minutes, once per machine; the build is kept in
+torch's extension folder, ``TORCH_EXTENSIONS_DIR`` or ``~/.cache/torch_extensions``) with the machine's own
+vector instructions and without contracting products and sums into fused multiply-adds, and used for
+contiguous float32 CPU tensors only. Where it cannot be built (no C++ compiler or no ``ninja``) or
+``HSP_RMSPROP_KERNEL=0``, the update computes the same numbers in torch operations, slower
+(``tests/test_speed.py`` checks the two agree bit for bit).
 """
 from __future__ import annotations
 
@@ -109,7 +118,7 @@ bool rmsprop_rows_(torch::Tensor w, torch::Tensor v, torch::Tensor rows, torch::
 // The first layer's pre-activation in the empty room: z[n, b, :] = ((room[n] + A0[i] * d0) + A1[i] * d1) + A2[i] * d2,
 // i = flat[n * B + b] a row of A_k viewed as (N * cells, H), d_k = delta[n * B + b, k]: each product and sum
 // rounded to float32 in that order, as torch's separate mul and add compute them. room (N, H); flat (N * B).
-// An empty tensor unless every tensor fits.
+// An undefined tensor (None in Python) unless every tensor fits.
 torch::Tensor first_layer(torch::Tensor room, torch::Tensor a0, torch::Tensor a1, torch::Tensor a2,
                           torch::Tensor flat, torch::Tensor delta, int64_t bsz) {
   if (!fits(room, at::kFloat) || !fits(a0, at::kFloat) || !fits(a1, at::kFloat) || !fits(a2, at::kFloat)
@@ -162,15 +171,17 @@ def _name() -> str:
 
 @functools.lru_cache(maxsize=1)
 def kernel() -> Any | None:
-    """The compiled module (its ``rmsprop_(w, v, g, lr, rho, eps, decay)``, ``decay`` what ``v`` is multiplied
-    by first: ``rho``, or 1 for squares already decayed), built on first call; None where it cannot be
-    built or ``HSP_RMSPROP_KERNEL=0``."""
+    """The compiled module, built on first call: its ``rmsprop_(w, v, g, lr, rho, eps, decay)`` (``decay`` what
+    ``v`` is multiplied by first: ``rho``, or 1 for squares already decayed), ``rmsprop_all_(ws, vs, gs, lr, rho,
+    eps, decay)``, ``rmsprop_rows_(w, v, rows, g, lr, rho, eps)`` and ``first_layer(room, a0, a1, a2, flat,
+    delta, bsz)`` (see the source); None where it cannot be built or ``HSP_RMSPROP_KERNEL=0``."""
     if os.environ.get("HSP_RMSPROP_KERNEL", "1") == "0":
         return None
     try:
         from torch.utils.cpp_extension import load_inline
 
-        return load_inline(_name(), cpp_sources=SOURCE, functions=["rmsprop_", "rmsprop_all_", "rmsprop_rows_", "first_layer"],
+        return load_inline(_name(), cpp_sources=SOURCE,
+                           functions=["rmsprop_", "rmsprop_all_", "rmsprop_rows_", "first_layer"],
                            extra_cflags=["-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno"])
     except Exception:  # no compiler, no ninja, a failed build: the torch step computes the same numbers
         return None
