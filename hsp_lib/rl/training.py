@@ -383,7 +383,8 @@ class PopulationTrainer:
 
         torch runs on one thread (measured faster than two for this MLP) with denormals flushed to zero
         (RMSprop averages of never-used weights decay into slow denormals) while it trains; both settings
-        are restored afterwards."""
+        are restored afterwards. The training loop runs under ``torch.inference_mode`` (the maths is written
+        out, nothing needs autograd, and each torch call dispatches faster)."""
         with torch_settings(threads=1, flush_denormal=True):
             return self._train(resume, progress, position, stop_after, stop)
 
@@ -419,21 +420,22 @@ class PopulationTrainer:
         t0 = min(t0s)  # wall_s of a member: time since its own (resumed) start
         stopping, flushed = False, time.perf_counter()
         try:
-            while True:
-                if stop is not None and not stopping and stop.is_set():  # end the episodes under way, then stop
-                    stopping = True
-                    for mb in self.members:
-                        mb.last = min(mb.last, mb.episode + int(mb.running))
-                active = [m for m, mb in enumerate(self.members) if mb.episode < mb.last]
-                if not active:
-                    break
-                before = sum(mb.episode for mb in self.members)
-                self.tick(active, t0)
-                bar.update(sum(mb.episode for mb in self.members) - before)
-                if time.perf_counter() - flushed > LOG_FLUSH_S:
-                    flushed = time.perf_counter()
-                    for mb in self.members:
-                        mb.log_fh.flush()
+            with torch.inference_mode():  # no autograd here: each torch call dispatches faster
+                while True:
+                    if stop is not None and not stopping and stop.is_set():  # end the episodes under way, then stop
+                        stopping = True
+                        for mb in self.members:
+                            mb.last = min(mb.last, mb.episode + int(mb.running))
+                    active = [m for m, mb in enumerate(self.members) if mb.episode < mb.last]
+                    if not active:
+                        break
+                    before = sum(mb.episode for mb in self.members)
+                    self.tick(active, t0)
+                    bar.update(sum(mb.episode for mb in self.members) - before)
+                    if time.perf_counter() - flushed > LOG_FLUSH_S:
+                        flushed = time.perf_counter()
+                        for mb in self.members:
+                            mb.log_fh.flush()
             if stopping:  # every member is between episodes: its checkpoint is where it stopped
                 for m, mb in enumerate(self.members):
                     if 0 < mb.episode < mb.cfg.n_episodes:
