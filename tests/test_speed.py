@@ -95,6 +95,24 @@ def test_the_first_layers_loop_gives_the_bits_of_its_torch_operations(monkeypatc
     assert torch.equal(net.forward(one), PopulationNet.forward(net, one))
 
 
+def test_the_dense_gradients_loop_gives_the_bits_of_its_torch_operations(monkeypatch):
+    kernel = _kernel_or_skip()
+    net = PopulationNet(16, (48, 16), 3)
+    for m in range(3):
+        net.init_member(m, seed=m)
+    s = torch.stack([_states(16, 40, m) for m in range(3)])
+    s[2, :7] = torch.tensor([3, 5, 2])  # repeats: several row adds into one cell
+    _, cache = net.forward(torch.cat([s, s], 1), keep=True)
+    cache = net.head(cache, 40)  # strided cells and deltas, as the fused update passes them
+    gq = torch.randn(3, 40, 3, generator=torch.Generator().manual_seed(1))
+    fast = net.backward(gq, cache, fused=True)
+    assert kernel.dense_grad(net.base[0], torch.zeros(3, 48), torch.zeros(3, 40, 48), cache[0], cache[1][0]) is not None
+    monkeypatch.setattr(rmsprop_kernel, "kernel", lambda: None)
+    slow = net.backward(gq, cache, fused=True)
+    assert torch.equal(fast[0][0], slow[0][0]) and net.dense[0]
+    assert all(torch.equal(a, b) for a, b in zip(fast[1] + fast[2], slow[1] + slow[2]))
+
+
 def test_the_cells_of_states_in_numpy_are_those_of_the_torch_reference():
     net = PopulationNet(16, (8,), 3)
     s = torch.stack([_states(16, 50, m) for m in range(3)])

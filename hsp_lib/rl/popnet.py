@@ -290,7 +290,13 @@ class PopulationNet:
         gb[0] = gsum
         same = (cell.unsqueeze(2) == cell.unsqueeze(1)).float()  # (N, B, B): samples in the same cell
         gA: list[Any] = []
+        kernel = rmsprop_kernel.kernel() if fused and self.device.type == "cpu" else None
         for k in range(3):
+            if self.dense[k] and kernel is not None:  # the fused branch below in one call (the same bits)
+                gk = kernel.dense_grad(self.base[k], gsum, g, cell, deltas[k])
+                if gk is not None:
+                    gA.append(gk)
+                    continue
             contrib = g * deltas[k].unsqueeze(2)  # (N, B, H1): each sample's gradient at its cell's row
             if self.dense[k]:
                 gk = self.base[k].view(1, -1, 1) * gsum.unsqueeze(1)  # outer(room, sum_b g_b)

@@ -16,7 +16,9 @@ weights: the fused arithmetic of :data:`~hsp_lib.rl.rundir.TRAINING_ARITHMETIC`)
 list of tensors in one call, ``rmsprop_rows_`` a first-layer channel whose gradient is zero outside some
 rows (``v`` decays everywhere, the rows step). ``first_layer`` computes the first layer's pre-activation
 from the room term and the agent cell's three rows of weights, with the float32 products and sums of
-:meth:`~hsp_lib.rl.popnet.PopulationNet._first`'s torch loop in their order (the same bits). Each call
+:meth:`~hsp_lib.rl.popnet.PopulationNet._first`'s torch loop in their order (the same bits), and
+``dense_grad`` a dense channel's weight gradient as :meth:`~hsp_lib.rl.popnet.PopulationNet.backward`'s
+torch operations compute it (the same bits). Each call
 checks its tensors and refuses (``False``, or None) where they do not suit it, touching
 nothing; the caller then takes its torch operations.
 
@@ -154,6 +156,44 @@ torch::Tensor first_layer(torch::Tensor room, torch::Tensor a0, torch::Tensor a1
   }
   return z;
 }
+
+// A dense first-layer channel's gradient: gk[n, c, :] = base[c] * gsum[n, :], then for each sample in order
+// (n, then b) gk[n, cell[n, b], :] += g[n, b, :] * delta[n, b], each product and sum rounded to float32 (as
+// torch's product and index_add_ compute them). base (cells); gsum (N, H); g (N, B, H); cell, delta (N, B),
+// any strides. An undefined tensor (None in Python) unless every tensor fits.
+torch::Tensor dense_grad(torch::Tensor base, torch::Tensor gsum, torch::Tensor g, torch::Tensor cell,
+                         torch::Tensor delta) {
+  if (!fits(base, at::kFloat) || !fits(gsum, at::kFloat) || !fits(g, at::kFloat) || !cell.device().is_cpu()
+      || cell.scalar_type() != at::kLong || !delta.device().is_cpu() || delta.scalar_type() != at::kFloat
+      || g.dim() != 3 || gsum.dim() != 2 || cell.dim() != 2 || delta.dim() != 2) return torch::Tensor();
+  const int64_t N = g.size(0), B = g.size(1), H = g.size(2), C = base.numel();
+  if (gsum.size(0) != N || gsum.size(1) != H || cell.size(0) != N || cell.size(1) != B || delta.size(0) != N
+      || delta.size(1) != B) return torch::Tensor();
+  auto ci = cell.accessor<int64_t, 2>();
+  auto di = delta.accessor<float, 2>();
+  for (int64_t n = 0; n < N; ++n)
+    for (int64_t b = 0; b < B; ++b) if (ci[n][b] < 0 || ci[n][b] >= C) return torch::Tensor();
+  torch::Tensor gk = torch::empty({N, C, H}, g.options());
+  float* K = gk.data_ptr<float>();
+  const float* P = base.data_ptr<float>();
+  const float* S = gsum.data_ptr<float>();
+  const float* G = g.data_ptr<float>();
+  for (int64_t n = 0; n < N; ++n)
+    for (int64_t c = 0; c < C; ++c) {
+      float* out = K + (n * C + c) * H;
+      const float* sn = S + n * H;
+      const float pc = P[c];
+      for (int64_t j = 0; j < H; ++j) out[j] = pc * sn[j];
+    }
+  for (int64_t n = 0; n < N; ++n)
+    for (int64_t b = 0; b < B; ++b) {
+      float* out = K + (n * C + ci[n][b]) * H;
+      const float* gb = G + (n * B + b) * H;
+      const float d = di[n][b];
+      for (int64_t j = 0; j < H; ++j) out[j] = out[j] + gb[j] * d;
+    }
+  return gk;
+}
 """
 
 
@@ -173,15 +213,15 @@ def _name() -> str:
 def kernel() -> Any | None:
     """The compiled module, built on first call: its ``rmsprop_(w, v, g, lr, rho, eps, decay)`` (``decay`` what
     ``v`` is multiplied by first: ``rho``, or 1 for squares already decayed), ``rmsprop_all_(ws, vs, gs, lr, rho,
-    eps, decay)``, ``rmsprop_rows_(w, v, rows, g, lr, rho, eps)`` and ``first_layer(room, a0, a1, a2, flat,
-    delta, bsz)`` (see the source); None where it cannot be built or ``HSP_RMSPROP_KERNEL=0``."""
+    eps, decay)``, ``rmsprop_rows_(w, v, rows, g, lr, rho, eps)``, ``first_layer(room, a0, a1, a2, flat,
+    delta, bsz)`` and ``dense_grad(base, gsum, g, cell, delta)`` (see the source); None where it cannot be built or ``HSP_RMSPROP_KERNEL=0``."""
     if os.environ.get("HSP_RMSPROP_KERNEL", "1") == "0":
         return None
     try:
         from torch.utils.cpp_extension import load_inline
 
         return load_inline(_name(), cpp_sources=SOURCE,
-                           functions=["rmsprop_", "rmsprop_all_", "rmsprop_rows_", "first_layer"],
+                           functions=["rmsprop_", "rmsprop_all_", "rmsprop_rows_", "first_layer", "dense_grad"],
                            extra_cflags=["-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno"])
     except Exception:  # no compiler, no ninja, a failed build: the torch step computes the same numbers
         return None
