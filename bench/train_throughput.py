@@ -13,6 +13,8 @@ Rows (all on one torch thread, interleaved so that machine load hits every row a
   trained by ``Trainer.train`` for their first ``--real-episodes`` episodes (log, checkpoints and all),
   alone, in ms per env step (wall, and this process's CPU time, which a loaded machine inflates less),
   beside SB3's ms per step of this run.
+- (``bench/real_vs_commit.py`` times the same real runs under this checkout and another commit side by
+  side in one process, with a check that both train the same bits.)
 - the physical limit: the FLOPs of one update divided by a single-core matmul peak measured here.
 - the literal Keras reading (``keras_per_sample``): ms per environment step on 8x8 and 16x16.
 - ``--device cuda``: the kit rows on the GPU (SB3 stays on the CPU); ``--pop 64`` gives the agent-steps per

@@ -11,6 +11,9 @@ the loss touches one output per sample, so the hand-written pass is short, exact
 fast as autograd at this size. The first layer uses the empty room's structure (see
 :mod:`hsp_lib.rl.agent`): the observation is a constant ``base`` plus the agent's three entries, so
 ``W1 @ obs = W1 @ base + W1[:, idx] @ delta`` and ``dL/dW1 = outer(sum_b g_b, base) + g_b * delta at idx``.
+On the CPU the first layer's pass, a dense channel's gradient and the optimiser's step run as small C++
+loops (:mod:`~hsp_lib.rl.rmsprop_kernel`) that compute the float32 operations of the torch code beside
+them in its order (the same bits; ``tests/test_speed.py``), and the cells' index arithmetic in numpy.
 
 The optimiser is RMSprop exactly as ``torch.optim.RMSprop`` computes it, op for op (no momentum, not
 centred; ``lr``, ``rho`` and ``eps`` shared by the population)::
