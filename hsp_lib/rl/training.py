@@ -339,7 +339,7 @@ class PopulationTrainer:
                 actions[m] = int(mb.rng.integers(3))
             else:
                 greedy_needed.append(m)
-        room = None  # the first layer's room term at today's weights, shared with this tick's update
+        room = None  # the first layer's room term at the current weights, shared with this tick's update
         if greedy_needed:
             with torch.no_grad():
                 room = self.net.room(self.net.A, self.net.b[0])
