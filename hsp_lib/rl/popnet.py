@@ -11,6 +11,9 @@ the loss touches one output per sample, so the hand-written pass is short, exact
 fast as autograd at this size. The first layer uses the empty room's structure (see
 :mod:`hsp_lib.rl.agent`): the observation is a constant ``base`` plus the agent's three entries, so
 ``W1 @ obs = W1 @ base + W1[:, idx] @ delta`` and ``dL/dW1 = outer(sum_b g_b, base) + g_b * delta at idx``.
+On the CPU the first layer's pass, a dense channel's gradient and the optimiser's step run as small C++
+loops (:mod:`~hsp_lib.rl.rmsprop_kernel`) that compute the float32 operations of the torch code beside
+them in its order (the same bits; ``tests/test_speed.py``), and the cells' index arithmetic in numpy.
 
 The optimiser is RMSprop exactly as ``torch.optim.RMSprop`` computes it, op for op (no momentum, not
 centred; ``lr``, ``rho`` and ``eps`` shared by the population)::
@@ -96,6 +99,7 @@ class PopulationNet:
                              torch.arange(4, device=self.device).float().expand(self.cells, 4)], -1)
         self.deltas = (agent - base.unsqueeze(1)).view(-1, 3)
         self.offsets = (torch.arange(self.n, device=self.device) * self.cells).unsqueeze(1)
+        self._deltas_np, self._offsets_np = self.deltas.cpu().numpy(), self.offsets.cpu().numpy()
         f32, dev = torch.float32, self.device
         h1 = self.dims[1]
         self.A = [torch.zeros((self.n, self.cells, h1), dtype=f32, device=dev) for _ in range(3)]
@@ -207,25 +211,48 @@ class PopulationNet:
                 z = z + torch.matmul(self.base[k][self.nz[k]], A[k].index_select(1, self.nz[k]))
         return z
 
+    def cells_of(self, states: torch.Tensor):
+        """For states (N, B, 3): each sample's cell (N, B), its row in ``A[k]`` viewed as (N * cells, H1)
+        (N * B,) and its agent-minus-room table (N, B, 3). On the CPU the same integers and gather in numpy
+        (fewer and cheaper calls); :meth:`cells_of_reference` is the torch version, used on other devices."""
+        if self.device.type != "cpu":
+            return self.cells_of_reference(states)
+        st = states.numpy()
+        cell = (st[..., 0] - 1) * (self.size - 2) + (st[..., 1] - 1)
+        flat = (cell + self._offsets_np[: st.shape[0]]).reshape(-1)
+        return torch.from_numpy(cell), torch.from_numpy(flat), torch.from_numpy(self._deltas_np[cell * 4 + st[..., 2]])
+
+    def cells_of_reference(self, states: torch.Tensor):
+        """:meth:`cells_of` in torch operations."""
+        x, y, d = states[..., 0], states[..., 1], states[..., 2]
+        cell = (x - 1) * (self.size - 2) + (y - 1)  # (N, B)
+        flat = (cell + self.offsets[: states.shape[0]]).view(-1)
+        return cell, flat, self.deltas[cell * 4 + d]  # the agent's cell minus the room, per channel
+
     def _first(self, A: list[torch.Tensor], b1: torch.Tensor, states: torch.Tensor, room: torch.Tensor | None = None):
         """First layer pre-activation (N, B, H1) from states (N, B, 3), and what its gradient needs.
         ``room``: :meth:`room` of these weights, if already computed."""
         n, bsz = states.shape[0], states.shape[1]
-        x, y, d = states[..., 0], states[..., 1], states[..., 2]
-        cell = (x - 1) * (self.size - 2) + (y - 1)  # (N, B)
-        deltas = self.deltas[cell * 4 + d].unbind(-1)  # (N, B) each: the agent's cell minus the room, per channel
-        z1 = (self.room(A, b1) if room is None else room).unsqueeze(1)
-        flat = (cell + self.offsets[:n]).view(-1)  # row of each sample's cell in A[k] viewed as (N * cells, H1)
+        cell, flat, table = self.cells_of(states)
+        deltas = table.unbind(-1)
+        z1 = self.room(A, b1) if room is None else room
+        kernel = rmsprop_kernel.kernel() if self.device.type == "cpu" else None
+        if kernel is not None:  # the loop below in one pass (the same float32 products and sums, in order)
+            z = kernel.first_layer(z1, A[0], A[1], A[2], flat, table, bsz)
+            if z is not None:
+                return z, cell, deltas
+        z1 = z1.unsqueeze(1)
         for k in range(3):  # plus the agent's cell: one row of weights per sample and channel
             rows = A[k].view(-1, A[k].shape[2]).index_select(0, flat).view(n, bsz, -1)
             z1 = z1 + rows * deltas[k].unsqueeze(2)
         return z1, cell, deltas
 
-    def forward(self, states: torch.Tensor, target: bool = False, keep: bool = False):
-        """Q-values (N, B, 3) of states (N, B, 3); with ``keep`` also the activations for :meth:`backward`."""
+    def forward(self, states: torch.Tensor, target: bool = False, keep: bool = False, room: torch.Tensor | None = None):
+        """Q-values (N, B, 3) of states (N, B, 3); with ``keep`` also the activations for :meth:`backward`.
+        ``room``: :meth:`room` of these weights, if already computed."""
         A, W, b = (self.tA, self.tW, self.tb) if target else (self.A, self.W, self.b)
         assert A is not None and W is not None and b is not None
-        z, cell, deltas = self._first(A, b[0], states)
+        z, cell, deltas = self._first(A, b[0], states, room)
         acts, hs = [z], []
         h = torch.relu(z)
         hs.append(h)
@@ -266,7 +293,13 @@ class PopulationNet:
         gb[0] = gsum
         same = (cell.unsqueeze(2) == cell.unsqueeze(1)).float()  # (N, B, B): samples in the same cell
         gA: list[Any] = []
+        kernel = rmsprop_kernel.kernel() if fused and self.device.type == "cpu" else None
         for k in range(3):
+            if self.dense[k] and kernel is not None:  # the fused branch below in one call (the same bits)
+                gk = kernel.dense_grad(self.base[k], gsum, g, cell, deltas[k])
+                if gk is not None:
+                    gA.append(gk)
+                    continue
             contrib = g * deltas[k].unsqueeze(2)  # (N, B, H1): each sample's gradient at its cell's row
             if self.dense[k]:
                 gk = self.base[k].view(1, -1, 1) * gsum.unsqueeze(1)  # outer(room, sum_b g_b)
@@ -312,23 +345,19 @@ class PopulationNet:
         dense = [(p, v, g) for p, v, g in zip(self.A, self.vA, gA) if not isinstance(g, tuple)]
         ps, vs, gs = (list(t) for t in zip(*dense, *zip(self.W + self.b, self.vW + self.vb, gW + gb)))
         kernel = rmsprop_kernel.kernel() if self.device.type == "cpu" and clamp_is_exact(eps) else None
-        if kernel is not None and not rmsprop_kernel.usable(ps + vs + gs):
-            kernel = None
-        if sparse:
-            torch._foreach_mul_([self.vA[k] for k in sparse], rho)  # a zero gradient: v decays, exactly
-        if kernel is not None:
-            for p, v, g in zip(ps, vs, gs):
-                kernel.rmsprop_(p, v, g, lr, rho, eps, rho)
-        else:
+        if kernel is None or not kernel.rmsprop_all_(ps, vs, gs, lr, rho, eps, rho):  # else every tensor in one call
             torch._foreach_mul_(vs, rho)
             torch._foreach_addcmul_(vs, gs, gs, value=1 - rho)
             den = self._denominators(vs, eps)
             torch._foreach_addcdiv_(ps, gs, den, value=-lr)
-        for k in sparse:  # the rows with a gradient (repeats hold equal values)
+        for k in sparse:  # v decays everywhere (a zero gradient), then the rows with a gradient step
             where, grad = gA[k]
             p, v = self.A[k], self.vA[k]
-            h1 = p.shape[2]
             flat = (where + self.offsets[: p.shape[0]]).view(-1)
+            if kernel is not None and kernel.rmsprop_rows_(p, v, flat, grad, lr, rho, eps):
+                continue
+            h1 = p.shape[2]  # the same numbers in torch ops (repeated rows hold equal values; the last one is kept)
+            v.mul_(rho)
             vc = v.view(-1, h1).index_select(0, flat).view_as(grad)
             pc = p.view(-1, h1).index_select(0, flat).view_as(grad)
             if kernel is not None and grad.is_contiguous():

@@ -172,27 +172,31 @@ class PopulationTrainer:
         return self.memory.length(m)
 
     # ------------------------------------------------------------------ one gradient update of the due members
-    def update(self, due: list[int]) -> dict[int, float]:
-        """One update for each member in ``due`` (the others stay exactly as they are); their losses."""
+    def update(self, due: list[int], room: torch.Tensor | None = None) -> dict[int, float]:
+        """One update for each member in ``due`` (the others stay exactly as they are); their losses.
+        ``room``: the online network's :meth:`~hsp_lib.rl.popnet.PopulationNet.room` at its current
+        weights, if already computed (the fused arithmetic's step uses it)."""
         idx = np.zeros((self.n, self.max_b), np.int64)
         for m in due:  # each member draws its minibatch from its own generator, as a lone run does
             b = self.batch[m]
             idx[m, :b] = self.members[m].rng.integers(0, self.memory.length(m), b)
         s, a, r, s2, done = self.memory.sample(idx)
         whole = len(due) == self.n and all(b == self.max_b for b in self.batch)
-        if whole:
+        keras = [m for m in due if self.per_sample[m]]
+        exact_ones = whole and not keras  # a mask of ones multiplies nothing: leave it out
+        if exact_ones:
+            mask = None
+        elif whole:
             mask = torch.ones((self.n, self.max_b), dtype=torch.float32, device=self.device)
         else:
             mask = torch.zeros((self.n, self.max_b), dtype=torch.float32, device=self.device)
             for m in due:
                 mask[m, : self.batch[m]] = 1.0
-        keras = [m for m in due if self.per_sample[m]]
         if len(keras) < len(due):
-            exact_ones = whole and not keras  # a mask of ones multiplies nothing: leave it out
-            batched = None if exact_ones else mask * torch.tensor(
+            batched = None if mask is None else mask * torch.tensor(
                 [0.0 if p else 1.0 for p in self.per_sample], device=self.device).unsqueeze(1)
             losses = self._batched_step(s, a, r, s2, done, batched,
-                                        [m for m in due if not self.per_sample[m]])
+                                        [m for m in due if not self.per_sample[m]], room)
         else:
             losses = {}
         if keras:  # the sequential single-sample steps, on those members only
@@ -200,6 +204,7 @@ class PopulationTrainer:
             sel = list(range(self.n)) if whole else keras
             net = self.net if whole else self.net.subset(sel)
             ix = torch.tensor(sel, device=self.device)
+            assert mask is not None  # keras members are due, so the mask was made
             ks, ka, kr, ks2, kdone, kmask = (t.index_select(0, ix) for t in (s, a, r, s2, done, mask))
             kgamma, kno_target = (t.index_select(0, ix) for t in (self.gamma, self.no_target))
             got = self._per_sample_steps(net, ks, ka, kr, ks2, kdone, kmask, kgamma, kno_target,
@@ -237,7 +242,7 @@ class PopulationTrainer:
             return r + gamma.unsqueeze(1) * q_next * (1 - done)
 
     def _batched_step(self, s: torch.Tensor, a: torch.Tensor, r: torch.Tensor, s2: torch.Tensor, done: torch.Tensor,
-                      mask: torch.Tensor | None, due: list[int]) -> dict[int, float]:
+                      mask: torch.Tensor | None, due: list[int], room: torch.Tensor | None = None) -> dict[int, float]:
         """One update on the whole minibatch for the members ``due`` (the 'sum', 'mean' and 'keras_batched'
         readings; the others stay as they are). ``mask`` (N, B): 1 for the samples that count, None for all.
 
@@ -248,7 +253,7 @@ class PopulationTrainer:
         frozen = [m for m in range(self.n) if m not in due_set]
         bsz = s.shape[1]
         if self.fused and self.net.tA is None:
-            q_both, cache = self.net.forward(torch.cat([s, s2], 1), keep=True)
+            q_both, cache = self.net.forward(torch.cat([s, s2], 1), keep=True, room=room)
             q_all, cache = q_both[:, :bsz], self.net.head(cache, bsz)
             y = r + self.gamma.unsqueeze(1) * q_both[:, bsz:].max(2).values * (1 - done)
         else:
@@ -334,13 +339,15 @@ class PopulationTrainer:
                 actions[m] = int(mb.rng.integers(3))
             else:
                 greedy_needed.append(m)
+        room = None  # the first layer's room term at the current weights, shared with this tick's update
         if greedy_needed:
             with torch.no_grad():
-                q = self.net.forward(torch.from_numpy(s).to(self.device).unsqueeze(1))
+                room = self.net.room(self.net.A, self.net.b[0])
+                q = self.net.forward(torch.from_numpy(s).to(self.device).unsqueeze(1), room=room)
                 best = q[:, 0].argmax(1).cpu().numpy()
             for m in greedy_needed:
                 actions[m] = best[m]
-        _, r, term, trunc = env.step(actions)
+        _, r, term, trunc = env.step(actions, observe=False)
         s2 = env.states
         done = term | (trunc & ~self.bootstrap_timeout)
         self.memory.push(active, s, actions, r, s2, done)
@@ -354,7 +361,7 @@ class PopulationTrainer:
                     and (mb.cfg.update_on_last_step or not last)):
                 due.append(m)
         if due:
-            for m, loss in self.update(due).items():
+            for m, loss in self.update(due, room).items():
                 mb, cfg = self.members[m], self.members[m].cfg
                 mb.losses.append(loss)
                 if cfg.eps_decay_per == "update":  # the Keras template's replay(): decay after every update
@@ -376,7 +383,8 @@ class PopulationTrainer:
 
         torch runs on one thread (measured faster than two for this MLP) with denormals flushed to zero
         (RMSprop averages of never-used weights decay into slow denormals) while it trains; both settings
-        are restored afterwards."""
+        are restored afterwards. The training loop runs under ``torch.inference_mode`` (the maths is written
+        out, nothing needs autograd, and each torch call dispatches faster)."""
         with torch_settings(threads=1, flush_denormal=True):
             return self._train(resume, progress, position, stop_after, stop)
 
@@ -412,21 +420,22 @@ class PopulationTrainer:
         t0 = min(t0s)  # wall_s of a member: time since its own (resumed) start
         stopping, flushed = False, time.perf_counter()
         try:
-            while True:
-                if stop is not None and not stopping and stop.is_set():  # end the episodes under way, then stop
-                    stopping = True
-                    for mb in self.members:
-                        mb.last = min(mb.last, mb.episode + int(mb.running))
-                active = [m for m, mb in enumerate(self.members) if mb.episode < mb.last]
-                if not active:
-                    break
-                before = sum(mb.episode for mb in self.members)
-                self.tick(active, t0)
-                bar.update(sum(mb.episode for mb in self.members) - before)
-                if time.perf_counter() - flushed > LOG_FLUSH_S:
-                    flushed = time.perf_counter()
-                    for mb in self.members:
-                        mb.log_fh.flush()
+            with torch.inference_mode():  # no autograd here: each torch call dispatches faster
+                while True:
+                    if stop is not None and not stopping and stop.is_set():  # end the episodes under way, then stop
+                        stopping = True
+                        for mb in self.members:
+                            mb.last = min(mb.last, mb.episode + int(mb.running))
+                    active = [m for m, mb in enumerate(self.members) if mb.episode < mb.last]
+                    if not active:
+                        break
+                    before = sum(mb.episode for mb in self.members)
+                    self.tick(active, t0)
+                    bar.update(sum(mb.episode for mb in self.members) - before)
+                    if time.perf_counter() - flushed > LOG_FLUSH_S:
+                        flushed = time.perf_counter()
+                        for mb in self.members:
+                            mb.log_fh.flush()
             if stopping:  # every member is between episodes: its checkpoint is where it stopped
                 for m, mb in enumerate(self.members):
                     if 0 < mb.episode < mb.cfg.n_episodes:
