@@ -233,6 +233,17 @@ class _SparseFirstLayer(torch.autograd.Function):
         return None, None, grad_w, gsum, None
 
 
+def mlp(dims: list[int]) -> nn.Sequential:
+    """Linear layers of widths ``dims`` with a ReLU after each but the last (Table 5's network for
+    ``[inputs, 512, 256, 64, 3]``), created first to last, so a seeded torch initialises them in that order."""
+    layers: list[nn.Module] = []
+    for i, (a, b) in enumerate(zip(dims, dims[1:])):
+        layers.append(nn.Linear(a, b))
+        if i < len(dims) - 2:
+            layers.append(nn.ReLU())
+    return nn.Sequential(*layers)
+
+
 class QNetwork(nn.Module):
     """Table 5's MLP. ``forward`` takes observations; ``q_states`` takes ``(x, y, dir)`` states."""
 
@@ -241,13 +252,7 @@ class QNetwork(nn.Module):
     def __init__(self, size: int, hidden: tuple[int, ...] = (512, 256, 64), n_actions: int = N_ACTIONS):
         super().__init__()
         self.size = check_size(size)
-        dims = [obs_size(size), *hidden, n_actions]
-        layers: list[nn.Module] = []
-        for i, (a, b) in enumerate(zip(dims, dims[1:])):
-            layers.append(nn.Linear(a, b))
-            if i < len(dims) - 2:
-                layers.append(nn.ReLU())
-        self.net = nn.Sequential(*layers)
+        self.net = mlp([obs_size(size), *hidden, n_actions])
         n = size - 2
         base = np.empty((n, n, 3), np.float32)
         base[:] = EMPTY

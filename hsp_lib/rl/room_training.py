@@ -44,6 +44,7 @@ from torch import nn
 from ..kit.interrupts import Interrupted
 from ..kit.machine import code_commit, machine_record, torch_settings
 from . import rooms, rundir
+from .agent import mlp
 from .distance_curriculum import default_schedule
 from .room_config import RoomConfig
 from .room_evaluation import OUTCOMES, RoomEvaluation, evaluate_crossing, evaluate_dynamic
@@ -84,13 +85,7 @@ class RoomQNetwork(nn.Module):
 
     def __init__(self, n_inputs: int, hidden: tuple[int, ...] = (512, 256, 64)):
         super().__init__()
-        dims = [int(n_inputs), *hidden, 3]
-        layers: list[nn.Module] = []
-        for i, (a, b) in enumerate(zip(dims, dims[1:])):
-            layers.append(nn.Linear(a, b))
-            if i < len(dims) - 2:
-                layers.append(nn.ReLU())
-        self.net = nn.Sequential(*layers)
+        self.net = mlp([int(n_inputs), *hidden, 3])
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return self.net(obs.float())
