@@ -81,11 +81,20 @@ def test_docstrings_new_defaulted_fields_and_lock_bumps_leave_committed_runs_val
 
 
 def test_every_committed_run_is_finished_under_todays_semantics():
-    """Notebook 02's runs and the study's 225: every summary names today's semantics (directly or by its legacy
-    fingerprint), and none is stale."""
+    """Notebook 02's runs and the study's: every summary names today's semantics (directly or by its legacy
+    fingerprint), and none is stale. A study run still training is committed open, with the checkpoint that
+    resumes it (its summary is the partial one its last save wrote): open, never stale, never unresumable."""
     summaries = sorted((REPO / "results/runs").glob("*/*/seed*/summary.json"))
     summaries += sorted((REPO / "results/study/runs").glob("**/seed*/summary.json"))
     assert len(summaries) >= 230
+    n_open = 0
     for path in summaries:
         cfg = rundir.read_config(path.parent)
-        assert rundir.run_state(path.parent, cfg) == "finished", path
+        state = rundir.run_state(path.parent, cfg)
+        if state == "open" and "study" in path.parts:
+            assert (path.parent / "checkpoint.pt").is_file(), f"{path.parent}: open without its checkpoint"
+            assert rundir.read_summary(path.parent)["episodes"] < cfg.n_episodes, path
+            n_open += 1
+            continue
+        assert state == "finished", path
+    assert n_open <= 4  # the few runs a session stops mid-training, not a study committed half done

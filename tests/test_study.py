@@ -437,6 +437,16 @@ def test_status_of_a_stage_with_no_finished_run(tmp_path):
         "total: 0 runs finished (0.0 CPU-h), 12 open: 12 without an estimate (no finished run of their cell or its reference)")
 
 
+def test_training_one_algorithm_of_a_stage_keeps_only_its_runs():
+    from hsp_lib.rl.study.cli import only_algorithm
+    runs = study.stage_runs(study.StudyPlan(readings_8=("a", "f"), seeds_8=2), "8x8")
+    kept = only_algorithm(runs, "hsp-dqn")
+    assert len(kept) == 4 and {c.algorithm for c in kept.values()} == {"hsp-dqn"}
+    assert set(kept) < set(runs)
+    with pytest.raises(study.StudyError, match=r"--algorithm 'hsp'.*dqn, hsp-dqn"):
+        only_algorithm(runs, "hsp")
+
+
 def test_cell_tables_print_per_seed_values_rounded():
     from hsp_lib.kit.record import markdown_table
     t = study.cell_table(synthetic({"a": 2.0}, {("a", "dqn"): [0.0, 93.4615384, 99.7435897]}, seeds=3),

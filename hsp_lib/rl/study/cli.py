@@ -69,6 +69,15 @@ def _reference(plan: StudyPlan, stage: str) -> dict | None:
     return screen_reference_runs(plan) if stage == SCREEN_STAGE else dict(stage_runs(plan, "16x16", [PROFILE_READING]))
 
 
+def only_algorithm(runs: dict, algorithm: str) -> dict:
+    """The runs of ``algorithm``; a :class:`StudyError` naming the stage's algorithms when it has none."""
+    kept = {name: cfg for name, cfg in runs.items() if cfg.algorithm == algorithm}
+    if not kept:
+        have = sorted({cfg.algorithm for cfg in runs.values()})
+        raise StudyError(f"--algorithm {algorithm!r}: this stage has no such runs (its algorithms: {', '.join(have)})")
+    return kept
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m hsp_lib.rl.study",
                                  description="Train (or resume) one stage of the open-choice study; notebook 08 analyses it.")
@@ -82,6 +91,9 @@ def main(argv: list[str] | None = None) -> int:
                          "tail; with --device cuda one population per GPU)")
     ap.add_argument("--device", default="cpu", help="cpu, or cuda: a population per task on a GPU of its own")
     ap.add_argument("--max-runs", type=int, default=None, help="train at most this many open runs, then stop")
+    ap.add_argument("--algorithm", default=None,
+                    help="train only this algorithm's open runs of the stage (dqn, hsp-dqn, ...); --status still "
+                         "shows the whole stage")
     ap.add_argument("--longest-first", action="store_true",
                     help="one sweep over all open runs, longest first (default: seed by seed across the cells, so a "
                          "study stopped half way has balanced cells)")
@@ -117,6 +129,8 @@ def main(argv: list[str] | None = None) -> int:
             print(status_totals(table))
             return 0
         population = args.population if args.population is not None or args.device != "cpu" else 1
+        if args.algorithm is not None:
+            runs = only_algorithm(runs, args.algorithm)
         trained = train(runs, args.root, args.workers, args.address, population, max_runs=args.max_runs,
                         balanced=not args.longest_first, device=args.device)
         print(f"trained {len(trained)} runs", flush=True)
