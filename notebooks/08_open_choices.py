@@ -114,6 +114,7 @@ for stage in [s for s in stages if s != "16x16"]:
         study.train(stage_runs, root, workers, ray_address or None, population)
 df = study.collect(runs, root)
 finished, open_runs = study.split_runs(runs, root)
+study.require_runs(finished, root, train)
 print(f"8x8 stages: {len(finished)} of {len(runs)} runs finished, {len(open_runs)} open")
 rec.metric("runs_8x8", {"planned": len(runs), "finished": len(finished), "open": len(open_runs)})
 

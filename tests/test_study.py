@@ -437,6 +437,15 @@ def test_status_of_a_stage_with_no_finished_run(tmp_path):
         "total: 0 runs finished (0.0 CPU-h), 12 open: 12 without an estimate (no finished run of their cell or its reference)")
 
 
+def test_an_empty_study_root_with_nothing_to_train_is_one_clear_error(tmp_path):
+    runs = study.stage_runs(study.StudyPlan(readings_8=("a",), seeds_8=1), "8x8")
+    finished, _ = study.split_runs(runs, tmp_path)
+    with pytest.raises(study.StudyError, match=rf"study_root '{tmp_path}': no finished study run there.*results/study/runs"):
+        study.require_runs(finished, tmp_path, train=False)
+    study.require_runs(finished, tmp_path, train=True)  # training will fill it
+    study.require_runs(["8x8/a/8x8/dqn/seed0"], tmp_path, train=False)
+
+
 def test_training_one_algorithm_of_a_stage_keeps_only_its_runs():
     from hsp_lib.rl.study.cli import only_algorithm
     runs = study.stage_runs(study.StudyPlan(readings_8=("a", "f"), seeds_8=2), "8x8")

@@ -106,6 +106,7 @@ from .plan import (
     Variant,
     finished_runs,
     make_config,
+    require_runs,
     run_name,
     stage_runs,
     train,
@@ -126,7 +127,7 @@ from .variants import (
 )
 
 __all__ = ["READINGS", "Reading", "StudyPlan", "StudyError", "StaleRunError", "FINISHED_FILES", "run_state",
-           "split_runs", "stage_runs", "train", "collect",
+           "split_runs", "stage_runs", "train", "collect", "require_runs",
            "learning_curves", "cell_table", "distance_table", "ordering_table", "choose_readings_16",
            "seeds_needed_16", "verdict", "plot_learning_curves", "plot_forest",
            "ALGORITHMS", "ALGORITHM_NAMES", "BASELINE_READING", "PROFILE_READING", "STAGES", "FACTORIAL_STAGE", "CELL", "CELL_VALUES",

@@ -327,6 +327,15 @@ def variant_runs(plan: StudyPlan, stage: str, carried: Sequence[str] = ()) -> di
     return runs
 
 
+def require_runs(finished: Sequence[str], root: str | Path, train: bool) -> None:
+    """A :class:`StudyError` naming ``root`` when there is nothing to analyse: no finished run there and no
+    training asked for (a results folder given without the study's runs beside it, or a mistyped root)."""
+    if not finished and not train:
+        raise StudyError(f"study_root {str(root)!r}: no finished study run there, and train is false (this "
+                         "profile analyses committed runs): point study_root at them (the committed ones are in "
+                         "results/study/runs) or set train to true")
+
+
 def finished_runs(plan: StudyPlan, stage: str, readings: Sequence[str], root: str | Path) -> dict[str, DQNConfig]:
     """The finished runs of ``readings`` in ``stage`` (up to the most seeds the plan ever gives a cell), and
     nothing else: for readings the plan no longer trains there (a 16x16 reading that later 8x8 results
