@@ -54,7 +54,7 @@ seeds_16_max: int = 10  # seeds of a 16x16 cell whose interval is wider than +-c
 ci_halfwidth_16: float = 10.0  # points of greedy success
 episodes_16: int = 8000  # 16x16 training episodes (paper: 8000)
 stages: list[str] = ["8x8", "8x8-short", "16x16"]  # stages to train and analyse, in order
-variant_stages: list[str] = ["16x16-factorial", "8x8-template", "16x16-choices"]  # variants of the profile's reading (trained after the stages, analysed against their reference cells)
+variant_stages: list[str] = ["16x16-factorial", "8x8-template", "16x16-choices", "16x16-a-resets"]  # variants of a reading (trained after the stages, analysed against their reference cells)
 factorial_seeds: int = 10  # seeds of each new cell of the 2x2 factorial
 screen_seeds: int = 10  # seeds of each cell of the 8x8 template screen
 screen_margin: float = 5.0  # points: the screen rules a template variant out when every interval of its difference from the reference lies within +-this
@@ -204,11 +204,13 @@ if "16x16" in stages:
 # last step). Its rule, `screen_margin`, was committed before any screen run. A variant is ruled out when
 # every interval of its difference from the reference lies within the margin. The initialisation goes to
 # 16x16 whatever the screen says. **The 16x16 choices** hold the epsilon floor 0.01 (the template's) and
-# the carried variants.
+# the carried variants. **The conditional cell** (`16x16-a-resets`) gives DQN HSP's resets under reading
+# (a)'s per-episode decay: does what the resets do for DQN depend on the epsilon reading? It was added
+# after the factorial's DQN-with-resets cell had 6 seeds (post hoc; the provenance table dates it).
 
 # %%
 screen = study.template_screen(pd.DataFrame(), plan)
-effects, choices = pd.DataFrame(), pd.DataFrame()
+effects, choices, resets = pd.DataFrame(), pd.DataFrame(), pd.DataFrame()
 vruns: dict = {}
 for stage in [s for s in variant_stages if s != study.CHOICES_STAGE]:
     vruns.update(study.stage_runs(plan, stage))
@@ -229,6 +231,9 @@ rec.metric("runs_variants", {"planned": len(vruns), "finished": sum(n in finishe
 if not vdf.empty:
     show(study.factorial_cells(vdf, n_boot=n_boot), "study_factorial_cells")
     effects = show(study.factorial_effects(vdf, n_boot=n_boot), "study_factorial_effects")
+    resets = study.resets_by_reading(vdf, n_boot=n_boot)
+    if not resets.empty:
+        show(resets, "study_resets_by_reading")
     screen = study.template_screen(vdf, plan, n_boot=n_boot)
     show(screen, "study_template_screen")
     choices = study.variant_comparisons(vdf, study.CHOICES_STAGE, "16x16", n_boot=n_boot)
@@ -362,7 +367,7 @@ for name in runs:
     f, p = progress.get(name.split("/")[0], (0, 0))
     progress[name.split("/")[0]] = (f + (name in finished), p + 1)
 head = study.headline(claim_tests, epsilon, step_distances, effects, screen, choices, provenance, progress,
-                      study.PROFILE_READING, placement)
+                      study.PROFILE_READING, placement, resets)
 rec.path("08_open_choices/verdict.md").write_text("\n".join(f"- {line}" for line in head) + "\n")
 rec.metric("headline", head)
 status = (f"All {len(runs)} planned runs finished." if not n_open else
@@ -379,6 +384,11 @@ if not effects.empty:
                 "effects (points, 95% bootstrap intervals; permutation p-values for the simple effects):", "",
                 markdown_table(study.factorial_cells(vdf, n_boot=n_boot), floatfmt=".1f"), "",
                 markdown_table(effects, floatfmt=".1f")]
+if not resets.empty:
+    section += ["", "HSP's epsilon resets for DQN under each epsilon reading (16x16, points, 95% bootstrap intervals, "
+                "permutation p-values): the profile's (per-update decay) from the factorial, (a) (per-episode decay) "
+                f"from the conditional cell `{study.RESETS_A_STAGE}`, added after seeing the factorial (post hoc: the "
+                "provenance table dates it):", "", markdown_table(resets, floatfmt=".1f")]
 if len(screen):
     section += ["", f"The 8x8 screen of the template's choices (variant minus reference, points; margin +-{plan.screen_margin:g}):",
                 "", markdown_table(screen, floatfmt=".2f")]

@@ -48,6 +48,35 @@ def test_the_screen_and_choices_stages():
     assert study.variant_of("8x8/g/8x8/dqn/seed0") == "" and study.variant_of("8x8-template/g/8x8/dqn/init=keras/seed0") == "init=keras"
 
 
+def test_the_conditional_cell_is_reading_a_dqn_with_hsps_resets():
+    runs = study.stage_runs(study.StudyPlan(), study.RESETS_A_STAGE)
+    assert len(runs) == 10 and {c.algorithm for c in runs.values()} == {"dqn"}
+    cfg = runs["16x16-a-resets/a/16x16/dqn/eps_resets=schedule/seed9"]
+    assert cfg == study.make_config("a", 16, "dqn", 9, 8000, {"checkpoint_every": 250, "eps_resets": "schedule"})
+    assert cfg.eps_decay_per == "episode" and cfg.loss_reduction == "sum"  # (a), not the profile's reading
+    assert len(study.stage_runs(study.StudyPlan(resets_a_seeds=3), study.RESETS_A_STAGE)) == 3
+    with pytest.raises(ValueError, match="resets_a_seeds"):
+        study.StudyPlan(resets_a_seeds=0)
+
+
+def test_resets_by_reading_compares_within_each_reading_only():
+    rows = []
+    cells = {("16x16", "g", "dqn", ""): [0, 10, 20], (study.FACTORIAL_STAGE, "g", "dqn", "eps_resets=schedule"): [40, 50, 60],
+             ("16x16", "g", "hsp-dqn", ""): [90, 90, 90], ("16x16", "a", "dqn", ""): [70, 80, 90],
+             (study.RESETS_A_STAGE, "a", "dqn", "eps_resets=schedule"): [60, 70, 80], ("16x16", "a", "hsp-dqn", ""): [40, 50, 60],
+             (study.FACTORIAL_STAGE, "a", "dqn", "eps_resets=schedule"): [100, 100, 100]}  # not a cell of (a): ignored
+    for (stage, reading, algo, variant), values in cells.items():
+        rows += [{"stage": stage, "reading": reading, "algorithm": algo, "variant": variant, "seed": i,
+                  "success_pct": float(v)} for i, v in enumerate(values)]
+    t = study.resets_by_reading(pd.DataFrame(rows), n_boot=200).set_index(["reading", "comparison"])
+    assert t.loc[("g", "dqn with resets - dqn"), "difference_pts"] == pytest.approx(40.0)
+    assert t.loc[("g", "hsp-dqn - dqn with resets"), "difference_pts"] == pytest.approx(40.0)
+    assert t.loc[("a", "dqn with resets - dqn"), "difference_pts"] == pytest.approx(-10.0)
+    assert t.loc[("a", "hsp-dqn - dqn with resets"), "difference_pts"] == pytest.approx(-20.0)
+    assert t.loc[("a", "dqn with resets - dqn"), "per_seed_first"] == "60 70 80" and bool(t.exact.all())
+    assert study.resets_by_reading(pd.DataFrame(rows[:3])).empty  # one cell alone compares nothing
+
+
 def test_the_profile_readings_16x16_cells_get_their_seeds():
     plan = study.StudyPlan()
     assert dict(plan.profile_seeds_16) == {"dqn": 20, "hsp-dqn": 10}
@@ -178,9 +207,10 @@ def test_open_runs_train_seed_by_seed_across_cells(tmp_path, monkeypatch):
 def test_the_status_of_every_stage_at_once(tmp_path, capsys):
     assert study.main(["all", "--status", "--root", str(tmp_path)]) == 0
     out = capsys.readouterr().out.splitlines()
-    assert [line.split(":")[0] for line in out[:6]] == [*study.STAGES, *study.VARIANT_STAGES]
+    n = len(study.STAGES) + len(study.VARIANT_STAGES)
+    assert [line.split(":")[0] for line in out[:n]] == [*study.STAGES, *study.VARIANT_STAGES]
     assert out[2] == "16x16: not planned yet (no 8x8 results to choose the 16x16 readings from)"
-    assert out[6].startswith("total: 0 runs finished (0.0 CPU-h)") and "without an estimate" in out[6]
+    assert out[n].startswith("total: 0 runs finished (0.0 CPU-h)") and "without an estimate" in out[n]
     assert study.main(["all", "--root", str(tmp_path)]) == 2
     assert "'all' is for --status only" in capsys.readouterr().err
 
@@ -232,3 +262,16 @@ def test_the_mechanism_is_answered_once_every_cell_has_its_minimum_of_seeds():
     assert "not answered yet" in mech(cells)
     cells[(study.FACTORIAL_STAGE, "hsp-dqn", "eps_resets=none")] = [90] * n
     assert "splits into the start curriculum alone +80.0" in mech(cells) and "resets on top +5.0" in mech(cells)
+
+
+def test_the_headline_gives_the_resets_for_dqn_per_reading():
+    from hsp_lib.rl.study.report import headline
+
+    resets = pd.DataFrame([{"reading": "g", "comparison": "dqn with resets - dqn", "n": "6 / 15", "difference_pts": 40.0,
+                            "ci_lo": 8.1, "ci_hi": 67.5, "p_permutation": 0.047},
+                           {"reading": "g", "comparison": "hsp-dqn - dqn with resets", "n": "10 / 6", "difference_pts": 11.0,
+                            "ci_lo": -1.4, "ci_hi": 34.2, "p_permutation": 0.25}])
+    args = (pd.DataFrame(), pd.DataFrame(), pd.DataFrame(), pd.DataFrame(), pd.DataFrame(), pd.DataFrame(), pd.DataFrame(), {}, "g")
+    line = next(x for x in headline(*args, resets=resets) if x.startswith("**HSP's epsilon resets given to DQN"))
+    assert "+40.0 points [+8.1, +67.5], p = 0.047 (seeds 6 / 15)" in line and "+11.0" not in line
+    assert not any(x.startswith("**HSP's epsilon resets") for x in headline(*args))

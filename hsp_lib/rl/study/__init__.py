@@ -95,9 +95,11 @@ from .plan import (
     FACTORIAL_STAGE,
     PROFILE_READING,
     READINGS,
+    RESETS_A_STAGE,
     SCREEN_STAGE,
     STAGES,
     TEMPLATE_VARIANTS,
+    VARIANT_READING,
     VARIANT_STAGES,
     VARIANTS,
     Reading,
@@ -118,8 +120,10 @@ from .plots import plot_forest, plot_learning_curves, plot_seed_curves
 from .report import ALGORITHM_NAMES, contradictions, decide, epsilon_match, headline, provenance_words, verdict
 from .variants import (
     FACTORIAL_CELLS,
+    RESETS_CELLS,
     factorial_cells,
     factorial_effects,
+    resets_by_reading,
     screen_reference_runs,
     template_screen,
     train_mean,
@@ -139,4 +143,5 @@ __all__ = ["READINGS", "Reading", "StudyPlan", "StudyError", "StaleRunError", "F
            "provenance_table", "PROVENANCE_RULES", "claim_table", "provenance_words", "plain", "run_costs",
            "WORKER_COUNTS", "ALWAYS_CARRIED", "CHOICES_STAGE", "SCREEN_STAGE", "TEMPLATE_VARIANTS", "VARIANT_STAGES",
            "VARIANTS", "Variant", "variant_cells", "variant_of", "variant_runs", "FACTORIAL_CELLS", "factorial_cells",
-           "factorial_effects", "screen_reference_runs", "template_screen", "train_mean", "variant_comparisons", "paper_steps", "step_distance_table", "decide", "epsilon_match", "headline", "contradictions", "reading_differences"]
+           "factorial_effects", "screen_reference_runs", "template_screen", "train_mean", "variant_comparisons", "paper_steps", "step_distance_table", "decide", "epsilon_match", "headline", "contradictions", "reading_differences",
+           "RESETS_A_STAGE", "VARIANT_READING", "RESETS_CELLS", "resets_by_reading"]

@@ -14,6 +14,7 @@ from .plan import (
     PROFILE_READING,
     SCREEN_STAGE,
     STAGES,
+    VARIANT_READING,
     VARIANT_STAGES,
     StudyError,
     StudyPlan,
@@ -66,7 +67,9 @@ def _reference(plan: StudyPlan, stage: str) -> dict | None:
     """Runs whose cost stands in for a variant stage's cells that have no finished run yet."""
     if stage not in VARIANT_STAGES:
         return None
-    return screen_reference_runs(plan) if stage == SCREEN_STAGE else dict(stage_runs(plan, "16x16", [PROFILE_READING]))
+    if stage == SCREEN_STAGE:
+        return screen_reference_runs(plan)
+    return dict(stage_runs(plan, "16x16", [VARIANT_READING.get(stage, PROFILE_READING)]))
 
 
 def only_algorithm(runs: dict, algorithm: str) -> dict:

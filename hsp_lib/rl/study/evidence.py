@@ -284,11 +284,13 @@ PROVENANCE_RULES: dict[str, str] = {
     "screen_margin (the 8x8 template screen's rule)": "screen_margin: float",
     "ALWAYS_CARRIED (variants trained on 16x16 whatever the screen says)": "ALWAYS_CARRIED = ",
     "profile_seeds_16 (20 DQN / 10 HSP-DQN seeds of the profile's reading)": "profile_seeds_16: Mapping",
+    "RESETS_A_STAGE (the conditional cell: (a) DQN with HSP's resets)": "RESETS_A_STAGE = ",
 }
 PROVENANCE_STAGES: dict[str, str] = {
     "FACTORIAL_STAGE (the mechanism's 2x2 factorial)": "16x16-factorial",
     "screen_margin (the 8x8 template screen's rule)": "8x8-template",
     "ALWAYS_CARRIED (variants trained on 16x16 whatever the screen says)": "8x8-template",
+    "RESETS_A_STAGE (the conditional cell: (a) DQN with HSP's resets)": "16x16-factorial",
 }
 """The stage whose results a rule decides on (the rules not named here decide on 16x16 results): the
 provenance words say whether any run of it was committed when the rule was."""

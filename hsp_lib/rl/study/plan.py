@@ -148,9 +148,20 @@ CHOICES_STAGE = "16x16-choices"
 """On 16x16, beside the 16x16 stage's cells of the profile's reading: the epsilon floor 0.01 and every
 template variant the 8x8 screen cannot rule out (:func:`~hsp_lib.rl.study.analysis.template_screen`),
 always the initialisation."""
-VARIANT_STAGES = (FACTORIAL_STAGE, SCREEN_STAGE, CHOICES_STAGE)
-"""Stages of variants of the profile's reading, each cell compared with its reference cell."""
+RESETS_A_STAGE = "16x16-a-resets"
+"""The epsilon choice's conditional cell on 16x16: DQN with the paper schedule's epsilon resets
+(``eps_resets="schedule"``) under the baseline reading (a), per-episode decay, beside the 16x16 stage's (a)
+DQN. With the factorial's cell of the same change under the profile's reading it says whether the resets'
+effect on DQN depends on the epsilon reading. Added to the plan after the factorial's DQN-with-resets cell
+had 6 of its 10 seeds (resets alone for DQN +40.0 points [+8.1, +67.5], p = 0.047): the issue's condition
+"if the factorial shows resets matter" was read then, so the cell is a choice made after seeing results
+(the provenance table dates it)."""
+VARIANT_STAGES = (FACTORIAL_STAGE, SCREEN_STAGE, CHOICES_STAGE, RESETS_A_STAGE)
+"""Stages of variants of a reading, each cell compared with its reference cell."""
 ALGORITHMS.update({stage: ("dqn", "hsp-dqn") for stage in VARIANT_STAGES})
+ALGORITHMS[RESETS_A_STAGE] = ("dqn",)
+VARIANT_READING = {RESETS_A_STAGE: BASELINE_READING}
+"""The reading a variant stage changes, where it is not :data:`PROFILE_READING`."""
 
 
 @dataclass
@@ -190,6 +201,8 @@ class StudyPlan:
     reading (0: any difference whose interval lies above 0 rules out)."""
     factorial_seeds: int = 10
     """Seeds of each new cell of the factorial stage (:data:`FACTORIAL_STAGE`)."""
+    resets_a_seeds: int = 10
+    """Seeds of the conditional cell (a) DQN with HSP's resets (:data:`RESETS_A_STAGE`)."""
     profile_seeds_16: Mapping[str, int] = field(default_factory=lambda: {"dqn": 20, "hsp-dqn": 10})
     """Seeds of the 16x16 cells of the profile's reading (at least; more if their interval asks for it):
     the cells the verdict rests on."""
@@ -217,7 +230,7 @@ class StudyPlan:
         if BASELINE_READING not in self.readings_8:
             raise ValueError(f"study plan: readings_8 must include the baseline reading {BASELINE_READING!r}")
         for name in ("seeds_8", "episodes_8", "literal_seeds", "literal_episodes", "seeds_16", "seeds_16_max", "factorial_seeds",
-                     "episodes_16", "min_readings_16", "screen_seeds", "floor_seeds"):
+                     "resets_a_seeds", "episodes_16", "min_readings_16", "screen_seeds", "floor_seeds"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"study plan: {name} must be a positive integer, got {v!r}")
@@ -312,18 +325,22 @@ def variant_cells(plan: StudyPlan, stage: str, carried: Sequence[str] = ()) -> l
         keys = [v for v in TEMPLATE_VARIANTS if v in carried or v in ALWAYS_CARRIED]
         cells = [(algo, "eps_min=0.01", plan.floor_seeds) for algo in ALGORITHMS[stage]]
         return cells + [(algo, v, dict(plan.choices_seeds)[algo]) for v in keys for algo in ALGORITHMS[stage]]
+    if stage == RESETS_A_STAGE:
+        return [("dqn", "eps_resets=schedule", plan.resets_a_seeds)]
     raise ValueError(f"{stage!r} is not a variant stage ({', '.join(VARIANT_STAGES)})")
 
 
 def variant_runs(plan: StudyPlan, stage: str, carried: Sequence[str] = ()) -> dict[str, DQNConfig]:
-    """The runs of a variant stage: ``<stage>/<profile reading>/<size>/<algorithm>/<variant>/seed<k>``."""
+    """The runs of a variant stage: ``<stage>/<reading>/<size>/<algorithm>/<variant>/seed<k>``, the reading
+    the profile's (:data:`PROFILE_READING`) unless :data:`VARIANT_READING` names another."""
     size, episodes = (8, plan.episodes_8) if stage == SCREEN_STAGE else (16, plan.episodes_16)
+    reading = VARIANT_READING.get(stage, PROFILE_READING)
     runs: dict[str, DQNConfig] = {}
     for algo, key, n in variant_cells(plan, stage, carried):
         fields = VARIANTS[key].fields
         for seed in range(n):
-            cfg = make_config(PROFILE_READING, size, algo, seed, episodes, {**plan.base, **fields})
-            runs[config_run_name(cfg, list(fields), prefix=f"{stage}/{PROFILE_READING}")] = cfg
+            cfg = make_config(reading, size, algo, seed, episodes, {**plan.base, **fields})
+            runs[config_run_name(cfg, list(fields), prefix=f"{stage}/{reading}")] = cfg
     return runs
 
 

@@ -220,7 +220,7 @@ def contradictions(tests: pd.DataFrame, epsilon: pd.DataFrame, placement: pd.Dat
 def headline(tests: pd.DataFrame, epsilon: pd.DataFrame, steps: pd.DataFrame, effects: pd.DataFrame,
              screen: pd.DataFrame, choices: pd.DataFrame, provenance: pd.DataFrame,
              progress: Mapping[str, tuple[int, int]], profile_reading: str,
-             placement: pd.DataFrame | None = None) -> list[str]:
+             placement: pd.DataFrame | None = None, resets: pd.DataFrame | None = None) -> list[str]:
     """The study's answer in a few sentences, for the top of ``paper_vs_kit.md``; each from a table:
 
     ``tests`` (:func:`~hsp_lib.rl.study.evidence.hsp_minus_dqn_tests`), ``epsilon``
@@ -230,7 +230,8 @@ def headline(tests: pd.DataFrame, epsilon: pd.DataFrame, steps: pd.DataFrame, ef
     (:func:`~hsp_lib.rl.study.variants.template_screen`), ``choices``
     (:func:`~hsp_lib.rl.study.variants.variant_comparisons` of the 16x16 choices stage), ``provenance``
     (:func:`~hsp_lib.rl.study.evidence.provenance_table`), ``progress`` (stage -> finished, planned runs) and
-    ``placement`` (:func:`~hsp_lib.rl.study.evidence.paper_run_placement`, for :func:`contradictions`).
+    ``placement`` (:func:`~hsp_lib.rl.study.evidence.paper_run_placement`, for :func:`contradictions`),
+    ``resets`` (:func:`~hsp_lib.rl.study.variants.resets_by_reading`).
     A claim row is decided by the two-sided permutation test at :data:`ALPHA`."""
     named: set[str] = set()
     lines = []
@@ -292,6 +293,13 @@ def headline(tests: pd.DataFrame, epsilon: pd.DataFrame, steps: pd.DataFrame, ef
                 f"p = {r.p_permutation})" for r in have) if have else "")
             lines.append(f"**The mechanism** (2x2 factorial under {_reading(profile_reading, named)}): not answered yet, "
                          f"a cell has fewer than {MIN_FACTORIAL_SEEDS} finished seeds (see the status line){so_far}.")
+    if resets is not None and len(resets):
+        rows = resets[resets.comparison == "dqn with resets - dqn"]
+        if len(rows):
+            parts = [f"under {_reading(str(r.reading), named)} {r.difference_pts:+.1f} points [{r.ci_lo:+.1f}, "
+                     f"{r.ci_hi:+.1f}], p = {r.p_permutation:.3f} (seeds {r.n})" for r in rows.itertuples()]
+            lines.append("**HSP's epsilon resets given to DQN, per epsilon reading** (16x16; the cell under (a) was "
+                         "added after seeing the factorial, post hoc): " + "; ".join(parts) + ".")
     if len(screen) and bool(screen.screened.any()):
         done = screen[screen.screened]
         carried = sorted(set(done.loc[done.carried, "variant"]))

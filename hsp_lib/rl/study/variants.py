@@ -20,8 +20,10 @@ from ...kit import stats
 from ..agent import DQNConfig
 from .plan import (
     ALWAYS_CARRIED,
+    BASELINE_READING,
     FACTORIAL_STAGE,
     PROFILE_READING,
+    RESETS_A_STAGE,
     SCREEN_STAGE,
     TEMPLATE_VARIANTS,
     VARIANTS,
@@ -187,6 +189,31 @@ def template_screen(df: pd.DataFrame, plan: StudyPlan, n_boot: int = stats.N_BOO
     out = out[cols]
     out.attrs["margin"] = plan.screen_margin
     return out
+
+
+# ----------------------------------------------------------------------------- the resets under both epsilon readings
+RESETS_CELLS = {PROFILE_READING: FACTORIAL_STAGE, BASELINE_READING: RESETS_A_STAGE}
+"""Per reading, the stage of its cell "DQN with the paper schedule's epsilon resets" (``eps_resets=schedule``)."""
+
+
+def resets_by_reading(df: pd.DataFrame, value: str = "success_pct", n_boot: int = stats.N_BOOT) -> pd.DataFrame:
+    """Under each epsilon reading (:data:`RESETS_CELLS`: the profile's, per-update decay, and the baseline (a),
+    per-episode decay), in points of ``value``: what HSP's epsilon resets do for DQN (DQN with resets minus
+    DQN) and the paper's comparison once DQN has them too (HSP-DQN minus DQN with resets), each with its
+    bootstrap interval, two-sided permutation p-value and both cells' per-seed values. A missing cell gives
+    no row."""
+    rows = []
+    for reading, stage in RESETS_CELLS.items():
+        dqn = _values(_cell(df, "16x16", "dqn", "", reading), value)
+        resets = _values(_cell(df, stage, "dqn", "eps_resets=schedule", reading), value)
+        hsp = _values(_cell(df, "16x16", "hsp-dqn", "", reading), value)
+        for comparison, x, y in (("dqn with resets - dqn", resets, dqn), ("hsp-dqn - dqn with resets", hsp, resets)):
+            if len(x) and len(y):
+                rows.append({"reading": reading, "comparison": comparison, "n": f"{len(x)} / {len(y)}",
+                             **_compare(x, y, n_boot), "per_seed_first": _per_seed(x), "per_seed_second": _per_seed(y)})
+    cols = ["reading", "comparison", "n", "difference_pts", "ci_lo", "ci_hi", "p_permutation", "exact",
+            "per_seed_first", "per_seed_second"]
+    return pd.DataFrame(rows, columns=cols)
 
 
 # ----------------------------------------------------------------------------- variants against references
