@@ -561,6 +561,26 @@ def test_provenance_of_every_reading_and_rule():
     assert {"runs_8x8", "runs_16x16", "results_at_commit"} <= set(t.columns)
 
 
+def test_provenance_counts_finished_runs_only_not_one_committed_open(tmp_path):
+    import subprocess
+
+    def git(*args):
+        subprocess.run(["git", "-C", str(tmp_path), "-c", "user.name=t", "-c", "user.email=t@t", *args], check=True,
+                       capture_output=True)
+
+    git("init", "-q")
+    (tmp_path / "code.py").write_text('Reading("a"\nX_RULE = 1\n')
+    for seed, files in ((0, ("summary.json", "qvalues.csv.gz")), (1, ("summary.json", "checkpoint.pt"))):
+        d = tmp_path / f"results/study/runs/16x16/a/16x16/dqn/seed{seed}"
+        d.mkdir(parents=True)
+        for f in files:
+            (d / f).write_text("{}")
+    git("add", "-A")
+    git("commit", "-q", "-m", "one finished run, one open")
+    t = study.provenance_table(tmp_path, readings=["a"], rules={"X_RULE (a rule)": "X_RULE = "}).set_index("item")
+    assert t.loc["X_RULE (a rule)", "runs_16x16"] == 1 and t.loc["reading (a)", "results_at_commit"] == "16x16/a/16x16: 1"
+
+
 def test_provenance_without_git_is_an_empty_frame_with_a_note(tmp_path):
     t = study.provenance_table(tmp_path)
     assert t.empty and "no git history" in t.attrs["note"]

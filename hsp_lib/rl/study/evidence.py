@@ -308,7 +308,8 @@ def provenance_table(repo: str | Path | None = None, readings: Iterable[str] | N
     oldest commit of the current branch's history whose Python files changed the number of occurrences
     of the string (``git log -S``; the study's code moved from ``hsp_lib/rl/study.py`` to the package
     ``hsp_lib/rl/study/``, which the search follows): hash, date, subject, and the finished study runs
-    (``results/study/runs/<stage>/<reading>/<size>/.../summary.json``) in that commit's tree, counted per
+    (``results/study/runs/<stage>/<reading>/<size>/.../summary.json`` beside the ``qvalues.csv.gz`` that only a
+    finished run has; a run committed open to be resumed does not count) in that commit's tree, counted per
     stage (``runs_<stage>``) and listed per stage/reading. A rule added while ``runs_16x16`` is 0 was
     written before any 16x16 result was committed; one added later was not. Without git or history (a
     tarball) the frame is empty and ``attrs["note"]`` says why. ``repo``: the kit's checkout by default."""
@@ -335,9 +336,10 @@ def provenance_table(repo: str | Path | None = None, readings: Iterable[str] | N
         if commit not in trees:
             names = _git(repo, "ls-tree", "-r", "--name-only", commit, "--", "results/study/runs").splitlines()
             counts: dict[str, int] = {}
+            done = {n.rsplit("/", 1)[0] for n in names if n.endswith("/qvalues.csv.gz")}  # an open run has none yet
             for n in names:
                 parts = n.split("/")
-                if parts[-1] == "summary.json" and len(parts) >= 7:
+                if parts[-1] == "summary.json" and len(parts) >= 7 and n.rsplit("/", 1)[0] in done:
                     key = "/".join(parts[3:6])  # stage/reading/size
                     counts[key] = counts.get(key, 0) + 1
             trees[commit] = counts
