@@ -117,6 +117,26 @@ bool rmsprop_rows_(torch::Tensor w, torch::Tensor v, torch::Tensor rows, torch::
   return true;
 }
 
+// The row loops below, kept apart from the functions that call them: inside a function that also handles
+// tensors (which may throw) GCC 12 leaves them scalar; on their own they are vectorized. Each element's products
+// and sums are the same float32 operations in the same order either way (no contraction, no reassociation).
+static void __attribute__((noinline)) row3_(float* out, const float* q, const float* r0, const float* r1,
+                                            const float* r2, float d0, float d1, float d2, int64_t H) {
+  for (int64_t j = 0; j < H; ++j) {
+    float t = q[j] + r0[j] * d0;
+    t = t + r1[j] * d1;
+    out[j] = t + r2[j] * d2;
+  }
+}
+
+static void __attribute__((noinline)) scale_row_(float* out, const float* s, float p, int64_t H) {
+  for (int64_t j = 0; j < H; ++j) out[j] = p * s[j];
+}
+
+static void __attribute__((noinline)) add_scaled_row_(float* out, const float* g, float d, int64_t H) {
+  for (int64_t j = 0; j < H; ++j) out[j] = out[j] + g[j] * d;
+}
+
 // The first layer's pre-activation in the empty room: z[n, b, :] = ((room[n] + A0[i] * d0) + A1[i] * d1) + A2[i] * d2,
 // i = flat[n * B + b] a row of A_k viewed as (N * cells, H), d_k = delta[n * B + b, k]: each product and sum
 // rounded to float32 in that order, as torch's separate mul and add compute them. room (N, H); flat (N * B).
@@ -146,12 +166,7 @@ torch::Tensor first_layer(torch::Tensor room, torch::Tensor a0, torch::Tensor a1
       const float* r1 = P1 + I[l] * H;
       const float* r2 = P2 + I[l] * H;
       const float* q = Q + n * H;
-      float* out = Z + l * H;
-      for (int64_t j = 0; j < H; ++j) {
-        float t = q[j] + r0[j] * d0;
-        t = t + r1[j] * d1;
-        out[j] = t + r2[j] * d2;
-      }
+      row3_(Z + l * H, q, r0, r1, r2, d0, d1, d2, H);
     }
   }
   return z;
@@ -182,15 +197,13 @@ torch::Tensor dense_grad(torch::Tensor base, torch::Tensor gsum, torch::Tensor g
     for (int64_t c = 0; c < C; ++c) {
       float* out = K + (n * C + c) * H;
       const float* sn = S + n * H;
-      const float pc = P[c];
-      for (int64_t j = 0; j < H; ++j) out[j] = pc * sn[j];
+      scale_row_(out, sn, P[c], H);
     }
   for (int64_t n = 0; n < N; ++n)
     for (int64_t b = 0; b < B; ++b) {
       float* out = K + (n * C + ci[n][b]) * H;
       const float* gb = G + (n * B + b) * H;
-      const float d = di[n][b];
-      for (int64_t j = 0; j < H; ++j) out[j] = out[j] + gb[j] * d;
+      add_scaled_row_(out, gb, di[n][b], H);
     }
   return gk;
 }
