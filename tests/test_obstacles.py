@@ -14,7 +14,7 @@ from hsp_lib.rl import rooms as R
 from hsp_lib.rl import rundir
 from hsp_lib.rl.agent import DQNConfig
 from hsp_lib.rl.room_config import RoomConfig, room_config
-from hsp_lib.rl.room_training import RoomTrainer, make_trainer, read_evaluation
+from hsp_lib.rl.room_training import RoomTrainer, make_trainer, read_evaluation, room_network
 from hsp_lib.rl.study.plan import PROFILE_READING, READINGS
 
 TINY = dict(n_episodes=4, checkpoint_every=2, memory=200, batch_size=16, learning_starts=16, max_steps=20,
@@ -56,6 +56,35 @@ def test_room_run_trains_and_resumes_bit_for_bit(tmp_path, room, algorithm, extr
     n_starts = len(R.start_states(R.empty_layout(room))) if room.startswith("dynamic") else None
     if n_starts:
         assert len(ea.outcome) == n_starts  # one obstacle seed, every start
+
+
+@pytest.mark.parametrize("reduction", ["keras_batched", "sum", "mean"])
+def test_the_fused_room_step_is_the_reference_step_up_to_rounding(tmp_path, reduction):
+    """Both steps from one state: the same loss and weights within float32 rounding (a summed loss's
+    gradient is 64 times a mean's, so each reduction is checked), and the optimiser state they leave
+    has one format (a checkpoint of either resumes the other)."""
+    cfg = room_config("dynamic-8x8", algorithm="dqn", seed=1, **{**PROFILE, **TINY, "loss_reduction": reduction,
+                                                                    "hidden": (32, 16)})
+    fused, ref = RoomTrainer(cfg, tmp_path / "f"), RoomTrainer(cfg, tmp_path / "r", reference=True)
+    assert fused.fast and not ref.fast
+    rng = np.random.default_rng(0)
+    for _ in range(40):  # a memory of random observations, transitions and rewards
+        s, s2 = (rng.integers(0, 11, fused.n_inputs).astype(np.uint8) for _ in range(2))
+        a, r, done = int(rng.integers(3)), float(rng.choice([0.0, 0.7, -1.0])), bool(rng.random() < 0.2)
+        fused.memory.push(s, a, r, s2, done)
+        ref.memory.push(s, a, r, s2, done)
+    for _ in range(5):
+        lf, lr_ = fused.update(), ref.update()
+        assert lf == pytest.approx(lr_, rel=1e-4, abs=1e-7)
+    for pf, pr in zip(fused.net.parameters(), ref.net.parameters()):
+        assert torch.allclose(pf, pr, rtol=1e-4, atol=1e-6)
+        assert pf.grad is None  # the fused step never touches autograd
+    sf, sr = fused.opt.state_dict()["state"], ref.opt.state_dict()["state"]
+    assert sf.keys() == sr.keys() and all(sf[k].keys() == sr[k].keys() for k in sf)
+    assert all(float(sf[k]["step"]) == float(sr[k]["step"]) == 5 for k in sf)
+    assert all(torch.allclose(sf[k]["square_avg"], sr[k]["square_avg"], rtol=1e-4, atol=1e-10) for k in sf)
+    moved = [not torch.equal(p, q) for p, q in zip(fused.net.parameters(), room_network(fused.n_inputs, (32, 16), 1).parameters())]
+    assert all(moved)  # every tensor stepped
 
 
 def test_another_config_in_a_run_folder_is_refused(tmp_path):

@@ -345,11 +345,7 @@ class PopulationNet:
         dense = [(p, v, g) for p, v, g in zip(self.A, self.vA, gA) if not isinstance(g, tuple)]
         ps, vs, gs = (list(t) for t in zip(*dense, *zip(self.W + self.b, self.vW + self.vb, gW + gb)))
         kernel = rmsprop_kernel.kernel() if self.device.type == "cpu" and clamp_is_exact(eps) else None
-        if kernel is None or not kernel.rmsprop_all_(ps, vs, gs, lr, rho, eps, rho):  # else every tensor in one call
-            torch._foreach_mul_(vs, rho)
-            torch._foreach_addcmul_(vs, gs, gs, value=1 - rho)
-            den = self._denominators(vs, eps)
-            torch._foreach_addcdiv_(ps, gs, den, value=-lr)
+        rmsprop_dense_(ps, vs, gs, lr, rho, eps, kernel)
         for k in sparse:  # v decays everywhere (a zero gradient), then the rows with a gradient step
             where, grad = gA[k]
             p, v = self.A[k], self.vA[k]
@@ -406,6 +402,19 @@ class PopulationNet:
         if keep is not None:
             for t, saved in keep:
                 t.index_copy_(0, ix, saved)
+
+
+def rmsprop_dense_(ps: list[torch.Tensor], vs: list[torch.Tensor], gs: list[torch.Tensor], lr: float, rho: float,
+                   eps: float, kernel: Any | None) -> None:
+    """The RMSprop step of :meth:`PopulationNet.rmsprop` on whole tensors, in place: weights ``ps``, square
+    averages ``vs``, gradients ``gs``. Every tensor in one call of the one-pass ``kernel``
+    (:func:`~hsp_lib.rl.rmsprop_kernel.kernel`, or None) where it is given and the tensors suit it, else the
+    same numbers in ``torch._foreach`` operations (the root correctly rounded: :meth:`PopulationNet._denominators`)."""
+    if kernel is None or not kernel.rmsprop_all_(ps, vs, gs, lr, rho, eps, rho):
+        torch._foreach_mul_(vs, rho)
+        torch._foreach_addcmul_(vs, gs, gs, value=1 - rho)
+        den = PopulationNet._denominators(vs, eps)
+        torch._foreach_addcdiv_(ps, gs, den, value=-lr)
 
 
 def dense_first_grad(net: PopulationNet, gA) -> torch.Tensor:

@@ -13,8 +13,11 @@ algorithm's room sampler (:func:`~hsp_lib.rl.samplers.make_room_sampler`), given
 The DQN step is the empty-room trainer's, written for a dense network: the target
 ``r + gamma max_a Q'(s2, a) (1 - done)`` (``Q'`` the target network, or the online one without), the
 gradient ``scale * (q - y)`` of :data:`~hsp_lib.rl.training.LOSS_SCALE` on the chosen action, and
-``torch.optim.RMSprop`` (what :meth:`~hsp_lib.rl.popnet.PopulationNet.rmsprop_reference` computes op for
-op). Epsilon-greedy, the update condition, epsilon decay and resets follow the empty-room trainer, drawn
+RMSprop. Without a target network (the study's readings) it is computed as the empty room's fused
+arithmetic computes it (one forward pass over ``[s; s2]``, the gradient by hand, RMSprop in one pass per
+tensor); with one, or with ``RoomTrainer(..., reference=True)``, by the readable reference (autograd and
+``torch.optim.RMSprop``, what :meth:`~hsp_lib.rl.popnet.PopulationNet.rmsprop_reference` computes op for
+op): the same numbers up to rounding. Epsilon-greedy, the update condition, epsilon decay and resets follow the empty-room trainer, drawn
 from the run's one numpy generator in the same order (reset seed, start, then per step the exploration
 draw and the minibatch). The network is Table 5's MLP on the room's input size, initialised as
 :func:`~hsp_lib.rl.popnet.initial_state` initialises the empty room's.
@@ -43,9 +46,10 @@ from torch import nn
 
 from ..kit.interrupts import Interrupted
 from ..kit.machine import code_commit, machine_record, torch_settings
-from . import rooms, rundir
+from . import rmsprop_kernel, rooms, rundir
 from .agent import mlp
 from .distance_curriculum import default_schedule
+from .popnet import clamp_is_exact, rmsprop_dense_
 from .room_config import RoomConfig
 from .room_evaluation import OUTCOMES, RoomEvaluation, evaluate_crossing, evaluate_dynamic
 from .roomgrid import BatchedRoomGrid
@@ -152,7 +156,7 @@ def _epsilon_reset_due(cfg: RoomConfig, episode: int, opened: bool) -> bool:
 class RoomTrainer:
     """DQN with a start curriculum in one room with obstacles (see the module docstring)."""
 
-    def __init__(self, cfg: RoomConfig, out_dir: str | Path, device: str = "cpu"):
+    def __init__(self, cfg: RoomConfig, out_dir: str | Path, device: str = "cpu", reference: bool = False):
         if not isinstance(cfg, RoomConfig):
             raise ValueError(f"RoomTrainer: needs a RoomConfig, got {type(cfg).__name__}")
         if device != "cpu":
@@ -175,14 +179,30 @@ class RoomTrainer:
         self.wall_s = 0.0
         self.semantics: str = rundir.ROOM_TRAINING_SEMANTICS
         self.machines: list[dict] = []
+        self.layers = [layer for layer in self.net.net if isinstance(layer, nn.Linear)]
+        self.fast = not reference and self.target is None and clamp_is_exact(cfg.rms_eps)
+        """Whether :meth:`update` takes the fused step (:meth:`_fused_step`) or the readable reference."""
 
     # ------------------------------------------------------------------ one update
     def update(self) -> float:
+        """One update on a minibatch drawn from the memory; its loss (as the log reports it)."""
         cfg = self.cfg
         idx = self.rng.integers(0, len(self.memory), cfg.batch_size)
         m = self.memory
         s, s2 = torch.from_numpy(m.s[idx]).float(), torch.from_numpy(m.s2[idx]).float()
         a, r, done = torch.from_numpy(m.a[idx]), torch.from_numpy(m.r[idx]), torch.from_numpy(m.done[idx])
+        err = self._fused_step(s, a, r, s2, done) if self.fast else self._reference_step(s, a, r, s2, done)
+        self.updates += 1
+        if self.target is not None and self.updates % cfg.target_update == 0:
+            self.target.load_state_dict(self.net.state_dict())
+        sq = float((err * err).sum())
+        return sq / (cfg.batch_size if cfg.loss_reduction == "mean" else 1) / (3 if cfg.loss_reduction == "keras_batched" else 1)
+
+    def _reference_step(self, s: torch.Tensor, a: torch.Tensor, r: torch.Tensor, s2: torch.Tensor,
+                        done: torch.Tensor) -> torch.Tensor:
+        """The readable step: the target from ``Q'`` (the target network, or the online one), autograd's
+        gradient of ``scale * (q - y)`` on the chosen action, ``torch.optim.RMSprop``. Returns ``q - y``."""
+        cfg = self.cfg
         with torch.no_grad():
             q_next = (self.target or self.net)(s2).max(1).values
             y = r + cfg.gamma * q_next * (1 - done)
@@ -191,11 +211,43 @@ class RoomTrainer:
         self.opt.zero_grad(set_to_none=False)
         q.backward(self.scale * err)
         self.opt.step()
-        self.updates += 1
-        if self.target is not None and self.updates % cfg.target_update == 0:
-            self.target.load_state_dict(self.net.state_dict())
-        sq = float((err * err).sum())
-        return sq / (cfg.batch_size if cfg.loss_reduction == "mean" else 1) / (3 if cfg.loss_reduction == "keras_batched" else 1)
+        return err
+
+    def _fused_step(self, s: torch.Tensor, a: torch.Tensor, r: torch.Tensor, s2: torch.Tensor,
+                    done: torch.Tensor) -> torch.Tensor:
+        """:meth:`_reference_step` without a target network, computed as the empty room's fused arithmetic
+        computes it: ``Q(s)`` and ``Q(s2)`` in one forward pass over ``[s; s2]``, the gradient by hand (no
+        autograd), and RMSprop in one pass over each tensor (:func:`~hsp_lib.rl.popnet.rmsprop_dense_`, the
+        root correctly rounded) on the optimiser's own square averages, so that checkpoints keep their
+        format. The same numbers up to rounding (``tests/test_obstacles.py`` compares the two). Returns
+        ``q - y``."""
+        cfg, layers, bsz = self.cfg, self.layers, s.shape[0]
+        with torch.no_grad():
+            h, hs, zs = torch.cat([s, s2]), [], []
+            for i, layer in enumerate(layers):
+                hs.append(h)
+                z = torch.addmm(layer.bias, h, layer.weight.t())
+                if i < len(layers) - 1:
+                    zs.append(z)
+                    h = torch.relu(z)
+            y = r + cfg.gamma * z[bsz:].max(1).values * (1 - done)
+            err = z[:bsz].gather(1, a.unsqueeze(1)).squeeze(1) - y
+            g = torch.zeros(bsz, z.shape[1]).scatter_(1, a.unsqueeze(1), (self.scale * err).unsqueeze(1))
+            grads: list[torch.Tensor] = []
+            for i in range(len(layers) - 1, -1, -1):
+                grads[:0] = [g.t().mm(hs[i][:bsz]), g.sum(0)]
+                if i:
+                    g = torch.ops.aten.threshold_backward(g.mm(layers[i].weight), zs[i - 1][:bsz], 0)
+            params = [p for layer in layers for p in (layer.weight, layer.bias)]
+            squares = []
+            for p in params:
+                st = self.opt.state[p]
+                if not st:  # what torch.optim.RMSprop's first step creates
+                    st["step"], st["square_avg"] = torch.tensor(0.0), torch.zeros_like(p, memory_format=torch.preserve_format)
+                st["step"] += 1
+                squares.append(st["square_avg"])
+            rmsprop_dense_(params, squares, grads, cfg.lr, cfg.rms_rho, cfg.rms_eps, rmsprop_kernel.kernel())
+        return err
 
     # ------------------------------------------------------------------ one episode
     def run_episode(self, env: BatchedRoomGrid, t0: float) -> dict[str, Any]:

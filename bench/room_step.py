@@ -1,0 +1,51 @@
+"""The room trainer's fused step against its readable reference, side by side in one process.
+
+    .venv/bin/python bench/room_step.py [--room dynamic-16x16] [--episodes 40] [--repeats 2]
+
+The obstacle study's DQN run of ``--room`` (seed 0, the profile's reading: no target network, so the fused
+step applies) trains its first ``--episodes`` episodes with :class:`~hsp_lib.rl.room_training.RoomTrainer`
+(no final evaluation), alternately with the fused step and with ``reference=True`` (autograd and
+``torch.optim.RMSprop``), ``--repeats`` times, on one torch thread. It prints ms per episode and per env step of
+each and their ratio per step. The two train the same numbers up to rounding, so their episodes drift apart
+after a while: per step is the fair unit.
+"""
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+
+import torch
+
+
+def main() -> None:
+    from hsp_lib.rl import obstacle_study
+    from hsp_lib.rl.room_training import RoomTrainer
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--room", default="dynamic-16x16", choices=obstacle_study.ROOMS)
+    ap.add_argument("--episodes", type=int, default=40)
+    ap.add_argument("--repeats", type=int, default=2)
+    a = ap.parse_args()
+    torch.set_num_threads(1)
+    cfg = next(c for name, c in obstacle_study.study_runs(obstacle_study.ObstaclePlan()).items()
+               if name.startswith(f"{a.room}/dqn/"))
+    totals = {"fused": [0.0, 0, 0], "reference": [0.0, 0, 0]}
+    for _ in range(a.repeats):
+        for name in totals:
+            with tempfile.TemporaryDirectory(prefix="bench_room_") as tmp:
+                tr = RoomTrainer(cfg, tmp, reference=name == "reference")
+                t0 = time.perf_counter()
+                tr.train(resume=False, stop_after=a.episodes)
+                wall = time.perf_counter() - t0
+            for i, v in enumerate((wall, tr.env_steps, tr.episode)):
+                totals[name][i] += v
+    for name, (wall, steps, episodes) in totals.items():
+        print(f"{a.room} {name:9s}: {1e3 * wall / episodes:.0f} ms/episode, {1e3 * wall / steps:.2f} ms/step "
+              f"({steps} env steps, {episodes} episodes)")
+    per = {k: v[0] / v[1] for k, v in totals.items()}
+    print(f"reference / fused per env step: {per['reference'] / per['fused']:.2f}x")
+
+
+if __name__ == "__main__":
+    main()
