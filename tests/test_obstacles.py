@@ -87,6 +87,21 @@ def test_the_fused_room_step_is_the_reference_step_up_to_rounding(tmp_path, redu
     assert all(moved)  # every tensor stepped
 
 
+def test_the_fused_room_step_gives_the_same_bits_with_and_without_the_kernel(tmp_path, monkeypatch):
+    from hsp_lib.rl import rmsprop_kernel
+
+    if rmsprop_kernel.kernel() is None:
+        pytest.skip("the one-pass RMSprop kernel could not be built here: the torch operations run")
+    cfg = room_config("crossing-s9n1", algorithm="dqn", seed=2, **{**PROFILE, **TINY})
+    with_kernel = RoomTrainer(cfg, tmp_path / "k").train()
+    monkeypatch.setattr(rmsprop_kernel, "kernel", lambda: None)
+    fallback = RoomTrainer(cfg, tmp_path / "t").train()
+    assert with_kernel["updates"] == fallback["updates"] > 0
+    pd.testing.assert_frame_equal(_log(tmp_path / "k" / "log.csv"), _log(tmp_path / "t" / "log.csv"))
+    wa, wb = (torch.load(tmp_path / k / "model.pt") for k in ("k", "t"))
+    assert all(torch.equal(wa[k], wb[k]) for k in wa)
+
+
 def test_another_config_in_a_run_folder_is_refused(tmp_path):
     cfg = room_config("crossing-s9n1", algorithm="dqn", **{**PROFILE, **TINY})
     RoomTrainer(cfg, tmp_path).train(stop_after=2)
