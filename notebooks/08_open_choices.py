@@ -388,7 +388,8 @@ if not resets.empty:
     section += ["", "HSP's epsilon resets for DQN under each epsilon reading (16x16, points, 95% bootstrap intervals, "
                 "permutation p-values): the profile's (per-update decay) from the factorial, (a) (per-episode decay) "
                 f"from the conditional cell `{study.RESETS_A_STAGE}`, added after seeing the factorial (post hoc: the "
-                "provenance table dates it):", "", markdown_table(resets, floatfmt=".1f")]
+                "provenance table dates it):", "",
+                markdown_table(resets.assign(p_permutation=resets.p_permutation.map("{:.3f}".format)), floatfmt=".1f")]
 if len(screen):
     section += ["", f"The 8x8 screen of the template's choices (variant minus reference, points; margin +-{plan.screen_margin:g}):",
                 "", markdown_table(screen, floatfmt=".2f")]
