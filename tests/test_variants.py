@@ -275,3 +275,17 @@ def test_the_headline_gives_the_resets_for_dqn_per_reading():
     line = next(x for x in headline(*args, resets=resets) if x.startswith("**HSP's epsilon resets given to DQN"))
     assert "+40.0 points [+8.1, +67.5], p = 0.047 (seeds 6 / 15)" in line and "+11.0" not in line
     assert not any(x.startswith("**HSP's epsilon resets") for x in headline(*args))
+
+
+def test_the_headline_quotes_no_interval_for_a_choice_with_too_few_seeds():
+    from hsp_lib.rl.study.report import MIN_FACTORIAL_SEEDS, headline
+
+    def line(n):
+        choices = pd.DataFrame([{"variant": "eps_min=0.01", "comparison": "dqn: variant - reference", "n": f"{n} / 20",
+                                 "difference_pts": 49.9, "ci_lo": 30.8, "ci_hi": 68.8, "p_permutation": 0.571}])
+        out = headline(pd.DataFrame(), pd.DataFrame(), pd.DataFrame(), pd.DataFrame(), pd.DataFrame(), choices,
+                       pd.DataFrame(), {}, "g")
+        return next(x for x in out if x.startswith("**16x16 under the template's choices:**"))
+
+    assert "not answered yet (seeds 1 / 20" in line(1) and "+49.9" not in line(1)
+    assert "+49.9 [+30.8, +68.8], p = 0.571" in line(MIN_FACTORIAL_SEEDS)

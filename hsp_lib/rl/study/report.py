@@ -154,7 +154,8 @@ ALPHA = 0.05
 """Level of the two-sided permutation tests that decide a claim row."""
 MIN_FACTORIAL_SEEDS = 5
 """The factorial answers the mechanism only when each of its four cells has at least this many seeds; before
-that the verdict lists the effects so far with their seeds."""
+that the verdict lists the effects so far with their seeds. A 16x16 choice's comparison is quoted in the
+verdict from this many seeds a cell, too."""
 EPS_MATCH = 0.0015
 """A reading's epsilon matches the paper's printed value when they differ by at most this (the tables print
 three decimals)."""
@@ -309,9 +310,12 @@ def headline(tests: pd.DataFrame, epsilon: pd.DataFrame, steps: pd.DataFrame, ef
                      + (f"ruled out: {', '.join(out)}; " if out else "") + (f"carried to 16x16: {', '.join(carried)}"
                                                                           if carried else "none carried") + ".")
     if len(choices):
-        parts = [f"{r.variant}, {r.comparison}: {r.difference_pts:+.1f} [{r.ci_lo:+.1f}, {r.ci_hi:+.1f}], p = "
-                 f"{r.p_permutation:.3f} (n {r.n})" for r in choices.itertuples()]
-        lines.append("**16x16 under the template's choices:** " + "; ".join(parts) + ".")
+        def part(r) -> str:
+            if min(int(k) for k in str(r.n).split("/")) < MIN_FACTORIAL_SEEDS:  # an interval from so few seeds says nothing
+                return f"{r.variant}, {r.comparison}: not answered yet (seeds {r.n}; at least {MIN_FACTORIAL_SEEDS} a cell)"
+            return (f"{r.variant}, {r.comparison}: {r.difference_pts:+.1f} [{r.ci_lo:+.1f}, {r.ci_hi:+.1f}], p = "
+                    f"{r.p_permutation:.3f} (n {r.n})")
+        lines.append("**16x16 under the template's choices:** " + "; ".join(part(r) for r in choices.itertuples()) + ".")
     if not provenance.empty:
         prof = provenance[provenance.item.str.startswith("PROFILE_READING")]
         if len(prof) and prof.iloc[0]["commit"]:
