@@ -13,7 +13,10 @@ fast as autograd at this size. The first layer uses the empty room's structure (
 ``W1 @ obs = W1 @ base + W1[:, idx] @ delta`` and ``dL/dW1 = outer(sum_b g_b, base) + g_b * delta at idx``.
 On the CPU the first layer's pass, a dense channel's gradient and the optimiser's step run as small C++
 loops (:mod:`~hsp_lib.rl.rmsprop_kernel`) that compute the float32 operations of the torch code beside
-them in its order (the same bits; ``tests/test_speed.py``), and the cells' index arithmetic in numpy.
+them in its order (the same bits; ``tests/test_speed.py``), and the cells' index arithmetic in numpy. The
+acting pass (:meth:`PopulationNet.q_values`) and a whole update without target networks
+(:meth:`PopulationNet.dqn_step`) run those operations from C++ in one call each (the same bits;
+``tests/test_one_call.py``).
 
 The optimiser is RMSprop exactly as ``torch.optim.RMSprop`` computes it, op for op (no momentum, not
 centred; ``lr``, ``rho`` and ``eps`` shared by the population)::
@@ -366,6 +369,39 @@ class PopulationNet:
         if keep is not None:
             for t, saved in keep:
                 t.index_copy_(0, ix, saved)
+
+    def q_values(self, states: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor] | None:
+        """``(room, q)``: :meth:`room` of the online weights and the Q-values (N, B, 3) of states (N, B, 3), the
+        ops of ``room`` and :meth:`forward` in their order called from C++ in one call (the same bits), or None
+        where that call does not apply here (another device, no kernel): the caller then calls those two."""
+        kernel = rmsprop_kernel.kernel() if self.device.type == "cpu" else None
+        if kernel is None or not hasattr(kernel, "q_values_"):
+            return None
+        cell, flat, table = self.cells_of(states)
+        out = kernel.q_values_(self.A, self.W, self.b, self.base, self.nz, self.dense, cell, flat, table)
+        return (out[0], out[1]) if out else None
+
+    def dqn_step(self, s: torch.Tensor, a: torch.Tensor, r: torch.Tensor, s2: torch.Tensor, done: torch.Tensor,
+                 gamma: torch.Tensor, scale: torch.Tensor, lr: float, rho: float, eps: float,
+                 room: torch.Tensor | None = None) -> torch.Tensor | None:
+        """One fused update of every member on its whole minibatch, without target networks (the bootstrap
+        from the online network, one forward pass over ``[s; s2]``): the ops of the trainer's fused step
+        (:meth:`forward`, :meth:`backward` with ``fused``, :meth:`rmsprop`) in their order, called from C++ in
+        one call (:mod:`~hsp_lib.rl.rmsprop_kernel`'s ``dqn_step_``), so the same bits without Python's cost
+        per op. ``gamma``, ``scale`` (N,): the discount and dL/dQ's factor per member; ``room``: :meth:`room`
+        of the current weights, if already computed. The squared errors' sums (N,), or None, nothing touched,
+        where the step does not apply here (target networks, another device, no kernel, an ``eps`` where
+        :func:`clamp_is_exact` fails): the caller then takes the torch step."""
+        kernel = rmsprop_kernel.kernel() if self.device.type == "cpu" and self.tA is None and clamp_is_exact(eps) else None
+        if kernel is None or not hasattr(kernel, "dqn_step_"):
+            return None
+        both = torch.cat([s, s2], 1)
+        cell, flat, table = self.cells_of(both)
+        empty = torch.empty(0)
+        out = kernel.dqn_step_(self.A, self.W, self.b, self.vA, self.vW, self.vb, self.base, self.nz, self.dense,
+                               empty if room is None else room, cell, flat, table, a, r, done, gamma, scale,
+                               self.offsets, lr, rho, eps)
+        return out
 
     @staticmethod
     def _denominators(vs: list[torch.Tensor], eps: float) -> list[torch.Tensor]:

@@ -137,6 +137,9 @@ class PopulationTrainer:
         self.semantics = rundir.TRAINING_SEMANTICS
         self.arithmetic = arithmetic
         self.fused = arithmetic == rundir.TRAINING_ARITHMETIC
+        self.one_call = True
+        """Whether the fused step runs as one C++ call where it applies (:meth:`PopulationNet.dqn_step`: the same
+        ops, so the same bits); False: op by op from Python (the readable fused step, for tests and benches)."""
         self.n = len(configs)
         c0 = configs[0]
         self.size, self.max_b = c0.size, max(c.batch_size for c in configs)
@@ -252,6 +255,11 @@ class PopulationTrainer:
         due_set = set(due)
         frozen = [m for m in range(self.n) if m not in due_set]
         bsz = s.shape[1]
+        sq_t = None
+        if self.one_call and self.fused and mask is None and not frozen and not self.eps_in_sqrt:  # all below, in C++
+            sq_t = self.net.dqn_step(s, a, r, s2, done, self.gamma, self.scale, self.lr, self.rho, self.eps, room)
+        if sq_t is not None:
+            return self._losses(sq_t.tolist(), due)
         if self.fused and self.net.tA is None:
             q_both, cache = self.net.forward(torch.cat([s, s2], 1), keep=True, room=room)
             q_all, cache = q_both[:, :bsz], self.net.head(cache, bsz)
@@ -264,7 +272,10 @@ class PopulationTrainer:
         gq = torch.zeros_like(q_all).scatter_(2, a.unsqueeze(2), (self.scale.unsqueeze(1) * err).unsqueeze(2))
         step = self.net.rmsprop if self.fused else self.net.rmsprop_reference
         step(self.net.backward(gq, cache, self.fused), self.lr, self.rho, self.eps, frozen, self.eps_in_sqrt)
-        sq = (err * err).sum(1).tolist()
+        return self._losses((err * err).sum(1).tolist(), due)
+
+    def _losses(self, sq: list[float], due: list[int]) -> dict[int, float]:
+        """Each due member's loss from its squared errors' sum, in its config's reduction."""
         out = {}
         for m in due:
             c = self.members[m].cfg
@@ -342,8 +353,13 @@ class PopulationTrainer:
         room = None  # the first layer's room term at the current weights, shared with this tick's update
         if greedy_needed:
             with torch.no_grad():
-                room = self.net.room(self.net.A, self.net.b[0])
-                q = self.net.forward(torch.from_numpy(s).to(self.device).unsqueeze(1), room=room)
+                states = torch.from_numpy(s).to(self.device).unsqueeze(1)
+                both = self.net.q_values(states) if self.one_call else None
+                if both is None:
+                    room = self.net.room(self.net.A, self.net.b[0])
+                    q = self.net.forward(states, room=room)
+                else:
+                    room, q = both
                 best = q[:, 0].argmax(1).cpu().numpy()
             for m in greedy_needed:
                 actions[m] = best[m]
