@@ -24,7 +24,7 @@ def _states(size, n, seed):
     return torch.from_numpy(pool[np.random.default_rng(seed).integers(0, len(pool), n)])
 
 
-def _train(tmp_path, one_call, monkeypatch, calls):
+def _train(tmp_path, one_call, monkeypatch, calls, eps_in_sqrt):
     """A population of three (DQN and HSP-DQN, 'sum' and 'keras_batched' losses, no target networks) trained
     with the one-call step on or off; the number of one-call updates and acting passes go to ``calls``."""
     net_step, net_q = PopulationNet.dqn_step, PopulationNet.q_values
@@ -41,7 +41,8 @@ def _train(tmp_path, one_call, monkeypatch, calls):
 
     monkeypatch.setattr(PopulationNet, "dqn_step", counted_step)
     monkeypatch.setattr(PopulationNet, "q_values", counted_q)
-    short = dict(size=8, n_episodes=10, checkpoint_every=5, memory=300, learning_starts=64, eps_decay=0.99)
+    short = dict(size=8, n_episodes=10, checkpoint_every=5, memory=300, learning_starts=64, eps_decay=0.99,
+                 rms_eps_in_sqrt=eps_in_sqrt)
     cfgs = [DQNConfig(algorithm="dqn", seed=0, loss_reduction="sum", **short),
             DQNConfig(algorithm="hsp-dqn", seed=1, loss_reduction="keras_batched", eps_decay_per="update", **short),
             DQNConfig(algorithm="dqn", seed=2, loss_reduction="keras_batched", eps_decay_per="update", **short)]
@@ -54,12 +55,14 @@ def _train(tmp_path, one_call, monkeypatch, calls):
     return logs, weights, [json.loads((d / "summary.json").read_text())["arithmetic"] for d in dirs]
 
 
-def test_a_population_trained_with_the_one_call_step_has_the_bits_of_the_step_op_by_op(tmp_path, monkeypatch):
+@pytest.mark.parametrize("eps_in_sqrt", [False, True], ids=["sqrt(v) + eps", "sqrt(v + eps)"])
+def test_a_population_trained_with_the_one_call_step_has_the_bits_of_the_step_op_by_op(tmp_path, monkeypatch,
+                                                                                       eps_in_sqrt):
     _kernel_or_skip()
     calls = {"step": 0, "q": 0}
-    logs_on, w_on, arith_on = _train(tmp_path, True, monkeypatch, calls)
+    logs_on, w_on, arith_on = _train(tmp_path, True, monkeypatch, calls, eps_in_sqrt)
     used = dict(calls)
-    logs_off, w_off, arith_off = _train(tmp_path, False, monkeypatch, calls)
+    logs_off, w_off, arith_off = _train(tmp_path, False, monkeypatch, calls, eps_in_sqrt)
     assert used["step"] > 100 and used["q"] > 100  # the one-call path really trained the first population
     assert calls == used  # and not the second
     assert logs_on == logs_off and arith_on == arith_off
@@ -84,8 +87,9 @@ def test_the_acting_pass_gives_the_room_and_q_values_of_room_and_forward():
     assert torch.equal(net.q_values(one)[1], net.forward(one))
 
 
-@pytest.mark.parametrize("with_room", [False, True], ids=["room computed", "room given"])
-def test_one_update_in_one_call_gives_the_bits_of_the_fused_step_op_by_op(with_room):
+@pytest.mark.parametrize("with_room,eps_in_sqrt", [(False, False), (True, False), (True, True)],
+                         ids=["room computed", "room given", "sqrt(v + eps)"])
+def test_one_update_in_one_call_gives_the_bits_of_the_fused_step_op_by_op(with_room, eps_in_sqrt):
     _kernel_or_skip()
     nets = [_net(), _net()]
     gen = torch.Generator().manual_seed(3)
@@ -99,14 +103,14 @@ def test_one_update_in_one_call_gives_the_bits_of_the_fused_step_op_by_op(with_r
         done = (r > 0).float()
         one = nets[0]
         room = one.room(one.A, one.b[0]) if with_room else None
-        sq = one.dqn_step(s, a, r, s2, done, gamma, scale, 1e-3, 0.95, 0.01, room)
+        sq = one.dqn_step(s, a, r, s2, done, gamma, scale, 1e-3, 0.95, 0.01, room, eps_in_sqrt)
         two = nets[1]  # the same ops from Python (Trainer._batched_step's fused branch)
         q_both, cache = two.forward(torch.cat([s, s2], 1), keep=True)
         q_all, cache = q_both[:, :32], two.head(cache, 32)
         y = r + gamma.unsqueeze(1) * q_both[:, 32:].max(2).values * (1 - done)
         err = q_all.gather(2, a.unsqueeze(2)).squeeze(2) - y
         gq = torch.zeros_like(q_all).scatter_(2, a.unsqueeze(2), (scale.unsqueeze(1) * err).unsqueeze(2))
-        two.rmsprop(two.backward(gq, cache, fused=True), 1e-3, 0.95, 0.01)
+        two.rmsprop(two.backward(gq, cache, fused=True), 1e-3, 0.95, 0.01, eps_in_sqrt=eps_in_sqrt)
         assert sq is not None and torch.equal(sq, (err * err).sum(1))
         for name in ("A", "W", "b", "vA", "vW", "vb"):
             assert all(torch.equal(x, z) for x, z in zip(getattr(one, name), getattr(two, name))), (step, name)
@@ -131,7 +135,8 @@ def test_the_one_call_step_refuses_what_it_does_not_compute_and_touches_nothing(
     both = torch.cat([s, s2], 1)
     cell, flat, table = net.cells_of(both)
     assert kernel.dqn_step_(net.A, net.W, net.b, net.vA, net.vW, net.vb, net.base, net.nz, net.dense, torch.empty(0),
-                            cell, flat + 10_000, table, a, r, done, gamma, scale, net.offsets, 1e-3, 0.95, 0.01) is None
+                            cell, flat + 10_000, table, a, r, done, gamma, scale, net.offsets, 1e-3, 0.95, 0.01,
+                            False) is None
     assert kernel.q_values_(net.A, net.W[:0], net.b, net.base, net.nz, net.dense, cell, flat, table) == []
     assert untouched()
     net.enable_targets()  # a target network: the bootstrap is not the online network's

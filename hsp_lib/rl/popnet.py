@@ -383,16 +383,18 @@ class PopulationNet:
 
     def dqn_step(self, s: torch.Tensor, a: torch.Tensor, r: torch.Tensor, s2: torch.Tensor, done: torch.Tensor,
                  gamma: torch.Tensor, scale: torch.Tensor, lr: float, rho: float, eps: float,
-                 room: torch.Tensor | None = None) -> torch.Tensor | None:
+                 room: torch.Tensor | None = None, eps_in_sqrt: bool = False) -> torch.Tensor | None:
         """One fused update of every member on its whole minibatch, without target networks (the bootstrap
         from the online network, one forward pass over ``[s; s2]``): the ops of the trainer's fused step
         (:meth:`forward`, :meth:`backward` with ``fused``, :meth:`rmsprop`) in their order, called from C++ in
         one call (:mod:`~hsp_lib.rl.rmsprop_kernel`'s ``dqn_step_``), so the same bits without Python's cost
         per op. ``gamma``, ``scale`` (N,): the discount and dL/dQ's factor per member; ``room``: :meth:`room`
-        of the current weights, if already computed. The squared errors' sums (N,), or None, nothing touched,
-        where the step does not apply here (target networks, another device, no kernel, an ``eps`` where
-        :func:`clamp_is_exact` fails): the caller then takes the torch step."""
-        kernel = rmsprop_kernel.kernel() if self.device.type == "cpu" and self.tA is None and clamp_is_exact(eps) else None
+        of the current weights, if already computed; ``eps_in_sqrt``: RMSprop as :meth:`rmsprop` computes it
+        then (:meth:`rmsprop_reference`'s ops). The squared errors' sums (N,), or None, nothing touched, where
+        the step does not apply here (target networks, another device, no kernel, an ``eps`` where
+        :func:`clamp_is_exact` fails without ``eps_in_sqrt``): the caller then takes the torch step."""
+        fits = self.device.type == "cpu" and self.tA is None and (eps_in_sqrt or clamp_is_exact(eps))
+        kernel = rmsprop_kernel.kernel() if fits else None
         if kernel is None or not hasattr(kernel, "dqn_step_"):
             return None
         both = torch.cat([s, s2], 1)
@@ -400,7 +402,7 @@ class PopulationNet:
         empty = torch.empty(0)
         out = kernel.dqn_step_(self.A, self.W, self.b, self.vA, self.vW, self.vb, self.base, self.nz, self.dense,
                                empty if room is None else room, cell, flat, table, a, r, done, gamma, scale,
-                               self.offsets, lr, rho, eps)
+                               self.offsets, lr, rho, eps, eps_in_sqrt)
         return out
 
     @staticmethod

@@ -291,13 +291,14 @@ std::vector<torch::Tensor> q_values_(std::vector<torch::Tensor> A, std::vector<t
 // rather than from Python. A, W, b and vA, vW, vb: the weights and squares (stepped in place); base, nz, dense:
 // the room per channel; room: the first layer's room term at these weights (empty: computed here); cell, flat,
 // table: PopulationNet.cells_of of [s; s2] (N, 2B); a, r, done (N, B); gamma, scale (N). The squared errors'
-// sums (N); an undefined tensor (None in Python), with nothing touched, unless every tensor fits.
+// sums (N); an undefined tensor (None in Python), with nothing touched, unless every tensor fits. eps_in_sqrt: the
+// denominator sqrt(v + eps), RMSprop as PopulationNet.rmsprop_reference computes it, op by op.
 torch::Tensor dqn_step_(std::vector<torch::Tensor> A, std::vector<torch::Tensor> W, std::vector<torch::Tensor> b,
                         std::vector<torch::Tensor> vA, std::vector<torch::Tensor> vW, std::vector<torch::Tensor> vb,
                         std::vector<torch::Tensor> base, std::vector<torch::Tensor> nz, std::vector<bool> dense,
                         torch::Tensor room, torch::Tensor cell, torch::Tensor flat, torch::Tensor table,
                         torch::Tensor a, torch::Tensor r, torch::Tensor done, torch::Tensor gamma, torch::Tensor scale,
-                        torch::Tensor offsets, double lr, double rho, double eps) {
+                        torch::Tensor offsets, double lr, double rho, double eps, bool eps_in_sqrt) {
   if (!net_fits(A, W, b, base, nz, dense)) return torch::Tensor();
   const size_t L = W.size();
   if (vA.size() != 3 || vW.size() != L || vb.size() != L + 1) return torch::Tensor();
@@ -363,11 +364,27 @@ torch::Tensor dqn_step_(std::vector<torch::Tensor> A, std::vector<torch::Tensor>
     }
     gA[k] = rows;
   }
-  // RMSprop (PopulationNet.rmsprop): the dense tensors in one pass each, then the sparse channels' rows
   std::vector<torch::Tensor> ps, vs, gs;
   for (size_t k = 0; k < 3; ++k) if (dense[k]) { ps.push_back(A[k]); vs.push_back(vA[k]); gs.push_back(gA[k]); }
   for (size_t i = 0; i < L; ++i) { ps.push_back(W[i]); vs.push_back(vW[i]); gs.push_back(gW[i]); }
   for (size_t i = 0; i <= L; ++i) { ps.push_back(b[i]); vs.push_back(vb[i]); gs.push_back(gb[i]); }
+  if (eps_in_sqrt) {  // PopulationNet.rmsprop_reference: tensor by tensor, then the sparse channels' rows
+    for (size_t t = 0; t < ps.size(); ++t) {
+      vs[t].mul_(rho).addcmul_(gs[t], gs[t], 1 - rho);
+      ps[t].addcdiv_(gs[t], vs[t].add(eps).sqrt_(), -lr);
+    }
+    torch::Tensor rows = at::arange(N, cell.options()).unsqueeze(1);
+    for (size_t k = 0; k < 3; ++k) {
+      if (dense[k]) continue;
+      vA[k].mul_(rho);
+      torch::Tensor vc = vA[k].index({rows, where[k]}).addcmul_(gA[k], gA[k], 1 - rho);
+      torch::Tensor pc = A[k].index({rows, where[k]}).addcdiv_(gA[k], vc.add(eps).sqrt_(), -lr);
+      vA[k].index_put_({rows, where[k]}, vc);
+      A[k].index_put_({rows, where[k]}, pc);
+    }
+    return (err * err).sum(1);
+  }
+  // RMSprop (PopulationNet.rmsprop): the dense tensors in one pass each, then the sparse channels' rows
   TORCH_CHECK(rmsprop_all_(ps, vs, gs, lr, rho, eps, rho), "dqn_step_: rmsprop_all_ refused its tensors");
   for (size_t k = 0; k < 3; ++k) {
     if (dense[k]) continue;

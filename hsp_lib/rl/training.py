@@ -256,8 +256,9 @@ class PopulationTrainer:
         frozen = [m for m in range(self.n) if m not in due_set]
         bsz = s.shape[1]
         sq_t = None
-        if self.one_call and self.fused and mask is None and not frozen and not self.eps_in_sqrt:  # all below, in C++
-            sq_t = self.net.dqn_step(s, a, r, s2, done, self.gamma, self.scale, self.lr, self.rho, self.eps, room)
+        if self.one_call and self.fused and mask is None and not frozen:  # all below, in one C++ call
+            sq_t = self.net.dqn_step(s, a, r, s2, done, self.gamma, self.scale, self.lr, self.rho, self.eps, room,
+                                     self.eps_in_sqrt)
         if sq_t is not None:
             return self._losses(sq_t.tolist(), due)
         if self.fused and self.net.tA is None:
