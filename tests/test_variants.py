@@ -275,6 +275,10 @@ def test_the_headline_gives_the_resets_for_dqn_per_reading():
     line = next(x for x in headline(*args, resets=resets) if x.startswith("**HSP's epsilon resets given to DQN"))
     assert "+40.0 points [+8.1, +67.5], p = 0.047 (seeds 6 / 15)" in line and "+11.0" not in line
     assert not any(x.startswith("**HSP's epsilon resets") for x in headline(*args))
+    few = pd.concat([resets, pd.DataFrame([{"reading": "a", "comparison": "dqn with resets - dqn", "n": "1 / 10",
+                                           "difference_pts": -3.0, "ci_lo": -9.0, "ci_hi": 2.0, "p_permutation": 0.9}])])
+    line = next(x for x in headline(*args, resets=few) if x.startswith("**HSP's epsilon resets given to DQN"))
+    assert "+40.0 points" in line and "not answered yet (seeds 1 / 10; at least 5 a cell)" in line and "-3.0" not in line
 
 
 def test_the_headline_quotes_no_interval_for_a_choice_with_too_few_seeds():

@@ -297,8 +297,13 @@ def headline(tests: pd.DataFrame, epsilon: pd.DataFrame, steps: pd.DataFrame, ef
     if resets is not None and len(resets):
         rows = resets[resets.comparison == "dqn with resets - dqn"]
         if len(rows):
-            parts = [f"under {_reading(str(r.reading), named)} {r.difference_pts:+.1f} points [{r.ci_lo:+.1f}, "
-                     f"{r.ci_hi:+.1f}], p = {r.p_permutation:.3f} (seeds {r.n})" for r in rows.itertuples()]
+            def part(r) -> str:
+                under = f"under {_reading(str(r.reading), named)}"
+                if min(int(k) for k in str(r.n).split("/")) < MIN_FACTORIAL_SEEDS:  # too few seeds for an interval
+                    return f"{under} not answered yet (seeds {r.n}; at least {MIN_FACTORIAL_SEEDS} a cell)"
+                return (f"{under} {r.difference_pts:+.1f} points [{r.ci_lo:+.1f}, {r.ci_hi:+.1f}], "
+                        f"p = {r.p_permutation:.3f} (seeds {r.n})")
+            parts = [part(r) for r in rows.itertuples()]
             lines.append("**HSP's epsilon resets given to DQN, per epsilon reading** (16x16; the cell under (a) was "
                          "added after seeing the factorial, post hoc): " + "; ".join(parts) + ".")
     if len(screen) and bool(screen.screened.any()):
