@@ -26,7 +26,7 @@ def _log(path):
     return pd.read_csv(path).drop(columns=["wall_s"])
 
 
-@pytest.mark.parametrize("room,algorithm,extra", [("dynamic-8x8", "hsp-dqn", {}),
+@pytest.mark.parametrize("room,algorithm,extra", [("dynamic-8x8", "hsp-dqn", {}), ("dynamic-16x16", "dqn", {}),
                                                   ("crossing-s9n1", "reverse", {"target_update": 3}),
                                                   ("dynamic-8x8", "hsp-gated", {"loss_reduction": "mean"})])
 def test_room_run_trains_and_resumes_bit_for_bit(tmp_path, room, algorithm, extra):
@@ -58,15 +58,16 @@ def test_room_run_trains_and_resumes_bit_for_bit(tmp_path, room, algorithm, extr
         assert len(ea.outcome) == n_starts  # one obstacle seed, every start
 
 
-@pytest.mark.parametrize("reduction", ["keras_batched", "sum", "mean"])
-def test_the_fused_room_step_is_the_reference_step_up_to_rounding(tmp_path, reduction):
+@pytest.mark.parametrize("room,reduction", [("dynamic-8x8", "keras_batched"), ("dynamic-8x8", "sum"),
+                                            ("dynamic-8x8", "mean"), ("dynamic-16x16", "keras_batched")])
+def test_the_fused_room_step_is_the_reference_step_up_to_rounding(tmp_path, room, reduction):
     """Both steps from one state: the same loss and weights within float32 rounding (a summed loss's
-    gradient is 64 times a mean's, so each reduction is checked), and the optimiser state they leave
-    has one format (a checkpoint of either resumes the other)."""
-    cfg = room_config("dynamic-8x8", algorithm="dqn", seed=1, **{**PROFILE, **TINY, "loss_reduction": reduction,
-                                                                    "hidden": (32, 16)})
+    gradient is 64 times a mean's, so each reduction is checked; dynamic-16x16's first layer is the sparse
+    one), and the optimiser state they leave has one format (a checkpoint of either resumes the other)."""
+    cfg = room_config(room, algorithm="dqn", seed=1, **{**PROFILE, **TINY, "loss_reduction": reduction,
+                                                       "hidden": (32, 16)})
     fused, ref = RoomTrainer(cfg, tmp_path / "f"), RoomTrainer(cfg, tmp_path / "r", reference=True)
-    assert fused.fast and not ref.fast
+    assert fused.fast and not ref.fast and fused.sparse == (room == "dynamic-16x16") and not ref.sparse
     rng = np.random.default_rng(0)
     for _ in range(40):  # a memory of random observations, transitions and rewards
         s, s2 = (rng.integers(0, 11, fused.n_inputs).astype(np.uint8) for _ in range(2))
@@ -87,12 +88,13 @@ def test_the_fused_room_step_is_the_reference_step_up_to_rounding(tmp_path, redu
     assert all(moved)  # every tensor stepped
 
 
-def test_the_fused_room_step_gives_the_same_bits_with_and_without_the_kernel(tmp_path, monkeypatch):
+@pytest.mark.parametrize("room", ["crossing-s9n1", "dynamic-16x16"])
+def test_the_fused_room_step_gives_the_same_bits_with_and_without_the_kernel(tmp_path, monkeypatch, room):
     from hsp_lib.rl import rmsprop_kernel
 
     if rmsprop_kernel.kernel() is None:
         pytest.skip("the one-pass RMSprop kernel could not be built here: the torch operations run")
-    cfg = room_config("crossing-s9n1", algorithm="dqn", seed=2, **{**PROFILE, **TINY})
+    cfg = room_config(room, algorithm="dqn", seed=2, **{**PROFILE, **TINY})
     with_kernel = RoomTrainer(cfg, tmp_path / "k").train()
     monkeypatch.setattr(rmsprop_kernel, "kernel", lambda: None)
     fallback = RoomTrainer(cfg, tmp_path / "t").train()
@@ -100,6 +102,51 @@ def test_the_fused_room_step_gives_the_same_bits_with_and_without_the_kernel(tmp
     pd.testing.assert_frame_equal(_log(tmp_path / "k" / "log.csv"), _log(tmp_path / "t" / "log.csv"))
     wa, wb = (torch.load(tmp_path / k / "model.pt") for k in ("k", "t"))
     assert all(torch.equal(wa[k], wb[k]) for k in wa)
+
+
+def test_the_sparse_first_layer_is_the_dense_product_up_to_rounding_and_its_loops_give_the_torch_bits():
+    from hsp_lib.rl import rmsprop_kernel
+    from hsp_lib.rl.room_first_layer import base_observation, first_layer, first_layer_grad_t
+
+    kernel = rmsprop_kernel.kernel()
+    if kernel is None:
+        pytest.skip("the C++ loops could not be built here: the torch operations run")
+    base = base_observation("dynamic-16x16")
+    gen = torch.Generator().manual_seed(0)
+    few = base.repeat(40, 1)
+    cells = torch.randint(0, base.numel() // 3, (40, 9), generator=gen)
+    few.scatter_(1, cells * 3, 6.0).scatter_(1, cells * 3 + 1, 2.0)  # nine balls a sample
+    every = torch.randint(0, 11, (40, base.numel()), generator=gen).float()  # every entry changed
+    w = torch.randn(24, base.numel(), generator=gen) * 0.1
+    b, g = torch.randn(24, generator=gen), torch.randn(40, 24, generator=gen)
+    w1t = w.t().contiguous()
+    zb = torch.addmv(b, w, base)
+    for x in (few, every):
+        z = first_layer(zb, w1t, x, base, kernel)
+        gt = first_layer_grad_t(base, g.sum(0), g, x, kernel)
+        assert torch.equal(z, first_layer(zb, w1t, x, base, None))  # the loops and the torch operations agree
+        assert torch.equal(gt, first_layer_grad_t(base, g.sum(0), g, x, None))
+        torch.testing.assert_close(z, torch.addmm(b, x, w.t()), rtol=1e-5, atol=1e-4)
+        torch.testing.assert_close(gt.t(), g.t().mm(x), rtol=1e-5, atol=1e-3)
+    assert kernel.sparse_first_(zb, w1t, few.double(), base) is None  # a tensor that does not suit: refused
+    assert kernel.sparse_first_grad_(base, g.sum(0), g[:3], few) is None
+
+
+def test_the_sparse_rooms_first_layer_is_held_transposed_and_reads_as_before(tmp_path):
+    cfg = room_config("dynamic-16x16", algorithm="dqn", seed=4, **{**PROFILE, **TINY})
+    tr = RoomTrainer(cfg, tmp_path / "run")
+    fresh = room_network(tr.n_inputs, cfg.hidden, cfg.seed)
+    w = tr.layers[0].weight
+    assert w.t().is_contiguous() and torch.equal(w, fresh.net[0].weight)  # the same values, stored (in, out)
+    tr.train(stop_after=2)
+    again = RoomTrainer(cfg, tmp_path / "run")
+    again.load_checkpoint(tmp_path / "run" / "checkpoint.pt")
+    w2 = again.layers[0].weight
+    assert w2.t().is_contiguous() and again.opt.state[w2]["square_avg"].t().is_contiguous()
+    assert torch.equal(w2, w) and tr.updates > 0
+    plain = room_network(tr.n_inputs, cfg.hidden, 0)
+    plain.load_state_dict(tr.net.state_dict())  # a reader's network takes the state_dict as it is
+    assert torch.equal(plain.net[0].weight, w)
 
 
 def test_another_config_in_a_run_folder_is_refused(tmp_path):

@@ -393,6 +393,56 @@ torch::Tensor dqn_step_(std::vector<torch::Tensor> A, std::vector<torch::Tensor>
   }
   return (err * err).sum(1);
 }
+
+// The first layer of a dense network on observations x (M, D) that differ from a base observation (D) in a few
+// entries: z[m, :] = zb + sum over j, in increasing order, with x[m, j] != base[j] of w1t[j, :] * (x[m, j] - base[j]),
+// each difference, product and sum rounded to float32 in that order. zb (H): the layer's pre-activation at the
+// base; w1t (D, H): the layer's weights transposed. An undefined tensor (None in Python) unless every tensor fits.
+torch::Tensor sparse_first_(torch::Tensor zb, torch::Tensor w1t, torch::Tensor x, torch::Tensor base) {
+  if (!fits(zb, at::kFloat) || !fits(w1t, at::kFloat) || !fits(x, at::kFloat) || !fits(base, at::kFloat)
+      || x.dim() != 2 || w1t.dim() != 2 || zb.numel() != w1t.size(1) || base.numel() != w1t.size(0)
+      || x.size(1) != w1t.size(0)) return torch::Tensor();
+  const int64_t M = x.size(0), D = x.size(1), H = w1t.size(1);
+  torch::Tensor z = torch::empty({M, H}, x.options());
+  float* Z = z.data_ptr<float>();
+  const float* Q = zb.data_ptr<float>();
+  const float* W = w1t.data_ptr<float>();
+  const float* X = x.data_ptr<float>();
+  const float* P = base.data_ptr<float>();
+  for (int64_t m = 0; m < M; ++m) {
+    float* out = Z + m * H;
+    std::copy(Q, Q + H, out);
+    for (int64_t j = 0; j < D; ++j) {
+      const float d = X[m * D + j] - P[j];
+      if (d != 0.0f) add_scaled_row_(out, W + j * H, d, H);
+    }
+  }
+  return z;
+}
+
+// sparse_first_'s weight gradient, transposed (D, H): gt[j, :] = base[j] * gsum, then for each m in order and each j
+// with x[m, j] != base[j]: gt[j, :] += g[m, :] * (x[m, j] - base[j]), each product and sum rounded to float32.
+// gsum (H): the sum of g over its rows; g (M, H); x (M, D). An undefined tensor (None in Python) unless every
+// tensor fits.
+torch::Tensor sparse_first_grad_(torch::Tensor base, torch::Tensor gsum, torch::Tensor g, torch::Tensor x) {
+  if (!fits(base, at::kFloat) || !fits(gsum, at::kFloat) || !fits(g, at::kFloat) || !fits(x, at::kFloat)
+      || g.dim() != 2 || x.dim() != 2 || g.size(0) != x.size(0) || gsum.numel() != g.size(1)
+      || base.numel() != x.size(1)) return torch::Tensor();
+  const int64_t M = x.size(0), D = x.size(1), H = g.size(1);
+  torch::Tensor gt = torch::empty({D, H}, g.options());
+  float* K = gt.data_ptr<float>();
+  const float* P = base.data_ptr<float>();
+  const float* S = gsum.data_ptr<float>();
+  const float* G = g.data_ptr<float>();
+  const float* X = x.data_ptr<float>();
+  for (int64_t j = 0; j < D; ++j) scale_row_(K + j * H, S, P[j], H);
+  for (int64_t m = 0; m < M; ++m)
+    for (int64_t j = 0; j < D; ++j) {
+      const float d = X[m * D + j] - P[j];
+      if (d != 0.0f) add_scaled_row_(K + j * H, G + m * H, d, H);
+    }
+  return gt;
+}
 """
 
 
@@ -413,7 +463,8 @@ def kernel() -> Any | None:
     """The compiled module, built on first call: its ``rmsprop_(w, v, g, lr, rho, eps, decay)`` (``decay`` what
     ``v`` is multiplied by first: ``rho``, or 1 for squares already decayed), ``rmsprop_all_(ws, vs, gs, lr, rho,
     eps, decay)``, ``rmsprop_rows_(w, v, rows, g, lr, rho, eps)``, ``first_layer(room, a0, a1, a2, flat,
-    delta, bsz)``, ``dense_grad(base, gsum, g, cell, delta)``, ``q_values_`` and ``dqn_step_`` (see the source);
+    delta, bsz)``, ``dense_grad(base, gsum, g, cell, delta)``, ``q_values_``, ``dqn_step_``, ``sparse_first_`` and
+    ``sparse_first_grad_`` (see the source);
     None where it cannot be built or ``HSP_RMSPROP_KERNEL=0``."""
     if os.environ.get("HSP_RMSPROP_KERNEL", "1") == "0":
         return None
@@ -422,7 +473,7 @@ def kernel() -> Any | None:
 
         return load_inline(_name(), cpp_sources=SOURCE,
                            functions=["rmsprop_", "rmsprop_all_", "rmsprop_rows_", "first_layer", "dense_grad", "q_values_",
-                                      "dqn_step_"],
+                                      "dqn_step_", "sparse_first_", "sparse_first_grad_"],
                            extra_cflags=["-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno"])
     except Exception:  # no compiler, no ninja, a failed build: the torch step computes the same numbers
         return None

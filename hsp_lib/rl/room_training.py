@@ -15,7 +15,8 @@ The DQN step is the empty-room trainer's, written for a dense network: the targe
 gradient ``scale * (q - y)`` of :data:`~hsp_lib.rl.training.LOSS_SCALE` on the chosen action, and
 RMSprop. Without a target network (the study's readings) it is computed as the empty room's fused
 arithmetic computes it (one forward pass over ``[s; s2]``, the gradient by hand, RMSprop in one pass per
-tensor); with one, or with ``RoomTrainer(..., reference=True)``, by the readable reference (autograd and
+tensor; in the rooms of :data:`~hsp_lib.rl.room_first_layer.SPARSE_FIRST_LAYER_ROOMS` the first layer from
+the few entries each observation changes in the empty room); with one, or with ``RoomTrainer(..., reference=True)``, by the readable reference (autograd and
 ``torch.optim.RMSprop``, what :meth:`~hsp_lib.rl.popnet.PopulationNet.rmsprop_reference` computes op for
 op): the same numbers up to rounding. Epsilon-greedy, the update condition, epsilon decay and resets follow the empty-room trainer, drawn
 from the run's one numpy generator in the same order (reset seed, start, then per step the exploration
@@ -52,6 +53,7 @@ from .distance_curriculum import default_schedule
 from .popnet import clamp_is_exact, rmsprop_dense_
 from .room_config import RoomConfig
 from .room_evaluation import OUTCOMES, RoomEvaluation, evaluate_crossing, evaluate_dynamic
+from .room_first_layer import SPARSE_FIRST_LAYER_ROOMS, base_observation, first_layer, first_layer_grad_t
 from .roomgrid import BatchedRoomGrid
 from .runfiles import load_torch_file
 from .samplers import make_room_sampler
@@ -180,8 +182,27 @@ class RoomTrainer:
         self.semantics: str = rundir.ROOM_TRAINING_SEMANTICS
         self.machines: list[dict] = []
         self.layers = [layer for layer in self.net.net if isinstance(layer, nn.Linear)]
+        self.base = base_observation(self.spec)
+        """The empty room's observation (float32): the first layer's fused step starts from it."""
         self.fast = not reference and self.target is None and clamp_is_exact(cfg.rms_eps)
         """Whether :meth:`update` takes the fused step (:meth:`_fused_step`) or the readable reference."""
+        self.sparse = self.fast and self.spec.name in SPARSE_FIRST_LAYER_ROOMS
+        """Whether the fused step computes the first layer from the entries each observation changes in the
+        empty room (:mod:`~hsp_lib.rl.room_first_layer`) rather than as a dense product."""
+        self._hold_first_layer_transposed()
+
+    def _hold_first_layer_transposed(self) -> None:
+        """For the sparse first layer, store the first layer's weight and its square average transposed in memory, (in,
+        out) row by row, so that an input's column of weights is one contiguous row: the same values, the same
+        ``(out, in)`` tensors and state_dict for every reader (their strides alone differ)."""
+        if not self.sparse:
+            return
+        w = self.layers[0].weight
+        if not w.t().is_contiguous():
+            w.data = w.data.t().contiguous().t()
+        st = self.opt.state.get(w, {})
+        if "square_avg" in st and not st["square_avg"].t().is_contiguous():
+            st["square_avg"] = st["square_avg"].t().contiguous().t()
 
     # ------------------------------------------------------------------ one update
     def update(self) -> float:
@@ -216,17 +237,23 @@ class RoomTrainer:
     def _fused_step(self, s: torch.Tensor, a: torch.Tensor, r: torch.Tensor, s2: torch.Tensor,
                     done: torch.Tensor) -> torch.Tensor:
         """:meth:`_reference_step` without a target network, computed as the empty room's fused arithmetic
-        computes it: ``Q(s)`` and ``Q(s2)`` in one forward pass over ``[s; s2]``, the gradient by hand (no
-        autograd), and RMSprop in one pass over each tensor (:func:`~hsp_lib.rl.popnet.rmsprop_dense_`, the
+        computes it: ``Q(s)`` and ``Q(s2)`` in one forward pass over ``[s; s2]`` (with :attr:`sparse`, the first
+        layer and its weight gradient from the entries each observation changes in the empty room,
+        :mod:`~hsp_lib.rl.room_first_layer`), the gradient by hand (no autograd), and RMSprop in one pass over each tensor (:func:`~hsp_lib.rl.popnet.rmsprop_dense_`, the
         root correctly rounded) on the optimiser's own square averages, so that checkpoints keep their
         format. The same numbers up to rounding (``tests/test_obstacles.py`` compares the two). Returns
         ``q - y``."""
         cfg, layers, bsz = self.cfg, self.layers, s.shape[0]
+        kernel = rmsprop_kernel.kernel()
         with torch.no_grad():
             h, hs, zs = torch.cat([s, s2]), [], []
             for i, layer in enumerate(layers):
                 hs.append(h)
-                z = torch.addmm(layer.bias, h, layer.weight.t())
+                if i == 0 and self.sparse:  # the empty room's layer plus the entries the observation changes
+                    zb = torch.addmv(layer.bias, layer.weight, self.base)
+                    z = first_layer(zb, layer.weight.t(), h, self.base, kernel)
+                else:
+                    z = torch.addmm(layer.bias, h, layer.weight.t())
                 if i < len(layers) - 1:
                     zs.append(z)
                     h = torch.relu(z)
@@ -235,7 +262,12 @@ class RoomTrainer:
             g = torch.zeros(bsz, z.shape[1]).scatter_(1, a.unsqueeze(1), (self.scale * err).unsqueeze(1))
             grads: list[torch.Tensor] = []
             for i in range(len(layers) - 1, -1, -1):
-                grads[:0] = [g.t().mm(hs[i][:bsz]), g.sum(0)]
+                gsum = g.sum(0)
+                if i or not self.sparse:
+                    gw = g.t().mm(hs[i][:bsz])
+                else:  # transposed, as the weight is held
+                    gw = first_layer_grad_t(self.base, gsum, g, hs[0][:bsz], kernel)
+                grads[:0] = [gw, gsum]
                 if i:
                     g = torch.ops.aten.threshold_backward(g.mm(layers[i].weight), zs[i - 1][:bsz], 0)
             params = [p for layer in layers for p in (layer.weight, layer.bias)]
@@ -246,7 +278,9 @@ class RoomTrainer:
                     st["step"], st["square_avg"] = torch.tensor(0.0), torch.zeros_like(p, memory_format=torch.preserve_format)
                 st["step"] += 1
                 squares.append(st["square_avg"])
-            rmsprop_dense_(params, squares, grads, cfg.lr, cfg.rms_rho, cfg.rms_eps, rmsprop_kernel.kernel())
+            if self.sparse:  # the first layer (in, out), as its weight and gradient are held: views, stepped in place
+                params[0], squares[0] = params[0].t(), squares[0].t()
+            rmsprop_dense_(params, squares, grads, cfg.lr, cfg.rms_rho, cfg.rms_eps, kernel)
         return err
 
     # ------------------------------------------------------------------ one episode
@@ -382,6 +416,7 @@ class RoomTrainer:
         if self.target is not None:
             self.target.load_state_dict(state["target"])
         self.opt.load_state_dict(state["optimizer"])
+        self._hold_first_layer_transposed()
         self.memory.load(state["memory"], str(path))
         self.rng.bit_generator.state = state["rng"]
         self.sampler.load_state_dict(state["sampler"])
