@@ -4,8 +4,9 @@
 
 The obstacle study's DQN run of ``--room`` (seed 0, the profile's reading: no target network, so the fused
 step applies) trains its first ``--episodes`` episodes with :class:`~hsp_lib.rl.room_training.RoomTrainer`
-(no final evaluation), alternately with the fused step and with ``reference=True`` (autograd and
-``torch.optim.RMSprop``), ``--repeats`` times, on one torch thread. It prints ms per episode and per env step of
+(no final evaluation), alternately with the fused step, the fused step with its first layer as a dense product
+(where the room's is sparse: :data:`~hsp_lib.rl.room_first_layer.SPARSE_FIRST_LAYER_ROOMS`) and with
+``reference=True`` (autograd and ``torch.optim.RMSprop``), ``--repeats`` times, on one torch thread. It prints ms per episode and per env step of
 each and their ratio per step. The two train the same numbers up to rounding, so their episodes drift apart
 after a while: per step is the fair unit.
 """
@@ -19,7 +20,7 @@ import torch
 
 
 def main() -> None:
-    from hsp_lib.rl import obstacle_study
+    from hsp_lib.rl import obstacle_study, room_training
     from hsp_lib.rl.room_training import RoomTrainer
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -30,9 +31,12 @@ def main() -> None:
     torch.set_num_threads(1)
     cfg = next(c for name, c in obstacle_study.study_runs(obstacle_study.ObstaclePlan()).items()
                if name.startswith(f"{a.room}/dqn/"))
-    totals = {"fused": [0.0, 0, 0], "reference": [0.0, 0, 0]}
+    totals = {"fused": [0.0, 0, 0], "fused dense": [0.0, 0, 0], "reference": [0.0, 0, 0]}
+    sparse_rooms = room_training.SPARSE_FIRST_LAYER_ROOMS
     for _ in range(a.repeats):
         for name in totals:
+            # "fused dense": the fused step with the first layer as a dense product (this process only)
+            room_training.SPARSE_FIRST_LAYER_ROOMS = frozenset() if name == "fused dense" else sparse_rooms
             with tempfile.TemporaryDirectory(prefix="bench_room_") as tmp:
                 tr = RoomTrainer(cfg, tmp, reference=name == "reference")
                 t0 = time.perf_counter()
@@ -45,6 +49,9 @@ def main() -> None:
               f"({steps} env steps, {episodes} episodes)")
     per = {k: v[0] / v[1] for k, v in totals.items()}
     print(f"reference / fused per env step: {per['reference'] / per['fused']:.2f}x")
+    if a.room in sparse_rooms:
+        print(f"fused with a dense first layer / fused with the sparse one per env step: "
+              f"{per['fused dense'] / per['fused']:.2f}x")
 
 
 if __name__ == "__main__":

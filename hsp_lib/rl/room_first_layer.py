@@ -24,8 +24,8 @@ from . import rooms
 
 SPARSE_FIRST_LAYER_ROOMS = frozenset({"dynamic-16x16"})
 """The rooms whose fused step computes the first layer this way: dynamic-16x16, where an observation changes
-18 of its 588 entries (8 balls and the agent) and the step ran 1.15-1.38x faster here (two trainings beside it
-paused; the dense product before, side by side). Not the smaller rooms: dynamic-8x8 (10 of 108 entries) gained
+18 of its 588 entries (8 balls and the agent) and the step ran 1.08-1.38x faster per env step than with the
+dense product, side by side on a quiet core (``bench/room_step.py``; this machine's speed drifts). Not the smaller rooms: dynamic-8x8 (10 of 108 entries) gained
 nothing, and crossing-s11n5 (70 of 243: its crossing walls) ran 1.15-1.27x slower than the dense product.
 Fixed per room, so a run's arithmetic does not depend on its data."""
 
