@@ -40,6 +40,9 @@ train: bool = False  # train the open runs (false: analyse the finished runs onl
 workers: int = 2  # CPUs of the local Ray when training (one run per CPU at a time)
 checkpoint_every: int = 250  # episodes between resumable checkpoints
 n_boot: int = 10000  # bootstrap resamples for every interval
+distance_seeds: int = 10  # seeds of HSP-DQN with distance levels on the empty 16x16 room (the main study's HSP-DQN cell has 10)
+distance_episodes: int = 8000  # its training episodes (the paper's 16x16 budget, as the cells it is compared with)
+study_root: str = "results/study/runs"  # the main study's committed runs: the squares' HSP-DQN and DQN cells compared with ("": none)
 
 # %%
 from pathlib import Path
@@ -47,7 +50,8 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 from IPython.display import Markdown, display
 
-from hsp_lib.kit.record import Recorder, markdown_table
+from hsp_lib.kit.record import Recorder, markdown_table, repo_path
+from hsp_lib.rl import distance_check as dc
 from hsp_lib.rl import obstacle_analysis as oa
 from hsp_lib.rl import obstacle_study as ost
 
@@ -96,15 +100,43 @@ plt.show()
 rec.table(a.diffs, "obstacles_minus_dqn", floatfmt=".3g")
 
 # %% [markdown]
+# ## The distance levels on the empty 16x16 room
+# The obstacle rooms' levels (path distance to the goal) are not the paper's squares even where there are no
+# obstacles: on the empty room they share about 70% of each level's cells (`docs/obstacles.md`). So the kit
+# trains HSP-DQN with the distance levels on the empty 16x16 room, every other field as the main study's
+# HSP-DQN cell of the profile's reading (checked below), and compares it with that committed cell (the
+# squares) and with DQN's: does the start curriculum's gain over DQN depend on which levels it uses?
+
+# %%
+from hsp_lib.rl.study.analysis import collect as collect_study_runs
+from hsp_lib.rl.study.plan import StudyPlan
+
+dist_runs = dc.distance_runs(distance_seeds, plan.reading, StudyPlan(episodes_16=distance_episodes))
+ref_runs = dc.reference_runs(plan.reading) if study_root else {}
+for cfg in ref_runs.values():
+    if cfg.algorithm == "hsp-dqn":
+        dc.check_same_but_levels(next(iter(dist_runs.values())), cfg)  # the level function is the only difference
+if train:
+    from hsp_lib.rl.study.plan import train as train_study_runs
+    train_study_runs(dist_runs, root, workers=workers, progress=False)
+dist_df = collect_study_runs(dist_runs, root)
+ref_df = collect_study_runs(ref_runs, repo_path(study_root)) if study_root else dist_df.iloc[0:0]
+dist = dc.compare(dist_df, ref_df, plan.reading, n_boot=n_boot)
+rec.table(dist, "obstacles_empty_distance", floatfmt=".3g")
+rec.metric("empty_distance", {"finished": len(dist_df), "planned": len(dist_runs), "lines": dc.verdict_lines(dist)})
+display(Markdown(markdown_table(dist, floatfmt=".3g")))
+
+# %% [markdown]
 # ## The verdict
 # Computed from the comparisons above; written to `results/10_obstacles/paper_vs_kit.md`, which the runner
 # folds into `results/paper_vs_kit.md`.
 
 # %%
-rec.path("10_obstacles/paper_vs_kit.md").write_text(a.section)
+rec.path("10_obstacles/paper_vs_kit.md").write_text(a.section.rstrip("\n") + "\n\n" + dc.section(dist, len(dist_df), len(dist_runs)))
 rec.metric("verdict", a.lines)
 display(Markdown(a.section))
 assert a.n_finished + a.n_missing == len(runs) and a.lines[0].startswith("**Status")
 assert ((a.cells.ci_lo <= a.cells["mean"] + 1e-9) & (a.cells["mean"] <= a.cells.ci_hi + 1e-9)).all()
 assert set(a.diffs.decision) <= {"holds", "reversed", "not decided"}
+assert set(dist.claim) <= {"holds", "reversed", "not decided", "not answered yet"} and len(dist) == len(dc.COMPARISONS)
 rec.save()

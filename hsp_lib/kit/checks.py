@@ -177,6 +177,8 @@ RULES: dict[str, tuple] = {
     "seeds_8": _POS, "literal_seeds": _POS, "literal_episodes": _POS, "seeds_16": _POS, "seeds_16_max": _POS,
     "min_readings_16": _int_in(1, len(READING_KEYS)), "rule_out_margin_floors": _num_in(0, 100), "ci_halfwidth_16": _num_in(0, 100, lo_open=True),
     "population": _POS, "n_boot": _int_in(100, 1_000_000),
+    # notebook 10, the obstacle rooms (and the distance levels on the empty room)
+    "distance_seeds": _POS, "distance_episodes": _POS,
 }
 
 

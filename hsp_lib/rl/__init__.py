@@ -25,4 +25,5 @@
 - ``reverse_curriculum``  the reverse curriculum of Florensa et al. 2017 as a start sampler
 - ``roomgrid``            a batched numpy twin of the rooms with obstacles (proven equal to the minigrid envs by tests)
 - ``room_evaluation``     success, collision and timeout rates per start in the rooms with obstacles
+- ``distance_check``      the distance levels on the empty 16x16 room against the main study's squares and DQN cells
 """

@@ -44,4 +44,5 @@ notebooks:
   10_obstacles:
     expected_minutes: 1.5
     parameters: {rooms: ["dynamic-8x8", "crossing-s9n1"], cell_seeds: 1, cell_seeds_max: 1, episodes_small: 4, eval_obstacle_seeds: 1,
-                 train: true, workers: 2, checkpoint_every: 2, n_boot: 500}
+                 train: true, workers: 2, checkpoint_every: 2, n_boot: 500, distance_seeds: 1, distance_episodes: 4,
+                 study_root: ""}
