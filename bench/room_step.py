@@ -4,8 +4,10 @@
 
 The obstacle study's DQN run of ``--room`` (seed 0, the profile's reading: no target network, so the fused
 step applies) trains its first ``--episodes`` episodes with :class:`~hsp_lib.rl.room_training.RoomTrainer`
-(no final evaluation), alternately with the fused step, the fused step with its first layer as a dense product
-(where the room's is sparse: :data:`~hsp_lib.rl.room_first_layer.SPARSE_FIRST_LAYER_ROOMS`) and with
+(no final evaluation), alternately with the fused step, the fused step with its first layer's RMSprop step taken
+from a stored gradient (where the room's first layer is sparse, :data:`~hsp_lib.rl.room_first_layer.SPARSE_FIRST_LAYER_ROOMS`:
+the step of that layer in one pass, ``sparse_first_rmsprop_``, against the gradient written out first; the same
+bits), the fused step with its first layer as a dense product and with
 ``reference=True`` (autograd and ``torch.optim.RMSprop``), ``--repeats`` times, on one torch thread. It prints ms per episode and per env step of
 each and their ratio per step. The two train the same numbers up to rounding, so their episodes drift apart
 after a while: per step is the fair unit.
@@ -19,8 +21,20 @@ import time
 import torch
 
 
+class _Without:
+    """The kernel module without one of its functions (this bench only)."""
+
+    def __init__(self, module, name: str):
+        self._module, self._name = module, name
+
+    def __getattr__(self, attr: str):
+        if attr == self._name:
+            raise AttributeError(attr)
+        return getattr(self._module, attr)
+
+
 def main() -> None:
-    from hsp_lib.rl import obstacle_study, room_training
+    from hsp_lib.rl import obstacle_study, rmsprop_kernel, room_training
     from hsp_lib.rl.room_training import RoomTrainer
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -31,12 +45,16 @@ def main() -> None:
     torch.set_num_threads(1)
     cfg = next(c for name, c in obstacle_study.study_runs(obstacle_study.ObstaclePlan()).items()
                if name.startswith(f"{a.room}/dqn/"))
-    totals = {"fused": [0.0, 0, 0], "fused dense": [0.0, 0, 0], "reference": [0.0, 0, 0]}
+    totals = {"fused": [0.0, 0, 0], "fused stored": [0.0, 0, 0], "fused dense": [0.0, 0, 0], "reference": [0.0, 0, 0]}
     sparse_rooms = room_training.SPARSE_FIRST_LAYER_ROOMS
+    kernel = rmsprop_kernel.kernel()
     for _ in range(a.repeats):
         for name in totals:
             # "fused dense": the fused step with the first layer as a dense product (this process only)
             room_training.SPARSE_FIRST_LAYER_ROOMS = frozenset() if name == "fused dense" else sparse_rooms
+            # "fused stored": the kernel without its one-pass first-layer step, so the gradient is stored first
+            rmsprop_kernel.kernel = (lambda: _Without(kernel, "sparse_first_rmsprop_")) if name == "fused stored" \
+                else (lambda: kernel)
             with tempfile.TemporaryDirectory(prefix="bench_room_") as tmp:
                 tr = RoomTrainer(cfg, tmp, reference=name == "reference")
                 t0 = time.perf_counter()
@@ -45,13 +63,15 @@ def main() -> None:
             for i, v in enumerate((wall, tr.env_steps, tr.episode)):
                 totals[name][i] += v
     for name, (wall, steps, episodes) in totals.items():
-        print(f"{a.room} {name:9s}: {1e3 * wall / episodes:.0f} ms/episode, {1e3 * wall / steps:.2f} ms/step "
+        print(f"{a.room} {name:12s}: {1e3 * wall / episodes:.0f} ms/episode, {1e3 * wall / steps:.2f} ms/step "
               f"({steps} env steps, {episodes} episodes)")
     per = {k: v[0] / v[1] for k, v in totals.items()}
     print(f"reference / fused per env step: {per['reference'] / per['fused']:.2f}x")
     if a.room in sparse_rooms:
         print(f"fused with a dense first layer / fused with the sparse one per env step: "
               f"{per['fused dense'] / per['fused']:.2f}x")
+        print(f"fused with the first layer's gradient stored / stepped in one pass per env step: "
+              f"{per['fused stored'] / per['fused']:.2f}x")
 
 
 if __name__ == "__main__":

@@ -132,6 +132,37 @@ def test_the_sparse_first_layer_is_the_dense_product_up_to_rounding_and_its_loop
     assert kernel.sparse_first_grad_(base, g.sum(0), g[:3], few) is None
 
 
+def test_the_first_layers_step_in_one_pass_is_the_stored_gradients_step_bit_for_bit():
+    from hsp_lib.rl import rmsprop_kernel
+    from hsp_lib.rl.popnet import rmsprop_dense_
+    from hsp_lib.rl.room_first_layer import base_observation, first_layer_grad_t, first_layer_step_
+
+    kernel = rmsprop_kernel.kernel()
+    if kernel is None:
+        pytest.skip("the C++ loops could not be built here: the torch operations run")
+    base = base_observation("dynamic-16x16")
+    gen = torch.Generator().manual_seed(1)
+    few = base.repeat(40, 1)
+    cells = torch.randint(0, base.numel() // 3, (40, 9), generator=gen)
+    few.scatter_(1, cells * 3, 6.0).scatter_(1, cells * 3 + 1, 2.0)  # nine balls a sample: most state entries untouched
+    every = torch.randint(0, 11, (40, base.numel()), generator=gen).float()
+    g = torch.randn(40, 24, generator=gen)
+    for x in (few, every):
+        w1t = torch.randn(base.numel(), 24, generator=gen) * 0.1
+        v1t = torch.rand(base.numel(), 24, generator=gen) * 1e-3
+        v1t[::7] = 0.0  # squares never fed yet
+        ws, vs = w1t.clone(), v1t.clone()
+        for _ in range(3):
+            first_layer_step_(w1t, v1t, base, g.sum(0), g, x, 2.5e-4, 0.9, 1e-7, kernel)
+            rmsprop_dense_([ws], [vs], [first_layer_grad_t(base, g.sum(0), g, x, None)], 2.5e-4, 0.9, 1e-7, None)
+        assert torch.equal(w1t, ws) and torch.equal(v1t, vs)
+    untouched = (few != base).sum(0) == 0
+    assert bool((untouched & (base == 0)).any())  # the case where the step only decays the squares was taken
+    bad = torch.zeros(base.numel(), 24, dtype=torch.float64)
+    assert not kernel.sparse_first_rmsprop_(bad, v1t, base, g.sum(0), g, few, 1e-3, 0.9, 1e-7)  # refused, untouched
+    assert not kernel.sparse_first_rmsprop_(w1t, v1t, base, g.sum(0), g[:3], few, 1e-3, 0.9, 1e-7)
+
+
 def test_the_sparse_rooms_first_layer_is_held_transposed_and_reads_as_before(tmp_path):
     cfg = room_config("dynamic-16x16", algorithm="dqn", seed=4, **{**PROFILE, **TINY})
     tr = RoomTrainer(cfg, tmp_path / "run")

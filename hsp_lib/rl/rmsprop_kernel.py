@@ -443,6 +443,65 @@ torch::Tensor sparse_first_grad_(torch::Tensor base, torch::Tensor gsum, torch::
     }
   return gt;
 }
+
+static void __attribute__((noinline)) rms_row_(float* W, float* V, const float* G, float r, float c, float m, float e,
+                                               int64_t H) {
+  const float tiny = 1.17549435e-38f;
+  for (int64_t i = 0; i < H; ++i) {
+    const float gi = G[i];
+    const float vi = std::fma(c * gi, gi, V[i] * r);
+    V[i] = vi;
+    W[i] = W[i] + (m * gi) / (std::sqrt(std::max(vi, tiny)) + e);
+  }
+}
+
+static void __attribute__((noinline)) decay_row_(float* V, float r, int64_t H) {
+  for (int64_t i = 0; i < H; ++i) V[i] = V[i] * r;
+}
+
+// sparse_first_grad_ and rmsprop_ (decay rho) of its gradient in one pass over the first layer, the gradient never
+// stored: for each input j, the row g_j = base[j] * gsum, plus for each m in order with x[m, j] != base[j],
+// g[m, :] * (x[m, j] - base[j]); then w1t[j, :], v1t[j, :] step with g_j, each product and sum rounded to float32
+// as there. A row whose g_j is zero (base[j] == 0, no sample differs there) only decays v1t[j, :] (v * rho, what
+// the step computes with a zero gradient) and leaves w1t[j, :] as it is (w + 0 == w for every weight: none is -0,
+// since no float32 sum of nonzero values rounds to -0 and the initialisers draw none). w1t, v1t (D, H); base (D);
+// gsum (H); g (M, H); x (M, D). False, and nothing stepped, unless every tensor fits.
+bool sparse_first_rmsprop_(torch::Tensor w1t, torch::Tensor v1t, torch::Tensor base, torch::Tensor gsum,
+                           torch::Tensor g, torch::Tensor x, double lr, double rho, double eps) {
+  if (!fits(w1t, at::kFloat) || !fits(v1t, at::kFloat) || !fits(base, at::kFloat) || !fits(gsum, at::kFloat)
+      || !fits(g, at::kFloat) || !fits(x, at::kFloat) || w1t.dim() != 2 || g.dim() != 2 || x.dim() != 2
+      || v1t.sizes() != w1t.sizes() || x.size(0) != g.size(0) || x.size(1) != w1t.size(0)
+      || base.numel() != w1t.size(0) || g.size(1) != w1t.size(1) || gsum.numel() != w1t.size(1)) return false;
+  const int64_t M = x.size(0), D = x.size(1), H = g.size(1);
+  const float* P = base.data_ptr<float>();
+  const float* S = gsum.data_ptr<float>();
+  const float* G = g.data_ptr<float>();
+  const float* X = x.data_ptr<float>();
+  float* W = w1t.data_ptr<float>();
+  float* V = v1t.data_ptr<float>();
+  // the entries where each sample differs from base, grouped by input j, samples in increasing order
+  std::vector<int64_t> count(D + 1, 0);
+  for (int64_t m = 0; m < M; ++m)
+    for (int64_t j = 0; j < D; ++j) if (X[m * D + j] - P[j] != 0.0f) ++count[j + 1];
+  for (int64_t j = 0; j < D; ++j) count[j + 1] += count[j];
+  std::vector<int64_t> who(count[D]);
+  std::vector<float> by(count[D]);
+  std::vector<int64_t> fill(count.begin(), count.end() - 1);
+  for (int64_t m = 0; m < M; ++m)
+    for (int64_t j = 0; j < D; ++j) {
+      const float d = X[m * D + j] - P[j];
+      if (d != 0.0f) { who[fill[j]] = m; by[fill[j]] = d; ++fill[j]; }
+    }
+  const float r = (float)rho, c = (float)(1.0 - rho), mm = (float)(-lr), e = (float)eps;
+  std::vector<float> row(H);
+  for (int64_t j = 0; j < D; ++j) {
+    if (P[j] == 0.0f && count[j] == count[j + 1]) { decay_row_(V + j * H, r, H); continue; }
+    scale_row_(row.data(), S, P[j], H);
+    for (int64_t k = count[j]; k < count[j + 1]; ++k) add_scaled_row_(row.data(), G + who[k] * H, by[k], H);
+    rms_row_(W + j * H, V + j * H, row.data(), r, c, mm, e, H);
+  }
+  return true;
+}
 """
 
 
@@ -464,7 +523,7 @@ def kernel() -> Any | None:
     ``v`` is multiplied by first: ``rho``, or 1 for squares already decayed), ``rmsprop_all_(ws, vs, gs, lr, rho,
     eps, decay)``, ``rmsprop_rows_(w, v, rows, g, lr, rho, eps)``, ``first_layer(room, a0, a1, a2, flat,
     delta, bsz)``, ``dense_grad(base, gsum, g, cell, delta)``, ``q_values_``, ``dqn_step_``, ``sparse_first_`` and
-    ``sparse_first_grad_`` (see the source);
+    ``sparse_first_grad_``, ``sparse_first_rmsprop_`` (see the source);
     None where it cannot be built or ``HSP_RMSPROP_KERNEL=0``."""
     if os.environ.get("HSP_RMSPROP_KERNEL", "1") == "0":
         return None
@@ -473,7 +532,7 @@ def kernel() -> Any | None:
 
         return load_inline(_name(), cpp_sources=SOURCE,
                            functions=["rmsprop_", "rmsprop_all_", "rmsprop_rows_", "first_layer", "dense_grad", "q_values_",
-                                      "dqn_step_", "sparse_first_", "sparse_first_grad_"],
+                                      "dqn_step_", "sparse_first_", "sparse_first_grad_", "sparse_first_rmsprop_"],
                            extra_cflags=["-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno"])
     except Exception:  # no compiler, no ninja, a failed build: the torch step computes the same numbers
         return None

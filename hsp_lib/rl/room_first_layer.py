@@ -11,7 +11,9 @@ The same numbers as the dense products up to rounding, at a few columns of ``W1`
 them (dynamic-16x16: 18 of 588). :func:`first_layer` and :func:`first_layer_grad_t` compute them in one pass
 each (:mod:`~hsp_lib.rl.rmsprop_kernel`'s ``sparse_first_`` and ``sparse_first_grad_``) where that kernel is
 built, else in torch operations with the same float32 products and sums in the same order (the same bits,
-slower; ``tests/test_obstacles.py`` checks the two agree).
+slower; ``tests/test_obstacles.py`` checks the two agree). :func:`first_layer_step_` takes RMSprop's step of the
+layer with that gradient in the same pass, without storing it (``sparse_first_rmsprop_``), or else computes the
+gradient with :func:`first_layer_grad_t` and steps it with :func:`~hsp_lib.rl.popnet.rmsprop_dense_`: the same bits.
 """
 from __future__ import annotations
 
@@ -21,6 +23,7 @@ import numpy as np
 import torch
 
 from . import rooms
+from .popnet import rmsprop_dense_
 
 SPARSE_FIRST_LAYER_ROOMS = frozenset({"dynamic-16x16"})
 """The rooms whose fused step computes the first layer this way: dynamic-16x16, where an observation changes
@@ -68,3 +71,15 @@ def first_layer_grad_t(base: torch.Tensor, gsum: torch.Tensor, g: torch.Tensor, 
         js = torch.nonzero(d[m]).flatten()
         gt[js] = gt[js] + g[m] * d[m, js].unsqueeze(1)
     return gt
+
+
+def first_layer_step_(w1t: torch.Tensor, v1t: torch.Tensor, base: torch.Tensor, gsum: torch.Tensor, g: torch.Tensor,
+                      x: torch.Tensor, lr: float, rho: float, eps: float, kernel: Any | None) -> None:
+    """RMSprop's step (:func:`~hsp_lib.rl.popnet.rmsprop_dense_`, ``eps`` outside the root) of the first layer's
+    weights ``w1t`` and square averages ``v1t`` (both transposed, (D, H), in place) with the gradient of
+    :func:`first_layer_grad_t`: in one pass over the layer where ``kernel`` has ``sparse_first_rmsprop_`` and the
+    tensors suit it, else that gradient stored and then stepped (the same numbers)."""
+    if kernel is not None and hasattr(kernel, "sparse_first_rmsprop_") and \
+            kernel.sparse_first_rmsprop_(w1t, v1t, base, gsum, g, x, lr, rho, eps):
+        return
+    rmsprop_dense_([w1t], [v1t], [first_layer_grad_t(base, gsum, g, x, kernel)], lr, rho, eps, kernel)

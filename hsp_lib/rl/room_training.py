@@ -53,7 +53,7 @@ from .distance_curriculum import default_schedule
 from .popnet import clamp_is_exact, rmsprop_dense_
 from .room_config import RoomConfig
 from .room_evaluation import OUTCOMES, RoomEvaluation, evaluate_crossing, evaluate_dynamic
-from .room_first_layer import SPARSE_FIRST_LAYER_ROOMS, base_observation, first_layer, first_layer_grad_t
+from .room_first_layer import SPARSE_FIRST_LAYER_ROOMS, base_observation, first_layer, first_layer_step_
 from .roomgrid import BatchedRoomGrid
 from .runfiles import load_torch_file
 from .samplers import make_room_sampler
@@ -210,9 +210,10 @@ class RoomTrainer:
         cfg = self.cfg
         idx = self.rng.integers(0, len(self.memory), cfg.batch_size)
         m = self.memory
-        s, s2 = torch.from_numpy(m.s[idx]).float(), torch.from_numpy(m.s2[idx]).float()
+        both = torch.from_numpy(np.concatenate([m.s[idx], m.s2[idx]])).float()  # [s; s2], one conversion
         a, r, done = torch.from_numpy(m.a[idx]), torch.from_numpy(m.r[idx]), torch.from_numpy(m.done[idx])
-        err = self._fused_step(s, a, r, s2, done) if self.fast else self._reference_step(s, a, r, s2, done)
+        err = (self._fused_step(both, a, r, done) if self.fast
+               else self._reference_step(both[: cfg.batch_size], a, r, both[cfg.batch_size:], done))
         self.updates += 1
         if self.target is not None and self.updates % cfg.target_update == 0:
             self.target.load_state_dict(self.net.state_dict())
@@ -234,19 +235,20 @@ class RoomTrainer:
         self.opt.step()
         return err
 
-    def _fused_step(self, s: torch.Tensor, a: torch.Tensor, r: torch.Tensor, s2: torch.Tensor,
-                    done: torch.Tensor) -> torch.Tensor:
+    def _fused_step(self, both: torch.Tensor, a: torch.Tensor, r: torch.Tensor, done: torch.Tensor) -> torch.Tensor:
         """:meth:`_reference_step` without a target network, computed as the empty room's fused arithmetic
         computes it: ``Q(s)`` and ``Q(s2)`` in one forward pass over ``[s; s2]`` (with :attr:`sparse`, the first
         layer and its weight gradient from the entries each observation changes in the empty room,
-        :mod:`~hsp_lib.rl.room_first_layer`), the gradient by hand (no autograd), and RMSprop in one pass over each tensor (:func:`~hsp_lib.rl.popnet.rmsprop_dense_`, the
-        root correctly rounded) on the optimiser's own square averages, so that checkpoints keep their
-        format. The same numbers up to rounding (``tests/test_obstacles.py`` compares the two). Returns
+        :mod:`~hsp_lib.rl.room_first_layer`; its RMSprop step then in the pass that computes its gradient,
+        :func:`~hsp_lib.rl.room_first_layer.first_layer_step_`), the gradient by hand (no autograd), and RMSprop
+        in one pass over each tensor (:func:`~hsp_lib.rl.popnet.rmsprop_dense_`, the root correctly rounded)
+        on the optimiser's own square averages, so that checkpoints keep their format. ``both``: ``[s; s2]``
+        (2B, D). The same numbers up to rounding (``tests/test_obstacles.py`` compares the two). Returns
         ``q - y``."""
-        cfg, layers, bsz = self.cfg, self.layers, s.shape[0]
+        cfg, layers, bsz = self.cfg, self.layers, both.shape[0] // 2
         kernel = rmsprop_kernel.kernel()
         with torch.no_grad():
-            h, hs, zs = torch.cat([s, s2]), [], []
+            h, hs, zs = both, [], []
             for i, layer in enumerate(layers):
                 hs.append(h)
                 if i == 0 and self.sparse:  # the empty room's layer plus the entries the observation changes
@@ -265,8 +267,8 @@ class RoomTrainer:
                 gsum = g.sum(0)
                 if i or not self.sparse:
                     gw = g.t().mm(hs[i][:bsz])
-                else:  # transposed, as the weight is held
-                    gw = first_layer_grad_t(self.base, gsum, g, hs[0][:bsz], kernel)
+                else:  # stepped below from g itself (first_layer_step_): no gradient tensor
+                    gw = torch.empty(0)
                 grads[:0] = [gw, gsum]
                 if i:
                     g = torch.ops.aten.threshold_backward(g.mm(layers[i].weight), zs[i - 1][:bsz], 0)
@@ -278,8 +280,10 @@ class RoomTrainer:
                     st["step"], st["square_avg"] = torch.tensor(0.0), torch.zeros_like(p, memory_format=torch.preserve_format)
                 st["step"] += 1
                 squares.append(st["square_avg"])
-            if self.sparse:  # the first layer (in, out), as its weight and gradient are held: views, stepped in place
-                params[0], squares[0] = params[0].t(), squares[0].t()
+            if self.sparse:  # the first layer (in, out), as its weight is held: views, stepped in place
+                first_layer_step_(params[0].t(), squares[0].t(), self.base, grads[1], g, hs[0][:bsz], cfg.lr,
+                                  cfg.rms_rho, cfg.rms_eps, kernel)
+                params, squares, grads = params[1:], squares[1:], grads[1:]
             rmsprop_dense_(params, squares, grads, cfg.lr, cfg.rms_rho, cfg.rms_eps, kernel)
         return err
 
