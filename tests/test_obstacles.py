@@ -104,19 +104,28 @@ def test_the_fused_room_step_gives_the_same_bits_with_and_without_the_kernel(tmp
     assert all(torch.equal(wa[k], wb[k]) for k in wa)
 
 
-def test_the_sparse_first_layer_is_the_dense_product_up_to_rounding_and_its_loops_give_the_torch_bits():
+def _sparse_first_layer_case(seed: int):
+    """The kernel (or a skip), dynamic-16x16's empty-room observation, a generator seeded ``seed`` and two batches
+    of 40 observations: nine balls a sample, and every entry changed."""
     from hsp_lib.rl import rmsprop_kernel
-    from hsp_lib.rl.room_first_layer import base_observation, first_layer, first_layer_grad_t
+    from hsp_lib.rl.room_first_layer import base_observation
 
     kernel = rmsprop_kernel.kernel()
     if kernel is None:
         pytest.skip("the C++ loops could not be built here: the torch operations run")
     base = base_observation("dynamic-16x16")
-    gen = torch.Generator().manual_seed(0)
+    gen = torch.Generator().manual_seed(seed)
     few = base.repeat(40, 1)
     cells = torch.randint(0, base.numel() // 3, (40, 9), generator=gen)
     few.scatter_(1, cells * 3, 6.0).scatter_(1, cells * 3 + 1, 2.0)  # nine balls a sample
     every = torch.randint(0, 11, (40, base.numel()), generator=gen).float()  # every entry changed
+    return kernel, base, gen, few, every
+
+
+def test_the_sparse_first_layer_is_the_dense_product_up_to_rounding_and_its_loops_give_the_torch_bits():
+    from hsp_lib.rl.room_first_layer import first_layer, first_layer_grad_t
+
+    kernel, base, gen, few, every = _sparse_first_layer_case(0)
     w = torch.randn(24, base.numel(), generator=gen) * 0.1
     b, g = torch.randn(24, generator=gen), torch.randn(40, 24, generator=gen)
     w1t = w.t().contiguous()
@@ -133,19 +142,10 @@ def test_the_sparse_first_layer_is_the_dense_product_up_to_rounding_and_its_loop
 
 
 def test_the_first_layers_step_in_one_pass_is_the_stored_gradients_step_bit_for_bit():
-    from hsp_lib.rl import rmsprop_kernel
     from hsp_lib.rl.popnet import rmsprop_dense_
-    from hsp_lib.rl.room_first_layer import base_observation, first_layer_grad_t, first_layer_step_
+    from hsp_lib.rl.room_first_layer import first_layer_grad_t, first_layer_step_
 
-    kernel = rmsprop_kernel.kernel()
-    if kernel is None:
-        pytest.skip("the C++ loops could not be built here: the torch operations run")
-    base = base_observation("dynamic-16x16")
-    gen = torch.Generator().manual_seed(1)
-    few = base.repeat(40, 1)
-    cells = torch.randint(0, base.numel() // 3, (40, 9), generator=gen)
-    few.scatter_(1, cells * 3, 6.0).scatter_(1, cells * 3 + 1, 2.0)  # nine balls a sample: most state entries untouched
-    every = torch.randint(0, 11, (40, base.numel()), generator=gen).float()
+    kernel, base, gen, few, every = _sparse_first_layer_case(1)  # few: most state entries untouched
     g = torch.randn(40, 24, generator=gen)
     for x in (few, every):
         w1t = torch.randn(base.numel(), 24, generator=gen) * 0.1
