@@ -49,6 +49,7 @@ def test_compare_quotes_an_interval_and_a_test_only_from_enough_seeds():
     assert bool(row.exact) and row.ci_lo <= row.difference <= row.ci_hi
     assert row.claim == "reversed"  # every distance seed below every squares seed: p = 2/252
     assert row.distance_values == "80.0 82.0 85.0 81.0 84.0"
+    assert "p = 0.00794 (exact; seeds 5/5): reversed" in dc.verdict_lines(t)[0]
     section = dc.section(t, 5, 10)
     assert "5 of 10" in section and "(partial)" in section and "p = 0.00794" in section
 

@@ -18,8 +18,8 @@ main study (:func:`reference_runs`, read from the main study's run folders and n
 
 Each comparison is the difference in mean greedy success over the 780 starts (points) with its 95%
 bootstrap interval and the two-sided permutation test over the seeds' splits (exact where they can be
-enumerated), decided at the study's alpha (:func:`hsp_lib.rl.study.report.decide`), with the per-seed
-values beside it; below :data:`MIN_SEEDS` finished seeds a cell it says "not answered yet" and quotes no
+enumerated, as for 10 against 10 seeds; 10 against 20 is drawn by seeded Monte Carlo), decided at the
+study's alpha (:func:`hsp_lib.rl.study.report.decide`), with the per-seed values beside it; below :data:`MIN_SEEDS` finished seeds a cell it says "not answered yet" and quotes no
 interval. Runs are named ``empty-distance/<reading>/16x16/hsp-distance/seed<k>``; they go through
 :func:`hsp_lib.rl.sweep.run`, so a stopped run resumes from its checkpoint.
 """
@@ -127,8 +127,9 @@ def verdict_lines(table: pd.DataFrame) -> list[str]:
         if r.claim == "not answered yet":
             out.append(f"{r.comparison} ({r.reading}): not answered yet (seeds {r.n}; at least {MIN_SEEDS} a cell)")
         else:
+            test = "exact" if r.exact else "Monte Carlo"
             out.append(f"{r.comparison} ({r.reading}): {r.difference:+.1f} points [{r.ci_lo:+.1f}, {r.ci_hi:+.1f}], "
-                       f"p = {r.p:.3g} (seeds {r.n}): {r.claim}")
+                       f"p = {r.p:.3g} ({test}; seeds {r.n}): {r.claim}")
     return out
 
 
@@ -139,7 +140,8 @@ def section(table: pd.DataFrame, finished: int, planned: int) -> str:
     return ("### The distance levels on the empty 16x16 room\n\n"
             "HSP-DQN with levels by path distance to the goal (the obstacle rooms' levels) against the main "
             "study's committed HSP-DQN (the paper's squares) and DQN cells, greedy success over the 780 starts "
-            "(difference in means, 95% bootstrap interval, exact permutation test at 0.05):\n\n" + "\n".join(lines) + "\n")
+            "(difference in means, 95% bootstrap interval, two-sided permutation test at 0.05: exact where every "
+            "split of the seeds can be enumerated, else 100,000 seeded permutations):\n\n" + "\n".join(lines) + "\n")
 
 
 def main(argv: list[str] | None = None) -> int:
