@@ -293,8 +293,8 @@ if not ordering.empty:
 
 # %% [markdown]
 # ## Small-n evidence for the claim, the paper's run among the seeds, the floors, epsilon, provenance
-# Tests that fit a handful of seeds: the exact permutation p-value of HSP-DQN minus DQN (every split of
-# the seeds enumerated where feasible) beside the bootstrap interval, the IQMs, and the share of seeds
+# Tests that fit a handful of seeds: the permutation p-value of HSP-DQN minus DQN (every split of the
+# seeds enumerated where feasible, else 100,000 seeded permutations; the table says which) beside the bootstrap interval, the IQMs, and the share of seeds
 # that solve the grid (greedy success >= 90%) with its exact Clopper-Pearson interval. The paper's
 # Table 9 is one run: where it falls among the seeds (its quantile, the nearest seed) says more than
 # whether it lies inside the interval of the mean. The seed-to-seed floor per algorithm (the distance
@@ -416,7 +416,7 @@ if not ordering.empty:
 claims = study.claim_table(claim_tests, shares) if not claim_tests.empty else pd.DataFrame()
 if not claims.empty:
     section += ["", "The paper's claim per 16x16 reading: HSP-DQN minus DQN greedy success (points, 95% bootstrap "
-                "interval), the exact permutation p-value, and the seeds that solve the grid (k/n, Clopper-Pearson 95%):", "",
+                "interval), the permutation p-value (exact, or Monte Carlo where the splits are too many), and the seeds that solve the grid (k/n, Clopper-Pearson 95%):", "",
                 markdown_table(claims, floatfmt=".2f")]
 if not placement.empty:
     section += ["", "The paper's single Table 9 run among the 16x16 seeds (quantile, nearest seed), beside the "

@@ -153,9 +153,9 @@ def test_the_headline_decides_each_claim_by_the_permutation_test_and_defines_rea
 
     assert decide(5.0, 0.01) == "holds" and decide(-5.0, 0.01) == "reversed" and decide(50.0, 0.06) == "not decided"
     tests = pd.DataFrame([{"stage": "16x16", "reading": "g", "difference_pts": 54.4, "ci_lo": 29.5, "ci_hi": 78.8,
-                           "p_permutation": 0.016, "n_better": 5, "n_baseline": 10},
+                           "p_permutation": 0.016, "exact": True, "n_better": 5, "n_baseline": 10},
                           {"stage": "16x16", "reading": "f", "difference_pts": 30.1, "ci_lo": 2.1, "ci_hi": 59.4,
-                           "p_permutation": 0.155, "n_better": 5, "n_baseline": 10}])
+                           "p_permutation": 0.155, "exact": False, "n_better": 5, "n_baseline": 10}])
     eps = pd.DataFrame([{"stage": "16x16", "reading": r, "algorithm": "dqn", "block": "1-500", "paper_eps_start": 1.0,
                          "kit_eps_start": 1.0, "paper_eps_end": 0.779, "kit_eps_end": end} for r, end in (("a", 0.7788), ("g", 0.001))])
     assert epsilon_match(eps).set_index("reading").matches.to_dict() == {"a": True, "g": False}
@@ -164,8 +164,9 @@ def test_the_headline_decides_each_claim_by_the_permutation_test_and_defines_rea
                      {"16x16": (65, 75), study.FACTORIAL_STAGE: (0, 20)}, "g")
     text = "\n".join(lines)
     assert lines[0].startswith("**Status: partial.**") and "16x16-factorial 0/20 runs finished" in lines[0]
-    assert "+54.4 points [+29.5, +78.8], p = 0.016 (5 HSP-DQN, 10 DQN seeds): **holds**" in text
-    assert "p = 0.155 (5 HSP-DQN, 10 DQN seeds): **not decided**" in text
+    assert "+54.4 points [+29.5, +78.8], p = 0.016 (exact; 5 HSP-DQN, 10 DQN seeds): **holds**" in text
+    assert "p = 0.155 (Monte Carlo; 5 HSP-DQN, 10 DQN seeds): **not decided**" in text
+    assert "exact permutation" not in text  # the test's kind is said per claim
     assert text.count("(g) [") == 1 and text.count("(a) [") == 1  # each reading defined where first used
     assert "is what (a) [" in text and "(g) is up to 0.778 off" in text
     assert "**The mechanism**" in text and "not answered yet" in text

@@ -93,7 +93,7 @@ def verdict(distances: pd.DataFrame, ordering: pd.DataFrame, readings_16: Sequen
                if r.p_lo == r.p_hi else f"probability of improvement {r.p_improvement:.2f} [{r.p_lo:.2f}, {r.p_hi:.2f}]")
         lines.append(f"16x16, reading ({r.reading}): HSP-DQN minus DQN greedy success {r.difference_pts:+.1f} points "
                      f"[{r.ci_lo:+.1f}, {r.ci_hi:+.1f}] ({r.n_better} and {r.n_baseline} seeds), {poi}: by the bootstrap "
-                     f"interval alone the paper's ordering {word} (the exact permutation test in the verdict above "
+                     f"interval alone the paper's ordering {word} (the permutation test in the verdict above "
                      "decides the claim).")
     best16 = closest_reading(distances, "16x16")
     if best16 is not None and best16 in set(od.reading):
@@ -244,12 +244,14 @@ def headline(tests: pd.DataFrame, epsilon: pd.DataFrame, steps: pd.DataFrame, ef
         parts = []
         for r in t16.itertuples():
             word = decide(float(r.difference_pts), float(r.p_permutation))
+            test = "exact" if bool(r.exact) else "Monte Carlo"
             parts.append(f"under {_reading(str(r.reading), named)}: {r.difference_pts:+.1f} points [{r.ci_lo:+.1f}, "
-                         f"{r.ci_hi:+.1f}], p = {r.p_permutation:.3f} ({r.n_better} HSP-DQN, {r.n_baseline} DQN seeds): "
-                         f"**{word}**")
+                         f"{r.ci_hi:+.1f}], p = {r.p_permutation:.3f} ({test}; {r.n_better} HSP-DQN, {r.n_baseline} DQN "
+                         f"seeds): **{word}**")
         lines.append("**The paper's claim** (Table 9: HSP-DQN's greedy policy succeeds from more of the 780 16x16 starts "
                      "than DQN's), HSP-DQN minus DQN greedy success with its 95% bootstrap interval and the two-sided "
-                     f"exact permutation test at {ALPHA:g}: " + "; ".join(parts) + ".")
+                     f"permutation test at {ALPHA:g} (exact where every split of the seeds can be enumerated, else "
+                     "100,000 seeded permutations): " + "; ".join(parts) + ".")
     em = epsilon_match(epsilon)
     if len(em):
         match = [str(r) for r in em[em.matches].reading]
