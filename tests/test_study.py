@@ -271,7 +271,7 @@ def test_the_verdict_is_computed_from_the_tables():
     assert "no distance to the paper computed" in lines[1]  # no 16x16 blocks in the distance table
     empty = study.verdict(study.distance_table(df.iloc[:0], n_boot=100), order.iloc[:0], [])
     assert any("not yet tested" in line for line in empty)
-    assert "Across the 2 readings with finished 16x16 cells (a, d)" in lines[-1]
+    assert "Across the 2 readings with finished 16x16 cells (a, d), the conclusion by the bootstrap interval alone" in lines[-1]
     greedy = study.greedy_vs_paper(study.cell_table(pd.concat([df, sixteen]), ["success_pct"], n_boot=200))
     eight = greedy[greedy.stage == "8x8"]
     assert eight.paper_pct.isna().all() and (eight.paper_in_ci == "").all()  # the paper gives no 8x8 greedy table

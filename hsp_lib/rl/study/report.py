@@ -123,8 +123,9 @@ def verdict(distances: pd.DataFrame, ordering: pd.DataFrame, readings_16: Sequen
     verdicts = set(od.ordering_holds)
     robust = ("the same under every 16x16 reading tested" if len(verdicts) == 1
               else "not the same across readings: " + ", ".join(f"({r.reading}) {r.ordering_holds}" for r in od.itertuples()))
-    lines.append(f"Across the {len(tested)} readings with finished 16x16 cells ({', '.join(tested)}), the conclusion is "
-                 f"{robust}{pending}.")
+    lines.append(f"Across the {len(tested)} readings with finished 16x16 cells ({', '.join(tested)}), the conclusion by "
+                 f"the bootstrap interval alone is {robust}{pending} (the permutation test in the verdict above decides "
+                 "each claim).")
     return lines
 
 
