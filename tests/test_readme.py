@@ -21,3 +21,23 @@ def test_the_readme_quotes_the_committed_verdict():
         assert quoted in first_screen, f"README's first screen should say {quoted!r}"
     partial = headline[0].startswith("**Status: partial.**")
     assert ("**partial**" in first_screen) == partial
+
+
+RESETS = re.compile(r"under \((\w)\)(?: \[[^\]]*\])? ([+-]\d+\.\d) points \[([+-]\d+\.\d), ([+-]\d+\.\d)\], p = (\d\.\d+)")
+
+
+def test_the_readme_quotes_the_committed_resets_per_reading():
+    """The README's figures for HSP's resets given to DQN are the verdict's, under (a) and (g)."""
+    headline = json.loads((REPO / "results/08_open_choices/metrics.json").read_text())["metrics"]["headline"]
+    line = next(x for x in headline if x.startswith("**HSP's epsilon resets given to DQN"))
+    rows = {r[0]: r[1:] for r in RESETS.findall(line)}
+    readme = " ".join((REPO / "README.md").read_text().split())
+    if "a" not in rows:  # the cell under (a) is not answered yet: the README must not quote a figure for it
+        assert "There they *lower*" not in readme and "There they *raise*" not in readme
+        return
+    diff, lo, hi, p = rows["a"]
+    word = "lower" if float(diff) < 0 else "raise"
+    assert f"There they *{word}* DQN's greedy success, by {abs(float(diff)):.1f} points [{lo}, {hi}], p = {p}" in readme
+    if "g" in rows:
+        g = float(rows["g"][0])
+        assert f"under (g) they {'raise' if g > 0 else 'lower'} it by {abs(g):.1f}" in readme

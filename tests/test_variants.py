@@ -269,15 +269,16 @@ def test_the_headline_gives_the_resets_for_dqn_per_reading():
     from hsp_lib.rl.study.report import headline
 
     resets = pd.DataFrame([{"reading": "g", "comparison": "dqn with resets - dqn", "n": "6 / 15", "difference_pts": 40.0,
-                            "ci_lo": 8.1, "ci_hi": 67.5, "p_permutation": 0.047},
+                            "ci_lo": 8.1, "ci_hi": 67.5, "p_permutation": 0.047, "exact": True},
                            {"reading": "g", "comparison": "hsp-dqn - dqn with resets", "n": "10 / 6", "difference_pts": 11.0,
-                            "ci_lo": -1.4, "ci_hi": 34.2, "p_permutation": 0.25}])
+                            "ci_lo": -1.4, "ci_hi": 34.2, "p_permutation": 0.25, "exact": True}])
     args = (pd.DataFrame(), pd.DataFrame(), pd.DataFrame(), pd.DataFrame(), pd.DataFrame(), pd.DataFrame(), pd.DataFrame(), {}, "g")
     line = next(x for x in headline(*args, resets=resets) if x.startswith("**HSP's epsilon resets given to DQN"))
-    assert "+40.0 points [+8.1, +67.5], p = 0.047 (seeds 6 / 15)" in line and "+11.0" not in line
+    assert "+40.0 points [+8.1, +67.5], p = 0.047 (exact; seeds 6 / 15)" in line and "+11.0" not in line
     assert not any(x.startswith("**HSP's epsilon resets") for x in headline(*args))
     few = pd.concat([resets, pd.DataFrame([{"reading": "a", "comparison": "dqn with resets - dqn", "n": "1 / 10",
-                                           "difference_pts": -3.0, "ci_lo": -9.0, "ci_hi": 2.0, "p_permutation": 0.9}])])
+                                           "difference_pts": -3.0, "ci_lo": -9.0, "ci_hi": 2.0, "p_permutation": 0.9,
+                                           "exact": True}])])
     line = next(x for x in headline(*args, resets=few) if x.startswith("**HSP's epsilon resets given to DQN"))
     assert "+40.0 points" in line and "not answered yet (seeds 1 / 10; at least 5 a cell)" in line and "-3.0" not in line
 
@@ -287,10 +288,11 @@ def test_the_headline_quotes_no_interval_for_a_choice_with_too_few_seeds():
 
     def line(n):
         choices = pd.DataFrame([{"variant": "eps_min=0.01", "comparison": "dqn: variant - reference", "n": f"{n} / 20",
-                                 "difference_pts": 49.9, "ci_lo": 30.8, "ci_hi": 68.8, "p_permutation": 0.571}])
+                                 "difference_pts": 49.9, "ci_lo": 30.8, "ci_hi": 68.8, "p_permutation": 0.571,
+                                 "exact": False}])
         out = headline(pd.DataFrame(), pd.DataFrame(), pd.DataFrame(), pd.DataFrame(), pd.DataFrame(), choices,
                        pd.DataFrame(), {}, "g")
         return next(x for x in out if x.startswith("**16x16 under the template's choices:**"))
 
     assert "not answered yet (seeds 1 / 20" in line(1) and "+49.9" not in line(1)
-    assert "+49.9 [+30.8, +68.8], p = 0.571" in line(MIN_FACTORIAL_SEEDS)
+    assert "+49.9 [+30.8, +68.8], p = 0.571 (Monte Carlo; n 5 / 20)" in line(MIN_FACTORIAL_SEEDS)

@@ -162,6 +162,11 @@ EPS_MATCH = 0.0015
 three decimals)."""
 
 
+def _test_kind(exact: Any) -> str:
+    """``exact`` (every split of the seeds enumerated) or ``Monte Carlo`` (seeded random permutations)."""
+    return "exact" if bool(exact) else "Monte Carlo"
+
+
 def decide(difference: float, p: float, alpha: float = ALPHA) -> str:
     """``holds`` / ``reversed`` when the two-sided permutation test rejects equal means at ``alpha`` (by the
     sign of the difference), else ``not decided``."""
@@ -245,7 +250,7 @@ def headline(tests: pd.DataFrame, epsilon: pd.DataFrame, steps: pd.DataFrame, ef
         parts = []
         for r in t16.itertuples():
             word = decide(float(r.difference_pts), float(r.p_permutation))
-            test = "exact" if bool(r.exact) else "Monte Carlo"
+            test = _test_kind(r.exact)
             parts.append(f"under {_reading(str(r.reading), named)}: {r.difference_pts:+.1f} points [{r.ci_lo:+.1f}, "
                          f"{r.ci_hi:+.1f}], p = {r.p_permutation:.3f} ({test}; {r.n_better} HSP-DQN, {r.n_baseline} DQN "
                          f"seeds): **{word}**")
@@ -305,7 +310,7 @@ def headline(tests: pd.DataFrame, epsilon: pd.DataFrame, steps: pd.DataFrame, ef
                 if min(int(k) for k in str(r.n).split("/")) < MIN_FACTORIAL_SEEDS:  # too few seeds for an interval
                     return f"{under} not answered yet (seeds {r.n}; at least {MIN_FACTORIAL_SEEDS} a cell)"
                 return (f"{under} {r.difference_pts:+.1f} points [{r.ci_lo:+.1f}, {r.ci_hi:+.1f}], "
-                        f"p = {r.p_permutation:.3f} (seeds {r.n})")
+                        f"p = {r.p_permutation:.3f} ({_test_kind(r.exact)}; seeds {r.n})")
             parts = [part(r) for r in rows.itertuples()]
             lines.append("**HSP's epsilon resets given to DQN, per epsilon reading** (16x16; the cell under (a) was "
                          "added after seeing the factorial, post hoc): " + "; ".join(parts) + ".")
@@ -322,7 +327,7 @@ def headline(tests: pd.DataFrame, epsilon: pd.DataFrame, steps: pd.DataFrame, ef
             if min(int(k) for k in str(r.n).split("/")) < MIN_FACTORIAL_SEEDS:  # an interval from so few seeds says nothing
                 return f"{r.variant}, {r.comparison}: not answered yet (seeds {r.n}; at least {MIN_FACTORIAL_SEEDS} a cell)"
             return (f"{r.variant}, {r.comparison}: {r.difference_pts:+.1f} [{r.ci_lo:+.1f}, {r.ci_hi:+.1f}], p = "
-                    f"{r.p_permutation:.3f} (n {r.n})")
+                    f"{r.p_permutation:.3f} ({_test_kind(r.exact)}; n {r.n})")
         lines.append("**16x16 under the template's choices:** " + "; ".join(part(r) for r in choices.itertuples()) + ".")
     if not provenance.empty:
         prof = provenance[provenance.item.str.startswith("PROFILE_READING")]
