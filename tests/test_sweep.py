@@ -138,26 +138,36 @@ def test_interrupted_driver_restarts_without_retraining_finished_runs(ray_local,
     order = list(sweep.expand(GRID))
     grid_file = tmp_path / "grid.json"
     grid_file.write_text(json.dumps(GRID))
-    root = tmp_path / "s"
-    state: dict[str, list[str]] = {}
 
-    def one_finished_one_started() -> bool:
-        state["done"] = [n for n in order if (root / n / "summary.json").exists() and (root / n / "model.pt").exists()]
-        state["started"] = [n for n in order if n not in state["done"] and (root / n / "checkpoint.pt").exists()]
-        return bool(state["done"] and state["started"])
+    def finished_runs(root):
+        return [n for n in order if (root / n / "summary.json").exists() and (root / n / "model.pt").exists()]
 
-    # a scheduler's stop (SIGTERM) once one run has finished and one is part-trained
-    returncode, err = interrupted_sweep(grid_file, root, ray_local, one_finished_one_started, signal.SIGTERM,
-                                        "--cpus", "1", "--population", "1")
-    done, started = state["done"], state["started"]
-    assert returncode == 130, err
-    assert "sweep interrupted" in err
-    finished, unfinished = done[0], started[0]
-    mtime = (root / finished / "model.pt").stat().st_mtime_ns
+    def part_trained(root):
+        return [n for n in order if n not in finished_runs(root) and (root / n / "checkpoint.pt").exists()]
+
+    # A scheduler's stop (SIGTERM) once one run has finished and one is part-trained. The stop takes a
+    # moment to reach the worker (the driver's poll, then Ray's cancel), and a 16-episode run can finish in
+    # it; what counts is the state the stop left, read after it. Where the part-trained run finished before
+    # the stop reached it, the stop is tried again on a fresh folder, so that a resume is always exercised.
+    for attempt in range(3):
+        root = tmp_path / f"s{attempt}"
+        returncode, err = interrupted_sweep(grid_file, root, ray_local,
+                                            lambda root=root: bool(finished_runs(root) and part_trained(root)),
+                                            signal.SIGTERM, "--cpus", "1", "--population", "1")
+        assert returncode == 130, err
+        assert "sweep interrupted" in err
+        finished, unfinished = finished_runs(root), part_trained(root)
+        if finished and unfinished:
+            break
+    else:
+        pytest.fail("in 3 tries the part-trained run always finished before the SIGTERM reached its worker")
+    mtimes = {n: (root / n / "model.pt").stat().st_mtime_ns for n in finished}
     result = sweep.run(GRID, root, progress=False)  # the driver again (this process, same cluster)
-    assert finished not in result.trained and unfinished in result.trained
-    assert (root / finished / "model.pt").stat().st_mtime_ns == mtime and len(attempts(root / finished)) == 1
-    assert attempts(root / unfinished)[-1]["checkpoint_episode"] >= 4  # resumed, not restarted
+    assert sorted(result.trained) == sorted(n for n in order if n not in finished)  # exactly the unfinished runs
+    for n in finished:
+        assert (root / n / "model.pt").stat().st_mtime_ns == mtimes[n] and len(attempts(root / n)) == 1
+    for n in unfinished:
+        assert attempts(root / n)[-1]["checkpoint_episode"] >= 4  # resumed, not restarted
     for name in order:
         assert_same_run(root / name, reference / name)
     assert len(pd.read_csv(root / "sweep.csv")) == 4
