@@ -104,6 +104,72 @@ def test_the_fused_room_step_gives_the_same_bits_with_and_without_the_kernel(tmp
     assert all(torch.equal(wa[k], wb[k]) for k in wa)
 
 
+class _KernelWithout:
+    """The kernel module without some of its functions, counting the calls of the others that return a result."""
+
+    def __init__(self, module, *names):
+        self.module, self.names, self.calls = module, names, {}
+
+    def __getattr__(self, attr):
+        if attr in self.names:
+            raise AttributeError(attr)
+        f = getattr(self.module, attr)
+
+        def counted(*args):
+            out = f(*args)
+            self.calls[attr] = self.calls.get(attr, 0) + (out is not None and out is not False)
+            return out
+        return counted
+
+
+@pytest.mark.parametrize("room", ["dynamic-16x16", "dynamic-8x8"])
+def test_the_one_call_room_step_gives_the_bits_of_the_step_composed_in_python(tmp_path, monkeypatch, room):
+    """``room_step_`` against ``_fused_step_torch`` with the same kernel loops (dynamic-16x16: the sparse first layer;
+    dynamic-8x8: the dense one): the same log and weights, and the one call took every update."""
+    from hsp_lib.rl import rmsprop_kernel
+
+    kernel = rmsprop_kernel.kernel()
+    if kernel is None:
+        pytest.skip("the C++ kernel could not be built here: the torch operations run")
+    cfg = room_config(room, algorithm="dqn", seed=4, **{**PROFILE, **TINY, "hidden": (32, 16)})
+    runs = {}
+    for name, without in (("one", ()), ("py", ("room_step_",))):
+        k = _KernelWithout(kernel, *without)
+        monkeypatch.setattr(rmsprop_kernel, "kernel", lambda k=k: k)
+        runs[name] = (RoomTrainer(cfg, tmp_path / name).train(), k.calls)
+    (one, calls_one), (py, calls_py) = runs["one"], runs["py"]
+    assert calls_one.get("room_step_") == one["updates"] == py["updates"] > 0 and "room_step_" not in calls_py
+    assert calls_py.get("rmsprop_all_") == py["updates"]  # the composed step ran its loops from Python
+    pd.testing.assert_frame_equal(_log(tmp_path / "one" / "log.csv"), _log(tmp_path / "py" / "log.csv"))
+    wa, wb = (torch.load(tmp_path / k / "model.pt") for k in ("one", "py"))
+    assert all(torch.equal(wa[k], wb[k]) for k in wa)
+
+
+def test_the_one_call_room_step_refuses_what_does_not_suit_it_and_touches_nothing(tmp_path):
+    from hsp_lib.rl import rmsprop_kernel
+
+    kernel = rmsprop_kernel.kernel()
+    if kernel is None:
+        pytest.skip("the C++ kernel could not be built here")
+    tr = RoomTrainer(room_config("dynamic-8x8", algorithm="dqn", seed=0, **{**PROFILE, **TINY}), tmp_path)
+    params = [p.detach() for layer in tr.layers for p in (layer.weight, layer.bias)]
+    squares = [torch.zeros_like(p) for p in params]
+    before = [p.clone() for p in params]
+    both = torch.rand(2 * 8, tr.n_inputs)
+    a, r, done = torch.zeros(8, dtype=torch.int64), torch.zeros(8), torch.zeros(8)
+
+    def call(both=both, a=a, r=r, sq=squares):
+        return kernel.room_step_(params[0::2], params[1::2], sq[0::2], sq[1::2], both, a, r, done, tr.base,
+                                 0.9, 1.0, 1e-3, 0.9, 1e-7, False)
+
+    assert call(a=torch.full((8,), 3, dtype=torch.int64)) is None  # no fourth action
+    assert call(both=both[:15]) is None  # not [s; s2]
+    assert call(r=torch.zeros(8, dtype=torch.float64)) is None
+    assert call(sq=[s.t().contiguous().t() if s.dim() == 2 else s for s in squares]) is None  # other strides
+    assert all(torch.equal(p, q) for p, q in zip(params, before)) and not any(s.any() for s in squares)
+    assert call() is not None and not all(torch.equal(p, q) for p, q in zip(params, before))  # and it steps
+
+
 def _sparse_first_layer_case(seed: int):
     """The kernel (or a skip), dynamic-16x16's empty-room observation, a generator seeded ``seed`` and two batches
     of 40 observations: nine balls a sample, and every entry changed."""

@@ -243,10 +243,33 @@ class RoomTrainer:
         :func:`~hsp_lib.rl.room_first_layer.first_layer_step_`), the gradient by hand (no autograd), and RMSprop
         in one pass over each tensor (:func:`~hsp_lib.rl.popnet.rmsprop_dense_`, the root correctly rounded)
         on the optimiser's own square averages, so that checkpoints keep their format. ``both``: ``[s; s2]``
-        (2B, D). The same numbers up to rounding (``tests/test_obstacles.py`` compares the two). Returns
-        ``q - y``."""
-        cfg, layers, bsz = self.cfg, self.layers, both.shape[0] // 2
+        (2B, D). The same numbers up to rounding (``tests/test_obstacles.py`` compares the two). The whole step
+        is one call of the kernel's ``room_step_`` where it is built and the tensors suit it (the ATen calls of
+        :meth:`_fused_step_torch` in their order: the same bits, without Python between them), else
+        :meth:`_fused_step_torch`. Returns ``q - y``."""
+        cfg, layers = self.cfg, self.layers
+        params = [p for layer in layers for p in (layer.weight, layer.bias)]
+        squares, steps = [], []
+        for p in params:
+            st = self.opt.state[p]
+            if not st:  # what torch.optim.RMSprop's first step creates
+                st["step"], st["square_avg"] = torch.tensor(0.0), torch.zeros_like(p, memory_format=torch.preserve_format)
+            steps.append(st["step"])
+            squares.append(st["square_avg"])
+        torch._foreach_add_(steps, 1.0)
         kernel = rmsprop_kernel.kernel()
+        if kernel is not None and hasattr(kernel, "room_step_"):
+            err = kernel.room_step_(params[0::2], params[1::2], squares[0::2], squares[1::2], both, a, r, done,
+                                    self.base, cfg.gamma, self.scale, cfg.lr, cfg.rms_rho, cfg.rms_eps, self.sparse)
+            if err is not None:
+                return err
+        return self._fused_step_torch(both, a, r, done, squares, kernel)
+
+    def _fused_step_torch(self, both: torch.Tensor, a: torch.Tensor, r: torch.Tensor, done: torch.Tensor,
+                          squares: list[torch.Tensor], kernel: Any | None) -> torch.Tensor:
+        """:meth:`_fused_step` in torch operations from Python (each layer's weight then bias in ``squares``,
+        their square averages). Returns ``q - y``."""
+        cfg, layers, bsz = self.cfg, self.layers, both.shape[0] // 2
         with torch.no_grad():
             h, hs, zs = both, [], []
             for i, layer in enumerate(layers):
@@ -273,13 +296,6 @@ class RoomTrainer:
                 if i:
                     g = torch.ops.aten.threshold_backward(g.mm(layers[i].weight), zs[i - 1][:bsz], 0)
             params = [p for layer in layers for p in (layer.weight, layer.bias)]
-            squares = []
-            for p in params:
-                st = self.opt.state[p]
-                if not st:  # what torch.optim.RMSprop's first step creates
-                    st["step"], st["square_avg"] = torch.tensor(0.0), torch.zeros_like(p, memory_format=torch.preserve_format)
-                st["step"] += 1
-                squares.append(st["square_avg"])
             if self.sparse:  # the first layer (in, out), as its weight is held: views, stepped in place
                 first_layer_step_(params[0].t(), squares[0].t(), self.base, grads[1], g, hs[0][:bsz], cfg.lr,
                                   cfg.rms_rho, cfg.rms_eps, kernel)
