@@ -512,19 +512,20 @@ def test_source_hash_ignores_docstrings_comments_and_layout_but_not_code(tmp_pat
 
 def test_a_module_that_compiles_other_sources_hashes_them_too(tmp_path, monkeypatch):
     """The kernel's C++ files are part of its module's code: a change there stales the notebooks that ran it."""
-    from hsp_lib.kit import machine
+    from hsp_lib.kit import machine, provenance
 
-    assert (machine.REPO / machine.COMPILED_SOURCES["hsp_lib.rl.rmsprop_kernel"] / "room.cpp").is_file()
+    assert (machine.REPO / provenance.COMPILED_SOURCES["hsp_lib.rl.rmsprop_kernel"] / "room.cpp").is_file()
     (tmp_path / "pkg" / "src").mkdir(parents=True)
     (tmp_path / "pkg" / "mod.py").write_text("X = 1\n")
     (tmp_path / "pkg" / "plain.py").write_text("X = 1\n")
     (tmp_path / "pkg" / "src" / "a.cpp").write_text("int f() { return 1; }\n")
+    (tmp_path / "nb.py").write_text("print(1)\n")
     monkeypatch.setattr(machine, "REPO", tmp_path)
-    monkeypatch.setattr(machine, "COMPILED_SOURCES", {"pkg.mod": "pkg/src"})
-    before = machine.module_hashes(["pkg.mod", "pkg.plain"])
+    monkeypatch.setattr(provenance, "COMPILED_SOURCES", {"pkg.mod": "pkg/src"})
+    before = provenance.code_record(tmp_path / "nb.py", ["pkg.mod", "pkg.plain"])["modules"]
     assert before["pkg.mod"] != before["pkg.plain"] == machine.source_hash(tmp_path / "pkg" / "plain.py")
     (tmp_path / "pkg" / "src" / "a.cpp").write_text("int f() { return 2; }\n")
-    after = machine.module_hashes(["pkg.mod", "pkg.plain"])
+    after = provenance.code_record(tmp_path / "nb.py", ["pkg.mod", "pkg.plain"])["modules"]
     assert after["pkg.mod"] != before["pkg.mod"] and after["pkg.plain"] == before["pkg.plain"]
 
 

@@ -142,14 +142,8 @@ def source_hash(path: str | Path) -> str:
     return hashlib.sha256(data).hexdigest()[:16]
 
 
-COMPILED_SOURCES: dict[str, str] = {"hsp_lib.rl.rmsprop_kernel": "hsp_lib/rl/kernels"}
-"""Modules that compile and run sources of another language, and the folder (of this repository) holding them:
-those files are part of the module's code (:func:`module_hashes`)."""
-
-
 def module_hashes(modules: list[str]) -> dict[str, str]:
-    """``module -> source_hash`` for the given ``hsp_lib`` modules (as files of this repository); for a module of
-    :data:`COMPILED_SOURCES`, a hash of that and of every file of its folder (name and bytes)."""
+    """``module -> source_hash`` for the given ``hsp_lib`` modules (as files of this repository)."""
     out = {}
     for name in sorted(set(modules)):
         rel = Path(*name.split("."))
@@ -157,10 +151,4 @@ def module_hashes(modules: list[str]) -> dict[str, str]:
         if not path.exists():
             path = REPO / rel / "__init__.py"
         out[name] = source_hash(path)
-        if name in COMPILED_SOURCES:
-            digest = hashlib.sha256(out[name].encode())
-            for f in sorted((REPO / COMPILED_SOURCES[name]).glob("*")):
-                if f.is_file():
-                    digest.update(f.name.encode() + b"\0" + f.read_bytes())
-            out[name] = digest.hexdigest()[:16]
     return out

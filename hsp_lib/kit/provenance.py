@@ -4,6 +4,7 @@ notebook and of every library module it imported, and what a matching entry prom
 the CPU it ran on, the same semantics everywhere)."""
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import platform
@@ -59,15 +60,29 @@ def code_dirty(repo: Path) -> bool:
     return bool(git(repo, "status", "--porcelain", "--untracked-files=normal", "--", *CODE_PATHS))
 
 
+COMPILED_SOURCES: dict[str, str] = {"hsp_lib.rl.rmsprop_kernel": "hsp_lib/rl/kernels"}
+"""Modules that compile and run sources of another language, and the folder of this repository holding them:
+those files are part of the module's code (:func:`code_record`)."""
+
+
 def code_record(notebook_py: Path, modules: list[str]) -> dict[str, Any]:
     """What decides a notebook's results besides its parameters and the machine: the code of its ``.py``
     and of every ``hsp_lib`` module its kernel had imported, each as a hash of its syntax tree without
-    docstrings and comments (:func:`hsp_lib.kit.machine.source_hash`). The training semantics key is a
-    constant in ``hsp_lib.rl.rundir``, so a notebook that trains or reads runs sees a change of it as a
-    change of that module's code."""
-    from .machine import module_hashes, source_hash
+    docstrings and comments (:func:`hsp_lib.kit.machine.source_hash`); for a module of
+    :data:`COMPILED_SOURCES`, a hash of that and of every file of its folder (name and bytes). The training
+    semantics key is a constant in ``hsp_lib.rl.rundir``, so a notebook that trains or reads runs sees a
+    change of it as a change of that module's code."""
+    from .machine import REPO, module_hashes, source_hash
 
-    return {"notebook": source_hash(notebook_py), "modules": module_hashes(modules)}
+    hashes = module_hashes(modules)
+    for name, folder in COMPILED_SOURCES.items():
+        if name in hashes:
+            digest = hashlib.sha256(hashes[name].encode())
+            for f in sorted((REPO / folder).glob("*")):
+                if f.is_file():
+                    digest.update(f.name.encode() + b"\0" + f.read_bytes())
+            hashes[name] = digest.hexdigest()[:16]
+    return {"notebook": source_hash(notebook_py), "modules": hashes}
 
 
 def same_code(repo: Path, notebook_py: Path, e: dict) -> list[str]:

@@ -23,7 +23,7 @@ obstacle rooms' whole fused updates, their trainers' ATen calls in their order (
 between the ops). Each call checks its tensors and refuses (``False``, or None) where they do not suit it,
 touching nothing; the caller then takes its torch operations. The C++ is in ``hsp_lib/rl/kernels``
 (:data:`SOURCE_FILES`); those files are part of this module's code for the results' provenance
-(:data:`hsp_lib.kit.machine.COMPILED_SOURCES`).
+(:data:`hsp_lib.kit.provenance.COMPILED_SOURCES`).
 
 It is compiled on first use (:func:`kernel`: one to three minutes, once per machine; the build is kept in
 torch's extension folder, ``TORCH_EXTENSIONS_DIR`` or ``~/.cache/torch_extensions``) with the machine's own
