@@ -41,3 +41,24 @@ def test_the_readme_quotes_the_committed_resets_per_reading():
     if "g" in rows:
         g = float(rows["g"][0])
         assert f"under (g) they {'raise' if g > 0 else 'lower'} it by {abs(g):.1f}" in readme
+
+
+CHOICE = re.compile(r"(\S+), (dqn|hsp-dqn): variant - reference: ([+-]\d+\.\d) \[([+-]\d+\.\d), ([+-]\d+\.\d)\], "
+                    r"p = (\d\.\d+) \((exact|Monte Carlo); n (\d+) / (\d+)\)")
+
+
+def test_the_readme_quotes_only_the_answered_template_choice_lines_and_their_figures():
+    """Each 16x16 template-choice line the verdict answers is quoted with its figures; none it does not answer."""
+    headline = json.loads((REPO / "results/08_open_choices/metrics.json").read_text())["metrics"]["headline"]
+    line = next(x for x in headline if x.startswith("**16x16 under the template's choices:**"))
+    answered = {(v, algo): rest for v, algo, *rest in CHOICE.findall(line)}
+    readme = " ".join((REPO / "README.md").read_text().split())
+    for variant in ("eps_min=0.01", "init=keras", "rms_eps_in_sqrt=True"):
+        quoted = f"({variant}) lifts" in readme or f"({variant}) lowers" in readme
+        if (variant, "dqn") not in answered:
+            assert not quoted, f"the README quotes {variant}'s DQN line, which the verdict does not answer"
+            continue
+        diff, lo, hi, p, kind, n, m = answered[(variant, "dqn")]
+        verb = "lifts" if float(diff) > 0 else "lowers"
+        assert f"({variant}) {verb} per-update-decay DQN under (g) by {diff} points [{lo}, {hi}], p = {p} " \
+               f"({kind}; {n} against {m} seeds" in readme
