@@ -1,21 +1,29 @@
 """The room trainer's fused step against its readable reference, side by side in one process.
 
-    .venv/bin/python bench/room_step.py [--room dynamic-16x16] [--episodes 40] [--repeats 2]
+    .venv/bin/python bench/room_step.py [--room dynamic-16x16] [--episodes 40] [--repeats 2] [--eps-start E]
 
 The obstacle study's DQN run of ``--room`` (seed 0, the profile's reading: no target network, so the fused
 step applies) trains its first ``--episodes`` episodes with :class:`~hsp_lib.rl.room_training.RoomTrainer`
-(no final evaluation), alternately with the fused step as one call of the kernel (``room_step_``), the same step
-composed in Python from its torch operations and the kernel's loops (``RoomTrainer._fused_step_torch``, the same
-bits), that step with its first layer's RMSprop step taken from a stored gradient (where the room's first layer is sparse, :data:`~hsp_lib.rl.room_first_layer.SPARSE_FIRST_LAYER_ROOMS`:
-the step of that layer in one pass, ``sparse_first_rmsprop_``, against the gradient written out first; the same
-bits), the one-call step with its first layer as a dense product and with
-``reference=True`` (autograd and ``torch.optim.RMSprop``), ``--repeats`` times, on one torch thread. It prints ms per episode and per env step of
-each and their ratio per step. The two train the same numbers up to rounding, so their episodes drift apart
-after a while: per step is the fair unit.
+(no final evaluation), ``--repeats`` times, on one torch thread, alternately with:
+
+- ``one call``: the fused step as one call of the kernel (``room_step_``) and the greedy action as one call
+  (``room_act_``);
+- ``fused``: the same step composed in Python from its torch operations and the kernel's loops
+  (``RoomTrainer._fused_step_torch``, the same bits), the network's forward pass acting;
+- where the room's first layer is sparse (:data:`~hsp_lib.rl.room_first_layer.SPARSE_FIRST_LAYER_ROOMS`):
+  ``fused stored``, that step with the first layer's gradient written out and then stepped (against its step in
+  one pass, ``sparse_first_rmsprop_``; the same bits), and ``fused dense``, the one-call step with its first
+  layer as a dense product;
+- ``reference``: ``reference=True`` (autograd and ``torch.optim.RMSprop``).
+
+It prints ms per episode and per env step of each and their ratios per step. The steps train the same numbers
+up to rounding, so their episodes drift apart after a while: per step is the fair unit. ``--eps-start`` starts
+epsilon elsewhere than the config's 1.0 (its floor, 0.001, makes every step act greedily, as late in a run).
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import tempfile
 import time
 
@@ -42,15 +50,20 @@ def main() -> None:
     ap.add_argument("--room", default="dynamic-16x16", choices=obstacle_study.ROOMS)
     ap.add_argument("--episodes", type=int, default=40)
     ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--eps-start", type=float, default=None,
+                    help="start epsilon here rather than at the config's 1.0 (e.g. its floor, 0.001: every step then "
+                         "acts greedily, as late in a run)")
     a = ap.parse_args()
     torch.set_num_threads(1)
     cfg = next(c for name, c in obstacle_study.study_runs(obstacle_study.ObstaclePlan()).items()
                if name.startswith(f"{a.room}/dqn/"))
+    if a.eps_start is not None:
+        cfg = dataclasses.replace(cfg, eps_start=a.eps_start)
     sparse_rooms = room_training.SPARSE_FIRST_LAYER_ROOMS
     rows = ("one call", "fused", "fused stored", "fused dense", "reference") if a.room in sparse_rooms \
         else ("one call", "fused", "reference")  # the sparse first layer's rows only where it is taken
     totals = {name: [0.0, 0, 0] for name in rows}
-    without = {"fused": ("room_step_",), "fused stored": ("room_step_", "sparse_first_rmsprop_")}
+    without = {"fused": ("room_step_", "room_act_"), "fused stored": ("room_step_", "room_act_", "sparse_first_rmsprop_")}
     kernel = rmsprop_kernel.kernel()
     if kernel is None:
         raise SystemExit("bench/room_step.py: the C++ kernel could not be built here (no compiler or ninja, or "
@@ -59,7 +72,8 @@ def main() -> None:
         for name in totals:
             # "fused dense": the fused step with the first layer as a dense product (this process only)
             room_training.SPARSE_FIRST_LAYER_ROOMS = frozenset() if name == "fused dense" else sparse_rooms
-            # "fused": the kernel without its one-call step, so Python composes the step; "fused stored": also without
+            # "fused": the kernel without its one-call step and acting pass, so Python composes the step and the
+            # network's forward pass acts; "fused stored": also without
             # its one-pass first-layer step, so the gradient is stored first
             rmsprop_kernel.kernel = (lambda name=name: _Without(kernel, *without[name])) if name in without \
                 else (lambda: kernel)

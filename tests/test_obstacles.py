@@ -124,21 +124,24 @@ class _KernelWithout:
 
 @pytest.mark.parametrize("room", ["dynamic-16x16", "dynamic-8x8"])
 def test_the_one_call_room_step_gives_the_bits_of_the_step_composed_in_python(tmp_path, monkeypatch, room):
-    """``room_step_`` against ``_fused_step_torch`` with the same kernel loops (dynamic-16x16: the sparse first layer;
-    dynamic-8x8: the dense one): the same log and weights, and the one call took every update."""
+    """``room_step_`` and ``room_act_`` against ``_fused_step_torch`` with the same kernel loops and the network's
+    forward pass from Python (dynamic-16x16: the sparse first layer; dynamic-8x8: the dense one): the same log and
+    weights, the one call took every update and the acting call every greedy action."""
     from hsp_lib.rl import rmsprop_kernel
 
     kernel = rmsprop_kernel.kernel()
     if kernel is None:
         pytest.skip("the C++ kernel could not be built here: the torch operations run")
-    cfg = room_config(room, algorithm="dqn", seed=4, **{**PROFILE, **TINY, "hidden": (32, 16)})
+    cfg = room_config(room, algorithm="dqn", seed=4, **{**PROFILE, **TINY, "hidden": (32, 16), "eps_start": 0.3})
     runs = {}
-    for name, without in (("one", ()), ("py", ("room_step_",))):
+    for name, without in (("one", ()), ("py", ("room_step_", "room_act_"))):
         k = _KernelWithout(kernel, *without)
         monkeypatch.setattr(rmsprop_kernel, "kernel", lambda k=k: k)
         runs[name] = (RoomTrainer(cfg, tmp_path / name).train(), k.calls)
     (one, calls_one), (py, calls_py) = runs["one"], runs["py"]
     assert calls_one.get("room_step_") == one["updates"] == py["updates"] > 0 and "room_step_" not in calls_py
+    greedy = int((1 - pd.read_csv(tmp_path / "one" / "log.csv")["epsilon"]).sum() > 0)
+    assert greedy and calls_one.get("room_act_", 0) > 0 and "room_act_" not in calls_py
     assert calls_py.get("rmsprop_all_") == py["updates"]  # the composed step ran its loops from Python
     pd.testing.assert_frame_equal(_log(tmp_path / "one" / "log.csv"), _log(tmp_path / "py" / "log.csv"))
     wa, wb = (torch.load(tmp_path / k / "model.pt") for k in ("one", "py"))
@@ -158,16 +161,25 @@ def test_the_one_call_room_step_refuses_what_does_not_suit_it_and_touches_nothin
     both = torch.rand(2 * 8, tr.n_inputs)
     a, r, done = torch.zeros(8, dtype=torch.int64), torch.zeros(8), torch.zeros(8)
 
-    def call(both=both, a=a, r=r, sq=squares):
-        return kernel.room_step_(params[0::2], params[1::2], sq[0::2], sq[1::2], both, a, r, done, tr.base,
+    steps = [torch.tensor(0.0) for _ in params]
+
+    def call(both=both, a=a, r=r, sq=squares, steps=steps):
+        return kernel.room_step_(params[0::2], params[1::2], sq[0::2], sq[1::2], steps, both, a, r, done, tr.base,
                                  0.9, 1.0, 1e-3, 0.9, 1e-7, False)
 
     assert call(a=torch.full((8,), 3, dtype=torch.int64)) is None  # no fourth action
     assert call(both=both[:15]) is None  # not [s; s2]
     assert call(r=torch.zeros(8, dtype=torch.float64)) is None
     assert call(sq=[s.t().contiguous().t() if s.dim() == 2 else s for s in squares]) is None  # other strides
+    assert call(steps=steps[:-1]) is None  # a step count missing
     assert all(torch.equal(p, q) for p, q in zip(params, before)) and not any(s.any() for s in squares)
+    assert not any(float(t) for t in steps)
     assert call() is not None and not all(torch.equal(p, q) for p, q in zip(params, before))  # and it steps
+    assert all(float(t) == 1 for t in steps)
+    x = torch.rand(1, tr.n_inputs)
+    assert kernel.room_act_(params[0::2], params[1::2], torch.rand(2, tr.n_inputs)) == -1  # one observation only
+    assert kernel.room_act_(params[0::2], params[1::2], x.double()) == -1
+    assert kernel.room_act_(params[0::2], params[1::2], x) == int(tr.net(x)[0].argmax())
 
 
 def _sparse_first_layer_case(seed: int):

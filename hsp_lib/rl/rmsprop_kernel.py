@@ -69,7 +69,7 @@ def kernel() -> Any | None:
     ``v`` is multiplied by first: ``rho``, or 1 for squares already decayed), ``rmsprop_all_(ws, vs, gs, lr, rho,
     eps, decay)``, ``rmsprop_rows_(w, v, rows, g, lr, rho, eps)``, ``first_layer(room, a0, a1, a2, flat,
     delta, bsz)``, ``dense_grad(base, gsum, g, cell, delta)``, ``q_values_``, ``dqn_step_``, ``sparse_first_`` and
-    ``sparse_first_grad_``, ``sparse_first_rmsprop_`` and ``room_step_`` (see the sources);
+    ``sparse_first_grad_``, ``sparse_first_rmsprop_``, ``room_step_`` and ``room_act_`` (see the sources);
     None where it cannot be built or ``HSP_RMSPROP_KERNEL=0``."""
     if os.environ.get("HSP_RMSPROP_KERNEL", "1") == "0":
         return None
@@ -79,7 +79,7 @@ def kernel() -> Any | None:
         return load_inline(_name(), cpp_sources=SOURCE,
                            functions=["rmsprop_", "rmsprop_all_", "rmsprop_rows_", "first_layer", "dense_grad", "q_values_",
                                       "dqn_step_", "sparse_first_", "sparse_first_grad_", "sparse_first_rmsprop_",
-                                      "room_step_"],
+                                      "room_step_", "room_act_"],
                            extra_cflags=["-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno"])
     except Exception:  # no compiler, no ninja, a failed build: the torch step computes the same numbers
         return None

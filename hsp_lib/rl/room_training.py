@@ -190,6 +190,8 @@ class RoomTrainer:
         """Whether the fused step computes the first layer from the entries each observation changes in the
         empty room (:mod:`~hsp_lib.rl.room_first_layer`) rather than as a dense product."""
         self._hold_first_layer_transposed()
+        self._weights = [layer.weight for layer in self.layers]
+        self._biases = [layer.bias for layer in self.layers]
 
     def _hold_first_layer_transposed(self) -> None:
         """For the sparse first layer, store the first layer's weight and its square average transposed in memory, (in,
@@ -256,13 +258,13 @@ class RoomTrainer:
                 st["step"], st["square_avg"] = torch.tensor(0.0), torch.zeros_like(p, memory_format=torch.preserve_format)
             steps.append(st["step"])
             squares.append(st["square_avg"])
-        torch._foreach_add_(steps, 1.0)
         kernel = rmsprop_kernel.kernel()
-        if kernel is not None and hasattr(kernel, "room_step_"):
-            err = kernel.room_step_(params[0::2], params[1::2], squares[0::2], squares[1::2], both, a, r, done,
-                                    self.base, cfg.gamma, self.scale, cfg.lr, cfg.rms_rho, cfg.rms_eps, self.sparse)
+        if kernel is not None and hasattr(kernel, "room_step_"):  # the step counts too
+            err = kernel.room_step_(params[0::2], params[1::2], squares[0::2], squares[1::2], steps, both, a, r,
+                                    done, self.base, cfg.gamma, self.scale, cfg.lr, cfg.rms_rho, cfg.rms_eps, self.sparse)
             if err is not None:
                 return err
+        torch._foreach_add_(steps, 1.0)
         return self._fused_step_torch(both, a, r, done, squares, kernel)
 
     def _fused_step_torch(self, both: torch.Tensor, a: torch.Tensor, r: torch.Tensor, done: torch.Tensor,
@@ -304,6 +306,19 @@ class RoomTrainer:
         return err
 
     # ------------------------------------------------------------------ one episode
+    def act(self, obs: np.ndarray) -> int:
+        """The greedy action of observation ``obs`` (the network's argmax): one call of the kernel's ``room_act_``
+        where it is built and the tensors suit it (the forward pass's ATen calls: the same action), else the
+        network's forward pass from Python."""
+        x = torch.from_numpy(obs[None]).float()
+        kernel = rmsprop_kernel.kernel()
+        if kernel is not None and hasattr(kernel, "room_act_"):
+            action = kernel.room_act_(self._weights, self._biases, x)
+            if action >= 0:
+                return int(action)
+        with torch.no_grad():
+            return int(self.net(x)[0].argmax())
+
     def run_episode(self, env: BatchedRoomGrid, t0: float) -> dict[str, Any]:
         cfg, rng, ep = self.cfg, self.rng, self.episode + 1
         if self.layouts is not None:
@@ -321,8 +336,7 @@ class RoomTrainer:
             if rng.random() < self.epsilon:
                 action = int(rng.integers(3))
             else:
-                with torch.no_grad():
-                    action = int(self.net(torch.from_numpy(obs[None]).float())[0].argmax())
+                action = self.act(obs)
             obs2_b, r_b, term_b, trunc_b = env.step(np.array([action]))
             obs2, r, term, trunc = obs2_b[0], float(r_b[0]), bool(term_b[0]), bool(trunc_b[0])
             self.memory.push(obs, action, r, obs2, term or (trunc and not cfg.bootstrap_timeout))

@@ -114,16 +114,18 @@ bool sparse_first_rmsprop_(torch::Tensor w1t, torch::Tensor v1t, torch::Tensor b
 // One fused update of RoomTrainer without a target network (RoomTrainer._fused_step): its ATen calls in their order
 // on tensors of the same shapes and strides (so the same bits), called from here rather than from Python. W, b: the
 // layers' weights (out, in) and biases, as the network holds them (the first weight transposed in memory where
-// sparse); vW, vb: their square averages (stepped in place, the same strides); both: [s; s2] (2B, D) float32; a
+// sparse); vW, vb: their square averages (stepped in place, the same strides); steps: the optimiser's step count of
+// each weight and bias in turn (each plus 1); both: [s; s2] (2B, D) float32; a
 // (B) int64, r, done (B) float32; base (D): the empty room's observation; sparse: the first layer from the entries
 // each observation changes there (sparse_first_, sparse_first_rmsprop_), else a dense product. Returns q - y (B); an
 // undefined tensor (None in Python), with nothing touched, unless every tensor fits.
 torch::Tensor room_step_(std::vector<torch::Tensor> W, std::vector<torch::Tensor> b, std::vector<torch::Tensor> vW,
-                         std::vector<torch::Tensor> vb, torch::Tensor both, torch::Tensor a, torch::Tensor r,
-                         torch::Tensor done, torch::Tensor base, double gamma, double scale, double lr, double rho,
-                         double eps, bool sparse) {
+                         std::vector<torch::Tensor> vb, std::vector<torch::Tensor> steps, torch::Tensor both,
+                         torch::Tensor a, torch::Tensor r, torch::Tensor done, torch::Tensor base, double gamma,
+                         double scale, double lr, double rho, double eps, bool sparse) {
   const size_t L = W.size();
-  if (L < 2 || b.size() != L || vW.size() != L || vb.size() != L) return torch::Tensor();
+  if (L < 2 || b.size() != L || vW.size() != L || vb.size() != L || steps.size() != 2 * L) return torch::Tensor();
+  for (const auto& t : steps) if (!fits(t, at::kFloat) || t.numel() != 1) return torch::Tensor();
   if (!fits(both, at::kFloat) || both.dim() != 2 || both.size(0) % 2 != 0 || both.size(0) == 0
       || !fits(a, at::kLong) || !fits(r, at::kFloat) || !fits(done, at::kFloat) || !fits(base, at::kFloat))
     return torch::Tensor();
@@ -143,6 +145,7 @@ torch::Tensor room_step_(std::vector<torch::Tensor> W, std::vector<torch::Tensor
   const int64_t* AI = a.data_ptr<int64_t>();
   for (int64_t l = 0; l < B; ++l) if (AI[l] < 0 || AI[l] >= in) return torch::Tensor();
   torch::NoGradGuard no_grad;
+  for (auto& t : steps) t.add_(1);  // the optimiser's step counts (torch.optim.RMSprop's state)
   // forward over [s; s2]
   std::vector<torch::Tensor> hs, zs;
   torch::Tensor h = both, z;
@@ -183,4 +186,25 @@ torch::Tensor room_step_(std::vector<torch::Tensor> W, std::vector<torch::Tensor
                 "room_step_: sparse_first_rmsprop_ refused tensors it was checked to suit");
   TORCH_CHECK(rmsprop_all_(ps, vs, gs, lr, rho, eps, rho), "room_step_: rmsprop_all_ refused its tensors");
   return err;
+}
+
+// The greedy action of one observation x (1, D) float32 (RoomTrainer.run_episode): the ATen calls of the network's
+// forward pass (nn.Linear, then ReLU, layer by layer) on its own weights W, b, then the argmax of the Q-values; -1,
+// with nothing computed, unless every tensor fits.
+int64_t room_act_(std::vector<torch::Tensor> W, std::vector<torch::Tensor> b, torch::Tensor x) {
+  const size_t L = W.size();
+  if (L == 0 || b.size() != L || !fits(x, at::kFloat) || x.dim() != 2 || x.size(0) != 1) return -1;
+  int64_t in = x.size(1);
+  for (size_t i = 0; i < L; ++i) {
+    if (!W[i].device().is_cpu() || W[i].scalar_type() != at::kFloat || W[i].dim() != 2 || W[i].size(1) != in
+        || !fits(b[i], at::kFloat) || b[i].numel() != W[i].size(0)) return -1;
+    in = W[i].size(0);
+  }
+  torch::NoGradGuard no_grad;
+  torch::Tensor h = x;
+  for (size_t i = 0; i < L; ++i) {
+    h = at::linear(h, W[i], b[i]);
+    if (i < L - 1) h = at::relu(h);
+  }
+  return h[0].argmax().item<int64_t>();
 }
