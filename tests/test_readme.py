@@ -54,11 +54,10 @@ def test_the_readme_quotes_only_the_answered_template_choice_lines_and_their_fig
     answered = {(v, algo): rest for v, algo, *rest in CHOICE.findall(line)}
     readme = " ".join((REPO / "README.md").read_text().split())
     for variant in ("eps_min=0.01", "init=keras", "rms_eps_in_sqrt=True"):
-        quoted = f"({variant}) lifts" in readme or f"({variant}) lowers" in readme
+        quoted = f"({variant}) changes per-update-decay DQN's" in readme
         if (variant, "dqn") not in answered:
             assert not quoted, f"the README quotes {variant}'s DQN line, which the verdict does not answer"
             continue
         diff, lo, hi, p, kind, n, m = answered[(variant, "dqn")]
-        verb = "lifts" if float(diff) > 0 else "lowers"
-        assert f"({variant}) {verb} per-update-decay DQN under (g) by {diff} points [{lo}, {hi}], p = {p} " \
-               f"({kind}; {n} against {m} seeds" in readme
+        assert f"({variant}) changes per-update-decay DQN's greedy success under (g) by {diff} points [{lo}, {hi}], " \
+               f"p = {p} ({kind}; {n} against {m} seeds" in readme, f"the README should quote {variant}'s DQN line"
