@@ -44,7 +44,7 @@ ALGORITHMS = ROOM_ALGORITHMS
 """DQN, HSP-DQN (distance levels), HSP-gated (distance levels) and the reverse curriculum."""
 EPISODES = {"dynamic-8x8": 3000, "dynamic-16x16": 8000, "crossing-s9n1": 3000, "crossing-s11n5": 8000}
 """Training episodes per room (the module docstring and ``docs/obstacles.md`` argue them)."""
-PRIOR_MS_PER_EPISODE = {"dynamic-8x8": 290.0, "dynamic-16x16": 440.0, "crossing-s9n1": 365.0, "crossing-s11n5": 465.0}
+PRIOR_MS_PER_EPISODE = {"dynamic-8x8": 238.0, "dynamic-16x16": 427.0, "crossing-s9n1": 320.0, "crossing-s11n5": 431.0}
 """A room's training milliseconds per episode assumed for an open run before any run of the room has logged
 20 episodes, on a 2-core machine shared with two other trainings: the readable reference step's measured
 10-18 ms a step with an update (440, 720, 550 and 700 ms an episode) divided by 1.51, the smaller of the
@@ -52,8 +52,11 @@ fused step's two measured gains (``bench/room_step.py`` on dynamic-16x16, both s
 core, 5.18 against 3.42 ms a step; 1.77x with two trainings beside it), about 40 steps an episode (DQN under the profile's reading learns to avoid the balls and then times out at
 50 steps in dynamic-8x8 within 500 episodes, and times out from episode 150 on in crossing-s9n1; HSP-DQN's
 first level took 35-40 steps an episode there); dynamic-16x16's then divided by 1.08, the smallest of the sparse
-first layer's measured gains there (1.08-1.38x, side by side) (:data:`~hsp_lib.rl.room_first_layer.SPARSE_FIRST_LAYER_ROOMS`).
-Replaced by the logs' own rate as soon as a run has trained; a rough guide until then."""
+first layer's measured gains there (1.08-1.38x, side by side) (:data:`~hsp_lib.rl.room_first_layer.SPARSE_FIRST_LAYER_ROOMS`);
+then each room's divided by the smaller of the two measured gains of its step and greedy action as one call
+each over the step composed in Python (``bench/room_step.py`` from epsilon 1.0 and from 0.001, side by side):
+dynamic-8x8 1.22, dynamic-16x16 1.03, crossing-s9n1 1.14, crossing-s11n5 1.08 (290, 440, 365 and 465 ms an
+episode before). Replaced by the logs' own rate as soon as a run has trained; a rough guide until then."""
 PRIOR_EVAL_S = {"dynamic-8x8": 15.0, "dynamic-16x16": 120.0, "crossing-s9n1": 3.0, "crossing-s11n5": 10.0}
 """A room's final greedy evaluation in seconds (10 obstacle seeds; the held-out layouts), on the same machine."""
 WORKER_COUNTS = (1, 2, 4, 8, 16)
