@@ -296,3 +296,18 @@ def test_the_headline_quotes_no_interval_for_a_choice_with_too_few_seeds():
 
     assert "not answered yet (seeds 1 / 20" in line(1) and "+49.9" not in line(1)
     assert "+49.9 [+30.8, +68.8], p = 0.571 (Monte Carlo; n 5 / 20)" in line(MIN_FACTORIAL_SEEDS)
+    assert "the claim" not in line(MIN_FACTORIAL_SEEDS)  # a variant minus the reference decides no claim
+
+
+@pytest.mark.parametrize("diff,p,word", [(71.8, 0.048, "holds"), (1.1, 0.444, "not decided"), (-20.0, 0.01, "reversed")])
+def test_the_headline_decides_the_claim_under_each_choice(diff, p, word):
+    """HSP-DQN minus DQN under a template choice is the paper's claim re-asked there: the line says what the test decides."""
+    from hsp_lib.rl.study.report import headline
+
+    choices = pd.DataFrame([{"variant": "init=keras", "comparison": "hsp-dqn - dqn under the variant", "n": "5 / 5",
+                             "difference_pts": diff, "ci_lo": diff - 10, "ci_hi": diff + 10, "p_permutation": p,
+                             "exact": True}])
+    out = headline(pd.DataFrame(), pd.DataFrame(), pd.DataFrame(), pd.DataFrame(), pd.DataFrame(), choices,
+                   pd.DataFrame(), {}, "g")
+    line = next(x for x in out if x.startswith("**16x16 under the template's choices:**"))
+    assert f"(exact; n 5 / 5): the claim **{word}**" in line

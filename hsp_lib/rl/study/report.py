@@ -326,8 +326,10 @@ def headline(tests: pd.DataFrame, epsilon: pd.DataFrame, steps: pd.DataFrame, ef
         def part(r) -> str:
             if min(int(k) for k in str(r.n).split("/")) < MIN_FACTORIAL_SEEDS:  # an interval from so few seeds says nothing
                 return f"{r.variant}, {r.comparison}: not answered yet (seeds {r.n}; at least {MIN_FACTORIAL_SEEDS} a cell)"
+            claim = r.comparison == "hsp-dqn - dqn under the variant"  # the paper's claim, under this choice
             return (f"{r.variant}, {r.comparison}: {r.difference_pts:+.1f} [{r.ci_lo:+.1f}, {r.ci_hi:+.1f}], p = "
-                    f"{r.p_permutation:.3f} ({_test_kind(r.exact)}; n {r.n})")
+                    f"{r.p_permutation:.3f} ({_test_kind(r.exact)}; n {r.n})"
+                    + (f": the claim **{decide(r.difference_pts, r.p_permutation)}**" if claim else ""))
         lines.append("**16x16 under the template's choices:** " + "; ".join(part(r) for r in choices.itertuples()) + ".")
     if not provenance.empty:
         prof = provenance[provenance.item.str.startswith("PROFILE_READING")]
