@@ -61,3 +61,24 @@ def test_the_readme_quotes_only_the_answered_template_choice_lines_and_their_fig
         diff, lo, hi, p, kind, n, m = answered[(variant, "dqn")]
         assert f"({variant}) changes per-update-decay DQN's greedy success under (g) by {diff} points [{lo}, {hi}], " \
                f"p = {p} ({kind}; {n} against {m} seeds" in readme, f"the README should quote {variant}'s DQN line"
+
+
+UNDER = re.compile(r"(\S+), hsp-dqn - dqn under the variant: ([+-]\d+\.\d) \[([+-]\d+\.\d), ([+-]\d+\.\d)\], "
+                   r"p = (\d\.\d+) \((exact|Monte Carlo); n (\d+) / (\d+)\): the claim \*\*([a-z ]+)\*\*")
+
+
+def test_the_readme_first_screen_gives_the_claim_under_each_answered_template_choice():
+    """HSP-DQN minus DQN under each 16x16 template choice the verdict answers is on the README's first screen, with
+    the verdict's word and figures; a choice it does not answer there is not given a figure."""
+    headline = json.loads((REPO / "results/08_open_choices/metrics.json").read_text())["metrics"]["headline"]
+    line = next(x for x in headline if x.startswith("**16x16 under the template's choices:**"))
+    answered = {v: rest for v, *rest in UNDER.findall(line)}
+    readme = " ".join((REPO / "README.md").read_text().split())
+    first_screen = readme[: readme.index("## First steps")]
+    for variant in ("eps_min=0.01", "init=keras", "rms_eps_in_sqrt=True"):
+        if variant not in answered:
+            assert f"({variant}): the claim" not in first_screen, f"{variant}: no claim figure before the verdict has one"
+            continue
+        diff, lo, hi, p, kind, n, m, word = answered[variant]
+        assert f"({variant}): the claim **{word}**, {diff} points [{lo}, {hi}], p = {p} ({kind}; {n} against {m} " \
+               "seeds)" in first_screen, f"the README's first screen should give the claim under {variant}"
