@@ -311,3 +311,36 @@ def test_the_headline_decides_the_claim_under_each_choice(diff, p, word):
                    pd.DataFrame(), {}, "g")
     line = next(x for x in out if x.startswith("**16x16 under the template's choices:**"))
     assert f"(exact; n 5 / 5): the claim **{word}**" in line
+
+
+def test_holm_keeps_what_survives_testing_all_at_once():
+    from hsp_lib.rl.study.report import holm
+
+    # sorted 0.001 < 0.05/6, 0.008 < 0.05/5, 0.012 < 0.05/4, then 0.048 >= 0.05/3: the rest stay
+    assert holm([0.012, 0.155, 0.001, 0.297, 0.048, 0.008]) == [True, False, True, False, False, True]
+    assert holm([0.04]) == [True] and holm([0.06]) == [False] and holm([]) == []
+    assert holm([0.001, float("nan")]) == [True, False]  # 0.001 < 0.05 / 2; a missing p rejects nothing
+    assert holm([0.03, 0.03]) == [False, False]  # 0.03 >= 0.05 / 2 stops at once
+
+
+def test_the_headline_reads_the_claim_lines_together():
+    """Beside each claim decided alone at 0.05, the verdict says which decisions survive Holm's correction over all
+    the claim lines it tests (three readings and each answered template choice)."""
+    from hsp_lib.rl.study.report import headline
+
+    tests = pd.DataFrame([{"stage": "16x16", "reading": rd, "difference_pts": d, "ci_lo": d - 10, "ci_hi": d + 10,
+                           "p_permutation": p, "exact": True, "n_better": 10, "n_baseline": 5}
+                          for rd, d, p in (("a", -31.5, 0.012), ("f", 30.1, 0.155), ("g", 52.1, 0.001))])
+    choices = pd.DataFrame([{"variant": v, "comparison": "hsp-dqn - dqn under the variant", "n": "5 / 5",
+                             "difference_pts": d, "ci_lo": d - 10, "ci_hi": d + 10, "p_permutation": p, "exact": True}
+                            for v, d, p in (("eps_min=0.01", 4.0, 0.297), ("init=keras", 71.8, 0.048),
+                                            ("rms_eps_in_sqrt=True", 91.1, 0.008))])
+    out = headline(tests, pd.DataFrame(), pd.DataFrame(), pd.DataFrame(), pd.DataFrame(), choices, pd.DataFrame(),
+                   {}, "g")
+    line = next(x for x in out if x.startswith("**The claim lines together:**"))
+    assert "all 6 at once" in line
+    assert "(a): reversed; (g): holds; (g) with rms_eps_in_sqrt=True: holds" in line
+    assert "no longer decided: (g) with init=keras (holds alone)" in line
+    one = headline(tests[tests.reading == "g"], pd.DataFrame(), pd.DataFrame(), pd.DataFrame(), pd.DataFrame(),
+                   pd.DataFrame(), pd.DataFrame(), {}, "g")
+    assert not any(x.startswith("**The claim lines together:**") for x in one)  # one claim: nothing to correct

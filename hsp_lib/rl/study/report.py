@@ -175,6 +175,30 @@ def decide(difference: float, p: float, alpha: float = ALPHA) -> str:
     return "holds" if difference > 0 else "reversed"
 
 
+def holm(p_values: list[float], alpha: float = ALPHA) -> list[bool]:
+    """Holm's step-down correction: which of ``p_values`` still reject at family-wise level ``alpha`` when all are
+    tested at once (the smallest against ``alpha / k``, the next against ``alpha / (k - 1)``, ..., stopping at the
+    first that does not). A p that is not finite rejects nothing."""
+    k, out = len(p_values), [False] * len(p_values)
+    for rank, i in enumerate(sorted(range(k), key=lambda j: (not np.isfinite(p_values[j]), p_values[j]))):
+        if not (np.isfinite(p_values[i]) and p_values[i] < alpha / (k - rank)):
+            break
+        out[i] = True
+    return out
+
+
+def _family_line(claims: list[tuple[str, float, float]]) -> str:
+    """The claim lines ``(label, difference, p)`` read together: what Holm's correction over all of them keeps."""
+    kept = holm([p for _, _, p in claims])
+    words = [(label, decide(d, p), decide(d, p) if keep else "not decided") for (label, d, p), keep in zip(claims, kept)]
+    changed = [f"{label} ({alone} alone)" for label, alone, together in words if alone != together]
+    still = [f"{label}: {together}" for label, alone, together in words if together != "not decided"]
+    return (f"**The claim lines together:** each above is tested at {ALPHA:g} alone; with Holm's correction for "
+            f"testing all {len(claims)} at once (family-wise {ALPHA:g}), "
+            + ("; ".join(still) if still else "none is decided")
+            + (f"; no longer decided: {', '.join(changed)}" if changed else "; every decision stands") + ".")
+
+
 def _reading(key: str, named: set[str]) -> str:
     """``(g)`` the first time with its definition, then ``(g)``."""
     if key in named or key not in READINGS:
@@ -246,9 +270,11 @@ def headline(tests: pd.DataFrame, epsilon: pd.DataFrame, steps: pd.DataFrame, ef
     lines.append("**Status: " + ("complete" if not open_total else "partial") + ".** " + "; ".join(
         f"{stage} {f}/{p} runs finished" for stage, (f, p) in progress.items()) + ".")
     t16 = tests[tests.stage == "16x16"] if len(tests) else tests
+    family: list[tuple[str, float, float]] = []  # every claim line decided below: (label, difference, p)
     if len(t16):
         parts = []
         for r in t16.itertuples():
+            family.append((f"({r.reading})", float(r.difference_pts), float(r.p_permutation)))
             word = decide(float(r.difference_pts), float(r.p_permutation))
             test = _test_kind(r.exact)
             parts.append(f"under {_reading(str(r.reading), named)}: {r.difference_pts:+.1f} points [{r.ci_lo:+.1f}, "
@@ -327,10 +353,14 @@ def headline(tests: pd.DataFrame, epsilon: pd.DataFrame, steps: pd.DataFrame, ef
             if min(int(k) for k in str(r.n).split("/")) < MIN_FACTORIAL_SEEDS:  # an interval from so few seeds says nothing
                 return f"{r.variant}, {r.comparison}: not answered yet (seeds {r.n}; at least {MIN_FACTORIAL_SEEDS} a cell)"
             claim = r.comparison == "hsp-dqn - dqn under the variant"  # the paper's claim, under this choice
+            if claim:
+                family.append((f"({profile_reading}) with {r.variant}", float(r.difference_pts), float(r.p_permutation)))
             return (f"{r.variant}, {r.comparison}: {r.difference_pts:+.1f} [{r.ci_lo:+.1f}, {r.ci_hi:+.1f}], p = "
                     f"{r.p_permutation:.3f} ({_test_kind(r.exact)}; n {r.n})"
                     + (f": the claim **{decide(r.difference_pts, r.p_permutation)}**" if claim else ""))
         lines.append("**16x16 under the template's choices:** " + "; ".join(part(r) for r in choices.itertuples()) + ".")
+    if len(family) > 1:
+        lines.append(_family_line(family))
     if not provenance.empty:
         prof = provenance[provenance.item.str.startswith("PROFILE_READING")]
         if len(prof) and prof.iloc[0]["commit"]:
