@@ -82,3 +82,17 @@ def test_the_readme_first_screen_gives_the_claim_under_each_answered_template_ch
         diff, lo, hi, p, kind, n, m, word = answered[variant]
         assert f"({variant}): the claim **{word}**, {diff} points [{lo}, {hi}], p = {p} ({kind}; {n} against {m} " \
                "seeds)" in first_screen, f"the README's first screen should give the claim under {variant}"
+
+
+def test_the_readme_first_screen_reads_the_claim_lines_together_as_the_verdict_does():
+    headline = json.loads((REPO / "results/08_open_choices/metrics.json").read_text())["metrics"]["headline"]
+    line = next((x for x in headline if x.startswith("**The claim lines together:**")), None)
+    readme = " ".join((REPO / "README.md").read_text().split())
+    first_screen = readme[: readme.index("## First steps")]
+    if line is None:
+        assert "Holm's correction" not in first_screen
+        return
+    k = re.search(r"testing all (\d+) at once \(family-wise 0\.05\), (.*)\.$", line)
+    assert k, line
+    assert f"Holm's correction for testing all {k.group(1)} claim lines at once (family-wise 0.05): {k.group(2)}." \
+        in first_screen, "the README's first screen should read the claim lines together as the verdict does"
